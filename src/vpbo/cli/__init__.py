@@ -1,0 +1,42 @@
+"""The ``vpbo`` command line.
+
+Every user error (a :class:`~vpbo.errors.VpboError`) is printed as one line
+on stderr, ``vpbo: error: ...``, and the process exits with status 2.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from ..errors import VpboError
+
+
+class _Group(click.Group):
+    def invoke(self, ctx: click.Context):  # type: ignore[override]
+        try:
+            return super().invoke(ctx)
+        except VpboError as exc:
+            click.echo(f"vpbo: error: {exc}", err=True)
+            sys.exit(2)
+
+
+@click.group(cls=_Group)
+@click.version_option(package_name="vpbo")
+def cli() -> None:
+    """vpbo: velocity-prediction MPCC racing for F1TENTH cars, tuned by Bayesian optimization."""
+
+
+def _register() -> None:
+    from . import commands_race, commands_tracks, commands_tune
+
+    for module in (commands_tracks, commands_race, commands_tune):
+        for command in module.COMMANDS:
+            cli.add_command(command)
+
+
+def main() -> None:
+    """Entry point of the ``vpbo`` console script."""
+    _register()
+    cli()

@@ -1,0 +1,94 @@
+"""The simulator-agnostic controller interface.
+
+Any controller (the VPMPCC and MPCC planners, the VTAPP baseline) maps the
+measured state of the car to a chassis command. A robot's control loop or
+another simulator can drive a controller through this interface alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a controller measures at one control tick.
+
+    Attributes
+    ----------
+    t
+        Time [s].
+    x, y
+        Position of the centre of gravity in the track frame [m].
+    psi
+        Yaw angle [rad].
+    vx, vy
+        Body-frame longitudinal and lateral velocity [m/s].
+    yaw_rate
+        Yaw rate [rad/s].
+    delta
+        Measured steering angle [rad].
+    """
+
+    t: float
+    x: float
+    y: float
+    psi: float
+    vx: float
+    vy: float = 0.0
+    yaw_rate: float = 0.0
+    delta: float = 0.0
+
+
+@dataclass(frozen=True)
+class Command:
+    """A chassis command: commanded speed [m/s] and steering angle [rad]."""
+
+    v: float
+    delta: float
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """A command and what it cost to compute.
+
+    Attributes
+    ----------
+    command
+        The command to apply.
+    solve_time
+        Wall time of the computation [s].
+    cost
+        Optimal cost of the plan (NaN for controllers without one).
+    status
+        Short solver status, ``"ok"`` when the plan was used.
+    fallback
+        True when the solve failed and a fallback plan produced the command.
+    s
+        Arc length of the car on the controller's reference line [m]
+        (unwrapped; NaN when unknown).
+    plan_xy
+        Planned positions, tuple of (x, y) pairs [m]; empty if none.
+    """
+
+    command: Command
+    solve_time: float = 0.0
+    cost: float = float("nan")
+    status: str = "ok"
+    fallback: bool = False
+    s: float = float("nan")
+    plan_xy: tuple[tuple[float, float], ...] = field(default=(), repr=False)
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """Protocol every vpbo controller implements."""
+
+    name: str
+
+    def reset(self, obs: Observation) -> None:
+        """Prepare for a run that starts at ``obs`` (clears warm starts)."""
+
+    def step(self, obs: Observation) -> ControlOutput:
+        """Return the command for the measured state ``obs``."""

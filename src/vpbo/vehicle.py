@@ -1,0 +1,202 @@
+"""Vehicle parameters and the kinematic bicycle model of the paper's eq. (1).
+
+:class:`VehicleParams` holds everything the planner, the reference-line
+velocity profile and the dynamic simulator need to know about the car. The
+default values are the F1TENTH preset: a consistent blend of published
+identifications of 1:10 F1TENTH cars (mass, axle split, yaw inertia,
+Magic-Formula tyre coefficients, actuator limits).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, replace
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .config import from_mapping, read_yaml
+from .errors import ConfigError
+
+G = 9.81
+"""Gravitational acceleration [m/s^2]."""
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Physical parameters of a 1:10 scale F1TENTH car.
+
+    All values are SI: metres, kilograms, seconds, radians.
+
+    Attributes
+    ----------
+    mass
+        Vehicle mass [kg].
+    l_f, l_r
+        Distance from the centre of gravity to the front / rear axle [m].
+        The wheelbase is ``l_f + l_r`` [m].
+    inertia_z
+        Yaw moment of inertia about the CG [kg m^2].
+    h_cg
+        Height of the centre of gravity above ground [m] (static load
+        transfer under longitudinal acceleration).
+    length, width
+        Footprint of the car body [m], used by the track-limit check.
+    mu
+        Tyre-road friction coefficient [-]; scales the Magic-Formula peak D.
+    b_f, c_f, e_f
+        Front-axle Magic-Formula stiffness, shape and curvature factors.
+    b_r, c_r, e_r
+        Rear-axle Magic-Formula stiffness, shape and curvature factors.
+    steer_max
+        Steering-angle limit, symmetric [rad].
+    steer_rate_max
+        Steering-rate limit of the servo [rad/s].
+    steer_time_constant
+        First-order lag of the steering servo [s].
+    accel_max
+        Drive acceleration limit at standstill [m/s^2].
+    accel_zero_speed
+        Speed at which the drive acceleration limit falls to zero [m/s]; the
+        limit falls linearly in between, ``accel_max * (1 - v / accel_zero_speed)``.
+    brake_max
+        Braking deceleration limit, positive [m/s^2].
+    drag
+        Aerodynamic drag coefficient, force = drag * v^2 [kg/m].
+    v_max
+        Top speed the car may be commanded [m/s].
+    speed_time_constant
+        Time constant of the speed servo that turns a commanded speed into a
+        longitudinal acceleration request [s].
+    """
+
+    mass: float = 3.7
+    l_f: float = 0.16
+    l_r: float = 0.16
+    inertia_z: float = 0.055
+    h_cg: float = 0.074
+    length: float = 0.58
+    width: float = 0.31
+    mu: float = 0.9
+    b_f: float = 5.5
+    c_f: float = 1.5
+    e_f: float = 0.5
+    b_r: float = 8.0
+    c_r: float = 1.6
+    e_r: float = 0.4
+    steer_max: float = 0.4189
+    steer_rate_max: float = 3.2
+    steer_time_constant: float = 0.15
+    accel_max: float = 9.0
+    accel_zero_speed: float = 17.6
+    brake_max: float = 8.0
+    drag: float = 0.0136
+    v_max: float = 15.0
+    speed_time_constant: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in (
+            "mass", "l_f", "l_r", "inertia_z", "length", "width", "mu",
+            "b_f", "c_f", "b_r", "c_r", "steer_max", "steer_rate_max",
+            "accel_max", "accel_zero_speed", "brake_max", "v_max",
+            "speed_time_constant",
+        ):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0.0:
+                raise ConfigError(f"vehicle parameter {name} must be positive and finite, got {value}")
+        for name in ("h_cg", "drag", "steer_time_constant"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0.0:
+                raise ConfigError(f"vehicle parameter {name} must be >= 0 and finite, got {value}")
+
+    @property
+    def wheelbase(self) -> float:
+        """Wheelbase ``l_f + l_r`` [m]."""
+        return self.l_f + self.l_r
+
+    @property
+    def a_lat_max(self) -> float:
+        """Peak lateral acceleration the tyres can give, ``mu * g`` [m/s^2]."""
+        return self.mu * G
+
+    def drive_accel_limit(self, v: np.ndarray | float) -> np.ndarray | float:
+        """Speed-dependent drive acceleration limit [m/s^2].
+
+        Parameters
+        ----------
+        v
+            Speed [m/s], scalar or array of any shape.
+
+        Returns
+        -------
+        Same shape as ``v``: ``accel_max * max(1 - v / accel_zero_speed, 0)``.
+        """
+        return self.accel_max * np.maximum(1.0 - np.asarray(v) / self.accel_zero_speed, 0.0)
+
+    def with_overrides(self, **values: Any) -> VehicleParams:
+        """Return a copy with the given fields replaced."""
+        return replace(self, **values)
+
+    @classmethod
+    def f1tenth(cls) -> VehicleParams:
+        """The default F1TENTH preset."""
+        return cls()
+
+    @classmethod
+    def from_yaml(cls, path: str | os.PathLike[str]) -> VehicleParams:
+        """Load parameters from a YAML file of overrides on the F1TENTH preset.
+
+        Unknown keys, non-numbers and non-positive values are a
+        :class:`~vpbo.errors.ConfigError` naming the file and key.
+        """
+        data = read_yaml(path)
+        return from_mapping(cls, data, str(path))
+
+
+def kinematic_rhs_casadi(wheelbase: float) -> ca.Function:
+    """The kinematic model of the paper's eq. (1) as a CasADi function.
+
+    State ``zeta = [x, y, phi, s]`` (rear-axle position [m], yaw [rad], arc
+    length [m]), input ``u = [v, delta, v_p]`` (speed [m/s], steering [rad],
+    projected speed [m/s]).
+
+    Returns
+    -------
+    casadi.Function ``f(zeta (4,), u (3,)) -> zeta_dot (4,)``.
+    """
+    z = ca.SX.sym("zeta", 4)
+    u = ca.SX.sym("u", 3)
+    rhs = ca.vertcat(
+        ca.cos(z[2]) * u[0],
+        ca.sin(z[2]) * u[0],
+        u[0] * ca.tan(u[1]) / wheelbase,
+        u[2],
+    )
+    return ca.Function("kinematic_rhs", [z, u], [rhs], ["zeta", "u"], ["zeta_dot"])
+
+
+def kinematic_rhs(zeta: np.ndarray, u: np.ndarray, wheelbase: float) -> np.ndarray:
+    """NumPy evaluation of eq. (1), vectorized over leading axes.
+
+    Parameters
+    ----------
+    zeta
+        States, shape ``(..., 4)``.
+    u
+        Inputs, shape ``(..., 3)``.
+    wheelbase
+        L [m].
+
+    Returns
+    -------
+    State derivatives, shape ``(..., 4)``.
+    """
+    zeta = np.asarray(zeta, dtype=float)
+    u = np.asarray(u, dtype=float)
+    phi = zeta[..., 2]
+    v, delta, vp = u[..., 0], u[..., 1], u[..., 2]
+    return np.stack(
+        [np.cos(phi) * v, np.sin(phi) * v, v * np.tan(delta) / wheelbase, vp], axis=-1
+    )
