@@ -29,9 +29,9 @@ def cli() -> None:
 
 
 def _register() -> None:
-    from . import commands_race, commands_tracks, commands_tune
+    from . import commands_race, commands_raceline, commands_tracks, commands_tune
 
-    for module in (commands_tracks, commands_race, commands_tune):
+    for module in (commands_tracks, commands_raceline, commands_race, commands_tune):
         for command in module.COMMANDS:
             cli.add_command(command)
 
