@@ -43,13 +43,20 @@ class VehicleParams:
         Height of the centre of gravity above ground [m] (static load
         transfer under longitudinal acceleration).
     length, width
-        Footprint of the car body [m], used by the track-limit check.
+        Footprint of the car body [m], a rectangle centred on the CG, used by
+        the track-limit check.
     mu
-        Tyre-road friction coefficient [-]; scales the Magic-Formula peak D.
+        Tyre-road friction coefficient [-]; scales the Magic-Formula peak.
     b_f, c_f, e_f
-        Front-axle Magic-Formula stiffness, shape and curvature factors.
+        Front-axle Magic-Formula stiffness [1/rad], shape [-] and curvature
+        [-] factors.
     b_r, c_r, e_r
-        Rear-axle Magic-Formula stiffness, shape and curvature factors.
+        Rear-axle Magic-Formula stiffness [1/rad], shape [-] and curvature
+        [-] factors.
+    d_f, d_r
+        Front / rear Magic-Formula peak factors relative to ``mu`` [-]: the
+        peak lateral force of an axle is ``mu * d * F_z``, its cornering
+        stiffness ``b * c * mu * d * F_z`` [N/rad].
     steer_max
         Steering-angle limit, symmetric [rad].
     steer_rate_max
@@ -86,6 +93,8 @@ class VehicleParams:
     b_r: float = 8.0
     c_r: float = 1.6
     e_r: float = 0.4
+    d_f: float = 1.0
+    d_r: float = 1.0
     steer_max: float = 0.4189
     steer_rate_max: float = 3.2
     steer_time_constant: float = 0.15
@@ -99,17 +108,36 @@ class VehicleParams:
     def __post_init__(self) -> None:
         for name in (
             "mass", "l_f", "l_r", "inertia_z", "length", "width", "mu",
-            "b_f", "c_f", "b_r", "c_r", "steer_max", "steer_rate_max",
+            "b_f", "c_f", "b_r", "c_r", "d_f", "d_r", "steer_max", "steer_rate_max",
             "accel_max", "accel_zero_speed", "brake_max", "v_max",
             "speed_time_constant",
         ):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
-                raise ConfigError(f"vehicle parameter {name} must be positive and finite, got {value}")
+                raise ConfigError(
+                    f"vehicle parameter {name}: must be positive and finite, got {value}"
+                )
         for name in ("h_cg", "drag", "steer_time_constant"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
-                raise ConfigError(f"vehicle parameter {name} must be >= 0 and finite, got {value}")
+                raise ConfigError(f"vehicle parameter {name}: must be >= 0 and finite, got {value}")
+        for name in ("e_f", "e_r"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value > 1.0:
+                raise ConfigError(f"vehicle parameter {name}: must be finite and <= 1, got {value}")
+        if self.steer_max >= 0.5 * math.pi:
+            raise ConfigError(
+                f"vehicle parameter steer_max: must be below pi/2 rad, got {self.steer_max}"
+            )
+        grip = self.mu * max(self.d_f, self.d_r) * G
+        if (
+            self.h_cg * min(self.accel_max, grip) >= self.l_r * G
+            or self.h_cg * min(self.brake_max, grip) >= self.l_f * G
+        ):
+            raise ConfigError(
+                "vehicle parameter h_cg: too high, an axle would lift at the drive or brake "
+                f"limit (h_cg = {self.h_cg} m)"
+            )
 
     @property
     def wheelbase(self) -> float:
@@ -118,8 +146,34 @@ class VehicleParams:
 
     @property
     def a_lat_max(self) -> float:
-        """Peak lateral acceleration the tyres can give, ``mu * g`` [m/s^2]."""
-        return self.mu * G
+        """Peak steady-state lateral acceleration, ``mu * min(d_f, d_r) * g`` [m/s^2]."""
+        return self.mu * min(self.d_f, self.d_r) * G
+
+    def axle_loads(self) -> tuple[float, float]:
+        """Static normal loads on the front and rear axle [N]."""
+        w = self.mass * G / self.wheelbase
+        return w * self.l_r, w * self.l_f
+
+    def cornering_stiffness(self) -> tuple[float, float]:
+        """Front and rear axle cornering stiffness at the static loads [N/rad].
+
+        ``C = b * c * mu * d * F_z``, the slope of the Magic Formula at zero
+        slip.
+        """
+        fz_f, fz_r = self.axle_loads()
+        return (
+            self.b_f * self.c_f * self.mu * self.d_f * fz_f,
+            self.b_r * self.c_r * self.mu * self.d_r * fz_r,
+        )
+
+    def understeer_gradient(self) -> float:
+        """Linear understeer gradient ``K = m / L (l_r / C_f - l_f / C_r)`` [rad s^2/m].
+
+        Positive means understeer: the steering needed on a circle of radius
+        ``R`` grows as ``L / R + K a_y``.
+        """
+        c_f, c_r = self.cornering_stiffness()
+        return self.mass / self.wheelbase * (self.l_r / c_f - self.l_f / c_r)
 
     def drive_accel_limit(self, v: np.ndarray | float) -> np.ndarray | float:
         """Speed-dependent drive acceleration limit [m/s^2].
@@ -144,15 +198,82 @@ class VehicleParams:
         """The default F1TENTH preset."""
         return cls()
 
-    @classmethod
-    def from_yaml(cls, path: str | os.PathLike[str]) -> VehicleParams:
-        """Load parameters from a YAML file of overrides on the F1TENTH preset.
+    @staticmethod
+    def preset_names() -> tuple[str, ...]:
+        """Names accepted by :meth:`preset`."""
+        return PRESET_NAMES
 
-        Unknown keys, non-numbers and non-positive values are a
-        :class:`~vpbo.errors.ConfigError` naming the file and key.
+    @classmethod
+    def preset(cls, name: str) -> VehicleParams:
+        """A named parameter preset.
+
+        Parameters
+        ----------
+        name
+            One of :meth:`preset_names` (``"f1tenth"``).
+
+        Raises
+        ------
+        ConfigError
+            For an unknown name.
+        """
+        if name == "f1tenth":
+            return cls.f1tenth()
+        raise ConfigError(
+            f"unknown vehicle preset {name!r} (available: {', '.join(PRESET_NAMES)})"
+        )
+
+    @classmethod
+    def from_mapping(
+        cls, data: Any, source: str = "vehicle", base: VehicleParams | None = None
+    ) -> VehicleParams:
+        """Parameters from a mapping of overrides on ``base`` (default: F1TENTH).
+
+        Raises
+        ------
+        ConfigError
+            For unknown keys, non-numbers or invalid values, naming
+            ``source`` and the key.
+        """
+        try:
+            return from_mapping(cls, data, source, base=base)
+        except ConfigError as exc:
+            text = str(exc)
+            if text.startswith(f"{source}:"):
+                raise
+            raise ConfigError(f"{source}: {text.removeprefix('vehicle parameter ')}") from None
+
+    @classmethod
+    def from_yaml(cls, path: str | os.PathLike[str], preset: str = "f1tenth") -> VehicleParams:
+        """Load parameters from a YAML file of overrides on a preset.
+
+        Parameters
+        ----------
+        path
+            YAML file holding a mapping of field name to value (SI units).
+        preset
+            Name of the preset the file overrides.
+
+        Raises
+        ------
+        ConfigError
+            For a missing or malformed file, unknown keys, non-numbers and
+            out-of-range values, naming the file and key.
         """
         data = read_yaml(path)
-        return from_mapping(cls, data, str(path))
+        return cls.from_mapping(data, str(path), base=cls.preset(preset))
+
+    @classmethod
+    def load(cls, name_or_path: str | os.PathLike[str]) -> VehicleParams:
+        """A preset by name, or a YAML file of overrides on the F1TENTH preset."""
+        text = str(name_or_path)
+        if text in PRESET_NAMES:
+            return cls.preset(text)
+        return cls.from_yaml(name_or_path)
+
+
+PRESET_NAMES: tuple[str, ...] = ("f1tenth",)
+"""Names of the built-in vehicle presets."""
 
 
 def kinematic_rhs_casadi(wheelbase: float) -> ca.Function:

@@ -1,0 +1,255 @@
+"""Code generation, compilation and the on-disk cache of compiled solvers.
+
+The stage functions of :mod:`vpbo.planner.ocp` are generated to C, compiled
+into a shared library and loaded with :func:`casadi.external`, as three
+explicit steps. A compiled library is cached under a hash of everything
+that shapes it (formulation, friction option, the generated source itself,
+the CasADi version, the compiler and its flags), with a manifest holding
+the library's SHA-256. An entry is built in a private temporary directory
+and renamed into place, so concurrent processes share it safely; a library
+is loaded only after its manifest and checksum match, and a corrupt or
+mismatched entry is rebuilt.
+
+When no C compiler is found, :func:`load_stage_functions` warns and returns
+the uncompiled CasADi functions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+from ..errors import CompileError
+from .ocp import StageLayout, build_stage_functions
+
+CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-fno-math-errno")
+"""Compiler flags for the generated code."""
+
+MANIFEST = "manifest.json"
+LIBRARY = "libvpbo_stage.so"
+
+
+class CompilerMissingWarning(UserWarning):
+    """No C compiler: the planner runs its uncompiled CasADi functions."""
+
+
+def cache_dir() -> Path:
+    """The solver cache directory.
+
+    ``$VPBO_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/vpbo`` or ``~/.cache/vpbo``.
+    """
+    env = os.environ.get("VPBO_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "vpbo"
+
+
+def find_compiler() -> str | None:
+    """Path of the C compiler (``$CC``, else ``cc``, ``gcc`` or ``clang``), or None."""
+    candidates = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc", "clang"]
+    for name in candidates:
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+@dataclass(frozen=True)
+class GeneratedCode:
+    """C source of the stage functions, not yet compiled.
+
+    Attributes
+    ----------
+    source
+        The C code.
+    key
+        Cache key: SHA-256 over the source, the CasADi version, the
+        compiler identity and the flags.
+    layout
+        Sizes of the generated functions.
+    compiler
+        Compiler path used for the key.
+    """
+
+    source: str
+    key: str
+    layout: StageLayout
+    compiler: str
+
+
+@dataclass(frozen=True)
+class StageFunctions:
+    """The stage and terminal functions ready to evaluate.
+
+    Attributes
+    ----------
+    stage, terminal
+        CasADi functions (compiled externals, or the SX originals).
+    layout
+        Output packing.
+    compiled
+        True when loaded from a compiled library.
+    compile_time
+        Wall time spent compiling in this call [s] (0 on a cache hit).
+    path
+        Library path, or None when uncompiled.
+    """
+
+    stage: ca.Function
+    terminal: ca.Function
+    layout: StageLayout
+    compiled: bool
+    compile_time: float = 0.0
+    path: Path | None = None
+
+
+def _compiler_id(compiler: str) -> str:
+    try:
+        out = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=20)
+        return out.stdout.splitlines()[0] if out.stdout else compiler
+    except (OSError, subprocess.SubprocessError):
+        return compiler
+
+
+def generate(formulation: str, friction_aware: bool, compiler: str) -> GeneratedCode:
+    """Generate the C code of the stage functions (step 1 of 3)."""
+    stage, terminal, layout = build_stage_functions(formulation, friction_aware)
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator("vpbo_stage.c", {"with_header": False, "casadi_real": "double"})
+        cg.add(stage)
+        cg.add(terminal)
+        path = cg.generate(tmp + os.sep)
+        source = Path(path).read_text()
+    digest = hashlib.sha256()
+    for part in (source, ca.__version__, _compiler_id(compiler), " ".join(CFLAGS), sys.platform):
+        digest.update(part.encode())
+        digest.update(b"\0")
+    return GeneratedCode(source=source, key=digest.hexdigest()[:24], layout=layout, compiler=compiler)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 16), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _entry_ok(entry: Path, code: GeneratedCode) -> bool:
+    try:
+        manifest = json.loads((entry / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return False
+    if not isinstance(manifest, dict) or manifest.get("key") != code.key:
+        return False
+    lib = entry / LIBRARY
+    try:
+        return lib.is_file() and manifest.get("sha256") == _sha256(lib)
+    except OSError:
+        return False
+
+
+def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
+    """Compile generated code into the cache, unless a valid entry exists (step 2 of 3).
+
+    Returns
+    -------
+    The library path and the compile wall time [s] (0 on a cache hit).
+    """
+    root = cache_dir() if root is None else root
+    root.mkdir(parents=True, exist_ok=True, mode=0o700)
+    try:
+        os.chmod(root, 0o700)
+    except OSError:
+        pass
+    entry = root / code.key
+    if _entry_ok(entry, code):
+        return entry / LIBRARY, 0.0
+    t0 = time.perf_counter()
+    tmp = Path(tempfile.mkdtemp(prefix=f".build-{code.key}-", dir=root))
+    try:
+        (tmp / "vpbo_stage.c").write_text(code.source)
+        cmd = [code.compiler, *CFLAGS, "vpbo_stage.c", "-o", LIBRARY, "-lm"]
+        res = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise CompileError(
+                f"compiling the planner failed ({' '.join(cmd)}): {res.stderr.strip()[:500]}"
+            )
+        manifest = {
+            "key": code.key,
+            "sha256": _sha256(tmp / LIBRARY),
+            "formulation": code.layout.formulation,
+            "friction_aware": code.layout.friction_aware,
+            "casadi": ca.__version__,
+            "compiler": _compiler_id(code.compiler),
+            "cflags": list(CFLAGS),
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        }
+        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
+        elapsed = time.perf_counter() - t0
+        if entry.exists():
+            shutil.rmtree(entry, ignore_errors=True)
+        try:
+            os.rename(tmp, entry)
+        except OSError:
+            if not _entry_ok(entry, code):
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)
+        return entry / LIBRARY, elapsed
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def load(path: Path, code: GeneratedCode) -> StageFunctions:
+    """Load a compiled library after checking its manifest (step 3 of 3)."""
+    entry = path.parent
+    if not _entry_ok(entry, code):
+        raise CompileError(f"{path}: cache entry does not match its manifest; refusing to load")
+    stage = ca.external("vpbo_stage", str(path))
+    terminal = ca.external("vpbo_terminal", str(path))
+    return StageFunctions(stage, terminal, code.layout, compiled=True, path=path)
+
+
+def load_stage_functions(
+    formulation: str, friction_aware: bool, *, compile: bool = True, root: Path | None = None
+) -> StageFunctions:
+    """Generate, build (or fetch from the cache) and load the stage functions.
+
+    Parameters
+    ----------
+    formulation
+        ``"vpmpcc"`` or ``"mpcc"``.
+    friction_aware
+        Include the friction constraint.
+    compile
+        False returns the uncompiled CasADi functions.
+    root
+        Cache directory (default :func:`cache_dir`).
+    """
+    compiler = find_compiler() if compile else None
+    if compiler is None:
+        if compile:
+            warnings.warn(
+                "no C compiler found (set CC or install gcc); the planner runs uncompiled and slower",
+                CompilerMissingWarning,
+                stacklevel=2,
+            )
+        stage, terminal, layout = build_stage_functions(formulation, friction_aware)
+        return StageFunctions(stage, terminal, layout, compiled=False)
+    code = generate(formulation, friction_aware, compiler)
+    path, elapsed = build(code, root)
+    funcs = load(path, code)
+    return StageFunctions(funcs.stage, funcs.terminal, funcs.layout, True, elapsed, path)

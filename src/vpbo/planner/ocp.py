@@ -1,0 +1,293 @@
+"""The VPMPCC / MPCC optimal control problem as stage functions.
+
+The OCP of the paper's eq. (6) is separable by stage. With the previous
+inputs carried in the state, every term of the cost and every constraint
+involves one stage only, so the whole problem is described by two CasADi
+functions that do not depend on the horizon:
+
+``stage(x, u, p, q) -> out``
+    for stages ``k = 0 .. N-1``: the Euler step of eq. (1), the cost and
+    the path constraints, with their first derivatives and the (exact,
+    constant) cost Hessian, packed into one column.
+``terminal(x, p, q) -> out``
+    the cost at the last state ``x_N`` with its derivatives.
+
+States (VPMPCC) ``x = [p_x, p_y, φ, s, v⁻, δ⁻, v_p⁻]`` (rear-axle position
+[m], yaw [rad], arc length [m], the inputs of the previous stage); inputs
+``u = [v, δ, v_p, σ_c, σ_f]`` (speed [m/s], steering [rad], projected speed
+[m/s], slacks of the corridor and friction constraints). MPCC drops ``v_p``
+(``ṡ = v``).
+
+Per-stage parameters ``p`` (:data:`STAGE_PARAMS`) carry the reference line
+linearised at the previous plan's arc length; global parameters ``q``
+(:data:`GLOBAL_PARAMS`) carry every weight, so a new θ never recompiles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+STAGE_PARAMS: tuple[str, ...] = (
+    "ref_x", "ref_y", "tan_x", "tan_y", "ref_s", "v_rvp", "corr_lo", "corr_hi", "du_scale",
+)
+"""Per-stage parameters: reference point [m], unit tangent, its arc length [m],
+RVP speed [m/s], corridor bounds on the contouring error [m], and the
+factor (0 or 1) on the input-change penalty of that stage."""
+
+GLOBAL_PARAMS: tuple[str, ...] = (
+    "q_v", "gamma", "q_con", "q_lag", "q_dv", "q_ddelta", "q_dvp",
+    "t_s", "wheelbase", "v_max", "e_con_max", "e_lag_max", "a_y_max",
+    "slack_lin", "slack_quad", "dsteer_max", "dv_up", "dv_down", "reg",
+)
+"""Global parameters: the weights of θ (``q_v`` already divided by its
+normalisation), T_s [s], L [m], v_max [m/s], error normalisations [m],
+lateral-acceleration limit [m/s^2], slack penalties, the largest steering
+change per stage [rad], the largest speed increase and decrease per stage
+[m/s] and a small Hessian regularisation."""
+
+
+@dataclass(frozen=True)
+class StageLayout:
+    """Sizes and packing of the stage functions' outputs.
+
+    Attributes
+    ----------
+    formulation
+        ``"vpmpcc"`` or ``"mpcc"``.
+    friction_aware
+        Whether the friction constraint rows exist.
+    nx, nu, ng
+        Numbers of states, inputs and path-constraint rows per stage.
+    n_out, n_out_terminal
+        Lengths of the packed outputs of ``stage`` and ``terminal``.
+    """
+
+    formulation: str
+    friction_aware: bool
+
+    @property
+    def vp(self) -> bool:
+        """True when v_p is an input (VPMPCC)."""
+        return self.formulation == "vpmpcc"
+
+    @property
+    def n_in(self) -> int:
+        """Number of chassis/progress inputs (3 for VPMPCC, 2 for MPCC)."""
+        return 3 if self.vp else 2
+
+    @property
+    def nx(self) -> int:
+        return 4 + self.n_in
+
+    @property
+    def nu(self) -> int:
+        return self.n_in + 2
+
+    @property
+    def ng(self) -> int:
+        return 4 + (2 if self.friction_aware else 0)
+
+    @property
+    def np_stage(self) -> int:
+        return len(STAGE_PARAMS)
+
+    @property
+    def nq(self) -> int:
+        return len(GLOBAL_PARAMS)
+
+    def blocks(self) -> dict[str, tuple[int, int]]:
+        """Shape of each packed block of ``stage``, in packing order (column-major)."""
+        nx, nu, ng = self.nx, self.nu, self.ng
+        return {
+            "f": (nx, 1), "A": (nx, nx), "B": (nx, nu),
+            "l": (1, 1), "gx": (nx, 1), "gu": (nu, 1),
+            "Q": (nx, nx), "S": (nu, nx), "R": (nu, nu),
+            "h": (ng, 1), "C": (ng, nx), "D": (ng, nu), "lh": (ng, 1), "uh": (ng, 1),
+        }
+
+    def terminal_blocks(self) -> dict[str, tuple[int, int]]:
+        """Shape of each packed block of ``terminal``."""
+        nx = self.nx
+        return {"l": (1, 1), "gx": (nx, 1), "Q": (nx, nx)}
+
+    def offsets(self, terminal: bool = False) -> dict[str, tuple[int, int, int]]:
+        """``name -> (start, rows, cols)`` into the packed output column."""
+        out: dict[str, tuple[int, int, int]] = {}
+        pos = 0
+        for name, (r, c) in (self.terminal_blocks() if terminal else self.blocks()).items():
+            out[name] = (pos, r, c)
+            pos += r * c
+        return out
+
+    @property
+    def n_out(self) -> int:
+        return sum(r * c for r, c in self.blocks().values())
+
+    @property
+    def n_out_terminal(self) -> int:
+        return sum(r * c for r, c in self.terminal_blocks().values())
+
+
+def _errors(x: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """Contouring and lag errors of eq. (2), the reference linearised at ``ref_s``."""
+    ref = p[0:2]
+    tan = p[2:4]
+    nrm = ca.vertcat(-tan[1], tan[0])
+    dp = x[0:2] - ref
+    e_con = ca.dot(nrm, dp)
+    e_lag = ca.dot(tan, dp) - (x[3] - p[4])
+    return e_con, e_lag
+
+
+def _state_cost(x: ca.SX, p: ca.SX, q: ca.SX) -> ca.SX:
+    e_con, e_lag = _errors(x, p)
+    return q[2] * (e_con / q[10]) ** 2 + q[3] * (e_lag / q[11]) ** 2
+
+
+def build_stage_functions(formulation: str, friction_aware: bool) -> tuple[ca.Function, ca.Function, StageLayout]:
+    """Build the stage and terminal functions of the OCP.
+
+    Parameters
+    ----------
+    formulation
+        ``"vpmpcc"`` or ``"mpcc"``.
+    friction_aware
+        Include the soft lateral-acceleration limit.
+
+    Returns
+    -------
+    stage
+        ``stage(x (nx,), u (nu,), p (9,), q (19,)) -> out (n_out,)``.
+    terminal
+        ``terminal(x (nx,), p (9,), q (19,)) -> out (n_out_terminal,)``.
+    layout
+        Sizes and packing of the outputs.
+    """
+    lay = StageLayout(formulation, friction_aware)
+    nx, nu, n_in = lay.nx, lay.nu, lay.n_in
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    p = ca.SX.sym("p", lay.np_stage)
+    q = ca.SX.sym("q", lay.nq)
+    (q_v, gamma, _qc, _ql, q_dv, q_dd, q_dvp, t_s, wheelbase, v_max, _ecm, _elm,
+     a_y_max, slack_lin, slack_quad, dsteer_max, dv_up, dv_down, reg) = ca.vertsplit(q)
+
+    v, delta = u[0], u[1]
+    vp = u[2] if lay.vp else u[0]
+    sig_c, sig_f = u[n_in], u[n_in + 1]
+    phi = x[2]
+    x_next = ca.vertcat(
+        x[0] + t_s * v * ca.cos(phi),
+        x[1] + t_s * v * ca.sin(phi),
+        phi + t_s * v * ca.tan(delta) / wheelbase,
+        x[3] + t_s * vp,
+        u[0:n_in],
+    )
+
+    u_prev = x[4:4 + n_in]
+    du = u[0:n_in] - u_prev
+    w_du = ca.vertcat(q_dv, q_dd, q_dvp)[0:n_in] if lay.vp else ca.vertcat(q_dv, q_dd)
+    cost = (
+        _state_cost(x, p, q)
+        - gamma * vp / v_max * t_s
+        + p[8] * ca.sum1(w_du * du**2)
+        + slack_lin * (sig_c + sig_f) + slack_quad * (sig_c**2 + sig_f**2)
+        + reg * (ca.sumsqr(x) + ca.sumsqr(u))
+    )
+    if lay.vp:
+        cost = cost + q_v * (v - p[5]) ** 2
+
+    e_con, _ = _errors(x, p)
+    rows = [e_con + sig_c, e_con - sig_c, delta - x[5], v - x[4]]
+    lo = [p[6], -ca.inf, -dsteer_max, -dv_down]
+    hi = [ca.inf, p[7], dsteer_max, dv_up]
+    if friction_aware:
+        a_y = v**2 * ca.tan(delta) / wheelbase
+        rows += [a_y - sig_f, a_y + sig_f]
+        lo += [-ca.inf, -a_y_max]
+        hi += [a_y_max, ca.inf]
+    h = ca.vertcat(*rows)
+
+    grad_x = ca.gradient(cost, x)
+    grad_u = ca.gradient(cost, u)
+    hess = ca.hessian(cost, ca.vertcat(x, u))[0]
+    packed = {
+        "f": x_next, "A": ca.jacobian(x_next, x), "B": ca.jacobian(x_next, u),
+        "l": cost, "gx": grad_x, "gu": grad_u,
+        "Q": hess[0:nx, 0:nx], "S": hess[nx:, 0:nx], "R": hess[nx:, nx:],
+        "h": h, "C": ca.jacobian(h, x), "D": ca.jacobian(h, u),
+        "lh": ca.vertcat(*lo), "uh": ca.vertcat(*hi),
+    }
+    out = ca.vertcat(*[ca.vec(ca.densify(packed[k])) for k in lay.blocks()])
+    stage = ca.Function("vpbo_stage", [x, u, p, q], [out], ["x", "u", "p", "q"], ["out"])
+
+    cost_n = _state_cost(x, p, q) + reg * ca.sumsqr(x)
+    out_n = ca.vertcat(cost_n, ca.gradient(cost_n, x), ca.vec(ca.densify(ca.hessian(cost_n, x)[0])))
+    terminal = ca.Function("vpbo_terminal", [x, p, q], [out_n], ["x", "p", "q"], ["out"])
+    return stage, terminal, lay
+
+
+def build_nlp(
+    formulation: str, friction_aware: bool, horizon: int
+) -> tuple[dict[str, ca.SX], StageLayout]:
+    """The same OCP as one NLP in stage order, for general NLP solvers.
+
+    Variables ``w = [x_0, u_0, x_1, u_1, ..., x_N]``; parameters
+    ``[x0 (nx), P (np*N+np), q (nq)]``. Constraints per stage: the dynamics
+    gap, then the path constraints. Bounds of ``g`` are returned as SX
+    expressions of the parameters.
+
+    Returns
+    -------
+    A dict with keys ``x``, ``p``, ``f``, ``g``, ``lbg``, ``ubg`` and the layout.
+    """
+    lay = StageLayout(formulation, friction_aware)
+    nx, nu, n_in = lay.nx, lay.nu, lay.n_in
+    P = ca.SX.sym("P", lay.np_stage, horizon + 1)
+    q = ca.SX.sym("q", lay.nq)
+    x0 = ca.SX.sym("x0", nx)
+    (q_v, gamma, _qc, _ql, q_dv, q_dd, q_dvp, t_s, wheelbase, v_max, _ecm, _elm,
+     a_y_max, slack_lin, slack_quad, dsteer_max, dv_up, dv_down, reg) = ca.vertsplit(q)
+    xs = [ca.SX.sym(f"x{k}", nx) for k in range(horizon + 1)]
+    us = [ca.SX.sym(f"u{k}", nu) for k in range(horizon)]
+    w: list[ca.SX] = []
+    g: list[ca.SX] = []
+    lbg: list[ca.SX] = []
+    ubg: list[ca.SX] = []
+    f = 0
+    for k in range(horizon):
+        x, u, p = xs[k], us[k], P[:, k]
+        w += [x, u]
+        v, delta = u[0], u[1]
+        vp = u[2] if lay.vp else u[0]
+        sig_c, sig_f = u[n_in], u[n_in + 1]
+        phi = x[2]
+        x_next = ca.vertcat(
+            x[0] + t_s * v * ca.cos(phi), x[1] + t_s * v * ca.sin(phi),
+            phi + t_s * v * ca.tan(delta) / wheelbase, x[3] + t_s * vp, u[0:n_in],
+        )
+        du = u[0:n_in] - x[4:4 + n_in]
+        w_du = ca.vertcat(q_dv, q_dd, q_dvp) if lay.vp else ca.vertcat(q_dv, q_dd)
+        f += (_state_cost(x, p, q) - gamma * vp / v_max * t_s + p[8] * ca.sum1(w_du * du**2)
+              + slack_lin * (sig_c + sig_f) + slack_quad * (sig_c**2 + sig_f**2)
+              + reg * (ca.sumsqr(x) + ca.sumsqr(u)))
+        if lay.vp:
+            f += q_v * (v - p[5]) ** 2
+        e_con, _ = _errors(x, p)
+        g += [x_next - xs[k + 1], e_con + sig_c, e_con - sig_c, delta - x[5], v - x[4]]
+        lbg += [ca.SX.zeros(nx), p[6], -ca.inf, -dsteer_max, -dv_down]
+        ubg += [ca.SX.zeros(nx), ca.inf, p[7], dsteer_max, dv_up]
+        if friction_aware:
+            a_y = v**2 * ca.tan(delta) / wheelbase
+            g += [a_y - sig_f, a_y + sig_f]
+            lbg += [-ca.inf, -a_y_max]
+            ubg += [a_y_max, ca.inf]
+    w.append(xs[horizon])
+    f += _state_cost(xs[horizon], P[:, horizon], q) + reg * ca.sumsqr(xs[horizon])
+    nlp = {
+        "x": ca.vertcat(*w), "p": ca.vertcat(x0, ca.vec(P), q), "f": f,
+        "g": ca.vertcat(*g), "lbg": ca.vertcat(*lbg), "ubg": ca.vertcat(*ubg), "x0_sym": x0,
+    }
+    return nlp, lay

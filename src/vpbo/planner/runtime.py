@@ -1,0 +1,376 @@
+"""The runtime planner: a :class:`~vpbo.controller.Controller` around the OCP.
+
+Per control tick the planner
+
+1. projects the measured rear-axle position onto its reference line (local
+   search around the previous arc length; ``s`` stays unwrapped across laps),
+2. shifts the previous plan by the control period (not by one stage) as the
+   warm start, or builds a cold guess along the reference,
+3. evaluates the per-stage references (point, tangent, RVP speed, corridor)
+   at the guess's arc lengths,
+4. solves (one RTI QP by default) and applies the first input.
+
+A failed or non-finite solve never raises: the planner applies the shifted
+previous plan, counts the fallback, and after ``max_failures`` consecutive
+failures commands a braking speed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..controller import Command, ControlOutput, Observation
+from ..geometry import ClosedCurve
+from ..raceline import Raceline
+from .codegen import StageFunctions, load_stage_functions
+from .ocp import GLOBAL_PARAMS
+from .solver import IpoptSolver, QpSolver, SolveResult
+from .spec import PlannerSpec, Theta
+
+
+@dataclass(frozen=True)
+class PlannerStats:
+    """Counters of one run of a planner.
+
+    Attributes
+    ----------
+    ticks
+        Number of calls of :meth:`MpccPlanner.step`.
+    failures
+        Solves that failed (and were replaced by the fallback).
+    max_consecutive_failures
+        Longest streak of failed solves.
+    brakes
+        Ticks on which the braking command was applied.
+    """
+
+    ticks: int
+    failures: int
+    max_consecutive_failures: int
+    brakes: int
+
+
+def local_projection(curve: ClosedCurve, point: np.ndarray, s_guess: float, iters: int = 4) -> float:
+    """Arc length of the foot point of ``point`` near ``s_guess`` (Newton steps).
+
+    Parameters
+    ----------
+    curve
+        The reference line.
+    point
+        Position (2,) [m].
+    s_guess
+        Unwrapped arc length close to the answer [m].
+    iters
+        Newton iterations.
+
+    Returns
+    -------
+    The unwrapped arc length [m], on the same lap as ``s_guess``.
+    """
+    s = float(s_guess)
+    for _ in range(iters):
+        tau = curve.position(s)
+        tan = curve.tangent(s)
+        kappa = float(curve.curvature(s))
+        diff = point - tau
+        d = float(tan[0] * diff[1] - tan[1] * diff[0])
+        step = float(tan @ diff) / max(1.0 - kappa * d, 0.2)
+        s += step
+        if abs(step) < 1e-6:
+            break
+    return s
+
+
+def _wrap_angle(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class MpccPlanner:
+    """VPMPCC or MPCC planner on a reference line.
+
+    Parameters
+    ----------
+    reference
+        The reference line with its speed profile and corridor: the
+        minimum-curvature raceline for VPMPCC, the centerline for MPCC.
+    theta
+        The nine tunable parameters.
+    spec
+        Formulation and fixed settings.
+    funcs
+        Stage functions from :func:`~vpbo.planner.codegen.load_stage_functions`
+        (see :func:`build_planner`, which loads them).
+    """
+
+    def __init__(
+        self, reference: Raceline, theta: Theta, spec: PlannerSpec, funcs: StageFunctions
+    ) -> None:
+        if funcs.layout.formulation != spec.formulation or (
+            funcs.layout.friction_aware != spec.friction_aware
+        ):
+            raise ValueError("stage functions do not match the planner spec")
+        self.reference = reference
+        self.spec = spec
+        self.funcs = funcs
+        self.name = spec.formulation
+        lay = funcs.layout
+        self._lay = lay
+        inf = np.inf
+        if lay.vp:
+            self._lbu = np.array([0.0, -spec.steer_max, 0.0, 0.0, 0.0])
+            self._ubu = np.array([spec.v_max, spec.steer_max, spec.v_max, inf, inf])
+        else:
+            self._lbu = np.array([0.0, -spec.steer_max, 0.0, 0.0])
+            self._ubu = np.array([spec.v_max, spec.steer_max, inf, inf])
+        self._solver: QpSolver | IpoptSolver | None = None
+        self.theta = theta
+        self.set_theta(theta)
+        self.reset(None)
+
+    # ------------------------------------------------------------------ set-up
+    @property
+    def horizon(self) -> int:
+        """Prediction horizon N [stages]."""
+        return self.theta.N_p
+
+    def set_theta(self, theta: Theta) -> None:
+        """Use new parameters; only a new horizon rebuilds the QP (no compilation)."""
+        spec = self.spec
+        if self._solver is None or theta.N_p != self._solver.horizon:
+            bounds = (self._lbu, self._ubu)
+            if spec.scheme == "ipopt":
+                self._solver = IpoptSolver(spec.formulation, spec.friction_aware, theta.N_p, bounds)
+            else:
+                max_iter = 1 if spec.scheme == "rti" else spec.sqp_max_iter
+                self._solver = QpSolver(self.funcs, theta.N_p, bounds, max_iter, spec.sqp_tol)
+            self._plan = None
+        self.theta = theta
+        q_norm = spec.v_delta_max if spec.vp_normalization == "printed" else spec.v_delta_max**2
+        values = {
+            "q_v": theta.q_v / q_norm if self._lay.vp else 0.0,
+            "gamma": theta.gamma, "q_con": theta.q_con, "q_lag": theta.q_lag,
+            "q_dv": theta.q_dv, "q_ddelta": theta.q_ddelta, "q_dvp": theta.q_dvp,
+            "t_s": spec.t_s, "wheelbase": spec.wheelbase, "v_max": spec.v_max,
+            "e_con_max": spec.e_con_max, "e_lag_max": spec.e_lag_max, "a_y_max": spec.a_y_max,
+            "slack_lin": spec.slack_linear, "slack_quad": spec.slack_quadratic,
+            "dsteer_max": spec.steer_rate_max * spec.t_s,
+            "dv_up": spec.accel_max * spec.t_s, "dv_down": spec.brake_max * spec.t_s, "reg": 1e-6,
+        }
+        self._q = np.array([values[name] for name in GLOBAL_PARAMS])
+
+    def reset(self, obs: Observation | None) -> None:
+        """Forget the warm start, the arc-length history and the counters."""
+        self._plan: tuple[np.ndarray, np.ndarray] | None = None
+        self._s: float | None = None
+        self._phi: float | None = None
+        self._u_last: np.ndarray | None = None
+        self._ticks = 0
+        self._failures = 0
+        self._streak = 0
+        self._max_streak = 0
+        self._brakes = 0
+        if obs is not None:
+            self._locate(obs)
+
+    @property
+    def stats(self) -> PlannerStats:
+        """Counters since the last :meth:`reset`."""
+        return PlannerStats(self._ticks, self._failures, self._max_streak, self._brakes)
+
+    # ---------------------------------------------------------------- geometry
+    def _locate(self, obs: Observation) -> np.ndarray:
+        """Initial state x0 (nx,) from an observation; updates s and φ history."""
+        spec, curve = self.spec, self.reference.curve
+        c, sn = math.cos(obs.psi), math.sin(obs.psi)
+        px, py, psi = obs.x - spec.rear_to_cg * c, obs.y - spec.rear_to_cg * sn, obs.psi
+        if spec.delay_compensation > 0.0 and self._u_last is not None:
+            n_sub = max(1, int(math.ceil(spec.delay_compensation / 0.01)))
+            h = spec.delay_compensation / n_sub
+            v = max(obs.vx, 0.0)
+            delta = obs.delta / (1.0 + spec.understeer_gradient * v * v / spec.wheelbase)
+            target = float(self._u_last[1])
+            alpha = h / max(spec.steer_time_constant, h)
+            for _ in range(n_sub):
+                delta += alpha * (target - delta)
+                px += h * v * math.cos(psi)
+                py += h * v * math.sin(psi)
+                psi += h * v * math.tan(delta) / spec.wheelbase
+        p = np.array([px, py])
+        length = curve.length
+        if self._s is None:
+            s_w, _ = curve.project(p)
+            s = float(s_w)
+        else:
+            s = local_projection(curve, p, self._s + max(obs.vx, 0.0) * spec.control_period)
+            if not abs(s - self._s) < 0.25 * length:
+                s_w, _ = curve.project(p)
+                s = self._s + (float(s_w) - float(curve.wrap(self._s)) + 0.5 * length) % length - 0.5 * length
+        phi = psi if self._phi is None else self._phi + _wrap_angle(psi - self._phi)
+        self._s, self._phi = s, phi
+        if self._u_last is None:
+            v0 = max(obs.vx, 0.0)
+            self._u_last = np.array([v0, obs.delta, v0][: self._lay.n_in])
+        u_prev = self._u_last.copy()
+        if spec.speed_from_measurement:
+            u_prev[0] = max(obs.vx, 0.0)
+        return np.concatenate([[p[0], p[1], phi, s], u_prev])
+
+    def _cold_guess(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        lay, spec, N = self._lay, self.spec, self.horizon
+        ref = self.reference
+        v = max(float(x0[4]), 1.0)
+        X = np.zeros((lay.nx, N + 1))
+        U = np.zeros((lay.nu, N))
+        s = float(x0[3])
+        for k in range(N + 1):
+            X[3, k] = s
+            if k < N:
+                v = min(max(v, 0.5 * float(ref.speed(s))), float(ref.speed(s)) + 1.0)
+                U[0, k] = v
+                if lay.vp:
+                    U[2, k] = v
+                s += spec.t_s * v
+        sk = X[3]
+        X[0:2] = ref.curve.position(sk).T
+        heading = np.unwrap(ref.curve.heading(sk))
+        X[2] = heading + 2 * np.pi * np.round((x0[2] - heading[0]) / (2 * np.pi))
+        kappa = ref.curve.curvature(sk)
+        U[1] = np.clip(np.arctan(spec.wheelbase * kappa[:N]), -spec.steer_max, spec.steer_max)
+        X[4:4 + lay.n_in, 1:] = U[: lay.n_in]
+        X[:, 0] = x0
+        return X, U
+
+    def _shifted(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The plan moved forward by one control period (fractional stages)."""
+        N = U.shape[1]
+        sigma = self.spec.control_period / self.spec.t_s
+        k = np.arange(N + 1) + sigma
+        idx = np.minimum(np.floor(k).astype(int), N - 1)
+        frac = (k - idx)[None, :]
+        X_ext = np.concatenate([X, X[:, -1:] + (X[:, -1:] - X[:, -2:-1])], axis=1)
+        Xs = X_ext[:, idx] * (1 - frac) + X_ext[:, idx + 1] * frac
+        U_ext = np.concatenate([U, U[:, -1:]], axis=1)
+        ku = np.minimum(idx[:N], N - 1)
+        Us = U_ext[:, ku] * (1 - frac[:, :N]) + U_ext[:, ku + 1] * frac[:, :N]
+        return Xs, Us
+
+    def _stage_params(self, s_bar: np.ndarray) -> np.ndarray:
+        spec, ref, theta = self.spec, self.reference, self.theta
+        curve = ref.curve
+        P = np.empty((self._lay.np_stage, s_bar.size))
+        P[0:2] = curve.position(s_bar).T
+        P[2:4] = curve.tangent(s_bar).T
+        P[4] = s_bar
+        P[5] = ref.speed(s_bar)
+        d_left, d_right = ref.corridor(s_bar)
+        half = 0.5 * spec.car_width
+        room_l = np.maximum(np.asarray(d_left) - half, 0.02)
+        room_r = np.maximum(np.asarray(d_right) - half, 0.02)
+        factor = theta.xi if spec.corridor_mode == "scale" else 1.0 - theta.xi
+        P[6] = -factor * room_r
+        P[7] = factor * room_l
+        P[8] = 1.0
+        if not spec.penalize_first_change:
+            P[8, 0] = 0.0
+        return P
+
+    def _steer_command(self, v: float, delta: float) -> float:
+        """Kinematic steering plus the steady-state understeer correction [rad]."""
+        spec = self.spec
+        a_y = v * v * math.tan(delta) / spec.wheelbase
+        return float(np.clip(delta + spec.understeer_gradient * a_y, -spec.steer_max, spec.steer_max))
+
+    # -------------------------------------------------------------------- tick
+    def plan(self, obs: Observation) -> tuple[SolveResult, np.ndarray]:
+        """Solve once for ``obs`` without applying anything (for tests and benchmarks).
+
+        Returns the solve result and the initial state x0 (nx,).
+        """
+        x0 = self._locate(obs)
+        if self._plan is None or self._plan[1].shape[1] != self.horizon:
+            X, U = self._cold_guess(x0)
+        else:
+            X, U = self._shifted(*self._plan)
+            X[2] += 2 * np.pi * np.round((x0[2] - X[2, 0]) / (2 * np.pi))
+        X[:, 0] = x0
+        P = self._stage_params(X[3])
+        assert self._solver is not None
+        return self._solver.solve(x0, X, U, P, self._q), x0
+
+    def step(self, obs: Observation) -> ControlOutput:
+        """Return the command for ``obs`` (never raises on a failed solve)."""
+        t0 = time.perf_counter()
+        self._ticks += 1
+        spec, n_in = self.spec, self._lay.n_in
+        try:
+            result, x0 = self.plan(obs)
+            ok = result.success
+            status = result.status
+        except (RuntimeError, ValueError, FloatingPointError) as exc:
+            result, ok, status = None, False, f"solver error: {exc}"
+        if ok and result is not None:
+            self._streak = 0
+            self._plan = (result.X, result.U)
+            u = result.U[:, 0]
+            command = Command(float(u[0]), self._steer_command(float(u[0]), float(u[1])))
+            self._u_last = np.asarray(u[:n_in], dtype=float)
+            cost, fallback = result.cost, False
+            X = result.X
+        else:
+            self._failures += 1
+            self._streak += 1
+            self._max_streak = max(self._max_streak, self._streak)
+            fallback, cost = True, float("nan")
+            if self._plan is not None:
+                Xs, Us = self._shifted(*self._plan)
+                self._plan = (Xs, Us)
+                u = Us[:, 0]
+                X = Xs
+            else:
+                u = np.array([max(obs.vx, 0.0), obs.delta, max(obs.vx, 0.0)][:n_in] + [0.0, 0.0])
+                X = np.zeros((self._lay.nx, 1))
+            v_cmd, delta = float(u[0]), float(u[1])
+            if self._streak >= spec.max_failures:
+                self._brakes += 1
+                v_cmd = spec.brake_speed_factor * max(obs.vx, 0.0)
+            command = Command(v_cmd, self._steer_command(v_cmd, delta))
+            self._u_last = np.array([v_cmd, delta, v_cmd][:n_in])
+        plan_xy = tuple((float(a), float(b)) for a, b in zip(X[0], X[1]))
+        return ControlOutput(
+            command=command, solve_time=time.perf_counter() - t0, cost=float(cost),
+            status=status, fallback=fallback, s=float(self._s if self._s is not None else np.nan),
+            plan_xy=plan_xy,
+        )
+
+
+def build_planner(
+    reference: Raceline,
+    theta: Theta,
+    spec: PlannerSpec = PlannerSpec(),
+    *,
+    compile: bool = True,
+    funcs: StageFunctions | None = None,
+) -> MpccPlanner:
+    """Load (compiling or fetching from the cache) the stage functions and build a planner.
+
+    Parameters
+    ----------
+    reference
+        Reference line (see :class:`MpccPlanner`).
+    theta
+        Planner parameters.
+    spec
+        Planner settings.
+    compile
+        Generate and compile C code (cached); False uses the CasADi functions directly.
+    funcs
+        Already loaded stage functions to reuse.
+    """
+    if funcs is None:
+        funcs = load_stage_functions(spec.formulation, spec.friction_aware, compile=compile)
+    return MpccPlanner(reference, theta, spec, funcs)

@@ -1,0 +1,249 @@
+"""Planner parameters and settings, described as data.
+
+:class:`Theta` is the paper's nine-parameter vector θ. :class:`PlannerSpec`
+holds everything else that defines a planner: the formulation, the options
+the paper leaves open, the solver scheme and the fixed constants of the
+paper's parameter table. Only :attr:`PlannerSpec.formulation` and
+:attr:`PlannerSpec.friction_aware` shape the generated code; the horizon
+shapes the QP but needs no compilation; every weight is a runtime value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from ..errors import ParamsError
+
+THETA_NAMES: tuple[str, ...] = (
+    "N_p", "q_v", "gamma", "q_con", "q_lag", "q_dv", "q_ddelta", "q_dvp", "xi",
+)
+"""Names of the nine planner parameters, in the paper's order."""
+
+THETA_LOWER: tuple[float, ...] = (0.1, 1.0, 1.0, 1.0, 1.0, 0.1, 1.0, 1.0, 0.01)
+"""The paper's lower bounds of θ (θ₁ is the horizon as a fraction of D_ref)."""
+
+THETA_UPPER: tuple[float, ...] = (1.0, 50.0, 10.0, 10.0, 10.0, 20.0, 50.0, 20.0, 0.4)
+"""The paper's upper bounds of θ."""
+
+
+@dataclass(frozen=True)
+class Theta:
+    """The planner's tunable parameters (the paper's θ).
+
+    Attributes
+    ----------
+    N_p
+        Prediction horizon [stages of T_s].
+    q_v
+        Weight of the velocity-prediction term f_VP (eq. 5) [-]; unused by MPCC.
+    gamma
+        Weight of the projected-velocity reward (eq. 3) [-].
+    q_con, q_lag
+        Weights of the normalised contouring and lag errors [-].
+    q_dv, q_ddelta, q_dvp
+        Weights of the changes of v [s^2/m^2], δ [1/rad^2] and v_p between stages.
+    xi
+        Corridor factor [-]: how much of the lateral room around the reference
+        line the plan may use (see :attr:`PlannerSpec.corridor_mode`).
+    """
+
+    N_p: int = 20
+    q_v: float = 3.0
+    gamma: float = 6.0
+    q_con: float = 3.9
+    q_lag: float = 1.0
+    q_dv: float = 19.0
+    q_ddelta: float = 28.0
+    q_dvp: float = 15.7
+    xi: float = 0.3
+
+    def __post_init__(self) -> None:
+        if isinstance(self.N_p, bool) or not isinstance(self.N_p, int):
+            raise ParamsError(f"N_p must be an integer number of stages, got {self.N_p!r}")
+        if not 2 <= self.N_p <= 200:
+            raise ParamsError(f"N_p must be between 2 and 200 stages, got {self.N_p}")
+        for name in THETA_NAMES[1:]:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ParamsError(f"{name} must be a number, got {value!r}")
+            if not math.isfinite(value) or value < 0.0:
+                raise ParamsError(f"{name} must be finite and >= 0, got {value}")
+        if not 0.0 < self.xi <= 1.0:
+            raise ParamsError(f"xi must be in (0, 1], got {self.xi}")
+
+    def as_dict(self) -> dict[str, float]:
+        """θ by name (``N_p`` as an int)."""
+        return {name: getattr(self, name) for name in THETA_NAMES}
+
+    def as_vector(self) -> tuple[float, ...]:
+        """θ as a tuple in the paper's order (N_p in stages)."""
+        return tuple(float(getattr(self, n)) for n in THETA_NAMES)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, object], source: str = "params") -> Theta:
+        """Build θ from a mapping of all nine names; unknown or missing names are errors."""
+        unknown = sorted(set(data) - set(THETA_NAMES))
+        if unknown:
+            raise ParamsError(f"{source}: unknown parameter {unknown[0]!r}")
+        missing = [n for n in THETA_NAMES if n not in data]
+        if missing:
+            raise ParamsError(f"{source}: missing parameter {missing[0]!r}")
+        values = dict(data)
+        n_p = values["N_p"]
+        if isinstance(n_p, float) and n_p.is_integer():
+            values["N_p"] = int(n_p)
+        try:
+            return cls(**values)  # type: ignore[arg-type]
+        except ParamsError as exc:
+            raise ParamsError(f"{source}: {exc}") from None
+
+    @classmethod
+    def from_vector(cls, values: tuple[float, ...] | list[float]) -> Theta:
+        """θ from nine numbers in the paper's order, ``values[0]`` the horizon in stages."""
+        if len(values) != 9:
+            raise ParamsError(f"θ needs 9 values, got {len(values)}")
+        data: dict[str, object] = dict(zip(THETA_NAMES, (float(v) for v in values)))
+        data["N_p"] = int(round(float(values[0])))
+        return cls.from_dict(data)
+
+
+def horizon_from_fraction(theta1: float, reference_length: float) -> int:
+    """The paper's horizon rule ``N_p = floor(θ₁ · D_ref)`` [stages]."""
+    return max(2, int(math.floor(theta1 * reference_length)))
+
+
+Formulation = Literal["vpmpcc", "mpcc"]
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    """Everything that defines a planner apart from θ.
+
+    Attributes
+    ----------
+    formulation
+        ``"vpmpcc"`` (inputs v, δ, v_p; velocity prediction against the RVP)
+        or ``"mpcc"`` (v_p tied to v, no velocity-prediction term).
+    friction_aware
+        Add the soft per-stage lateral-acceleration limit
+        ``|v^2 tan δ / L| <= a_y_max``. On by default; off reproduces the
+        paper's formulation exactly as printed.
+    a_y_max
+        Lateral-acceleration limit of that constraint [m/s^2] (≈ 0.9 μ g).
+    t_s
+        Prediction step T_s [s].
+    control_period
+        Time between planner calls [s]; the warm start and the references
+        are shifted by this much.
+    wheelbase
+        L [m].
+    rear_to_cg
+        Distance from the rear axle to the CG [m]; the planner's position
+        is the rear axle (eq. 2) while observations give the CG.
+    car_width
+        Car width [m]; half of it is taken off the room to each boundary.
+    v_max
+        Upper bound of v and v_p and the normalisation of eq. (3) [m/s].
+    v_delta_max
+        Normalisation v_Δ,max of eq. (5) [m/s].
+    vp_normalization
+        ``"printed"``: f_VP = q_v / v_Δ,max · Σ(v − v_RVP)^2 as in eq. (5);
+        ``"squared"``: q_v · Σ((v − v_RVP) / v_Δ,max)^2.
+    e_con_max, e_lag_max
+        Normalisations of the contouring and lag errors [m].
+    steer_max
+        Bound of δ [rad].
+    steer_rate_max
+        Bound of the steering change between stages divided by T_s [rad/s];
+        ``inf`` disables it.
+    accel_max, brake_max
+        Largest speed increase and decrease between stages divided by T_s
+        [m/s^2] (the drive and brake limits of the car); ``inf`` disables.
+    speed_from_measurement
+        Start the plan from the measured speed (True) or from the last
+        commanded speed (False) as the previous speed input.
+    delay_compensation
+        Time [s] over which the measured pose is predicted forward (eq. 1,
+        the steering following its command with ``steer_time_constant``)
+        before planning, so that the plan starts where the car will be when
+        the command takes effect; 0 disables.
+    steer_time_constant
+        Steering-servo lag assumed by that prediction [s].
+    understeer_gradient
+        Steady-state understeer gradient K [rad/(m/s^2)] of the car: the
+        planner's kinematic steering δ is commanded as
+        ``δ + K · v^2 tan(δ) / L`` so the car turns as the kinematic model
+        plans (0 disables; the F1TENTH preset's value is 0.0049).
+    corridor_mode
+        ``"scale"``: the plan may use ξ times the room to each boundary;
+        ``"shrink"``: the room less ξ times it, i.e. (1 − ξ) times the room.
+    penalize_first_change
+        Penalise the first input change against the command just applied
+        (otherwise only changes inside the horizon are penalised).
+    slack_linear, slack_quadratic
+        Penalties on the slack of the soft corridor and friction constraints.
+    scheme
+        ``"rti"``: one Gauss-Newton QP per tick (real-time iteration);
+        ``"sqp"``: QPs until convergence; ``"ipopt"``: the NLP solved by
+        IPOPT without code generation (reference, slow).
+    sqp_max_iter, sqp_tol
+        Iteration cap and step tolerance [-] of the ``"sqp"`` scheme.
+    max_failures
+        Consecutive failed solves after which the planner brakes.
+    brake_speed_factor
+        Fraction of the current speed commanded while braking [-].
+    """
+
+    formulation: Formulation = "vpmpcc"
+    friction_aware: bool = True
+    a_y_max: float = 7.9
+    t_s: float = 0.1
+    control_period: float = 0.05
+    wheelbase: float = 0.32
+    rear_to_cg: float = 0.16
+    car_width: float = 0.31
+    v_max: float = 15.0
+    v_delta_max: float = 10.0
+    vp_normalization: Literal["printed", "squared"] = "printed"
+    e_con_max: float = 0.5
+    e_lag_max: float = 0.5
+    steer_max: float = 0.4
+    steer_rate_max: float = 3.2
+    accel_max: float = 9.0
+    brake_max: float = 8.0
+    speed_from_measurement: bool = True
+    delay_compensation: float = 0.15
+    understeer_gradient: float = 0.0049
+    steer_time_constant: float = 0.15
+    corridor_mode: Literal["scale", "shrink"] = "scale"
+    penalize_first_change: bool = True
+    slack_linear: float = 100.0
+    slack_quadratic: float = 1000.0
+    scheme: Literal["rti", "sqp", "ipopt"] = "rti"
+    sqp_max_iter: int = 30
+    sqp_tol: float = 1e-6
+    max_failures: int = 5
+    brake_speed_factor: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.formulation not in ("vpmpcc", "mpcc"):
+            raise ParamsError(f"formulation must be 'vpmpcc' or 'mpcc', got {self.formulation!r}")
+        if self.corridor_mode not in ("scale", "shrink"):
+            raise ParamsError(f"corridor_mode must be 'scale' or 'shrink', got {self.corridor_mode!r}")
+        if self.vp_normalization not in ("printed", "squared"):
+            raise ParamsError(f"vp_normalization must be 'printed' or 'squared', got {self.vp_normalization!r}")
+        if self.scheme not in ("rti", "sqp", "ipopt"):
+            raise ParamsError(f"scheme must be 'rti', 'sqp' or 'ipopt', got {self.scheme!r}")
+        for name in ("a_y_max", "t_s", "control_period", "wheelbase", "car_width", "v_max",
+                     "v_delta_max", "e_con_max", "e_lag_max", "steer_max", "steer_rate_max",
+                     "accel_max", "brake_max"):
+            value = getattr(self, name)
+            if not value > 0.0:
+                raise ParamsError(f"{name} must be positive, got {value}")
+
+    def replace(self, **changes: object) -> PlannerSpec:
+        """Return a copy with fields replaced."""
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]

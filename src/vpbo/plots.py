@@ -1,0 +1,153 @@
+"""Figures.
+
+Every function draws onto a matplotlib ``Axes`` it is given, or onto a new
+one when ``ax`` is ``None``, and returns the ``Axes``. Figures are built
+with the object-oriented API (:class:`matplotlib.figure.Figure` and the Agg
+canvas), so nothing here touches pyplot's global state or needs a display.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    from .raceline import Raceline
+    from .track import Track
+
+
+def _new_axes(figsize: tuple[float, float] = (6.4, 4.8)) -> Axes:
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig.add_subplot()
+
+
+def _closed(xy: np.ndarray) -> np.ndarray:
+    return np.vstack([xy, xy[:1]])
+
+
+def plot_raceline(raceline: Raceline, track: Track, ax: Axes | None = None) -> Axes:
+    """Draw the track and the reference line coloured by its speed.
+
+    Parameters
+    ----------
+    raceline
+        The line and its velocity profile.
+    track
+        The track it belongs to: its boundaries and centerline are drawn.
+    ax
+        Axes to draw onto; a new figure is made when ``None``.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes, with equal aspect, metres on both axes and a colourbar of
+        the speed [m/s].
+    """
+    if ax is None:
+        ax = _new_axes((7.0, 5.6))
+    left, right = track.boundaries()
+    for boundary in (left, right):
+        b = _closed(boundary)
+        ax.plot(b[:, 0], b[:, 1], color="black", linewidth=1.0)
+    c = _closed(np.asarray(track.centerline.xy))
+    ax.plot(c[:, 0], c[:, 1], color="0.55", linewidth=0.8, linestyle="--", label="centerline")
+    pts = _closed(np.column_stack([raceline.x, raceline.y]))
+    segments = np.stack([pts[:-1], pts[1:]], axis=1)
+    speed = 0.5 * (raceline.v + np.roll(raceline.v, -1))
+    lines = LineCollection(segments, cmap="viridis", linewidths=2.2)
+    lines.set_array(speed)
+    ax.add_collection(lines)
+    ax.plot(raceline.x[:1], raceline.y[:1], marker="o", color="crimson", linestyle="none",
+            label="start")
+    ax.figure.colorbar(lines, ax=ax, label="speed [m/s]", shrink=0.85)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(
+        f"{raceline.track_name}: {raceline.kind} line, {raceline.length:.2f} m, "
+        f"lap {raceline.lap_time:.2f} s"
+    )
+    ax.legend(loc="best", fontsize="small")
+    return ax
+
+
+def plot_speed_profile(raceline: Raceline, ax: Axes | None = None) -> Axes:
+    """Draw the velocity profile over arc length.
+
+    Parameters
+    ----------
+    raceline
+        The line and its velocity profile.
+    ax
+        Axes to draw onto; a new figure is made when ``None``.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes: speed [m/s] over arc length [m], with the mean speed.
+    """
+    if ax is None:
+        ax = _new_axes((7.0, 3.0))
+    s = np.append(raceline.s, raceline.length)
+    v = np.append(raceline.v, raceline.v[0])
+    ax.plot(s, v, color="tab:blue", linewidth=1.4, label="speed")
+    ax.axhline(raceline.mean_speed, color="tab:orange", linewidth=1.0, linestyle="--",
+               label=f"mean {raceline.mean_speed:.2f} m/s")
+    ax.set_xlim(0.0, raceline.length)
+    ax.set_ylim(0.0, 1.05 * raceline.max_speed)
+    ax.set_xlabel("s [m]")
+    ax.set_ylabel("v [m/s]")
+    ax.set_title(f"velocity profile (friction scale {raceline.friction_scale:g})")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize="small")
+    return ax
+
+
+def save_raceline_figure(
+    raceline: Raceline, track: Track, path: str | os.PathLike[str], dpi: int = 150
+) -> None:
+    """Write the two-panel raceline figure (track map, velocity profile).
+
+    Parameters
+    ----------
+    raceline
+        The line and its velocity profile.
+    track
+        The track it belongs to.
+    path
+        Image file; its suffix picks the format (``.png``, ``.pdf``,
+        ``.svg``). Written atomically; parent directories are created.
+    dpi
+        Resolution of raster formats [dots per inch].
+    """
+    fig = Figure(figsize=(7.5, 9.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax_map, ax_speed = fig.subplots(2, 1, height_ratios=[2.6, 1.0])
+    plot_raceline(raceline, track, ax_map)
+    plot_speed_profile(raceline, ax_speed)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fmt = p.suffix.lstrip(".").lower() or "png"
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".{fmt}", dir=p.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fig.savefig(fh, format=fmt, dpi=dpi)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise

@@ -1,0 +1,385 @@
+"""Closed-loop racing: a controller on the simulator, logged and measured.
+
+:func:`run_race` drives any :class:`~vpbo.controller.Controller` on the
+:class:`~vpbo.simulator.Simulator` for a number of laps and returns a
+:class:`RaceLog`: every logged sample (time, state, command, progress,
+deviation from the reference line, solve time, cost, status) and a
+:class:`LapResult` per lap with the metrics of the paper's Table II.
+
+Laps are counted on the track centerline's arc length (unwrapped), from the
+start pose. A lap fails when the simulator reports an event (footprint off
+the track, spin, non-finite state), when the car stalls (speed below
+``stall_speed`` for ``stall_time``), or when it takes longer than
+``lap_timeout``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .config import atomic_write_text
+from .controller import Controller
+from .raceline import Raceline
+from .simulator import Simulator
+from .track import Track
+
+
+@dataclass(frozen=True)
+class RaceConfig:
+    """Settings of a closed-loop run.
+
+    Attributes
+    ----------
+    laps
+        Laps to drive [-].
+    control_period
+        Time between controller calls [s].
+    log_substeps
+        Logged samples per control period [-] (logging at 40 Hz keeps the
+        spacing of trajectory points well under the drift threshold d_ub).
+    start_speed
+        Initial speed [m/s]; 0 is a standing start.
+    start_s
+        Arc length of the start pose on the reference line [m].
+    lap_timeout
+        Longest allowed lap [s].
+    stall_speed, stall_time
+        A stall is a speed below ``stall_speed`` [m/s] for ``stall_time`` [s].
+    """
+
+    laps: int = 1
+    control_period: float = 0.05
+    log_substeps: int = 2
+    start_speed: float = 0.0
+    start_s: float = 0.0
+    lap_timeout: float = 60.0
+    stall_speed: float = 0.3
+    stall_time: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.laps < 1:
+            raise ValueError(f"laps must be >= 1, got {self.laps}")
+        if self.control_period <= 0 or self.log_substeps < 1:
+            raise ValueError("control_period must be > 0 and log_substeps >= 1")
+
+
+@dataclass(frozen=True)
+class LapResult:
+    """Metrics of one lap (the columns of the paper's Table II and more).
+
+    Attributes
+    ----------
+    index
+        Lap number, from 0.
+    completed
+        True when the lap was finished without failure.
+    failure
+        Failure reason (``off_track``, ``spin``, ``non_finite``, ``stall``,
+        ``timeout``) or None.
+    lap_time
+        Lap time [s] (NaN if not completed).
+    mean_vp
+        Mean projected velocity D_ref / lap time [m/s].
+    max_speed
+        Largest speed [m/s].
+    mean_solve_time, std_solve_time, max_solve_time
+        Computation time per control tick [s].
+    std_cost
+        Standard deviation of the plan cost [-].
+    std_ax
+        Standard deviation of the longitudinal acceleration [m/s^2].
+    max_abs_d
+        Largest distance from the reference line [m].
+    max_slip
+        Largest absolute body slip angle [rad].
+    fallbacks
+        Control ticks that used the fallback plan.
+    trajectory_length
+        Length of the driven path [m].
+    """
+
+    index: int
+    completed: bool
+    failure: str | None
+    lap_time: float
+    mean_vp: float
+    max_speed: float
+    mean_solve_time: float
+    std_solve_time: float
+    max_solve_time: float
+    std_cost: float
+    std_ax: float
+    max_abs_d: float
+    max_slip: float
+    fallbacks: int
+    trajectory_length: float
+
+
+LOG_FIELDS: tuple[str, ...] = (
+    "t", "x", "y", "psi", "vx", "vy", "yaw_rate", "delta", "v_cmd", "delta_cmd",
+    "progress", "d", "solve_time", "cost", "fallback", "lap",
+)
+"""Columns of :attr:`RaceLog.samples` (units: s, m, m, rad, m/s, m/s, rad/s,
+rad, m/s, rad, m, m, s, -, 0/1, -)."""
+
+
+@dataclass(frozen=True)
+class RaceLog:
+    """Everything recorded in one closed-loop run.
+
+    Attributes
+    ----------
+    controller
+        Name of the controller.
+    track
+        Track name.
+    reference_length
+        D_ref, the length of the reference line [m].
+    samples
+        Logged samples, shape (T, len(LOG_FIELDS)); solve time and cost are
+        NaN on samples between control ticks.
+    laps
+        One entry per lap attempted.
+    event
+        Message of the terminating failure, or None.
+    statuses
+        Solver status of every control tick that was not ``"ok"``, with its time.
+    """
+
+    controller: str
+    track: str
+    reference_length: float
+    samples: np.ndarray = field(repr=False)
+    laps: tuple[LapResult, ...]
+    event: str | None = None
+    statuses: tuple[tuple[float, str], ...] = field(default=(), repr=False)
+
+    def column(self, name: str) -> np.ndarray:
+        """One column of :attr:`samples` by name, shape (T,)."""
+        return self.samples[:, LOG_FIELDS.index(name)]
+
+    @property
+    def completed_laps(self) -> int:
+        """Number of laps finished without failure."""
+        return sum(1 for lap in self.laps if lap.completed)
+
+    def lap_samples(self, index: int) -> np.ndarray:
+        """Samples of lap ``index``, shape (T_lap, len(LOG_FIELDS))."""
+        return self.samples[self.column("lap") == index]
+
+    def summary(self) -> dict[str, object]:
+        """Run metrics over completed laps (the paper's Table II row), as plain types."""
+        done = [lap for lap in self.laps if lap.completed]
+        solve = self.column("solve_time")
+        solve = solve[np.isfinite(solve)]
+        cost = self.column("cost")
+        cost = cost[np.isfinite(cost)]
+
+        def mean(values: list[float]) -> float:
+            return float(np.mean(values)) if values else float("nan")
+
+        return {
+            "controller": self.controller,
+            "track": self.track,
+            "reference_length": self.reference_length,
+            "laps_attempted": len(self.laps),
+            "laps_completed": len(done),
+            "failure": next((lap.failure for lap in self.laps if lap.failure), None),
+            "mean_lap_time": mean([lap.lap_time for lap in done]),
+            "std_lap_time": float(np.std([lap.lap_time for lap in done])) if done else float("nan"),
+            "mean_vp": mean([lap.mean_vp for lap in done]),
+            "max_speed": max((lap.max_speed for lap in done), default=float("nan")),
+            "mean_solve_time": float(np.mean(solve)) if solve.size else float("nan"),
+            "std_solve_time": float(np.std(solve)) if solve.size else float("nan"),
+            "p99_solve_time": float(np.percentile(solve, 99)) if solve.size else float("nan"),
+            "max_solve_time": float(np.max(solve)) if solve.size else float("nan"),
+            "std_cost": float(np.std(cost)) if cost.size else float("nan"),
+            "std_ax": mean([lap.std_ax for lap in done]),
+            "max_abs_d": max((lap.max_abs_d for lap in done), default=float("nan")),
+            "max_slip": max((lap.max_slip for lap in done), default=float("nan")),
+            "fallbacks": int(np.nansum(self.column("fallback"))),
+            "event": self.event,
+        }
+
+    def write(self, directory: str | os.PathLike[str]) -> tuple[Path, Path]:
+        """Write ``summary.json`` (summary and laps) and ``log.csv`` into ``directory``."""
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        summary = {"summary": self.summary(), "laps": [asdict(lap) for lap in self.laps]}
+        js = out / "summary.json"
+        atomic_write_text(js, json.dumps(_jsonable(summary), indent=2) + "\n")
+        path = out / "log.csv"
+        tmp = out / ".log.csv.tmp"
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(LOG_FIELDS)
+            writer.writerows(np.round(self.samples, 6).tolist())
+        os.replace(tmp, path)
+        return js, path
+
+
+def _jsonable(obj: object) -> object:
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, np.floating | np.integer):
+        return _jsonable(obj.item())
+    return obj
+
+
+def _lap_result(
+    index: int, rows: np.ndarray, lap_time: float, failure: str | None, d_ref: float
+) -> LapResult:
+    col = {name: i for i, name in enumerate(LOG_FIELDS)}
+    completed = failure is None and math.isfinite(lap_time)
+    if rows.shape[0] == 0:
+        nan = float("nan")
+        return LapResult(index, False, failure, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, 0, 0.0)
+    solve = rows[:, col["solve_time"]]
+    solve = solve[np.isfinite(solve)]
+    cost = rows[:, col["cost"]]
+    cost = cost[np.isfinite(cost)]
+    speed = np.hypot(rows[:, col["vx"]], rows[:, col["vy"]])
+    t = rows[:, col["t"]]
+    ax = np.gradient(rows[:, col["vx"]], t) if rows.shape[0] > 2 else np.zeros(1)
+    slip = np.arctan2(rows[:, col["vy"]], np.maximum(np.abs(rows[:, col["vx"]]), 0.5))
+    xy = rows[:, [col["x"], col["y"]]]
+    return LapResult(
+        index=index,
+        completed=completed,
+        failure=failure,
+        lap_time=float(lap_time) if completed else float("nan"),
+        mean_vp=float(d_ref / lap_time) if completed else float("nan"),
+        max_speed=float(speed.max()),
+        mean_solve_time=float(solve.mean()) if solve.size else float("nan"),
+        std_solve_time=float(solve.std()) if solve.size else float("nan"),
+        max_solve_time=float(solve.max()) if solve.size else float("nan"),
+        std_cost=float(cost.std()) if cost.size else float("nan"),
+        std_ax=float(np.std(ax)),
+        max_abs_d=float(np.max(np.abs(rows[:, col["d"]]))),
+        max_slip=float(np.max(np.abs(slip))),
+        fallbacks=int(np.nansum(rows[:, col["fallback"]])),
+        trajectory_length=float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1))),
+    )
+
+
+def run_race(
+    controller: Controller,
+    simulator: Simulator,
+    track: Track,
+    reference: Raceline,
+    config: RaceConfig = RaceConfig(),
+    on_lap: Callable[[LapResult], None] | None = None,
+) -> RaceLog:
+    """Race ``controller`` on ``simulator`` for ``config.laps`` laps.
+
+    Parameters
+    ----------
+    controller
+        Any controller; reset at the start pose.
+    simulator
+        The plant; reset here to the start pose on ``reference``.
+    track
+        The track (lap counting on its centerline).
+    reference
+        The controller's reference line: start pose, D_ref and the deviation d.
+    config
+        Run settings.
+    on_lap
+        Called after every lap (progress bars).
+
+    Returns
+    -------
+    The run's :class:`RaceLog`; it stops at the first failure.
+    """
+    curve = reference.curve
+    s0 = float(curve.wrap(config.start_s))
+    p0 = curve.position(s0)
+    simulator.reset(float(p0[0]), float(p0[1]), float(curve.heading(s0)), v=config.start_speed)
+    controller.reset(simulator.observe())
+    L = track.length
+    c_s, _ = track.project(np.asarray(p0, dtype=float))
+    c_prev = float(c_s)
+    progress = 0.0
+    r_s = s0
+    rows: list[list[float]] = []
+    laps: list[LapResult] = []
+    statuses: list[tuple[float, str]] = []
+    lap_index, lap_start_t, lap_start_row = 0, 0.0, 0
+    stall_since: float | None = None
+    event: str | None = None
+    failure: str | None = None
+    dt_log = config.control_period / config.log_substeps
+    while lap_index < config.laps:
+        obs = simulator.observe()
+        out = controller.step(obs)
+        if out.status != "ok":
+            statuses.append((obs.t, out.status))
+        for sub in range(config.log_substeps):
+            res = simulator.step(out.command, dt_log)
+            st = res.state
+            c_w, _ = track.project(np.array([st.x, st.y]), s_hint=np.array(c_prev))
+            c_w = float(c_w)
+            progress += (c_w - c_prev + 0.5 * L) % L - 0.5 * L
+            c_prev = c_w
+            r_w, d = curve.project(np.array([st.x, st.y]), s_hint=np.array(r_s))
+            r_s = float(r_w)
+            first = sub == 0
+            rows.append([
+                st.t, st.x, st.y, st.psi, st.vx, st.vy, st.r, st.delta,
+                out.command.v, out.command.delta, progress, float(d),
+                out.solve_time if first else np.nan, out.cost if first else np.nan,
+                float(out.fallback) if first else 0.0, lap_index,
+            ])
+            if res.event is not None:
+                event, failure = res.event.message, res.event.kind
+                break
+            if st.vx < config.stall_speed and st.t > 1.0:
+                stall_since = st.t if stall_since is None else stall_since
+                if st.t - stall_since >= config.stall_time:
+                    event, failure = f"stall: speed below {config.stall_speed} m/s for {config.stall_time} s at t={st.t:.2f} s", "stall"
+                    break
+            else:
+                stall_since = None
+            if st.t - lap_start_t > config.lap_timeout:
+                event, failure = f"timeout: lap {lap_index} longer than {config.lap_timeout} s", "timeout"
+                break
+            if progress >= (lap_index + 1) * L:
+                lap_time = st.t - lap_start_t
+                lap = _lap_result(lap_index, np.asarray(rows[lap_start_row:]), lap_time, None,
+                                  reference.length)
+                laps.append(lap)
+                if on_lap is not None:
+                    on_lap(lap)
+                lap_index += 1
+                lap_start_t, lap_start_row = st.t, len(rows)
+                if lap_index >= config.laps:
+                    break
+        if failure is not None:
+            lap = _lap_result(lap_index, np.asarray(rows[lap_start_row:]), float("nan"), failure,
+                              reference.length)
+            laps.append(lap)
+            if on_lap is not None:
+                on_lap(lap)
+            break
+    samples = np.asarray(rows, dtype=float).reshape(-1, len(LOG_FIELDS))
+    return RaceLog(
+        controller=getattr(controller, "name", type(controller).__name__),
+        track=track.name,
+        reference_length=reference.length,
+        samples=samples,
+        laps=tuple(laps),
+        event=event,
+        statuses=tuple(statuses),
+    )

@@ -1,0 +1,713 @@
+"""Race tracks: a closed centerline with a width to each side.
+
+A :class:`Track` couples a :class:`~vpbo.geometry.ClosedCurve` centerline
+with the distance from it to the left and right boundary. Tracks load
+strictly from YAML or from the common ``x,y,w_right,w_left`` CSV format, are
+validated (closed, no self-intersection of the centerline or of either
+boundary, no boundary folding over in a corner) and offer the Frenet
+projection and the track-limit tests the simulator and the planner use.
+
+YAML format::
+
+    name: oval                  # optional, defaults to the file stem
+    description: text           # optional
+    closed: true                # optional, must be true
+    spacing: 0.1                # optional resample spacing [m], default 0.1
+    centerline: [[x, y], ...]   # metres, in the direction of travel
+    width_left: 1.0             # metres, one number or one per point
+    width_right: 1.0
+
+Built-in tracks live in the package data (``vpbo/data/tracks/<name>.yaml``)
+and are loaded by name with :func:`load_track`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import ArrayLike
+from scipy.spatial import cKDTree
+
+from .config import atomic_write_text, read_yaml
+from .errors import TrackError
+from .geometry import ClosedCurve
+
+_YAML_KEYS = ("name", "description", "closed", "spacing", "centerline", "width_left", "width_right")
+_REQUIRED = ("centerline", "width_left", "width_right")
+_MIN_POINTS = 4
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """A closed race track.
+
+    Attributes
+    ----------
+    name
+        Track name.
+    centerline
+        Closed centerline, arc-length parameterised.
+    w_left
+        (M,) distance from the centerline to the left boundary at the
+        centerline nodes ``centerline.s`` [m].
+    w_right
+        (M,) distance from the centerline to the right boundary [m].
+    source
+        Where the track came from: a file path, ``"builtin:<name>"`` or a
+        free label for tracks built in memory.
+    description
+        Free text, may be empty.
+    """
+
+    name: str
+    centerline: ClosedCurve
+    w_left: np.ndarray
+    w_right: np.ndarray
+    source: str = "<memory>"
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        m = len(self.centerline.s)
+        for attr in ("w_left", "w_right"):
+            w = np.array(getattr(self, attr), dtype=float).reshape(-1)
+            if w.size == 1:
+                w = np.full(m, float(w[0]))
+            if w.shape != (m,):
+                raise TrackError(f"{self.source}: {attr} must have {m} values, got {w.size}")
+            w.flags.writeable = False
+            object.__setattr__(self, attr, w)
+
+    # --------------------------------------------------------------- queries
+    @property
+    def length(self) -> float:
+        """Length of the centerline [m]."""
+        return self.centerline.length
+
+    def _interp(self, w: np.ndarray, s: ArrayLike) -> np.ndarray:
+        c = self.centerline
+        return np.interp(c.wrap(s), np.append(c.s, c.length), np.append(w, w[0]))
+
+    def width_left(self, s: ArrayLike) -> np.ndarray:
+        """Distance to the left boundary at arc length ``s``.
+
+        Parameters
+        ----------
+        s
+            Arc length [m], any shape, wrapped modulo the length.
+
+        Returns
+        -------
+        numpy.ndarray
+            Width [m], same shape; periodic linear interpolation of ``w_left``.
+        """
+        return self._interp(self.w_left, s)
+
+    def width_right(self, s: ArrayLike) -> np.ndarray:
+        """Distance to the right boundary at arc length ``s``.
+
+        Parameters
+        ----------
+        s
+            Arc length [m], any shape, wrapped modulo the length.
+
+        Returns
+        -------
+        numpy.ndarray
+            Width [m], same shape; periodic linear interpolation of ``w_right``.
+        """
+        return self._interp(self.w_right, s)
+
+    def boundaries(self) -> tuple[np.ndarray, np.ndarray]:
+        """Left and right boundary at the centerline nodes.
+
+        Returns
+        -------
+        left, right : numpy.ndarray
+            (M, 2) boundary points [m].
+        """
+        c = self.centerline
+        n = c.normal(c.s)
+        return c.xy + self.w_left[:, None] * n, c.xy - self.w_right[:, None] * n
+
+    def project(
+        self, points: ArrayLike, s_hint: ArrayLike | None = None, window: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Frenet projection onto the centerline.
+
+        Parameters
+        ----------
+        points
+            (..., 2) positions [m].
+        s_hint
+            Optional (...) arc lengths [m] near which to search.
+        window
+            Half width of the local search around ``s_hint`` [m].
+
+        Returns
+        -------
+        s, d : numpy.ndarray
+            (...) arc length in ``[0, length)`` [m] and signed lateral
+            offset [m], positive to the left. See
+            :meth:`vpbo.geometry.ClosedCurve.project`.
+        """
+        return self.centerline.project(points, s_hint=s_hint, window=window)
+
+    def is_inside(
+        self, points: ArrayLike, s_hint: ArrayLike | None = None, margin: float = 0.0
+    ) -> np.ndarray:
+        """Whether points lie on the track.
+
+        Parameters
+        ----------
+        points
+            (..., 2) positions [m].
+        s_hint
+            Optional (...) arc lengths [m] near which to project.
+        margin
+            Distance [m] the points must keep from the boundaries.
+
+        Returns
+        -------
+        numpy.ndarray
+            (...) bool, ``-w_right(s) + margin <= d <= w_left(s) - margin``.
+        """
+        s, d = self.project(points, s_hint=s_hint)
+        return (d <= self.width_left(s) - margin) & (d >= -self.width_right(s) + margin)
+
+    def footprint_inside(
+        self,
+        x: float,
+        y: float,
+        psi: float,
+        length: float,
+        width: float,
+        s_hint: float | None = None,
+    ) -> bool:
+        """Whether a car's rectangular footprint lies on the track.
+
+        Parameters
+        ----------
+        x, y
+            Centre of the rectangle [m].
+        psi
+            Heading of the rectangle's long axis [rad].
+        length, width
+            Size of the rectangle [m].
+        s_hint
+            Optional arc length [m] near which to project.
+
+        Returns
+        -------
+        bool
+            True when the four corners and the four edge midpoints are all
+            inside the boundaries.
+        """
+        hl, hw = 0.5 * length, 0.5 * width
+        local = np.array(
+            [
+                [hl, hw],
+                [hl, -hw],
+                [-hl, hw],
+                [-hl, -hw],
+                [hl, 0.0],
+                [-hl, 0.0],
+                [0.0, hw],
+                [0.0, -hw],
+            ]
+        )
+        c, sn = math.cos(psi), math.sin(psi)
+        pts = np.column_stack(
+            [x + c * local[:, 0] - sn * local[:, 1], y + sn * local[:, 0] + c * local[:, 1]]
+        )
+        hint = None if s_hint is None else np.full(len(pts), float(s_hint))
+        return bool(np.all(self.is_inside(pts, s_hint=hint)))
+
+    # --------------------------------------------------------------- loading
+    @classmethod
+    def from_arrays(
+        cls,
+        name: str,
+        xy: ArrayLike,
+        w_left: ArrayLike,
+        w_right: ArrayLike,
+        spacing: float = 0.1,
+        source: str = "<arrays>",
+        description: str = "",
+    ) -> Track:
+        """Build and validate a track from centerline points and widths.
+
+        Parameters
+        ----------
+        name
+            Track name.
+        xy
+            (K, 2) centerline points [m] of the closed loop, in the direction
+            of travel; the last may repeat the first.
+        w_left, w_right
+            Widths [m] to the left / right boundary: one number or (K,).
+        spacing
+            Node spacing of the resampled centerline [m].
+        source
+            Label used in error messages and stored on the track.
+        description
+            Free text.
+
+        Raises
+        ------
+        TrackError
+            When the geometry is invalid (see the module docstring).
+        """
+        pts = np.asarray(xy, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2:
+            raise TrackError(f"{source}: centerline must be a list of [x, y] points")
+        k = len(pts)
+        wl = _width_array(w_left, k, "width_left", source)
+        wr = _width_array(w_right, k, "width_right", source)
+        if not np.all(np.isfinite(pts)):
+            raise TrackError(f"{source}: centerline has non-finite coordinates")
+        if not (isinstance(spacing, int | float) and math.isfinite(spacing) and spacing > 0):
+            raise TrackError(f"{source}: spacing must be a positive number, got {spacing!r}")
+        # Drop consecutive duplicates, including a repeated closing point.
+        nxt = np.roll(pts, -1, axis=0)
+        keep = np.linalg.norm(nxt - pts, axis=1) > 1e-9
+        pts, wl, wr = pts[keep], wl[keep], wr[keep]
+        if len(pts) < _MIN_POINTS:
+            raise TrackError(
+                f"{source}: centerline needs at least {_MIN_POINTS} distinct points, got {len(pts)}"
+            )
+        where = _first_self_intersection(np.vstack([pts, pts[:1]]))
+        if where is not None:
+            raise TrackError(
+                f"{source}: centerline is self-intersecting near ({where[0]:.2f}, {where[1]:.2f})"
+            )
+        try:
+            curve = ClosedCurve.from_points(pts, spacing=float(spacing))
+        except ValueError as exc:
+            raise TrackError(f"{source}: cannot fit the centerline ({exc})") from None
+        where = _first_self_intersection(np.vstack([curve.xy, curve.xy[:1]]))
+        if where is not None:
+            raise TrackError(
+                f"{source}: centerline is self-intersecting near ({where[0]:.2f}, {where[1]:.2f})"
+            )
+        s_in = _input_arc_lengths(curve, pts)
+        s_ext = np.append(s_in, curve.length)
+        wl_nodes = np.interp(curve.s, s_ext, np.append(wl, wl[0]))
+        wr_nodes = np.interp(curve.s, s_ext, np.append(wr, wr[0]))
+        track = cls(
+            name=name,
+            centerline=curve,
+            w_left=wl_nodes,
+            w_right=wr_nodes,
+            source=source,
+            description=description,
+        )
+        track._validate_boundaries()
+        return track
+
+    def _validate_boundaries(self) -> None:
+        c = self.centerline
+        n_dense = 4 * len(c.s)
+        s = np.arange(n_dense) * (c.length / n_dense)
+        kappa = c.curvature(s)
+        for side, w, sign in (
+            ("left", self.width_left(s), 1.0),
+            ("right", self.width_right(s), -1.0),
+        ):
+            fold = sign * kappa * w >= 1.0
+            if np.any(fold):
+                i = int(np.argmax(sign * kappa * w))
+                raise TrackError(
+                    f"{self.source}: {side} boundary folds over in a corner at s = {s[i]:.2f} m: "
+                    f"width {w[i]:.3f} m >= corner radius {1.0 / abs(kappa[i]):.3f} m"
+                )
+        for side, b in zip(("left", "right"), self.boundaries(), strict=True):
+            where = _first_self_intersection(np.vstack([b, b[:1]]))
+            if where is not None:
+                raise TrackError(
+                    f"{self.source}: {side} boundary is self-intersecting near "
+                    f"({where[0]:.2f}, {where[1]:.2f}); the widths are too large for the layout"
+                )
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike[str]) -> Track:
+        """Load a track file, YAML (``.yaml``/``.yml``) or CSV (``.csv``).
+
+        Parameters
+        ----------
+        path
+            Track file.
+
+        Raises
+        ------
+        TrackError
+            Unknown suffix, unreadable file or invalid track.
+        """
+        p = Path(path)
+        suffix = p.suffix.lower()
+        if suffix in (".yaml", ".yml"):
+            return cls.from_yaml(p)
+        if suffix == ".csv":
+            return cls.from_csv(p)
+        raise TrackError(
+            f"{p}: unknown track file type {p.suffix!r} (expected .yaml, .yml or .csv)"
+        )
+
+    @classmethod
+    def from_yaml(cls, path: str | os.PathLike[str]) -> Track:
+        """Load a track from a YAML file (format in the module docstring).
+
+        Parameters
+        ----------
+        path
+            YAML file.
+
+        Raises
+        ------
+        TrackError
+            Unreadable file, invalid YAML, unknown or missing keys, or an
+            invalid track; the message names the file.
+        """
+        p = Path(path)
+        try:
+            data = read_yaml(p, error=TrackError)
+        except UnicodeDecodeError:
+            raise TrackError(f"{p}: cannot read (not UTF-8 text)") from None
+        return cls._from_mapping(data, str(p), p.stem)
+
+    @classmethod
+    def _from_mapping(cls, data: Any, source: str, default_name: str) -> Track:
+        if not isinstance(data, dict):
+            raise TrackError(f"{source}: expected a mapping with keys {', '.join(_REQUIRED)}")
+        unknown = sorted(str(k) for k in data if k not in _YAML_KEYS)
+        if unknown:
+            raise TrackError(
+                f"{source}: unknown key {unknown[0]!r} (allowed: {', '.join(_YAML_KEYS)})"
+            )
+        missing = [k for k in _REQUIRED if k not in data]
+        if missing:
+            raise TrackError(f"{source}: missing required field {missing[0]!r}")
+        name = data.get("name", default_name)
+        if not isinstance(name, str) or not name:
+            raise TrackError(f"{source}: name must be a non-empty string, got {name!r}")
+        description = data.get("description", "")
+        if description is None:
+            description = ""
+        if not isinstance(description, str):
+            raise TrackError(f"{source}: description must be a string")
+        closed = data.get("closed", True)
+        if not isinstance(closed, bool):
+            raise TrackError(f"{source}: closed must be true or false, got {closed!r}")
+        if not closed:
+            raise TrackError(
+                f"{source}: open centerline (closed: false) is not supported; "
+                "a track must be a closed loop so that a lap can be driven"
+            )
+        spacing = data.get("spacing", 0.1)
+        if isinstance(spacing, bool) or not isinstance(spacing, int | float):
+            raise TrackError(f"{source}: spacing must be a number, got {spacing!r}")
+        if not (math.isfinite(spacing) and spacing > 0):
+            raise TrackError(f"{source}: spacing must be positive and finite, got {spacing!r}")
+        raw = data["centerline"]
+        if not isinstance(raw, list):
+            raise TrackError(f"{source}: centerline must be a list of [x, y] points")
+        pts = np.empty((len(raw), 2))
+        for i, point in enumerate(raw):
+            if not (isinstance(point, list | tuple) and len(point) == 2):
+                raise TrackError(f"{source}: centerline point {i} must be [x, y], got {point!r}")
+            for j, v in enumerate(point):
+                pts[i, j] = _number(v, f"centerline point {i}", source)
+        widths = {}
+        for key in ("width_left", "width_right"):
+            value = data[key]
+            if isinstance(value, list):
+                widths[key] = np.array(
+                    [_number(v, f"{key}[{i}]", source) for i, v in enumerate(value)]
+                )
+            else:
+                widths[key] = np.array(_number(value, key, source))
+        return cls.from_arrays(
+            name,
+            pts,
+            widths["width_left"],
+            widths["width_right"],
+            spacing=float(spacing),
+            source=source,
+            description=description,
+        )
+
+    @classmethod
+    def from_csv(cls, path: str | os.PathLike[str]) -> Track:
+        """Load a track from a CSV file with columns ``x,y,w_right,w_left``.
+
+        One point per line, metres. A header line is allowed (the first line
+        that is not a number), as are ``#`` comments and blank lines. The
+        track name is the file stem.
+
+        Parameters
+        ----------
+        path
+            CSV file.
+
+        Raises
+        ------
+        TrackError
+            Unreadable file, malformed line, or an invalid track.
+        """
+        p = Path(path)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise TrackError(f"{p}: file not found") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise TrackError(
+                f"{p}: cannot read ({getattr(exc, 'strerror', None) or exc})"
+            ) from None
+        rows: list[list[float]] = []
+        header_allowed = True
+        for lineno, line in enumerate(text.splitlines(), start=1):
+            content = line.split("#", 1)[0].strip()
+            if not content:
+                continue
+            fields = [f.strip() for f in content.split(",")]
+            try:
+                values = [float(f) for f in fields]
+            except ValueError:
+                if header_allowed:
+                    header_allowed = False
+                    continue
+                raise TrackError(f"{p}: line {lineno}: not a number in {content!r}") from None
+            header_allowed = False
+            if len(values) != 4:
+                raise TrackError(
+                    f"{p}: line {lineno}: expected 4 comma-separated values x,y,w_right,w_left, "
+                    f"got {len(values)}"
+                )
+            if not all(math.isfinite(v) for v in values):
+                raise TrackError(f"{p}: line {lineno}: non-finite number in {content!r}")
+            rows.append(values)
+        if not rows:
+            raise TrackError(f"{p}: no track points found")
+        arr = np.array(rows)
+        return cls.from_arrays(p.stem, arr[:, :2], arr[:, 3], arr[:, 2], source=str(p))
+
+    # ---------------------------------------------------------------- saving
+    def _widths_yaml(self, w: np.ndarray) -> str:
+        if np.allclose(w, w[0], rtol=0.0, atol=1e-9):
+            return _fmt(float(w[0]))
+        return "[" + ", ".join(_fmt(float(v)) for v in w) + "]"
+
+    def to_yaml(self, path: str | os.PathLike[str]) -> None:
+        """Write the track as YAML, atomically.
+
+        The centerline nodes are written with the node spacing, so loading
+        the file gives back the same nodes.
+
+        Parameters
+        ----------
+        path
+            Destination file.
+        """
+        c = self.centerline
+        # JSON strings are valid YAML double-quoted scalars.
+        lines = [f"name: {json.dumps(self.name)}"]
+        if self.description:
+            lines.append(f"description: {json.dumps(self.description)}")
+        lines += [
+            "closed: true",
+            f"spacing: {c.length / len(c.s)!r}",
+            f"width_left: {self._widths_yaml(self.w_left)}",
+            f"width_right: {self._widths_yaml(self.w_right)}",
+            "centerline:",
+        ]
+        lines += [f"  - [{_fmt(x)}, {_fmt(y)}]" for x, y in c.xy]
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        """Write the track as ``x,y,w_right,w_left`` CSV, atomically.
+
+        Parameters
+        ----------
+        path
+            Destination file.
+        """
+        c = self.centerline
+        lines = [f"# {self.name}", "x_m,y_m,w_right_m,w_left_m"]
+        lines += [
+            f"{_fmt(x)},{_fmt(y)},{_fmt(wr)},{_fmt(wl)}"
+            for (x, y), wr, wl in zip(c.xy, self.w_right, self.w_left, strict=True)
+        ]
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+# ---------------------------------------------------------------- helpers
+def _fmt(v: float) -> str:
+    text = f"{v:.6f}".rstrip("0")
+    return text + "0" if text.endswith(".") else text
+
+
+def _number(value: Any, what: str, source: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise TrackError(f"{source}: {what} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise TrackError(f"{source}: {what} is non-finite ({value!r})")
+    return v
+
+
+def _width_array(value: ArrayLike, k: int, key: str, source: str) -> np.ndarray:
+    w = np.asarray(value, dtype=float)
+    if w.ndim == 0:
+        w = np.full(k, float(w))
+    elif w.shape != (k,):
+        raise TrackError(
+            f"{source}: {key} has {w.size} values but the centerline has {k} points "
+            "(give one number or one value per point)"
+        )
+    if not np.all(np.isfinite(w)):
+        raise TrackError(f"{source}: {key} has non-finite values")
+    if np.any(w <= 0):
+        i = int(np.argmax(w <= 0))
+        raise TrackError(f"{source}: {key} must be > 0, got {w[i]!r} at point {i}")
+    return w.copy()
+
+
+def _input_arc_lengths(curve: ClosedCurve, pts: np.ndarray) -> np.ndarray:
+    """Arc length of the input points on the fitted curve, increasing from 0."""
+    chord = np.linalg.norm(np.diff(np.vstack([pts, pts[:1]]), axis=0), axis=1)
+    guess = np.concatenate([[0.0], np.cumsum(chord[:-1])]) * (curve.length / np.sum(chord))
+    s, _ = curve.project(pts, s_hint=guess, window=max(1.0, 2.0 * float(chord.max())))
+    s = guess + ((s - guess + 0.5 * curve.length) % curve.length - 0.5 * curve.length)
+    s[0] = 0.0
+    if np.all(np.diff(s) > 0) and s[-1] < curve.length:
+        return s
+    return guess
+
+
+def _first_self_intersection(poly: np.ndarray) -> np.ndarray | None:
+    """First crossing between non-adjacent edges of a closed polyline.
+
+    Parameters
+    ----------
+    poly
+        (N+1, 2) vertices with ``poly[-1] == poly[0]``.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        (2,) a point near the crossing [m], or None when the polygon is simple.
+
+    Notes
+    -----
+    Two edges can only cross when their midpoints are within the longest edge
+    length of each other, so a KD-tree over edge midpoints yields the
+    candidate pairs; those are tested exactly, all at once.
+    """
+    a, b = poly[:-1], poly[1:]
+    n = len(a)
+    if n < 4:
+        return None
+    seg_len = np.linalg.norm(b - a, axis=1)
+    mid = 0.5 * (a + b)
+    pairs = cKDTree(mid).query_pairs(float(seg_len.max()) * (1.0 + 1e-9), output_type="ndarray")
+    if len(pairs) == 0:
+        return None
+    i, j = pairs[:, 0], pairs[:, 1]
+    gap = np.abs(i - j)
+    ok = (gap > 1) & (gap < n - 1)
+    i, j = i[ok], j[ok]
+    if len(i) == 0:
+        return None
+    tol = 1e-9 * max(1.0, float(np.abs(poly).max()))
+
+    def side(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+        pq = q - p
+        pr = r - p
+        return (pq[:, 0] * pr[:, 1] - pq[:, 1] * pr[:, 0]) / np.maximum(
+            np.linalg.norm(pq, axis=1), 1e-300
+        )
+
+    o1, o2 = side(a[i], b[i], a[j]), side(a[i], b[i], b[j])
+    o3, o4 = side(a[j], b[j], a[i]), side(a[j], b[j], b[i])
+    proper = (((o1 > tol) & (o2 < -tol)) | ((o1 < -tol) & (o2 > tol))) & (
+        ((o3 > tol) & (o4 < -tol)) | ((o3 < -tol) & (o4 > tol))
+    )
+
+    def on_segment(o: np.ndarray, p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+        pq = q - p
+        t = np.einsum("ij,ij->i", r - p, pq) / np.maximum(np.einsum("ij,ij->i", pq, pq), 1e-300)
+        return (np.abs(o) <= tol) & (t >= -1e-9) & (t <= 1.0 + 1e-9)
+
+    touch = (
+        on_segment(o1, a[i], b[i], a[j])
+        | on_segment(o2, a[i], b[i], b[j])
+        | on_segment(o3, a[j], b[j], a[i])
+        | on_segment(o4, a[j], b[j], b[i])
+    )
+    cross = proper | touch
+    if not np.any(cross):
+        return None
+    k = int(np.argmax(cross))
+    return 0.5 * (mid[i[k]] + mid[j[k]])
+
+
+# --------------------------------------------------------------- built-ins
+def _builtin_dir() -> Any:
+    return resources.files("vpbo").joinpath("data", "tracks")
+
+
+def builtin_track_names() -> list[str]:
+    """Names of the tracks shipped with vpbo.
+
+    Returns
+    -------
+    list of str
+        Sorted names, each loadable with :func:`load_track`.
+    """
+    try:
+        entries = list(_builtin_dir().iterdir())
+    except (FileNotFoundError, NotADirectoryError):
+        return []
+    return sorted(e.name[: -len(".yaml")] for e in entries if e.name.endswith(".yaml"))
+
+
+def load_track(name_or_path: str | os.PathLike[str]) -> Track:
+    """Load a track file or a built-in track by name.
+
+    Parameters
+    ----------
+    name_or_path
+        Path of an existing ``.yaml``/``.yml``/``.csv`` file, or the name of
+        a built-in track (see :func:`builtin_track_names`).
+
+    Raises
+    ------
+    TrackError
+        Neither an existing file nor a built-in name, or an invalid track.
+    """
+    p = Path(name_or_path)
+    if p.is_file():
+        return Track.from_file(p)
+    text = str(name_or_path)
+    names = builtin_track_names()
+    if text in names:
+        source = f"builtin:{text}"
+        try:
+            raw = _builtin_dir().joinpath(f"{text}.yaml").read_text(encoding="utf-8")
+            data = yaml.safe_load(raw)
+        except (OSError, yaml.YAMLError) as exc:
+            raise TrackError(f"{source}: cannot read built-in track ({exc})") from None
+        return Track._from_mapping(data, source, text)
+    if p.exists():
+        raise TrackError(f"{p}: not a regular file")
+    raise TrackError(
+        f"{text}: no such track file and not a built-in track "
+        f"(built-ins: {', '.join(names) if names else 'none installed'})"
+    )

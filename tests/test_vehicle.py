@@ -1,0 +1,125 @@
+"""Tests of the vehicle parameters and the kinematic model of eq. (1)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vpbo.errors import ConfigError
+from vpbo.vehicle import G, VehicleParams, kinematic_rhs, kinematic_rhs_casadi
+
+
+def test_preset_is_the_default_and_matches_the_literature_blend() -> None:
+    vp = VehicleParams.preset("f1tenth")
+    assert vp == VehicleParams() == VehicleParams.f1tenth()
+    assert "f1tenth" in VehicleParams.preset_names()
+    assert vp.wheelbase == pytest.approx(0.32)
+    # DESIGN.md: axle stiffness about 135 / 209 N/rad with D = mu = 0.9.
+    c_f, c_r = vp.cornering_stiffness()
+    fz = vp.mass * G / 2.0
+    assert c_f == pytest.approx(5.5 * 1.5 * 0.9 * fz) == pytest.approx(134.75, abs=0.01)
+    assert c_r == pytest.approx(8.0 * 1.6 * 0.9 * fz) == pytest.approx(209.07, abs=0.01)
+    assert vp.a_lat_max == pytest.approx(0.9 * G)
+
+
+def test_unknown_preset() -> None:
+    with pytest.raises(ConfigError, match="unknown vehicle preset 'kart'"):
+        VehicleParams.preset("kart")
+
+
+def test_drive_limit_falls_linearly_with_speed() -> None:
+    vp = VehicleParams()
+    assert vp.drive_accel_limit(0.0) == pytest.approx(9.0)
+    # about 1.3 m/s^2 at 15 m/s (DESIGN.md), 9 (1 - 15 / 17.6)
+    assert vp.drive_accel_limit(15.0) == pytest.approx(9.0 * (1.0 - 15.0 / 17.6))
+    assert vp.drive_accel_limit(20.0) == 0.0
+    v = np.array([[0.0, 8.8], [17.6, 30.0]])
+    assert np.allclose(vp.drive_accel_limit(v), [[9.0, 4.5], [0.0, 0.0]])
+
+
+def test_understeer_gradient_by_hand() -> None:
+    vp = VehicleParams()
+    c_f = vp.b_f * vp.c_f * vp.mu * vp.d_f * vp.mass * G * vp.l_r / vp.wheelbase
+    c_r = vp.b_r * vp.c_r * vp.mu * vp.d_r * vp.mass * G * vp.l_f / vp.wheelbase
+    k = vp.mass / vp.wheelbase * (vp.l_r / c_f - vp.l_f / c_r)
+    assert vp.understeer_gradient() == pytest.approx(k, rel=1e-12)
+    assert k > 0.0  # the preset understeers mildly
+
+
+def test_yaml_overrides_on_the_preset(tmp_path: Path) -> None:
+    p = tmp_path / "car.yaml"
+    p.write_text("mass: 4.2\nmu: 0.7\nd_r: 1.1\n", encoding="utf-8")
+    vp = VehicleParams.from_yaml(p)
+    assert vp.mass == 4.2 and vp.mu == 0.7 and vp.d_r == 1.1
+    assert vp.l_f == VehicleParams().l_f
+    assert VehicleParams.load(p) == vp
+    assert VehicleParams.load("f1tenth") == VehicleParams()
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("", encoding="utf-8")
+    assert VehicleParams.from_yaml(empty) == VehicleParams()
+
+
+@pytest.mark.parametrize(
+    ("text", "key", "what"),
+    [
+        ("masss: 3.0\n", "masss", "unknown key"),
+        ("mass: -3.0\n", "mass", "positive"),
+        ("mass: heavy\n", "mass", "expected a number"),
+        ("mu: .nan\n", "mu", "finite"),
+        ("drag: -0.1\n", "drag", ">= 0"),
+        ("e_f: 1.5\n", "e_f", "<= 1"),
+        ("steer_max: 2.0\n", "steer_max", "pi/2"),
+        ("h_cg: 0.5\n", "h_cg", "lift"),
+        ("inertia_z: true\n", "inertia_z", "expected a number"),
+    ],
+)
+def test_bad_yaml_names_file_and_key(tmp_path: Path, text: str, key: str, what: str) -> None:
+    p = tmp_path / "bad.yaml"
+    p.write_text(text, encoding="utf-8")
+    with pytest.raises(ConfigError) as info:
+        VehicleParams.from_yaml(p)
+    msg = str(info.value)
+    assert str(p) in msg
+    assert key in msg
+    assert what in msg
+
+
+def test_bad_yaml_structure(tmp_path: Path) -> None:
+    p = tmp_path / "list.yaml"
+    p.write_text("- 1\n- 2\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match="expected a mapping"):
+        VehicleParams.from_yaml(p)
+    p.write_text("mass: [1\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        VehicleParams.from_yaml(p)
+    with pytest.raises(ConfigError, match="file not found"):
+        VehicleParams.from_yaml(tmp_path / "missing.yaml")
+
+
+def test_direct_construction_validates() -> None:
+    with pytest.raises(ConfigError, match="mass"):
+        VehicleParams(mass=0.0)
+    with pytest.raises(ConfigError, match="steer_time_constant"):
+        VehicleParams(steer_time_constant=-0.1)
+
+
+def test_kinematic_casadi_matches_numpy() -> None:
+    rng = np.random.default_rng(3)
+    zeta = rng.normal(size=(50, 4)) * [5.0, 5.0, 3.0, 10.0]
+    u = np.column_stack(
+        [rng.uniform(-15, 15, 50), rng.uniform(-0.42, 0.42, 50), rng.uniform(-15, 15, 50)]
+    )
+    f = kinematic_rhs_casadi(0.32)
+    ref = kinematic_rhs(zeta, u, 0.32)
+    assert ref.shape == (50, 4)
+    for i in range(50):
+        got = np.asarray(f(zeta[i], u[i])).reshape(4)
+        assert np.allclose(got, ref[i], rtol=1e-12, atol=1e-12)
+
+
+def test_kinematic_rhs_by_hand() -> None:
+    out = kinematic_rhs(np.array([1.0, 2.0, math.pi / 2, 0.0]), np.array([2.0, 0.1, 1.5]), 0.32)
+    assert np.allclose(out, [0.0, 2.0, 2.0 * math.tan(0.1) / 0.32, 1.5], atol=1e-15)
