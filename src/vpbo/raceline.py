@@ -69,6 +69,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.interpolate import CubicSpline
 from scipy.linalg import circulant
+from scipy.ndimage import maximum_filter1d
 
 from .config import atomic_write_text
 from .errors import ConfigError, TrackError
@@ -85,11 +86,13 @@ CSV_HEADER = "# s;x;y;psi;kappa;vx;ax"
 """Header line of the F1TENTH raceline CSV written by :meth:`Raceline.to_csv`."""
 
 
-_BOUND_TOL = 1e-3
-"""Overshoot of a boundary [m] by the interpolated line tolerated before re-solving."""
+_BOUND_BUFFER = 1e-3
+"""Distance [m] by which the station bounds start inside the true bounds."""
+_BOUND_TOL = 1e-4
+"""Overshoot of a bound [m] by the interpolated line tolerated without re-solving."""
 _BOUND_SHRINK = 1.5
 """Factor on the overshoot by which the station bounds are tightened [-]."""
-_BOUND_REFINEMENTS = 3
+_BOUND_REFINEMENTS = 5
 """Largest number of re-solves with tightened station bounds."""
 
 
@@ -267,8 +270,8 @@ class Raceline:
 # minimum-curvature line
 
 
-def _spline_operators(n: int, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Derivative operators of a periodic cubic spline at its knots.
+def _second_derivative_operator(n: int, h: float) -> np.ndarray:
+    """Second derivative at the knots of a periodic cubic spline.
 
     Parameters
     ----------
@@ -279,164 +282,18 @@ def _spline_operators(n: int, h: float) -> tuple[np.ndarray, np.ndarray]:
 
     Returns
     -------
-    d1, d2 : numpy.ndarray
-        (n, n) matrices mapping knot values to the spline's first and
-        second derivatives at the knots.
+    numpy.ndarray
+        (n, n) circulant matrix mapping knot values to the spline's second
+        derivatives at the knots, ``M = 6 / h^2 * T^-1 D`` with ``T`` the
+        periodic tridiagonal ``(1, 4, 1)`` and ``D`` the periodic second
+        difference ``(1, -2, 1)``.
     """
     stencil = np.zeros(n)
     stencil[[0, 1, -1]] = (-2.0, 1.0, 1.0)
     tri = np.zeros(n)
     tri[[0, 1, -1]] = (4.0, 1.0, 1.0)
     col = np.real(np.fft.ifft(np.fft.fft(stencil) / np.fft.fft(tri))) * (6.0 / h**2)
-    d2 = circulant(col)
-    d1 = (np.roll(d2, -1, axis=0) * (-h / 6.0)) - (h / 3.0) * d2
-    d1[np.arange(n), np.arange(n)] -= 1.0 / h
-    d1[np.arange(n), (np.arange(n) + 1) % n] += 1.0 / h
-    return d1, d2
-
-
-def _curvature_and_jacobian(
-    ref: np.ndarray, nrm: np.ndarray, alpha: np.ndarray, d1: np.ndarray, d2: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Curvature of the displaced path at the stations and its Jacobian.
-
-    Parameters
-    ----------
-    ref, nrm
-        (n, 2) station points [m] and unit left normals.
-    alpha
-        (n,) lateral offsets [m].
-    d1, d2
-        (n, n) spline derivative operators (:func:`_spline_operators`).
-
-    Returns
-    -------
-    kappa : numpy.ndarray
-        (n,) curvature [1/m].
-    jac : numpy.ndarray
-        (n, n) derivative of ``kappa`` with respect to ``alpha`` [1/m^2].
-    """
-    pts = ref + alpha[:, None] * nrm
-    xp, yp = d1 @ pts[:, 0], d1 @ pts[:, 1]
-    xpp, ypp = d2 @ pts[:, 0], d2 @ pts[:, 1]
-    d1x, d1y = d1 * nrm[:, 0], d1 * nrm[:, 1]
-    d2x, d2y = d2 * nrm[:, 0], d2 * nrm[:, 1]
-    num = xp * ypp - yp * xpp
-    q = xp**2 + yp**2
-    dnum = ypp[:, None] * d1x + xp[:, None] * d2y - xpp[:, None] * d1y - yp[:, None] * d2x
-    dq = 2.0 * (xp[:, None] * d1x + yp[:, None] * d1y)
-    kappa = num / q**1.5
-    jac = dnum / q[:, None] ** 1.5 - (1.5 * num / q**2.5)[:, None] * dq
-    return kappa, jac
-
-
-def min_curvature_offsets(
-    track: Track,
-    margin: float,
-    iterations: int = 30,
-    *,
-    vehicle_width: float = VehicleParams().width,
-    qp_spacing: float = 0.5,
-    damping: float = 1e-4,
-    tol: float = 1e-4,
-) -> np.ndarray:
-    """Lateral offsets of the minimum-curvature line from the centerline.
-
-    Parameters
-    ----------
-    track
-        The track.
-    margin
-        Clearance kept between the car's side and each boundary [m], beyond
-        half the car's width.
-    iterations
-        Largest number of quadratic programs solved per pass (1 =
-        Heilmeier's single linearisation around the centerline); each
-        further one is re-linearised around the previous solution.
-    vehicle_width
-        Width of the car [m].
-    qp_spacing
-        Target station spacing of the quadratic programs [m].
-    damping
-        Levenberg damping of each step, relative to the mean diagonal of
-        the Gauss-Newton matrix [-].
-    tol
-        The iterations of a pass stop once a step lowers the sum of squared
-        curvature by less than this fraction [-].
-
-    Returns
-    -------
-    numpy.ndarray
-        (M,) offsets [m] along the left normals at the centerline nodes
-        ``track.centerline.s``, positive left, within
-        ``[-w_right + c, w_left - c]`` with ``c = vehicle_width / 2 + margin``.
-
-    Raises
-    ------
-    TrackError
-        If the track is narrower than ``2 c`` somewhere.
-    ConfigError
-        If an argument is out of range.
-
-    Notes
-    -----
-    See the module notes for the formulation.
-    """
-    if not (math.isfinite(margin) and margin >= 0.0):
-        raise ConfigError(f"margin must be >= 0 and finite, got {margin}")
-    if not (math.isfinite(vehicle_width) and vehicle_width >= 0.0):
-        raise ConfigError(f"vehicle_width must be >= 0 and finite, got {vehicle_width}")
-    if int(iterations) < 1:
-        raise ConfigError(f"iterations must be at least 1, got {iterations}")
-    if not (math.isfinite(qp_spacing) and qp_spacing > 0.0):
-        raise ConfigError(f"qp_spacing must be positive, got {qp_spacing}")
-    center = track.centerline
-    clear = 0.5 * vehicle_width + margin
-    lb_fine = -np.asarray(track.w_right, dtype=float) + clear
-    ub_fine = np.asarray(track.w_left, dtype=float) - clear
-    narrow = np.flatnonzero(lb_fine > ub_fine)
-    if narrow.size:
-        i = int(narrow[0])
-        raise TrackError(
-            f"track {track.name!r} is too narrow for the car at s = {center.s[i]:.2f} m: "
-            f"width {track.w_left[i] + track.w_right[i]:.3f} m < {2.0 * clear:.3f} m "
-            "(car width plus twice the margin)"
-        )
-
-    n = max(8, int(round(center.length / qp_spacing)))
-    h = center.length / n
-    s_st = np.arange(n) * h
-    ref = center.position(s_st)
-    nrm = center.normal(s_st)
-    ub = np.asarray(track.width_left(s_st), dtype=float) - clear
-    lb = np.minimum(-np.asarray(track.width_right(s_st), dtype=float) + clear, ub)
-    d1, d2 = _spline_operators(n, h)
-    solver = _box_qp_solver(n)
-    alpha = _gauss_newton_offsets(
-        solver, ref, nrm, np.zeros(n), lb, ub, d1, d2, int(iterations), damping, tol
-    )
-    offsets = _offsets_at_nodes(center, ref, nrm, alpha, h)
-    for _ in range(_BOUND_REFINEMENTS):
-        over_left = offsets - ub_fine
-        over_right = lb_fine - offsets
-        if max(float(np.max(over_left)), float(np.max(over_right))) <= _BOUND_TOL:
-            break
-        cell = np.floor(np.asarray(center.s) / h).astype(int) % n
-        for over, sign in ((over_left, -1.0), (over_right, 1.0)):
-            shrink = np.zeros(n)
-            hit = over > 0.0
-            np.maximum.at(shrink, cell[hit], over[hit])
-            np.maximum.at(shrink, (cell[hit] + 1) % n, over[hit])
-            if sign < 0.0:
-                ub = ub - _BOUND_SHRINK * shrink
-            else:
-                lb = lb + _BOUND_SHRINK * shrink
-        lb = np.minimum(lb, ub)
-        alpha = _gauss_newton_offsets(
-            solver, ref, nrm, alpha, lb, ub, d1, d2, int(iterations), damping, tol
-        )
-        offsets = _offsets_at_nodes(center, ref, nrm, alpha, h)
-    return np.clip(offsets, lb_fine, ub_fine)
+    return circulant(col)
 
 
 def _box_qp_solver(n: int) -> ca.Function:
@@ -454,123 +311,217 @@ def _box_qp_solver(n: int) -> ca.Function:
     )
 
 
-def _gauss_newton_offsets(
-    solver: ca.Function,
-    ref: np.ndarray,
-    nrm: np.ndarray,
-    alpha0: np.ndarray,
-    lb: np.ndarray,
-    ub: np.ndarray,
-    d1: np.ndarray,
-    d2: np.ndarray,
-    iterations: int,
-    damping: float,
-    tol: float,
-) -> np.ndarray:
-    """Bounded Levenberg-Marquardt iterations on the station curvature.
+@dataclass(frozen=True)
+class _Corridor:
+    """Lateral room of the line, relative to the original centerline."""
+
+    track: Track
+    clear: float
+    extra: np.ndarray
+
+    def bounds(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on offsets along the normals at ``points`` (n, 2) [m].
+
+        Each point is projected onto the centerline, ``(s_c, d_c)``; the
+        offset may move it to ``w_left(s_c) - clear - extra(s_c)`` on the
+        left and ``-(w_right(s_c) - clear - extra(s_c))`` on the right.
+        """
+        center = self.track.centerline
+        s_c, d_c = self.track.project(points)
+        extra = _periodic_interp(center.s, self.extra, center.length, s_c)
+        ub = self.track.width_left(s_c) - self.clear - extra - d_c
+        lb = -self.track.width_right(s_c) + self.clear + extra - d_c
+        return np.minimum(lb, ub), ub
+
+
+def _mincurv_step(ref: ClosedCurve, corridor: _Corridor, regularization: float) -> np.ndarray:
+    """One minimum-curvature QP, linearised around the line ``ref``.
 
     Parameters
     ----------
-    solver
-        QP solver from :func:`_box_qp_solver`.
-    ref, nrm
-        (n, 2) station points [m] and unit left normals.
-    alpha0
-        (n,) starting offsets [m], clipped into the bounds.
-    lb, ub
-        (n,) bounds on the offsets [m].
-    d1, d2
-        (n, n) spline derivative operators.
-    iterations
-        Number of quadratic programs solved.
-    damping
-        Initial relative Levenberg damping [-].
-    tol
-        Stop once an accepted step lowers the cost by less than this
-        fraction [-].
+    ref
+        Current line; its nodes are the stations (even arc-length spacing).
+    corridor
+        Room on either side, relative to the original centerline.
+    regularization
+        Weight of ``|alpha|^2``, relative to the mean diagonal of the
+        curvature Gram matrix [-].
 
     Returns
     -------
     numpy.ndarray
-        (n,) offsets [m]; a step is kept only when it lowers the sum of
-        squared curvature, otherwise the damping grows tenfold.
+        (n, 2) new station points [m], ``ref.xy + alpha * normal``.
     """
-    n = len(alpha0)
-    eye = np.eye(n)
-    alpha = np.clip(alpha0, lb, ub)
-    kappa, jac = _curvature_and_jacobian(ref, nrm, alpha, d1, d2)
-    cost = float(kappa @ kappa)
-    lam_rel = damping
+    n = len(ref.s)
+    d2 = _second_derivative_operator(n, ref.length / n)
+    r = np.asarray(ref.xy)
+    tan = ref.tangent(ref.s)
+    nrm = ref.normal(ref.s)
+    k_mat = tan[:, :1] * d2 * nrm[:, 1] - tan[:, 1:] * d2 * nrm[:, 0]
+    k_0 = tan[:, 0] * (d2 @ r[:, 1]) - tan[:, 1] * (d2 @ r[:, 0])
+    gram = k_mat.T @ k_mat
+    lam = regularization * float(np.mean(np.diag(gram)))
+    lb, ub = corridor.bounds(r)
     no_rows = ca.DM(0, 1)
-    for _ in range(iterations):
-        gram = jac.T @ jac
-        lam = lam_rel * float(np.mean(np.diag(gram)))
-        res = solver(
-            h=ca.DM(gram + lam * eye),
-            g=ca.DM(jac.T @ kappa - gram @ alpha - lam * alpha),
-            lbx=ca.DM(lb),
-            ubx=ca.DM(ub),
-            lba=no_rows,
-            uba=no_rows,
+    solver = _box_qp_solver(n)
+    res = solver(
+        h=ca.DM(gram + lam * np.eye(n)),
+        g=ca.DM(k_mat.T @ k_0),
+        lbx=ca.DM(lb),
+        ubx=ca.DM(ub),
+        lba=no_rows,
+        uba=no_rows,
+    )
+    alpha = np.asarray(res["x"], dtype=float).reshape(-1)
+    if not (solver.stats().get("success", False) and np.all(np.isfinite(alpha))):
+        raise TrackError(
+            f"track {corridor.track.name!r}: the minimum-curvature QP failed "
+            f"({solver.stats().get('return_status', 'unknown status')})"
         )
-        step = np.asarray(res["x"], dtype=float).reshape(-1)
-        if not (solver.stats().get("success", False) and np.all(np.isfinite(step))):
-            lam_rel *= 10.0
-            continue
-        trial = np.clip(step, lb, ub)
-        k_trial, j_trial = _curvature_and_jacobian(ref, nrm, trial, d1, d2)
-        c_trial = float(k_trial @ k_trial)
-        if c_trial <= cost:
-            gain = cost - c_trial
-            alpha, kappa, jac, cost = trial, k_trial, j_trial, c_trial
-            lam_rel = max(damping, lam_rel / 10.0)
-            if gain <= tol * cost:
-                break
-        else:
-            lam_rel *= 10.0
-            if lam_rel > 1e8:
-                break
-    return alpha
+    return r + np.clip(alpha, lb, ub)[:, None] * nrm
 
 
-def _offsets_at_nodes(
-    center: ClosedCurve, ref: np.ndarray, nrm: np.ndarray, alpha: np.ndarray, h: float
-) -> np.ndarray:
-    """Offsets from the centerline, at its nodes, of the spline through the stations.
+def _offsets_at_nodes(center: ClosedCurve, line: ClosedCurve) -> np.ndarray:
+    """Signed distance of ``line`` from ``center`` at the centerline nodes.
 
     Parameters
     ----------
     center
         The centerline.
-    ref, nrm
-        (n, 2) station points [m] and unit left normals, stations every
-        ``h`` metres from ``s = 0``.
-    alpha
-        (n,) station offsets [m].
-    h
-        Station spacing [m].
+    line
+        A closed line near it (within the track).
 
     Returns
     -------
     numpy.ndarray
-        (M,) signed distance [m] of the line from the centerline at
-        ``center.s``: the line is sampled twice per node, projected onto
-        the centerline and interpolated linearly.
+        (M,) offsets [m] at ``center.s``, positive left: the line is sampled
+        twice per centerline node, projected onto the centerline, and the
+        offsets interpolated linearly in ``s``.
     """
-    n = len(alpha)
-    pts = ref + alpha[:, None] * nrm
-    line = CubicSpline(
-        np.arange(n + 1) * h, np.vstack([pts, pts[:1]]), bc_type="periodic", axis=0
-    )
     n_dense = 2 * len(center.s)
-    s_dense = np.arange(n_dense) * (center.length / n_dense)
-    s_proj, d_proj = center.project(line(s_dense), s_hint=s_dense, window=max(4.0 * h, 1.0))
+    s_line = np.arange(n_dense) * (line.length / n_dense)
+    s_proj, d_proj = center.project(line.position(s_line))
     s_proj = np.mod(s_proj, center.length)
     order = np.argsort(s_proj)
     s_proj, d_proj = s_proj[order], d_proj[order]
     s_ext = np.concatenate([s_proj[-1:] - center.length, s_proj, s_proj[:1] + center.length])
     d_ext = np.concatenate([d_proj[-1:], d_proj, d_proj[:1]])
     return np.interp(center.s, s_ext, d_ext)
+
+
+def min_curvature_offsets(
+    track: Track,
+    margin: float,
+    iterations: int = 3,
+    *,
+    vehicle_width: float = VehicleParams().width,
+    qp_spacing: float = 0.5,
+    regularization: float = 1e-6,
+) -> np.ndarray:
+    """Lateral offsets of the minimum-curvature line from the centerline.
+
+    Parameters
+    ----------
+    track
+        The track.
+    margin
+        Clearance kept between the car's side and each boundary [m], beyond
+        half the car's width.
+    iterations
+        Number of quadratic programs: the first is linearised around the
+        centerline (Heilmeier's single QP), each further one around the
+        previous solution.
+    vehicle_width
+        Width of the car [m].
+    qp_spacing
+        Station spacing of the quadratic programs [m].
+    regularization
+        Weight of a small penalty on the offsets, relative to the curvature
+        terms [-]; it makes each QP strictly convex.
+
+    Returns
+    -------
+    numpy.ndarray
+        (M,) offsets [m] along the left normals at the centerline nodes
+        ``track.centerline.s``, positive left, within
+        ``[-w_right + c, w_left - c]`` with ``c = vehicle_width / 2 + margin``
+        (to 0.1 mm).
+
+    Raises
+    ------
+    TrackError
+        If the track is narrower than ``2 c`` somewhere, or a QP fails.
+    ConfigError
+        If an argument is out of range.
+
+    Notes
+    -----
+    See the module notes for the formulation.
+    """
+    _, offsets = _min_curvature_line(
+        track, margin, iterations, vehicle_width, qp_spacing, regularization
+    )
+    return offsets
+
+
+def _min_curvature_line(
+    track: Track,
+    margin: float,
+    iterations: int,
+    vehicle_width: float,
+    qp_spacing: float,
+    regularization: float,
+) -> tuple[ClosedCurve, np.ndarray]:
+    """The minimum-curvature line and its offsets from the centerline.
+
+    Parameters are those of :func:`min_curvature_offsets`.
+
+    Returns
+    -------
+    line : ClosedCurve
+        The line, one node per QP station.
+    offsets : numpy.ndarray
+        (M,) its offsets [m] at the centerline nodes.
+    """
+    if not (math.isfinite(margin) and margin >= 0.0):
+        raise ConfigError(f"margin must be >= 0 and finite, got {margin}")
+    if not (math.isfinite(vehicle_width) and vehicle_width >= 0.0):
+        raise ConfigError(f"vehicle_width must be >= 0 and finite, got {vehicle_width}")
+    if int(iterations) < 1:
+        raise ConfigError(f"iterations must be at least 1, got {iterations}")
+    if not (math.isfinite(qp_spacing) and qp_spacing > 0.0):
+        raise ConfigError(f"qp_spacing must be positive, got {qp_spacing}")
+    if not (math.isfinite(regularization) and regularization >= 0.0):
+        raise ConfigError(f"regularization must be >= 0 and finite, got {regularization}")
+    center = track.centerline
+    clear = 0.5 * vehicle_width + margin
+    lb_fine = -np.asarray(track.w_right, dtype=float) + clear
+    ub_fine = np.asarray(track.w_left, dtype=float) - clear
+    narrow = np.flatnonzero(lb_fine > ub_fine)
+    if narrow.size:
+        i = int(narrow[0])
+        raise TrackError(
+            f"track {track.name!r} is too narrow for the car at s = {center.s[i]:.2f} m: "
+            f"width {track.w_left[i] + track.w_right[i]:.3f} m < {2.0 * clear:.3f} m "
+            "(car width plus twice the margin)"
+        )
+
+    corridor = _Corridor(track, clear, np.full(len(center.s), _BOUND_BUFFER))
+    ref = ClosedCurve.from_points(center.xy, spacing=qp_spacing)
+    for _ in range(int(iterations) - 1):
+        ref = ClosedCurve.from_points(_mincurv_step(ref, corridor, regularization), qp_spacing)
+    window = 2 * int(math.ceil(qp_spacing * len(center.s) / center.length)) + 1
+    for attempt in range(_BOUND_REFINEMENTS + 1):
+        line = ClosedCurve.from_points(_mincurv_step(ref, corridor, regularization), None)
+        offsets = _offsets_at_nodes(center, line)
+        over = np.maximum(offsets - ub_fine, lb_fine - offsets)
+        if float(np.max(over)) <= _BOUND_TOL:
+            return line, offsets
+        if attempt == _BOUND_REFINEMENTS:
+            break
+        spread = maximum_filter1d(np.maximum(over, 0.0), size=window, mode="wrap")
+        corridor = _Corridor(track, clear, corridor.extra + _BOUND_SHRINK * spread)
+    return line, np.clip(offsets, lb_fine, ub_fine)
 
 
 # --------------------------------------------------------------------------
@@ -796,7 +747,7 @@ def compute_raceline(
     friction_scale: float = 1.0,
     margin: float = 0.1,
     spacing: float = 0.1,
-    iterations: int = 30,
+    iterations: int = 3,
 ) -> Raceline:
     """The reference line of a track and its velocity profile.
 
@@ -842,12 +793,10 @@ def compute_raceline(
         raise ConfigError(f"friction_scale must be in (0, 1], got {friction_scale}")
     center = track.centerline
     if kind == "mincurv":
-        alpha = min_curvature_offsets(
-            track, margin, iterations, vehicle_width=vehicle.width
-        )
-        points = center.to_cartesian(center.s, alpha)
+        line, _ = _min_curvature_line(track, margin, iterations, vehicle.width, 0.5, 1e-6)
+        points = np.asarray(line.xy)
     else:
-        points = center.xy
+        points = np.asarray(center.xy)
     curve = ClosedCurve.from_points(points, spacing=spacing)
     s = np.asarray(curve.s)
     xy = np.asarray(curve.xy)

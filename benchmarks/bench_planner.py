@@ -1,0 +1,94 @@
+"""Planner speed: closed-loop solve times per tick for several horizons, beside plain IPOPT.
+
+For each horizon N this races one flying lap of VPMPCC (RTI, compiled) on
+four_corners and records every tick's computation time (projection, warm
+start, QP assembly and HPIPM), then re-solves a sample of the same OCPs with
+plain IPOPT (no code generation) from the same warm starts, and races the
+same lap with the fully converged SQP scheme to compare lap times. Prints
+one JSON object.
+
+Usage: python benchmarks/bench_planner.py [--horizons 20 30 45 60] [--ipopt-samples 40]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+
+import numpy as np
+
+from vpbo.params import default_params
+from vpbo.planner import codegen
+from vpbo.planner.solver import IpoptSolver
+from vpbo.race import RaceConfig, run_race
+from vpbo.setup import make_controller, make_setup
+from vpbo.track import load_track
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--horizons", type=int, nargs="+", default=[20, 30, 45, 60])
+    ap.add_argument("--ipopt-samples", type=int, default=40)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ["VPBO_CACHE_DIR"] = cache
+        t0 = time.perf_counter()
+        funcs = codegen.load_stage_functions("vpmpcc", True)
+        compile_wall = time.perf_counter() - t0
+        track = load_track("four_corners")
+        setup = make_setup(track, "vpmpcc")
+        base = default_params("vpmpcc").theta
+        results = []
+        for n in args.horizons:
+            theta = type(base)(**{**base.as_dict(), "N_p": n})
+            planner = make_controller(setup, theta, funcs=funcs)
+            captured: list[tuple] = []
+            solver = planner._solver
+            orig = solver.solve
+
+            def recording(x0, X, U, P, q, _orig=orig):
+                captured.append((x0.copy(), X.copy(), U.copy(), P.copy(), q.copy()))
+                return _orig(x0, X, U, P, q)
+
+            solver.solve = recording  # type: ignore[method-assign]
+            cfg = RaceConfig(laps=2, lap_timeout=40)
+            log = run_race(planner, setup.simulator(), track, setup.reference, cfg)
+            lap2 = log.lap_samples(1) if len(log.laps) > 1 else log.samples
+            ct = lap2[:, 12]
+            ct = ct[np.isfinite(ct)] * 1e3
+            ipopt = IpoptSolver("vpmpcc", True, n, (planner._lbu, planner._ubu))
+            idx = np.linspace(len(captured) // 2, len(captured) - 1, args.ipopt_samples).astype(int)
+            t_ipopt, t_rti = [], []
+            for i in idx:
+                x0, X, U, P, q = captured[i]
+                t = time.perf_counter()
+                ipopt.solve(x0, X, U, P, q)
+                t_ipopt.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                orig(x0, X, U, P, q)
+                t_rti.append(time.perf_counter() - t)
+            sqp_setup = make_setup(track, "vpmpcc", spec=setup.spec.replace(scheme="sqp"))
+            sqp = make_controller(sqp_setup, theta, funcs=funcs)
+            log_sqp = run_race(sqp, sqp_setup.simulator(), track, sqp_setup.reference, cfg)
+            lt = [lap.lap_time for lap in log.laps]
+            lt_sqp = [lap.lap_time for lap in log_sqp.laps]
+            results.append({
+                "N": n,
+                "laps_completed": log.completed_laps,
+                "tick_ms": {"mean": float(ct.mean()), "p50": float(np.median(ct)),
+                            "p99": float(np.percentile(ct, 99)), "max": float(ct.max())},
+                "qp_only_ms_median": float(np.median(t_rti) * 1e3),
+                "ipopt_ms_median": float(np.median(t_ipopt) * 1e3),
+                "ipopt_over_rti_tick": float(np.median(t_ipopt) * 1e3 / np.median(ct)),
+                "lap_time_rti": lt[-1] if lt else None,
+                "lap_time_converged_sqp": lt_sqp[-1] if lt_sqp else None,
+                "lap_time_rel_diff": (abs(lt[-1] - lt_sqp[-1]) / lt_sqp[-1]) if lt and lt_sqp else None,
+            })
+    print(json.dumps({"benchmark": "planner", "compile_s": compile_wall, "results": results}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

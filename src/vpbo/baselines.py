@@ -1,0 +1,274 @@
+"""The VTAPP baseline: velocity-tracking adaptive pure pursuit.
+
+VTAPP (Weng et al., 2024) is the paper's second baseline. It follows the
+minimum-curvature line by pure pursuit with a look-ahead distance that grows
+with speed, and tracks the reference velocity profile (RVP) of that line.
+
+Notes
+-----
+**Steering.** The pursuit point is the first point of the reference line,
+ahead of the rear axle's projection, at the Euclidean look-ahead distance
+``L_d = clip(l0 + k_v v, L_min, L_max)`` from the rear axle (rear axle =
+CG - l_r (cos psi, sin psi)). With ``alpha`` the angle from the car's heading
+to that point and ``l`` its distance (``l = L_d`` except when the car is
+farther than ``L_d`` from the line, see below), the circle through the rear
+axle, tangent to the heading and through the pursuit point, has curvature
+``kappa = 2 sin(alpha) / l`` and the kinematic bicycle steers
+``delta_kin = atan(L kappa)`` (``L`` wheelbase). On top of it the linear
+steady-state understeer correction ``K_us v^2 kappa = K_us v^2
+tan(delta_kin) / L`` is added (``K_us`` the vehicle's understeer gradient,
+clipped at zero), and the sum is clipped to the steering limit. When the
+car is farther than ``L_d`` from the line, no point ahead lies at distance
+``L_d`` and the pursuit point is the line point an arc length ``L_d`` ahead
+of the projection.
+
+**Speed.** The commanded speed is ``speed_scale`` times the RVP at the arc
+length ``s + v t_preview`` ahead of the car's projection, so that braking
+starts early enough for the lag of the speed servo.
+
+**Progress.** The CG is projected onto the line with a local search around
+the previous projection; the reported arc length is unwrapped across the
+start/finish line from the projection at :meth:`Vtapp.reset`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .controller import Command, ControlOutput, Observation
+from .errors import ParamsError
+from .raceline import Raceline
+from .vehicle import VehicleParams
+
+
+@dataclass(frozen=True)
+class VtappParams:
+    """Gains of the VTAPP controller.
+
+    Attributes
+    ----------
+    lookahead_base
+        Look-ahead distance at standstill, ``l0`` [m].
+    lookahead_gain
+        Growth of the look-ahead distance with speed, ``k_v`` [s].
+    lookahead_min, lookahead_max
+        Bounds of the look-ahead distance [m].
+    speed_preview
+        Time ahead at the current speed at which the RVP is read [s].
+    speed_scale
+        Factor on the RVP speed [-].
+    understeer
+        Add the steady-state understeer correction to the steering.
+    search_step
+        Arc-length step of the search for the pursuit point [m].
+    projection_window
+        Half width of the local projection search around the previous arc
+        length [m].
+    """
+
+    lookahead_base: float = 0.5
+    lookahead_gain: float = 0.25
+    lookahead_min: float = 0.6
+    lookahead_max: float = 3.0
+    speed_preview: float = 0.15
+    speed_scale: float = 1.0
+    understeer: bool = True
+    search_step: float = 0.05
+    projection_window: float = 3.0
+
+    def __post_init__(self) -> None:
+        for name in ("lookahead_min", "lookahead_max", "speed_scale", "search_step",
+                     "projection_window"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0.0:
+                raise ParamsError(f"VTAPP parameter {name}: must be positive and finite, got {value}")
+        for name in ("lookahead_base", "lookahead_gain", "speed_preview"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0.0:
+                raise ParamsError(f"VTAPP parameter {name}: must be >= 0 and finite, got {value}")
+        if self.lookahead_min > self.lookahead_max:
+            raise ParamsError(
+                f"VTAPP parameters: lookahead_min ({self.lookahead_min} m) exceeds "
+                f"lookahead_max ({self.lookahead_max} m)"
+            )
+
+    def lookahead(self, speed: float) -> float:
+        """Look-ahead distance ``clip(l0 + k_v v, L_min, L_max)`` [m] at ``speed`` [m/s]."""
+        ld = self.lookahead_base + self.lookahead_gain * max(speed, 0.0)
+        return min(max(ld, self.lookahead_min), self.lookahead_max)
+
+
+@dataclass(frozen=True)
+class PursuitPoint:
+    """The geometry of one pure-pursuit step.
+
+    Attributes
+    ----------
+    s
+        Arc length of the pursuit point on the reference line [m], wrapped.
+    x, y
+        Pursuit point [m].
+    distance
+        Distance from the rear axle to the pursuit point [m].
+    alpha
+        Angle from the car's heading to the pursuit point [rad], in
+        ``(-pi, pi]``, positive to the left.
+    curvature
+        Curvature of the pursuit arc ``2 sin(alpha) / distance`` [1/m].
+    """
+
+    s: float
+    x: float
+    y: float
+    distance: float
+    alpha: float
+    curvature: float
+
+
+class Vtapp:
+    """Velocity-tracking adaptive pure pursuit on a reference line.
+
+    Parameters
+    ----------
+    reference
+        The line to follow and its velocity profile (the minimum-curvature
+        line with its RVP in the standard set-up).
+    vehicle
+        Vehicle parameters: wheelbase, ``l_r``, steering limit and
+        understeer gradient.
+    params
+        Gains; the defaults race the built-in tracks cleanly.
+
+    Attributes
+    ----------
+    name
+        ``"vtapp"``.
+    """
+
+    name: str = "vtapp"
+
+    def __init__(
+        self, reference: Raceline, vehicle: VehicleParams, params: VtappParams | None = None
+    ) -> None:
+        self.reference = reference
+        self.vehicle = vehicle
+        self.params = VtappParams() if params is None else params
+        self._understeer = max(vehicle.understeer_gradient(), 0.0) if self.params.understeer else 0.0
+        self._s_wrapped: float | None = None
+        self._s_unwrapped = float("nan")
+
+    # ------------------------------------------------------------ interface
+    def reset(self, obs: Observation) -> None:
+        """Locate the car on the reference line (global projection of the CG)."""
+        s, _ = self.reference.curve.project(np.array([obs.x, obs.y]))
+        self._s_wrapped = float(s)
+        self._s_unwrapped = float(s)
+
+    def step(self, obs: Observation) -> ControlOutput:
+        """Return the speed and steering command for the measured state ``obs``."""
+        t0 = time.perf_counter()
+        s = self._track_progress(obs)
+        speed = math.hypot(obs.vx, obs.vy)
+        point = self.pursuit_point(obs, speed, s)
+        delta = self.steering(point.curvature, speed)
+        v_cmd = self.speed_command(s, speed)
+        return ControlOutput(
+            command=Command(v=v_cmd, delta=delta),
+            solve_time=time.perf_counter() - t0,
+            cost=float("nan"),
+            status="ok",
+            s=self._s_unwrapped,
+        )
+
+    # ------------------------------------------------------------ parts
+    @property
+    def progress(self) -> float:
+        """Unwrapped arc length of the car on the reference line [m] (NaN before reset)."""
+        return self._s_unwrapped
+
+    def steering(self, curvature: float, speed: float) -> float:
+        """Steering angle [rad] for a pursuit arc of ``curvature`` [1/m] at ``speed`` [m/s].
+
+        ``atan(L kappa) + K_us v^2 kappa``, clipped to ``±steer_max``.
+        """
+        delta = math.atan(self.vehicle.wheelbase * curvature)
+        delta += self._understeer * speed * speed * curvature
+        limit = self.vehicle.steer_max
+        return min(max(delta, -limit), limit)
+
+    def speed_command(self, s: float, speed: float) -> float:
+        """Commanded speed [m/s]: the scaled RVP ``v t_preview`` ahead of arc length ``s`` [m]."""
+        s_ahead = s + max(speed, 0.0) * self.params.speed_preview
+        v_ref = float(self.reference.speed(s_ahead))
+        return self.params.speed_scale * v_ref
+
+    def pursuit_point(self, obs: Observation, speed: float, s_cg: float) -> PursuitPoint:
+        """The pursuit point for the car at ``obs``.
+
+        Parameters
+        ----------
+        obs
+            Measured state (CG pose).
+        speed
+            Speed that sets the look-ahead distance [m/s].
+        s_cg
+            Wrapped arc length of the CG's projection [m], the search hint.
+
+        Returns
+        -------
+        PursuitPoint
+        """
+        p = self.params
+        curve = self.reference.curve
+        cos_psi, sin_psi = math.cos(obs.psi), math.sin(obs.psi)
+        rear = np.array([obs.x - self.vehicle.l_r * cos_psi, obs.y - self.vehicle.l_r * sin_psi])
+        s_rear, d_rear = curve.project(rear, s_hint=np.array(s_cg - self.vehicle.l_r),
+                                       window=p.projection_window)
+        s_rear, d_rear = float(s_rear), float(d_rear)
+        ld = p.lookahead(speed)
+        span = ld + abs(d_rear) + p.search_step
+        n = max(2, int(math.ceil(span / p.search_step)) + 1)
+        s_grid = s_rear + np.linspace(0.0, span, n)
+        pts = curve.position(s_grid)
+        dist = np.hypot(pts[:, 0] - rear[0], pts[:, 1] - rear[1])
+        if dist[0] >= ld:
+            s_goal = s_rear + ld
+        else:
+            beyond = np.nonzero(dist >= ld)[0]
+            if beyond.size == 0:
+                s_goal = float(s_grid[-1])
+            else:
+                j = int(beyond[0])
+                w = (ld - dist[j - 1]) / max(float(dist[j] - dist[j - 1]), 1e-12)
+                s_goal = float(s_grid[j - 1] + w * (s_grid[j] - s_grid[j - 1]))
+        gx, gy = (float(c) for c in curve.position(s_goal))
+        dx, dy = gx - float(rear[0]), gy - float(rear[1])
+        distance = max(math.hypot(dx, dy), 1e-6)
+        # Angle of the pursuit point in the body frame.
+        alpha = math.atan2(-sin_psi * dx + cos_psi * dy, cos_psi * dx + sin_psi * dy)
+        return PursuitPoint(
+            s=float(curve.wrap(s_goal)), x=gx, y=gy, distance=distance, alpha=alpha,
+            curvature=2.0 * math.sin(alpha) / distance,
+        )
+
+    def _track_progress(self, obs: Observation) -> float:
+        """Project the CG near the previous arc length; return it wrapped [m]."""
+        curve = self.reference.curve
+        xy = np.array([obs.x, obs.y])
+        if self._s_wrapped is None:
+            s, _ = curve.project(xy)
+            s_new = float(s)
+            self._s_unwrapped = s_new
+        else:
+            s, _ = curve.project(xy, s_hint=np.array(self._s_wrapped),
+                                 window=self.params.projection_window)
+            s_new = float(s)
+            length = curve.length
+            ds = (s_new - self._s_wrapped + 0.5 * length) % length - 0.5 * length
+            self._s_unwrapped += ds
+        self._s_wrapped = s_new
+        return s_new

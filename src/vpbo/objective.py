@@ -1,0 +1,365 @@
+"""Racing objectives: OFR, the baseline and the three ablations.
+
+All objectives are pure functions of one finished lap, the paper's
+observation ``z = {T_lap, d, P}`` (:class:`LapObservation`), and are
+minimised.
+
+OFR (the paper's eqs. 7-10)::
+
+    L = T_lap + lambda1 * min(T_lap - t_lb, 0)
+    I = lambda2 * tanh(lambda3 * (sum_i |p_{i+1} - p_i| - D_ref))
+    B = lambda4 * log(1 / max(max|d| / d_tol, 1))        (lambda4 < 0, so B >= 0)
+    J = J_fail   if the lap failed, max_i |p_{i+1} - p_i| >= d_ub ("drift")
+                 or the trajectory is shorter than D_lb ("short")
+        L + I + B otherwise
+
+The comparison objectives of the Experimental section replace ``L + I + B``
+by: baseline ``T_lap + alpha * mean(|d|)``, ablation 1 ``L + B``, ablation 2
+``T_lap + B + I``, ablation 3 ``L + I``; the failure rules are the same.
+
+The paper's constants (``t_lb`` 17.6 s, ``D_lb`` 60 m, ``J_fail`` 17.6, and
+35 for ablation 1) belong to its 62.8 m track;
+:meth:`ObjectiveConfig.for_track` scales them to another track.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .config import from_mapping
+from .errors import ConfigError
+
+__all__ = [
+    "KINDS",
+    "LapObservation",
+    "ObjectiveConfig",
+    "ObjectiveResult",
+    "evaluate",
+    "max_step",
+    "trajectory_length",
+]
+
+KINDS: tuple[str, ...] = ("ofr", "baseline", "ablation1", "ablation2", "ablation3")
+"""Known objective kinds."""
+
+PAPER_LIMIT_RATIO_T_LB = 1.108
+"""``t_lb / T_limit`` on the paper's track (17.6 s over its ideal-handling lap)."""
+
+PAPER_RATIO_D_LB = 60.0 / 62.8
+"""``D_lb / D_ref`` on the paper's track (about 0.955)."""
+
+PAPER_J_FAIL_RATIO = {"ablation1": 35.0 / 17.6}
+"""``J_fail / t_lb`` where the paper departs from ``J_fail = t_lb``."""
+
+
+@dataclass(frozen=True)
+class LapObservation:
+    """The observation of one lap (the paper's ``z``).
+
+    Attributes
+    ----------
+    lap_time
+        Lap time ``T_lap`` [s]; ``nan`` when the lap did not finish.
+    d
+        Orthogonal (signed or unsigned) distances of the logged trajectory
+        points to the reference line [m], shape ``(N,)``.
+    points
+        Logged trajectory points ``P`` [m], shape ``(N, 2)``, in driving order.
+    failure
+        Why the lap failed (``"off_track"``, ``"spin"``, ``"stall"``,
+        ``"timeout"``, ...), or ``None`` for a finished lap.
+    """
+
+    lap_time: float
+    d: np.ndarray
+    points: np.ndarray
+    failure: str | None = None
+
+    def __post_init__(self) -> None:
+        d = np.array(self.d, dtype=float).reshape(-1)
+        points = np.array(self.points, dtype=float)
+        if points.size == 0:
+            points = points.reshape(0, 2)
+        if points.ndim != 2 or points.shape[1] != 2:
+            raise ValueError(f"points must have shape (N, 2), got {np.shape(self.points)}")
+        if self.failure is not None and (not isinstance(self.failure, str) or not self.failure):
+            raise ValueError(f"failure must be a non-empty string or None, got {self.failure!r}")
+        d.setflags(write=False)
+        points.setflags(write=False)
+        object.__setattr__(self, "d", d)
+        object.__setattr__(self, "points", points)
+        object.__setattr__(self, "lap_time", float(self.lap_time))
+
+
+@dataclass(frozen=True)
+class ObjectiveConfig:
+    """Which objective, and its constants.
+
+    Attributes
+    ----------
+    kind
+        ``"ofr"``, ``"baseline"``, ``"ablation1"``, ``"ablation2"`` or
+        ``"ablation3"``.
+    lambdas
+        ``(lambda1, lambda2, lambda3, lambda4)``: lap-time reward slope [-],
+        trajectory-length term amplitude [s], its slope [1/m], and the
+        distance-barrier weight [s] (negative).
+    t_lb
+        Lap time below which ``L`` falls with slope ``1 + lambda1`` [s].
+    d_tol
+        Distance to the reference line beyond which ``B`` penalises [m].
+    d_ub
+        Largest allowed step between consecutive trajectory points [m].
+    D_lb
+        Shortest allowed trajectory [m].
+    D_ref
+        Length of the reference line [m].
+    J_fail
+        Objective value of a failed lap [s].
+    alpha
+        Baseline weight on ``mean(|d|)`` [s/m]. The paper does not print its
+        value; 10 s/m makes a mean deviation of 0.1 m cost one second, of
+        the order of the lap-time differences between tuned planners.
+    """
+
+    kind: str = "ofr"
+    lambdas: tuple[float, float, float, float] = (20.0, 10.0, 0.5, -100.0)
+    t_lb: float = 17.6
+    d_tol: float = 0.5
+    d_ub: float = 0.6
+    D_lb: float = 60.0
+    D_ref: float = 62.8
+    J_fail: float = 17.6
+    alpha: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ConfigError(
+                f"objective kind must be one of {', '.join(KINDS)}, got {self.kind!r}"
+            )
+        try:
+            lambdas = tuple(float(v) for v in self.lambdas)
+        except (TypeError, ValueError):
+            raise ConfigError(f"objective lambdas must be four numbers, got {self.lambdas!r}") from None
+        if len(lambdas) != 4 or not all(math.isfinite(v) for v in lambdas):
+            raise ConfigError(f"objective lambdas must be four finite numbers, got {self.lambdas!r}")
+        l1, l2, l3, l4 = lambdas
+        if l1 < 0.0:
+            raise ConfigError(f"objective lambda1 must be >= 0, got {l1}")
+        if l2 < 0.0:
+            raise ConfigError(f"objective lambda2 must be >= 0, got {l2}")
+        if l3 <= 0.0:
+            raise ConfigError(f"objective lambda3 must be > 0, got {l3}")
+        if l4 >= 0.0:
+            raise ConfigError(f"objective lambda4 must be < 0 (a penalty weight), got {l4}")
+        object.__setattr__(self, "lambdas", lambdas)
+        for name in ("t_lb", "d_tol", "d_ub", "D_ref"):
+            value = getattr(self, name)
+            if not _finite(value) or value <= 0.0:
+                raise ConfigError(f"objective {name} must be positive and finite, got {value!r}")
+        for name in ("D_lb", "alpha"):
+            value = getattr(self, name)
+            if not _finite(value) or value < 0.0:
+                raise ConfigError(f"objective {name} must be >= 0 and finite, got {value!r}")
+        if not _finite(self.J_fail):
+            raise ConfigError(f"objective J_fail must be finite, got {self.J_fail!r}")
+
+    @classmethod
+    def paper(cls, kind: str = "ofr") -> ObjectiveConfig:
+        """The paper's settings for ``kind`` on its 62.8 m track (``J_fail``
+        35 for ablation 1, 17.6 otherwise)."""
+        j_fail = 17.6 * PAPER_J_FAIL_RATIO.get(kind, 1.0)
+        return cls(kind=kind, J_fail=j_fail)
+
+    @classmethod
+    def for_track(
+        cls, limit_lap_time: float, reference_length: float, **overrides: Any
+    ) -> ObjectiveConfig:
+        """Settings scaled to a track.
+
+        Parameters
+        ----------
+        limit_lap_time
+            Lap time of the vehicle-limits velocity profile ``T_limit`` [s].
+        reference_length
+            Length of the reference line ``D_ref`` [m].
+        **overrides
+            Any field, applied after scaling (for example ``kind``).
+
+        Returns
+        -------
+        Settings with ``t_lb = 1.108 * T_limit``, ``D_lb = 0.955 * D_ref``
+        (``60 / 62.8``), ``D_ref = reference_length`` and ``J_fail = t_lb``
+        (the paper's 17.6 = its ``t_lb``), or ``J_fail = t_lb * 35 / 17.6``
+        for ablation 1, unless overridden.
+        """
+        if not _finite(limit_lap_time) or limit_lap_time <= 0.0:
+            raise ConfigError(f"limit lap time must be positive, got {limit_lap_time!r}")
+        if not _finite(reference_length) or reference_length <= 0.0:
+            raise ConfigError(f"reference length must be positive, got {reference_length!r}")
+        kind = overrides.get("kind", "ofr")
+        t_lb = PAPER_LIMIT_RATIO_T_LB * float(limit_lap_time)
+        values: dict[str, Any] = {
+            "t_lb": t_lb,
+            "D_ref": float(reference_length),
+            "D_lb": PAPER_RATIO_D_LB * float(reference_length),
+            "J_fail": t_lb * PAPER_J_FAIL_RATIO.get(str(kind), 1.0),
+        }
+        unknown = sorted(set(overrides) - {f for f in cls.__dataclass_fields__})
+        if unknown:
+            raise ConfigError(f"objective: unknown setting {unknown[0]!r}")
+        values.update(overrides)
+        return cls(**values)
+
+    @classmethod
+    def from_mapping(cls, data: Any, source: str = "objective") -> ObjectiveConfig:
+        """Strictly build settings from a mapping (unknown keys are an error)."""
+        return from_mapping(cls, data, source)
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Plain mapping accepted by :meth:`from_mapping`."""
+        return {
+            "kind": self.kind,
+            "lambdas": list(self.lambdas),
+            "t_lb": self.t_lb,
+            "d_tol": self.d_tol,
+            "d_ub": self.d_ub,
+            "D_lb": self.D_lb,
+            "D_ref": self.D_ref,
+            "J_fail": self.J_fail,
+            "alpha": self.alpha,
+        }
+
+
+@dataclass(frozen=True)
+class ObjectiveResult:
+    """The objective value of one lap.
+
+    Attributes
+    ----------
+    J
+        Objective value [s] (``J_fail`` when failed).
+    failed
+        Whether the lap counts as failed.
+    reason
+        ``obs.failure``, ``"unfinished"`` (no finite lap time),
+        ``"non_finite"`` (a non-finite point or distance), ``"drift"`` or
+        ``"short"`` when failed; ``None`` otherwise.
+    terms
+        The measured quantities ``T_lap`` [s], ``trajectory_length`` [m],
+        ``max_step`` [m], ``max_abs_d`` [m], ``mean_abs_d`` [m], and the
+        components that are finite: ``L``, ``I``, ``B`` [s] and, for the
+        baseline, ``deviation`` = ``alpha * mean_abs_d`` [s].
+    """
+
+    J: float
+    failed: bool
+    reason: str | None
+    terms: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready mapping (non-finite terms become ``None``)."""
+        return {
+            "J": self.J,
+            "failed": self.failed,
+            "reason": self.reason,
+            "terms": {k: (v if math.isfinite(v) else None) for k, v in self.terms.items()},
+        }
+
+
+def _finite(value: Any) -> bool:
+    return (
+        not isinstance(value, bool)
+        and isinstance(value, int | float | np.floating | np.integer)
+        and math.isfinite(float(value))
+    )
+
+
+def _steps(points: np.ndarray) -> np.ndarray:
+    P = np.asarray(points, dtype=float)
+    if P.shape[0] < 2:
+        return np.zeros(0)
+    return np.linalg.norm(np.diff(P, axis=0), axis=1)
+
+
+def trajectory_length(points: np.ndarray) -> float:
+    """Polyline length ``sum_i |p_{i+1} - p_i|`` [m] of points ``(N, 2)``.
+
+    Returns 0 for fewer than two points.
+    """
+    return float(_steps(points).sum())
+
+
+def max_step(points: np.ndarray) -> float:
+    """Largest distance between consecutive points ``(N, 2)`` [m] (0 if N < 2)."""
+    s = _steps(points)
+    return float(s.max()) if s.size else 0.0
+
+
+def evaluate(obs: LapObservation, config: ObjectiveConfig) -> ObjectiveResult:
+    """Objective value of one lap.
+
+    Parameters
+    ----------
+    obs
+        The lap.
+    config
+        Objective kind and constants.
+
+    Returns
+    -------
+    The value, whether the lap failed and why, and the terms.
+    """
+    l1, l2, l3, l4 = config.lambdas
+    T = obs.lap_time
+    length = trajectory_length(obs.points)
+    step = max_step(obs.points)
+    abs_d = np.abs(obs.d)
+    max_abs_d = float(abs_d.max()) if abs_d.size else 0.0
+    mean_abs_d = float(abs_d.mean()) if abs_d.size else 0.0
+    terms: dict[str, float] = {
+        "T_lap": T,
+        "trajectory_length": length,
+        "max_step": step,
+        "max_abs_d": max_abs_d,
+        "mean_abs_d": mean_abs_d,
+    }
+    finite_geometry = bool(np.isfinite(obs.points).all() and np.isfinite(obs.d).all())
+    if math.isfinite(T):
+        terms["L"] = T + l1 * min(T - config.t_lb, 0.0)
+    if finite_geometry:
+        terms["I"] = l2 * math.tanh(l3 * (length - config.D_ref))
+        terms["B"] = l4 * math.log(1.0 / max(max_abs_d / config.d_tol, 1.0))
+        if config.kind == "baseline":
+            terms["deviation"] = config.alpha * mean_abs_d
+
+    reason: str | None = None
+    if obs.failure is not None:
+        reason = obs.failure
+    elif not math.isfinite(T):
+        reason = "unfinished"
+    elif not finite_geometry:
+        reason = "non_finite"
+    elif step >= config.d_ub:
+        reason = "drift"
+    elif length < config.D_lb:
+        reason = "short"
+    if reason is not None:
+        return ObjectiveResult(float(config.J_fail), True, reason, terms)
+
+    kind = config.kind
+    if kind == "ofr":
+        J = terms["L"] + terms["I"] + terms["B"]
+    elif kind == "baseline":
+        J = T + terms["deviation"]
+    elif kind == "ablation1":
+        J = terms["L"] + terms["B"]
+    elif kind == "ablation2":
+        J = T + terms["B"] + terms["I"]
+    else:
+        J = terms["L"] + terms["I"]
+    return ObjectiveResult(float(J), False, None, terms)

@@ -1,0 +1,142 @@
+"""The params file: a tuned planner's θ, as written by ``vpbo tune`` and read by ``vpbo race``.
+
+Format (JSON)::
+
+    {
+      "planner": "vpmpcc",               # or "mpcc"
+      "theta": {"N_p": 24, "q_v": 2.1, "gamma": 2.1, "q_con": 4.2, "q_lag": 1.8,
+                "q_dv": 12.0, "q_ddelta": 13.8, "q_dvp": 6.0, "xi": 0.21},
+      "track": "four_corners",           # the track it was tuned on
+      "info": {...}                      # optional: objective, J, lap time, versions
+    }
+
+Missing, unknown or out-of-range values are a :class:`~vpbo.errors.ParamsError`
+naming the file and the value.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .config import atomic_write_text
+from .errors import ParamsError
+from .planner.spec import THETA_LOWER, THETA_NAMES, THETA_UPPER, Theta
+
+PLANNERS: tuple[str, ...] = ("vpmpcc", "mpcc")
+"""Planners a params file can describe."""
+
+HORIZON_RANGE: tuple[int, int] = (2, 120)
+"""Allowed horizon N_p [stages]."""
+
+
+def check_theta_range(theta: Theta, source: str = "params") -> None:
+    """Raise :class:`ParamsError` if a weight lies outside the paper's bounds.
+
+    The horizon must lie in :data:`HORIZON_RANGE`; the other eight values in
+    the paper's bounds (:data:`~vpbo.planner.spec.THETA_LOWER` /
+    :data:`~vpbo.planner.spec.THETA_UPPER`), except that q_v may be 0 for MPCC.
+    """
+    lo, hi = HORIZON_RANGE
+    if not lo <= theta.N_p <= hi:
+        raise ParamsError(f"{source}: N_p = {theta.N_p} is outside [{lo}, {hi}]")
+    for name, low, high in zip(THETA_NAMES[1:], THETA_LOWER[1:], THETA_UPPER[1:]):
+        value = getattr(theta, name)
+        if name == "q_v" and value == 0.0:
+            continue
+        if not low <= value <= high:
+            raise ParamsError(f"{source}: {name} = {value} is outside [{low}, {high}]")
+
+
+@dataclass(frozen=True)
+class ParamsFile:
+    """A planner choice and its θ.
+
+    Attributes
+    ----------
+    planner
+        ``"vpmpcc"`` or ``"mpcc"``.
+    theta
+        The nine parameters.
+    track
+        Name of the track the parameters were tuned on.
+    info
+        Free-form provenance (objective, J, lap time, versions).
+    """
+
+    planner: str
+    theta: Theta
+    track: str = ""
+    info: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.planner not in PLANNERS:
+            raise ParamsError(f"planner must be one of {', '.join(PLANNERS)}, got {self.planner!r}")
+
+    def to_json(self) -> str:
+        """The file's text."""
+        body = {"planner": self.planner, "theta": self.theta.as_dict(), "track": self.track,
+                "info": self.info}
+        return json.dumps(body, indent=2, allow_nan=False) + "\n"
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the file atomically."""
+        atomic_write_text(path, self.to_json())
+
+    @classmethod
+    def from_mapping(cls, data: Any, source: str = "params") -> ParamsFile:
+        """Validate a parsed params mapping."""
+        if not isinstance(data, dict):
+            raise ParamsError(f"{source}: expected a JSON object")
+        unknown = sorted(set(data) - {"planner", "theta", "track", "info"})
+        if unknown:
+            raise ParamsError(f"{source}: unknown key {unknown[0]!r}")
+        for key in ("planner", "theta"):
+            if key not in data:
+                raise ParamsError(f"{source}: missing key {key!r}")
+        if not isinstance(data["theta"], dict):
+            raise ParamsError(f"{source}: 'theta' must be an object of the nine parameters")
+        for name, value in data["theta"].items():
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ParamsError(f"{source}: {name} must be finite")
+        theta = Theta.from_dict(data["theta"], source)
+        check_theta_range(theta, source)
+        info = data.get("info", {})
+        if not isinstance(info, dict):
+            raise ParamsError(f"{source}: 'info' must be an object")
+        track = data.get("track", "")
+        if not isinstance(track, str):
+            raise ParamsError(f"{source}: 'track' must be a string")
+        try:
+            return cls(planner=data["planner"], theta=theta, track=track, info=info)
+        except ParamsError as exc:
+            raise ParamsError(f"{source}: {exc}") from None
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> ParamsFile:
+        """Read and validate a params file."""
+        p = Path(path)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ParamsError(f"{p}: file not found") from None
+        except OSError as exc:
+            raise ParamsError(f"{p}: cannot read ({exc.strerror})") from None
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ParamsError(f"{p}: not valid JSON (line {exc.lineno})") from None
+        return cls.from_mapping(data, str(p))
+
+
+def default_params(planner: str) -> ParamsFile:
+    """The shipped default parameters of ``planner`` (``vpmpcc`` or ``mpcc``)."""
+    if planner not in PLANNERS:
+        raise ParamsError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
+    ref = resources.files("vpbo") / "data" / f"default_{planner}.json"
+    return ParamsFile.from_mapping(json.loads(ref.read_text(encoding="utf-8")), f"default_{planner}.json")

@@ -1,0 +1,114 @@
+"""Figures of closed-loop runs: trajectory coloured by speed, speed over s, solve times, cost."""
+
+from __future__ import annotations
+
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+
+from .race import RaceLog  # noqa: E402
+from .raceline import Raceline  # noqa: E402
+from .track import Track  # noqa: E402
+
+
+def _axes(ax: Axes | None, figsize: tuple[float, float] = (6.4, 4.8)) -> Axes:
+    if ax is None:
+        _, ax = plt.subplots(figsize=figsize)
+    return ax
+
+
+def plot_trajectory(log: RaceLog, track: Track, ax: Axes | None = None, lap: int | None = None) -> Axes:
+    """Driven path on the track, coloured by speed [m/s].
+
+    Parameters
+    ----------
+    log
+        The run.
+    track
+        Its track (boundaries drawn in black).
+    ax
+        Axes to draw on (a new figure if None).
+    lap
+        Only this lap (all samples if None).
+    """
+    ax = _axes(ax)
+    left, right = track.boundaries()
+    for b in (left, right):
+        ax.plot(*np.vstack([b, b[:1]]).T, color="k", lw=1)
+    rows = log.samples if lap is None else log.lap_samples(lap)
+    speed = np.hypot(rows[:, 4], rows[:, 5])
+    sc = ax.scatter(rows[:, 1], rows[:, 2], c=speed, s=2, cmap="viridis")
+    ax.figure.colorbar(sc, ax=ax, label="speed [m/s]")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"{log.controller} on {log.track}")
+    return ax
+
+
+def plot_speed_over_s(
+    log: RaceLog, reference: Raceline | None = None, ax: Axes | None = None, lap: int | None = None
+) -> Axes:
+    """Speed [m/s] over the lap's progress [m], with the reference profile (RVP) if given."""
+    ax = _axes(ax)
+    laps = [lap] if lap is not None else sorted({int(v) for v in log.column("lap")})
+    for i in laps:
+        rows = log.lap_samples(i)
+        if rows.shape[0] < 2:
+            continue
+        prog = rows[:, 10] - rows[0, 10]
+        ax.plot(prog, np.hypot(rows[:, 4], rows[:, 5]), lw=0.8, alpha=0.7)
+    if reference is not None:
+        ax.plot(reference.s, reference.v, "k--", lw=1, label="reference profile")
+        ax.legend()
+    ax.set_xlabel("progress in lap [m]")
+    ax.set_ylabel("speed [m/s]")
+    return ax
+
+
+def plot_solve_times(log: RaceLog, ax: Axes | None = None) -> Axes:
+    """Histogram of the controller's computation time per tick [ms]."""
+    ax = _axes(ax)
+    t = log.column("solve_time")
+    t = t[np.isfinite(t)] * 1e3
+    ax.hist(t, bins=50)
+    ax.set_xlabel("computation time per tick [ms]")
+    ax.set_ylabel("ticks")
+    return ax
+
+
+def plot_cost(log: RaceLog, ax: Axes | None = None) -> Axes:
+    """Plan cost over time (the paper's Fig. 8)."""
+    ax = _axes(ax)
+    t, c = log.column("t"), log.column("cost")
+    ok = np.isfinite(c)
+    ax.plot(t[ok], c[ok], lw=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("plan cost [-]")
+    return ax
+
+
+def save_race_figures(
+    log: RaceLog, track: Track, reference: Raceline, directory: str | os.PathLike[str]
+) -> list[str]:
+    """Write trajectory.png, speed.png, solve_time.png (and cost.png) into ``directory``."""
+    paths = []
+    jobs = [("trajectory.png", lambda ax: plot_trajectory(log, track, ax)),
+            ("speed.png", lambda ax: plot_speed_over_s(log, reference, ax)),
+            ("solve_time.png", lambda ax: plot_solve_times(log, ax))]
+    if np.isfinite(log.column("cost")).any():
+        jobs.append(("cost.png", lambda ax: plot_cost(log, ax)))
+    for name, draw in jobs:
+        fig, ax = plt.subplots(figsize=(7, 5))
+        draw(ax)
+        fig.tight_layout()
+        path = os.path.join(os.fspath(directory), name)
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths

@@ -1,0 +1,139 @@
+"""The standard racing set-up shared by ``vpbo race``, ``vpbo tune`` and the experiments.
+
+:func:`make_setup` turns a track, a planner name and a vehicle into
+everything a closed-loop run needs: the controller's reference line (the
+minimum-curvature line with its RVP for VPMPCC and VTAPP, the centerline for
+MPCC), the "vehicle limits" line at the plant's full grip, and the planner
+spec. :func:`make_controller` builds the controller for a θ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .controller import Controller
+from .errors import ParamsError
+from .planner import PlannerSpec, StageFunctions, Theta, build_planner
+from .raceline import Raceline, compute_raceline
+from .simulator import SimConfig, Simulator
+from .track import Track
+from .vehicle import G, VehicleParams
+
+CONTROLLERS: tuple[str, ...] = ("vpmpcc", "mpcc", "vtapp")
+"""Controller names."""
+
+
+@dataclass(frozen=True)
+class SetupOptions:
+    """Choices of the standard set-up.
+
+    Attributes
+    ----------
+    rvp_friction
+        Fraction of μ g the reference velocity profile uses [-]; kept inside
+        the plant's grip so that the RVP is drivable.
+    raceline_margin
+        Clearance from the boundaries kept by the reference line, beyond half
+        the car width [m].
+    lateral_limit
+        The planner's friction-aware limit a_y,max as a fraction of μ g [-].
+    friction_aware
+        Use the planner's soft lateral-acceleration limit.
+    limits_margin
+        Clearance beyond half the car width of the "vehicle limits" line [m]
+        (the ideal line, closer to the boundaries than the reference).
+    """
+
+    rvp_friction: float = 0.85
+    raceline_margin: float = 0.3
+    lateral_limit: float = 0.8
+    friction_aware: bool = True
+    limits_margin: float = 0.1
+
+
+@dataclass(frozen=True)
+class RaceSetup:
+    """Everything a closed-loop run on one track needs.
+
+    Attributes
+    ----------
+    track
+        The track.
+    controller
+        ``"vpmpcc"``, ``"mpcc"`` or ``"vtapp"``.
+    vehicle
+        Vehicle parameters of the plant (and of the planner's limits).
+    reference
+        The controller's reference line and speed profile.
+    limits
+        Minimum-curvature line with its profile at the plant's full grip:
+        the "vehicle limits" row of Table II.
+    spec
+        Planner settings (unused by VTAPP).
+    options
+        The choices that produced it.
+    """
+
+    track: Track
+    controller: str
+    vehicle: VehicleParams
+    reference: Raceline
+    limits: Raceline
+    spec: PlannerSpec
+    options: SetupOptions = field(default_factory=SetupOptions)
+
+    @property
+    def reference_length(self) -> float:
+        """D_ref [m]."""
+        return self.reference.length
+
+    def simulator(self, config: SimConfig = SimConfig()) -> Simulator:
+        """A fresh plant on this track."""
+        return Simulator(self.vehicle, self.track, config)
+
+
+def make_setup(
+    track: Track,
+    controller: str = "vpmpcc",
+    vehicle: VehicleParams | None = None,
+    options: SetupOptions = SetupOptions(),
+    spec: PlannerSpec | None = None,
+) -> RaceSetup:
+    """Build the standard set-up (computes the reference and limit lines)."""
+    if controller not in CONTROLLERS:
+        raise ParamsError(f"unknown planner {controller!r} (choose from {', '.join(CONTROLLERS)})")
+    vehicle = VehicleParams() if vehicle is None else vehicle
+    limits = compute_raceline(track, vehicle, friction_scale=1.0, margin=options.limits_margin)
+    kind = "centerline" if controller == "mpcc" else "mincurv"
+    reference = compute_raceline(track, vehicle, kind=kind, friction_scale=options.rvp_friction,
+                                 margin=options.raceline_margin)
+    if spec is None:
+        spec = PlannerSpec(
+            formulation="mpcc" if controller == "mpcc" else "vpmpcc",
+            friction_aware=options.friction_aware,
+            a_y_max=options.lateral_limit * vehicle.mu * G,
+            wheelbase=vehicle.wheelbase,
+            rear_to_cg=vehicle.l_r,
+            car_width=vehicle.width,
+            steer_max=min(0.4, vehicle.steer_max),
+            steer_rate_max=vehicle.steer_rate_max,
+            steer_time_constant=vehicle.steer_time_constant,
+            brake_max=vehicle.brake_max,
+            accel_max=vehicle.accel_max,
+            understeer_gradient=max(vehicle.understeer_gradient(), 0.0),
+        )
+    return RaceSetup(track, controller, vehicle, reference, limits, spec, options)
+
+
+def make_controller(
+    setup: RaceSetup, theta: Theta | None = None, *, compile: bool = True,
+    funcs: StageFunctions | None = None,
+) -> Controller:
+    """The controller of ``setup`` with parameters ``theta`` (planners only)."""
+    if setup.controller == "vtapp":
+        from .baselines import Vtapp
+
+        return Vtapp(setup.reference, setup.vehicle)
+    if theta is None:
+        raise ParamsError(f"{setup.controller} needs planner parameters θ")
+    return build_planner(setup.reference, theta, setup.spec, compile=compile, funcs=funcs)
