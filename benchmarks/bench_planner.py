@@ -49,7 +49,7 @@ def main() -> None:
             solver = planner._solver
             orig = solver.solve
 
-            def recording(x0, X, U, P, q, _orig=orig):
+            def recording(x0, X, U, P, q, _orig=orig, captured=captured):
                 captured.append((x0.copy(), X.copy(), U.copy(), P.copy(), q.copy()))
                 return _orig(x0, X, U, P, q)
 

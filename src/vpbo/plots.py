@@ -19,9 +19,40 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
+from .errors import ConfigError
+
 if TYPE_CHECKING:
     from .raceline import Raceline
     from .track import Track
+
+
+def image_format(path: str | os.PathLike[str]) -> str:
+    """The image format named by a file's suffix.
+
+    Parameters
+    ----------
+    path
+        Image file name.
+
+    Returns
+    -------
+    str
+        Format name for ``savefig`` (``"png"``, ``"pdf"``, ``"svg"``, ...).
+
+    Raises
+    ------
+    ConfigError
+        If the suffix names no format matplotlib can write.
+    """
+    p = Path(path)
+    fmt = p.suffix.lstrip(".").lower()
+    supported = FigureCanvasAgg(Figure()).get_supported_filetypes()
+    if fmt not in supported:
+        raise ConfigError(
+            f"{p}: unknown image type {p.suffix!r} (use one of "
+            f"{', '.join('.' + k for k in sorted(supported))})"
+        )
+    return fmt
 
 
 def _new_axes(figsize: tuple[float, float] = (6.4, 4.8)) -> Axes:
@@ -126,9 +157,14 @@ def save_raceline_figure(
         The track it belongs to.
     path
         Image file; its suffix picks the format (``.png``, ``.pdf``,
-        ``.svg``). Written atomically; parent directories are created.
+        ``.svg``, ...). Written atomically; parent directories are created.
     dpi
         Resolution of raster formats [dots per inch].
+
+    Raises
+    ------
+    ConfigError
+        If the suffix names no image format matplotlib can write.
     """
     fig = Figure(figsize=(7.5, 9.0), layout="constrained")
     FigureCanvasAgg(fig)
@@ -136,14 +172,15 @@ def save_raceline_figure(
     plot_raceline(raceline, track, ax_map)
     plot_speed_profile(raceline, ax_speed)
     p = Path(path)
+    fmt = image_format(p)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fmt = p.suffix.lstrip(".").lower() or "png"
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".{fmt}", dir=p.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
             fig.savefig(fh, format=fmt, dpi=dpi)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)
         os.replace(tmp, p)
     except BaseException:
         try:

@@ -348,7 +348,9 @@ def run_race(
             if st.vx < config.stall_speed and st.t > 1.0:
                 stall_since = st.t if stall_since is None else stall_since
                 if st.t - stall_since >= config.stall_time:
-                    event, failure = f"stall: speed below {config.stall_speed} m/s for {config.stall_time} s at t={st.t:.2f} s", "stall"
+                    event = (f"stall: speed below {config.stall_speed} m/s for "
+                             f"{config.stall_time} s at t={st.t:.2f} s")
+                    failure = "stall"
                     break
             else:
                 stall_since = None

@@ -86,6 +86,10 @@ CSV_HEADER = "# s;x;y;psi;kappa;vx;ax"
 """Header line of the F1TENTH raceline CSV written by :meth:`Raceline.to_csv`."""
 
 
+_QP_SPACING = 0.5
+"""Default station spacing of the minimum-curvature QPs [m]."""
+_QP_REGULARIZATION = 1e-6
+"""Default relative weight of the offset penalty in the minimum-curvature QPs [-]."""
 _BOUND_BUFFER = 1e-3
 """Distance [m] by which the station bounds start inside the true bounds."""
 _BOUND_TOL = 1e-4
@@ -415,8 +419,8 @@ def min_curvature_offsets(
     iterations: int = 3,
     *,
     vehicle_width: float = VehicleParams().width,
-    qp_spacing: float = 0.5,
-    regularization: float = 1e-6,
+    qp_spacing: float = _QP_SPACING,
+    regularization: float = _QP_REGULARIZATION,
 ) -> np.ndarray:
     """Lateral offsets of the minimum-curvature line from the centerline.
 
@@ -793,8 +797,11 @@ def compute_raceline(
         raise ConfigError(f"friction_scale must be in (0, 1], got {friction_scale}")
     center = track.centerline
     if kind == "mincurv":
-        line, _ = _min_curvature_line(track, margin, iterations, vehicle.width, 0.5, 1e-6)
-        points = np.asarray(line.xy)
+        line, _ = _min_curvature_line(
+            track, margin, iterations, vehicle.width, _QP_SPACING, _QP_REGULARIZATION
+        )
+        n_dense = max(4 * len(line.s), int(math.ceil(line.length / spacing)))
+        points = line.position(np.arange(n_dense) * (line.length / n_dense))
     else:
         points = np.asarray(center.xy)
     curve = ClosedCurve.from_points(points, spacing=spacing)

@@ -1,7 +1,85 @@
-"""CLI commands (registered by :mod:`vpbo.cli`)."""
+"""``vpbo raceline``: the reference line of a track and its limit lap."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
-COMMANDS: list[click.Command] = []
+from ..plots import image_format, save_raceline_figure
+from ..raceline import compute_raceline
+from ..track import load_track
+from ..vehicle import VehicleParams
+
+
+@click.command("raceline")
+@click.argument("track")
+@click.option(
+    "--plot",
+    "plot_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write a figure (track map coloured by speed, speed over s); .png, .pdf or .svg.",
+)
+@click.option(
+    "--csv",
+    "csv_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write the line as F1TENTH raceline CSV (# s;x;y;psi;kappa;vx;ax).",
+)
+@click.option(
+    "--friction-scale",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Fraction of mu*g the velocity profile uses, in (0, 1]; 1.0 gives the vehicle limits.",
+)
+@click.option(
+    "--kind",
+    type=click.Choice(["mincurv", "centerline"]),
+    default="mincurv",
+    show_default=True,
+    help="Reference line: the minimum-curvature line or the centerline.",
+)
+@click.option(
+    "--vehicle",
+    "vehicle_spec",
+    default="f1tenth",
+    show_default=True,
+    help="Vehicle preset name, or a YAML file of overrides on the F1TENTH preset.",
+)
+def raceline(
+    track: str,
+    plot_path: Path | None,
+    csv_path: Path | None,
+    friction_scale: float,
+    kind: str,
+    vehicle_spec: str,
+) -> None:
+    """Compute the reference line of TRACK (a file or a built-in name) and its limit lap."""
+    if plot_path is not None:
+        image_format(plot_path)
+    t = load_track(track)
+    vehicle = VehicleParams.load(vehicle_spec)
+    line = compute_raceline(t, vehicle, kind=kind, friction_scale=friction_scale)
+    a_lat = friction_scale * vehicle.a_lat_max
+    click.echo(f"track:           {t.name} ({t.source})")
+    click.echo(f"centerline:      {t.length:.3f} m")
+    click.echo(f"reference line:  {kind}, {line.length:.3f} m")
+    click.echo(
+        f"friction scale:  {friction_scale:.2f} (lateral limit {a_lat:.2f} m/s^2, "
+        f"mu = {vehicle.mu:g})"
+    )
+    click.echo(f"limit lap time:  {line.lap_time:.3f} s")
+    click.echo(f"mean speed:      {line.mean_speed:.3f} m/s")
+    click.echo(f"max speed:       {line.max_speed:.3f} m/s")
+    if csv_path is not None:
+        line.to_csv(csv_path)
+        click.echo(f"csv:             {csv_path}")
+    if plot_path is not None:
+        save_raceline_figure(line, t, plot_path)
+        click.echo(f"plot:            {plot_path}")
+
+
+COMMANDS: list[click.Command] = [raceline]

@@ -1,0 +1,221 @@
+"""The VPMPCC / MPCC planner: generated code, cache, solvers, runtime behaviour."""
+
+from __future__ import annotations
+
+import os
+import stat
+import warnings
+
+import numpy as np
+import pytest
+
+from vpbo.controller import Observation
+from vpbo.errors import ParamsError
+from vpbo.planner import PlannerSpec, Theta, build_planner, codegen
+from vpbo.planner.ocp import GLOBAL_PARAMS, build_stage_functions
+from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
+from vpbo.raceline import compute_raceline
+from vpbo.track import Track, load_track
+from vpbo.vehicle import VehicleParams
+
+RADIUS = 5.0
+
+
+def _q(lay, **over: float) -> np.ndarray:
+    values = dict(q_v=0.3, gamma=6, q_con=3.9, q_lag=1, q_dv=19, q_ddelta=28, q_dvp=15.7, t_s=0.1,
+                  wheelbase=0.32, v_max=15, e_con_max=0.5, e_lag_max=0.5, a_y_max=7.0, slack_lin=100,
+                  slack_quad=1000, dsteer_max=0.32, dv_up=0.9, dv_down=0.8, reg=1e-6)
+    values.update(over)
+    return np.array([values[n] for n in GLOBAL_PARAMS])
+
+
+def _circle_problem(lay, n: int, v0: float = 4.0):
+    """A guess and references on a circle of radius RADIUS (x0 on the circle)."""
+    s = np.arange(n + 1) * v0 * 0.1
+    ang = s / RADIUS
+    X = np.zeros((lay.nx, n + 1))
+    X[0], X[1], X[2], X[3] = RADIUS * np.sin(ang), RADIUS - RADIUS * np.cos(ang), ang, s
+    X[4] = v0
+    X[5] = np.arctan(0.32 / RADIUS)
+    if lay.vp:
+        X[6] = v0
+    U = np.zeros((lay.nu, n))
+    U[0], U[1] = v0, np.arctan(0.32 / RADIUS)
+    if lay.vp:
+        U[2] = v0
+    P = np.zeros((9, n + 1))
+    P[0], P[1], P[2], P[3], P[4] = X[0], X[1], np.cos(ang), np.sin(ang), s
+    P[5], P[6], P[7], P[8] = 6.0, -0.3, 0.3, 1.0
+    return X[:, 0].copy(), X, U, P
+
+
+@pytest.fixture(scope="module")
+def compiled() -> codegen.StageFunctions:
+    return codegen.load_stage_functions("vpmpcc", True)
+
+
+@pytest.mark.codegen
+def test_generated_code_matches_casadi(compiled: codegen.StageFunctions) -> None:
+    assert compiled.compiled
+    stage, terminal, lay = build_stage_functions("vpmpcc", True)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x, u = rng.normal(size=lay.nx), rng.normal(size=lay.nu) * 0.3
+        p, q = rng.normal(size=lay.np_stage), np.abs(rng.normal(size=lay.nq)) + 0.1
+        a = np.asarray(compiled.stage(x, u, p, q)).ravel()
+        b = np.asarray(stage(x, u, p, q)).ravel()
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+        a = np.asarray(compiled.terminal(x, p, q)).ravel()
+        b = np.asarray(terminal(x, p, q)).ravel()
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.codegen
+def test_cache_hit_permissions_and_corrupt_entry_rebuilt(tmp_path) -> None:
+    first = codegen.load_stage_functions("mpcc", True, root=tmp_path)
+    assert first.compiled and first.compile_time > 0
+    assert stat.S_IMODE(os.stat(tmp_path).st_mode) == 0o700
+    again = codegen.load_stage_functions("mpcc", True, root=tmp_path)
+    assert again.compile_time == 0.0 and again.path == first.path
+    with open(first.path, "ab") as fh:
+        fh.write(b"tampered")
+    rebuilt = codegen.load_stage_functions("mpcc", True, root=tmp_path)
+    assert rebuilt.compile_time > 0
+    manifest = (first.path.parent / codegen.MANIFEST).read_text()
+    assert codegen._sha256(rebuilt.path) in manifest
+
+
+def test_missing_compiler_warns_and_runs_uncompiled(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(codegen, "find_compiler", lambda: None)
+    with pytest.warns(codegen.CompilerMissingWarning, match="no C compiler"):
+        funcs = codegen.load_stage_functions("vpmpcc", True)
+    assert not funcs.compiled
+    lay = funcs.layout
+    x0, X, U, P = _circle_problem(lay, 10)
+    res = QpSolver(funcs, 10, _bounds(lay)).solve(x0, X, U, P, _q(lay))
+    assert res.success
+
+
+def _bounds(lay):
+    inf = np.inf
+    if lay.vp:
+        return np.array([0, -0.4, 0, 0, 0.0]), np.array([15, 0.4, 15, inf, inf])
+    return np.array([0, -0.4, 0, 0.0]), np.array([15, 0.4, inf, inf])
+
+
+@pytest.mark.parametrize("formulation", ["vpmpcc", "mpcc"])
+def test_converged_sqp_equals_ipopt(formulation: str) -> None:
+    funcs = codegen.load_stage_functions(formulation, True, compile=False)
+    lay, n = funcs.layout, 15
+    x0, X, U, P = _circle_problem(lay, n)
+    q = _q(lay)
+    sqp = QpSolver(funcs, n, _bounds(lay), max_iter=50, tol=1e-9).solve(x0, X, U, P, q)
+    ref = IpoptSolver(formulation, True, n, _bounds(lay)).solve(x0, X, U, P, q)
+    assert sqp.success and ref.success
+    np.testing.assert_allclose(sqp.U[: lay.n_in], ref.U[: lay.n_in], atol=1e-4)
+    np.testing.assert_allclose(sqp.X, ref.X, atol=1e-4)
+
+
+def test_circle_plan_steers_at_kinematic_angle() -> None:
+    """On a circle of radius R the planned steering is atan(L / R).
+
+    Tolerance: 7 % on the mean over the middle stages, 12 % per stage, since
+    the reference is linearised at the guess's arc lengths, not the plan's.
+    """
+    funcs = codegen.load_stage_functions("vpmpcc", True, compile=False)
+    lay, n = funcs.layout, 20
+    x0, X, U, P = _circle_problem(lay, n)
+    res = QpSolver(funcs, n, _bounds(lay), max_iter=30).solve(x0, X, U, P, _q(lay))
+    expected = np.arctan(0.32 / RADIUS)
+    assert abs(np.mean(res.U[1, 3:15]) - expected) < 0.07 * expected
+    assert np.all(np.abs(res.U[1, 3:15] - expected) < 0.12 * expected)
+    assert np.all(res.U[0] <= 15.0 + 1e-6) and np.all(res.U[3:] >= -1e-6)
+
+
+def test_friction_limit_caps_planned_lateral_acceleration() -> None:
+    funcs = codegen.load_stage_functions("vpmpcc", True, compile=False)
+    lay, n = funcs.layout, 20
+    x0, X, U, P = _circle_problem(lay, n, v0=6.0)
+    q = _q(lay, q_v=0.0, gamma=10.0, a_y_max=4.0, dv_up=5.0)
+    res = QpSolver(funcs, n, _bounds(lay), max_iter=40).solve(x0, X, U, P, q)
+    a_y = res.U[0] ** 2 * np.tan(res.U[1]) / 0.32
+    assert np.max(np.abs(a_y)) < 4.0 * 1.05
+
+
+@pytest.fixture(scope="module")
+def oval_setup():
+    track = load_track("oval")
+    return track, compute_raceline(track, VehicleParams(), friction_scale=0.85, margin=0.3)
+
+
+def test_new_theta_never_rebuilds_same_horizon(oval_setup) -> None:
+    _, ref = oval_setup
+    planner = build_planner(ref, Theta(N_p=12), PlannerSpec(), compile=False)
+    solver = planner._solver
+    planner.set_theta(Theta(N_p=12, q_con=8.0, xi=0.2))
+    assert planner._solver is solver
+    planner.set_theta(Theta(N_p=14))
+    assert planner._solver is not solver and planner.horizon == 14
+
+
+def test_failed_solves_fall_back_then_brake(oval_setup, monkeypatch: pytest.MonkeyPatch) -> None:
+    _, ref = oval_setup
+    spec = PlannerSpec(max_failures=3)
+    planner = build_planner(ref, Theta(N_p=12), spec, compile=False)
+    p = ref.curve.position(0.0)
+    obs = Observation(t=0.0, x=float(p[0]), y=float(p[1]), psi=float(ref.curve.heading(0.0)), vx=4.0)
+    planner.reset(obs)
+    good = planner.step(obs)
+    assert not good.fallback and np.isfinite(good.command.v)
+    nan_result = SolveResult(np.full((7, 13), np.nan), np.full((5, 12), np.nan), np.nan, False, "nan", 1, 0.0)
+    monkeypatch.setattr(planner._solver, "solve", lambda *a: nan_result)
+    outs = [planner.step(obs) for _ in range(4)]
+    assert all(o.fallback for o in outs)
+    assert all(np.isfinite(o.command.v) and np.isfinite(o.command.delta) for o in outs)
+    assert outs[-1].command.v == pytest.approx(spec.brake_speed_factor * 4.0)
+    assert planner.stats.failures == 4 and planner.stats.max_consecutive_failures == 4
+
+
+def test_theta_validation() -> None:
+    with pytest.raises(ParamsError, match="N_p"):
+        Theta(N_p=1)
+    with pytest.raises(ParamsError, match="xi"):
+        Theta(xi=1.5)
+    with pytest.raises(ParamsError, match="unknown parameter"):
+        Theta.from_dict({**Theta().as_dict(), "foo": 1})
+    with pytest.raises(ParamsError, match="missing parameter"):
+        Theta.from_dict({k: v for k, v in Theta().as_dict().items() if k != "gamma"})
+
+
+def test_closed_loop_oval_two_laps_clean(oval_setup) -> None:
+    from vpbo.params import default_params
+    from vpbo.race import RaceConfig, run_race
+    from vpbo.setup import make_controller, make_setup
+
+    track, _ = oval_setup
+    setup = make_setup(track, "vpmpcc")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        planner = make_controller(setup, default_params("vpmpcc").theta)
+    log = run_race(planner, setup.simulator(), track, setup.reference, RaceConfig(laps=2))
+    assert log.completed_laps == 2, log.event
+    s = log.summary()
+    assert s["fallbacks"] == 0
+    assert s["mean_lap_time"] > setup.limits.lap_time
+
+
+def test_seam_continuity_of_track_is_irrelevant_for_s(oval_setup) -> None:
+    """The planner's arc length stays unwrapped across the start/finish seam."""
+    from vpbo.planner.runtime import local_projection
+
+    _, ref = oval_setup
+    L = ref.length
+    p = ref.curve.position(0.2)
+    s = local_projection(ref.curve, np.asarray(p), L - 0.1)
+    assert s == pytest.approx(L + 0.2, abs=1e-3)
+
+
+def test_track_circle_fixture_is_valid() -> None:
+    ang = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    track = Track.from_arrays("circle", np.c_[8 * np.cos(ang), 8 * np.sin(ang)], 1.0, 1.0)
+    assert track.length == pytest.approx(2 * np.pi * 8, rel=1e-3)
