@@ -14,37 +14,51 @@ Main entry point: :func:`compute_raceline`, which returns a
 
 Notes
 -----
-**Minimum-curvature line.** The centerline is sampled at ``M_c`` evenly
-spaced stations (``qp_spacing``, 0.5 m by default). The candidate path is
-``p_j = r_j + alpha_j n_j`` (``r_j`` centerline point, ``n_j`` its left
-normal) and is read as a periodic cubic spline through the ``p_j`` with the
-centerline arc length as parameter, so that its first and second
-derivatives at the stations are linear in ``alpha`` (``p' = D1 p``,
-``p'' = D2 p``). The curvature ``kappa_j = (x'_j y''_j - y'_j x''_j) /
-|p'_j|^3`` is linearised around the current offsets ``alpha_k`` and the
-quadratic program::
+**Minimum-curvature line.** Each quadratic program (QP) works on a
+reference line sampled at ``n`` stations evenly spaced in its own arc
+length (``h`` about 0.5 m): points ``r_j``, unit tangents ``t_j`` and left
+normals ``n_j``. The candidate line is ``p_j = r_j + alpha_j n_j``, read as
+a periodic cubic spline through the ``p_j``, so its second derivatives at
+the stations are linear in the offsets, ``p'' = M p`` with ``M = 6 / h^2 *
+T^-1 D`` (``T`` the periodic tridiagonal ``(1, 4, 1)``, ``D`` the periodic
+second difference). As in Heilmeier et al. (2020), the curvature is
+linearised with the first derivative held at the reference
+line's unit tangent, ``kappa_j ~ t_j x (M p)_j``, which is affine in
+``alpha``; the QP is::
 
-    minimise   sum_j (kappa_j(alpha_k) + J_j (alpha - alpha_k))^2
-                   + lam * |alpha - alpha_k|^2
-    subject to -w_right_j + c <= alpha_j <= w_left_j - c,
-               c = vehicle_width / 2 + margin
+    minimise   sum_j kappa_j(alpha)^2 + lam |alpha|^2
+    subject to lb_j <= alpha_j <= ub_j
 
-is solved ``iterations`` times, each time re-linearised around the new
-line. The first solve, linearised around the centerline, is Heilmeier's
-original problem (there ``|p'| = 1`` and only ``p''`` depends on
-``alpha``); later solves use the full Jacobian of the curvature. Because
-the unknowns stay the offsets along the *original* centerline normals, the
-bounds of every solve are the track's, exactly. ``lam`` is a small
-Levenberg damping (relative to the curvature Jacobian) that keeps the
-problem strictly convex on straights, where the curvature does not depend
-on a uniform shift. Each problem is a bounded linear least-squares problem,
-solved exactly with :func:`scipy.optimize.lsq_linear` (bounded-variable
-least squares).
+with ``lam`` a tiny regularisation (1e-6 of the curvature terms) that makes
+the problem strictly convex on straights. The first QP is linearised
+around the centerline; each further one (``iterations``, 3 by default)
+around the previous solution, resampled at even arc length: Heilmeier's
+iterative variant. The bounds always refer to the *original* centerline:
+each station is projected onto it, ``(s_c, d_c)``, and ``lb_j =
+-w_right(s_c) + c - d_c``, ``ub_j = w_left(s_c) - c - d_c`` with ``c =
+vehicle_width / 2 + margin``. Moving along the station's normal shifts the
+projected offset by ``alpha cos(dpsi)``, ``dpsi`` the angle between the two
+normals, so these bounds are conservative. The QPs are dense and small
+(about 130 unknowns on a 65 m track) and solved exactly by CasADi's DAQP
+(dense active-set) interface.
 
-The offsets are then interpolated by a periodic cubic spline to the
-centerline's own nodes, clipped to the bounds there (the spline may
-overshoot a bound between stations by a few millimetres), and the line
-through the displaced nodes is resampled at even arc-length ``spacing``.
+The stations start 1 mm inside the bounds. The spline of the final
+stations is then sampled twice per centerline node and projected onto the
+centerline; where it overshoots a bound by more than 0.1 mm between
+stations, the station bounds nearby are tightened by 1.5 times the
+overshoot and the last QP is solved again (at most five times). The line
+is therefore never clipped, which would leave kinks, and stays within the
+bounds to 0.1 mm.
+
+Holding the tangent fixed neglects that an offset also stretches or
+shrinks the line: moving by ``alpha`` toward the centre of a corner of
+curvature ``kappa`` really raises the curvature by about ``kappa^2 alpha``,
+but the linearised curvature falls by that much. On the 1-5 m corner radii
+of F1TENTH tracks this is not small; the result is a line that cuts
+corners (shorter than the centerline, and faster) and has far less total
+squared curvature than the centerline, though its peak curvature can
+exceed the centerline's where a long constant-radius turn is cut (the
+``oval``).
 
 **Velocity profile.** See :func:`velocity_profile`.
 
@@ -67,7 +81,6 @@ from typing import TYPE_CHECKING, Any, Literal
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.interpolate import CubicSpline
 from scipy.linalg import circulant
 from scipy.ndimage import maximum_filter1d
 
@@ -774,8 +787,9 @@ def compute_raceline(
     spacing
         Node spacing of the returned line [m].
     iterations
-        Largest number of re-linearised quadratic programs of the
-        minimum-curvature line (see :func:`min_curvature_offsets`).
+        Number of quadratic programs of the minimum-curvature line, each
+        linearised around the previous solution (see
+        :func:`min_curvature_offsets`).
 
     Returns
     -------

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import click
 
-from ..plots import image_format, save_raceline_figure
 from ..raceline import compute_raceline
 from ..track import load_track
 from ..vehicle import VehicleParams
@@ -59,6 +58,8 @@ def raceline(
 ) -> None:
     """Compute the reference line of TRACK (a file or a built-in name) and its limit lap."""
     if plot_path is not None:
+        from ..plots import image_format
+
         image_format(plot_path)
     t = load_track(track)
     vehicle = VehicleParams.load(vehicle_spec)
@@ -78,6 +79,8 @@ def raceline(
         line.to_csv(csv_path)
         click.echo(f"csv:             {csv_path}")
     if plot_path is not None:
+        from ..plots import save_raceline_figure
+
         save_raceline_figure(line, t, plot_path)
         click.echo(f"plot:            {plot_path}")
 

@@ -1,0 +1,179 @@
+"""Benchmark of the Bayesian optimizer; prints one JSON document.
+
+Measured:
+
+* ``overhead``: wall time of one proposal (GP fit + acquisition) at 50, 100
+  and 200 observations in the paper's 9-D space, median over repeats
+  (target: <= 0.5 s at 200 on a 2-core machine);
+* ``hartmann6``: regret after 60 evaluations, BO against uniform random
+  search, over seeds (target: median BO regret <= 0.002);
+* ``failure_handling``: Hartmann-6 whose evaluations fail (value 5.0, above
+  every successful value) when ``x6 > 0.8``, the optimum lying 0.14 inside
+  the boundary: median regret of ``clip`` against ``raw``.
+
+Run ``python benchmarks/bench_optimizer.py [--seeds 5] [--budget 60] [--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from vpbo.optimizer import BayesianOptimizer, Dimension, OptimizerConfig, Space
+
+HARTMANN6_MIN = -3.32237
+_H6_A = np.array(
+    [
+        [10.0, 3.0, 17.0, 3.5, 1.7, 8.0],
+        [0.05, 10.0, 17.0, 0.1, 8.0, 14.0],
+        [3.0, 3.5, 1.7, 10.0, 17.0, 8.0],
+        [17.0, 8.0, 0.05, 10.0, 0.1, 14.0],
+    ]
+)
+_H6_P = 1e-4 * np.array(
+    [
+        [1312, 1696, 5569, 124, 8283, 5886],
+        [2329, 4135, 8307, 3736, 1004, 9991],
+        [2348, 1451, 3522, 2883, 3047, 6650],
+        [4047, 8828, 8732, 5743, 1091, 381],
+    ]
+)
+_H6_ALPHA = np.array([1.0, 1.2, 3.0, 3.2])
+
+
+def hartmann6(x: np.ndarray) -> float:
+    """Hartmann-6 on [0, 1]^6; global minimum -3.32237."""
+    x = np.asarray(x, dtype=float)
+    return -float(_H6_ALPHA @ np.exp(-(_H6_A * (x - _H6_P) ** 2).sum(axis=1)))
+
+
+def unit_space(d: int) -> Space:
+    return Space(tuple(Dimension(f"x{i + 1}", 0.0, 1.0) for i in range(d)))
+
+
+def run_bo(
+    f: Callable[[np.ndarray], tuple[float, bool]],
+    space: Space,
+    config: OptimizerConfig,
+    budget: int,
+) -> tuple[float, list[float]]:
+    """Best successful value after ``budget`` evaluations, and ask times [s]."""
+    opt = BayesianOptimizer(space, config)
+    times = []
+    for i in range(budget):
+        t0 = time.perf_counter()
+        (x,) = opt.ask()
+        if i >= config.n_initial:
+            times.append(time.perf_counter() - t0)
+        y, failed = f(x)
+        opt.tell(x, y, failed=failed)
+    return opt.best[1], times
+
+
+def overhead(n_obs: int, repeats: int) -> dict[str, float]:
+    """Median fit, acquisition and total proposal time at ``n_obs`` points."""
+    space = Space.paper_default()
+    rng = np.random.default_rng(12345)
+    U = rng.random((n_obs, space.ndim))
+    y = np.sum((U - 0.3) ** 2, axis=1) + 0.3 * np.sin(7.0 * U).sum(axis=1)
+    X = space.from_unit(U)
+    fit, total = [], []
+    for r in range(repeats):
+        opt = BayesianOptimizer.from_observations(space, OptimizerConfig(seed=r), X, y)
+        t0 = time.perf_counter()
+        opt.predict(X[:1])
+        t1 = time.perf_counter()
+        fit.append(t1 - t0)
+        opt2 = BayesianOptimizer.from_observations(space, OptimizerConfig(seed=r), X, y)
+        t2 = time.perf_counter()
+        opt2.ask()
+        total.append(time.perf_counter() - t2)
+    f, t = statistics.median(fit), statistics.median(total)
+    return {"fit_s": round(f, 4), "acquisition_s": round(max(t - f, 0.0), 4), "total_s": round(t, 4)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--budget", type=int, default=60)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--quick", action="store_true", help="2 seeds, 3 repeats")
+    args = parser.parse_args(argv)
+    seeds = 2 if args.quick else args.seeds
+    repeats = 3 if args.quick else args.repeats
+    t_start = time.perf_counter()
+
+    out: dict[str, object] = {
+        "machine": {
+            "python": platform.python_version(),
+            "cpus": os.cpu_count(),
+            "load_avg_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
+        },
+        "config": OptimizerConfig().to_mapping(),
+    }
+
+    out["overhead_9d"] = {str(n): overhead(n, repeats) for n in (50, 100, 200)}
+    out["overhead_target_s_at_200"] = 0.5
+
+    space6 = unit_space(6)
+
+    def h6(x: np.ndarray) -> tuple[float, bool]:
+        return hartmann6(x), False
+
+    bo_regret, rs_regret, ask_times = [], [], []
+    for s in range(seeds):
+        best, times = run_bo(h6, space6, OptimizerConfig(seed=s), args.budget)
+        bo_regret.append(best - HARTMANN6_MIN)
+        ask_times.extend(times)
+        rng = np.random.default_rng(1000 + s)
+        rs = min(hartmann6(x) for x in rng.random((args.budget, 6)))
+        rs_regret.append(rs - HARTMANN6_MIN)
+    out["hartmann6"] = {
+        "budget": args.budget,
+        "seeds": list(range(seeds)),
+        "bo_regret": [round(r, 6) for r in bo_regret],
+        "bo_median_regret": round(statistics.median(bo_regret), 6),
+        "random_regret": [round(r, 6) for r in rs_regret],
+        "random_median_regret": round(statistics.median(rs_regret), 6),
+        "median_ask_s": round(statistics.median(ask_times), 4),
+        "target_median_regret": 0.002,
+    }
+
+    def h6_fail(x: np.ndarray) -> tuple[float, bool]:
+        if x[5] > 0.8:
+            return 5.0, True
+        return hartmann6(x), False
+
+    fh: dict[str, object] = {}
+    for mode in ("clip", "raw"):
+        regrets, n_failed = [], []
+        for s in range(seeds):
+            opt = BayesianOptimizer(space6, OptimizerConfig(seed=s, failure_handling=mode))
+            for _ in range(args.budget):
+                (x,) = opt.ask()
+                y, failed = h6_fail(x)
+                opt.tell(x, y, failed=failed)
+            regrets.append(opt.best[1] - HARTMANN6_MIN)
+            n_failed.append(int(opt.failed.sum()))
+        fh[mode] = {
+            "regret": [round(r, 6) for r in regrets],
+            "median_regret": round(statistics.median(regrets), 6),
+            "failed_evaluations": n_failed,
+        }
+    out["failure_handling_hartmann6"] = fh
+    out["wall_time_s"] = round(time.perf_counter() - t_start, 1)
+    json.dump(out, sys.stdout, indent=2)
+    sys.stdout.write("\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,71 @@
+"""`vpbo race` and params-file errors through the command line."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from vpbo import cli
+from vpbo.params import ParamsFile, default_params
+
+
+@pytest.fixture(scope="module")
+def runner() -> CliRunner:
+    cli._register()
+    return CliRunner()
+
+
+def test_race_writes_summary_log_and_figures(runner: CliRunner, tmp_path) -> None:
+    res = runner.invoke(cli.cli, ["race", "--laps", "1", "--out", str(tmp_path), "--plot"])
+    assert res.exit_code == 0, res.output
+    assert "vehicle limits" in res.output and "1/1" in res.output
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["summary"]["laps_completed"] == 1
+    for name in ("log.csv", "trajectory.png", "speed.png", "solve_time.png"):
+        assert (tmp_path / name).stat().st_size > 0
+
+
+def test_params_round_trip(tmp_path) -> None:
+    p = default_params("vpmpcc")
+    p.save(tmp_path / "best.json")
+    assert ParamsFile.load(tmp_path / "best.json").theta == p.theta
+
+
+@pytest.mark.parametrize(
+    "mutate, phrase",
+    [
+        (lambda d: d["theta"].pop("gamma"), "missing parameter 'gamma'"),
+        (lambda d: d["theta"].update(extra=1.0), "unknown parameter 'extra'"),
+        (lambda d: d["theta"].update(q_con=99.0), "q_con = 99.0 is outside"),
+        (lambda d: d.update(planner="pid"), "planner must be one of"),
+        (lambda d: d.pop("theta"), "missing key 'theta'"),
+    ],
+)
+def test_bad_params_file_one_line_error(runner: CliRunner, tmp_path, mutate, phrase: str) -> None:
+    data = json.loads(default_params("vpmpcc").to_json())
+    mutate(data)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(data))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("earlier result")
+    res = runner.invoke(cli.cli, ["race", "--params", str(path), "--laps", "1", "--out", str(out)])
+    assert res.exit_code == 2
+    lines = [line for line in res.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("vpbo: error:") and phrase in lines[0]
+    assert str(path) in lines[0]
+    assert (out / "keep.txt").read_text() == "earlier result"
+
+
+def test_corrupt_params_json(runner: CliRunner, tmp_path) -> None:
+    path = tmp_path / "best.json"
+    path.write_text('{"planner": "vpmpcc", "theta": {')
+    res = runner.invoke(cli.cli, ["race", "--params", str(path)])
+    assert res.exit_code == 2 and "not valid JSON" in res.output
+
+
+def test_unknown_track(runner: CliRunner) -> None:
+    res = runner.invoke(cli.cli, ["race", "--track", "no_such_track", "--laps", "1"])
+    assert res.exit_code == 2 and "vpbo: error:" in res.output
