@@ -17,7 +17,7 @@ The pipeline in a notebook::
 
 from __future__ import annotations
 
-from .controller import Command, ControlOutput, Controller, Observation
+from .controller import Command, Controller, ControlOutput, Observation
 from .errors import ConfigError, ParamsError, TrackError, VpboError
 from .params import ParamsFile, default_params
 from .planner import PlannerSpec, Theta, build_planner

@@ -111,6 +111,10 @@ _BOUND_SHRINK = 1.5
 """Factor on the overshoot by which the station bounds are tightened [-]."""
 _BOUND_REFINEMENTS = 5
 """Largest number of re-solves with tightened station bounds."""
+_SEAM_TOL = 1e-9
+"""Change of the seam speed [m/s] between laps below which a closed pass has converged."""
+_SEAM_LAPS = 30
+"""Largest number of laps of each pass of a closed velocity profile."""
 
 
 def _periodic_interp(s_nodes: np.ndarray, values: np.ndarray, length: float, s: ArrayLike) -> np.ndarray:
@@ -708,13 +712,12 @@ def velocity_profile(
 
     if closed:
         u0 = u_cap[0]
-        for _ in range(30):
+        for _ in range(_SEAM_LAPS):
             uf = forward_lap(u0)
             change = abs(math.sqrt(uf[-1]) - math.sqrt(u0))
             u0 = uf[-1]
-            if change <= 1e-9:
+            if change <= _SEAM_TOL:
                 break
-        uf = forward_lap(u0)
     else:
         uf = forward_lap(min(v0 * v0, u_cap[0]))
 
@@ -727,14 +730,12 @@ def velocity_profile(
 
     if closed:
         u_end = uf[0]
-        for _ in range(30):
+        for _ in range(_SEAM_LAPS):
             ub = backward_lap(u_end)
             change = abs(math.sqrt(ub[0]) - math.sqrt(u_end))
             u_end = ub[0]
-            if change <= 1e-9:
+            if change <= _SEAM_TOL:
                 break
-        ub = backward_lap(u_end)
-        ub[-1] = ub[0]
     else:
         ub = backward_lap(uf[m - 1])[:m]
 
@@ -760,7 +761,7 @@ def compute_raceline(
     track: Track,
     vehicle: VehicleParams = VehicleParams(),  # noqa: B008
     *,
-    kind: str = "mincurv",
+    kind: RacelineKind = "mincurv",
     friction_scale: float = 1.0,
     margin: float = 0.1,
     spacing: float = 0.1,
