@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -63,6 +63,14 @@ class VtappParams:
         Factor on the RVP speed [-].
     understeer
         Add the steady-state understeer correction to the steering.
+    understeer_scale
+        Factor on the vehicle's understeer gradient in that correction [-].
+    slip_compensation
+        Measure the pursuit angle from the direction of travel of the rear
+        axle instead of the heading.
+    pose_preview
+        Time over which the pose is predicted (constant body velocity and
+        yaw rate) before the pursuit point is sought [s].
     search_step
         Arc-length step of the search for the pursuit point [m].
     projection_window
@@ -77,6 +85,9 @@ class VtappParams:
     speed_preview: float = 0.15
     speed_scale: float = 1.0
     understeer: bool = True
+    understeer_scale: float = 1.0
+    slip_compensation: bool = False
+    pose_preview: float = 0.0
     search_step: float = 0.05
     projection_window: float = 3.0
 
@@ -86,7 +97,8 @@ class VtappParams:
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ParamsError(f"VTAPP parameter {name}: must be positive and finite, got {value}")
-        for name in ("lookahead_base", "lookahead_gain", "speed_preview"):
+        for name in ("lookahead_base", "lookahead_gain", "speed_preview", "understeer_scale",
+                     "pose_preview"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ParamsError(f"VTAPP parameter {name}: must be >= 0 and finite, got {value}")
@@ -157,7 +169,8 @@ class Vtapp:
         self.reference = reference
         self.vehicle = vehicle
         self.params = VtappParams() if params is None else params
-        self._understeer = max(vehicle.understeer_gradient(), 0.0) if self.params.understeer else 0.0
+        gradient = max(vehicle.understeer_gradient(), 0.0) * self.params.understeer_scale
+        self._understeer = gradient if self.params.understeer else 0.0
         self._s_wrapped: float | None = None
         self._s_unwrapped = float("nan")
 
@@ -173,7 +186,7 @@ class Vtapp:
         t0 = time.perf_counter()
         s = self._track_progress(obs)
         speed = math.hypot(obs.vx, obs.vy)
-        point = self.pursuit_point(obs, speed, s)
+        point = self.pursuit_point(self.predict(obs, self.params.pose_preview), speed, s)
         delta = self.steering(point.curvature, speed)
         v_cmd = self.speed_command(s, speed)
         return ControlOutput(
@@ -206,6 +219,21 @@ class Vtapp:
         v_ref = float(self.reference.speed(s_ahead))
         return self.params.speed_scale * v_ref
 
+    @staticmethod
+    def predict(obs: Observation, horizon: float) -> Observation:
+        """The pose ``horizon`` [s] ahead at constant body velocity and yaw rate."""
+        if horizon <= 0.0:
+            return obs
+        x, y, psi = obs.x, obs.y, obs.psi
+        n = 4
+        dt = horizon / n
+        for _ in range(n):
+            mid = psi + 0.5 * obs.yaw_rate * dt
+            x += (obs.vx * math.cos(mid) - obs.vy * math.sin(mid)) * dt
+            y += (obs.vx * math.sin(mid) + obs.vy * math.cos(mid)) * dt
+            psi += obs.yaw_rate * dt
+        return replace(obs, t=obs.t + horizon, x=x, y=y, psi=psi)
+
     def pursuit_point(self, obs: Observation, speed: float, s_cg: float) -> PursuitPoint:
         """The pursuit point for the car at ``obs``.
 
@@ -226,6 +254,10 @@ class Vtapp:
         curve = self.reference.curve
         cos_psi, sin_psi = math.cos(obs.psi), math.sin(obs.psi)
         rear = np.array([obs.x - self.vehicle.l_r * cos_psi, obs.y - self.vehicle.l_r * sin_psi])
+        course = obs.psi
+        if p.slip_compensation and obs.vx > 0.5:
+            course += math.atan2(obs.vy - self.vehicle.l_r * obs.yaw_rate, obs.vx)
+        cos_c, sin_c = math.cos(course), math.sin(course)
         s_rear, d_rear = curve.project(rear, s_hint=np.array(s_cg - self.vehicle.l_r),
                                        window=p.projection_window)
         s_rear, d_rear = float(s_rear), float(d_rear)
@@ -248,8 +280,7 @@ class Vtapp:
         gx, gy = (float(c) for c in curve.position(s_goal))
         dx, dy = gx - float(rear[0]), gy - float(rear[1])
         distance = max(math.hypot(dx, dy), 1e-6)
-        # Angle of the pursuit point in the body frame.
-        alpha = math.atan2(-sin_psi * dx + cos_psi * dy, cos_psi * dx + sin_psi * dy)
+        alpha = math.atan2(-sin_c * dx + cos_c * dy, cos_c * dx + sin_c * dy)
         return PursuitPoint(
             s=float(curve.wrap(s_goal)), x=gx, y=gy, distance=distance, alpha=alpha,
             curvature=2.0 * math.sin(alpha) / distance,

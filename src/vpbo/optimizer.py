@@ -627,41 +627,50 @@ class _MaternLikelihood:
         self.n, self.d = X.shape
         self.y = y
         self.jitter = jitter
-        diff = X.T[:, :, None] - X.T[:, None, :]
-        self.D2 = (diff * diff).reshape(self.d, self.n * self.n)
+        self.rows, self.cols = np.tril_indices(self.n, -1)
+        diff = X[self.rows] - X[self.cols]
+        self.D2 = np.ascontiguousarray((diff * diff).T)  # (d, n(n-1)/2)
         self.diag = np.arange(self.n)
+        self.K = np.zeros((self.n, self.n), order="F")
 
     def __call__(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
         n, d = self.n, self.d
         c = math.exp(theta[0])
         inv_l2 = np.exp(-2.0 * theta[1 : 1 + d])
         w = math.exp(theta[1 + d])
-        a = np.sqrt(np.maximum(inv_l2 @ self.D2, 0.0)).reshape(n, n)
+        a = inv_l2 @ self.D2
+        np.maximum(a, 0.0, out=a)
+        np.sqrt(a, out=a)
         a *= _SQRT5
         e = np.exp(-a)
         p = 1.0 + a
-        Kf = (p + a * a / 3.0) * e
-        Kf *= c
-        K = Kf.copy()
-        K[self.diag, self.diag] += w + self.jitter
-        chol, info = dpotrf(K, lower=1, clean=1, overwrite_a=1)
+        m = a * a
+        m *= 1.0 / 3.0
+        m += p
+        m *= e
+        K = self.K
+        K[self.rows, self.cols] = m
+        K[self.diag, self.diag] = 1.0 + (w + self.jitter) / c
+        chol, info = dpotrf(K, lower=1, clean=0, overwrite_a=0)
         if info != 0:
             return 1e25, np.zeros_like(theta)
+        # chol factors K / c; rescale to the factor of c * K.
         alpha, _ = dpotrs(chol, self.y, lower=1)
-        log_det_half = float(np.log(np.diag(chol)).sum())
+        alpha /= c
+        log_det_half = float(np.log(np.diag(chol)).sum()) + 0.5 * n * theta[0]
         lml = -0.5 * float(self.y @ alpha) - log_det_half - n * _LOG_2PI_HALF
-        inv, info = dpotri(chol, lower=1)
+        inv, info = dpotri(chol, lower=1, overwrite_c=1)
         if info != 0:
             return 1e25, np.zeros_like(theta)
-        inv = inv + np.tril(inv, -1).T
-        W = np.outer(alpha, alpha)
-        W -= inv
+        inv /= c
+        w_pairs = alpha[self.rows] * alpha[self.cols] - inv[self.rows, self.cols]
+        w_diag = alpha * alpha - np.diag(inv)
         grad = np.empty_like(theta)
-        grad[0] = 0.5 * float(np.vdot(W, Kf))
+        grad[0] = c * (float(w_pairs @ m) + 0.5 * float(w_diag.sum()))
         p *= e
-        p *= W
-        grad[1 : 1 + d] = (0.5 * c * 5.0 / 3.0) * (self.D2 @ p.ravel()) * inv_l2
-        grad[1 + d] = 0.5 * w * float(np.trace(W))
+        p *= w_pairs
+        grad[1 : 1 + d] = (c * 5.0 / 3.0) * (self.D2 @ p) * inv_l2
+        grad[1 + d] = 0.5 * w * float(w_diag.sum())
         return -lml, -grad
 
 

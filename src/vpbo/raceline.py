@@ -503,6 +503,11 @@ def _min_curvature_line(
         The line, one node per QP station.
     offsets : numpy.ndarray
         (M,) its offsets [m] at the centerline nodes.
+
+    Notes
+    -----
+    Should the bounds still be overshot after the last re-solve, the
+    offsets are clipped to the bounds and the line rebuilt from them.
     """
     if not (math.isfinite(margin) and margin >= 0.0):
         raise ConfigError(f"margin must be >= 0 and finite, got {margin}")
@@ -542,7 +547,9 @@ def _min_curvature_line(
             break
         spread = maximum_filter1d(np.maximum(over, 0.0), size=window, mode="wrap")
         corridor = _Corridor(track, clear, corridor.extra + _BOUND_SHRINK * spread)
-    return line, np.clip(offsets, lb_fine, ub_fine)
+    offsets = np.clip(offsets, lb_fine, ub_fine)
+    line = ClosedCurve.from_points(center.to_cartesian(center.s, offsets), qp_spacing)
+    return line, offsets
 
 
 # --------------------------------------------------------------------------

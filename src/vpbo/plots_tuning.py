@@ -1,0 +1,136 @@
+"""Figures of a tuning run.
+
+Like :mod:`vpbo.plots`, every function draws onto a matplotlib ``Axes`` it
+is given (or a new one) with the object-oriented API, so nothing touches
+pyplot's global state or needs a display.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .optimizer import convergence_iteration
+from .plots import image_format
+
+if TYPE_CHECKING:
+    from .tuning import TuningResult
+
+__all__ = ["best_so_far", "plot_convergence", "save_convergence_figure"]
+
+
+def best_so_far(J: np.ndarray, failed: np.ndarray) -> np.ndarray:
+    """Running minimum of the successful values.
+
+    Parameters
+    ----------
+    J
+        Objective values in evaluation order, shape ``(n,)`` [s].
+    failed
+        Failure flags, shape ``(n,)``.
+
+    Returns
+    -------
+    Shape ``(n,)``: the lowest successful ``J`` up to each evaluation, ``nan``
+    before the first success.
+    """
+    y = np.where(np.asarray(failed, dtype=bool), np.inf, np.asarray(J, dtype=float))
+    run = np.minimum.accumulate(y) if y.size else y
+    return np.where(np.isfinite(run), run, np.nan)
+
+
+def plot_convergence(
+    J: np.ndarray, failed: np.ndarray, ax: Axes | None = None, title: str | None = None
+) -> Axes:
+    """Draw ``J`` per evaluation and the best successful value so far.
+
+    Parameters
+    ----------
+    J
+        Objective values in evaluation order, shape ``(n,)`` [s].
+    failed
+        Failure flags, shape ``(n,)``; failed evaluations are drawn as crosses
+        at their recorded value (``J_fail``).
+    ax
+        Axes to draw onto; a new figure is made when ``None``.
+    title
+        Axes title.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes: iteration (1-based) against J [s], with the convergence
+        iteration (last improvement of the best value) marked.
+    """
+    if ax is None:
+        fig = Figure(figsize=(7.0, 4.2), layout="constrained")
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+    J = np.asarray(J, dtype=float)
+    failed = np.asarray(failed, dtype=bool)
+    it = np.arange(1, J.size + 1)
+    ok = ~failed
+    if ok.any():
+        ax.plot(it[ok], J[ok], "o", color="tab:blue", markersize=4, label="J (successful)")
+    if failed.any():
+        ax.plot(it[failed], J[failed], "x", color="tab:red", markersize=5, label="failed (J_fail)")
+    best = best_so_far(J, failed)
+    if np.isfinite(best).any():
+        ax.step(it, best, where="post", color="black", linewidth=1.5, label="best so far")
+        conv = convergence_iteration(np.where(failed, np.inf, J))
+        if conv > 0:
+            ax.axvline(conv, color="gray", linestyle="--", linewidth=1.0,
+                       label=f"convergence iteration {conv}")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("J [s]")
+    if J.size:
+        ax.set_xlim(0.5, J.size + 0.5)
+    ax.grid(True, alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize="small")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def save_convergence_figure(result: TuningResult, path: str | os.PathLike[str], dpi: int = 120) -> None:
+    """Write the convergence figure of a tuning run.
+
+    Parameters
+    ----------
+    result
+        The run.
+    path
+        Image file; the suffix picks the format. Written atomically.
+    dpi
+        Resolution of raster formats [dots per inch].
+    """
+    fig = Figure(figsize=(7.0, 4.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    title = f"{result.planner} on {result.track}, objective {result.objective}"
+    plot_convergence(result.J, result.failed, ax, title)
+    p = Path(path)
+    fmt = image_format(p)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".{fmt}", dir=p.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fig.savefig(fh, format=fmt, dpi=dpi)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
