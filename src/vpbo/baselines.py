@@ -6,29 +6,34 @@ with speed, and tracks the reference velocity profile (RVP) of that line.
 
 Notes
 -----
-**Steering.** The pursuit point is the first point of the reference line,
-ahead of the rear axle's projection, at the Euclidean look-ahead distance
-``L_d = clip(l0 + k_v v, L_min, L_max)`` from the rear axle (rear axle =
-CG - l_r (cos psi, sin psi)). With ``alpha`` the angle from the car's heading
-to that point and ``l`` its distance (``l = L_d`` except when the car is
-farther than ``L_d`` from the line, see below), the circle through the rear
-axle, tangent to the heading and through the pursuit point, has curvature
-``kappa = 2 sin(alpha) / l`` and the kinematic bicycle steers
-``delta_kin = atan(L kappa)`` (``L`` wheelbase). On top of it the linear
-steady-state understeer correction ``K_us v^2 kappa = K_us v^2
-tan(delta_kin) / L`` is added (``K_us`` the vehicle's understeer gradient,
-clipped at zero), and the sum is clipped to the steering limit. When the
-car is farther than ``L_d`` from the line, no point ahead lies at distance
-``L_d`` and the pursuit point is the line point an arc length ``L_d`` ahead
-of the projection.
+**Steering.** The pose of the car is first predicted ``pose_preview``
+seconds ahead at its current body velocity and yaw rate, which offsets the
+lag of the steering servo. From the rear axle of that pose (rear axle = CG -
+l_r (cos psi, sin psi)) the pursuit point is the first point of the
+reference line, ahead of the rear axle's projection, at the Euclidean
+look-ahead distance ``L_d = clip(l0 + k_v v, L_min, L_max)`` (``v`` the
+measured speed). With ``alpha`` the angle from the heading to that point and
+``l`` its distance, the circle through the rear axle, tangent to the heading
+and through the pursuit point, has curvature ``kappa = 2 sin(alpha) / l``
+and the kinematic bicycle steers ``delta_kin = atan(L kappa)`` (``L``
+wheelbase). The linear steady-state understeer correction ``K_us v^2 kappa
+= K_us v^2 tan(delta_kin) / L`` is added (``K_us`` the vehicle's
+understeer gradient, clipped at zero), and the sum is clipped to
+``±steer_max``. When the rear axle is farther than ``L_d`` from the line no
+point ahead lies at that distance; the pursuit point is then the line point
+an arc length ``L_d`` ahead of the projection, and ``l`` its actual
+distance.
 
 **Speed.** The commanded speed is ``speed_scale`` times the RVP at the arc
-length ``s + v t_preview`` ahead of the car's projection, so that braking
-starts early enough for the lag of the speed servo.
+length ``s + v t_preview`` ahead of the CG's projection ``s``; with
+``t_preview`` near the time constant of the speed servo, the servo's
+acceleration request follows the profile's and braking starts in time.
+``speed_scale`` below one keeps a margin to the plant's grip, which the RVP
+uses up to its friction fraction with the full braking limit.
 
 **Progress.** The CG is projected onto the line with a local search around
 the previous projection; the reported arc length is unwrapped across the
-start/finish line from the projection at :meth:`Vtapp.reset`.
+start/finish line from the global projection at :meth:`Vtapp.reset`.
 """
 
 from __future__ import annotations
@@ -65,9 +70,6 @@ class VtappParams:
         Add the steady-state understeer correction to the steering.
     understeer_scale
         Factor on the vehicle's understeer gradient in that correction [-].
-    slip_compensation
-        Measure the pursuit angle from the direction of travel of the rear
-        axle instead of the heading.
     pose_preview
         Time over which the pose is predicted (constant body velocity and
         yaw rate) before the pursuit point is sought [s].
@@ -78,16 +80,15 @@ class VtappParams:
         length [m].
     """
 
-    lookahead_base: float = 0.5
-    lookahead_gain: float = 0.25
+    lookahead_base: float = 0.3
+    lookahead_gain: float = 0.1
     lookahead_min: float = 0.6
     lookahead_max: float = 3.0
     speed_preview: float = 0.15
-    speed_scale: float = 1.0
+    speed_scale: float = 0.9
     understeer: bool = True
     understeer_scale: float = 1.0
-    slip_compensation: bool = False
-    pose_preview: float = 0.0
+    pose_preview: float = 0.15
     search_step: float = 0.05
     projection_window: float = 3.0
 
@@ -186,7 +187,9 @@ class Vtapp:
         t0 = time.perf_counter()
         s = self._track_progress(obs)
         speed = math.hypot(obs.vx, obs.vy)
-        point = self.pursuit_point(self.predict(obs, self.params.pose_preview), speed, s)
+        horizon = self.params.pose_preview
+        hint = s + speed * horizon - self.vehicle.l_r
+        point = self.pursuit_point(self.predict(obs, horizon), speed, hint)
         delta = self.steering(point.curvature, speed)
         v_cmd = self.speed_command(s, speed)
         return ControlOutput(
@@ -221,7 +224,22 @@ class Vtapp:
 
     @staticmethod
     def predict(obs: Observation, horizon: float) -> Observation:
-        """The pose ``horizon`` [s] ahead at constant body velocity and yaw rate."""
+        """The state ``horizon`` [s] ahead at constant body velocity and yaw rate.
+
+        Parameters
+        ----------
+        obs
+            Measured state.
+        horizon
+            Prediction time [s]; ``obs`` itself is returned when it is not
+            positive.
+
+        Returns
+        -------
+        Observation
+            ``obs`` with time, position and yaw moved on (midpoint rule, four
+            steps).
+        """
         if horizon <= 0.0:
             return obs
         x, y, psi = obs.x, obs.y, obs.psi
@@ -234,17 +252,18 @@ class Vtapp:
             psi += obs.yaw_rate * dt
         return replace(obs, t=obs.t + horizon, x=x, y=y, psi=psi)
 
-    def pursuit_point(self, obs: Observation, speed: float, s_cg: float) -> PursuitPoint:
-        """The pursuit point for the car at ``obs``.
+    def pursuit_point(self, obs: Observation, speed: float, s_hint: float) -> PursuitPoint:
+        """The pursuit point for the car at pose ``obs``.
 
         Parameters
         ----------
         obs
-            Measured state (CG pose).
+            Pose of the car (CG position and heading).
         speed
             Speed that sets the look-ahead distance [m/s].
-        s_cg
-            Wrapped arc length of the CG's projection [m], the search hint.
+        s_hint
+            Arc length near the rear axle's projection [m], the centre of the
+            local projection search.
 
         Returns
         -------
@@ -254,11 +273,7 @@ class Vtapp:
         curve = self.reference.curve
         cos_psi, sin_psi = math.cos(obs.psi), math.sin(obs.psi)
         rear = np.array([obs.x - self.vehicle.l_r * cos_psi, obs.y - self.vehicle.l_r * sin_psi])
-        course = obs.psi
-        if p.slip_compensation and obs.vx > 0.5:
-            course += math.atan2(obs.vy - self.vehicle.l_r * obs.yaw_rate, obs.vx)
-        cos_c, sin_c = math.cos(course), math.sin(course)
-        s_rear, d_rear = curve.project(rear, s_hint=np.array(s_cg - self.vehicle.l_r),
+        s_rear, d_rear = curve.project(rear, s_hint=np.array(s_hint),
                                        window=p.projection_window)
         s_rear, d_rear = float(s_rear), float(d_rear)
         ld = p.lookahead(speed)
@@ -280,7 +295,7 @@ class Vtapp:
         gx, gy = (float(c) for c in curve.position(s_goal))
         dx, dy = gx - float(rear[0]), gy - float(rear[1])
         distance = max(math.hypot(dx, dy), 1e-6)
-        alpha = math.atan2(-sin_c * dx + cos_c * dy, cos_c * dx + sin_c * dy)
+        alpha = math.atan2(-sin_psi * dx + cos_psi * dy, cos_psi * dx + sin_psi * dy)
         return PursuitPoint(
             s=float(curve.wrap(s_goal)), x=gx, y=gy, distance=distance, alpha=alpha,
             curvature=2.0 * math.sin(alpha) / distance,
