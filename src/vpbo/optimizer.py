@@ -482,6 +482,7 @@ class OptimizerConfig:
     noise_bounds: tuple[float, float] = (1e-6, 1e-1)
     amplitude_bounds: tuple[float, float] = (1e-2, 1e2)
     blas_threads: int = 1
+    length_scale_prior: tuple[float, float] | None = (3.0, 6.0)
 
     def __post_init__(self) -> None:
         for name, minimum in (
@@ -623,10 +624,17 @@ class _MaternLikelihood:
     ``-GaussianProcessRegressor.log_marginal_likelihood(theta)``.
     """
 
-    def __init__(self, X: np.ndarray, y: np.ndarray, jitter: float) -> None:
+    def __init__(
+        self,
+        X: np.ndarray,
+        y: np.ndarray,
+        jitter: float,
+        length_scale_prior: tuple[float, float] | None = None,
+    ) -> None:
         self.n, self.d = X.shape
         self.y = y
         self.jitter = jitter
+        self.prior = length_scale_prior
         self.rows, self.cols = np.tril_indices(self.n, -1)
         diff = X[self.rows] - X[self.cols]
         self.D2 = np.ascontiguousarray((diff * diff).T)  # (d, n(n-1)/2)
@@ -671,6 +679,11 @@ class _MaternLikelihood:
         p *= w_pairs
         grad[1 : 1 + d] = (c * 5.0 / 3.0) * (self.D2 @ p) * inv_l2
         grad[1 + d] = 0.5 * w * float(w_diag.sum())
+        if self.prior is not None:
+            shape, rate = self.prior
+            t = theta[1 : 1 + d]
+            lml += float(((shape - 1.0) * t - rate * np.exp(t)).sum())
+            grad[1 : 1 + d] += (shape - 1.0) - rate * np.exp(t)
         return -lml, -grad
 
 
@@ -680,6 +693,7 @@ class _HyperFit:
 
     objective: _MaternLikelihood
     maxiter: int = 200
+    ftol: float = 1e-7
 
     def __call__(
         self, obj_func: Any, initial_theta: np.ndarray, bounds: np.ndarray
@@ -690,7 +704,7 @@ class _HyperFit:
             jac=True,
             method="L-BFGS-B",
             bounds=bounds,
-            options={"maxiter": self.maxiter},
+            options={"maxiter": self.maxiter, "ftol": self.ftol},
         )
         return np.asarray(res.x, dtype=float), float(res.fun)
 
@@ -1133,7 +1147,7 @@ class BayesianOptimizer:
         gpr = GaussianProcessRegressor(
             kernel=kernel,
             alpha=jitter,
-            optimizer=_HyperFit(_MaternLikelihood(U, ys, jitter)),
+            optimizer=_HyperFit(_MaternLikelihood(U, ys, jitter, cfg.length_scale_prior)),
             n_restarts_optimizer=cfg.n_restarts_optimizer,
             normalize_y=False,
             random_state=seed,

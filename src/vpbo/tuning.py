@@ -787,15 +787,19 @@ class TuningProblem:
         return Theta.from_dict(values, "θ")
 
     def point(self, theta: Theta) -> np.ndarray:
-        """The point of the space nearest to ``theta``, shape ``(d,)`` (clipped, snapped)."""
-        raw = []
+        """The point of the space nearest to ``theta``, shape ``(d,)``: values
+        clipped to the bounds, integer dimensions rounded onto their grid."""
+        out = []
         for dim in self.space.dims:
             v = float(getattr(theta, dim.name))
             if dim.name == "N_p" and not dim.integer:
                 v = (theta.N_p + 0.5) / self.setup.reference_length
-            raw.append(v)
-        U = self.space.to_unit(np.clip(np.array(raw), self.space.bounds[:, 0], self.space.bounds[:, 1]))
-        return self.space.from_unit(self.space.snap_unit(U[None, :]))[0]
+            v = min(max(v, dim.low), dim.high)
+            if dim.integer:
+                v = dim.low + dim.step * round((v - dim.low) / dim.step)
+                v = min(max(v, dim.low), dim.high)
+            out.append(v)
+        return np.array(out, dtype=float)
 
     def x_by_name(self, x: np.ndarray | Sequence[float]) -> dict[str, float]:
         """``x`` as ``{dimension name: value}`` (integer dimensions as ``int``)."""
@@ -1333,18 +1337,19 @@ class TuningStudy:
     ) -> None:
         self.setup = setup
         self.problem = TuningProblem.from_settings(setup, settings)
-        if settings.start_from_default:
-            x0 = self.problem.point(default_params(setup.controller).theta)
-            pts = (tuple(float(v) for v in x0),) + settings.optimizer.initial_points
-            settings = replace(settings, optimizer=replace(settings.optimizer, initial_points=pts))
         self.settings = settings
-        self.evaluator: Evaluator = evaluator if evaluator is not None else ClosedLoopEvaluator(self.problem)
-        self._warn = on_warning or (lambda msg: warnings.warn(msg, TuningLogWarning, stacklevel=3))
         self.track_name = setup.track.name
         self.planner = setup.controller
         self._settings_map = {
             "track": self.track_name, "planner": self.planner, "settings": settings.to_mapping(),
         }
+        optimizer_config = settings.optimizer
+        if settings.start_from_default:
+            x0 = self.problem.point(default_params(setup.controller).theta)
+            pts = (tuple(float(v) for v in x0),) + optimizer_config.initial_points
+            optimizer_config = replace(optimizer_config, initial_points=pts)
+        self.evaluator: Evaluator = evaluator if evaluator is not None else ClosedLoopEvaluator(self.problem)
+        self._warn = on_warning or (lambda msg: warnings.warn(msg, TuningLogWarning, stacklevel=3))
         self.settings_hash = _settings_digest(self.track_name, self.planner, self._settings_map["settings"])
         self.out_dir = None if out_dir is None else Path(out_dir)
         self._history: list[EvaluationRecord] = []
@@ -1355,7 +1360,7 @@ class TuningStudy:
         if self.out_dir is not None:
             self._open_dir(resume)
         self.optimizer = BayesianOptimizer.from_observations(
-            self.problem.space, settings.optimizer,
+            self.problem.space, optimizer_config,
             [self._x_vector(r) for r in self._history], [r.J for r in self._history],
             [r.failed for r in self._history],
         )
