@@ -79,25 +79,34 @@ def run_bo(
 
 
 def overhead(n_obs: int, repeats: int) -> dict[str, float]:
-    """Median fit, acquisition and total proposal time at ``n_obs`` points."""
+    """Median wall and CPU times of fit, acquisition and one proposal at
+    ``n_obs`` observations in the paper's 9-D space."""
     space = Space.paper_default()
     rng = np.random.default_rng(12345)
     U = rng.random((n_obs, space.ndim))
     y = np.sum((U - 0.3) ** 2, axis=1) + 0.3 * np.sin(7.0 * U).sum(axis=1)
     X = space.from_unit(U)
-    fit, total = [], []
+    wall_fit, wall_total, cpu_fit, cpu_total = [], [], [], []
     for r in range(repeats):
-        opt = BayesianOptimizer.from_observations(space, OptimizerConfig(seed=r), X, y)
-        t0 = time.perf_counter()
-        opt.predict(X[:1])
-        t1 = time.perf_counter()
-        fit.append(t1 - t0)
-        opt2 = BayesianOptimizer.from_observations(space, OptimizerConfig(seed=r), X, y)
-        t2 = time.perf_counter()
-        opt2.ask()
-        total.append(time.perf_counter() - t2)
-    f, t = statistics.median(fit), statistics.median(total)
-    return {"fit_s": round(f, 4), "acquisition_s": round(max(t - f, 0.0), 4), "total_s": round(t, 4)}
+        cfg = OptimizerConfig(seed=r)
+        opt = BayesianOptimizer.from_observations(space, cfg, X, y)
+        w0, c0 = time.perf_counter(), time.process_time()
+        opt.predict(X[:1])  # fits the GP (cached for the next ask)
+        wall_fit.append(time.perf_counter() - w0)
+        cpu_fit.append(time.process_time() - c0)
+        opt = BayesianOptimizer.from_observations(space, cfg, X, y)
+        w0, c0 = time.perf_counter(), time.process_time()
+        opt.ask()
+        wall_total.append(time.perf_counter() - w0)
+        cpu_total.append(time.process_time() - c0)
+    med = statistics.median
+    return {
+        "wall_total_s": round(med(wall_total), 4),
+        "wall_fit_s": round(med(wall_fit), 4),
+        "wall_acquisition_s": round(max(med(wall_total) - med(wall_fit), 0.0), 4),
+        "cpu_total_s": round(med(cpu_total), 4),
+        "cpu_fit_s": round(med(cpu_fit), 4),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -25,7 +25,9 @@ The paper's constants (``t_lb`` 17.6 s, ``D_lb`` 60 m, ``J_fail`` 17.6, and
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -52,8 +54,8 @@ PAPER_LIMIT_RATIO_T_LB = 1.108
 PAPER_RATIO_D_LB = 60.0 / 62.8
 """``D_lb / D_ref`` on the paper's track (about 0.955)."""
 
-PAPER_J_FAIL_RATIO = {"ablation1": 35.0 / 17.6}
-"""``J_fail / t_lb`` where the paper departs from ``J_fail = t_lb``."""
+PAPER_J_FAIL_RATIO: Mapping[str, float] = MappingProxyType({"ablation1": 35.0 / 17.6})
+"""``J_fail / t_lb`` where the paper departs from ``J_fail = t_lb`` (read-only)."""
 
 
 @dataclass(frozen=True)
@@ -121,9 +123,19 @@ class ObjectiveConfig:
     J_fail
         Objective value of a failed lap [s].
     alpha
-        Baseline weight on ``mean(|d|)`` [s/m]. The paper does not print its
-        value; 10 s/m makes a mean deviation of 0.1 m cost one second, of
-        the order of the lap-time differences between tuned planners.
+        Baseline weight on ``mean(|d|)`` [s/m]. The paper writes
+        ``mean(d)``; the absolute value keeps deviations to either side from
+        cancelling. The paper does not print the weight; 10 s/m makes a mean
+        deviation of 0.1 m cost one second, of the order of the lap-time
+        differences between tuned planners.
+
+    Notes
+    -----
+    With the paper's constants the baseline's ``J_fail`` (17.6) is below the
+    value of its own best lap (17.73 s plus the deviation term), so a failed
+    lap scores better than any successful lap slower than ``J_fail``; choose
+    ``J_fail`` above the expected lap times when the baseline is tuned on
+    its own.
     """
 
     kind: str = "ofr"
@@ -209,7 +221,7 @@ class ObjectiveConfig:
             "D_lb": PAPER_RATIO_D_LB * float(reference_length),
             "J_fail": t_lb * PAPER_J_FAIL_RATIO.get(str(kind), 1.0),
         }
-        unknown = sorted(set(overrides) - {f for f in cls.__dataclass_fields__})
+        unknown = sorted(set(overrides) - {f.name for f in fields(cls)})
         if unknown:
             raise ConfigError(f"objective: unknown setting {unknown[0]!r}")
         values.update(overrides)

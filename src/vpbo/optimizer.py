@@ -15,11 +15,14 @@ Inputs are mapped to the unit cube (log dimensions on a log scale, integer
 dimensions onto their grid), outputs are standardised to zero mean and unit
 variance. The surrogate is a scikit-learn ``GaussianProcessRegressor`` with
 the kernel ``ConstantKernel * Matern(nu=2.5, one length scale per dimension)
-+ WhiteKernel``; its hyperparameters are refitted by maximum marginal
-likelihood at every new observation, from the kernel's initial values and
-``n_restarts_optimizer`` seeded random restarts. The likelihood and its
-gradient are evaluated by a vectorised routine of this module (the same
-quantity scikit-learn computes, several times faster for ARD kernels).
++ WhiteKernel``; its hyperparameters are refitted at every new observation
+by maximising the marginal likelihood times a weak Gamma prior on the length
+scales (``length_scale_prior``; ``None`` gives plain maximum likelihood),
+from the kernel's initial values and ``n_restarts_optimizer`` seeded random
+restarts. The likelihood and its gradient are evaluated by a vectorised
+routine of this module (the quantity scikit-learn computes, about eight
+times faster for ARD kernels at 200 points), handed to scikit-learn as its
+``optimizer``. Predictions use the closed-form posterior of the fitted model.
 
 Acquisition
 -----------
@@ -49,7 +52,8 @@ Determinism
 All randomness is derived from ``config.seed`` and the counts of observations
 and pending points, never from hidden state, so
 :meth:`BayesianOptimizer.from_observations` rebuilds an optimizer whose next
-ask equals that of the uninterrupted one.
+ask equals that of the uninterrupted one. The expected-improvement target is
+the best fitted value (or the best lie of a pending point, if lower).
 """
 
 from __future__ import annotations
@@ -465,7 +469,22 @@ class OptimizerConfig:
     blas_threads
         BLAS threads used while fitting and proposing (``0`` leaves the
         process setting alone). The matrices are small, and one thread
-        avoids the large slow-downs of threaded BLAS on a busy machine.
+        avoids the large slow-downs of threaded BLAS on a busy machine; the
+        thread count also changes round-off, so keep it fixed for runs that
+        must reproduce each other.
+    length_scale_prior
+        ``(shape, rate)`` of a Gamma prior on every length scale (unit-cube
+        coordinates; mode ``(shape - 1) / rate``), making the fit a MAP
+        estimate; ``None`` for plain maximum likelihood. The default
+        ``(3, 6)`` (mode 1/3) stops early fits from declaring a dimension
+        irrelevant (length scale at its upper bound), after which expected
+        improvement would park that coordinate on a bound.
+
+    Notes
+    -----
+    With ``failure_handling="clip"`` and fewer than two successful
+    evaluations, the fit uses the values as told. While fewer than two
+    distinct fitted values exist, proposals continue the Sobol sequence.
     """
 
     n_initial: int = 10
@@ -522,6 +541,14 @@ class OptimizerConfig:
             if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
                 raise ConfigError(f"optimizer {name} must satisfy 0 < low < high, got {(lo, hi)}")
             object.__setattr__(self, name, (lo, hi))
+        if self.length_scale_prior is not None:
+            shape, rate = (float(v) for v in self.length_scale_prior)
+            if not (math.isfinite(shape) and math.isfinite(rate) and shape >= 1.0 and rate > 0.0):
+                raise ConfigError(
+                    "optimizer length_scale_prior must be (shape >= 1, rate > 0), "
+                    f"got {self.length_scale_prior!r}"
+                )
+            object.__setattr__(self, "length_scale_prior", (shape, rate))
 
     def to_mapping(self) -> dict[str, Any]:
         """Plain mapping accepted by :meth:`from_mapping` (JSON/YAML-ready)."""
@@ -530,6 +557,8 @@ class OptimizerConfig:
         data["length_scale_bounds"] = list(self.length_scale_bounds)
         data["noise_bounds"] = list(self.noise_bounds)
         data["amplitude_bounds"] = list(self.amplitude_bounds)
+        prior = self.length_scale_prior
+        data["length_scale_prior"] = None if prior is None else list(prior)
         return data
 
     @classmethod
@@ -620,8 +649,10 @@ class _MaternLikelihood:
 
     The parametrisation is scikit-learn's: ``theta = log([c, l_1..l_d, w])``
     for ``c * Matern(l) + WhiteKernel(w)`` with ``jitter`` added to the
-    diagonal, so the value equals
-    ``-GaussianProcessRegressor.log_marginal_likelihood(theta)``.
+    diagonal, so without a prior the value equals
+    ``-GaussianProcessRegressor.log_marginal_likelihood(theta)``. With
+    ``length_scale_prior = (k, beta)`` the negative log density of a
+    Gamma(k, beta) prior on each length scale is added (MAP estimation).
     """
 
     def __init__(
@@ -733,9 +764,19 @@ class _Posterior:
     ) -> _Posterior:
         K = amplitude * _matern52(_scaled_dist(X, X, length_scales))[0]
         K[np.diag_indices_from(K)] += noise + jitter
-        L = cholesky(K, lower=True, check_finite=False)
+        extra = 0.0
+        for _ in range(6):
+            try:
+                L = cholesky(K, lower=True, check_finite=False)
+                break
+            except np.linalg.LinAlgError:
+                step = max(extra * 10.0, 1e-8 * amplitude)
+                K[np.diag_indices_from(K)] += step - extra
+                extra = step
+        else:
+            raise np.linalg.LinAlgError("GP covariance is not positive definite")
         alpha = cho_solve((L, True), y, check_finite=False)
-        return cls(X, amplitude, length_scales, noise, jitter, L, alpha)
+        return cls(X, amplitude, length_scales, noise + extra, jitter, L, alpha)
 
     def condition(self, Xnew: np.ndarray, ynew: np.ndarray, y_old: np.ndarray) -> _Posterior:
         """Posterior with extra observations, same hyperparameters."""
@@ -1164,23 +1205,27 @@ class BayesianOptimizer:
         post = _Posterior.build(U, ys, amplitude, length_scales, noise, jitter)
         return _Model(post, ys, y_mean, y_std, gpr)
 
-    def _liar_posterior(self, model: _Model, batch: list[np.ndarray]) -> _Posterior:
+    def _liar_posterior(
+        self, model: _Model, batch: list[np.ndarray]
+    ) -> tuple[_Posterior, float]:
+        """Posterior with the pending points at their lies, and the incumbent."""
+        best = float(model.y_fit.min())
         pend = self._pending + batch
         if not pend:
-            return model.posterior
+            return model.posterior, best
         Up = self.space.to_unit(np.array(pend))
         if self.config.pending_strategy == "kriging_believer":
             lies = model.posterior.mean_var(Up)[0]
         else:
             fn = {"min": np.min, "mean": np.mean, "max": np.max}[self.config.liar]
             lies = np.full(len(pend), float(fn(model.y_fit)))
-        return model.posterior.condition(Up, lies, model.y_fit)
+        post = model.posterior.condition(Up, lies, model.y_fit)
+        return post, min(best, float(lies.min()))
 
     def _propose(
         self, model: _Model, batch: list[np.ndarray], index: int, taken: np.ndarray
     ) -> np.ndarray:
-        post = self._liar_posterior(model, batch)
-        best = float(model.y_fit.min())
+        post, best = self._liar_posterior(model, batch)
         xi = self.config.xi / model.y_std
         rng = _rng(self.config.seed, _STREAM_ACQ, index)
         cand = self._candidates(model, rng)

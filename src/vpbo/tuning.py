@@ -113,6 +113,7 @@ __all__ = [
     "TuningResult",
     "TuningSettings",
     "TuningStudy",
+    "process_pool",
     "read_log",
     "run_tuning",
     "score_race",
@@ -357,6 +358,11 @@ class SpaceSettings:
 _OBJECTIVE_FIELDS = tuple(f.name for f in fields(ObjectiveConfig))
 
 
+FAIL_FACTOR: float = 2.0
+"""Default J_fail as a multiple of the track-scaled paper value (see
+:meth:`TuningSettings.objective_config`)."""
+
+
 @dataclass(frozen=True)
 class TuningSettings:
     """Everything that defines a tuning run apart from the track and planner.
@@ -429,8 +435,19 @@ class TuningSettings:
         return out
 
     def objective_config(self, limit_lap_time: float, reference_length: float) -> ObjectiveConfig:
-        """The objective on a track with the given limits lap time [s] and ``D_ref`` [m]."""
-        return ObjectiveConfig.for_track(limit_lap_time, reference_length, **dict(self.objective))
+        """The objective on a track with the given limits lap time [s] and ``D_ref`` [m].
+
+        Unless the settings give ``J_fail``, it is :data:`FAIL_FACTOR` times the
+        scaled value (the paper's J_fail equals its t_lb, which ranks a failed lap
+        below clean laps only when clean laps are faster than t_lb; a planner
+        farther from the limits than the paper's would otherwise be tuned
+        towards crashes).
+        """
+        overrides = dict(self.objective)
+        config = ObjectiveConfig.for_track(limit_lap_time, reference_length, **overrides)
+        if "J_fail" not in overrides:
+            config = replace(config, J_fail=FAIL_FACTOR * config.J_fail)
+        return config
 
     def to_mapping(self) -> dict[str, Any]:
         """Plain mapping (the YAML layout) accepted by :meth:`from_mapping`."""
