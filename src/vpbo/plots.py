@@ -26,6 +26,35 @@ if TYPE_CHECKING:
     from .track import Track
 
 
+def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 150) -> None:
+    """Write ``fig`` to ``path`` atomically, in the format its suffix names.
+
+    Parent directories are created; the file gets mode 0644.
+
+    Raises
+    ------
+    ConfigError
+        If the suffix names no image format matplotlib can write.
+    """
+    p = Path(path)
+    fmt = image_format(p)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".{fmt}", dir=p.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fig.savefig(fh, format=fmt, dpi=dpi)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
 def image_format(path: str | os.PathLike[str]) -> str:
     """The image format named by a file's suffix.
 
@@ -171,20 +200,4 @@ def save_raceline_figure(
     ax_map, ax_speed = fig.subplots(2, 1, height_ratios=[2.6, 1.0])
     plot_raceline(raceline, track, ax_map)
     plot_speed_profile(raceline, ax_speed)
-    p = Path(path)
-    fmt = image_format(p)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".{fmt}", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format=fmt, dpi=dpi)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    save_figure(fig, path, dpi)

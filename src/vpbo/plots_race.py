@@ -1,25 +1,31 @@
-"""Figures of closed-loop runs: trajectory coloured by speed, speed over s, solve times, cost."""
+"""Figures of closed-loop runs: trajectory coloured by speed, speed over s, solve times, cost.
+
+Like :mod:`vpbo.plots`, nothing here touches pyplot's global state.
+"""
 
 from __future__ import annotations
 
 import os
 
-import matplotlib
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-
-from .race import RaceLog  # noqa: E402
-from .raceline import Raceline  # noqa: E402
-from .track import Track  # noqa: E402
+from .plots import save_figure
+from .race import RaceLog
+from .raceline import Raceline
+from .track import Track
 
 
-def _axes(ax: Axes | None, figsize: tuple[float, float] = (6.4, 4.8)) -> Axes:
-    if ax is None:
-        _, ax = plt.subplots(figsize=figsize)
-    return ax
+def _new_figure(figsize: tuple[float, float] = (7.0, 5.0)) -> Figure:
+    fig = Figure(figsize=figsize, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _axes(ax: Axes | None) -> Axes:
+    return _new_figure().add_subplot() if ax is None else ax
 
 
 def plot_trajectory(log: RaceLog, track: Track, ax: Axes | None = None, lap: int | None = None) -> Axes:
@@ -104,11 +110,9 @@ def save_race_figures(
     if np.isfinite(log.column("cost")).any():
         jobs.append(("cost.png", lambda ax: plot_cost(log, ax)))
     for name, draw in jobs:
-        fig, ax = plt.subplots(figsize=(7, 5))
-        draw(ax)
-        fig.tight_layout()
+        fig = _new_figure()
+        draw(fig.add_subplot())
         path = os.path.join(os.fspath(directory), name)
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        save_figure(fig, path, dpi=110)
         paths.append(path)
     return paths

@@ -8,8 +8,6 @@ pyplot's global state or needs a display.
 from __future__ import annotations
 
 import os
-import tempfile
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -18,7 +16,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .optimizer import convergence_iteration
-from .plots import image_format
+from .plots import save_figure
 
 if TYPE_CHECKING:
     from .tuning import TuningResult
@@ -117,20 +115,4 @@ def save_convergence_figure(result: TuningResult, path: str | os.PathLike[str], 
     ax = fig.add_subplot()
     title = f"{result.planner} on {result.track}, objective {result.objective}"
     plot_convergence(result.J, result.failed, ax, title)
-    p = Path(path)
-    fmt = image_format(p)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".{fmt}", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format=fmt, dpi=dpi)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    save_figure(fig, path, dpi)
