@@ -146,6 +146,52 @@ def _state_cost(x: ca.SX, p: ca.SX, q: ca.SX) -> ca.SX:
     return q[2] * (e_con / q[10]) ** 2 + q[3] * (e_lag / q[11]) ** 2
 
 
+def _stage(
+    lay: StageLayout, x: ca.SX, u: ca.SX, p: ca.SX, q: ca.SX
+) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+    """One stage of the OCP: ``(x_next, cost, h, lower, upper)``, the path constraints
+    ``lower <= h <= upper``."""
+    n_in = lay.n_in
+    (q_v, gamma, _qc, _ql, q_dv, q_dd, q_dvp, t_s, wheelbase, v_max, _ecm, _elm,
+     a_y_max, slack_lin, slack_quad, dsteer_max, dv_up, dv_down, reg) = ca.vertsplit(q)
+    v, delta = u[0], u[1]
+    vp = u[2] if lay.vp else u[0]
+    sig_c, sig_f = u[n_in], u[n_in + 1]
+    phi = x[2]
+    x_next = ca.vertcat(
+        x[0] + t_s * v * ca.cos(phi),
+        x[1] + t_s * v * ca.sin(phi),
+        phi + t_s * v * ca.tan(delta) / wheelbase,
+        x[3] + t_s * vp,
+        u[0:n_in],
+    )
+    du = u[0:n_in] - x[4:4 + n_in]
+    w_du = ca.vertcat(q_dv, q_dd, q_dvp) if lay.vp else ca.vertcat(q_dv, q_dd)
+    cost = (
+        _state_cost(x, p, q)
+        - gamma * vp / v_max * t_s
+        + p[8] * ca.sum1(w_du * du**2)
+        + slack_lin * (sig_c + sig_f) + slack_quad * (sig_c**2 + sig_f**2)
+        + reg * (ca.sumsqr(x) + ca.sumsqr(u))
+    )
+    if lay.vp:
+        cost = cost + q_v * (v - p[5]) ** 2
+    e_con, _ = _errors(x, p)
+    rows = [e_con + sig_c, e_con - sig_c, delta - x[5], v - x[4]]
+    lo = [p[6], -ca.inf, -dsteer_max, -dv_down]
+    hi = [ca.inf, p[7], dsteer_max, dv_up]
+    if lay.friction_aware:
+        a_y = v**2 * ca.tan(delta) / wheelbase
+        rows += [a_y - sig_f, a_y + sig_f]
+        lo += [-ca.inf, -a_y_max]
+        hi += [a_y_max, ca.inf]
+    return x_next, cost, ca.vertcat(*rows), ca.vertcat(*lo), ca.vertcat(*hi)
+
+
+def _terminal_cost(x: ca.SX, p: ca.SX, q: ca.SX) -> ca.SX:
+    return _state_cost(x, p, q) + q[GLOBAL_PARAMS.index("reg")] * ca.sumsqr(x)
+
+
 def build_stage_functions(formulation: str, friction_aware: bool) -> tuple[ca.Function, ca.Function, StageLayout]:
     """Build the stage and terminal functions of the OCP.
 
@@ -166,49 +212,12 @@ def build_stage_functions(formulation: str, friction_aware: bool) -> tuple[ca.Fu
         Sizes and packing of the outputs.
     """
     lay = StageLayout(formulation, friction_aware)
-    nx, nu, n_in = lay.nx, lay.nu, lay.n_in
+    nx, nu = lay.nx, lay.nu
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
     p = ca.SX.sym("p", lay.np_stage)
     q = ca.SX.sym("q", lay.nq)
-    (q_v, gamma, _qc, _ql, q_dv, q_dd, q_dvp, t_s, wheelbase, v_max, _ecm, _elm,
-     a_y_max, slack_lin, slack_quad, dsteer_max, dv_up, dv_down, reg) = ca.vertsplit(q)
-
-    v, delta = u[0], u[1]
-    vp = u[2] if lay.vp else u[0]
-    sig_c, sig_f = u[n_in], u[n_in + 1]
-    phi = x[2]
-    x_next = ca.vertcat(
-        x[0] + t_s * v * ca.cos(phi),
-        x[1] + t_s * v * ca.sin(phi),
-        phi + t_s * v * ca.tan(delta) / wheelbase,
-        x[3] + t_s * vp,
-        u[0:n_in],
-    )
-
-    u_prev = x[4:4 + n_in]
-    du = u[0:n_in] - u_prev
-    w_du = ca.vertcat(q_dv, q_dd, q_dvp)[0:n_in] if lay.vp else ca.vertcat(q_dv, q_dd)
-    cost = (
-        _state_cost(x, p, q)
-        - gamma * vp / v_max * t_s
-        + p[8] * ca.sum1(w_du * du**2)
-        + slack_lin * (sig_c + sig_f) + slack_quad * (sig_c**2 + sig_f**2)
-        + reg * (ca.sumsqr(x) + ca.sumsqr(u))
-    )
-    if lay.vp:
-        cost = cost + q_v * (v - p[5]) ** 2
-
-    e_con, _ = _errors(x, p)
-    rows = [e_con + sig_c, e_con - sig_c, delta - x[5], v - x[4]]
-    lo = [p[6], -ca.inf, -dsteer_max, -dv_down]
-    hi = [ca.inf, p[7], dsteer_max, dv_up]
-    if friction_aware:
-        a_y = v**2 * ca.tan(delta) / wheelbase
-        rows += [a_y - sig_f, a_y + sig_f]
-        lo += [-ca.inf, -a_y_max]
-        hi += [a_y_max, ca.inf]
-    h = ca.vertcat(*rows)
+    x_next, cost, h, lo, hi = _stage(lay, x, u, p, q)
 
     grad_x = ca.gradient(cost, x)
     grad_u = ca.gradient(cost, u)
@@ -218,12 +227,12 @@ def build_stage_functions(formulation: str, friction_aware: bool) -> tuple[ca.Fu
         "l": cost, "gx": grad_x, "gu": grad_u,
         "Q": hess[0:nx, 0:nx], "S": hess[nx:, 0:nx], "R": hess[nx:, nx:],
         "h": h, "C": ca.jacobian(h, x), "D": ca.jacobian(h, u),
-        "lh": ca.vertcat(*lo), "uh": ca.vertcat(*hi),
+        "lh": lo, "uh": hi,
     }
     out = ca.vertcat(*[ca.vec(ca.densify(packed[k])) for k in lay.blocks()])
     stage = ca.Function("vpbo_stage", [x, u, p, q], [out], ["x", "u", "p", "q"], ["out"])
 
-    cost_n = _state_cost(x, p, q) + reg * ca.sumsqr(x)
+    cost_n = _terminal_cost(x, p, q)
     out_n = ca.vertcat(cost_n, ca.gradient(cost_n, x), ca.vec(ca.densify(ca.hessian(cost_n, x)[0])))
     terminal = ca.Function("vpbo_terminal", [x, p, q], [out_n], ["x", "p", "q"], ["out"])
     return stage, terminal, lay
@@ -244,12 +253,10 @@ def build_nlp(
     A dict with keys ``x``, ``p``, ``f``, ``g``, ``lbg``, ``ubg`` and the layout.
     """
     lay = StageLayout(formulation, friction_aware)
-    nx, nu, n_in = lay.nx, lay.nu, lay.n_in
+    nx, nu = lay.nx, lay.nu
     P = ca.SX.sym("P", lay.np_stage, horizon + 1)
     q = ca.SX.sym("q", lay.nq)
     x0 = ca.SX.sym("x0", nx)
-    (q_v, gamma, _qc, _ql, q_dv, q_dd, q_dvp, t_s, wheelbase, v_max, _ecm, _elm,
-     a_y_max, slack_lin, slack_quad, dsteer_max, dv_up, dv_down, reg) = ca.vertsplit(q)
     xs = [ca.SX.sym(f"x{k}", nx) for k in range(horizon + 1)]
     us = [ca.SX.sym(f"u{k}", nu) for k in range(horizon)]
     w: list[ca.SX] = []
@@ -258,34 +265,14 @@ def build_nlp(
     ubg: list[ca.SX] = []
     f = 0
     for k in range(horizon):
-        x, u, p = xs[k], us[k], P[:, k]
-        w += [x, u]
-        v, delta = u[0], u[1]
-        vp = u[2] if lay.vp else u[0]
-        sig_c, sig_f = u[n_in], u[n_in + 1]
-        phi = x[2]
-        x_next = ca.vertcat(
-            x[0] + t_s * v * ca.cos(phi), x[1] + t_s * v * ca.sin(phi),
-            phi + t_s * v * ca.tan(delta) / wheelbase, x[3] + t_s * vp, u[0:n_in],
-        )
-        du = u[0:n_in] - x[4:4 + n_in]
-        w_du = ca.vertcat(q_dv, q_dd, q_dvp) if lay.vp else ca.vertcat(q_dv, q_dd)
-        f += (_state_cost(x, p, q) - gamma * vp / v_max * t_s + p[8] * ca.sum1(w_du * du**2)
-              + slack_lin * (sig_c + sig_f) + slack_quad * (sig_c**2 + sig_f**2)
-              + reg * (ca.sumsqr(x) + ca.sumsqr(u)))
-        if lay.vp:
-            f += q_v * (v - p[5]) ** 2
-        e_con, _ = _errors(x, p)
-        g += [x_next - xs[k + 1], e_con + sig_c, e_con - sig_c, delta - x[5], v - x[4]]
-        lbg += [ca.SX.zeros(nx), p[6], -ca.inf, -dsteer_max, -dv_down]
-        ubg += [ca.SX.zeros(nx), ca.inf, p[7], dsteer_max, dv_up]
-        if friction_aware:
-            a_y = v**2 * ca.tan(delta) / wheelbase
-            g += [a_y - sig_f, a_y + sig_f]
-            lbg += [-ca.inf, -a_y_max]
-            ubg += [a_y_max, ca.inf]
+        x_next, cost, h, lo, hi = _stage(lay, xs[k], us[k], P[:, k], q)
+        w += [xs[k], us[k]]
+        f += cost
+        g += [x_next - xs[k + 1], h]
+        lbg += [ca.SX.zeros(nx), lo]
+        ubg += [ca.SX.zeros(nx), hi]
     w.append(xs[horizon])
-    f += _state_cost(xs[horizon], P[:, horizon], q) + reg * ca.sumsqr(xs[horizon])
+    f += _terminal_cost(xs[horizon], P[:, horizon], q)
     nlp = {
         "x": ca.vertcat(*w), "p": ca.vertcat(x0, ca.vec(P), q), "f": f,
         "g": ca.vertcat(*g), "lbg": ca.vertcat(*lbg), "ubg": ca.vertcat(*ubg), "x0_sym": x0,
