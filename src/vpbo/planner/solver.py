@@ -54,6 +54,13 @@ class SolveResult:
     solve_time: float
 
 
+def _stage_order(nx: int, nu: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the states (nx*(N+1),) and inputs (nu*N,) in ``w = [x_0, u_0, ..., x_N]``."""
+    k_x = np.arange(horizon + 1)[:, None] * (nx + nu)
+    k_u = np.arange(horizon)[:, None] * (nx + nu) + nx
+    return (k_x + np.arange(nx)).ravel(), (k_u + np.arange(nu)).ravel()
+
+
 def _id_matrix_to_sparsity(ids: np.ndarray) -> tuple[ca.Sparsity, np.ndarray]:
     dm = ca.sparsify(ca.DM(ids))
     order = np.asarray(dm.nonzeros(), dtype=np.int64) - 1
@@ -167,8 +174,7 @@ class QpSolver:
         self._qp = ca.conic("vpbo_qp", "hpipm", {"h": h_sp, "a": a_sp}, opts)
 
         lbu, ubu = (np.asarray(b, dtype=float) for b in bounds_u)
-        self._x_sel = np.concatenate([np.arange(xi(k), xi(k) + nx) for k in range(N + 1)])
-        self._u_sel = np.concatenate([np.arange(ui(k), ui(k) + nu) for k in range(N)])
+        self._x_sel, self._u_sel = _stage_order(nx, nu, N)
         lbx_c = np.full(nv, -np.inf)
         ubx_c = np.full(nv, np.inf)
         lbx_c[self._u_sel] = np.tile(lbu, N)
@@ -293,8 +299,7 @@ class IpoptSolver:
         )
         nx, nu = lay.nx, lay.nu
         self.nv = N * (nx + nu) + nx
-        self._x_sel = np.concatenate([np.arange(k * (nx + nu), k * (nx + nu) + nx) for k in range(N + 1)])
-        self._u_sel = np.concatenate([np.arange(k * (nx + nu) + nx, (k + 1) * (nx + nu)) for k in range(N)])
+        self._x_sel, self._u_sel = _stage_order(nx, nu, N)
         self._lbu, self._ubu = (np.asarray(b, dtype=float) for b in bounds_u)
 
     def solve(
