@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
 import yaml
 
 from .errors import ConfigError
@@ -145,6 +146,19 @@ def from_mapping(
         raise error(f"{source}: {exc}") from None
     except ValueError as exc:
         raise error(f"{source}: {exc}") from None
+
+
+def to_jsonable(obj: Any) -> Any:
+    """JSON-ready copy: tuples to lists, non-finite floats to ``None``, numpy scalars to Python."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return to_jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:

@@ -408,16 +408,7 @@ class Space:
         raw = data.get("dims")
         if not isinstance(raw, list | tuple) or not raw:
             raise ConfigError(f"{source}: dims must be a non-empty list")
-        dims = []
-        for i, item in enumerate(raw):
-            where = f"{source}: dims[{i}]"
-            if not isinstance(item, Mapping):
-                raise ConfigError(f"{where}: expected a mapping")
-            for key in ("name", "low", "high"):
-                if key not in item:
-                    raise ConfigError(f"{where}: missing key {key!r}")
-            dims.append(from_mapping(Dimension, item, where))
-        return cls(tuple(dims))
+        return cls(dimensions_from_list(raw, source))
 
 
 # ---------------------------------------------------------------------------
@@ -427,6 +418,20 @@ class Space:
 _FAILURE_HANDLING = ("clip", "raw")
 _PENDING = ("constant_liar", "kriging_believer")
 _LIARS = ("min", "mean", "max")
+
+
+def dimensions_from_list(raw: Sequence[Any], source: str = "space") -> tuple[Dimension, ...]:
+    """Strictly parse a list of dimension mappings (``name``, ``low``, ``high``, ...)."""
+    dims = []
+    for i, item in enumerate(raw):
+        where = f"{source}: dims[{i}]"
+        if not isinstance(item, Mapping):
+            raise ConfigError(f"{where}: expected a mapping")
+        for key in ("name", "low", "high"):
+            if key not in item:
+                raise ConfigError(f"{where}: missing key {key!r}")
+        dims.append(from_mapping(Dimension, item, where))
+    return tuple(dims)
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import atomic_write_text
+from .config import atomic_write_text, to_jsonable
 from .controller import Controller
 from .raceline import Raceline
 from .simulator import Simulator
@@ -215,7 +215,7 @@ class RaceLog:
         out.mkdir(parents=True, exist_ok=True)
         summary = {"summary": self.summary(), "laps": [asdict(lap) for lap in self.laps]}
         js = out / "summary.json"
-        atomic_write_text(js, json.dumps(_jsonable(summary), indent=2) + "\n")
+        atomic_write_text(js, json.dumps(to_jsonable(summary), indent=2) + "\n")
         path = out / "log.csv"
         tmp = out / ".log.csv.tmp"
         with open(tmp, "w", newline="") as fh:
@@ -224,18 +224,6 @@ class RaceLog:
             writer.writerows(np.round(self.samples, 6).tolist())
         os.replace(tmp, path)
         return js, path
-
-
-def _jsonable(obj: object) -> object:
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, np.floating | np.integer):
-        return _jsonable(obj.item())
-    return obj
 
 
 def _lap_result(

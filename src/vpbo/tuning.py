@@ -87,10 +87,17 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from .config import atomic_write_text, from_mapping, read_yaml
+from .config import atomic_write_text, from_mapping, read_yaml, to_jsonable
 from .errors import ConfigError, LogError, ParamsError, VpboError
 from .objective import LapObservation, ObjectiveConfig, evaluate
-from .optimizer import BayesianOptimizer, Dimension, OptimizerConfig, Space, convergence_iteration
+from .optimizer import (
+    BayesianOptimizer,
+    Dimension,
+    OptimizerConfig,
+    Space,
+    convergence_iteration,
+    dimensions_from_list,
+)
 from .params import ParamsFile, check_theta_range, default_params
 from .planner import THETA_NAMES, Theta, horizon_from_fraction, load_stage_functions
 from .race import LOG_FIELDS, RaceConfig, RaceLog, run_race
@@ -329,16 +336,7 @@ class SpaceSettings:
         if raw_dims is not None:
             if not isinstance(raw_dims, list | tuple):
                 raise ConfigError(f"{source}: dims: expected a list of dimensions")
-            dims = []
-            for i, item in enumerate(raw_dims):
-                where = f"{source}: dims[{i}]"
-                if not isinstance(item, Mapping):
-                    raise ConfigError(f"{where}: expected a mapping")
-                for key in ("name", "low", "high"):
-                    if key not in item:
-                        raise ConfigError(f"{where}: missing key {key!r}")
-                dims.append(from_mapping(Dimension, item, where))
-            kwargs["dims"] = tuple(dims)
+            kwargs["dims"] = dimensions_from_list(raw_dims, source)
         fixed = data.get("fixed")
         if fixed is not None:
             if not isinstance(fixed, Mapping):
@@ -451,7 +449,7 @@ class TuningSettings:
 
     def to_mapping(self) -> dict[str, Any]:
         """Plain mapping (the YAML layout) accepted by :meth:`from_mapping`."""
-        return _plain({
+        return to_jsonable({
             "objective": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.objective},
             "optimizer": self.optimizer.to_mapping(),
             "space": self.space.to_mapping(),
@@ -519,19 +517,6 @@ def _from_mapping_wrapped(cls: type[Any], data: Any, source: str) -> Any:
         raise ConfigError(msg if msg.startswith(source) else f"{source}: {msg}") from None
 
 
-def _plain(obj: Any) -> Any:
-    """JSON-ready copy: tuples to lists, non-finite floats to ``None``, numpy to Python."""
-    if isinstance(obj, Mapping):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _plain(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 # ---------------------------------------------------------------------------
 # The problem and one evaluation
 # ---------------------------------------------------------------------------
@@ -570,7 +555,7 @@ class LapScore:
 
     def to_json(self) -> dict[str, Any]:
         """JSON-ready mapping (non-finite values become ``None``)."""
-        return _plain(asdict(self))
+        return to_jsonable(asdict(self))
 
 
 def _lap_observation(log: RaceLog, index: int) -> LapObservation:
@@ -955,7 +940,7 @@ class EvaluationRecord:
 
     def to_json(self) -> str:
         """The record as one JSON line (no trailing newline)."""
-        return json.dumps(_plain(asdict(self)), allow_nan=False, separators=(",", ":"))
+        return json.dumps(to_jsonable(asdict(self)), allow_nan=False, separators=(",", ":"))
 
     @classmethod
     def from_mapping(cls, data: Any, where: str) -> EvaluationRecord:
@@ -1214,7 +1199,7 @@ class TuningResult:
         eval_time = float(sum(r.wall_time for r in hist))
         compile_time = float(sum(r.compile_time for r in hist))
         walls = [r.wall_time for r in hist]
-        return _plain({
+        return to_jsonable({
             "track": self.track,
             "planner": self.planner,
             "objective": self.objective,
@@ -1249,7 +1234,7 @@ def _params_file(record: EvaluationRecord, planner: str, track: str, objective: 
         "settings_hash": record.settings_hash,
         "versions": record.versions,
     }
-    return ParamsFile(planner=planner, theta=theta, track=track, info=_plain(info))
+    return ParamsFile(planner=planner, theta=theta, track=track, info=to_jsonable(info))
 
 
 # ---------------------------------------------------------------------------
@@ -1423,7 +1408,7 @@ class TuningStudy:
                 with contextlib.suppress(FileNotFoundError):
                     (out / name).unlink()
         atomic_write_text(out / SETTINGS_NAME, json.dumps(
-            _plain({**self._settings_map, "settings_hash": self.settings_hash}), indent=2) + "\n")
+            to_jsonable({**self._settings_map, "settings_hash": self.settings_hash}), indent=2) + "\n")
         self._writer = _LogWriter(log)
         best = _best_index(self._history)
         if best is not None:
@@ -1436,11 +1421,11 @@ class TuningStudy:
             except (OSError, ValueError):
                 raise LogError(f"{path}: not a valid settings file") from None
             stored = {k: stored.get(k) for k in ("track", "planner", "settings")}
-            diff = _first_difference(stored, _plain(self._settings_map))
+            diff = _first_difference(stored, to_jsonable(self._settings_map))
             if diff is not None:
                 raise LogError(
                     f"{log}: the run was started with {diff} = {json.dumps(_lookup(stored, diff))}, now "
-                    f"{json.dumps(_lookup(_plain(self._settings_map), diff))}; resume with the original options"
+                    f"{json.dumps(_lookup(to_jsonable(self._settings_map), diff))}; resume with the original options"
                 )
 
     def _check_record(self, r: EvaluationRecord, log: Path) -> None:
@@ -1526,7 +1511,7 @@ class TuningStudy:
             theta=theta.as_dict(), J=float(outcome.J), failed=bool(outcome.failed), status=outcome.status,
             reason=outcome.reason, failed_lap=outcome.failed_lap, lap_time=lap_time,
             lap_times=tuple(s.lap_time if math.isfinite(s.lap_time) else None for s in outcome.laps),
-            terms=_plain(outcome.terms), laps=tuple(s.to_json() for s in outcome.laps),
+            terms=to_jsonable(outcome.terms), laps=tuple(s.to_json() for s in outcome.laps),
             wall_time=outcome.wall_time, compile_time=outcome.compile_time, load_time=outcome.load_time,
             build_time=outcome.build_time, race_time=outcome.race_time, worker=outcome.worker,
             seed=self.settings.optimizer.seed, settings_hash=self.settings_hash, versions=dict(outcome.versions),
