@@ -198,3 +198,20 @@ def test_batch_round_trip_four_corners(four_corners: ClosedCurve) -> None:
         s1, d1 = c.project(p, s_hint=hint)
         assert np.max(np.abs(ds(c, s1, s0))) < 1e-6
         assert np.max(np.abs(d1 - d0)) < 1e-6
+
+
+def test_locate_matches_project_and_stays_on_the_guess_lap() -> None:
+    """The scalar fast path finds the same foot point as the array projection."""
+    from vpbo.track import load_track
+
+    curve = load_track("four_corners").centerline
+    rng = np.random.default_rng(3)
+    s_true = rng.uniform(0.0, curve.length, 200)
+    d_true = rng.uniform(-0.8, 0.8, 200)
+    pts = curve.to_cartesian(s_true, d_true)
+    for (x, y), s0, d0 in zip(pts, s_true, d_true):
+        guess = s0 + rng.uniform(-1.0, 1.0) + 2.0 * curve.length
+        s, d = curve.locate(float(x), float(y), guess, window=1.5)
+        assert abs(s - guess) <= 1.5 + 1e-12
+        assert abs(s - 2.0 * curve.length - s0) < 1e-6
+        assert d == pytest.approx(d0, abs=1e-9)

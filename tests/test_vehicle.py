@@ -123,3 +123,29 @@ def test_kinematic_casadi_matches_numpy() -> None:
 def test_kinematic_rhs_by_hand() -> None:
     out = kinematic_rhs(np.array([1.0, 2.0, math.pi / 2, 0.0]), np.array([2.0, 0.1, 1.5]), 0.32)
     assert np.allclose(out, [0.0, 2.0, 2.0 * math.tan(0.1) / 0.32, 1.5], atol=1e-15)
+
+
+def test_steady_state_steer_offset_is_linear_near_zero_and_inverts_the_tyres() -> None:
+    """Small a_y: K a_y; large a_y: the slip angles reproduce the axle forces."""
+    vp = VehicleParams()
+    k = vp.understeer_gradient()
+    assert float(vp.steady_state_steer_offset(0.01)) == pytest.approx(k * 0.01, rel=1e-3)
+    assert float(vp.steady_state_steer_offset(-0.01)) == pytest.approx(-k * 0.01, rel=1e-3)
+    # Forward: slip angles -> normalised axle forces; both axles must carry a_y / (mu g).
+    a_y = 7.0
+    y = a_y / (vp.mu * vp.d_f * 9.81)
+
+    def inverse(b: float, c: float, e: float) -> float:
+        lo, hi = 0.0, 0.3
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            z = b * mid
+            lo, hi = (mid, hi) if np.sin(c * np.arctan(z - e * (z - np.arctan(z)))) < y else (lo, mid)
+        return 0.5 * (lo + hi)
+
+    expected = inverse(vp.b_f, vp.c_f, vp.e_f) - inverse(vp.b_r, vp.c_r, vp.e_r)
+    assert float(vp.steady_state_steer_offset(a_y)) == pytest.approx(expected, abs=1e-9)
+    assert expected > k * a_y  # the tyres saturate: more than the linear correction
+    curve = vp.understeer_curve(points=10)
+    assert curve[0] == (0.0, 0.0) and len(curve) == 10
+    assert all(b[0] > a[0] and b[1] > a[1] for a, b in zip(curve, curve[1:]))

@@ -13,6 +13,7 @@ curve turns left (counter-clockwise).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -97,6 +98,8 @@ class ClosedCurve:
     _tree: Any = field(default=None, repr=False, compare=False)
     _dense_s: Any = field(default=None, repr=False, compare=False)
     _coef: Any = field(default=None, repr=False, compare=False)
+    _knots_list: Any = field(default=None, init=False, repr=False, compare=False)
+    _coef_list: Any = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         s = np.asarray(self.s, dtype=float)
@@ -118,6 +121,8 @@ class ClosedCurve:
         object.__setattr__(
             self, "_coef", np.ascontiguousarray(np.transpose(self._spline.c, (1, 0, 2)))
         )
+        object.__setattr__(self, "_knots_list", [float(k) for k in self._spline.x])
+        object.__setattr__(self, "_coef_list", [tuple(float(v) for v in c.reshape(-1)) for c in self._coef])
         if self._tree is None:
             n_dense = max(4 * len(s), 64)
             dense_s = np.arange(n_dense) * (length / n_dense)
@@ -439,3 +444,84 @@ class ClosedCurve:
         diff = p - self._spline(s)
         d = t[:, 0] * diff[:, 1] - t[:, 1] * diff[:, 0]
         return s.reshape(shape), d.reshape(shape)
+
+    # ------------------------------------------------------ scalar projection
+    def _eval_scalar(self, s: float) -> tuple[float, float, float, float, float, float]:
+        """Position, first and second derivative at one arc length (plain floats)."""
+        w = s % self.length
+        knots = self._knots_list
+        i = min(max(bisect.bisect_right(knots, w) - 1, 0), len(knots) - 2)
+        t = w - knots[i]
+        a0, b0, a1, b1, a2, b2, a3, b3 = self._coef_list[i]
+        x = ((a0 * t + a1) * t + a2) * t + a3
+        y = ((b0 * t + b1) * t + b2) * t + b3
+        dx = (3.0 * a0 * t + 2.0 * a1) * t + a2
+        dy = (3.0 * b0 * t + 2.0 * b1) * t + b2
+        return x, y, dx, dy, 6.0 * a0 * t + 2.0 * a1, 6.0 * b0 * t + 2.0 * b1
+
+    def locate(self, x: float, y: float, s_guess: float, window: float = 1.0) -> tuple[float, float]:
+        """Frenet coordinates of one point near a known arc length.
+
+        The fast path of :meth:`project` for one point whose foot point is
+        known to lie within ``window`` of ``s_guess``, as in a control loop
+        that tracks the car from one tick to the next: plain-float
+        arithmetic on the spline's cubic pieces, no arrays.
+
+        Parameters
+        ----------
+        x, y
+            Position [m].
+        s_guess
+            Arc length near the answer [m]; it may be unwrapped (any lap).
+        window
+            Half width of the search around ``s_guess`` [m].
+
+        Returns
+        -------
+        s : float
+            Arc length of the nearest curve point within the window [m],
+            *unwrapped*: on the same lap as ``s_guess`` (``s - s_guess`` lies
+            in ``[-window, window]``); wrap it with :meth:`wrap`.
+        d : float
+            Signed lateral offset [m], positive to the left of the curve.
+
+        Notes
+        -----
+        The window is sampled every ``min(0.25 m, window / 4)``; the nearest
+        sample is refined by safeguarded Newton steps on
+        ``(P(s) - p) . P'(s) = 0`` inside one sample spacing either side,
+        which finds the nearest point whenever the curve's radius of
+        curvature exceeds the sample spacing.
+        """
+        w = max(float(window), 1e-6)
+        n = max(2, int(math.ceil(w / min(0.25, w / 4.0))))
+        h = w / n
+        s0 = float(s_guess)
+        best_s, best_f = s0, math.inf
+        ev = self._eval_scalar
+        for k in range(-n, n + 1):
+            sk = s0 + k * h
+            px, py = ev(sk)[:2]
+            f = (px - x) ** 2 + (py - y) ** 2
+            if f < best_f:
+                best_s, best_f = sk, f
+        lo, hi = max(best_s - h, s0 - w), min(best_s + h, s0 + w)
+        s, scale = best_s, 1.0
+        px, py, dx, dy, ddx, ddy = ev(s)
+        for _ in range(10):
+            ex, ey = px - x, py - y
+            g = ex * dx + ey * dy
+            gp = dx * dx + dy * dy + ex * ddx + ey * ddy
+            step = -g / gp if gp > 1e-12 else (lo - s if g > 0 else hi - s)
+            s_new = min(max(s + scale * step, lo), hi)
+            if abs(s_new - s) < 1e-10:
+                break
+            qx, qy, qdx, qdy, qddx, qddy = ev(s_new)
+            f_new = (qx - x) ** 2 + (qy - y) ** 2
+            if f_new < best_f:
+                s, best_f, scale = s_new, f_new, 1.0
+                px, py, dx, dy, ddx, ddy = qx, qy, qdx, qdy, qddx, qddy
+            else:
+                scale *= 0.5
+        d = (dx * (y - py) - dy * (x - px)) / math.hypot(dx, dy)
+        return s, d

@@ -22,14 +22,22 @@ import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
 from .config import atomic_write_text, to_jsonable
 from .controller import Controller
+from .objective import LapObservation
 from .raceline import Raceline
 from .simulator import Simulator
 from .track import Track
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+_TRACK_WINDOW = 1.5
+"""Half width [m] of the search for the car's foot point around the last one, per log step."""
 
 
 @dataclass(frozen=True)
@@ -122,6 +130,9 @@ class LapResult:
     fallbacks: int
     trajectory_length: float
 
+
+_HTML_LAPS = 10
+"""Laps listed in the HTML summary of a :class:`RaceLog`."""
 
 LOG_FIELDS: tuple[str, ...] = (
     "t", "x", "y", "psi", "vx", "vy", "yaw_rate", "delta", "v_cmd", "delta_cmd",
@@ -225,6 +236,122 @@ class RaceLog:
         os.replace(tmp, path)
         return js, path
 
+    def lap_observation(self, index: int) -> LapObservation:
+        """The objective's observation ``z = {T_lap, d, P}`` of lap ``index``.
+
+        The previous lap's last sample is prepended, so that the trajectory
+        covers the whole lap.
+
+        Parameters
+        ----------
+        index
+            Lap number, from 0 (the lap from the start pose).
+
+        Returns
+        -------
+        LapObservation
+            Lap time [s] (``nan`` unless completed), distances ``d`` to the
+            reference line [m], shape ``(N,)``, points ``P`` [m], shape
+            ``(N, 2)``, and the failure (``"unfinished"`` for a lap cut short
+            without one).
+
+        Raises
+        ------
+        IndexError
+            No lap ``index`` in the log.
+        """
+        if not 0 <= index < len(self.laps):
+            raise IndexError(f"lap {index} is not in the log ({len(self.laps)} laps)")
+        lap_col = self.column("lap")
+        rows = self.samples[lap_col == index]
+        if index > 0:
+            before = self.samples[lap_col == index - 1]
+            if before.shape[0]:
+                rows = np.vstack([before[-1:], rows])
+        ix, iy, idd = LOG_FIELDS.index("x"), LOG_FIELDS.index("y"), LOG_FIELDS.index("d")
+        lap = self.laps[index]
+        failure = lap.failure if lap.failure else (None if lap.completed else "unfinished")
+        return LapObservation(
+            lap_time=lap.lap_time if lap.completed else float("nan"),
+            d=rows[:, idd],
+            points=rows[:, [ix, iy]],
+            failure=failure,
+        )
+
+    def __repr__(self) -> str:
+        s = self.summary()
+        text = (f"RaceLog({self.controller} on {self.track!r}: {s['laps_completed']}/{s['laps_attempted']} laps, "
+                f"mean lap {s['mean_lap_time']:.3f} s, mean v_p {s['mean_vp']:.2f} m/s, "
+                f"mean CT {1e3 * s['mean_solve_time']:.2f} ms")
+        return text + (f"; stopped: {self.event})" if self.event else ")")
+
+    def _repr_html_(self) -> str:
+        from ._display import fmt, html_table
+
+        s = self.summary()
+        title = (f"RaceLog: {self.controller} on {self.track}, {s['laps_completed']}/{s['laps_attempted']} laps, "
+                 f"mean lap {fmt(s['mean_lap_time'], 3, 's')}, mean CT {fmt(1e3 * s['mean_solve_time'], 2, 'ms')}, "
+                 f"p99 CT {fmt(1e3 * s['p99_solve_time'], 2, 'ms')}, fallbacks {s['fallbacks']}")
+        if self.event:
+            title += f"; stopped: {self.event}"
+        shown = self.laps[:_HTML_LAPS]
+        rows = [(lap.index, "ok" if lap.completed else (lap.failure or "unfinished"), fmt(lap.lap_time, 3),
+                 fmt(lap.mean_vp, 2), fmt(lap.max_speed, 2), fmt(lap.max_abs_d, 3),
+                 fmt(1e3 * lap.mean_solve_time, 2), lap.fallbacks) for lap in shown]
+        if len(self.laps) > len(shown):
+            rows.append(("...", f"{len(self.laps) - len(shown)} more laps", "", "", "", "", "", ""))
+        header = ("lap", "status", "lap time [s]", "mean v_p [m/s]", "max v [m/s]", "max |d| [m]",
+                  "mean CT [ms]", "fallbacks")
+        return html_table(title, rows, header)
+
+    def plot(
+        self,
+        ax: Axes | None = None,
+        *,
+        kind: Literal["trajectory", "speed", "solve_time", "cost"] = "trajectory",
+        track: Track | None = None,
+        reference: Raceline | None = None,
+        lap: int | None = None,
+    ) -> Axes:
+        """Draw the run.
+
+        Parameters
+        ----------
+        ax
+            Axes to draw onto; a new pyplot figure when ``None``.
+        kind
+            ``"trajectory"``: the driven path coloured by speed [m/s] on
+            ``track`` (:func:`vpbo.plots_race.plot_trajectory`);
+            ``"speed"``: speed [m/s] over the progress in each lap [m], with
+            ``reference``'s profile, the RVP (:func:`vpbo.plots_race.plot_speed_over_s`);
+            ``"solve_time"``: histogram of the computation time per control
+            tick [ms] (:func:`vpbo.plots_race.plot_solve_times`);
+            ``"cost"``: plan cost over time [s] (:func:`vpbo.plots_race.plot_cost`).
+        track
+            The track drawn under the trajectory (``None``: the path alone).
+        reference
+            The reference line whose profile is drawn with the speed.
+        lap
+            Only this lap (all laps when ``None``), for ``"trajectory"`` and
+            ``"speed"``.
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+        """
+        from ._display import axes_for
+        from .plots_race import plot_cost, plot_solve_times, plot_speed_over_s, plot_trajectory
+
+        if kind == "trajectory":
+            return plot_trajectory(self, track, axes_for(ax, (7.0, 5.6)), lap)
+        if kind == "speed":
+            return plot_speed_over_s(self, reference, axes_for(ax, (7.0, 3.2)), lap)
+        if kind == "solve_time":
+            return plot_solve_times(self, axes_for(ax, (6.0, 3.2)))
+        if kind == "cost":
+            return plot_cost(self, axes_for(ax, (7.0, 3.2)))
+        raise ValueError(f"kind must be 'trajectory', 'speed', 'solve_time' or 'cost', got {kind!r}")
+
 
 def _lap_result(
     index: int, rows: np.ndarray, lap_time: float, failure: str | None, d_ref: float
@@ -317,12 +444,11 @@ def run_race(
         for sub in range(config.log_substeps):
             res = simulator.step(out.command, dt_log)
             st = res.state
-            c_w, _ = track.project(np.array([st.x, st.y]), s_hint=np.array(c_prev))
-            c_w = float(c_w)
-            progress += (c_w - c_prev + 0.5 * L) % L - 0.5 * L
-            c_prev = c_w
-            r_w, d = curve.project(np.array([st.x, st.y]), s_hint=np.array(r_s))
-            r_s = float(r_w)
+            c_u, _ = track.centerline.locate(st.x, st.y, c_prev, _TRACK_WINDOW)
+            progress += c_u - c_prev
+            c_prev = c_u % L
+            r_u, d = curve.locate(st.x, st.y, r_s, _TRACK_WINDOW)
+            r_s = r_u % curve.length
             first = sub == 0
             rows.append([
                 st.t, st.x, st.y, st.psi, st.vx, st.vy, st.r, st.delta,

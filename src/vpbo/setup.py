@@ -42,6 +42,11 @@ class SetupOptions:
     limits_margin
         Clearance beyond half the car width of the "vehicle limits" line [m]
         (the ideal line, closer to the boundaries than the reference).
+    nonlinear_understeer
+        Correct the planner's steering command with the car's steady-state
+        steering map from its tyre curves
+        (:meth:`~vpbo.vehicle.VehicleParams.understeer_curve`) instead of the
+        linear understeer gradient.
     """
 
     rvp_friction: float = 0.85
@@ -49,6 +54,7 @@ class SetupOptions:
     lateral_limit: float = 0.8
     friction_aware: bool = True
     limits_margin: float = 0.1
+    nonlinear_understeer: bool = True
 
 
 @dataclass(frozen=True)
@@ -91,6 +97,27 @@ class RaceSetup:
         """A fresh plant on this track."""
         return Simulator(self.vehicle, self.track, config)
 
+    def __repr__(self) -> str:
+        ref, lim = self.reference, self.limits
+        return (f"RaceSetup({self.controller} on {self.track.name!r}: reference {ref.kind} {ref.length:.2f} m, "
+                f"RVP lap {ref.lap_time:.3f} s at {ref.friction_scale:g} mu g; "
+                f"vehicle limits lap {lim.lap_time:.3f} s)")
+
+    def _repr_html_(self) -> str:
+        from ._display import fmt, html_table
+
+        ref, lim = self.reference, self.limits
+        rows = [
+            ("reference line", f"{ref.kind}, {fmt(ref.length, 2, 'm')}"),
+            ("RVP", f"lap {fmt(ref.lap_time, 3, 's')}, max {fmt(ref.max_speed, 2, 'm/s')}, "
+                    f"{ref.friction_scale:g} mu g"),
+            ("vehicle limits", f"lap {fmt(lim.lap_time, 3, 's')}, {fmt(lim.length, 2, 'm')}, "
+                               f"mean {fmt(lim.mean_speed, 2, 'm/s')}"),
+            ("planner", f"{self.spec.formulation}, friction limit {'on' if self.spec.friction_aware else 'off'}"
+             if self.controller != "vtapp" else "vtapp"),
+        ]
+        return html_table(f"RaceSetup: {self.controller} on {self.track.name}", rows)
+
 
 def make_setup(
     track: Track,
@@ -121,6 +148,7 @@ def make_setup(
             brake_max=vehicle.brake_max,
             accel_max=vehicle.accel_max,
             understeer_gradient=max(vehicle.understeer_gradient(), 0.0),
+            understeer_curve=vehicle.understeer_curve() if options.nonlinear_understeer else (),
         )
     return RaceSetup(track, controller, vehicle, reference, limits, spec, options)
 

@@ -24,6 +24,24 @@ G = 9.81
 """Gravitational acceleration [m/s^2]."""
 
 
+def _mf_peak_slip(b: float, c: float, e: float) -> float:
+    """Slip angle [rad] at the peak of ``sin(c atan(b a - e (b a - atan(b a))))`` (c > 1), else 1.5."""
+    if c <= 1.0:
+        return 1.5
+    target = math.tan(0.5 * math.pi / c)
+    lo, hi = 0.0, 1.0
+    while hi * b - e * (hi * b - math.atan(hi * b)) < target and hi < 1e3:
+        hi *= 2.0
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        z = b * mid
+        if z - e * (z - math.atan(z)) < target:
+            lo = mid
+        else:
+            hi = mid
+    return min(0.5 * (lo + hi), 1.5)
+
+
 @dataclass(frozen=True)
 class VehicleParams:
     """Physical parameters of a 1:10 scale F1TENTH car.
@@ -174,6 +192,63 @@ class VehicleParams:
         """
         c_f, c_r = self.cornering_stiffness()
         return self.mass / self.wheelbase * (self.l_r / c_f - self.l_f / c_r)
+
+    def steady_state_steer_offset(self, a_y: np.ndarray | float) -> np.ndarray:
+        """Steering beyond the kinematic angle that steady cornering needs [rad].
+
+        On a circle at lateral acceleration ``a_y`` each axle carries the
+        share of ``m a_y`` its static load carries, so both run at the same
+        fraction ``y = |a_y| / (mu d g)`` of their peak force (``d = d_f``,
+        ``d_r``); the slip angles ``alpha_f``, ``alpha_r`` that give it are
+        the Magic Formula inverted below its peak, and the steering is
+        ``L kappa + alpha_f - alpha_r`` (small angles, no drive force).
+
+        Parameters
+        ----------
+        a_y
+            Lateral acceleration [m/s^2], scalar or array of any shape;
+            the sign carries over to the result.
+
+        Returns
+        -------
+        numpy.ndarray
+            Same shape: ``sign(a_y) (alpha_f - alpha_r)`` [rad]. Near zero it
+            equals ``understeer_gradient() * a_y``. Beyond 99 % of either
+            axle's peak force the value at 99 % is returned.
+        """
+        a = np.asarray(a_y, dtype=float)
+        alphas = []
+        for b, c, e, d in ((self.b_f, self.c_f, self.e_f, self.d_f), (self.b_r, self.c_r, self.e_r, self.d_r)):
+            y = np.minimum(np.abs(a) / (self.mu * d * G), 0.99)
+            # The Magic Formula rises from 0 to its peak at c atan(.) = pi / 2.
+            lo = np.zeros_like(y)
+            hi = np.full_like(y, _mf_peak_slip(b, c, e))
+            for _ in range(50):
+                mid = 0.5 * (lo + hi)
+                z = b * mid
+                above = np.sin(c * np.arctan(z - e * (z - np.arctan(z)))) > y
+                hi = np.where(above, mid, hi)
+                lo = np.where(above, lo, mid)
+            alphas.append(0.5 * (lo + hi))
+        return np.sign(a) * (alphas[0] - alphas[1])
+
+    def understeer_curve(self, points: int = 48, fraction: float = 0.97) -> tuple[tuple[float, float], ...]:
+        """Tabulated :meth:`steady_state_steer_offset` for a planner's steering map.
+
+        Parameters
+        ----------
+        points
+            Number of table entries [-].
+        fraction
+            Largest tabulated ``a_y`` as a fraction of :attr:`a_lat_max` [-].
+
+        Returns
+        -------
+        tuple of (a_y [m/s^2], offset [rad]) pairs
+            ``points`` pairs, ``a_y`` from 0 rising evenly.
+        """
+        a = np.linspace(0.0, fraction * self.a_lat_max, points)
+        return tuple((float(x), float(o)) for x, o in zip(a, self.steady_state_steer_offset(a)))
 
     def drive_accel_limit(self, v: np.ndarray | float) -> np.ndarray | float:
         """Speed-dependent drive acceleration limit [m/s^2].

@@ -17,6 +17,7 @@ failures commands a braking speed.
 
 from __future__ import annotations
 
+import bisect
 import math
 import time
 from dataclasses import dataclass
@@ -54,8 +55,8 @@ class PlannerStats:
     brakes: int
 
 
-def local_projection(curve: ClosedCurve, point: np.ndarray, s_guess: float, iters: int = 4) -> float:
-    """Arc length of the foot point of ``point`` near ``s_guess`` (Newton steps).
+def local_projection(curve: ClosedCurve, point: np.ndarray, s_guess: float, window: float = 2.5) -> float:
+    """Arc length of the foot point of ``point`` near ``s_guess``.
 
     Parameters
     ----------
@@ -65,24 +66,15 @@ def local_projection(curve: ClosedCurve, point: np.ndarray, s_guess: float, iter
         Position (2,) [m].
     s_guess
         Unwrapped arc length close to the answer [m].
-    iters
-        Newton iterations.
+    window
+        Half width of the search around ``s_guess`` [m]
+        (see :meth:`~vpbo.geometry.ClosedCurve.locate`).
 
     Returns
     -------
     The unwrapped arc length [m], on the same lap as ``s_guess``.
     """
-    s = float(s_guess)
-    for _ in range(iters):
-        tau = curve.position(s)
-        tan = curve.tangent(s)
-        kappa = float(curve.curvature(s))
-        diff = point - tau
-        d = float(tan[0] * diff[1] - tan[1] * diff[0])
-        step = float(tan @ diff) / max(1.0 - kappa * d, 0.2)
-        s += step
-        if abs(step) < 1e-6:
-            break
+    s, _ = curve.locate(float(point[0]), float(point[1]), float(s_guess), window)
     return s
 
 
@@ -127,6 +119,7 @@ class MpccPlanner:
         else:
             self._lbu = np.array([0.0, -spec.steer_max, 0.0, 0.0])
             self._ubu = np.array([spec.v_max, spec.steer_max, inf, inf])
+        self._understeer_table = ([a for a, _ in spec.understeer_curve], [o for _, o in spec.understeer_curve])
         self._solver: QpSolver | IpoptSolver | None = None
         self.theta = theta
         self.set_theta(theta)
@@ -192,7 +185,7 @@ class MpccPlanner:
             n_sub = max(1, int(math.ceil(spec.delay_compensation / 0.01)))
             h = spec.delay_compensation / n_sub
             v = max(obs.vx, 0.0)
-            delta = obs.delta / (1.0 + spec.understeer_gradient * v * v / spec.wheelbase)
+            delta = self._kinematic_steer(v, obs.delta)
             target = float(self._u_last[1])
             alpha = h / max(spec.steer_time_constant, h)
             for _ in range(n_sub):
@@ -279,11 +272,40 @@ class MpccPlanner:
             P[8, 0] = 0.0
         return P
 
+    def _understeer(self, a_y: float) -> float:
+        """Steady-state steering beyond the kinematic angle at ``a_y`` [m/s^2], in rad."""
+        spec = self.spec
+        if not spec.understeer_curve:
+            return spec.understeer_gradient * a_y
+        a_tab, o_tab = self._understeer_table
+        x = abs(a_y)
+        i = bisect.bisect_right(a_tab, x) - 1
+        if i >= len(a_tab) - 1:
+            return math.copysign(o_tab[-1], a_y)
+        w = (x - a_tab[i]) / (a_tab[i + 1] - a_tab[i])
+        return math.copysign(o_tab[i] + w * (o_tab[i + 1] - o_tab[i]), a_y)
+
     def _steer_command(self, v: float, delta: float) -> float:
         """Kinematic steering plus the steady-state understeer correction [rad]."""
         spec = self.spec
         a_y = v * v * math.tan(delta) / spec.wheelbase
-        return float(np.clip(delta + spec.understeer_gradient * a_y, -spec.steer_max, spec.steer_max))
+        return float(np.clip(delta + self._understeer(a_y), -spec.steer_max, spec.steer_max))
+
+    def _kinematic_steer(self, v: float, delta: float) -> float:
+        """The kinematic angle whose :meth:`_steer_command` is the road-wheel angle ``delta`` [rad]."""
+        spec = self.spec
+        k = v * v / spec.wheelbase
+        if not spec.understeer_curve:
+            return delta / (1.0 + spec.understeer_gradient * k)
+        # kin + offset(k tan kin) rises with kin: bisection between 0 and delta.
+        lo, hi = (0.0, delta) if delta >= 0.0 else (delta, 0.0)
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            if mid + self._understeer(k * math.tan(mid)) > delta:
+                hi = mid
+            else:
+                lo = mid
+        return 0.5 * (lo + hi)
 
     # -------------------------------------------------------------------- tick
     def plan(self, obs: Observation) -> tuple[SolveResult, np.ndarray]:

@@ -177,6 +177,13 @@ class PlannerSpec:
         planner's kinematic steering δ is commanded as
         ``δ + K · v^2 tan(δ) / L`` so the car turns as the kinematic model
         plans (0 disables; the F1TENTH preset's value is 0.0049).
+    understeer_curve
+        The nonlinear form of that correction: ``(a_y [m/s^2], offset [rad])``
+        pairs with ``a_y`` rising from 0, the steady-state steering beyond the
+        kinematic angle at each lateral acceleration (see
+        :meth:`vpbo.vehicle.VehicleParams.understeer_curve`); linearly
+        interpolated, odd in ``a_y``, held beyond the last entry. When given
+        it replaces ``understeer_gradient``; empty: the linear correction.
     corridor_mode
         ``"scale"``: the plan may use ξ times the room to each boundary;
         ``"shrink"``: the room less ξ times it, i.e. (1 − ξ) times the room.
@@ -217,6 +224,7 @@ class PlannerSpec:
     speed_from_measurement: bool = True
     delay_compensation: float = 0.15
     understeer_gradient: float = 0.0049
+    understeer_curve: tuple[tuple[float, float], ...] = ()
     steer_time_constant: float = 0.15
     corridor_mode: Literal["scale", "shrink"] = "scale"
     penalize_first_change: bool = True
@@ -243,6 +251,12 @@ class PlannerSpec:
             value = getattr(self, name)
             if not value > 0.0:
                 raise ParamsError(f"{name} must be positive, got {value}")
+
+        curve = tuple((float(a), float(o)) for a, o in self.understeer_curve)
+        if curve and (curve[0][0] != 0.0 or any(b[0] <= a[0] for a, b in zip(curve, curve[1:]))
+                      or not all(math.isfinite(o) for _, o in curve)):
+            raise ParamsError("understeer_curve must start at a_y = 0 with a_y rising and finite offsets")
+        object.__setattr__(self, "understeer_curve", curve)
 
     def replace(self, **changes: object) -> PlannerSpec:
         """Return a copy with fields replaced."""
