@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from ..export import check_output_directory, write_f1tenth_csvs
 from ..raceline import compute_raceline
 from ..track import load_track
 from ..vehicle import VehicleParams
@@ -25,7 +26,19 @@ from ..vehicle import VehicleParams
     "csv_path",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="Write the line as F1TENTH raceline CSV (# s;x;y;psi;kappa;vx;ax).",
+    help=(
+        "Write the line as F1TENTH raceline CSV (s;x;y;psi;kappa;vx;ax) and the centerline "
+        "(x,y,w_right,w_left) beside it as <stem>_centerline.csv (a stem ending in _raceline "
+        "has that replaced)."
+    ),
+)
+@click.option(
+    "--psi",
+    "psi_zero",
+    type=click.Choice(["east", "north"]),
+    default="east",
+    show_default=True,
+    help="Heading convention of the CSV: psi = 0 along +x (east) or along +y (north, the TUM convention).",
 )
 @click.option(
     "--friction-scale",
@@ -52,6 +65,7 @@ def raceline(
     track: str,
     plot_path: Path | None,
     csv_path: Path | None,
+    psi_zero: str,
     friction_scale: float,
     kind: str,
     vehicle_spec: str,
@@ -61,6 +75,8 @@ def raceline(
         from ..plots import image_format
 
         image_format(plot_path)
+    if csv_path is not None:
+        check_output_directory(csv_path.parent)
     t = load_track(track)
     vehicle = VehicleParams.load(vehicle_spec)
     line = compute_raceline(t, vehicle, kind=kind, friction_scale=friction_scale)
@@ -76,8 +92,9 @@ def raceline(
     click.echo(f"mean speed:      {line.mean_speed:.3f} m/s")
     click.echo(f"max speed:       {line.max_speed:.3f} m/s")
     if csv_path is not None:
-        line.to_csv(csv_path)
+        _, center_path = write_f1tenth_csvs(t, line, csv_path, psi_zero=psi_zero)
         click.echo(f"csv:             {csv_path}")
+        click.echo(f"centerline csv:  {center_path}")
     if plot_path is not None:
         from ..plots import save_raceline_figure
 

@@ -1,4 +1,4 @@
-"""``vpbo tracks``: list the built-in tracks, inspect a track, generate one."""
+"""``vpbo tracks``: list the built-in tracks, inspect a track, generate or export one."""
 
 from __future__ import annotations
 
@@ -8,8 +8,11 @@ import click
 import numpy as np
 
 from ..errors import TrackError
+from ..export import check_output_directory, export_track, occupancy_grid
+from ..raceline import compute_raceline
 from ..track import Track, builtin_track_names, load_track
 from ..trackgen import generate_track
+from ..vehicle import VehicleParams
 
 
 def _summary(track: Track) -> tuple[float, float, float, float]:
@@ -41,7 +44,7 @@ def _print_table() -> None:
 @click.group("tracks", invoke_without_command=True)
 @click.pass_context
 def tracks(ctx: click.Context) -> None:
-    """List the built-in tracks (default), inspect or generate tracks."""
+    """List the built-in tracks (default), inspect, generate or export tracks."""
     if ctx.invoked_subcommand is None:
         _print_table()
 
@@ -91,6 +94,83 @@ def generate(seed: int, out: Path | None, width: float) -> None:
     else:
         raise TrackError(f"{path}: output must end in .yaml, .yml or .csv")
     click.echo(f"{track.name}: {track.length:.2f} m -> {path}")
+
+
+@tracks.command("export")
+@click.argument("track")
+@click.argument("directory", type=click.Path(path_type=Path))
+@click.option(
+    "--resolution",
+    type=float,
+    default=0.05,
+    show_default=True,
+    help="Occupancy map resolution [m/pixel].",
+)
+@click.option(
+    "--margin",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Occupied border of the map around the track boundaries [m].",
+)
+@click.option(
+    "--psi",
+    "psi_zero",
+    type=click.Choice(["east", "north"]),
+    default="east",
+    show_default=True,
+    help="Heading convention of the raceline CSV: psi = 0 along +x (east) or along +y (north, TUM).",
+)
+@click.option(
+    "--friction-scale",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Fraction of mu*g the raceline's velocity profile uses, in (0, 1].",
+)
+@click.option(
+    "--vehicle",
+    "vehicle_spec",
+    default="f1tenth",
+    show_default=True,
+    help="Vehicle preset name, or a YAML file of overrides on the F1TENTH preset.",
+)
+def export(
+    track: str,
+    directory: Path,
+    resolution: float,
+    margin: float,
+    psi_zero: str,
+    friction_scale: float,
+    vehicle_spec: str,
+) -> None:
+    """Write TRACK as an F1TENTH map folder DIRECTORY.
+
+    DIRECTORY/<name>_map.png and <name>_map.yaml are a ROS map_server occupancy
+    map (free 254 on the track, occupied 0 elsewhere); <name>_centerline.csv
+    (x,y,w_right,w_left) and <name>_raceline.csv (s;x;y;psi;kappa;vx;ax, the
+    minimum-curvature line and its velocity profile) complete the
+    f1tenth_racetracks layout. DIRECTORY is created if missing.
+    """
+    t = load_track(track)
+    occupancy_grid(t, resolution, margin)
+    check_output_directory(directory)
+    vehicle = VehicleParams.load(vehicle_spec)
+    line = compute_raceline(t, vehicle, friction_scale=friction_scale)
+    out = export_track(t, line, directory, resolution, margin, psi_zero=psi_zero)
+    grid = out.occupancy
+    ox, oy, _ = grid.origin
+    click.echo(
+        f"{t.name}: {grid.width} x {grid.height} pixels at {grid.resolution:g} m/pixel, "
+        f"origin ({ox:g}, {oy:g}) m"
+    )
+    for label, path in (
+        ("map image", out.map_image),
+        ("map yaml", out.map_yaml),
+        ("centerline", out.centerline_csv),
+        ("raceline", out.raceline_csv),
+    ):
+        click.echo(f"  {label + ':':<12}{path}")
 
 
 COMMANDS: list[click.Command] = [tracks]
