@@ -8,32 +8,116 @@ process Bayesian optimizer that tunes the planner in closed loop.
 The pipeline in a notebook::
 
     import vpbo
-    track = vpbo.load_track("four_corners")
-    setup = vpbo.make_setup(track, "vpmpcc")          # reference line, RVP, limits
+    track = vpbo.load_track("four_corners")            # Track; track.plot()
+    setup = vpbo.make_setup(track, "vpmpcc")           # reference line, RVP, vehicle limits
+    setup.reference.plot(track=track)                  # the line coloured by speed
     planner = vpbo.make_controller(setup, vpbo.default_params("vpmpcc").theta)
-    log = vpbo.run_race(planner, setup.simulator(), track, setup.reference, vpbo.RaceConfig(laps=3))
-    log.summary()
+    log = vpbo.run_race(planner, setup.simulator(), track, setup.reference, vpbo.RaceConfig(laps=2))
+    log.plot(track=track)                              # RaceLog; log.summary() is Table II's row
+    objective = vpbo.ObjectiveConfig.for_track(setup.limits.lap_time, setup.reference_length)
+    vpbo.evaluate_lap(log.lap_observation(1), objective)   # OFR, eqs. 7-10
+    result = vpbo.run_tuning(setup, vpbo.TuningSettings(), iterations=20, out_dir="tune-out")
+    result.plot()                                      # best J over the iterations
+
+Public API
+----------
+Tracks and reference lines
+    :func:`load_track`, :func:`builtin_track_names`, :class:`Track`,
+    :func:`compute_raceline`, :class:`Raceline`.
+Set-up and planners
+    :func:`make_setup`, :class:`RaceSetup`, :class:`SetupOptions`,
+    :func:`make_controller`, :func:`build_planner`, :class:`PlannerSpec`,
+    :class:`Theta`, :func:`default_params`, :class:`ParamsFile`,
+    :class:`VehicleParams`, the controller protocol (:class:`Controller`,
+    :class:`Observation`, :class:`Command`, :class:`ControlOutput`).
+Racing
+    :func:`run_race`, :class:`RaceConfig`, :class:`RaceLog`,
+    :class:`LapResult`, :class:`Simulator`, :class:`SimConfig`.
+Objective
+    :class:`ObjectiveConfig`, :class:`LapObservation`,
+    :func:`evaluate_lap` (:func:`vpbo.objective.evaluate`),
+    :class:`ObjectiveResult`, :func:`score_race` (the laps of one tuning
+    evaluation combined).
+Tuning
+    :func:`run_tuning`, :class:`TuningSettings` (with :class:`LapSettings`,
+    :class:`RaceSettings`, :class:`SpaceSettings`), :class:`TuningStudy`,
+    :class:`TuningResult` (:meth:`TuningResult.load` reads a run's
+    directory), :class:`EvaluationRecord`.
+Optimizer
+    :class:`BayesianOptimizer` (ask/tell), :class:`OptimizerConfig`,
+    :class:`Space`, :class:`Dimension`.
+Errors
+    :class:`VpboError` and its subclasses :class:`ConfigError`,
+    :class:`ParamsError`, :class:`TrackError`, :class:`LogError`.
+
+The tuning and optimizer names are imported on first use, so that
+``import vpbo`` does not load scikit-learn; no name here loads matplotlib
+until something is plotted.
 """
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from .controller import Command, Controller, ControlOutput, Observation
-from .errors import ConfigError, ParamsError, TrackError, VpboError
+from .errors import ConfigError, LogError, ParamsError, TrackError, VpboError
+from .objective import LapObservation, ObjectiveConfig, ObjectiveResult
+from .objective import evaluate as evaluate_lap
 from .params import ParamsFile, default_params
 from .planner import PlannerSpec, Theta, build_planner
-from .race import RaceConfig, RaceLog, run_race
+from .race import LapResult, RaceConfig, RaceLog, run_race
 from .raceline import Raceline, compute_raceline
 from .setup import RaceSetup, SetupOptions, make_controller, make_setup
 from .simulator import SimConfig, Simulator
 from .track import Track, builtin_track_names, load_track
 from .vehicle import VehicleParams
 
+if TYPE_CHECKING:
+    from .optimizer import BayesianOptimizer, Dimension, OptimizerConfig, Space
+    from .tuning import (
+        EvaluationRecord,
+        LapSettings,
+        RaceSettings,
+        SpaceSettings,
+        TuningResult,
+        TuningSettings,
+        TuningStudy,
+        run_tuning,
+        score_race,
+    )
+
 __version__ = "0.1.0"
 
+_LAZY: dict[str, str] = {
+    **{name: ".tuning" for name in (
+        "EvaluationRecord", "LapSettings", "RaceSettings", "SpaceSettings", "TuningResult", "TuningSettings",
+        "TuningStudy", "run_tuning", "score_race",
+    )},
+    **{name: ".optimizer" for name in ("BayesianOptimizer", "Dimension", "OptimizerConfig", "Space")},
+}
+"""Public names imported from their module on first access."""
+
 __all__ = [
-    "Command", "ConfigError", "ControlOutput", "Controller", "Observation", "ParamsError", "ParamsFile",
-    "PlannerSpec", "RaceConfig", "RaceLog", "RaceSetup", "Raceline", "SetupOptions", "SimConfig",
-    "Simulator", "Theta", "Track", "TrackError", "VehicleParams", "VpboError", "__version__",
-    "build_planner", "builtin_track_names", "compute_raceline", "default_params", "load_track",
-    "make_controller", "make_setup", "run_race",
+    "BayesianOptimizer", "Command", "ConfigError", "ControlOutput", "Controller", "Dimension",
+    "EvaluationRecord", "LapObservation", "LapResult", "LapSettings", "LogError", "Observation",
+    "ObjectiveConfig", "ObjectiveResult", "OptimizerConfig", "ParamsError", "ParamsFile", "PlannerSpec",
+    "RaceConfig", "RaceLog", "RaceSettings", "RaceSetup", "Raceline", "SetupOptions", "SimConfig", "Simulator",
+    "Space", "SpaceSettings", "Theta", "Track", "TrackError", "TuningResult", "TuningSettings", "TuningStudy",
+    "VehicleParams", "VpboError", "__version__", "build_planner", "builtin_track_names", "compute_raceline",
+    "default_params", "evaluate_lap", "load_track", "make_controller", "make_setup", "run_race", "run_tuning",
+    "score_race",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

@@ -28,12 +28,15 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .config import from_mapping
 from .errors import ConfigError
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 __all__ = [
     "KINDS",
@@ -56,6 +59,12 @@ PAPER_RATIO_D_LB = 60.0 / 62.8
 
 PAPER_J_FAIL_RATIO: Mapping[str, float] = MappingProxyType({"ablation1": 35.0 / 17.6})
 """``J_fail / t_lb`` where the paper departs from ``J_fail = t_lb`` (read-only)."""
+
+_TERM_UNITS: Mapping[str, str] = MappingProxyType({
+    "T_lap": "s", "L": "s", "I": "s", "B": "s", "deviation": "s",
+    "trajectory_length": "m", "max_step": "m", "max_abs_d": "m", "mean_abs_d": "m",
+})
+"""Units of :attr:`ObjectiveResult.terms`, in display order (read-only)."""
 
 
 @dataclass(frozen=True)
@@ -95,6 +104,11 @@ class LapObservation:
         object.__setattr__(self, "d", d)
         object.__setattr__(self, "points", points)
         object.__setattr__(self, "lap_time", float(self.lap_time))
+
+    def __repr__(self) -> str:
+        max_d = float(np.max(np.abs(self.d))) if self.d.size else 0.0
+        return (f"LapObservation(T_lap {self.lap_time:.3f} s, {self.points.shape[0]} points, "
+                f"length {trajectory_length(self.points):.2f} m, max |d| {max_d:.3f} m, failure {self.failure})")
 
 
 @dataclass(frozen=True)
@@ -281,6 +295,41 @@ class ObjectiveResult:
             "reason": self.reason,
             "terms": {k: (v if math.isfinite(v) else None) for k, v in self.terms.items()},
         }
+
+    def _status(self) -> str:
+        return f"failed: {self.reason}" if self.failed else "ok"
+
+    def __repr__(self) -> str:
+        from ._display import fmt
+
+        parts = [f"{k} {fmt(self.terms[k], 3, 's')}" for k in _TERM_UNITS if k in self.terms and _TERM_UNITS[k] == "s"]
+        return f"ObjectiveResult(J {fmt(self.J, 3, 's')}, {self._status()}; " + ", ".join(parts) + ")"
+
+    def _repr_html_(self) -> str:
+        from ._display import fmt, html_table
+
+        rows = [(k, fmt(self.terms[k], 3, _TERM_UNITS[k])) for k in _TERM_UNITS if k in self.terms]
+        return html_table(f"Objective J = {self.J:.3f} s ({self._status()})", rows)
+
+    def plot(self, ax: Axes | None = None, *, title: str | None = None) -> Axes:
+        """Draw the components ``L``, ``I``, ``B`` and ``J`` as bars [s].
+
+        Parameters
+        ----------
+        ax
+            Axes to draw onto; a new pyplot figure when ``None``.
+        title
+            Axes title; by default ``J`` and the failure reason, if any
+            (:func:`vpbo.plots_tuning.plot_objective_terms`).
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+        """
+        from ._display import axes_for
+        from .plots_tuning import plot_objective_terms
+
+        return plot_objective_terms(self, axes_for(ax, (6.0, 2.8)), title)
 
 
 def _finite(value: Any) -> bool:

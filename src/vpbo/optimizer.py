@@ -63,7 +63,7 @@ import math
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.linalg import cho_solve, cholesky, solve_triangular
@@ -78,6 +78,9 @@ from threadpoolctl import threadpool_limits
 
 from .config import from_mapping
 from .errors import ConfigError, ParamsError
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 __all__ = [
     "BayesianOptimizer",
@@ -971,6 +974,36 @@ class BayesianOptimizer:
     def forget_pending(self) -> None:
         """Drop all pending points (e.g. evaluations that were abandoned)."""
         self._pending.clear()
+
+    def __repr__(self) -> str:
+        d = self.space.ndim
+        text = (f"BayesianOptimizer({d} dimension{'' if d == 1 else 's'} ({', '.join(self.space.names)}), "
+                f"{self.n_observations} observations, {len(self._pending)} pending")
+        if self._y:
+            _, y_best = self.best
+            text += f", best y {y_best:.6g}"
+        return text + ")"
+
+    def plot(self, ax: Axes | None = None, *, title: str | None = None) -> Axes:
+        """Draw the told values in order and the best successful value so far.
+
+        Parameters
+        ----------
+        ax
+            Axes to draw onto; a new pyplot figure when ``None``.
+        title
+            Axes title.
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+            Observation number (1-based) against the told value
+            (:func:`vpbo.plots_tuning.plot_convergence`).
+        """
+        from ._display import axes_for
+        from .plots_tuning import plot_convergence
+
+        return plot_convergence(self.y, self.failed, axes_for(ax, (7.0, 4.2)), title, ylabel="y")
 
     def ask(self, n: int = 1) -> list[np.ndarray]:
         """Propose ``n`` new points; they stay pending until told.

@@ -94,15 +94,57 @@ def _closed(xy: np.ndarray) -> np.ndarray:
     return np.vstack([xy, xy[:1]])
 
 
-def plot_raceline(raceline: Raceline, track: Track, ax: Axes | None = None) -> Axes:
-    """Draw the track and the reference line coloured by its speed.
+def plot_track(track: Track, ax: Axes | None = None, centerline: bool = True) -> Axes:
+    """Draw the track: both boundaries, the centerline and the direction of travel.
+
+    Parameters
+    ----------
+    track
+        The track.
+    ax
+        Axes to draw onto; a new figure is made when ``None``.
+    centerline
+        Also draw the centerline (dashed) and an arrow from the start
+        (``s = 0``) in the direction of travel.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes, with equal aspect, metres on both axes and the track name
+        and length as title.
+    """
+    if ax is None:
+        ax = _new_axes((7.0, 5.6))
+    left, right = track.boundaries()
+    for boundary in (left, right):
+        b = _closed(boundary)
+        ax.plot(b[:, 0], b[:, 1], color="black", linewidth=1.0)
+    if centerline:
+        curve = track.centerline
+        c = _closed(np.asarray(curve.xy))
+        ax.plot(c[:, 0], c[:, 1], color="0.55", linewidth=0.8, linestyle="--", label="centerline")
+        p0 = curve.position(0.0)
+        p1 = curve.position(min(1.5, 0.1 * track.length))
+        ax.annotate("", xy=(float(p1[0]), float(p1[1])), xytext=(float(p0[0]), float(p0[1])),
+                    arrowprops={"arrowstyle": "-|>", "color": "0.35", "linewidth": 1.2})
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"{track.name}: {track.length:.2f} m")
+    return ax
+
+
+def plot_raceline(raceline: Raceline, track: Track | None = None, ax: Axes | None = None) -> Axes:
+    """Draw the reference line coloured by its speed, on its track.
 
     Parameters
     ----------
     raceline
         The line and its velocity profile.
     track
-        The track it belongs to: its boundaries and centerline are drawn.
+        The track it belongs to: its boundaries and centerline are drawn
+        (see :func:`plot_track`); ``None`` draws the line alone.
     ax
         Axes to draw onto; a new figure is made when ``None``.
 
@@ -114,12 +156,8 @@ def plot_raceline(raceline: Raceline, track: Track, ax: Axes | None = None) -> A
     """
     if ax is None:
         ax = _new_axes((7.0, 5.6))
-    left, right = track.boundaries()
-    for boundary in (left, right):
-        b = _closed(boundary)
-        ax.plot(b[:, 0], b[:, 1], color="black", linewidth=1.0)
-    c = _closed(np.asarray(track.centerline.xy))
-    ax.plot(c[:, 0], c[:, 1], color="0.55", linewidth=0.8, linestyle="--", label="centerline")
+    if track is not None:
+        plot_track(track, ax)
     pts = _closed(np.column_stack([raceline.x, raceline.y]))
     segments = np.stack([pts[:-1], pts[1:]], axis=1)
     speed = 0.5 * (raceline.v + np.roll(raceline.v, -1))

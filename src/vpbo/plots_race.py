@@ -12,10 +12,13 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .plots import save_figure
+from .plots import plot_track, save_figure
 from .race import RaceLog
 from .raceline import Raceline
 from .track import Track
+
+LEGEND_LAPS = 6
+"""Largest number of laps :func:`plot_speed_over_s` labels one by one."""
 
 
 def _new_figure(figsize: tuple[float, float] = (7.0, 5.0)) -> Figure:
@@ -28,7 +31,9 @@ def _axes(ax: Axes | None) -> Axes:
     return _new_figure().add_subplot() if ax is None else ax
 
 
-def plot_trajectory(log: RaceLog, track: Track, ax: Axes | None = None, lap: int | None = None) -> Axes:
+def plot_trajectory(
+    log: RaceLog, track: Track | None = None, ax: Axes | None = None, lap: int | None = None
+) -> Axes:
     """Driven path on the track, coloured by speed [m/s].
 
     Parameters
@@ -36,16 +41,22 @@ def plot_trajectory(log: RaceLog, track: Track, ax: Axes | None = None, lap: int
     log
         The run.
     track
-        Its track (boundaries drawn in black).
+        Its track (boundaries drawn in black, see :func:`vpbo.plots.plot_track`);
+        ``None`` draws the path alone.
     ax
         Axes to draw on (a new figure if None).
     lap
         Only this lap (all samples if None).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes, with equal aspect, metres on both axes and a colourbar of
+        the speed [m/s].
     """
     ax = _axes(ax)
-    left, right = track.boundaries()
-    for b in (left, right):
-        ax.plot(*np.vstack([b, b[:1]]).T, color="k", lw=1)
+    if track is not None:
+        plot_track(track, ax, centerline=False)
     rows = log.samples if lap is None else log.lap_samples(lap)
     speed = np.hypot(rows[:, 4], rows[:, 5])
     sc = ax.scatter(rows[:, 1], rows[:, 2], c=speed, s=2, cmap="viridis")
@@ -60,7 +71,25 @@ def plot_trajectory(log: RaceLog, track: Track, ax: Axes | None = None, lap: int
 def plot_speed_over_s(
     log: RaceLog, reference: Raceline | None = None, ax: Axes | None = None, lap: int | None = None
 ) -> Axes:
-    """Speed [m/s] over the lap's progress [m], with the reference profile (RVP) if given."""
+    """Speed [m/s] over the lap's progress [m], with the reference profile (RVP) if given.
+
+    Parameters
+    ----------
+    log
+        The run.
+    reference
+        The reference line whose profile is drawn dashed, over its own arc
+        length [m].
+    ax
+        Axes to draw on (a new figure if None).
+    lap
+        Only this lap (all laps if None); with up to :data:`LEGEND_LAPS`
+        laps each is labelled in the legend.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
     ax = _axes(ax)
     laps = [lap] if lap is not None else sorted({int(v) for v in log.column("lap")})
     for i in laps:
@@ -68,10 +97,12 @@ def plot_speed_over_s(
         if rows.shape[0] < 2:
             continue
         prog = rows[:, 10] - rows[0, 10]
-        ax.plot(prog, np.hypot(rows[:, 4], rows[:, 5]), lw=0.8, alpha=0.7)
+        label = f"lap {i}" if len(laps) <= LEGEND_LAPS else None
+        ax.plot(prog, np.hypot(rows[:, 4], rows[:, 5]), lw=0.8, alpha=0.7, label=label)
     if reference is not None:
         ax.plot(reference.s, reference.v, "k--", lw=1, label="reference profile")
-        ax.legend()
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize="small")
     ax.set_xlabel("progress in lap [m]")
     ax.set_ylabel("speed [m/s]")
     return ax

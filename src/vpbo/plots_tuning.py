@@ -15,13 +15,15 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ._display import fmt
 from .optimizer import convergence_iteration
 from .plots import save_figure
 
 if TYPE_CHECKING:
+    from .objective import ObjectiveResult
     from .tuning import TuningResult
 
-__all__ = ["best_so_far", "plot_convergence", "save_convergence_figure"]
+__all__ = ["best_so_far", "plot_convergence", "plot_objective_terms", "save_convergence_figure"]
 
 
 def best_so_far(J: np.ndarray, failed: np.ndarray) -> np.ndarray:
@@ -45,7 +47,7 @@ def best_so_far(J: np.ndarray, failed: np.ndarray) -> np.ndarray:
 
 
 def plot_convergence(
-    J: np.ndarray, failed: np.ndarray, ax: Axes | None = None, title: str | None = None
+    J: np.ndarray, failed: np.ndarray, ax: Axes | None = None, title: str | None = None, ylabel: str = "J [s]"
 ) -> Axes:
     """Draw ``J`` per evaluation and the best successful value so far.
 
@@ -60,6 +62,8 @@ def plot_convergence(
         Axes to draw onto; a new figure is made when ``None``.
     title
         Axes title.
+    ylabel
+        Label of the value axis.
 
     Returns
     -------
@@ -76,7 +80,7 @@ def plot_convergence(
     it = np.arange(1, J.size + 1)
     ok = ~failed
     if ok.any():
-        ax.plot(it[ok], J[ok], "o", color="tab:blue", markersize=4, label="J (successful)")
+        ax.plot(it[ok], J[ok], "o", color="tab:blue", markersize=4, label="successful")
     if failed.any():
         ax.plot(it[failed], J[failed], "x", color="tab:red", markersize=5, label="failed (J_fail)")
     best = best_so_far(J, failed)
@@ -87,7 +91,7 @@ def plot_convergence(
             ax.axvline(conv, color="gray", linestyle="--", linewidth=1.0,
                        label=f"convergence iteration {conv}")
     ax.set_xlabel("iteration")
-    ax.set_ylabel("J [s]")
+    ax.set_ylabel(ylabel)
     if J.size:
         ax.set_xlim(0.5, J.size + 0.5)
     ax.grid(True, alpha=0.3)
@@ -95,6 +99,63 @@ def plot_convergence(
         ax.legend(loc="best", fontsize="small")
     if title:
         ax.set_title(title)
+    return ax
+
+
+_TERM_LABELS: tuple[tuple[str, str], ...] = (
+    ("L", "L: lap time"),
+    ("I", "I: trajectory length"),
+    ("B", "B: distance barrier"),
+    ("deviation", "alpha mean|d|"),
+)
+
+
+def plot_objective_terms(result: ObjectiveResult, ax: Axes | None = None, title: str | None = None) -> Axes:
+    """Draw the components of one lap's objective value as horizontal bars.
+
+    Parameters
+    ----------
+    result
+        The objective value of a lap (:func:`vpbo.objective.evaluate`).
+    ax
+        Axes to draw onto; a new figure is made when ``None``.
+    title
+        Axes title; by default ``J`` and the failure reason, if any.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes: one bar per finite term ``L``, ``I``, ``B`` (and the
+        baseline's deviation term) and one for ``J``, all in seconds.
+    """
+    if ax is None:
+        fig = Figure(figsize=(6.0, 2.8), layout="constrained")
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+    labels: list[str] = []
+    values: list[float] = []
+    for key, label in _TERM_LABELS:
+        value = result.terms.get(key)
+        if value is not None and np.isfinite(value):
+            labels.append(label)
+            values.append(float(value))
+    labels.append("J_fail" if result.failed else "J")
+    values.append(float(result.J))
+    colors = ["tab:gray" if v >= 0 else "tab:green" for v in values[:-1]]
+    colors.append("tab:red" if result.failed else "tab:blue")
+    y = np.arange(len(values))[::-1]
+    ax.barh(y, values, color=colors)
+    for yi, v in zip(y, values):
+        ax.annotate(fmt(v, 3), (v, yi), xytext=(3 if v >= 0 else -3, 0), textcoords="offset points",
+                    ha="left" if v >= 0 else "right", va="center", fontsize="small")
+    ax.set_yticks(y, labels)
+    ax.axvline(0.0, color="black", linewidth=0.8)
+    ax.set_xlabel("value [s]")
+    ax.margins(x=0.15)
+    ax.grid(True, axis="x", alpha=0.3)
+    if title is None:
+        title = f"J = {result.J:.3f} s" + (f" (failed: {result.reason})" if result.failed else "")
+    ax.set_title(title)
     return ax
 
 

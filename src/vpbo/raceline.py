@@ -90,6 +90,8 @@ from .geometry import ClosedCurve
 from .vehicle import VehicleParams
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
     from .track import Track
 
 RacelineKind = Literal["mincurv", "centerline"]
@@ -285,6 +287,51 @@ class Raceline:
             "max_speed": self.max_speed,
             "friction_scale": float(self.friction_scale),
         }
+
+    def __repr__(self) -> str:
+        return (f"Raceline({self.kind} on {self.track_name!r}: {self.length:.2f} m, lap {self.lap_time:.3f} s, "
+                f"mean {self.mean_speed:.2f} m/s, max {self.max_speed:.2f} m/s, "
+                f"friction scale {self.friction_scale:g}, {len(self.s)} nodes)")
+
+    def _repr_html_(self) -> str:
+        from ._display import fmt, html_table
+
+        rows = [("length", fmt(self.length, 2, "m")), ("lap time", fmt(self.lap_time, 3, "s")),
+                ("mean speed", fmt(self.mean_speed, 2, "m/s")), ("max speed", fmt(self.max_speed, 2, "m/s")),
+                ("min speed", fmt(float(np.min(self.v)), 2, "m/s")),
+                ("friction scale", f"{self.friction_scale:g}"), ("nodes", len(self.s))]
+        return html_table(f"Raceline: {self.kind} on {self.track_name}", rows)
+
+    def plot(
+        self, ax: Axes | None = None, *, kind: Literal["map", "speed"] = "map", track: Track | None = None,
+    ) -> Axes:
+        """Draw the line coloured by speed, or its velocity profile over arc length.
+
+        Parameters
+        ----------
+        ax
+            Axes to draw onto; a new pyplot figure when ``None``.
+        kind
+            ``"map"``: the line in the plane coloured by the profile speed
+            [m/s] (:func:`vpbo.plots.plot_raceline`); ``"speed"``: the
+            profile, speed [m/s] over arc length [m]
+            (:func:`vpbo.plots.plot_speed_profile`).
+        track
+            For ``kind="map"``, the track drawn underneath (boundaries,
+            centerline); ``None`` draws the line alone.
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+        """
+        from ._display import axes_for
+        from .plots import plot_raceline, plot_speed_profile
+
+        if kind == "map":
+            return plot_raceline(self, track, axes_for(ax, (7.0, 5.6)))
+        if kind == "speed":
+            return plot_speed_profile(self, axes_for(ax, (7.0, 3.0)))
+        raise ValueError(f"kind must be 'map' or 'speed', got {kind!r}")
 
 
 # --------------------------------------------------------------------------

@@ -29,7 +29,7 @@ import os
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -39,6 +39,9 @@ from scipy.spatial import cKDTree
 from .config import atomic_write_text, read_yaml
 from .errors import TrackError
 from .geometry import ClosedCurve
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 _YAML_KEYS = ("name", "description", "closed", "spacing", "centerline", "width_left", "width_right")
 _REQUIRED = ("centerline", "width_left", "width_right")
@@ -546,8 +549,75 @@ class Track:
         ]
         atomic_write_text(path, "\n".join(lines) + "\n")
 
+    # --------------------------------------------------------------- display
+    def summary(self) -> dict[str, Any]:
+        """Headline numbers of the track.
+
+        Returns
+        -------
+        dict
+            ``name``, ``source``, ``length`` [m], ``min_width`` and
+            ``max_width`` (total width, left plus right) [m],
+            ``min_radius`` (smallest centerline radius at the nodes) [m] and
+            ``nodes`` (centerline nodes) [-].
+        """
+        c = self.centerline
+        total = self.w_left + self.w_right
+        kmax = float(np.max(np.abs(c.curvature(c.s))))
+        return {
+            "name": self.name,
+            "source": self.source,
+            "length": self.length,
+            "min_width": float(total.min()),
+            "max_width": float(total.max()),
+            "min_radius": 1.0 / kmax if kmax > 0 else math.inf,
+            "nodes": len(c.s),
+        }
+
+    def __repr__(self) -> str:
+        s = self.summary()
+        width = _width_text(s["min_width"], s["max_width"])
+        return (f"Track({self.name!r}, {s['length']:.2f} m, width {width}, "
+                f"min radius {s['min_radius']:.2f} m, {s['nodes']} nodes, source {self.source!r})")
+
+    def _repr_html_(self) -> str:
+        from ._display import fmt, html_table
+
+        s = self.summary()
+        rows = [("length", fmt(s["length"], 2, "m")), ("width", _width_text(s["min_width"], s["max_width"])),
+                ("min radius", fmt(s["min_radius"], 2, "m")), ("nodes", s["nodes"]), ("source", self.source)]
+        if self.description:
+            rows.append(("description", self.description))
+        return html_table(f"Track {self.name}", rows)
+
+    def plot(self, ax: Axes | None = None, *, centerline: bool = True) -> Axes:
+        """Draw the track: boundaries, centerline and direction of travel.
+
+        Parameters
+        ----------
+        ax
+            Axes to draw onto; a new pyplot figure when ``None``.
+        centerline
+            Also draw the centerline and the arrow from the start in the
+            direction of travel (:func:`vpbo.plots.plot_track`).
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+            The axes, equal aspect, metres on both axes.
+        """
+        from ._display import axes_for
+        from .plots import plot_track
+
+        return plot_track(self, axes_for(ax, (7.0, 5.6)), centerline)
+
 
 # ---------------------------------------------------------------- helpers
+def _width_text(lo: float, hi: float) -> str:
+    """Total width [m] as text: one value, or the range when it varies."""
+    return f"{lo:.2f} m" if hi - lo < 5e-3 else f"{lo:.2f}-{hi:.2f} m"
+
+
 def _fmt(v: float) -> str:
     text = f"{v:.6f}".rstrip("0")
     return text + "0" if text.endswith(".") else text

@@ -83,13 +83,13 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field, fields, replace
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import numpy as np
 
 from .config import atomic_write_text, from_mapping, read_yaml, to_jsonable
 from .errors import ConfigError, LogError, ParamsError, VpboError
-from .objective import LapObservation, ObjectiveConfig, evaluate
+from .objective import ObjectiveConfig, evaluate
 from .optimizer import (
     BayesianOptimizer,
     Dimension,
@@ -100,10 +100,13 @@ from .optimizer import (
 )
 from .params import ParamsFile, check_theta_range, default_params
 from .planner import THETA_NAMES, Theta, horizon_from_fraction, load_stage_functions
-from .race import LOG_FIELDS, RaceConfig, RaceLog, run_race
+from .race import RaceConfig, RaceLog, run_race
 from .setup import RaceSetup, make_controller, make_setup
 from .simulator import SimConfig
 from .track import Track, load_track
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 __all__ = [
     "LOG_NAME",
@@ -558,26 +561,6 @@ class LapScore:
         return to_jsonable(asdict(self))
 
 
-def _lap_observation(log: RaceLog, index: int) -> LapObservation:
-    """Observation of lap ``index`` of ``log``; the previous lap's last sample is
-    prepended so that the trajectory covers the whole lap."""
-    lap_col = log.column("lap")
-    rows = log.samples[lap_col == index]
-    if index > 0:
-        before = log.samples[lap_col == index - 1]
-        if before.shape[0]:
-            rows = np.vstack([before[-1:], rows])
-    ix, iy, idd = LOG_FIELDS.index("x"), LOG_FIELDS.index("y"), LOG_FIELDS.index("d")
-    lap = log.laps[index]
-    failure = lap.failure if lap.failure else (None if lap.completed else "unfinished")
-    return LapObservation(
-        lap_time=lap.lap_time if lap.completed else float("nan"),
-        d=rows[:, idd],
-        points=rows[:, [ix, iy]],
-        failure=failure,
-    )
-
-
 def score_race(
     log: RaceLog, objective: ObjectiveConfig, laps: LapSettings
 ) -> tuple[float, bool, str | None, int | None, dict[str, float], tuple[LapScore, ...]]:
@@ -603,7 +586,7 @@ def score_race(
     """
     scores: list[LapScore] = []
     for i in range(len(log.laps)):
-        res = evaluate(_lap_observation(log, i), objective)
+        res = evaluate(log.lap_observation(i), objective)
         scores.append(LapScore(i, i >= laps.warmup, log.laps[i].lap_time, res.J, res.failed, res.reason,
                                dict(res.terms)))
     n_laps = laps.warmup + laps.timed
@@ -993,6 +976,12 @@ class EvaluationRecord:
         """Whether the evaluation succeeded."""
         return not self.failed
 
+    def __repr__(self) -> str:
+        status = f"failed: {self.reason}" if self.failed else "ok"
+        lap = "" if self.lap_time is None else f", lap {self.lap_time:.3f} s"
+        theta = _theta_text(self.theta)
+        return f"EvaluationRecord(iteration {self.iteration}: J {self.J:.3f}, {status}{lap}; θ {theta})"
+
 
 @dataclass(frozen=True)
 class LogContents:
@@ -1219,6 +1208,111 @@ class TuningResult:
             "session_evaluations": self.session_evaluations,
             "seed": hist[0].seed if hist else None,
         })
+
+    @classmethod
+    def load(cls, directory: str | os.PathLike[str]) -> TuningResult:
+        """Read a study's directory (``settings.json`` and ``evaluations.jsonl``) without opening the study.
+
+        Parameters
+        ----------
+        directory
+            The ``out_dir`` of a run; it may be finished, interrupted or
+            still running.
+
+        Returns
+        -------
+        TuningResult
+            Every evaluation in the log; ``wall_time`` and
+            ``session_evaluations`` are 0. An unparseable last line is
+            dropped with a :class:`TuningLogWarning`.
+
+        Raises
+        ------
+        LogError
+            No readable ``settings.json``, or a corrupt log.
+        """
+        out = Path(directory)
+        path = out / SETTINGS_NAME
+        try:
+            stored = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise LogError(f"{path}: not found; {out} is not a tuning run's directory") from None
+        except (OSError, ValueError):
+            raise LogError(f"{path}: not a valid settings file") from None
+        if not isinstance(stored, dict) or not isinstance(stored.get("settings"), dict):
+            raise LogError(f"{path}: not a valid settings file")
+        objective = stored["settings"].get("objective") or {}
+        contents = read_log(out / LOG_NAME)
+        if contents.truncated_line is not None:
+            warnings.warn(f"{out / LOG_NAME}: line {contents.truncated_line} is incomplete and was skipped",
+                          TuningLogWarning, stacklevel=2)
+        return cls(str(stored.get("track", "")), str(stored.get("planner", "")),
+                   str(objective.get("kind", "ofr")), contents.records, out_dir=out)
+
+    def __repr__(self) -> str:
+        s = self.summary()
+        text = (f"TuningResult({self.planner} on {self.track!r}, {self.objective}: {s['evaluations']} evaluations, "
+                f"{s['successful']} successful")
+        best = s["best"]
+        if best is None:
+            return text + ", none successful)"
+        lap = "" if best["lap_time"] is None else f", lap {best['lap_time']:.3f} s"
+        return (text + f"; best J {best['J']:.3f} at iteration {best['iteration']}{lap}; "
+                f"converged at iteration {s['convergence_iteration']})")
+
+    def _repr_html_(self) -> str:
+        return _result_html(self, f"TuningResult: {self.planner} on {self.track}, objective {self.objective}")
+
+    def plot(self, ax: Axes | None = None, *, title: str | None = None) -> Axes:
+        """Draw the convergence: ``J`` per evaluation and the best successful ``J`` so far.
+
+        Parameters
+        ----------
+        ax
+            Axes to draw onto; a new pyplot figure when ``None``.
+        title
+            Axes title; by default planner, track and objective.
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+            Iteration (1-based) against ``J`` [s]
+            (:func:`vpbo.plots_tuning.plot_convergence`).
+        """
+        from ._display import axes_for
+        from .plots_tuning import plot_convergence
+
+        if title is None:
+            title = f"{self.planner} on {self.track}, objective {self.objective}"
+        return plot_convergence(self.J, self.failed, axes_for(ax, (7.0, 4.2)), title)
+
+
+def _theta_text(theta: Mapping[str, float]) -> str:
+    """θ as ``name=value`` pairs (integers as they are, the rest with 4 significant digits)."""
+    return " ".join(f"{k}={v}" if isinstance(v, int) else f"{k}={v:.4g}" for k, v in theta.items())
+
+
+def _result_html(result: TuningResult, title: str) -> str:
+    """HTML summary table of ``result`` under ``title``."""
+    from ._display import fmt, html_table
+
+    s = result.summary()
+    fails = ", ".join(f"{k} {v}" for k, v in s["failures"].items())
+    counts = f"{s['evaluations']} ({s['successful']} successful" + (f"; failed: {fails})" if fails else ")")
+    rows: list[tuple[str, object]] = [("evaluations", counts)]
+    best = s["best"]
+    if best is not None:
+        rows += [
+            ("best J", f"{fmt(best['J'], 4, 's')} (iteration {best['iteration']})"),
+            ("best lap time", f"{fmt(best['lap_time'], 3, 's')} (mean of the timed laps)"),
+            ("best θ", _theta_text(best["theta"])),
+            ("convergence iteration", s["convergence_iteration"]),
+        ]
+    rows += [
+        ("median evaluation", fmt(s["median_evaluation_time"], 2, "s")),
+        ("compile share", f"{100.0 * s['compile_share']:.2f} %"),
+    ]
+    return html_table(title, rows)
 
 
 def _params_file(record: EvaluationRecord, planner: str, track: str, objective: str) -> ParamsFile:
@@ -1472,6 +1566,36 @@ class TuningStudy:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    def __repr__(self) -> str:
+        best = self.best
+        where = "in memory" if self.out_dir is None else str(self.out_dir)
+        text = (f"TuningStudy({self.planner} on {self.track_name!r}, {self.settings.objective_kind}: "
+                f"{self.n_evaluations} evaluations")
+        if best is not None:
+            text += f", best J {best.J:.3f} at iteration {best.iteration}"
+        return text + f"; {where})"
+
+    def _repr_html_(self) -> str:
+        where = "in memory" if self.out_dir is None else str(self.out_dir)
+        return _result_html(self.result(), f"TuningStudy: {self.planner} on {self.track_name}, "
+                                           f"objective {self.settings.objective_kind} ({where})")
+
+    def plot(self, ax: Axes | None = None, *, title: str | None = None) -> Axes:
+        """Draw the convergence of the run so far (see :meth:`TuningResult.plot`).
+
+        Parameters
+        ----------
+        ax
+            Axes to draw onto; a new pyplot figure when ``None``.
+        title
+            Axes title; by default planner, track and objective.
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+        """
+        return self.result().plot(ax, title=title)
 
     # -- state -------------------------------------------------------------
 
