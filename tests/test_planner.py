@@ -43,9 +43,9 @@ def _circle_problem(lay, n: int, v0: float = 4.0):
     U[0], U[1] = v0, np.arctan(0.32 / RADIUS)
     if lay.vp:
         U[2] = v0
-    P = np.zeros((9, n + 1))
+    P = np.zeros((lay.np_stage, n + 1))
     P[0], P[1], P[2], P[3], P[4] = X[0], X[1], np.cos(ang), np.sin(ang), s
-    P[5], P[6], P[7], P[8] = 6.0, -0.3, 0.3, 1.0
+    P[5], P[6], P[7], P[8], P[9] = 6.0, -0.3, 0.3, 1.0, 1.0
     return X[:, 0].copy(), X, U, P
 
 

@@ -49,9 +49,9 @@ class SetupOptions:
         linear understeer gradient.
     """
 
-    rvp_friction: float = 0.85
+    rvp_friction: float = 0.9
     raceline_margin: float = 0.3
-    lateral_limit: float = 0.8
+    lateral_limit: float = 0.85
     friction_aware: bool = True
     limits_margin: float = 0.1
     nonlinear_understeer: bool = True
@@ -100,7 +100,7 @@ class RaceSetup:
     def __repr__(self) -> str:
         ref, lim = self.reference, self.limits
         return (f"RaceSetup({self.controller} on {self.track.name!r}: reference {ref.kind} {ref.length:.2f} m, "
-                f"RVP lap {ref.lap_time:.3f} s at {ref.friction_scale:g} mu g; "
+                f"RVP lap {ref.lap_time:.3f} s at {ref.friction_scale:g} μg; "
                 f"vehicle limits lap {lim.lap_time:.3f} s)")
 
     def _repr_html_(self) -> str:
@@ -110,7 +110,7 @@ class RaceSetup:
         rows = [
             ("reference line", f"{ref.kind}, {fmt(ref.length, 2, 'm')}"),
             ("RVP", f"lap {fmt(ref.lap_time, 3, 's')}, max {fmt(ref.max_speed, 2, 'm/s')}, "
-                    f"{ref.friction_scale:g} mu g"),
+                    f"{ref.friction_scale:g} μg"),
             ("vehicle limits", f"lap {fmt(lim.lap_time, 3, 's')}, {fmt(lim.length, 2, 'm')}, "
                                f"mean {fmt(lim.mean_speed, 2, 'm/s')}"),
             ("planner", f"{self.spec.formulation}, friction limit {'on' if self.spec.friction_aware else 'off'}"
@@ -148,7 +148,7 @@ def make_setup(
             brake_max=vehicle.brake_max,
             accel_max=vehicle.accel_max,
             understeer_gradient=max(vehicle.understeer_gradient(), 0.0),
-            understeer_curve=vehicle.understeer_curve() if options.nonlinear_understeer else (),
+            understeer_curve=vehicle.understeer_curve(fraction=0.9) if options.nonlinear_understeer else (),
         )
     return RaceSetup(track, controller, vehicle, reference, limits, spec, options)
 

@@ -31,10 +31,13 @@ import casadi as ca
 
 STAGE_PARAMS: tuple[str, ...] = (
     "ref_x", "ref_y", "tan_x", "tan_y", "ref_s", "v_rvp", "corr_lo", "corr_hi", "du_scale",
+    "dsteer_scale",
 )
 """Per-stage parameters: reference point [m], unit tangent, its arc length [m],
-RVP speed [m/s], corridor bounds on the contouring error [m], and the
-factor (0 or 1) on the input-change penalty of that stage."""
+RVP speed [m/s], corridor bounds on the contouring error [m], the factor
+(0 or 1) on the input-change penalty of that stage, and the factor [-] on
+its steering-change term (the squared gain from the planned steering angle
+to the steering command sent to the car, 1 without a correction)."""
 
 GLOBAL_PARAMS: tuple[str, ...] = (
     "q_v", "gamma", "q_con", "q_lag", "q_dv", "q_ddelta", "q_dvp",
@@ -166,7 +169,7 @@ def _stage(
         u[0:n_in],
     )
     du = u[0:n_in] - x[4:4 + n_in]
-    w_du = ca.vertcat(q_dv, q_dd, q_dvp) if lay.vp else ca.vertcat(q_dv, q_dd)
+    w_du = ca.vertcat(q_dv, q_dd * p[9], q_dvp) if lay.vp else ca.vertcat(q_dv, q_dd * p[9])
     cost = (
         _state_cost(x, p, q)
         - gamma * vp / v_max * t_s
@@ -205,9 +208,9 @@ def build_stage_functions(formulation: str, friction_aware: bool) -> tuple[ca.Fu
     Returns
     -------
     stage
-        ``stage(x (nx,), u (nu,), p (9,), q (19,)) -> out (n_out,)``.
+        ``stage(x (nx,), u (nu,), p (10,), q (19,)) -> out (n_out,)``.
     terminal
-        ``terminal(x (nx,), p (9,), q (19,)) -> out (n_out_terminal,)``.
+        ``terminal(x (nx,), p (10,), q (19,)) -> out (n_out_terminal,)``.
     layout
         Sizes and packing of the outputs.
     """

@@ -252,7 +252,29 @@ class MpccPlanner:
         Us = U_ext[:, ku] * (1 - frac[:, :N]) + U_ext[:, ku + 1] * frac[:, :N]
         return Xs, Us
 
-    def _stage_params(self, s_bar: np.ndarray) -> np.ndarray:
+    def _steer_gain_sq(self, U: np.ndarray) -> np.ndarray:
+        """Squared gain d(command)/d(planned steering) at each stage of a plan (N+1,) [-]."""
+        spec = self.spec
+        n = U.shape[1]
+        out = np.ones(n + 1)
+        if not spec.command_change_penalty:
+            return out
+        v, delta = U[0], U[1]
+        k = v * v / spec.wheelbase
+        t = np.tan(delta)
+        if spec.understeer_curve:
+            a_tab, o_tab = self._understeer_table
+            slope_tab = np.diff(o_tab) / np.diff(a_tab)
+            i = np.clip(np.searchsorted(a_tab, np.abs(k * t), side="right") - 1, 0, len(slope_tab) - 1)
+            slope = np.where(np.abs(k * t) >= a_tab[-1], 0.0, slope_tab[i])
+        else:
+            slope = np.full(n, spec.understeer_gradient)
+        gain = 1.0 + slope * k * (1.0 + t * t)
+        out[:n] = gain * gain
+        out[n] = out[n - 1]
+        return out
+
+    def _stage_params(self, s_bar: np.ndarray, U: np.ndarray) -> np.ndarray:
         spec, ref, theta = self.spec, self.reference, self.theta
         curve = ref.curve
         P = np.empty((self._lay.np_stage, s_bar.size))
@@ -270,6 +292,7 @@ class MpccPlanner:
         P[8] = 1.0
         if not spec.penalize_first_change:
             P[8, 0] = 0.0
+        P[9] = self._steer_gain_sq(U)
         return P
 
     def _understeer(self, a_y: float) -> float:
@@ -320,7 +343,7 @@ class MpccPlanner:
             X, U = self._shifted(*self._plan)
             X[2] += 2 * np.pi * np.round((x0[2] - X[2, 0]) / (2 * np.pi))
         X[:, 0] = x0
-        P = self._stage_params(X[3])
+        P = self._stage_params(X[3], U)
         assert self._solver is not None
         return self._solver.solve(x0, X, U, P, self._q), x0
 

@@ -184,6 +184,13 @@ class PlannerSpec:
         :meth:`vpbo.vehicle.VehicleParams.understeer_curve`); linearly
         interpolated, odd in ``a_y``, held beyond the last entry. When given
         it replaces ``understeer_gradient``; empty: the linear correction.
+    command_change_penalty
+        Penalise the change of the steering *command* (the planned angle
+        after the understeer correction): the steering-change term of every
+        stage is multiplied by the squared gain of the correction at the
+        stage's planned speed and steering, so that q_ddelta damps what the
+        servo receives. Off: the change of the kinematic angle is penalised
+        as in the paper.
     corridor_mode
         ``"scale"``: the plan may use ξ times the room to each boundary;
         ``"shrink"``: the room less ξ times it, i.e. (1 − ξ) times the room.
@@ -225,6 +232,7 @@ class PlannerSpec:
     delay_compensation: float = 0.15
     understeer_gradient: float = 0.0049
     understeer_curve: tuple[tuple[float, float], ...] = ()
+    command_change_penalty: bool = True
     steer_time_constant: float = 0.15
     corridor_mode: Literal["scale", "shrink"] = "scale"
     penalize_first_change: bool = True
