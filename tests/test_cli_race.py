@@ -33,6 +33,19 @@ def test_params_round_trip(tmp_path) -> None:
     assert ParamsFile.load(tmp_path / "best.json").theta == p.theta
 
 
+def test_shipped_parameters_per_track() -> None:
+    """Built-in tracks with tuned parameters get them; other tracks the generic default."""
+    from vpbo.params import check_theta_range, tuned_tracks
+
+    assert "four_corners" in tuned_tracks("vpmpcc")
+    tuned = default_params("vpmpcc", "four_corners")
+    generic = default_params("vpmpcc")
+    assert tuned.track == "four_corners" and tuned.theta != generic.theta
+    assert default_params("vpmpcc", "oval").theta == generic.theta
+    assert default_params("mpcc", "four_corners").theta == default_params("mpcc").theta
+    check_theta_range(tuned.theta)
+
+
 @pytest.mark.parametrize(
     "mutate, phrase",
     [

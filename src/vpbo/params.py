@@ -134,9 +134,37 @@ class ParamsFile:
         return cls.from_mapping(data, str(p))
 
 
-def default_params(planner: str) -> ParamsFile:
-    """The shipped default parameters of ``planner`` (``vpmpcc`` or ``mpcc``)."""
+def default_params(planner: str, track: str | None = None) -> ParamsFile:
+    """The shipped parameters of ``planner``.
+
+    Parameters
+    ----------
+    planner
+        ``"vpmpcc"`` or ``"mpcc"``.
+    track
+        Name of a built-in track, or ``None``. When vpbo ships parameters
+        tuned on that track (:func:`tuned_tracks`), those are returned;
+        otherwise the generic default, which races every built-in track.
+
+    Returns
+    -------
+    ParamsFile
+        The planner, θ, the track it was tuned on and where it came from.
+    """
     if planner not in PLANNERS:
         raise ParamsError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
-    ref = resources.files("vpbo") / "data" / f"default_{planner}.json"
+    data = resources.files("vpbo") / "data"
+    if track is not None and track in tuned_tracks(planner):
+        ref = data / "tuned" / f"{track}_{planner}.json"
+        return ParamsFile.from_mapping(json.loads(ref.read_text(encoding="utf-8")), f"tuned/{track}_{planner}.json")
+    ref = data / f"default_{planner}.json"
     return ParamsFile.from_mapping(json.loads(ref.read_text(encoding="utf-8")), f"default_{planner}.json")
+
+
+def tuned_tracks(planner: str) -> tuple[str, ...]:
+    """Built-in tracks with shipped parameters of ``planner`` tuned on them (sorted names)."""
+    folder = resources.files("vpbo") / "data" / "tuned"
+    suffix = f"_{planner}.json"
+    if not folder.is_dir():
+        return ()
+    return tuple(sorted(f.name[: -len(suffix)] for f in folder.iterdir() if f.name.endswith(suffix)))

@@ -23,8 +23,9 @@ def _fmt(value: object, scale: float = 1.0, digits: int = 3) -> str:
               help="Built-in track name or track file.")
 @click.option("--planner", type=click.Choice(["vpmpcc", "mpcc", "vtapp"]), default=None,
               help="Controller (default: the params file's planner, else vpmpcc).")
-@click.option("--laps", type=click.IntRange(1, 1000), default=25, show_default=True)
-@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="race_out", show_default=True)
+@click.option("--laps", type=click.IntRange(1, 1000), default=25, show_default=True, help="Laps to race.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="race_out", show_default=True,
+              help="Directory for the summary JSON, the CSV log and the figures.")
 @click.option("--plot/--no-plot", default=False, help="Write figures into --out.")
 @click.option("--no-friction-limit", is_flag=True, help="Planner without its lateral-acceleration limit.")
 @click.option("--no-compile", is_flag=True, help="Use the uncompiled CasADi functions.")
@@ -47,7 +48,8 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     setup = make_setup(track, name, options=options)
     theta = None
     if name != "vtapp":
-        theta = (params or default_params(name)).theta
+        builtin = track.name if track.source == f"builtin:{track.name}" else None
+        theta = (params or default_params(name, builtin)).theta
     controller = make_controller(setup, theta, compile=not no_compile)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,37 @@
+"""Reproduce the paper's Table II: VPMPCC, VTAPP and MPCC racing 25 laps beside the vehicle limits.
+
+Full run (tunes VPMPCC and MPCC with OFR, 200 evaluations each; about 8
+minutes on 2 cores; resumable)::
+
+    python examples/reproduce_table2.py --out results/table2
+
+Small end-to-end check (what the test suite runs)::
+
+    python examples/reproduce_table2.py --small --out /tmp/table2
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from vpbo.experiments import Table2Config, run_table2
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="results/table2", help="output directory (resumable)")
+    ap.add_argument("--small", action="store_true", help="tiny budget: 3 evaluations per planner, 2 laps")
+    ap.add_argument("--iterations", type=int, default=200)
+    ap.add_argument("--laps", type=int, default=25)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args(argv)
+    if args.small:
+        config = Table2Config(iterations=3, n_initial=2, workers=1, laps=2, validate_top=1)
+    else:
+        config = Table2Config(iterations=args.iterations, laps=args.laps, seed=args.seed, workers=args.workers)
+    return run_table2(args.out, config, progress=print)
+
+
+if __name__ == "__main__":
+    main()

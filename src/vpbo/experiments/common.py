@@ -1,0 +1,167 @@
+"""Pieces shared by the experiments: racing a θ, Table II rows, choosing a robust optimum, provenance."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..config import atomic_write_text, to_jsonable
+from ..planner import Theta
+from ..race import RaceConfig, RaceLog, run_race
+from ..raceline import compute_raceline
+from ..setup import RaceSetup, SetupOptions, make_controller, make_setup
+from ..simulator import SimConfig
+from ..track import load_track
+from ..tuning import EvaluationRecord, TuningResult, package_versions
+
+
+def theta_of(record: EvaluationRecord) -> Theta:
+    """The planner's θ of a tuning-log record (``N_p`` as an integer)."""
+    return Theta(**{k: (int(round(v)) if k == "N_p" else float(v)) for k, v in record.theta.items()})
+
+
+def setup_for(track: str, controller: str, friction_aware: bool = True) -> RaceSetup:
+    """The standard set-up of ``controller`` on a built-in track or track file."""
+    return make_setup(load_track(track), controller, options=SetupOptions(friction_aware=friction_aware))
+
+
+def race(setup: RaceSetup, theta: Theta | None, laps: int, sim: SimConfig = SimConfig()) -> RaceLog:
+    """Race ``theta`` (``None`` for VTAPP) for ``laps`` laps from a standing start on a fresh plant."""
+    controller = make_controller(setup, theta)
+    return run_race(controller, setup.simulator(sim), setup.track, setup.reference, RaceConfig(laps=laps))
+
+
+def limits_row(setup: RaceSetup) -> dict[str, float]:
+    """The "vehicle limits" row: lap time [s], mean projected velocity [m/s], max speed [m/s]."""
+    lim = setup.limits
+    return {"lap_time": lim.lap_time, "mean_vp": lim.length / lim.lap_time, "max_speed": lim.max_speed}
+
+
+def plant_limits(setup: RaceSetup, sim: SimConfig) -> dict[str, float]:
+    """The limits row of the plant that ``sim`` perturbs (friction and mass scaled)."""
+    if sim.mu_scale == 1.0 and sim.mass_scale == 1.0:
+        return limits_row(setup)
+    vehicle = setup.vehicle.with_overrides(mu=setup.vehicle.mu * sim.mu_scale,
+                                           mass=setup.vehicle.mass * sim.mass_scale)
+    lim = compute_raceline(setup.track, vehicle, friction_scale=1.0, margin=setup.options.limits_margin)
+    return {"lap_time": lim.lap_time, "mean_vp": lim.length / lim.lap_time, "max_speed": lim.max_speed}
+
+
+def table2_row(log: RaceLog, limits: dict[str, float], laps: int) -> dict[str, Any]:
+    """One row of the paper's Table II from a run, beside its limits row.
+
+    Returns
+    -------
+    dict
+        ``mean_lap_time`` [s], ``lap_time_gap`` ((T − T_lim) / T) [-],
+        ``mean_vp`` [m/s], ``vp_ratio`` (mean v_p / limits v_p) [-],
+        ``max_speed`` [m/s], ``laps`` completed of ``laps_attempted``,
+        ``std_ct`` and ``mean_ct`` [ms], ``std_cost`` [-], ``std_ax`` [m/s^2],
+        ``max_abs_d`` [m], ``max_slip`` [rad], ``failure``, ``fallbacks``.
+    """
+    s = log.summary()
+    t = s["mean_lap_time"]
+    return to_jsonable({
+        "controller": s["controller"],
+        "mean_lap_time": t,
+        "lap_time_gap": (t - limits["lap_time"]) / t if np.isfinite(t) else float("nan"),
+        "mean_vp": s["mean_vp"],
+        "vp_ratio": s["mean_vp"] / limits["mean_vp"],
+        "max_speed": s["max_speed"],
+        "laps": s["laps_completed"],
+        "laps_attempted": laps,
+        "std_ct": 1e3 * s["std_solve_time"],
+        "mean_ct": 1e3 * s["mean_solve_time"],
+        "std_cost": s["std_cost"],
+        "std_ax": s["std_ax"],
+        "max_abs_d": s["max_abs_d"],
+        "max_slip": s["max_slip"],
+        "failure": s["failure"],
+        "fallbacks": s["fallbacks"],
+    })
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The optimum chosen from a tuning run.
+
+    Attributes
+    ----------
+    record
+        The chosen evaluation.
+    checked
+        ``(iteration, J, laps completed)`` of every candidate raced, best ``J`` first.
+    validated
+        Whether the chosen θ completed all validation laps.
+    """
+
+    record: EvaluationRecord
+    checked: tuple[tuple[int, float, int], ...]
+    validated: bool
+
+
+def select_robust(result: TuningResult, setup: RaceSetup, top: int, laps: int) -> Selection:
+    """The lowest-``J`` evaluation among the ``top`` best that completes ``laps`` consecutive laps.
+
+    A tuning evaluation drives a few laps; near the grip limit some θ fail
+    only later. This races the ``top`` best successful evaluations for
+    ``laps`` laps each, best ``J`` first, and stops at the first that
+    completes them all; if none does, the best-``J`` evaluation is returned
+    with ``validated=False``. ``top = 0`` returns the best-``J`` evaluation
+    unchecked.
+    """
+    ok = sorted((r for r in result.history if r.ok), key=lambda r: (r.J, r.iteration))
+    if not ok:
+        raise ValueError(f"{result.track}/{result.planner}: the tuning run has no successful evaluation")
+    checked: list[tuple[int, float, int]] = []
+    for r in ok[:top]:
+        log = race(setup, theta_of(r), laps)
+        done = log.summary()["laps_completed"]
+        checked.append((r.iteration, r.J, done))
+        if done == laps:
+            return Selection(r, tuple(checked), True)
+    return Selection(ok[0], tuple(checked), False)
+
+
+def provenance() -> dict[str, Any]:
+    """Package versions, Python, machine and CPU count of this run."""
+    return {
+        "versions": package_versions(),
+        "python": sys.version.split()[0],
+        "machine": f"{platform.system()} {platform.machine()}, {os.cpu_count()} CPUs",
+    }
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Write ``data`` as indented JSON atomically."""
+    atomic_write_text(path, json.dumps(to_jsonable(data), indent=2) + "\n")
+
+
+def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+    """Write rows of equal keys as a comma-separated table with a header, atomically."""
+    if not rows:
+        atomic_write_text(path, "")
+        return
+    keys = list(rows[0])
+    lines = [",".join(keys)]
+    for row in rows:
+        lines.append(",".join(_cell(row.get(k)) for k in keys))
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    text = str(value)
+    return f'"{text}"' if "," in text else text
+
