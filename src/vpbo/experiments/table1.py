@@ -197,7 +197,7 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
         }
     base = objectives.get("baseline")
     if base is not None:
-        for o, stats in objectives.items():
+        for stats in objectives.values():
             stats["vs_baseline"] = _ratios(base, stats)
     slip = _slip_angles(results, config) if config.slip_laps > 0 else {}
     summary = {
