@@ -25,11 +25,14 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--laps", type=int, default=25)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--validate-top", type=int, default=30,
+                    help="best evaluations raced for --laps laps when choosing each optimum")
     args = ap.parse_args(argv)
     if args.small:
         config = Table2Config(iterations=3, n_initial=2, workers=1, laps=2, validate_top=1)
     else:
-        config = Table2Config(iterations=args.iterations, laps=args.laps, seed=args.seed, workers=args.workers)
+        config = Table2Config(iterations=args.iterations, laps=args.laps, seed=args.seed, workers=args.workers,
+                              validate_top=args.validate_top)
     return run_table2(args.out, config, progress=print)
 
 

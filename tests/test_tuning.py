@@ -402,6 +402,11 @@ def _invoke(args: list[str]):
     return CliRunner().invoke(cli.cli, args)
 
 
+def _tune(args):
+    """``vpbo tune`` without the final validation races."""
+    return _invoke(["tune", "--validate-laps", "0", *args])
+
+
 def _error_line(result) -> str:
     lines = [ln for ln in result.output.splitlines() if ln.startswith("vpbo: error:")]
     assert len(lines) == 1, result.output
@@ -411,7 +416,7 @@ def _error_line(result) -> str:
 def test_cli_bad_config_key(tmp_path):
     cfg = tmp_path / "tune.yaml"
     cfg.write_text("laps: {warmup: 1, timed: 2}\noptimizer: {n_init: 3}\n")
-    r = _invoke(["tune", "four_corners", "--config", str(cfg), "--out", str(tmp_path / "o")])
+    r = _tune(["four_corners", "--config", str(cfg), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2
     line = _error_line(r)
     assert str(cfg) in line and "'n_init'" in line
@@ -422,9 +427,9 @@ def test_cli_existing_log_and_corrupt_log(setup, tmp_path):
     with _study(setup, tmp_path, settings=TuningSettings()) as s:
         s.run(0)
     (tmp_path / LOG_NAME).write_text('{"iteration": 1}\n{"iteration": 2}\n')
-    r = _invoke(["tune", "four_corners", "--out", str(tmp_path), "--iterations", "1"])
+    r = _tune(["four_corners", "--out", str(tmp_path), "--iterations", "1"])
     assert r.exit_code == 2 and "--resume" in _error_line(r)
-    r = _invoke(["tune", "four_corners", "--out", str(tmp_path), "--iterations", "1", "--resume"])
+    r = _tune(["four_corners", "--out", str(tmp_path), "--iterations", "1", "--resume"])
     assert r.exit_code == 2
     line = _error_line(r)
     assert f"{tmp_path / LOG_NAME}: line 1" in line
@@ -433,7 +438,7 @@ def test_cli_existing_log_and_corrupt_log(setup, tmp_path):
 
 def test_cli_scheduler_without_distributed_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)
-    r = _invoke(["tune", "four_corners", "--out", str(tmp_path / "o"), "--iterations", "1",
+    r = _tune(["four_corners", "--out", str(tmp_path / "o"), "--iterations", "1",
                  "--scheduler", "tcp://127.0.0.1:1"])
     assert r.exit_code == 2 and "distributed" in _error_line(r)
 
@@ -457,7 +462,8 @@ def real_run(tmp_path_factory):
     cfg.write_text(REAL_CONFIG)
     out = base / "run"
     t0 = time.perf_counter()
-    r = _invoke(["tune", "four_corners", "--iterations", "3", "--out", str(out), "--config", str(cfg)])
+    r = _invoke(["tune", "four_corners", "--iterations", "3", "--out", str(out), "--config", str(cfg),
+                 "--validate-laps", "2", "--validate-top", "2"])
     assert r.exit_code == 0, r.output + repr(r.exception)
     return out, cfg, r.output, time.perf_counter() - t0
 
@@ -478,6 +484,15 @@ def test_cli_real_tuning_run(real_run):
     summary = json.loads((out / "summary.json").read_text())
     assert 0.0 <= summary["compile_share"] < 1.0
     assert "best θ" in output and "convergence iteration" in output and "compile time" in output
+    validation = json.loads((out / "validation.json").read_text())
+    assert validation["laps"] == 2 and 1 <= len(validation["candidates"]) <= 2
+    ok = sorted((r for r in records if r.ok), key=lambda r: r.J)
+    raced = [c["iteration"] for c in validation["candidates"]]
+    assert raced == [r.iteration for r in ok[: len(raced)]]
+    if validation["validated"]:
+        assert validation["candidates"][-1]["laps_completed"] == 2
+        assert params.info["validated_laps"] == 2 and params.info["iteration"] == validation["chosen_iteration"]
+    assert "validation:" in output
 
 
 @pytest.mark.slow
@@ -486,13 +501,13 @@ def test_cli_resume_continues_without_reevaluating(real_run, tmp_path):
     out = tmp_path / "run"
     shutil.copytree(src, out)
     before = (out / LOG_NAME).read_bytes()
-    r = _invoke(["tune", "four_corners", "--iterations", "5", "--out", str(out), "--resume"])
+    r = _tune(["four_corners", "--iterations", "5", "--out", str(out), "--resume"])
     assert r.exit_code == 0, r.output
     after = (out / LOG_NAME).read_bytes()
     assert after.startswith(before)
     new = [json.loads(line) for line in after[len(before):].decode().splitlines()]
     assert [rec["iteration"] for rec in new] == [4, 5] and [rec["asked"] for rec in new] == [4, 5]
-    r = _invoke(["tune", "four_corners", "--iterations", "6", "--out", str(out), "--resume", "--seed", "5"])
+    r = _tune(["four_corners", "--iterations", "6", "--out", str(out), "--resume", "--seed", "5"])
     assert r.exit_code == 2 and "seed" in _error_line(r)
 
 
@@ -504,7 +519,7 @@ def test_cli_truncated_last_line(real_run, tmp_path):
     log = out / LOG_NAME
     lines = log.read_bytes().splitlines(keepends=True)
     log.write_bytes(b"".join(lines[:2]) + lines[2][:40])
-    r = _invoke(["tune", "four_corners", "--iterations", "3", "--out", str(out), "--resume",
+    r = _tune(["four_corners", "--iterations", "3", "--out", str(out), "--resume",
                  "--config", str(cfg)])
     assert r.exit_code == 0, r.output
     assert "vpbo: warning:" in r.output and "line 3" in r.output
@@ -519,7 +534,7 @@ def test_cli_truncated_last_line(real_run, tmp_path):
 def test_cli_process_pool(tmp_path, real_run):
     _, cfg, _, _ = real_run
     out = tmp_path / "run"
-    r = _invoke(["tune", "four_corners", "--iterations", "3", "--out", str(out), "--config", str(cfg),
+    r = _tune(["four_corners", "--iterations", "3", "--out", str(out), "--config", str(cfg),
                  "--workers", "2"])
     assert r.exit_code == 0, r.output
     records = read_log(out / LOG_NAME).records
@@ -534,7 +549,7 @@ def test_cli_on_a_local_dask_cluster(tmp_path, real_run):
     out = tmp_path / "run"
     with distributed.LocalCluster(n_workers=1, processes=False, threads_per_worker=1,
                                   dashboard_address=None) as cluster:
-        r = _invoke(["tune", "four_corners", "--iterations", "2", "--out", str(out), "--config", str(cfg),
+        r = _tune(["four_corners", "--iterations", "2", "--out", str(out), "--config", str(cfg),
                      "--scheduler", cluster.scheduler_address])
     assert r.exit_code == 0, r.output
     records = read_log(out / LOG_NAME).records

@@ -787,7 +787,8 @@ class TuningProblem:
         return np.array(out, dtype=float)
 
     def x_by_name(self, x: np.ndarray | Sequence[float]) -> dict[str, float]:
-        """``x`` as ``{dimension name: value}`` (integer dimensions as ``int``)."""
+        """A point ``x`` of the space, shape ``(d,)``, as ``{dimension name: value}``: the
+        coordinates unchanged, integer dimensions rounded to ``int``."""
         out: dict[str, float] = {}
         for dim, v in zip(self.space.dims, np.asarray(x, dtype=float)):
             out[dim.name] = int(round(v)) if dim.integer else float(v)
@@ -1168,7 +1169,7 @@ class TuningResult:
         best = self.best
         if best is None:
             return None
-        return _params_file(best, self.planner, self.track, self.objective)
+        return params_file(best, self.planner, self.track, self.objective)
 
     @property
     def convergence_iteration(self) -> int:
@@ -1315,7 +1316,8 @@ def _result_html(result: TuningResult, title: str) -> str:
     return html_table(title, rows)
 
 
-def _params_file(record: EvaluationRecord, planner: str, track: str, objective: str) -> ParamsFile:
+def params_file(record: EvaluationRecord, planner: str, track: str, objective: str) -> ParamsFile:
+    """The params file (``best.json``) of an evaluation of a ``planner`` tuned on ``track`` with ``objective``."""
     theta = Theta.from_dict(dict(record.theta), "best θ")
     info = {
         "source": "vpbo tune",
@@ -1540,7 +1542,7 @@ class TuningStudy:
 
     def _write_best(self, record: EvaluationRecord) -> None:
         if self.out_dir is not None:
-            _params_file(record, self.planner, self.track_name, self.settings.objective_kind).save(
+            params_file(record, self.planner, self.track_name, self.settings.objective_kind).save(
                 self.out_dir / BEST_NAME
             )
 

@@ -105,15 +105,23 @@ def _print_summary(result: Any, out: Path) -> None:
               help="YAML settings: objective, optimizer, space, laps, race, simulator.")
 @click.option("--initial", type=click.IntRange(0, None), default=None,
               help="Size of the initial quasi-random design (default: the config's, else 10).")
+@click.option("--validate-laps", type=click.IntRange(0, 1000), default=25, show_default=True,
+              help="After the run, race the best evaluations this many laps each and write the first "
+                   "that completes them all as best.json (0: keep the lowest J unchecked).")
+@click.option("--validate-top", type=click.IntRange(1, None), default=30, show_default=True,
+              help="Largest number of best evaluations raced by the validation.")
 def tune(track: str, iterations: int, objective: str | None, planner: str | None, workers: int | None,
          scheduler: str | None, seed: int | None, out_dir: str | None, resume: bool, config_path: str | None,
-         initial: int | None) -> None:
+         initial: int | None, validate_laps: int, validate_top: int) -> None:
     """Tune the planner's θ on TRACK (a built-in name or a track file).
 
     Every evaluation races θ on the simulator (warm-up lap, then timed laps)
     and is appended to DIR/evaluations.jsonl at once; best.json (for
     `vpbo race --params`), summary.json and convergence.png are written into
-    DIR too. Interrupted runs continue with --resume.
+    DIR too. Interrupted runs continue with --resume. At the end the best
+    evaluations are raced --validate-laps laps each, lowest J first, and the
+    first that completes them all becomes best.json (validation.json lists
+    every candidate raced).
     """
     from tqdm import tqdm
 
@@ -178,6 +186,18 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
         if client is not None:
             client.close()
     _print_summary(result, out)
+    if validate_laps > 0 and result.best is not None:
+        from ..validation import validate_candidates, write_validation
+
+        validation = validate_candidates(result, setup, validate_top, validate_laps, settings.simulator)
+        path = write_validation(out, result, validation)
+        n = len(validation.candidates)
+        if validation.validated:
+            click.echo(f"validation: iteration {validation.record.iteration} (J {validation.record.J:.3f}) "
+                       f"completed {validate_laps}/{validate_laps} laps, candidate {n}; best.json is it ({path})")
+        else:
+            click.echo(f"validation: none of the {n} best evaluations completed {validate_laps} laps; "
+                       f"best.json keeps the lowest J ({path})")
 
 
 COMMANDS.append(tune)

@@ -7,7 +7,6 @@ import os
 import platform
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,12 +19,7 @@ from ..raceline import compute_raceline
 from ..setup import RaceSetup, SetupOptions, make_controller, make_setup
 from ..simulator import SimConfig
 from ..track import load_track
-from ..tuning import EvaluationRecord, TuningResult, package_versions
-
-
-def theta_of(record: EvaluationRecord) -> Theta:
-    """The planner's θ of a tuning-log record (``N_p`` as an integer)."""
-    return Theta(**{k: (int(round(v)) if k == "N_p" else float(v)) for k, v in record.theta.items()})
+from ..tuning import package_versions
 
 
 def setup_for(track: str, controller: str, friction_aware: bool = True) -> RaceSetup:
@@ -87,48 +81,6 @@ def table2_row(log: RaceLog, limits: dict[str, float], laps: int) -> dict[str, A
         "failure": s["failure"],
         "fallbacks": s["fallbacks"],
     })
-
-
-@dataclass(frozen=True)
-class Selection:
-    """The optimum chosen from a tuning run.
-
-    Attributes
-    ----------
-    record
-        The chosen evaluation.
-    checked
-        ``(iteration, J, laps completed)`` of every candidate raced, best ``J`` first.
-    validated
-        Whether the chosen θ completed all validation laps.
-    """
-
-    record: EvaluationRecord
-    checked: tuple[tuple[int, float, int], ...]
-    validated: bool
-
-
-def select_robust(result: TuningResult, setup: RaceSetup, top: int, laps: int) -> Selection:
-    """The lowest-``J`` evaluation among the ``top`` best that completes ``laps`` consecutive laps.
-
-    A tuning evaluation drives a few laps; near the grip limit some θ fail
-    only later. This races the ``top`` best successful evaluations for
-    ``laps`` laps each, best ``J`` first, and stops at the first that
-    completes them all; if none does, the best-``J`` evaluation is returned
-    with ``validated=False``. ``top = 0`` returns the best-``J`` evaluation
-    unchecked.
-    """
-    ok = sorted((r for r in result.history if r.ok), key=lambda r: (r.J, r.iteration))
-    if not ok:
-        raise ValueError(f"{result.track}/{result.planner}: the tuning run has no successful evaluation")
-    checked: list[tuple[int, float, int]] = []
-    for r in ok[:top]:
-        log = race(setup, theta_of(r), laps)
-        done = log.summary()["laps_completed"]
-        checked.append((r.iteration, r.J, done))
-        if done == laps:
-            return Selection(r, tuple(checked), True)
-    return Selection(ok[0], tuple(checked), False)
 
 
 def provenance() -> dict[str, Any]:

@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 
 from ..tuning import LapSettings, TuningResult, TuningSettings, run_tuning
-from .common import provenance, race, setup_for, theta_of, write_csv, write_json
+from ..validation import theta_of
+from .common import provenance, race, setup_for, write_csv, write_json
 
 OBJECTIVES: tuple[str, ...] = ("baseline", "ofr", "ablation1", "ablation2", "ablation3")
 """The objectives of Table I, baseline first."""

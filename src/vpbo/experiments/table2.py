@@ -3,7 +3,7 @@
 VPMPCC and MPCC are tuned with OFR on the track (one run each, resumable,
 in ``out/tune-<planner>/``); from each run the optimum is the lowest-``J``
 evaluation among the ``validate_top`` best that completes ``laps``
-consecutive laps (:func:`~vpbo.experiments.common.select_robust`). Each
+consecutive laps (:func:`~vpbo.validation.validate_candidates`). Each
 optimum and VTAPP then race ``laps`` laps from a standing start with the
 planners' friction-aware limit on (the default) and, as a second table,
 off (the paper's formulation), with the same θ. Every column of the
@@ -24,14 +24,13 @@ import numpy as np
 
 from ..race import RaceLog
 from ..tuning import TuningResult, TuningSettings, run_tuning
+from ..validation import theta_of, validate_candidates
 from .common import (
     limits_row,
     provenance,
     race,
-    select_robust,
     setup_for,
     table2_row,
-    theta_of,
     write_csv,
     write_json,
 )
@@ -76,7 +75,7 @@ class Table2Config:
     workers: int = 2
     n_initial: int | None = None
     laps: int = 25
-    validate_top: int = 8
+    validate_top: int = 30
 
 
 def run_table2(
@@ -105,12 +104,12 @@ def run_table2(
             run_tuning(setup, settings, iterations=config.iterations, out_dir=d, resume=done > 0,
                        workers=config.workers)
         result = TuningResult.load(d)
-        sel = select_robust(result, setup, config.validate_top, config.laps)
+        sel = validate_candidates(result, setup, config.validate_top, config.laps)
         thetas[planner] = theta_of(sel.record)
         optima[planner] = {
             "theta": sel.record.theta, "iteration": sel.record.iteration, "J": sel.record.J,
             "tuning_lap_time": sel.record.lap_time, "validated": sel.validated,
-            "candidates": [{"iteration": i, "J": j, "laps_completed": n} for i, j, n in sel.checked],
+            "candidates": sel.to_dict()["candidates"],
             "convergence_iteration": result.convergence_iteration,
         }
         note(f"{planner}: optimum at iteration {sel.record.iteration} (J {sel.record.J:.3f}), "

@@ -82,22 +82,28 @@ class StageLayout:
 
     @property
     def nx(self) -> int:
+        """Number of states: ``[p_x, p_y, φ, s]`` and the previous inputs (7 for VPMPCC, 6 for MPCC)."""
         return 4 + self.n_in
 
     @property
     def nu(self) -> int:
+        """Number of inputs: the chassis/progress inputs and the slacks ``σ_c, σ_f`` (5 for VPMPCC, 4 for MPCC)."""
         return self.n_in + 2
 
     @property
     def ng(self) -> int:
+        """Number of path-constraint rows per stage: two corridor rows, the steering and speed
+        changes, and two lateral-acceleration rows when friction aware (4 or 6)."""
         return 4 + (2 if self.friction_aware else 0)
 
     @property
     def np_stage(self) -> int:
+        """Number of per-stage parameters, ``len(STAGE_PARAMS)`` (10)."""
         return len(STAGE_PARAMS)
 
     @property
     def nq(self) -> int:
+        """Number of global parameters, ``len(GLOBAL_PARAMS)`` (19)."""
         return len(GLOBAL_PARAMS)
 
     def blocks(self) -> dict[str, tuple[int, int]]:
@@ -126,10 +132,12 @@ class StageLayout:
 
     @property
     def n_out(self) -> int:
+        """Length of the packed output column of ``stage``: the sum of the sizes of :meth:`blocks`."""
         return sum(r * c for r, c in self.blocks().values())
 
     @property
     def n_out_terminal(self) -> int:
+        """Length of the packed output column of ``terminal``, ``1 + nx + nx²``."""
         return sum(r * c for r, c in self.terminal_blocks().values())
 
 
@@ -253,7 +261,8 @@ def build_nlp(
 
     Returns
     -------
-    A dict with keys ``x``, ``p``, ``f``, ``g``, ``lbg``, ``ubg`` and the layout.
+    A dict with keys ``x``, ``p``, ``f``, ``g``, ``lbg``, ``ubg`` and ``x0_sym`` (the ``x0``
+    symbol, the first ``nx`` entries of ``p``), and the layout.
     """
     lay = StageLayout(formulation, friction_aware)
     nx, nu = lay.nx, lay.nu
