@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from vpbo.experiments import Table1Config, run_table1
+from vpbo.experiments import Table1Config, run_table1, table1_markdown
 from vpbo.tuning import LapSettings
 
 
@@ -33,10 +33,8 @@ def main(argv: list[str] | None = None) -> dict:
     else:
         config = Table1Config(seeds=tuple(args.seeds), iterations=args.iterations, workers=args.workers)
     summary = run_table1(args.out, config, progress=print)
-    for name, stats in summary["objectives"].items():
-        ratios = stats.get("vs_baseline", {})
-        print(f"{name:10s} optimal lap {stats['optimal_lap_time']['median']} s, "
-              f"convergence iteration {stats['convergence_iteration']['median']}, vs baseline {json.dumps(ratios)}")
+    print(table1_markdown(summary))
+    print("slip angle along the optima [rad]:", json.dumps(summary["slip"]))
     return summary
 
 

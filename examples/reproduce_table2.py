@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import argparse
 
-from vpbo.experiments import Table2Config, run_table2
+from vpbo.experiments import Table2Config, run_table2, table2_markdown
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -33,7 +33,10 @@ def main(argv: list[str] | None = None) -> dict:
     else:
         config = Table2Config(iterations=args.iterations, laps=args.laps, seed=args.seed, workers=args.workers,
                               validate_top=args.validate_top)
-    return run_table2(args.out, config, progress=print)
+    summary = run_table2(args.out, config, progress=print)
+    print("friction limit on:\n" + table2_markdown(summary, "friction_on"))
+    print("friction limit off:\n" + table2_markdown(summary, "friction_off"))
+    return summary
 
 
 if __name__ == "__main__":

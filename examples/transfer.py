@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 
-from vpbo.experiments import CONDITIONS, TransferConfig, run_transfer
+from vpbo.experiments import CONDITIONS, TransferConfig, run_transfer, transfer_markdown
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -27,7 +27,9 @@ def main(argv: list[str] | None = None) -> dict:
         config = TransferConfig(params=args.params, tracks=("oval",), conditions=CONDITIONS[:2], laps=1)
     else:
         config = TransferConfig(params=args.params, laps=args.laps)
-    return run_transfer(args.out, config, progress=print)
+    summary = run_transfer(args.out, config, progress=print)
+    print(transfer_markdown(summary))
+    return summary
 
 
 if __name__ == "__main__":

@@ -45,6 +45,10 @@ def test_reproduce_table1_small(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
     assert all(r["evaluations"] == 3 for r in summary["runs"])
     assert summary["objectives"]["baseline"]["vs_baseline"]["training_efficiency"] == 0.0
     assert (tmp_path / "table1_convergence.png").stat().st_size > 0
+    from vpbo.experiments import table1_markdown
+
+    text = table1_markdown(summary)
+    assert text.count("\n") == 2 + 5 and "| ofr |" in text
     # Resuming a finished experiment evaluates nothing again.
     before = (tmp_path / "ofr" / "seed0" / "evaluations.jsonl").read_text()
     _run("reproduce_table1.py", tmp_path, monkeypatch)
@@ -64,6 +68,10 @@ def test_reproduce_table2_small(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
                 assert row["vp_ratio"] == pytest.approx(row["mean_vp"] / lim["mean_vp"], rel=1e-9)
     assert summary["friction_on"][1]["laps"] == 2  # VTAPP has no planner options to switch
     assert (tmp_path / "table2_lap.png").stat().st_size > 0
+    from vpbo.experiments import table2_markdown
+
+    text = table2_markdown(summary, "friction_off")
+    assert text.count("\n") == 2 + 4 and "| vehicle limits |" in text and "| vtapp |" in text
 
 
 def test_transfer_small(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -73,3 +81,8 @@ def test_transfer_small(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None
     assert {r["method"] for r in rows} == {"vpmpcc (tuned)", "vpmpcc (generic default)", "vtapp"}
     nominal = [r for r in rows if r["condition"] == "nominal" and r["method"] == "vtapp"][0]
     assert nominal["laps"] == 1 and np.isfinite(nominal["vp_ratio"])
+    from vpbo.experiments import transfer_markdown
+
+    text = transfer_markdown(json.loads((tmp_path / "transfer.json").read_text()))
+    assert text.splitlines()[0] == "| track | plant | vpmpcc (tuned) | vpmpcc (generic default) | vtapp |"
+    assert len(text.splitlines()) == 2 + 2
