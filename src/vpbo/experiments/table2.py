@@ -168,25 +168,33 @@ def _figures(out: Path, logs: dict[str, RaceLog], config: Table2Config) -> None:
     fig = Figure(figsize=(12.0, 4.2))
     ax_traj, ax_v, ax_c = fig.add_subplot(1, 3, 1), fig.add_subplot(1, 3, 2), fig.add_subplot(1, 3, 3)
     plot_track(track, ax_traj, centerline=True)
+    colors = {"vpmpcc": "tab:blue", "vtapp": "tab:orange", "mpcc": "tab:green"}
     for name, log in logs.items():
         if lap >= len(log.laps):
             continue
         rows = log.lap_samples(lap)
-        ax_traj.plot(rows[:, 1], rows[:, 2], lw=1.2, label=name)
+        color = colors.get(name)
+        ax_traj.plot(rows[:, 1], rows[:, 2], lw=1.2, label=name, color=color)
         prog = rows[:, 10] - rows[0, 10]
-        ax_v.plot(prog, np.hypot(rows[:, 4], rows[:, 5]), lw=1.0, label=name)
+        ax_v.plot(prog, np.hypot(rows[:, 4], rows[:, 5]), lw=1.0, label=name, color=color)
         cost = rows[:, 13]
         ok = np.isfinite(cost)
         if np.any(ok):
-            ax_c.plot(rows[ok, 0] - rows[0, 0], cost[ok], lw=1.0, label=name)
-    ax_v.plot(setup.reference.s, setup.reference.v, "k--", lw=0.8, label="RVP")
+            ax_c.plot(rows[ok, 0] - rows[0, 0], cost[ok], lw=1.0, label=name, color=color)
+    # The RVP over the same abscissa as the laps: progress along the centerline from the start.
+    ref = setup.reference
+    s_c, _ = track.project(ref.curve.xy)
+    s0, _ = track.project(ref.curve.position(0.0))
+    x = np.mod(s_c - float(s0), track.length)
+    order = np.argsort(x)
+    ax_v.plot(x[order], ref.v[order], "k--", lw=0.8, label="RVP (VPMPCC, VTAPP)")
     r = 4.0
     ax_traj.set_xlim(centre[0] - r, centre[0] + r)
     ax_traj.set_ylim(centre[1] - r, centre[1] + r)
     ax_traj.set_aspect("equal", adjustable="box")
     ax_traj.set_title("sharpest corner")
     ax_traj.legend(fontsize="small")
-    ax_v.set_xlabel("progress in lap [m]")
+    ax_v.set_xlabel("progress along the centerline in lap 2 [m]" if lap == 1 else "progress along the centerline [m]")
     ax_v.set_ylabel("speed [m/s]")
     ax_v.legend(fontsize="small")
     ax_c.set_xlabel("time in lap [s]")
