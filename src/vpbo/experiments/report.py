@@ -16,7 +16,9 @@ def _num(value: Any, fmt: str = ".3f", unit: str = "") -> str:
 
 
 def _pct(value: Any) -> str:
-    return "—" if value is None else f"{100.0 * float(value):.1f} %"
+    if value is None:
+        return "—"
+    return f"{100.0 * float(value) + 0.0:.1f} %".replace("-0.0 %", "0.0 %")
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -31,11 +33,13 @@ def table1_markdown(summary: Mapping[str, Any]) -> str:
     Columns: optimal lap time [s], its change against the baseline, the
     convergence iteration (last improvement of the objective's own J), the
     training efficiency ``(N_BL − N) / N_BL``, the iterations to a lap time
-    within the target of the best lap of all runs, and the runs reaching it.
+    within the target of the best lap of all runs, the runs reaching it, and
+    the median share of failed evaluations.
     """
     rows = []
     for name, s in summary["objectives"].items():
         lap, conv, tgt = s["optimal_lap_time"], s["convergence_iteration"], s["iterations_to_target"]
+        fail = s.get("failure_rate", {}).get("median")
         vs = s.get("vs_baseline", {})
         rows.append([
             name,
@@ -45,9 +49,11 @@ def table1_markdown(summary: Mapping[str, Any]) -> str:
             _pct(vs.get("training_efficiency")),
             f"{_num(tgt['median'], '.0f')} [{_num(tgt['q25'], '.0f')}, {_num(tgt['q75'], '.0f')}]",
             f"{s['runs_reaching_target']}/{s['runs']}",
+            _pct(fail),
         ])
     return _table(["objective", "optimal lap time [s]", "vs BL", "convergence iteration", "training efficiency",
-                   f"iterations to ≤ {summary['target_lap_time']:.3f} s", "runs reaching it"], rows)
+                   f"iterations to ≤ {summary['target_lap_time']:.3f} s", "runs reaching it",
+                   "failed evaluations"], rows)
 
 
 def table2_markdown(summary: Mapping[str, Any], key: str = "friction_on") -> str:

@@ -162,7 +162,8 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
     dict
         ``runs`` (per run: objective, seed, evaluations, successes, optimal
         lap time [s], convergence iteration, iteration to the target lap
-        time), ``objectives`` (medians and quartiles over seeds, the
+        time, share of failed evaluations, fastest successful lap time of
+        the run [s]), ``objectives`` (medians and quartiles over seeds, the
         paper's ratios against the baseline), ``target_lap_time`` [s],
         ``slip`` (percentiles of the body slip angle [rad] along the
         optima), ``paper`` (the paper's Table I) and provenance.
@@ -182,6 +183,9 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
             "optimal_iteration": None if best is None else best.iteration,
             "convergence_iteration": res.convergence_iteration,
             "iterations_to_target": _first_within(res, target),
+            "failure_rate": float(np.mean(res.failed)) if len(res.history) else None,
+            "fastest_lap_time": min((r.lap_time for r in res.history if r.ok and r.lap_time is not None),
+                                    default=None),
         })
     objectives: dict[str, Any] = {}
     for o in config.objectives:
@@ -193,6 +197,8 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
                 float(r["iterations_to_target"]) if r["iterations_to_target"] is not None else float("inf")
                 for r in rows
             ]),
+            "failure_rate": _stats([r["failure_rate"] for r in rows]),
+            "fastest_lap_time": _stats([r["fastest_lap_time"] for r in rows]),
             "runs_reaching_target": sum(1 for r in rows if r["iterations_to_target"] is not None),
             "runs": len(rows),
         }
