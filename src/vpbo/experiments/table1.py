@@ -298,8 +298,9 @@ def _figures(out: Path, results: dict[tuple[str, int], TuningResult], config: Ta
         bins = np.linspace(0.0, max(max(v) for v in slip.values() if v) + 1e-6, 40)
         for o, vals in slip.items():
             ax.hist(vals, bins=bins, alpha=0.5, density=True, label=o)
+        ax.set_yscale("log")
         ax.set_xlabel("|body slip angle| [rad]")
-        ax.set_ylabel("density")
+        ax.set_ylabel("density (log scale)")
         ax.legend()
         ax.set_title("slip angle along the optimal laps")
         save_figure(fig, out / "table1_slip.png", dpi=120)
