@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
+import numpy as np
 import pytest
+
+from vpbo.optimizer import Space
+from vpbo.tuning import EvaluationOutcome
 
 
 @pytest.fixture(autouse=True)
@@ -13,3 +18,17 @@ def _isolated_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytes
     cache = os.environ.get("VPBO_TEST_CACHE") or str(tmp_path_factory.getbasetemp() / "vpbo-cache")
     monkeypatch.setenv("VPBO_CACHE_DIR", cache)
     monkeypatch.setenv("MPLBACKEND", "Agg")
+
+
+@dataclass(frozen=True)
+class Bowl:
+    """J = 5 + |u - 0.4|^2 on the unit cube of the space; fails (J_fail = 20) when the last coordinate exceeds 0.85."""
+
+    space: Space
+
+    def __call__(self, x: tuple[float, ...]) -> EvaluationOutcome:
+        u = self.space.to_unit(np.asarray(x, dtype=float))
+        failed = bool(u[-1] > 0.85)
+        J = 20.0 if failed else float(5.0 + np.sum((u - 0.4) ** 2))
+        return EvaluationOutcome(J=J, failed=failed, status="failed" if failed else "ok",
+                                 reason="spin" if failed else None, wall_time=0.01, worker="test")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from dataclasses import dataclass
 
 import matplotlib
 import numpy as np
@@ -14,9 +13,9 @@ from matplotlib.collections import LineCollection, PathCollection
 from matplotlib.figure import Figure
 
 import vpbo
+from conftest import Bowl
 from vpbo.errors import LogError
-from vpbo.optimizer import Space
-from vpbo.tuning import EvaluationOutcome, TuningProblem
+from vpbo.tuning import TuningProblem
 
 
 @pytest.fixture(autouse=True)
@@ -199,18 +198,6 @@ def test_failed_objective_result_shows_the_reason():
 # ---------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Bowl:
-    """J = 5 + |u - 0.4|^2 on the unit cube of the space; fails when the last coordinate exceeds 0.85."""
-
-    space: Space
-
-    def __call__(self, x: tuple[float, ...]) -> EvaluationOutcome:
-        u = self.space.to_unit(np.asarray(x, dtype=float))
-        failed = bool(u[-1] > 0.85)
-        J = 20.0 if failed else float(5.0 + np.sum((u - 0.4) ** 2))
-        return EvaluationOutcome(J=J, failed=failed, status="failed" if failed else "ok",
-                                 reason="spin" if failed else None, wall_time=0.01, worker="test")
 
 
 FAST = vpbo.TuningSettings(optimizer=vpbo.OptimizerConfig(n_initial=3, n_candidates=256, n_restarts_optimizer=0,

@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from conftest import Bowl
 from vpbo import cli
 from vpbo.errors import ConfigError, LogError
 from vpbo.objective import ObjectiveConfig
@@ -54,18 +55,6 @@ def setup():
     return make_setup(load_track("four_corners"), "vpmpcc")
 
 
-@dataclass(frozen=True)
-class Bowl:
-    """J = 5 + |u - 0.4|^2 on the unit cube; fails (J_fail = 20) when the last coordinate exceeds 0.85."""
-
-    space: Space
-
-    def __call__(self, x: tuple[float, ...]) -> EvaluationOutcome:
-        u = self.space.to_unit(np.asarray(x, dtype=float))
-        failed = bool(u[-1] > 0.85)
-        J = 20.0 if failed else float(5.0 + np.sum((u - 0.4) ** 2))
-        return EvaluationOutcome(J=J, failed=failed, status="failed" if failed else "ok",
-                                 reason="spin" if failed else None, wall_time=0.01, worker="test")
 
 
 @dataclass

@@ -10,6 +10,7 @@ from ..export import check_output_directory, write_f1tenth_csvs
 from ..raceline import compute_raceline
 from ..track import load_track
 from ..vehicle import VehicleParams
+from .options import psi_option, vehicle_option
 
 
 @click.command("raceline")
@@ -32,14 +33,7 @@ from ..vehicle import VehicleParams
         "has that replaced)."
     ),
 )
-@click.option(
-    "--psi",
-    "psi_zero",
-    type=click.Choice(["east", "north"]),
-    default="east",
-    show_default=True,
-    help="Heading convention of the CSV: psi = 0 along +x (east) or along +y (north, the TUM convention).",
-)
+@psi_option
 @click.option(
     "--friction-scale",
     type=float,
@@ -54,13 +48,7 @@ from ..vehicle import VehicleParams
     show_default=True,
     help="Reference line: the minimum-curvature line or the centerline.",
 )
-@click.option(
-    "--vehicle",
-    "vehicle_spec",
-    default="f1tenth",
-    show_default=True,
-    help="Vehicle preset name, or a YAML file of overrides on the F1TENTH preset.",
-)
+@vehicle_option
 def raceline(
     track: str,
     plot_path: Path | None,

@@ -13,6 +13,7 @@ from ..raceline import compute_raceline
 from ..track import Track, builtin_track_names, load_track
 from ..trackgen import generate_track
 from ..vehicle import VehicleParams
+from .options import psi_option, vehicle_option
 
 
 def _summary(track: Track) -> tuple[float, float, float, float]:
@@ -113,14 +114,7 @@ def generate(seed: int, out: Path | None, width: float) -> None:
     show_default=True,
     help="Occupied border of the map around the track boundaries [m].",
 )
-@click.option(
-    "--psi",
-    "psi_zero",
-    type=click.Choice(["east", "north"]),
-    default="east",
-    show_default=True,
-    help="Heading convention of the raceline CSV: psi = 0 along +x (east) or along +y (north, TUM).",
-)
+@psi_option
 @click.option(
     "--friction-scale",
     type=float,
@@ -128,13 +122,7 @@ def generate(seed: int, out: Path | None, width: float) -> None:
     show_default=True,
     help="Fraction of mu*g the raceline's velocity profile uses, in (0, 1].",
 )
-@click.option(
-    "--vehicle",
-    "vehicle_spec",
-    default="f1tenth",
-    show_default=True,
-    help="Vehicle preset name, or a YAML file of overrides on the F1TENTH preset.",
-)
+@vehicle_option
 def export(
     track: str,
     directory: Path,
