@@ -128,6 +128,7 @@ def test_settings_round_trip_and_yaml(tmp_path):
         laps: {warmup: 1, timed: 3, aggregate: mean}
         race: {lap_timeout: 25.0}
         simulator: {mu_scale: 0.95}
+        setup: {friction_aware: false, rvp_friction: 0.8}
         start_from_default: true
     """)
     path = tmp_path / "tune.yaml"
@@ -135,6 +136,7 @@ def test_settings_round_trip_and_yaml(tmp_path):
     s = TuningSettings.from_yaml(path)
     assert s.objective_kind == "baseline" and s.optimizer.seed == 7 and s.laps.timed == 3
     assert s.space.dims[0].log and s.simulator.mu_scale == 0.95
+    assert not s.setup.friction_aware and s.setup.rvp_friction == 0.8 and s.setup.lateral_limit == 0.85
     again = TuningSettings.from_mapping(json.loads(json.dumps(s.to_mapping())))
     assert again == s
     assert s.with_options(objective="ofr", seed=1, n_initial=2).optimizer.n_initial == 2
@@ -400,6 +402,43 @@ def _error_line(result) -> str:
     lines = [ln for ln in result.output.splitlines() if ln.startswith("vpbo: error:")]
     assert len(lines) == 1, result.output
     return lines[0]
+
+
+@pytest.mark.parametrize(
+    ("text", "phrase"),
+    [
+        ("setup: {rvp_friction: 1.5}\n", "rvp_friction must be a fraction in (0, 1]"),
+        ("setup: {friction_limit: false}\n", "'friction_limit'"),
+        ("setup: {friction_aware: 0}\n", "friction_aware"),
+    ],
+)
+def test_setup_section_errors_name_the_key(tmp_path, text, phrase):
+    path = tmp_path / "tune.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        TuningSettings.from_yaml(path)
+    assert phrase in str(err.value) and str(path) in str(err.value)
+
+
+def test_study_refuses_a_setup_built_with_other_options(setup, tmp_path):
+    settings = TuningSettings.from_mapping({"setup": {"friction_aware": False}})
+    with pytest.raises(ConfigError, match="options=settings.setup"):
+        TuningStudy(setup, settings, tmp_path / "o")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_cli_no_friction_limit_is_recorded(tmp_path):
+    cfg = tmp_path / "tune.yaml"
+    cfg.write_text(REAL_CONFIG)
+    out = tmp_path / "run"
+    r = _tune(["four_corners", "--iterations", "1", "--out", str(out), "--config", str(cfg), "--no-friction-limit"])
+    assert r.exit_code == 0, r.output
+    stored = json.loads((out / "settings.json").read_text())
+    assert stored["settings"]["setup"]["friction_aware"] is False
+    r = _tune(["four_corners", "--iterations", "2", "--out", str(out), "--resume"])
+    assert r.exit_code == 0, r.output
+    assert len(read_log(out / LOG_NAME).records) == 2
 
 
 def test_cli_bad_config_key(tmp_path):

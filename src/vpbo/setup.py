@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .controller import Controller
-from .errors import ParamsError
+from .errors import ConfigError, ParamsError
 from .planner import PlannerSpec, StageFunctions, Theta, build_planner
 from .raceline import Raceline, compute_raceline
 from .simulator import SimConfig, Simulator
@@ -55,6 +55,19 @@ class SetupOptions:
     friction_aware: bool = True
     limits_margin: float = 0.1
     nonlinear_understeer: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("rvp_friction", "lateral_limit"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 < value <= 1.0:
+                raise ConfigError(f"setup: {name} must be a fraction in (0, 1], got {value!r}")
+        for name in ("raceline_margin", "limits_margin"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 <= value < 5.0:
+                raise ConfigError(f"setup: {name} must be a clearance in [0, 5) m, got {value!r}")
+        for name in ("friction_aware", "nonlinear_understeer"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"setup: {name} must be true or false, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)

@@ -101,7 +101,7 @@ from .optimizer import (
 from .params import ParamsFile, check_theta_range, default_params
 from .planner import THETA_NAMES, Theta, horizon_from_fraction, load_stage_functions
 from .race import RaceConfig, RaceLog, run_race
-from .setup import RaceSetup, make_controller, make_setup
+from .setup import RaceSetup, SetupOptions, make_controller, make_setup
 from .simulator import SimConfig
 from .track import Track, load_track
 
@@ -386,6 +386,10 @@ class TuningSettings:
         Closed-loop settings.
     simulator
         Plant settings (model mismatch, noise).
+    setup
+        The standard set-up's choices (reference-line margin, RVP friction,
+        the planner's friction-aware limit, ...), see
+        :class:`~vpbo.setup.SetupOptions`; a study's set-up must have them.
     start_from_default
         Evaluate the shipped default θ of the planner first (snapped onto the
         space), before the initial design.
@@ -399,6 +403,7 @@ class TuningSettings:
     laps: LapSettings = field(default_factory=LapSettings)
     race: RaceSettings = field(default_factory=RaceSettings)
     simulator: SimConfig = field(default_factory=SimConfig)
+    setup: SetupOptions = field(default_factory=SetupOptions)
     start_from_default: bool = False
     compile: bool = True
 
@@ -459,6 +464,7 @@ class TuningSettings:
             "laps": asdict(self.laps),
             "race": asdict(self.race),
             "simulator": asdict(self.simulator),
+            "setup": asdict(self.setup),
             "start_from_default": self.start_from_default,
             "compile": self.compile,
         })
@@ -466,7 +472,7 @@ class TuningSettings:
     @classmethod
     def from_mapping(cls, data: Any, source: str = "settings") -> TuningSettings:
         """Strictly build settings from a mapping with the sections ``objective``,
-        ``optimizer``, ``space``, ``laps``, ``race``, ``simulator`` and the keys
+        ``optimizer``, ``space``, ``laps``, ``race``, ``simulator``, ``setup`` and the keys
         ``start_from_default`` and ``compile``.
 
         Raises
@@ -478,7 +484,8 @@ class TuningSettings:
             data = {}
         if not isinstance(data, Mapping):
             raise ConfigError(f"{source}: expected a mapping of settings sections")
-        allowed = ("compile", "laps", "objective", "optimizer", "race", "simulator", "space", "start_from_default")
+        allowed = ("compile", "laps", "objective", "optimizer", "race", "setup", "simulator", "space",
+                   "start_from_default")
         unknown = sorted(set(map(str, data)) - set(allowed))
         if unknown:
             raise ConfigError(f"{source}: unknown key {unknown[0]!r} (allowed: {', '.join(allowed)})")
@@ -491,7 +498,7 @@ class TuningSettings:
             kwargs["optimizer"] = OptimizerConfig.from_mapping(data["optimizer"], f"{source}: optimizer")
         if "space" in data:
             kwargs["space"] = SpaceSettings.from_mapping(data["space"], f"{source}: space")
-        for key, cls_ in (("laps", LapSettings), ("race", RaceSettings)):
+        for key, cls_ in (("laps", LapSettings), ("race", RaceSettings), ("setup", SetupOptions)):
             if data.get(key) is not None:
                 kwargs[key] = _from_mapping_wrapped(cls_, data[key], f"{source}: {key}")
         if data.get("simulator") is not None:
@@ -1433,6 +1440,12 @@ class TuningStudy:
         evaluator: Evaluator | None = None,
         on_warning: Callable[[str], None] | None = None,
     ) -> None:
+        if setup.options != settings.setup:
+            raise ConfigError(
+                "the set-up was built with other options than the settings' setup section "
+                f"({setup.options} against {settings.setup}); build it with "
+                "make_setup(track, planner, options=settings.setup)"
+            )
         self.setup = setup
         self.problem = TuningProblem.from_settings(setup, settings)
         self.settings = settings
@@ -1785,7 +1798,7 @@ def run_tuning(
         setup = setup_or_track
     else:
         track = setup_or_track if isinstance(setup_or_track, Track) else load_track(setup_or_track)
-        setup = make_setup(track, planner)
+        setup = make_setup(track, planner, options=settings.setup)
     with TuningStudy(setup, settings, out_dir, resume=resume) as study:
         if executor is not None or workers <= 1:
             return study.run(iterations, executor, max_in_flight, callback)

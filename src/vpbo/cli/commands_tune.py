@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -102,9 +103,11 @@ def _print_summary(result: Any, out: Path) -> None:
               help="Directory of the run's files (default: tune-TRACK-PLANNER-OBJECTIVE).")
 @click.option("--resume", is_flag=True, help="Continue the run whose log is in --out.")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
-              help="YAML settings: objective, optimizer, space, laps, race, simulator.")
+              help="YAML settings: objective, optimizer, space, laps, race, simulator, setup.")
 @click.option("--initial", type=click.IntRange(0, None), default=None,
               help="Size of the initial quasi-random design (default: the config's, else 10).")
+@click.option("--no-friction-limit", is_flag=True,
+              help="Tune the planner without its lateral-acceleration limit (recorded in settings.json).")
 @click.option("--validate-laps", type=click.IntRange(0, 1000), default=25, show_default=True,
               help="After the run, race the best evaluations this many laps each and write the first "
                    "that completes them all as best.json (0: keep the lowest J unchecked).")
@@ -112,7 +115,7 @@ def _print_summary(result: Any, out: Path) -> None:
               help="Largest number of best evaluations raced by the validation.")
 def tune(track: str, iterations: int, objective: str | None, planner: str | None, workers: int | None,
          scheduler: str | None, seed: int | None, out_dir: str | None, resume: bool, config_path: str | None,
-         initial: int | None, validate_laps: int, validate_top: int) -> None:
+         initial: int | None, no_friction_limit: bool, validate_laps: int, validate_top: int) -> None:
     """Tune the planner's θ on TRACK (a built-in name or a track file).
 
     Every evaluation races θ on the simulator (warm-up lap, then timed laps)
@@ -141,9 +144,11 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     else:
         settings = TuningSettings()
     settings = settings.with_options(objective=objective, seed=seed, n_initial=initial)
+    if no_friction_limit:
+        settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, friction_aware=False))
     stored_planner = stored.get("planner") if stored else None
     name = planner or (stored_planner if stored_planner in ("vpmpcc", "mpcc") else "vpmpcc")
-    setup = make_setup(trk, name)
+    setup = make_setup(trk, name, options=settings.setup)
 
     def warn(msg: str) -> None:
         click.echo(f"vpbo: warning: {msg}", err=True)
