@@ -32,6 +32,7 @@ from vpbo.optimizer import OptimizerConfig, Space
 from vpbo.params import ParamsFile
 from vpbo.race import LOG_FIELDS, LapResult, RaceLog
 from vpbo.setup import make_setup
+from vpbo.simulator import SimConfig
 from vpbo.track import load_track
 from vpbo.tuning import (
     LOG_NAME,
@@ -53,8 +54,6 @@ FAST = TuningSettings(optimizer=FAST_OPT)
 @pytest.fixture(scope="module")
 def setup():
     return make_setup(load_track("four_corners"), "vpmpcc")
-
-
 
 
 @dataclass
@@ -589,6 +588,7 @@ SIGKILL_SCRIPT = """\
 import sys, time
 from dataclasses import dataclass
 from vpbo.setup import make_setup
+from vpbo.simulator import SimConfig
 from vpbo.track import load_track
 from vpbo.optimizer import OptimizerConfig
 from vpbo.tuning import EvaluationOutcome, TuningSettings, TuningStudy
@@ -631,3 +631,35 @@ def test_sigkill_loses_at_most_the_evaluation_in_flight(tmp_path):
                        timeout=120)
     assert r.returncode == 0, r.stderr
     assert len(read_log(out / LOG_NAME).records) == n + 2
+
+
+def test_plants_section_round_trip_and_errors(tmp_path):
+    s = TuningSettings.from_mapping({"plants": [{"mu_scale": 0.9}, {"latency": 0.05}]})
+    assert [p.mu_scale for p in s.plants] == [0.9, 1.0] and s.plants[1].latency == 0.05
+    assert TuningSettings.from_mapping(json.loads(json.dumps(s.to_mapping()))) == s
+    path = tmp_path / "tune.yaml"
+    path.write_text("plants: {mu_scale: 0.9}\n")
+    with pytest.raises(ConfigError, match="plants: expected a list"):
+        TuningSettings.from_yaml(path)
+    path.write_text("plants: [{mu: 0.9}]\n")
+    with pytest.raises(ConfigError, match=r"plants\[0\]"):
+        TuningSettings.from_yaml(path)
+
+
+@pytest.mark.slow
+def test_an_evaluation_fails_when_a_further_plant_fails(setup):
+    """θ races every plant; a plant with a third of the grip cannot be driven at the nominal RVP."""
+    from vpbo.params import default_params
+    from vpbo.tuning import ClosedLoopEvaluator
+
+    base = TuningSettings(laps=LapSettings(warmup=0, timed=1))
+    plain = TuningProblem.from_settings(setup, base)
+    x = tuple(float(v) for v in plain.point(default_params("vpmpcc").theta))
+    ok = ClosedLoopEvaluator(plain)(x)
+    assert not ok.failed
+    slippery = TuningSettings(laps=base.laps, plants=(SimConfig(mu_scale=0.3),))
+    out = ClosedLoopEvaluator(TuningProblem.from_settings(setup, slippery))(x)
+    assert out.failed and out.reason is not None and out.reason.endswith("(plant 1)")
+    same = TuningSettings(laps=base.laps, plants=(SimConfig(),))
+    again = ClosedLoopEvaluator(TuningProblem.from_settings(setup, same))(x)
+    assert again.J == pytest.approx(ok.J) and not again.failed

@@ -386,6 +386,11 @@ class TuningSettings:
         Closed-loop settings.
     simulator
         Plant settings (model mismatch, noise).
+    plants
+        Further plant settings each evaluation also races θ on (for example
+        ``mu_scale: 0.9``): the evaluation fails if the race on any plant
+        fails, and ``J`` is the worst over all plants; lap times and lap
+        scores stay those of ``simulator``. Empty: the one plant.
     setup
         The standard set-up's choices (reference-line margin, RVP friction,
         the planner's friction-aware limit, ...), see
@@ -403,6 +408,7 @@ class TuningSettings:
     laps: LapSettings = field(default_factory=LapSettings)
     race: RaceSettings = field(default_factory=RaceSettings)
     simulator: SimConfig = field(default_factory=SimConfig)
+    plants: tuple[SimConfig, ...] = ()
     setup: SetupOptions = field(default_factory=SetupOptions)
     start_from_default: bool = False
     compile: bool = True
@@ -416,6 +422,10 @@ class TuningSettings:
         ObjectiveConfig(**items)
         normal = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in items.items()))
         object.__setattr__(self, "objective", normal)
+        plants = tuple(self.plants)
+        if not all(isinstance(p, SimConfig) for p in plants):
+            raise ConfigError("plants: expected a list of simulator settings")
+        object.__setattr__(self, "plants", plants)
 
     @property
     def objective_kind(self) -> str:
@@ -464,6 +474,7 @@ class TuningSettings:
             "laps": asdict(self.laps),
             "race": asdict(self.race),
             "simulator": asdict(self.simulator),
+            "plants": [asdict(p) for p in self.plants],
             "setup": asdict(self.setup),
             "start_from_default": self.start_from_default,
             "compile": self.compile,
@@ -472,7 +483,7 @@ class TuningSettings:
     @classmethod
     def from_mapping(cls, data: Any, source: str = "settings") -> TuningSettings:
         """Strictly build settings from a mapping with the sections ``objective``,
-        ``optimizer``, ``space``, ``laps``, ``race``, ``simulator``, ``setup`` and the keys
+        ``optimizer``, ``space``, ``laps``, ``race``, ``simulator``, ``plants``, ``setup`` and the keys
         ``start_from_default`` and ``compile``.
 
         Raises
@@ -484,7 +495,7 @@ class TuningSettings:
             data = {}
         if not isinstance(data, Mapping):
             raise ConfigError(f"{source}: expected a mapping of settings sections")
-        allowed = ("compile", "laps", "objective", "optimizer", "race", "setup", "simulator", "space",
+        allowed = ("compile", "laps", "objective", "optimizer", "plants", "race", "setup", "simulator", "space",
                    "start_from_default")
         unknown = sorted(set(map(str, data)) - set(allowed))
         if unknown:
@@ -503,6 +514,11 @@ class TuningSettings:
                 kwargs[key] = _from_mapping_wrapped(cls_, data[key], f"{source}: {key}")
         if data.get("simulator") is not None:
             kwargs["simulator"] = SimConfig.from_mapping(data["simulator"], f"{source}: simulator")
+        if data.get("plants") is not None:
+            if not isinstance(data["plants"], list):
+                raise ConfigError(f"{source}: plants: expected a list of simulator settings")
+            kwargs["plants"] = tuple(SimConfig.from_mapping(p, f"{source}: plants[{i}]")
+                                     for i, p in enumerate(data["plants"]))
         for key in ("start_from_default", "compile"):
             if key in data:
                 if not isinstance(data[key], bool):
@@ -707,6 +723,8 @@ class TuningProblem:
         Plant settings.
     compile
         Use compiled stage functions.
+    plants
+        Further plants each evaluation races (see :attr:`TuningSettings.plants`).
     """
 
     setup: RaceSetup
@@ -717,6 +735,7 @@ class TuningProblem:
     laps: LapSettings
     simulator: SimConfig
     compile: bool = True
+    plants: tuple[SimConfig, ...] = ()
 
     @classmethod
     def from_settings(cls, setup: RaceSetup, settings: TuningSettings) -> TuningProblem:
@@ -745,7 +764,8 @@ class TuningProblem:
             stall_speed=rs.stall_speed,
             stall_time=rs.stall_time,
         )
-        problem = cls(setup, space, fixed, objective, race, settings.laps, settings.simulator, settings.compile)
+        problem = cls(setup, space, fixed, objective, race, settings.laps, settings.simulator, settings.compile,
+                      settings.plants)
         problem._check_corners()
         return problem
 
@@ -844,6 +864,20 @@ class ClosedLoopEvaluator:
             )
         t_score = time.perf_counter()
         J, failed, reason, failed_lap, terms, scores = score_race(log, prob.objective, prob.laps)
+        for k, plant in enumerate(prob.plants, 1):
+            if failed:
+                break
+            try:
+                other = run_race(make_controller(setup, theta, funcs=funcs), setup.simulator(plant), setup.track,
+                                 setup.reference, prob.race)
+            except Exception as exc:
+                J, failed, reason = float(prob.objective.J_fail), True, f"error (plant {k}): {type(exc).__name__}"
+                break
+            J_k, failed_k, reason_k, lap_k, terms_k, _ = score_race(other, prob.objective, prob.laps)
+            if failed_k:
+                J, failed, reason, failed_lap, terms = J_k, True, f"{reason_k} (plant {k})", lap_k, terms_k
+            elif J_k > J:
+                J, terms = J_k, terms_k
         t_end = time.perf_counter()
         return EvaluationOutcome(
             J=J, failed=failed, status="failed" if failed else "ok", reason=reason, failed_lap=failed_lap,

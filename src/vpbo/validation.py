@@ -92,7 +92,8 @@ def theta_of(record: EvaluationRecord) -> Theta:
 
 
 def validate_candidates(
-    result: TuningResult, setup: RaceSetup, top: int, laps: int, sim: SimConfig = SimConfig()
+    result: TuningResult, setup: RaceSetup, top: int, laps: int, sim: SimConfig = SimConfig(),
+    plants: tuple[SimConfig, ...] = (),
 ) -> Validation:
     """The lowest-``J`` evaluation among the ``top`` best that completes ``laps`` consecutive laps.
 
@@ -109,6 +110,11 @@ def validate_candidates(
         Laps of each validation race, from a standing start [-].
     sim
         Plant settings of the races.
+    plants
+        Further plants a candidate must also complete ``laps`` laps on (the
+        tuning run's :attr:`~vpbo.tuning.TuningSettings.plants`); the
+        recorded laps, failure and lap time are those of ``sim``, or of the
+        first further plant that failed.
 
     Raises
     ------
@@ -120,9 +126,15 @@ def validate_candidates(
         raise ValueError(f"{result.track}/{result.planner}: the tuning run has no successful evaluation")
     checked: list[Candidate] = []
     for r in ok[:top]:
-        controller = make_controller(setup, theta_of(r))
-        log = run_race(controller, setup.simulator(sim), setup.track, setup.reference, RaceConfig(laps=laps))
-        s = log.summary()
+        s: dict[str, Any] = {}
+        for plant in (sim, *plants):
+            controller = make_controller(setup, theta_of(r))
+            log = run_race(controller, setup.simulator(plant), setup.track, setup.reference, RaceConfig(laps=laps))
+            s_plant = log.summary()
+            s = s or s_plant
+            if s_plant["laps_completed"] < laps:
+                s = s_plant
+                break
         checked.append(Candidate(r.iteration, r.J, s["laps_completed"], s["failure"], s["mean_lap_time"]))
         if s["laps_completed"] == laps:
             return Validation(r, laps, tuple(checked), True)

@@ -194,7 +194,8 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     if validate_laps > 0 and result.best is not None:
         from ..validation import validate_candidates, write_validation
 
-        validation = validate_candidates(result, setup, validate_top, validate_laps, settings.simulator)
+        validation = validate_candidates(result, setup, validate_top, validate_laps, settings.simulator,
+                                         settings.plants)
         path = write_validation(out, result, validation)
         n = len(validation.candidates)
         if validation.validated:
