@@ -16,3 +16,15 @@ def test_example_runs(name: str, monkeypatch: pytest.MonkeyPatch, capsys: pytest
     monkeypatch.setattr(sys, "argv", [name, "1"])
     runpy.run_path(str(EXAMPLES / name), run_name="__main__")
     assert "1/1 laps" in capsys.readouterr().out
+
+
+def test_example_config_and_params_files_load() -> None:
+    from vpbo.params import ParamsFile, check_theta_range
+    from vpbo.tuning import TuningSettings
+
+    settings = TuningSettings.from_yaml(EXAMPLES / "robust_tuning.yaml")
+    assert [p.mu_scale for p in settings.plants] == [0.9, 1.0] and settings.plants[1].latency == 0.05
+    for path in sorted((EXAMPLES / "params").glob("*.json")):
+        params = ParamsFile.load(path)
+        assert params.planner == "vpmpcc" and params.track == "four_corners"
+        check_theta_range(params.theta, str(path))
