@@ -243,3 +243,15 @@ def test_optimizer_repr_and_plot():
     ax = _ax()
     assert opt.plot(ax) is ax
     assert ax.get_ylabel() == "y" and len(ax.lines) >= 2
+
+
+def test_profile_over_centerline_starts_at_the_start() -> None:
+    """The RVP mapped onto centerline progress: rising abscissa in [0, L), same speeds, start at 0."""
+    from vpbo.plots_race import profile_over_centerline
+
+    setup = vpbo.make_setup(vpbo.load_track("four_corners"), "vpmpcc")
+    ref, track = setup.reference, setup.track
+    x, v = profile_over_centerline(ref, track)
+    assert np.all(np.diff(x) >= 0) and x[0] >= 0 and x[-1] < track.length
+    assert np.allclose(np.sort(v), np.sort(ref.v))
+    assert v[np.argmin(x)] == pytest.approx(float(ref.speed(0.0)), rel=1e-9)

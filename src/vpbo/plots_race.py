@@ -68,8 +68,38 @@ def plot_trajectory(
     return ax
 
 
+def profile_over_centerline(reference: Raceline, track: Track) -> tuple[np.ndarray, np.ndarray]:
+    """The reference profile over the abscissa of a race's laps: progress along the centerline.
+
+    A race measures progress on the track's centerline from the foot point
+    of the reference line's start (``s = 0``); this maps every node of the
+    reference line to that progress.
+
+    Parameters
+    ----------
+    reference
+        The reference line with its speed profile.
+    track
+        Its track.
+
+    Returns
+    -------
+    x : numpy.ndarray
+        (M,) progress along the centerline from the start, in ``[0, L)`` [m], rising.
+    v : numpy.ndarray
+        (M,) profile speed at those points [m/s].
+    """
+    s_c, _ = track.project(reference.curve.xy)
+    s0, _ = track.project(reference.curve.position(0.0))
+    x = np.mod(s_c - float(s0), track.length)
+    x = np.where(x > track.length - 1e-6, 0.0, x)  # the start node itself, a rounding error below L
+    order = np.argsort(x, kind="stable")
+    return x[order], np.asarray(reference.v)[order]
+
+
 def plot_speed_over_s(
-    log: RaceLog, reference: Raceline | None = None, ax: Axes | None = None, lap: int | None = None
+    log: RaceLog, reference: Raceline | None = None, ax: Axes | None = None, lap: int | None = None,
+    track: Track | None = None,
 ) -> Axes:
     """Speed [m/s] over the lap's progress [m], with the reference profile (RVP) if given.
 
@@ -78,13 +108,16 @@ def plot_speed_over_s(
     log
         The run.
     reference
-        The reference line whose profile is drawn dashed, over its own arc
-        length [m].
+        The reference line whose profile is drawn dashed: over the same
+        progress along the centerline as the laps when ``track`` is given
+        (:func:`profile_over_centerline`), else over its own arc length [m].
     ax
         Axes to draw on (a new figure if None).
     lap
         Only this lap (all laps if None); with up to :data:`LEGEND_LAPS`
         laps each is labelled in the legend.
+    track
+        The race's track.
 
     Returns
     -------
@@ -100,7 +133,8 @@ def plot_speed_over_s(
         label = f"lap {i}" if len(laps) <= LEGEND_LAPS else None
         ax.plot(prog, np.hypot(rows[:, 4], rows[:, 5]), lw=0.8, alpha=0.7, label=label)
     if reference is not None:
-        ax.plot(reference.s, reference.v, "k--", lw=1, label="reference profile")
+        x, v = profile_over_centerline(reference, track) if track is not None else (reference.s, reference.v)
+        ax.plot(x, v, "k--", lw=1, label="reference profile")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize="small")
     ax.set_xlabel("progress in lap [m]")
@@ -136,7 +170,7 @@ def save_race_figures(
     """Write trajectory.png, speed.png, solve_time.png (and cost.png) into ``directory``."""
     paths = []
     jobs = [("trajectory.png", lambda ax: plot_trajectory(log, track, ax)),
-            ("speed.png", lambda ax: plot_speed_over_s(log, reference, ax)),
+            ("speed.png", lambda ax: plot_speed_over_s(log, reference, ax, track=track)),
             ("solve_time.png", lambda ax: plot_solve_times(log, ax))]
     if np.isfinite(log.column("cost")).any():
         jobs.append(("cost.png", lambda ax: plot_cost(log, ax)))

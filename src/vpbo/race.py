@@ -323,7 +323,8 @@ class RaceLog:
             ``"trajectory"``: the driven path coloured by speed [m/s] on
             ``track`` (:func:`vpbo.plots_race.plot_trajectory`);
             ``"speed"``: speed [m/s] over the progress in each lap [m], with
-            ``reference``'s profile, the RVP (:func:`vpbo.plots_race.plot_speed_over_s`);
+            ``reference``'s profile, the RVP, over the same progress when
+            ``track`` is given (:func:`vpbo.plots_race.plot_speed_over_s`);
             ``"solve_time"``: histogram of the computation time per control
             tick [ms] (:func:`vpbo.plots_race.plot_solve_times`);
             ``"cost"``: plan cost over time [s] (:func:`vpbo.plots_race.plot_cost`).
@@ -345,7 +346,7 @@ class RaceLog:
         if kind == "trajectory":
             return plot_trajectory(self, track, axes_for(ax, (7.0, 5.6)), lap)
         if kind == "speed":
-            return plot_speed_over_s(self, reference, axes_for(ax, (7.0, 3.2)), lap)
+            return plot_speed_over_s(self, reference, axes_for(ax, (7.0, 3.2)), lap, track=track)
         if kind == "solve_time":
             return plot_solve_times(self, axes_for(ax, (6.0, 3.2)))
         if kind == "cost":

@@ -159,6 +159,7 @@ def _figures(out: Path, logs: dict[str, RaceLog], config: Table2Config) -> None:
     from matplotlib.figure import Figure
 
     from ..plots import plot_track, save_figure
+    from ..plots_race import profile_over_centerline
 
     setup = setup_for(config.track, "vpmpcc")
     track = setup.track
@@ -181,13 +182,8 @@ def _figures(out: Path, logs: dict[str, RaceLog], config: Table2Config) -> None:
         ok = np.isfinite(cost)
         if np.any(ok):
             ax_c.plot(rows[ok, 0] - rows[0, 0], cost[ok], lw=1.0, label=name, color=color)
-    # The RVP over the same abscissa as the laps: progress along the centerline from the start.
-    ref = setup.reference
-    s_c, _ = track.project(ref.curve.xy)
-    s0, _ = track.project(ref.curve.position(0.0))
-    x = np.mod(s_c - float(s0), track.length)
-    order = np.argsort(x)
-    ax_v.plot(x[order], ref.v[order], "k--", lw=0.8, label="RVP (VPMPCC, VTAPP)")
+    x, v = profile_over_centerline(setup.reference, track)
+    ax_v.plot(x, v, "k--", lw=0.8, label="RVP (VPMPCC, VTAPP)")
     r = 4.0
     ax_traj.set_xlim(centre[0] - r, centre[0] + r)
     ax_traj.set_ylim(centre[1] - r, centre[1] + r)
