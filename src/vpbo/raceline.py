@@ -84,7 +84,6 @@ from numpy.typing import ArrayLike
 from scipy.linalg import circulant
 from scipy.ndimage import maximum_filter1d
 
-from .config import atomic_write_text
 from .errors import ConfigError, TrackError
 from .geometry import ClosedCurve
 from .vehicle import VehicleParams
@@ -252,21 +251,22 @@ class Raceline:
     def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write the line in the F1TENTH raceline CSV layout, atomically.
 
-        The first line is ``# s;x;y;psi;kappa;vx;ax``; every following line
-        holds one node, semicolon separated, in SI units (m, rad, 1/m, m/s,
-        m/s^2). ``psi`` is the heading from the x axis, counter-clockwise
-        (some F1TENTH tools measure it from the y axis instead: subtract
-        pi/2 to convert).
+        The layout of ``vpbo raceline --csv``
+        (:func:`vpbo.export.write_f1tenth_raceline`): the first line is
+        ``# s;x;y;psi;kappa;vx;ax``, two more ``#`` lines describe the line
+        and the units, and every following line holds one node, semicolon
+        separated, in SI units (m, rad, 1/m, m/s, m/s^2). ``psi`` is the
+        heading from the x axis, counter-clockwise (some F1TENTH tools
+        measure it from the y axis instead: subtract pi/2 to convert).
 
         Parameters
         ----------
         path
             File to write; parent directories are created.
         """
-        cols = np.column_stack([self.s, self.x, self.y, self.psi, self.kappa, self.v, self.ax])
-        lines = [CSV_HEADER]
-        lines.extend(";".join(f"{value:.6f}" for value in row) for row in cols)
-        atomic_write_text(path, "\n".join(lines) + "\n")
+        from .export import write_f1tenth_raceline
+
+        write_f1tenth_raceline(self, path)
 
     def summary(self) -> dict[str, Any]:
         """Headline numbers of the line.
