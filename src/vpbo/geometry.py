@@ -214,6 +214,25 @@ class ClosedCurve:
         """
         return self._spline(self.wrap(s))
 
+    def interp(self, values: ArrayLike, s: ArrayLike) -> np.ndarray:
+        """Periodic piecewise-linear interpolation of node values.
+
+        Parameters
+        ----------
+        values
+            (M,) values at the nodes :attr:`s`.
+        s
+            Arc length [m], any shape; wrapped modulo the length.
+
+        Returns
+        -------
+        numpy.ndarray
+            Interpolated values, the shape of ``s``; between the last node
+            and ``length`` towards the first node's value.
+        """
+        v = np.asarray(values, dtype=float)
+        return np.interp(self.wrap(s), np.append(self.s, self.length), np.append(v, v[0]))
+
     def _derivs(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         w = self.wrap(s)
         return self._spline(w, 1), self._spline(w, 2)

@@ -118,12 +118,6 @@ _SEAM_LAPS = 30
 """Largest number of laps of each pass of a closed velocity profile."""
 
 
-def _periodic_interp(s_nodes: np.ndarray, values: np.ndarray, length: float, s: ArrayLike) -> np.ndarray:
-    """Periodic piecewise-linear interpolation of node values at any ``s``."""
-    q = np.mod(np.asarray(s, dtype=float), length)
-    return np.interp(q, np.append(s_nodes, length), np.append(values, values[0]))
-
-
 @dataclass(frozen=True, eq=False)
 class Raceline:
     """A closed racing line with its velocity profile.
@@ -226,7 +220,7 @@ class Raceline:
             Speed [m/s], same shape as ``s``; periodic linear interpolation
             of the node speeds.
         """
-        return _periodic_interp(self.s, self.v, self.length, s)
+        return self.curve.interp(self.v, s)
 
     def corridor(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Distances to the left and right boundaries at arc lengths ``s``.
@@ -244,8 +238,8 @@ class Raceline:
             ``s``; periodic linear interpolation of the node values.
         """
         return (
-            _periodic_interp(self.s, self.d_left, self.length, s),
-            _periodic_interp(self.s, self.d_right, self.length, s),
+            self.curve.interp(self.d_left, s),
+            self.curve.interp(self.d_right, s),
         )
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
@@ -396,7 +390,7 @@ class _Corridor:
         """
         center = self.track.centerline
         s_c, d_c = self.track.project(points)
-        extra = _periodic_interp(center.s, self.extra, center.length, s_c)
+        extra = center.interp(self.extra, s_c)
         ub = self.track.width_left(s_c) - self.clear - extra - d_c
         lb = -self.track.width_right(s_c) + self.clear + extra - d_c
         return np.minimum(lb, ub), ub

@@ -94,10 +94,6 @@ class Track:
         """Length of the centerline [m]."""
         return self.centerline.length
 
-    def _interp(self, w: np.ndarray, s: ArrayLike) -> np.ndarray:
-        c = self.centerline
-        return np.interp(c.wrap(s), np.append(c.s, c.length), np.append(w, w[0]))
-
     def width_left(self, s: ArrayLike) -> np.ndarray:
         """Distance to the left boundary at arc length ``s``.
 
@@ -111,7 +107,7 @@ class Track:
         numpy.ndarray
             Width [m], same shape; periodic linear interpolation of ``w_left``.
         """
-        return self._interp(self.w_left, s)
+        return self.centerline.interp(self.w_left, s)
 
     def width_right(self, s: ArrayLike) -> np.ndarray:
         """Distance to the right boundary at arc length ``s``.
@@ -126,7 +122,7 @@ class Track:
         numpy.ndarray
             Width [m], same shape; periodic linear interpolation of ``w_right``.
         """
-        return self._interp(self.w_right, s)
+        return self.centerline.interp(self.w_right, s)
 
     def boundaries(self) -> tuple[np.ndarray, np.ndarray]:
         """Left and right boundary at the centerline nodes.
