@@ -27,32 +27,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from vpbo.benchmark_functions import HARTMANN6_MIN, hartmann6
 from vpbo.optimizer import BayesianOptimizer, Dimension, OptimizerConfig, Space
-
-HARTMANN6_MIN = -3.32237
-_H6_A = np.array(
-    [
-        [10.0, 3.0, 17.0, 3.5, 1.7, 8.0],
-        [0.05, 10.0, 17.0, 0.1, 8.0, 14.0],
-        [3.0, 3.5, 1.7, 10.0, 17.0, 8.0],
-        [17.0, 8.0, 0.05, 10.0, 0.1, 14.0],
-    ]
-)
-_H6_P = 1e-4 * np.array(
-    [
-        [1312, 1696, 5569, 124, 8283, 5886],
-        [2329, 4135, 8307, 3736, 1004, 9991],
-        [2348, 1451, 3522, 2883, 3047, 6650],
-        [4047, 8828, 8732, 5743, 1091, 381],
-    ]
-)
-_H6_ALPHA = np.array([1.0, 1.2, 3.0, 3.2])
-
-
-def hartmann6(x: np.ndarray) -> float:
-    """Hartmann-6 on [0, 1]^6; global minimum -3.32237."""
-    x = np.asarray(x, dtype=float)
-    return -float(_H6_ALPHA @ np.exp(-(_H6_A * (x - _H6_P) ** 2).sum(axis=1)))
 
 
 def unit_space(d: int) -> Space:

@@ -11,6 +11,7 @@ import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
+from vpbo.benchmark_functions import BRANIN_MIN, HARTMANN6_MIN, branin, hartmann6
 from vpbo.errors import ConfigError, ParamsError
 from vpbo.optimizer import (
     BayesianOptimizer,
@@ -22,41 +23,6 @@ from vpbo.optimizer import (
     convergence_iteration,
     log_expected_improvement,
 )
-
-BRANIN_MIN = 0.397887
-HARTMANN6_MIN = -3.32237
-
-_H6_A = np.array(
-    [
-        [10.0, 3.0, 17.0, 3.5, 1.7, 8.0],
-        [0.05, 10.0, 17.0, 0.1, 8.0, 14.0],
-        [3.0, 3.5, 1.7, 10.0, 17.0, 8.0],
-        [17.0, 8.0, 0.05, 10.0, 0.1, 14.0],
-    ]
-)
-_H6_P = 1e-4 * np.array(
-    [
-        [1312, 1696, 5569, 124, 8283, 5886],
-        [2329, 4135, 8307, 3736, 1004, 9991],
-        [2348, 1451, 3522, 2883, 3047, 6650],
-        [4047, 8828, 8732, 5743, 1091, 381],
-    ]
-)
-_H6_ALPHA = np.array([1.0, 1.2, 3.0, 3.2])
-
-
-def branin(x: np.ndarray) -> float:
-    x1, x2 = float(x[0]), float(x[1])
-    b = 5.1 / (4.0 * math.pi**2)
-    c = 5.0 / math.pi
-    t = 1.0 / (8.0 * math.pi)
-    return (x2 - b * x1**2 + c * x1 - 6.0) ** 2 + 10.0 * (1.0 - t) * math.cos(x1) + 10.0
-
-
-def hartmann6(x: np.ndarray) -> float:
-    x = np.asarray(x, dtype=float)
-    return -float(_H6_ALPHA @ np.exp(-(_H6_A * (x - _H6_P) ** 2).sum(axis=1)))
-
 
 BRANIN_SPACE = Space((Dimension("x1", -5.0, 10.0), Dimension("x2", 0.0, 15.0)))
 UNIT6 = Space(tuple(Dimension(f"x{i + 1}", 0.0, 1.0) for i in range(6)))
