@@ -12,9 +12,9 @@ import math
 import os
 import tempfile
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import IO, Any, TypeVar
 
 import numpy as np
 import yaml
@@ -161,22 +161,46 @@ def to_jsonable(obj: Any) -> Any:
     return obj
 
 
-def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
-    """Write ``text`` to ``path`` atomically (temporary file, fsync, rename).
+def atomic_write(
+    path: str | os.PathLike[str],
+    write: Callable[[IO[Any]], object],
+    *,
+    text: bool = False,
+    permissions: int | None = None,
+    suffix: str = "",
+) -> None:
+    """Write a file atomically: ``write`` fills a temporary file beside it, which is synced and renamed.
 
-    The file gets the usual permissions of a new file (0666 less the umask).
+    Parameters
+    ----------
+    path
+        Destination; parent directories are created.
+    write
+        Called with the open temporary file (text mode, UTF-8, when
+        ``text``; binary otherwise).
+    text
+        Open the temporary file in text mode.
+    permissions
+        Mode of the file; ``None``: that of a new file (0666 less the umask).
+    suffix
+        Suffix of the temporary file's name.
+
+    On any failure the temporary file is removed and the destination is
+    left as it was.
     """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "w", encoding="utf-8") if text else os.fdopen(fd, "wb") as fh:
+            write(fh)
             fh.flush()
             os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
+        if permissions is None:
+            umask = os.umask(0)
+            os.umask(umask)
+            permissions = 0o666 & ~umask
+        os.chmod(tmp, permissions)
         os.replace(tmp, p)
     except BaseException:
         try:
@@ -184,3 +208,11 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` to ``path`` atomically (temporary file, fsync, rename).
+
+    The file gets the usual permissions of a new file (0666 less the umask).
+    """
+    atomic_write(path, lambda fh: fh.write(text), text=True)

@@ -9,7 +9,6 @@ canvas), so nothing here touches pyplot's global state or needs a display.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -19,6 +18,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
+from .config import atomic_write
 from .errors import ConfigError
 
 if TYPE_CHECKING:
@@ -36,23 +36,8 @@ def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 150) -> No
     ConfigError
         If the suffix names no image format matplotlib can write.
     """
-    p = Path(path)
-    fmt = image_format(p)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".{fmt}", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format=fmt, dpi=dpi)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    fmt = image_format(path)
+    atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi), permissions=0o644, suffix=f".{fmt}")
 
 
 def image_format(path: str | os.PathLike[str]) -> str:
