@@ -82,3 +82,11 @@ def test_corrupt_params_json(runner: CliRunner, tmp_path) -> None:
 def test_unknown_track(runner: CliRunner) -> None:
     res = runner.invoke(cli.cli, ["race", "--track", "no_such_track", "--laps", "1"])
     assert res.exit_code == 2 and "vpbo: error:" in res.output
+
+
+def test_params_file_that_is_not_utf8_is_one_clear_error(runner: CliRunner, tmp_path) -> None:
+    path = tmp_path / "best.json"
+    path.write_bytes(b"\xff\xfe{")
+    r = runner.invoke(cli.cli, ["race", "--params", str(path), "--laps", "1", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    assert "not valid JSON (not UTF-8 text)" in r.output

@@ -24,6 +24,27 @@ from .errors import ConfigError
 T = TypeVar("T")
 
 
+def read_text(path: str | os.PathLike[str], error: type[Exception] = ConfigError) -> str:
+    """Read a UTF-8 text file, turning a missing or unreadable file into one ``error`` naming it.
+
+    Parameters
+    ----------
+    path
+        File to read.
+    error
+        Exception class raised: ``"<path>: file not found"`` or
+        ``"<path>: cannot read (<reason>)"``. Text that is not UTF-8 raises
+        :class:`UnicodeDecodeError`.
+    """
+    p = Path(path)
+    try:
+        return p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(f"{p}: file not found") from None
+    except OSError as exc:
+        raise error(f"{p}: cannot read ({exc.strerror or exc})") from None
+
+
 def read_yaml(path: str | os.PathLike[str], error: type[Exception] = ConfigError) -> Any:
     """Read a YAML file with ``yaml.safe_load``.
 
@@ -36,12 +57,7 @@ def read_yaml(path: str | os.PathLike[str], error: type[Exception] = ConfigError
         file is missing or is not valid YAML.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise error(f"{p}: file not found") from None
-    except OSError as exc:
-        raise error(f"{p}: cannot read ({exc.strerror})") from None
+    text = read_text(p, error)
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -24,7 +24,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .config import atomic_write_text
+from .config import atomic_write_text, read_text
 from .errors import ParamsError
 from .planner.spec import THETA_LOWER, THETA_NAMES, THETA_UPPER, Theta
 
@@ -122,11 +122,9 @@ class ParamsFile:
         """Read and validate a params file."""
         p = Path(path)
         try:
-            text = p.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ParamsError(f"{p}: file not found") from None
-        except OSError as exc:
-            raise ParamsError(f"{p}: cannot read ({exc.strerror})") from None
+            text = read_text(p, ParamsError)
+        except UnicodeDecodeError:
+            raise ParamsError(f"{p}: not valid JSON (not UTF-8 text)") from None
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:

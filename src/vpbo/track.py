@@ -36,7 +36,7 @@ import yaml
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
-from .config import atomic_write_text, read_yaml
+from .config import atomic_write_text, read_text, read_yaml
 from .errors import TrackError
 from .geometry import ClosedCurve
 
@@ -462,13 +462,9 @@ class Track:
         """
         p = Path(path)
         try:
-            text = p.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise TrackError(f"{p}: file not found") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise TrackError(
-                f"{p}: cannot read ({getattr(exc, 'strerror', None) or exc})"
-            ) from None
+            text = read_text(p, TrackError)
+        except UnicodeDecodeError as exc:
+            raise TrackError(f"{p}: cannot read ({exc})") from None
         rows: list[list[float]] = []
         header_allowed = True
         for lineno, line in enumerate(text.splitlines(), start=1):
