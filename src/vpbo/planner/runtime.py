@@ -120,6 +120,8 @@ class MpccPlanner:
             self._lbu = np.array([0.0, -spec.steer_max, 0.0, 0.0])
             self._ubu = np.array([spec.v_max, spec.steer_max, inf, inf])
         self._understeer_table = ([a for a, _ in spec.understeer_curve], [o for _, o in spec.understeer_curve])
+        a_arr, o_arr = (np.array(col, dtype=float) for col in self._understeer_table)
+        self._understeer_slopes = (a_arr, np.diff(o_arr) / np.diff(a_arr))
         self._solver: QpSolver | IpoptSolver | None = None
         self.theta = theta
         self.set_theta(theta)
@@ -263,8 +265,7 @@ class MpccPlanner:
         k = v * v / spec.wheelbase
         t = np.tan(delta)
         if spec.understeer_curve:
-            a_tab, o_tab = self._understeer_table
-            slope_tab = np.diff(o_tab) / np.diff(a_tab)
+            a_tab, slope_tab = self._understeer_slopes
             i = np.clip(np.searchsorted(a_tab, np.abs(k * t), side="right") - 1, 0, len(slope_tab) - 1)
             slope = np.where(np.abs(k * t) >= a_tab[-1], 0.0, slope_tab[i])
         else:
