@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from .controller import Controller
 from .errors import ConfigError, ParamsError
 from .planner import PlannerSpec, StageFunctions, Theta, build_planner
+from .race import RaceConfig, RaceLog, run_race
 from .raceline import Raceline, compute_raceline
 from .simulator import SimConfig, Simulator
 from .track import Track
@@ -109,6 +110,27 @@ class RaceSetup:
     def simulator(self, config: SimConfig = SimConfig()) -> Simulator:
         """A fresh plant on this track."""
         return Simulator(self.vehicle, self.track, config)
+
+    def race(self, theta: Theta | None, laps: int, sim: SimConfig = SimConfig()) -> RaceLog:
+        """Race the controller with ``theta`` (``None`` for VTAPP) ``laps`` laps from a standing start.
+
+        Parameters
+        ----------
+        theta
+            Planner parameters.
+        laps
+            Laps to race [-]; the race stops at the first failed lap.
+        sim
+            Settings of the fresh plant.
+
+        Returns
+        -------
+        RaceLog
+            The run (:func:`vpbo.race.run_race` with the default
+            :class:`~vpbo.race.RaceConfig` but ``laps``).
+        """
+        controller = make_controller(self, theta)
+        return run_race(controller, self.simulator(sim), self.track, self.reference, RaceConfig(laps=laps))
 
     def __repr__(self) -> str:
         ref, lim = self.reference, self.limits

@@ -18,8 +18,7 @@ from typing import Any
 
 from .config import atomic_write_text, to_jsonable
 from .planner import Theta
-from .race import RaceConfig, run_race
-from .setup import RaceSetup, make_controller
+from .setup import RaceSetup
 from .simulator import SimConfig
 from .tuning import BEST_NAME, EvaluationRecord, TuningResult, params_file
 
@@ -128,9 +127,7 @@ def validate_candidates(
     for r in ok[:top]:
         s: dict[str, Any] = {}
         for plant in (sim, *plants):
-            controller = make_controller(setup, theta_of(r))
-            log = run_race(controller, setup.simulator(plant), setup.track, setup.reference, RaceConfig(laps=laps))
-            s_plant = log.summary()
+            s_plant = setup.race(theta_of(r), laps, plant).summary()
             s = s or s_plant
             if s_plant["laps_completed"] < laps:
                 s = s_plant

@@ -14,9 +14,9 @@ import numpy as np
 
 from ..config import atomic_write_text, to_jsonable
 from ..planner import Theta
-from ..race import RaceConfig, RaceLog, run_race
-from ..raceline import compute_raceline
-from ..setup import RaceSetup, SetupOptions, make_controller, make_setup
+from ..race import RaceLog
+from ..raceline import Raceline, compute_raceline
+from ..setup import RaceSetup, SetupOptions, make_setup
 from ..simulator import SimConfig
 from ..track import load_track
 from ..tuning import package_versions
@@ -29,14 +29,16 @@ def setup_for(track: str, controller: str, friction_aware: bool = True) -> RaceS
 
 def race(setup: RaceSetup, theta: Theta | None, laps: int, sim: SimConfig = SimConfig()) -> RaceLog:
     """Race ``theta`` (``None`` for VTAPP) for ``laps`` laps from a standing start on a fresh plant."""
-    controller = make_controller(setup, theta)
-    return run_race(controller, setup.simulator(sim), setup.track, setup.reference, RaceConfig(laps=laps))
+    return setup.race(theta, laps, sim)
+
+
+def _row(lim: Raceline) -> dict[str, float]:
+    return {"lap_time": lim.lap_time, "mean_vp": lim.length / lim.lap_time, "max_speed": lim.max_speed}
 
 
 def limits_row(setup: RaceSetup) -> dict[str, float]:
     """The "vehicle limits" row: lap time [s], mean projected velocity [m/s], max speed [m/s]."""
-    lim = setup.limits
-    return {"lap_time": lim.lap_time, "mean_vp": lim.length / lim.lap_time, "max_speed": lim.max_speed}
+    return _row(setup.limits)
 
 
 def plant_limits(setup: RaceSetup, sim: SimConfig) -> dict[str, float]:
@@ -45,8 +47,7 @@ def plant_limits(setup: RaceSetup, sim: SimConfig) -> dict[str, float]:
         return limits_row(setup)
     vehicle = setup.vehicle.with_overrides(mu=setup.vehicle.mu * sim.mu_scale,
                                            mass=setup.vehicle.mass * sim.mass_scale)
-    lim = compute_raceline(setup.track, vehicle, friction_scale=1.0, margin=setup.options.limits_margin)
-    return {"lap_time": lim.lap_time, "mean_vp": lim.length / lim.lap_time, "max_speed": lim.max_speed}
+    return _row(compute_raceline(setup.track, vehicle, friction_scale=1.0, margin=setup.options.limits_margin))
 
 
 def table2_row(log: RaceLog, limits: dict[str, float], laps: int) -> dict[str, Any]:
