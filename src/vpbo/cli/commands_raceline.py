@@ -10,7 +10,7 @@ from ..export import check_output_directory, write_f1tenth_csvs
 from ..raceline import compute_raceline
 from ..track import load_track
 from ..vehicle import VehicleParams
-from .options import psi_option, vehicle_option
+from .options import friction_scale_option, psi_option, vehicle_option
 
 
 @click.command("raceline")
@@ -34,13 +34,7 @@ from .options import psi_option, vehicle_option
     ),
 )
 @psi_option
-@click.option(
-    "--friction-scale",
-    type=float,
-    default=1.0,
-    show_default=True,
-    help="Fraction of mu*g the velocity profile uses, in (0, 1]; 1.0 gives the vehicle limits.",
-)
+@friction_scale_option
 @click.option(
     "--kind",
     type=click.Choice(["mincurv", "centerline"]),

@@ -13,7 +13,7 @@ from ..raceline import compute_raceline
 from ..track import Track, builtin_track_names, load_track
 from ..trackgen import generate_track
 from ..vehicle import VehicleParams
-from .options import psi_option, vehicle_option
+from .options import friction_scale_option, psi_option, vehicle_option
 
 
 def _summary(track: Track) -> tuple[float, float, float, float]:
@@ -115,13 +115,7 @@ def generate(seed: int, out: Path | None, width: float) -> None:
     help="Occupied border of the map around the track boundaries [m].",
 )
 @psi_option
-@click.option(
-    "--friction-scale",
-    type=float,
-    default=1.0,
-    show_default=True,
-    help="Fraction of mu*g the raceline's velocity profile uses, in (0, 1].",
-)
+@friction_scale_option
 @vehicle_option
 def export(
     track: str,

@@ -22,3 +22,12 @@ vehicle_option = click.option(
     help="Vehicle preset name, or a YAML file of overrides on the F1TENTH preset.",
 )
 """``--vehicle``: a preset name or a YAML file of overrides (parameter ``vehicle_spec``)."""
+
+friction_scale_option = click.option(
+    "--friction-scale",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Fraction of mu*g the raceline's velocity profile uses, in (0, 1]; 1.0 gives the vehicle limits.",
+)
+"""``--friction-scale``: the grip fraction of a raceline's velocity profile (parameter ``friction_scale``)."""
