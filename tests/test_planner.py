@@ -12,6 +12,7 @@ import pytest
 from vpbo.controller import Observation
 from vpbo.errors import ParamsError
 from vpbo.planner import PlannerSpec, Theta, build_planner, codegen
+from vpbo.planner.hpipm import HpipmSettings
 from vpbo.planner.ocp import GLOBAL_PARAMS, build_stage_functions
 from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
 from vpbo.raceline import compute_raceline
@@ -219,3 +220,102 @@ def test_track_circle_fixture_is_valid() -> None:
     ang = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     track = Track.from_arrays("circle", np.c_[8 * np.cos(ang), 8 * np.sin(ang)], 1.0, 1.0)
     assert track.length == pytest.approx(2 * np.pi * 8, rel=1e-3)
+
+
+# ------------------------------------------------------------ direct HPIPM loop
+TIGHT = HpipmSettings(mode="robust", iter_max=200, tol_stat=1e-11, tol_eq=1e-11, tol_ineq=1e-11, tol_comp=1e-11)
+
+
+def _perturbed_problems(lay, n: int, count: int):
+    """Circle problems with the guess, the RVP and the corridor perturbed (seeded)."""
+    rng = np.random.default_rng(3)
+    for _ in range(count):
+        x0, X, U, P = _circle_problem(lay, n, v0=float(rng.uniform(3.0, 7.0)))
+        X = X + rng.normal(scale=0.02, size=X.shape)
+        U = U + rng.normal(scale=0.02, size=U.shape)
+        U[lay.n_in:] = np.abs(U[lay.n_in:])
+        P[5] = rng.uniform(4.0, 9.0, size=n + 1)
+        P[6], P[7] = -rng.uniform(0.1, 0.4, n + 1), rng.uniform(0.1, 0.4, n + 1)
+        yield X[:, 0].copy(), X, U, P
+
+
+@pytest.mark.codegen
+@pytest.mark.parametrize("formulation", ["vpmpcc", "mpcc"])
+@pytest.mark.parametrize("max_iter", [1, 30])
+def test_direct_qp_loop_equals_casadi_interface(formulation: str, max_iter: int) -> None:
+    """The compiled QP loop and CasADi's HPIPM interface solve the same QP.
+
+    With HPIPM's residual tolerances at 1e-11 both reach the QP's solution; the
+    plans agree to 1e-6 and the model costs to 1e-7 (relative). With the planner's
+    own settings (residuals 1e-5/1e-6) both succeed on the same problems.
+    """
+    funcs = codegen.load_stage_functions(formulation, True)
+    assert funcs.direct_qp
+    lay, n = funcs.layout, 20
+    q = _q(lay)
+    direct = QpSolver(funcs, n, _bounds(lay), max_iter=max_iter, tol=1e-9, hpipm=TIGHT)
+    casadi = QpSolver(funcs, n, _bounds(lay), max_iter=max_iter, tol=1e-9, interface="casadi", hpipm=TIGHT)
+    assert (direct.interface, casadi.interface) == ("direct", "casadi")
+    for x0, X, U, P in _perturbed_problems(lay, n, 4):
+        a, b = direct.solve(x0, X, U, P, q), casadi.solve(x0, X, U, P, q)
+        assert a.success and b.success
+        np.testing.assert_allclose(a.X, b.X, atol=1e-6)
+        np.testing.assert_allclose(a.U, b.U, atol=1e-6)
+        assert a.cost == pytest.approx(b.cost, rel=1e-7, abs=1e-9)
+        np.testing.assert_array_equal(X[:, 0], x0)  # the guess is not modified
+    default = QpSolver(funcs, n, _bounds(lay), max_iter=max_iter)
+    reference = QpSolver(funcs, n, _bounds(lay), max_iter=max_iter, interface="casadi")
+    for x0, X, U, P in _perturbed_problems(lay, n, 4):
+        assert default.solve(x0, X, U, P, q).success and reference.solve(x0, X, U, P, q).success
+
+
+@pytest.mark.codegen
+def test_direct_sqp_equals_ipopt() -> None:
+    funcs = codegen.load_stage_functions("vpmpcc", True)
+    lay, n = funcs.layout, 15
+    x0, X, U, P = _circle_problem(lay, n)
+    q = _q(lay)
+    sqp = QpSolver(funcs, n, _bounds(lay), max_iter=50, tol=1e-9).solve(x0, X, U, P, q)
+    ref = IpoptSolver("vpmpcc", True, n, _bounds(lay)).solve(x0, X, U, P, q)
+    assert sqp.success and ref.success
+    np.testing.assert_allclose(sqp.X, ref.X, atol=1e-4)
+    np.testing.assert_allclose(sqp.U[: lay.n_in], ref.U[: lay.n_in], atol=1e-4)
+
+
+@pytest.mark.codegen
+def test_direct_qp_reports_infeasible_guess_as_failure() -> None:
+    """A non-finite guess gives a non-finite QP; the solve fails instead of raising."""
+    funcs = codegen.load_stage_functions("vpmpcc", True)
+    lay, n = funcs.layout, 10
+    x0, X, U, P = _circle_problem(lay, n)
+    X[:, 3] = np.nan
+    res = QpSolver(funcs, n, _bounds(lay)).solve(x0, X, U, P, _q(lay))
+    assert not res.success
+
+
+def test_no_hpipm_means_casadi_interface(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    monkeypatch.setattr(codegen, "hpipm_paths", lambda: None)
+    funcs = codegen.load_stage_functions("mpcc", True, root=tmp_path)
+    assert funcs.compiled and not funcs.direct_qp
+    assert QpSolver(funcs, 8, _bounds(funcs.layout)).interface == "casadi"
+
+
+@pytest.mark.codegen
+def test_direct_loop_build_failure_warns_and_falls_back(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    broken = tmp_path / "broken.c"
+    broken.write_text("#error this QP loop does not compile\n")
+    monkeypatch.setattr(codegen, "QP_SOURCE", broken)
+    with pytest.warns(codegen.DirectQpWarning, match="CasADi's HPIPM interface"):
+        funcs = codegen.load_stage_functions("mpcc", True, root=tmp_path / "cache")
+    assert funcs.compiled and not funcs.direct_qp
+    lay = funcs.layout
+    x0, X, U, P = _circle_problem(lay, 10)
+    assert QpSolver(funcs, 10, _bounds(lay)).solve(x0, X, U, P, _q(lay)).success
+
+
+def test_qp_interface_is_validated() -> None:
+    with pytest.raises(ParamsError, match="qp_interface"):
+        PlannerSpec(qp_interface="osqp")  # type: ignore[arg-type]
+    funcs = codegen.load_stage_functions("mpcc", True, compile=False)
+    with pytest.raises(ValueError, match="interface"):
+        QpSolver(funcs, 8, _bounds(funcs.layout), interface="osqp")

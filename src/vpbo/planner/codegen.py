@@ -2,7 +2,10 @@
 
 The stage functions of :mod:`vpbo.planner.ocp` are generated to C, compiled
 into a shared library and loaded with :func:`casadi.external`, as three
-explicit steps. A compiled library is cached under a hash of everything
+explicit steps. When CasADi ships HPIPM's headers and libraries (its wheels
+do), the library also holds the QP loop of ``ocp_qp.c`` (linearisation,
+QP assembly and HPIPM, see :mod:`vpbo.planner.hpipm`) compiled against
+CasADi's HPIPM, so one tick is one call into C. A compiled library is cached under a hash of everything
 that shapes it (formulation, friction option, the generated source itself,
 the CasADi version, the compiler and its flags), with a manifest holding
 the library's SHA-256. An entry is built in a private temporary directory
@@ -33,6 +36,9 @@ import casadi as ca
 from ..errors import CompileError
 from .ocp import StageLayout, build_stage_functions
 
+QP_SOURCE = Path(__file__).with_name("ocp_qp.c")
+"""C source of the direct HPIPM QP loop, appended to the generated stage code."""
+
 CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-fno-math-errno")
 """Compiler flags for the generated code."""
 
@@ -42,6 +48,22 @@ LIBRARY = "libvpbo_stage.so"
 
 class CompilerMissingWarning(UserWarning):
     """No C compiler: the planner runs its uncompiled CasADi functions."""
+
+
+class DirectQpWarning(UserWarning):
+    """The direct HPIPM QP loop could not be built: the planner uses CasADi's HPIPM interface."""
+
+
+def hpipm_paths() -> tuple[Path, Path] | None:
+    """CasADi's HPIPM include and library directories, or None when it ships none."""
+    root = Path(ca.__file__).resolve().parent
+    include = root / "include"
+    headers = ("hpipm_d_ocp_qp_ipm.h", "blasfeo_target.h")
+    if not all((include / h).is_file() for h in headers):
+        return None
+    if not (any(root.glob("libhpipm.*")) and any(root.glob("libblasfeo.*"))):
+        return None
+    return include, root
 
 
 def cache_dir() -> Path:
@@ -81,12 +103,16 @@ class GeneratedCode:
         Sizes of the generated functions.
     compiler
         Compiler path used for the key.
+    direct_qp
+        True when the source includes the direct HPIPM QP loop (it is then
+        compiled against and linked to CasADi's HPIPM).
     """
 
     source: str
     key: str
     layout: StageLayout
     compiler: str
+    direct_qp: bool = False
 
 
 @dataclass(frozen=True)
@@ -105,6 +131,9 @@ class StageFunctions:
         Wall time spent compiling in this call [s] (0 on a cache hit).
     path
         Library path, or None when uncompiled.
+    direct_qp
+        True when the library also holds the direct HPIPM QP loop
+        (:class:`vpbo.planner.hpipm.DirectQp`).
     """
 
     stage: ca.Function
@@ -113,6 +142,7 @@ class StageFunctions:
     compiled: bool
     compile_time: float = 0.0
     path: Path | None = None
+    direct_qp: bool = False
 
 
 def _compiler_id(compiler: str) -> str:
@@ -123,20 +153,62 @@ def _compiler_id(compiler: str) -> str:
         return compiler
 
 
-def generate(formulation: str, friction_aware: bool, compiler: str) -> GeneratedCode:
-    """Generate the C code of the stage functions (step 1 of 3)."""
+def _layout_defines(layout: StageLayout) -> str:
+    """``#define`` lines with the sizes and block offsets ``ocp_qp.c`` expects."""
+    sizes = {"NX": layout.nx, "NU": layout.nu, "NG": layout.ng, "NP": layout.np_stage,
+             "NOUT": layout.n_out, "NOUT_T": layout.n_out_terminal}
+    lines = [f"#define VPBO_{name} {value}" for name, value in sizes.items()]
+    lines += [f"#define VPBO_OFF_{name.upper()} {start}" for name, (start, _, _) in layout.offsets().items()]
+    lines += [
+        f"#define VPBO_OFFT_{name.upper()} {start}"
+        for name, (start, _, _) in layout.offsets(terminal=True).items()
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _link_flags(direct_qp: bool) -> list[str]:
+    paths = hpipm_paths() if direct_qp else None
+    if paths is None:
+        return []
+    include, lib = paths
+    return [f"-I{include}", f"-L{lib}", f"-Wl,-rpath,{lib}", "-lhpipm", "-lblasfeo"]
+
+
+def generate(
+    formulation: str, friction_aware: bool, compiler: str, direct_qp: bool | None = None
+) -> GeneratedCode:
+    """Generate the C code of the stage functions (step 1 of 3).
+
+    Parameters
+    ----------
+    formulation, friction_aware
+        The OCP (see :func:`~vpbo.planner.ocp.build_stage_functions`).
+    compiler
+        The compiler that will build it (part of the cache key).
+    direct_qp
+        Append the direct HPIPM QP loop; None: when CasADi ships HPIPM
+        (:func:`hpipm_paths`).
+    """
     stage, terminal, layout = build_stage_functions(formulation, friction_aware)
+    if direct_qp is None:
+        direct_qp = hpipm_paths() is not None
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("vpbo_stage.c", {"with_header": False, "casadi_real": "double"})
         cg.add(stage)
         cg.add(terminal)
         path = cg.generate(tmp + os.sep)
         source = Path(path).read_text()
+    if direct_qp:
+        source += "\n" + _layout_defines(layout) + QP_SOURCE.read_text()
     digest = hashlib.sha256()
-    for part in (source, ca.__version__, _compiler_id(compiler), " ".join(CFLAGS), sys.platform):
+    flags = " ".join([*CFLAGS, *_link_flags(direct_qp)])
+    for part in (source, ca.__version__, _compiler_id(compiler), flags, sys.platform):
         digest.update(part.encode())
         digest.update(b"\0")
-    return GeneratedCode(source=source, key=digest.hexdigest()[:24], layout=layout, compiler=compiler)
+    return GeneratedCode(
+        source=source, key=digest.hexdigest()[:24], layout=layout, compiler=compiler,
+        direct_qp=direct_qp,
+    )
 
 
 def _sha256(path: Path) -> str:
@@ -181,7 +253,7 @@ def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
     tmp = Path(tempfile.mkdtemp(prefix=f".build-{code.key}-", dir=root))
     try:
         (tmp / "vpbo_stage.c").write_text(code.source)
-        cmd = [code.compiler, *CFLAGS, "vpbo_stage.c", "-o", LIBRARY, "-lm"]
+        cmd = [code.compiler, *CFLAGS, "vpbo_stage.c", "-o", LIBRARY, *_link_flags(code.direct_qp), "-lm"]
         res = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
         if res.returncode != 0:
             raise CompileError(
@@ -192,6 +264,7 @@ def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
             "sha256": _sha256(tmp / LIBRARY),
             "formulation": code.layout.formulation,
             "friction_aware": code.layout.friction_aware,
+            "direct_qp": code.direct_qp,
             "casadi": ca.__version__,
             "compiler": _compiler_id(code.compiler),
             "cflags": list(CFLAGS),
@@ -220,7 +293,7 @@ def load(path: Path, code: GeneratedCode) -> StageFunctions:
         raise CompileError(f"{path}: cache entry does not match its manifest; refusing to load")
     stage = ca.external("vpbo_stage", str(path))
     terminal = ca.external("vpbo_terminal", str(path))
-    return StageFunctions(stage, terminal, code.layout, compiled=True, path=path)
+    return StageFunctions(stage, terminal, code.layout, compiled=True, path=path, direct_qp=code.direct_qp)
 
 
 def load_stage_functions(
@@ -250,6 +323,18 @@ def load_stage_functions(
         stage, terminal, layout = build_stage_functions(formulation, friction_aware)
         return StageFunctions(stage, terminal, layout, compiled=False)
     code = generate(formulation, friction_aware, compiler)
-    path, elapsed = build(code, root)
+    try:
+        path, elapsed = build(code, root)
+    except CompileError as exc:
+        if not code.direct_qp:
+            raise
+        warnings.warn(
+            f"the direct HPIPM QP loop did not build ({exc}); the planner uses CasADi's HPIPM "
+            "interface, which is slower",
+            DirectQpWarning,
+            stacklevel=2,
+        )
+        code = generate(formulation, friction_aware, compiler, direct_qp=False)
+        path, elapsed = build(code, root)
     funcs = load(path, code)
-    return StageFunctions(funcs.stage, funcs.terminal, funcs.layout, True, elapsed, path)
+    return StageFunctions(funcs.stage, funcs.terminal, funcs.layout, True, elapsed, path, code.direct_qp)

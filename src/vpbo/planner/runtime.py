@@ -142,7 +142,8 @@ class MpccPlanner:
                 self._solver = IpoptSolver(spec.formulation, spec.friction_aware, theta.N_p, bounds)
             else:
                 max_iter = 1 if spec.scheme == "rti" else spec.sqp_max_iter
-                self._solver = QpSolver(self.funcs, theta.N_p, bounds, max_iter, spec.sqp_tol)
+                self._solver = QpSolver(self.funcs, theta.N_p, bounds, max_iter, spec.sqp_tol,
+                                        interface=spec.qp_interface)
             self._plan = None
         self.theta = theta
         q_norm = spec.v_delta_max if spec.vp_normalization == "printed" else spec.v_delta_max**2

@@ -20,7 +20,11 @@ import casadi as ca
 import numpy as np
 
 from .codegen import StageFunctions
+from .hpipm import HPIPM_SETTINGS, DirectQp, HpipmSettings
 from .ocp import build_nlp
+
+QP_INTERFACES: tuple[str, ...] = ("direct", "casadi")
+"""How :class:`QpSolver` reaches HPIPM: the compiled direct loop, or CasADi's ``conic`` interface."""
 
 
 @dataclass(frozen=True)
@@ -70,8 +74,12 @@ def _id_matrix_to_sparsity(ids: np.ndarray) -> tuple[ca.Sparsity, np.ndarray]:
 class QpSolver:
     """Structured Gauss-Newton SQP / RTI solver for horizon ``N`` (HPIPM).
 
-    The linearisation, the QP assembly and the HPIPM call form one CasADi
-    function, so a QP costs one call from Python.
+    With ``interface="direct"`` and a library that holds the direct QP loop
+    (``funcs.direct_qp``), the linearisation, the QP assembly and HPIPM run
+    in compiled C (:class:`~vpbo.planner.hpipm.DirectQp`), one call per
+    solve. Otherwise (``"casadi"``, or uncompiled stage functions) a QP is
+    assembled by a CasADi MX function and solved through CasADi's HPIPM
+    ``conic`` interface. Both solve the same QP with the same HPIPM settings.
 
     Parameters
     ----------
@@ -87,6 +95,11 @@ class QpSolver:
         Step tolerance (max-norm) that ends the SQP loop early.
     max_violation
         Largest violation of the QP's constraints accepted as a solution.
+    interface
+        One of :data:`QP_INTERFACES`; ``"direct"`` falls back to ``"casadi"``
+        when the library has no direct loop (see :attr:`interface`).
+    hpipm
+        HPIPM's settings.
     """
 
     def __init__(
@@ -97,13 +110,31 @@ class QpSolver:
         max_iter: int = 1,
         tol: float = 1e-6,
         max_violation: float = 1e-3,
+        interface: str = "direct",
+        hpipm: HpipmSettings = HPIPM_SETTINGS,
     ) -> None:
+        if interface not in QP_INTERFACES:
+            raise ValueError(f"interface must be one of {', '.join(QP_INTERFACES)}, not {interface!r}")
         lay = funcs.layout
         self.layout = lay
         self.horizon = N = int(horizon)
         self.max_iter = int(max_iter)
         self.tol = float(tol)
         self.max_violation = float(max_violation)
+        self._x_sel, self._u_sel = _stage_order(lay.nx, lay.nu, N)
+        self._direct: DirectQp | None = None
+        if interface == "direct" and funcs.direct_qp and funcs.path is not None:
+            self._direct = DirectQp(funcs.path, lay, N, bounds_u, hpipm)
+            self.interface = "direct"
+        else:
+            self._build_casadi(funcs, bounds_u, hpipm)
+            self.interface = "casadi"
+
+    def _build_casadi(
+        self, funcs: StageFunctions, bounds_u: tuple[np.ndarray, np.ndarray], hp: HpipmSettings
+    ) -> None:
+        """Build the QP assembly function, CasADi's HPIPM solver and the evaluation function."""
+        lay, N = self.layout, self.horizon
         nx, nu, ng = lay.nx, lay.nu, lay.ng
         off = lay.offsets()
         off_t = lay.offsets(terminal=True)
@@ -168,13 +199,13 @@ class QpSolver:
         opts = {
             "N": N, "nx": [nx] * (N + 1), "nu": [nu] * N + [0], "ng": [ng] * N + [0],
             "error_on_fail": False, "inf": 1e8,
-            "hpipm": {"mode": "speed_abs", "iter_max": 30, "res_g_max": 1e-5, "res_b_max": 1e-6,
-                      "res_d_max": 1e-6, "res_m_max": 1e-5, "warm_start": 1},
+            "hpipm": {"mode": hp.mode, "iter_max": hp.iter_max, "res_g_max": hp.tol_stat,
+                      "res_b_max": hp.tol_eq, "res_d_max": hp.tol_ineq, "res_m_max": hp.tol_comp,
+                      "warm_start": 1},
         }
         self._qp = ca.conic("vpbo_qp", "hpipm", {"h": h_sp, "a": a_sp}, opts)
 
         lbu, ubu = (np.asarray(b, dtype=float) for b in bounds_u)
-        self._x_sel, self._u_sel = _stage_order(nx, nu, N)
         lbx_c = np.full(nv, -np.inf)
         ubx_c = np.full(nv, np.inf)
         lbx_c[self._u_sel] = np.tile(lbu, N)
@@ -248,14 +279,18 @@ class QpSolver:
         X = np.array(X, dtype=float)
         U = np.array(U, dtype=float)
         X[:, 0] = x0
-        iters = 0
-        cost = float("nan")
-        viol = float("nan")
-        for _ in range(self.max_iter):
-            X, U, cost, step, viol = self._qp_step(x0, X, U, P, q)
-            iters += 1
-            if not np.isfinite(step) or step < self.tol:
-                break
+        if self._direct is not None:
+            out = self._direct.solve(x0, X, U, P, q, self.max_iter, self.tol)
+            X, U, cost, viol, iters = out.X, out.U, out.cost, out.violation, out.qps
+        else:
+            iters = 0
+            cost = float("nan")
+            viol = float("nan")
+            for _ in range(self.max_iter):
+                X, U, cost, step, viol = self._qp_step(x0, X, U, P, q)
+                iters += 1
+                if not np.isfinite(step) or step < self.tol:
+                    break
         finite = bool(np.all(np.isfinite(X)) and np.all(np.isfinite(U)) and np.isfinite(cost))
         success = finite and viol < self.max_violation
         if success:

@@ -205,6 +205,12 @@ class PlannerSpec:
         IPOPT without code generation (reference, slow).
     sqp_max_iter, sqp_tol
         Iteration cap and step tolerance [-] of the ``"sqp"`` scheme.
+    qp_interface
+        How the ``"rti"`` and ``"sqp"`` schemes reach HPIPM: ``"direct"``,
+        the QP loop compiled into the planner library (falls back to
+        ``"casadi"`` when the library has none); ``"casadi"``, CasADi's
+        ``conic`` interface (same QP and HPIPM settings, about twice the
+        time per QP).
     max_failures
         Consecutive failed solves after which the planner brakes.
     brake_speed_factor
@@ -241,6 +247,7 @@ class PlannerSpec:
     scheme: Literal["rti", "sqp", "ipopt"] = "rti"
     sqp_max_iter: int = 30
     sqp_tol: float = 1e-6
+    qp_interface: Literal["direct", "casadi"] = "direct"
     max_failures: int = 5
     brake_speed_factor: float = 0.5
 
@@ -253,6 +260,8 @@ class PlannerSpec:
             raise ParamsError(f"vp_normalization must be 'printed' or 'squared', got {self.vp_normalization!r}")
         if self.scheme not in ("rti", "sqp", "ipopt"):
             raise ParamsError(f"scheme must be 'rti', 'sqp' or 'ipopt', got {self.scheme!r}")
+        if self.qp_interface not in ("direct", "casadi"):
+            raise ParamsError(f"qp_interface must be 'direct' or 'casadi', got {self.qp_interface!r}")
         for name in ("a_y_max", "t_s", "control_period", "wheelbase", "car_width", "v_max",
                      "v_delta_max", "e_con_max", "e_lag_max", "steer_max", "steer_rate_max",
                      "accel_max", "brake_max"):

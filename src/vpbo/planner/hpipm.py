@@ -1,0 +1,184 @@
+"""The direct HPIPM QP loop of ``ocp_qp.c``, called through :mod:`ctypes`.
+
+The compiled planner library (see :mod:`vpbo.planner.codegen`) holds, next to
+the stage functions, a C loop that evaluates them over the horizon, loads
+the OCP-structured QP into HPIPM's own data structures and solves it, with
+the guess as HPIPM's primal warm start. One RTI tick is therefore one call
+into C, without CasADi's sparse-matrix QP interface in between.
+
+HPIPM settings are those of :data:`HPIPM_SETTINGS`, the same as the
+CasADi-interface path in :class:`vpbo.planner.solver.QpSolver`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .ocp import StageLayout
+
+HPIPM_MODES: tuple[str, ...] = ("speed_abs", "speed", "balance", "robust")
+"""HPIPM's modes, in the order of its ``enum hpipm_mode``."""
+
+
+@dataclass(frozen=True)
+class HpipmSettings:
+    """HPIPM's interior-point settings.
+
+    Attributes
+    ----------
+    mode
+        One of :data:`HPIPM_MODES`.
+    iter_max
+        Interior-point iterations per QP.
+    tol_stat, tol_eq, tol_ineq, tol_comp
+        Tolerances on the stationarity, equality, inequality and
+        complementarity residuals [-].
+    """
+
+    mode: str = "speed_abs"
+    iter_max: int = 30
+    tol_stat: float = 1e-5
+    tol_eq: float = 1e-6
+    tol_ineq: float = 1e-6
+    tol_comp: float = 1e-5
+
+
+HPIPM_SETTINGS = HpipmSettings()
+"""The settings both QP paths use."""
+
+
+@dataclass(frozen=True)
+class DirectResult:
+    """Outcome of :meth:`DirectQp.solve`.
+
+    Attributes
+    ----------
+    X, U
+        Solution of the last QP, shapes (nx, N+1) and (nu, N).
+    cost
+        Model cost of the last QP at its solution [-].
+    step
+        Max-norm of the last QP's step.
+    violation
+        Largest violation of the last QP's constraints.
+    qps
+        QPs solved.
+    status
+        HPIPM's status of the last QP (0 success, 1 iteration limit,
+        2 minimum step, 3 NaN, 4 inconsistent equalities).
+    ipm_iterations
+        Interior-point iterations over all QPs.
+    """
+
+    X: np.ndarray
+    U: np.ndarray
+    cost: float
+    step: float
+    violation: float
+    qps: int
+    status: int
+    ipm_iterations: int
+
+
+_c_double_p = ctypes.c_void_p
+
+
+class DirectQp:
+    """The direct QP loop of a compiled planner library, for one horizon.
+
+    Parameters
+    ----------
+    library
+        Path of the compiled library (``StageFunctions.path`` with
+        ``direct_qp`` true).
+    layout
+        Sizes of the stage functions compiled into it.
+    horizon
+        Number of stages N.
+    bounds_u
+        ``(lower (nu,), upper (nu,))`` input bounds (infinite entries allowed).
+    settings
+        HPIPM's settings.
+    """
+
+    def __init__(
+        self,
+        library: Path,
+        layout: StageLayout,
+        horizon: int,
+        bounds_u: tuple[np.ndarray, np.ndarray],
+        settings: HpipmSettings = HPIPM_SETTINGS,
+    ) -> None:
+        lib = ctypes.CDLL(str(library))
+        self._new = lib.vpbo_qp_new
+        self._new.restype = ctypes.c_void_p
+        self._new.argtypes = [ctypes.c_int, _c_double_p, _c_double_p, ctypes.c_int, ctypes.c_int,
+                              ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double]
+        self._free = lib.vpbo_qp_free
+        self._free.restype = None
+        self._free.argtypes = [ctypes.c_void_p]
+        self._solve = lib.vpbo_qp_solve
+        self._solve.restype = ctypes.c_int
+        self._solve.argtypes = [ctypes.c_void_p, _c_double_p, _c_double_p, _c_double_p, _c_double_p,
+                                _c_double_p, ctypes.c_int, ctypes.c_double, _c_double_p]
+        self.layout = layout
+        self.horizon = N = int(horizon)
+        lbu, ubu = (np.ascontiguousarray(b, dtype=float) for b in bounds_u)
+        if lbu.shape != (layout.nu,) or ubu.shape != (layout.nu,):
+            raise ValueError(f"input bounds must have shape ({layout.nu},)")
+        handle = self._new(N, lbu.ctypes.data, ubu.ctypes.data, HPIPM_MODES.index(settings.mode),
+                           settings.iter_max, settings.tol_stat, settings.tol_eq, settings.tol_ineq,
+                           settings.tol_comp)
+        if not handle:
+            raise MemoryError("could not allocate the HPIPM workspace")
+        self._handle = handle
+        # Row-major (stage, entry) buffers are the C side's column-major (entry, stage).
+        self._x0 = np.empty(layout.nx)
+        self._X = np.empty((N + 1, layout.nx))
+        self._U = np.empty((N, layout.nu))
+        self._P = np.empty((N + 1, layout.np_stage))
+        self._q = np.empty(layout.nq)
+        self._info = np.empty(6)
+        self._ptrs = tuple(a.ctypes.data for a in (self._x0, self._X, self._U, self._P, self._q))
+        self._info_ptr = self._info.ctypes.data
+
+    def solve(
+        self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, P: np.ndarray, q: np.ndarray,
+        max_iter: int = 1, tol: float = 0.0,
+    ) -> DirectResult:
+        """Up to ``max_iter`` QPs from the guess.
+
+        Parameters
+        ----------
+        x0
+            Initial state (nx,).
+        X, U
+            Guess, shapes (nx, N+1) and (nu, N).
+        P
+            Per-stage parameters (np, N+1).
+        q
+            Global parameters (nq,).
+        max_iter
+            QPs at most (1 is one real-time iteration).
+        tol
+            Stop when the step's max-norm falls below it.
+        """
+        self._x0[:] = x0
+        self._X[:] = X.T
+        self._U[:] = U.T
+        self._P[:] = P.T
+        self._q[:] = q
+        self._solve(self._handle, *self._ptrs, int(max_iter), float(tol), self._info_ptr)
+        info = self._info
+        return DirectResult(self._X.T.copy(), self._U.T.copy(), float(info[0]), float(info[1]),
+                            float(info[2]), int(info[3]), int(info[4]), int(info[5]))
+
+    def __del__(self) -> None:
+        handle = getattr(self, "_handle", None)
+        if handle:
+            self._free(handle)
+            self._handle = None
