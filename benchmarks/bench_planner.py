@@ -1,11 +1,12 @@
 """Planner speed: closed-loop solve times per tick for several horizons, beside plain IPOPT.
 
-For each horizon N this races one flying lap of VPMPCC (RTI, compiled) on
-four_corners and records every tick's computation time (projection, warm
-start, QP assembly and HPIPM), then re-solves a sample of the same OCPs with
-plain IPOPT (no code generation) from the same warm starts, and races the
-same lap with the fully converged SQP scheme to compare lap times. Prints
-one JSON object.
+For each horizon N this races one flying lap of VPMPCC (RTI, compiled, the
+direct HPIPM loop) on four_corners and records every tick's computation time
+(projection, warm start, QP assembly and HPIPM), races the same lap with the
+QP solved through CasADi's HPIPM interface instead, then re-solves a sample
+of the same OCPs with plain IPOPT (no code generation) from the same warm
+starts, and races the same lap with the fully converged SQP scheme to
+compare lap times. Prints one JSON object.
 
 Usage: python benchmarks/bench_planner.py [--horizons 20 30 45 60] [--ipopt-samples 40]
 """
@@ -59,6 +60,12 @@ def main() -> None:
             lap2 = log.lap_samples(1) if len(log.laps) > 1 else log.samples
             ct = lap2[:, 12]
             ct = ct[np.isfinite(ct)] * 1e3
+            cas_setup = make_setup(track, "vpmpcc", spec=setup.spec.replace(qp_interface="casadi"))
+            cas = make_controller(cas_setup, theta, funcs=funcs)
+            log_cas = run_race(cas, cas_setup.simulator(), track, cas_setup.reference, cfg)
+            lap2c = log_cas.lap_samples(1) if len(log_cas.laps) > 1 else log_cas.samples
+            ct_cas = lap2c[:, 12]
+            ct_cas = ct_cas[np.isfinite(ct_cas)] * 1e3
             ipopt = IpoptSolver("vpmpcc", True, n, (planner._lbu, planner._ubu))
             idx = np.linspace(len(captured) // 2, len(captured) - 1, args.ipopt_samples).astype(int)
             t_ipopt, t_rti = [], []
@@ -80,7 +87,10 @@ def main() -> None:
                 "laps_completed": log.completed_laps,
                 "tick_ms": {"mean": float(ct.mean()), "p50": float(np.median(ct)),
                             "p99": float(np.percentile(ct, 99)), "max": float(ct.max())},
+                "qp_interface": solver.interface,
                 "qp_only_ms_median": float(np.median(t_rti) * 1e3),
+                "casadi_interface_tick_ms_mean": float(ct_cas.mean()),
+                "casadi_interface_over_tick": float(ct_cas.mean() / ct.mean()),
                 "ipopt_ms_median": float(np.median(t_ipopt) * 1e3),
                 "ipopt_over_rti_tick": float(np.median(t_ipopt) * 1e3 / np.median(ct)),
                 "lap_time_rti": lt[-1] if lt else None,

@@ -319,3 +319,16 @@ def test_qp_interface_is_validated() -> None:
     funcs = codegen.load_stage_functions("mpcc", True, compile=False)
     with pytest.raises(ValueError, match="interface"):
         QpSolver(funcs, 8, _bounds(funcs.layout), interface="osqp")
+
+
+@pytest.mark.codegen
+def test_direct_qp_non_finite_data_gives_nan_measures() -> None:
+    """NaN in the references propagates to the step and cost instead of being hidden by fmax."""
+    funcs = codegen.load_stage_functions("vpmpcc", True)
+    lay, n = funcs.layout, 10
+    x0, X, U, P = _circle_problem(lay, n)
+    P[0, 4] = np.nan
+    qp = QpSolver(funcs, n, _bounds(lay), max_iter=5)
+    out = qp._direct.solve(x0, X, U, P, _q(lay), max_iter=5)
+    assert np.isnan(out.step) and np.isnan(out.cost) and out.qps == 1
+    assert not qp.solve(x0, X, U, P, _q(lay)).success

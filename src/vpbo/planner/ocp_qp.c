@@ -248,18 +248,21 @@ static void vpbo_qp_load(vpbo_qp_mem *m, const double *x0, const double *X, cons
 
 /*
  * Model cost of the QP solution, the step's max-norm and the largest
- * violation of the QP's constraints, for the solution in (Xn, Un).
+ * violation of the QP's constraints, for the solution in (Xn, Un); all
+ * three are NaN when the solution is not finite.
  */
 static void vpbo_qp_measure(vpbo_qp_mem *m, const double *x0, const double *X, const double *U,
                             double *cost, double *step, double *viol) {
     const int N = m->N;
     double c = 0.0, s = 0.0, v = 0.0;
+    int finite = 1;
     for (int k = 0; k <= N; ++k) {
         const double *o = m->out + k * VPBO_NOUT;
         const double *xn = m->Xn + k * VPBO_NX;
         double dx[VPBO_NX], hx[VPBO_NX];
         for (int i = 0; i < VPBO_NX; ++i) {
             dx[i] = xn[i] - X[k * VPBO_NX + i];
+            finite &= isfinite(dx[i]) != 0;
             s = fmax(s, fabs(dx[i]));
             hx[i] = 0.0;
         }
@@ -273,6 +276,7 @@ static void vpbo_qp_measure(vpbo_qp_mem *m, const double *x0, const double *X, c
         double du[VPBO_NU], hu[VPBO_NU], dyn[VPBO_NX], row[VPBO_NG];
         for (int i = 0; i < VPBO_NU; ++i) {
             du[i] = un[i] - U[k * VPBO_NU + i];
+            finite &= isfinite(du[i]) != 0;
             s = fmax(s, fabs(du[i]));
             hu[i] = 0.0;
             v = fmax(v, fmax(m->lbu[i] - un[i], un[i] - m->ubu[i]));
@@ -297,9 +301,10 @@ static void vpbo_qp_measure(vpbo_qp_mem *m, const double *x0, const double *X, c
         }
     }
     for (int i = 0; i < VPBO_NX; ++i) v = fmax(v, fabs(m->Xn[i] - x0[i]));
-    *cost = c;
-    *step = s;
-    *viol = v;
+    finite &= isfinite(c) != 0;
+    *cost = finite ? c : NAN;
+    *step = finite ? s : NAN;
+    *viol = finite ? v : NAN;
 }
 
 /*
