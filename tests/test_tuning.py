@@ -106,11 +106,12 @@ def test_objective_is_scaled_to_the_track(setup):
     assert prob.race.lap_timeout == pytest.approx(3.0 * t_limit)
 
 
-def test_mpcc_space_fixes_q_v_and_fraction_horizon_follows_the_paper():
+def test_mpcc_space_fixes_unused_weights_and_fraction_horizon_follows_the_paper():
     mpcc = make_setup(load_track("four_corners"), "mpcc")
     prob = TuningProblem.from_settings(mpcc, TuningSettings())
-    assert "q_v" not in prob.space.names and prob.space.ndim == 8
-    assert prob.theta(prob.space.bounds[:, 0]).q_v == 0.0
+    assert "q_v" not in prob.space.names and "q_dvp" not in prob.space.names and prob.space.ndim == 7
+    theta = prob.theta(prob.space.bounds[:, 0])
+    assert theta.q_v == 0.0 and theta.q_dvp == 1.0
     data = {"space": {"dims": [{"name": "N_p", "low": 0.1, "high": 0.5}], "fixed": {}}}
     prob = TuningProblem.from_settings(mpcc, TuningSettings.from_mapping(data))
     assert prob.space.ndim == 9 and not prob.space.dims[0].integer

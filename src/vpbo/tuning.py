@@ -231,8 +231,9 @@ class SpaceSettings:
         (``N_p = floor(θ₁ · D_ref)``).
     fixed
         Parameters held at a value and not searched, ``(name, value)`` pairs.
-        ``None`` means the planner's default: nothing for VPMPCC, ``q_v = 0``
-        for MPCC (which has no velocity-prediction term).
+        ``None`` means the planner's default: nothing for VPMPCC; for MPCC,
+        which has no velocity-prediction term and no v_p input, ``q_v = 0``
+        and ``q_dvp = 1`` (its lower bound; MPCC's cost does not use it).
     """
 
     horizon_min: int | None = None
@@ -273,7 +274,7 @@ class SpaceSettings:
     def fixed_for(self, planner: str) -> dict[str, float]:
         """The fixed parameters for ``planner`` (``"vpmpcc"`` or ``"mpcc"``)."""
         if self.fixed is None:
-            return {"q_v": 0.0} if planner == "mpcc" else {}
+            return {"q_v": 0.0, "q_dvp": 1.0} if planner == "mpcc" else {}
         return dict(self.fixed)
 
     def horizon_grid(self, reference_length: float) -> tuple[int, int, int]:
