@@ -664,3 +664,26 @@ def test_an_evaluation_fails_when_a_further_plant_fails(setup):
     same = TuningSettings(laps=base.laps, plants=(SimConfig(),))
     again = ClosedLoopEvaluator(TuningProblem.from_settings(setup, same))(x)
     assert again.J == pytest.approx(ok.J) and not again.failed
+
+
+def test_an_exception_on_a_further_plant_is_recorded_as_error(setup, monkeypatch):
+    """A closed loop that raises on an extra plant gives status "error", as on the main plant."""
+    from vpbo import tuning
+    from vpbo.params import default_params
+
+    real = tuning.run_race
+    calls = []
+
+    def flaky(planner, sim, *args, **kwargs):
+        calls.append(sim)
+        if len(calls) > 1:
+            raise FloatingPointError("plant integration diverged")
+        return real(planner, sim, *args, **kwargs)
+
+    monkeypatch.setattr(tuning, "run_race", flaky)
+    settings = TuningSettings(laps=LapSettings(warmup=0, timed=1), plants=(SimConfig(mu_scale=0.9),))
+    prob = TuningProblem.from_settings(setup, settings)
+    x = tuple(float(v) for v in prob.point(default_params("vpmpcc").theta))
+    out = tuning.ClosedLoopEvaluator(prob)(x)
+    assert out.failed and out.status == "error" and out.J == prob.objective.J_fail
+    assert out.reason == "error (plant 1): FloatingPointError: plant integration diverged"

@@ -865,23 +865,26 @@ class ClosedLoopEvaluator:
             )
         t_score = time.perf_counter()
         J, failed, reason, failed_lap, terms, scores = score_race(log, prob.objective, prob.laps)
+        status = "failed" if failed else "ok"
         for k, plant in enumerate(prob.plants, 1):
             if failed:
                 break
             try:
                 other = run_race(make_controller(setup, theta, funcs=funcs), setup.simulator(plant), setup.track,
                                  setup.reference, prob.race)
-            except Exception as exc:
-                J, failed, reason = float(prob.objective.J_fail), True, f"error (plant {k}): {type(exc).__name__}"
+            except Exception as exc:  # as on the main plant: recorded, never raised
+                J, failed, status = float(prob.objective.J_fail), True, "error"
+                reason = f"error (plant {k}): {type(exc).__name__}: {exc}"[:500]
                 break
             J_k, failed_k, reason_k, lap_k, terms_k, _ = score_race(other, prob.objective, prob.laps)
             if failed_k:
                 J, failed, reason, failed_lap, terms = J_k, True, f"{reason_k} (plant {k})", lap_k, terms_k
+                status = "failed"
             elif J_k > J:
                 J, terms = J_k, terms_k
         t_end = time.perf_counter()
         return EvaluationOutcome(
-            J=J, failed=failed, status="failed" if failed else "ok", reason=reason, failed_lap=failed_lap,
+            J=J, failed=failed, status=status, reason=reason, failed_lap=failed_lap,
             terms=terms, laps=scores, wall_time=t_end - t0, compile_time=funcs.compile_time,
             load_time=t_build - t_load, build_time=t_race - t_build, race_time=t_score - t_race,
             worker=worker_id(), versions=package_versions(),
