@@ -528,18 +528,17 @@ class Track:
     def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write the track as ``x,y,w_right,w_left`` CSV, atomically.
 
+        The file is ``# <name>`` followed by the F1TENTH centerline CSV of
+        :func:`vpbo.export.f1tenth_centerline_text` (one format for both).
+
         Parameters
         ----------
         path
             Destination file.
         """
-        c = self.centerline
-        lines = [f"# {self.name}", "x_m,y_m,w_right_m,w_left_m"]
-        lines += [
-            f"{_fmt(x)},{_fmt(y)},{_fmt(wr)},{_fmt(wl)}"
-            for (x, y), wr, wl in zip(c.xy, self.w_right, self.w_left, strict=True)
-        ]
-        atomic_write_text(path, "\n".join(lines) + "\n")
+        from .export import f1tenth_centerline_text
+
+        atomic_write_text(path, f"# {self.name}\n" + f1tenth_centerline_text(self))
 
     # --------------------------------------------------------------- display
     def summary(self) -> dict[str, Any]:
