@@ -9,6 +9,7 @@ spec. :func:`make_controller` builds the controller for a θ.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from .controller import Controller
@@ -48,6 +49,13 @@ class SetupOptions:
         steering map from its tyre curves
         (:meth:`~vpbo.vehicle.VehicleParams.understeer_curve`) instead of the
         linear understeer gradient.
+    as_printed
+        The planner exactly as the paper prints eq. (6): no friction limit and
+        none of the planner's additions (stage bounds on the changes of speed
+        and steering, plan from the measured speed, pose prediction, the
+        steering correction and its weighting of the steering-change
+        penalty). Implies ``friction_aware=False`` and
+        ``nonlinear_understeer=False``, which it sets.
     """
 
     rvp_friction: float = 0.9
@@ -56,6 +64,7 @@ class SetupOptions:
     friction_aware: bool = True
     limits_margin: float = 0.1
     nonlinear_understeer: bool = True
+    as_printed: bool = False
 
     def __post_init__(self) -> None:
         for name in ("rvp_friction", "lateral_limit"):
@@ -66,9 +75,12 @@ class SetupOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 <= value < 5.0:
                 raise ConfigError(f"setup: {name} must be a clearance in [0, 5) m, got {value!r}")
-        for name in ("friction_aware", "nonlinear_understeer"):
+        for name in ("friction_aware", "nonlinear_understeer", "as_printed"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"setup: {name} must be true or false, got {getattr(self, name)!r}")
+        if self.as_printed:
+            object.__setattr__(self, "friction_aware", False)
+            object.__setattr__(self, "nonlinear_understeer", False)
 
 
 @dataclass(frozen=True)
@@ -138,6 +150,13 @@ class RaceSetup:
                 f"RVP lap {ref.lap_time:.3f} s at {ref.friction_scale:g} μg; "
                 f"vehicle limits lap {lim.lap_time:.3f} s)")
 
+    @property
+    def planner_label(self) -> str:
+        """``"friction limit on"``, ``"friction limit off"`` or ``"as printed"`` (the planner's set-up)."""
+        if self.options.as_printed:
+            return "as printed"
+        return f"friction limit {'on' if self.spec.friction_aware else 'off'}"
+
     def _repr_html_(self) -> str:
         from ._display import fmt, html_table
 
@@ -148,8 +167,7 @@ class RaceSetup:
                     f"{ref.friction_scale:g} μg"),
             ("vehicle limits", f"lap {fmt(lim.lap_time, 3, 's')}, {fmt(lim.length, 2, 'm')}, "
                                f"mean {fmt(lim.mean_speed, 2, 'm/s')}"),
-            ("planner", f"{self.spec.formulation}, friction limit {'on' if self.spec.friction_aware else 'off'}"
-             if self.controller != "vtapp" else "vtapp"),
+            ("planner", f"{self.spec.formulation}, {self.planner_label}" if self.controller != "vtapp" else "vtapp"),
         ]
         return html_table(f"RaceSetup: {self.controller} on {self.track.name}", rows)
 
@@ -185,6 +203,10 @@ def make_setup(
             understeer_gradient=max(vehicle.understeer_gradient(), 0.0),
             understeer_curve=vehicle.understeer_curve(fraction=0.9) if options.nonlinear_understeer else (),
         )
+        if options.as_printed:
+            spec = spec.replace(steer_rate_max=math.inf, accel_max=math.inf, brake_max=math.inf,
+                                delay_compensation=0.0, understeer_gradient=0.0, understeer_curve=(),
+                                command_change_penalty=False, speed_from_measurement=False)
     return RaceSetup(track, controller, vehicle, reference, limits, spec, options)
 
 

@@ -28,9 +28,12 @@ def _fmt(value: object, scale: float = 1.0, digits: int = 3) -> str:
               help="Directory for the summary JSON, the CSV log and the figures.")
 @click.option("--plot/--no-plot", default=False, help="Write figures into --out.")
 @click.option("--no-friction-limit", is_flag=True, help="Planner without its lateral-acceleration limit.")
+@click.option("--as-printed", is_flag=True,
+              help="The paper's eq. (6) exactly as printed: no friction limit and none of the planner's "
+                   "additions (chassis bounds, pose prediction, steering correction).")
 @click.option("--no-compile", is_flag=True, help="Use the uncompiled CasADi functions.")
 def race(params_path: str | None, track_name: str, planner: str | None, laps: int, out_dir: str,
-         plot: bool, no_friction_limit: bool, no_compile: bool) -> None:
+         plot: bool, no_friction_limit: bool, as_printed: bool, no_compile: bool) -> None:
     """Race a planner for LAPS laps on the dynamic simulator."""
     from tqdm import tqdm
 
@@ -44,7 +47,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     if params is not None and name != "vtapp" and params.planner != name:
         raise click.BadParameter(f"params file is for {params.planner}, not {name}", param_hint="--planner")
     track = load_track(track_name)
-    options = SetupOptions(friction_aware=not no_friction_limit)
+    options = SetupOptions(friction_aware=not no_friction_limit, as_printed=as_printed)
     setup = make_setup(track, name, options=options)
     theta = None
     if name != "vtapp":
@@ -69,7 +72,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     rows = [
         ("vehicle limits (full grip)", _fmt(lim.lap_time), "-", _fmt(lim_vp), "-", _fmt(lim.max_speed),
          "-", "-", "-", "-"),
-        (f"{name}" + ("" if name == "vtapp" else f" (friction limit {'off' if no_friction_limit else 'on'})"),
+        (f"{name}" + ("" if name == "vtapp" else f" ({setup.planner_label})"),
          _fmt(s["mean_lap_time"]),
          _fmt((s["mean_lap_time"] - lim.lap_time) / s["mean_lap_time"], 100, 2) + " %",
          _fmt(s["mean_vp"]), _fmt(s["mean_vp"] / lim_vp, 100, 2) + " %", _fmt(s["max_speed"]),

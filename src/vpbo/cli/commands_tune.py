@@ -108,6 +108,9 @@ def _print_summary(result: Any, out: Path) -> None:
               help="Size of the initial quasi-random design (default: the config's, else 10).")
 @click.option("--no-friction-limit", is_flag=True,
               help="Tune the planner without its lateral-acceleration limit (recorded in settings.json).")
+@click.option("--as-printed", is_flag=True,
+              help="Tune the paper's eq. (6) exactly as printed: no friction limit and none of the planner's "
+                   "additions (recorded in settings.json).")
 @click.option("--validate-laps", type=click.IntRange(0, 1000), default=25, show_default=True,
               help="After the run, race the best evaluations this many laps each and write the first "
                    "that completes them all as best.json (0: keep the lowest J unchecked).")
@@ -115,7 +118,8 @@ def _print_summary(result: Any, out: Path) -> None:
               help="Largest number of best evaluations raced by the validation.")
 def tune(track: str, iterations: int, objective: str | None, planner: str | None, workers: int | None,
          scheduler: str | None, seed: int | None, out_dir: str | None, resume: bool, config_path: str | None,
-         initial: int | None, no_friction_limit: bool, validate_laps: int, validate_top: int) -> None:
+         initial: int | None, no_friction_limit: bool, as_printed: bool, validate_laps: int,
+         validate_top: int) -> None:
     """Tune the planner's θ on TRACK (a built-in name or a track file).
 
     Every evaluation races θ on the simulator (warm-up lap, then timed laps)
@@ -146,6 +150,8 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     settings = settings.with_options(objective=objective, seed=seed, n_initial=initial)
     if no_friction_limit:
         settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, friction_aware=False))
+    if as_printed:
+        settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, as_printed=True))
     stored_planner = stored.get("planner") if stored else None
     name = planner or (stored_planner if stored_planner in ("vpmpcc", "mpcc") else "vpmpcc")
     setup = make_setup(trk, name, options=settings.setup)
