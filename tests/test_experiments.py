@@ -67,6 +67,9 @@ def test_reproduce_table2_small(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
                 assert row["lap_time_gap"] == pytest.approx((t - lim["lap_time"]) / t, rel=1e-9)
                 assert row["vp_ratio"] == pytest.approx(row["mean_vp"] / lim["mean_vp"], rel=1e-9)
     assert summary["friction_on"][1]["laps"] == 2  # VTAPP has no planner options to switch
+    for planner in ("vpmpcc", "mpcc"):  # each optimum's validation is beside its tuning log
+        validation = json.loads((tmp_path / f"tune-{planner}" / "validation.json").read_text())
+        assert validation["validated"] == summary["optima"][planner]["validated"]
     assert (tmp_path / "table2_lap.png").stat().st_size > 0
     from vpbo.experiments import table2_markdown
 

@@ -3,7 +3,8 @@
 VPMPCC and MPCC are tuned with OFR on the track (one run each, resumable,
 in ``out/tune-<planner>/``); from each run the optimum is the lowest-``J``
 evaluation among the ``validate_top`` best that completes ``laps``
-consecutive laps (:func:`~vpbo.validation.validate_candidates`). Each
+consecutive laps (:func:`~vpbo.validation.validate_candidates`), written as
+``validation.json`` and ``best.json`` (its params file) in the run's directory. Each
 optimum and VTAPP then race ``laps`` laps from a standing start with the
 planners' friction-aware limit on (the default) and, as a second table,
 off (the paper's formulation), with the same θ. Every column of the
@@ -24,7 +25,7 @@ import numpy as np
 
 from ..race import RaceLog
 from ..tuning import TuningResult, TuningSettings, run_tuning
-from ..validation import theta_of, validate_candidates
+from ..validation import theta_of, validate_candidates, write_validation
 from .common import (
     limits_row,
     provenance,
@@ -105,6 +106,7 @@ def run_table2(
                        workers=config.workers)
         result = TuningResult.load(d)
         sel = validate_candidates(result, setup, config.validate_top, config.laps)
+        write_validation(d, result, sel)
         thetas[planner] = theta_of(sel.record)
         optima[planner] = {
             "theta": sel.record.theta, "iteration": sel.record.iteration, "J": sel.record.J,
