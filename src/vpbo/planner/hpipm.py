@@ -84,7 +84,7 @@ class DirectResult:
     ipm_iterations: int
 
 
-_c_double_p = ctypes.c_void_p
+_PTR = ctypes.c_void_p  # arrays are passed as addresses of contiguous float64 buffers
 
 
 class DirectQp:
@@ -116,15 +116,15 @@ class DirectQp:
         lib = ctypes.CDLL(str(library))
         self._new = lib.vpbo_qp_new
         self._new.restype = ctypes.c_void_p
-        self._new.argtypes = [ctypes.c_int, _c_double_p, _c_double_p, ctypes.c_int, ctypes.c_int,
+        self._new.argtypes = [ctypes.c_int, _PTR, _PTR, ctypes.c_int, ctypes.c_int,
                               ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double]
         self._free = lib.vpbo_qp_free
         self._free.restype = None
         self._free.argtypes = [ctypes.c_void_p]
         self._solve = lib.vpbo_qp_solve
         self._solve.restype = ctypes.c_int
-        self._solve.argtypes = [ctypes.c_void_p, _c_double_p, _c_double_p, _c_double_p, _c_double_p,
-                                _c_double_p, ctypes.c_int, ctypes.c_double, _c_double_p]
+        self._solve.argtypes = [ctypes.c_void_p, _PTR, _PTR, _PTR, _PTR,
+                                _PTR, ctypes.c_int, ctypes.c_double, _PTR]
         self.layout = layout
         self.horizon = N = int(horizon)
         lbu, ubu = (np.ascontiguousarray(b, dtype=float) for b in bounds_u)
