@@ -245,9 +245,10 @@ def _perturbed_problems(lay, n: int, count: int):
 def test_direct_qp_loop_equals_casadi_interface(formulation: str, max_iter: int) -> None:
     """The compiled QP loop and CasADi's HPIPM interface solve the same QP.
 
-    With HPIPM's residual tolerances at 1e-11 both reach the QP's solution; the
-    plans agree to 1e-6 and the model costs to 1e-7 (relative). With the planner's
-    own settings (residuals 1e-5/1e-6) both succeed on the same problems.
+    In HPIPM's robust mode with every residual tolerance at 1e-11 both reach the QP's
+    solution; the plans agree to 1e-6 and the model costs to 1e-7 (relative). With the
+    planner's own settings (speed_abs mode, complementarity 1e-5) both succeed on the
+    same problems.
     """
     funcs = codegen.load_stage_functions(formulation, True)
     assert funcs.direct_qp
@@ -311,6 +312,12 @@ def test_direct_loop_build_failure_warns_and_falls_back(monkeypatch: pytest.Monk
     lay = funcs.layout
     x0, X, U, P = _circle_problem(lay, 10)
     assert QpSolver(funcs, 10, _bounds(lay)).solve(x0, X, U, P, _q(lay)).success
+    markers = list((tmp_path / "cache").glob(codegen.FAILED_PREFIX + "*.txt"))
+    assert len(markers) == 1 and "does not compile" in markers[0].read_text()
+    # The failure is recorded: the next load goes straight to the fallback, compiling nothing.
+    with pytest.warns(codegen.DirectQpWarning, match="delete it to retry"):
+        again = codegen.load_stage_functions("mpcc", True, root=tmp_path / "cache")
+    assert again.compile_time == 0.0 and again.path == funcs.path and not again.direct_qp
 
 
 def test_qp_interface_is_validated() -> None:
@@ -332,3 +339,34 @@ def test_direct_qp_non_finite_data_gives_nan_measures() -> None:
     out = qp._direct.solve(x0, X, U, P, _q(lay), max_iter=5)
     assert np.isnan(out.step) and np.isnan(out.cost) and out.qps == 1
     assert not qp.solve(x0, X, U, P, _q(lay)).success
+
+
+@pytest.mark.codegen
+def test_direct_qp_recovers_after_a_nan_solve() -> None:
+    """A NaN observation fails one solve; the next clean solve on the same solver is unaffected."""
+    funcs = codegen.load_stage_functions("vpmpcc", True)
+    lay, n = funcs.layout, 10
+    x0, X, U, P = _circle_problem(lay, n)
+    q = _q(lay)
+    qp = QpSolver(funcs, n, _bounds(lay))
+    good = qp.solve(x0, X, U, P, q)
+    assert good.success
+    for bad in range(2):
+        x_bad = x0.copy()
+        x_bad[bad] = np.nan
+        assert not qp.solve(x_bad, X, U, P, q).success
+    again = qp.solve(x0, X, U, P, q)
+    assert again.success
+    np.testing.assert_allclose(again.X, good.X, atol=1e-9)
+    np.testing.assert_allclose(again.U, good.U, atol=1e-9)
+
+
+@pytest.mark.codegen
+def test_direct_qp_nan_in_a_bound_is_a_failure() -> None:
+    """A NaN corridor bound must not pass for a converged QP (the plan would be the guess)."""
+    funcs = codegen.load_stage_functions("vpmpcc", True)
+    lay, n = funcs.layout, 10
+    x0, X, U, P = _circle_problem(lay, n)
+    P[6, 4] = np.nan
+    res = QpSolver(funcs, n, _bounds(lay)).solve(x0, X, U, P, _q(lay))
+    assert not res.success and not np.isfinite(res.cost)

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..config import atomic_write_text
 from ..errors import CompileError
 from .ocp import StageLayout, build_stage_functions
 
@@ -44,6 +45,8 @@ CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-fno-math-errno")
 
 MANIFEST = "manifest.json"
 LIBRARY = "libvpbo_stage.so"
+FAILED_PREFIX = "direct-qp-failed-"
+"""Prefix of the file that records, per cache key, that the direct QP loop did not build or load."""
 
 
 class CompilerMissingWarning(UserWarning):
@@ -323,18 +326,26 @@ def load_stage_functions(
         stage, terminal, layout = build_stage_functions(formulation, friction_aware)
         return StageFunctions(stage, terminal, layout, compiled=False)
     code = generate(formulation, friction_aware, compiler)
-    try:
-        path, elapsed = build(code, root)
-    except CompileError as exc:
-        if not code.direct_qp:
-            raise
-        warnings.warn(
-            f"the direct HPIPM QP loop did not build ({exc}); the planner uses CasADi's HPIPM "
-            "interface, which is slower",
-            DirectQpWarning,
-            stacklevel=2,
-        )
-        code = generate(formulation, friction_aware, compiler, direct_qp=False)
-        path, elapsed = build(code, root)
+    if code.direct_qp:
+        root = cache_dir() if root is None else root
+        marker = root / f"{FAILED_PREFIX}{code.key}.txt"
+        try:
+            if marker.is_file():
+                raise CompileError(marker.read_text().strip())
+            path, elapsed = build(code, root)
+            funcs = load(path, code)
+        except (CompileError, RuntimeError) as exc:
+            if not marker.is_file():
+                atomic_write_text(marker, f"{exc}\n")
+            warnings.warn(
+                f"the direct HPIPM QP loop is not available ({str(exc)[:300]}; recorded in {marker}, "
+                "delete it to retry); the planner uses CasADi's HPIPM interface, which is slower",
+                DirectQpWarning,
+                stacklevel=2,
+            )
+            code = generate(formulation, friction_aware, compiler, direct_qp=False)
+        else:
+            return StageFunctions(funcs.stage, funcs.terminal, funcs.layout, True, elapsed, path, True)
+    path, elapsed = build(code, root)
     funcs = load(path, code)
     return StageFunctions(funcs.stage, funcs.terminal, funcs.layout, True, elapsed, path, code.direct_qp)

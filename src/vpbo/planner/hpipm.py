@@ -36,7 +36,9 @@ class HpipmSettings:
         Interior-point iterations per QP.
     tol_stat, tol_eq, tol_ineq, tol_comp
         Tolerances on the stationarity, equality, inequality and
-        complementarity residuals [-].
+        complementarity residuals [-]. In ``"speed_abs"`` mode HPIPM stops
+        on the (mean) complementarity alone and ignores the other three;
+        the other modes use all four.
     """
 
     mode: str = "speed_abs"
@@ -90,6 +92,10 @@ _PTR = ctypes.c_void_p  # arrays are passed as addresses of contiguous float64 b
 class DirectQp:
     """The direct QP loop of a compiled planner library, for one horizon.
 
+    One object owns one HPIPM workspace and its input buffers: use it from
+    one thread at a time (the C call releases the GIL), and build one per
+    process rather than pickling it.
+
     Parameters
     ----------
     library
@@ -134,7 +140,10 @@ class DirectQp:
                            settings.iter_max, settings.tol_stat, settings.tol_eq, settings.tol_ineq,
                            settings.tol_comp)
         if not handle:
-            raise MemoryError("could not allocate the HPIPM workspace")
+            raise RuntimeError(
+                f"{library}: the direct HPIPM QP loop could not be set up (the HPIPM loaded at run time "
+                "does not match the headers it was compiled against, or memory is short)"
+            )
         self._handle = handle
         # Row-major (stage, entry) buffers are the C side's column-major (entry, stage).
         self._x0 = np.empty(layout.nx)

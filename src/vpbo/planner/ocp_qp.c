@@ -38,7 +38,8 @@ typedef struct {
     struct d_ocp_qp_sol sol;
     struct d_ocp_qp_ipm_arg arg;
     struct d_ocp_qp_ipm_ws ws;
-    void *mem[5];
+    void *mem[5];  /* HPIPM's memory: dim, qp, sol, arg, ws (64-byte aligned) */
+    void *raw[5];  /* the allocations behind mem */
     double *out;   /* packed stage outputs: N * VPBO_NOUT + VPBO_NOUT_T */
     double *Xn;    /* new states (nx, N+1) */
     double *Un;    /* new inputs (nu, N) */
@@ -54,11 +55,12 @@ static double vpbo_clip(double v) {
     return v > VPBO_INF ? VPBO_INF : (v < -VPBO_INF ? -VPBO_INF : v);
 }
 
-static void *vpbo_aligned(hpipm_size_t size) {
-    void *p = NULL;
-    if (posix_memalign(&p, 64, size > 0 ? size : 64) != 0) return NULL;
-    memset(p, 0, size > 0 ? size : 64);
-    return p;
+/* A zeroed block of size bytes aligned to 64 bytes; *raw receives the pointer to free. */
+static void *vpbo_aligned(hpipm_size_t size, void **raw) {
+    char *p = calloc(1, (size_t) size + 64);
+    *raw = p;
+    if (p == NULL) return NULL;
+    return p + (64 - ((size_t) p % 64)) % 64;
 }
 
 /* y += M x for a column-major (r, c) matrix M. */
@@ -80,7 +82,7 @@ static void vpbo_gemv_t(int r, int c, const double *M, const double *x, double *
 
 CASADI_SYMBOL_EXPORT void vpbo_qp_free(vpbo_qp_mem *m) {
     if (m == NULL) return;
-    for (int i = 0; i < 5; ++i) free(m->mem[i]);
+    for (int i = 0; i < 5; ++i) free(m->raw[i]);
     free(m->out);
     free(m->Xn);
     free(m->Un);
@@ -104,7 +106,21 @@ CASADI_SYMBOL_EXPORT vpbo_qp_mem *vpbo_qp_new(int N, const double *lbu, const do
     int nx[N + 1], nu[N + 1], nbx[N + 1], nbu[N + 1], ng[N + 1], ns[N + 1];
     int idxbx0[VPBO_NX], idxbu[VPBO_NU];
     casadi_int sz_arg, sz_res, sz_iw, sz_w, t_iw, t_w;
-    vpbo_qp_mem *m = calloc(1, sizeof(vpbo_qp_mem));
+    vpbo_qp_mem *m;
+    /* The structs below are embedded by value with the sizes of the headers compiled against;
+       a different HPIPM loaded at run time would disagree. */
+    if (sizeof(struct d_ocp_qp_dim) != d_ocp_qp_dim_strsize() || sizeof(struct d_ocp_qp) != d_ocp_qp_strsize() ||
+        sizeof(struct d_ocp_qp_sol) != d_ocp_qp_sol_strsize() ||
+        sizeof(struct d_ocp_qp_ipm_arg) != d_ocp_qp_ipm_arg_strsize() ||
+        sizeof(struct d_ocp_qp_ipm_ws) != d_ocp_qp_ipm_ws_strsize()) {
+        return NULL;
+    }
+    /* The stage functions are called with 4 (terminal: 3) inputs and 1 output and no more. */
+    vpbo_stage_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    if (sz_arg > 4 || sz_res > 1) return NULL;
+    vpbo_terminal_work(&sz_arg, &sz_res, &t_iw, &t_w);
+    if (sz_arg > 3 || sz_res > 1) return NULL;
+    m = calloc(1, sizeof(vpbo_qp_mem));
     if (m == NULL) return NULL;
     m->N = N;
     for (int k = 0; k <= N; ++k) {
@@ -115,14 +131,14 @@ CASADI_SYMBOL_EXPORT vpbo_qp_mem *vpbo_qp_new(int N, const double *lbu, const do
         ng[k] = k < N ? VPBO_NG : 0;
         ns[k] = 0;
     }
-    m->mem[0] = vpbo_aligned(d_ocp_qp_dim_memsize(N));
+    m->mem[0] = vpbo_aligned(d_ocp_qp_dim_memsize(N), &m->raw[0]);
     if (m->mem[0] == NULL) goto fail;
     d_ocp_qp_dim_create(N, &m->dim, m->mem[0]);
     d_ocp_qp_dim_set_all(nx, nu, nbx, nbu, ng, ns, &m->dim);
 
-    m->mem[1] = vpbo_aligned(d_ocp_qp_memsize(&m->dim));
-    m->mem[2] = vpbo_aligned(d_ocp_qp_sol_memsize(&m->dim));
-    m->mem[3] = vpbo_aligned(d_ocp_qp_ipm_arg_memsize(&m->dim));
+    m->mem[1] = vpbo_aligned(d_ocp_qp_memsize(&m->dim), &m->raw[1]);
+    m->mem[2] = vpbo_aligned(d_ocp_qp_sol_memsize(&m->dim), &m->raw[2]);
+    m->mem[3] = vpbo_aligned(d_ocp_qp_ipm_arg_memsize(&m->dim), &m->raw[3]);
     if (m->mem[1] == NULL || m->mem[2] == NULL || m->mem[3] == NULL) goto fail;
     d_ocp_qp_create(&m->dim, &m->qp, m->mem[1]);
     d_ocp_qp_sol_create(&m->dim, &m->sol, m->mem[2]);
@@ -137,7 +153,7 @@ CASADI_SYMBOL_EXPORT vpbo_qp_mem *vpbo_qp_new(int N, const double *lbu, const do
         int warm = 1;
         d_ocp_qp_ipm_arg_set_warm_start(&warm, &m->arg);
     }
-    m->mem[4] = vpbo_aligned(d_ocp_qp_ipm_ws_memsize(&m->dim, &m->arg));
+    m->mem[4] = vpbo_aligned(d_ocp_qp_ipm_ws_memsize(&m->dim, &m->arg), &m->raw[4]);
     if (m->mem[4] == NULL) goto fail;
     d_ocp_qp_ipm_ws_create(&m->dim, &m->arg, &m->ws, m->mem[4]);
 
@@ -160,8 +176,6 @@ CASADI_SYMBOL_EXPORT vpbo_qp_mem *vpbo_qp_new(int N, const double *lbu, const do
     m->lg = malloc(sizeof(double) * VPBO_NG * (N > 0 ? N : 1));
     m->ug = malloc(sizeof(double) * VPBO_NG * (N > 0 ? N : 1));
     m->b = malloc(sizeof(double) * VPBO_NX * (N > 0 ? N : 1));
-    vpbo_stage_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-    vpbo_terminal_work(&sz_arg, &sz_res, &t_iw, &t_w);
     m->iw = malloc(sizeof(casadi_int) * (size_t) ((sz_iw > t_iw ? sz_iw : t_iw) + 1));
     m->w = malloc(sizeof(casadi_real) * (size_t) ((sz_w > t_w ? sz_w : t_w) + 1));
     if (!m->out || !m->Xn || !m->Un || !m->lg || !m->ug || !m->b || !m->iw || !m->w) goto fail;
@@ -171,11 +185,17 @@ fail:
     return NULL;
 }
 
-/* Evaluate the stage functions at the guess and load the QP into HPIPM. */
-static void vpbo_qp_load(vpbo_qp_mem *m, const double *x0, const double *X, const double *U,
-                         const double *P, const double *q) {
+/*
+ * Evaluate the stage functions at the guess and load the QP into HPIPM.
+ * Returns 0, or 1 when any QP data is NaN or infinite (bounds may be
+ * infinite), in which case HPIPM must not be called.
+ */
+static int vpbo_qp_load(vpbo_qp_mem *m, const double *x0, const double *X, const double *U,
+                        const double *P, const double *q) {
     const int N = m->N;
     double r[VPBO_NU], qv[VPBO_NX];
+    int finite = 1;
+    for (int i = 0; i < VPBO_NX; ++i) finite &= isfinite(x0[i]) != 0;
     for (int k = 0; k <= N; ++k) {
         const double *xk = X + k * VPBO_NX;
         double *o = m->out + k * VPBO_NOUT;
@@ -216,7 +236,13 @@ static void vpbo_qp_load(vpbo_qp_mem *m, const double *x0, const double *X, cons
             double shift = lin[i] - o[VPBO_OFF_H + i];
             lg[i] = vpbo_clip(o[VPBO_OFF_LH + i] + shift);
             ug[i] = vpbo_clip(o[VPBO_OFF_UH + i] + shift);
+            /* bounds may be infinite, never NaN */
+            finite &= isfinite(shift) && !isnan(o[VPBO_OFF_LH + i]) && !isnan(o[VPBO_OFF_UH + i]);
         }
+        /* Every matrix entry and every value of the stage enters b, r or q (a NaN or an
+           infinity in A, B, Q, S, R propagates through the products), and C, D, h enter shift. */
+        for (int i = 0; i < VPBO_NX; ++i) finite &= isfinite(b[i]) && isfinite(qv[i]);
+        for (int i = 0; i < VPBO_NU; ++i) finite &= isfinite(r[i]) != 0;
         d_ocp_qp_set_A(k, o + VPBO_OFF_A, &m->qp);
         d_ocp_qp_set_B(k, o + VPBO_OFF_B, &m->qp);
         d_ocp_qp_set_b(k, b, &m->qp);
@@ -237,13 +263,17 @@ static void vpbo_qp_load(vpbo_qp_mem *m, const double *x0, const double *X, cons
         double *o = m->out + N * VPBO_NOUT;
         for (int i = 0; i < VPBO_NX; ++i) qv[i] = 0.0;
         vpbo_gemv(VPBO_NX, VPBO_NX, o + VPBO_OFFT_Q, xN, qv);
-        for (int i = 0; i < VPBO_NX; ++i) qv[i] = o[VPBO_OFFT_GX + i] - qv[i];
+        for (int i = 0; i < VPBO_NX; ++i) {
+            qv[i] = o[VPBO_OFFT_GX + i] - qv[i];
+            finite &= isfinite(qv[i]) != 0;
+        }
         d_ocp_qp_set_Q(N, o + VPBO_OFFT_Q, &m->qp);
         d_ocp_qp_set_q(N, qv, &m->qp);
         d_ocp_qp_sol_set_x(N, (double *) xN, &m->sol);
     }
     d_ocp_qp_set_lbx(0, (double *) x0, &m->qp);
     d_ocp_qp_set_ubx(0, (double *) x0, &m->qp);
+    return finite ? 0 : 1;
 }
 
 /*
@@ -308,11 +338,12 @@ static void vpbo_qp_measure(vpbo_qp_mem *m, const double *x0, const double *X, c
 }
 
 /*
- * Up to max_iter QPs from the guess (X, U), which are overwritten with the
- * last QP's solution. Stops early when the step's max-norm is below tol or
- * not finite. info receives: model cost, step, constraint violation, QPs
- * solved, HPIPM status of the last QP, HPIPM iterations in total.
- * Returns 0, or 1 when a QP solution is not finite.
+ * Up to max_iter QPs from the guess (X, U), which are overwritten with each
+ * QP's solution (x_0 is reset to x0 before each). Stops early when the
+ * step's max-norm is below tol. info receives: model cost, step, constraint
+ * violation, QPs solved, HPIPM status of the last QP, HPIPM iterations in
+ * total. Returns 0, or 1 when the QP data or its solution is not finite: the
+ * measures are then NaN and (X, U) keep the last finite iterate.
  */
 CASADI_SYMBOL_EXPORT int vpbo_qp_solve(vpbo_qp_mem *m, const double *x0, double *X, double *U,
                                        const double *P, const double *q, int max_iter, double tol,
@@ -320,10 +351,16 @@ CASADI_SYMBOL_EXPORT int vpbo_qp_solve(vpbo_qp_mem *m, const double *x0, double 
     const int N = m->N;
     double cost = NAN, step = NAN, viol = NAN;
     int iters = 0, status = 0, ipm_total = 0, bad = 0;
-    for (int i = 0; i < VPBO_NX; ++i) X[i] = x0[i];
     for (int it = 0; it < max_iter; ++it) {
         int ipm_iter = 0;
-        vpbo_qp_load(m, x0, X, U, P, q);
+        for (int i = 0; i < VPBO_NX; ++i) X[i] = x0[i];
+        iters += 1;
+        if (vpbo_qp_load(m, x0, X, U, P, q)) {
+            status = 3;
+            bad = 1;
+            cost = step = viol = NAN;
+            break;
+        }
         d_ocp_qp_ipm_solve(&m->qp, &m->sol, &m->arg, &m->ws);
         d_ocp_qp_ipm_get_status(&m->ws, &status);
         d_ocp_qp_ipm_get_iter(&m->ws, &ipm_iter);
@@ -333,13 +370,15 @@ CASADI_SYMBOL_EXPORT int vpbo_qp_solve(vpbo_qp_mem *m, const double *x0, double 
             if (k < N) d_ocp_qp_sol_get_u(k, &m->sol, m->Un + k * VPBO_NU);
         }
         vpbo_qp_measure(m, x0, X, U, &cost, &step, &viol);
-        memcpy(X, m->Xn, sizeof(double) * VPBO_NX * (N + 1));
-        memcpy(U, m->Un, sizeof(double) * VPBO_NU * N);
-        iters += 1;
-        if (!isfinite(step)) {
+        if (status == 3 || !isfinite(step)) {
+            /* NaN in HPIPM's iterates: the workspace keeps them, so start it afresh. */
+            d_ocp_qp_ipm_ws_create(&m->dim, &m->arg, &m->ws, m->mem[4]);
+            cost = step = viol = NAN;
             bad = 1;
             break;
         }
+        memcpy(X, m->Xn, sizeof(double) * VPBO_NX * (N + 1));
+        memcpy(U, m->Un, sizeof(double) * VPBO_NU * N);
         if (step < tol) break;
     }
     info[0] = cost;

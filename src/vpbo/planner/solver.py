@@ -14,12 +14,13 @@ Both share :meth:`solve`: ``x0 (nx,)``, a guess ``X (nx, N+1)``,
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from .codegen import StageFunctions
+from .codegen import DirectQpWarning, StageFunctions
 from .hpipm import HPIPM_SETTINGS, DirectQp, HpipmSettings
 from .ocp import build_nlp
 
@@ -124,7 +125,12 @@ class QpSolver:
         self._x_sel, self._u_sel = _stage_order(lay.nx, lay.nu, N)
         self._direct: DirectQp | None = None
         if interface == "direct" and funcs.direct_qp and funcs.path is not None:
-            self._direct = DirectQp(funcs.path, lay, N, bounds_u, hpipm)
+            try:
+                self._direct = DirectQp(funcs.path, lay, N, bounds_u, hpipm)
+            except (OSError, RuntimeError) as exc:
+                warnings.warn(f"{exc}; the planner uses CasADi's HPIPM interface, which is slower",
+                              DirectQpWarning, stacklevel=2)
+        if self._direct is not None:
             self.interface = "direct"
         else:
             self._build_casadi(funcs, bounds_u, hpipm)
