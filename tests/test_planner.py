@@ -329,16 +329,22 @@ def test_qp_interface_is_validated() -> None:
 
 
 @pytest.mark.codegen
-def test_direct_qp_non_finite_data_gives_nan_measures() -> None:
-    """NaN in the references propagates to the step and cost instead of being hidden by fmax."""
+@pytest.mark.parametrize("row", [0, 6], ids=["reference point", "corridor bound"])
+def test_direct_qp_non_finite_data_is_a_failure(row: int) -> None:
+    """NaN in a reference or a bound fails the solve with NaN measures.
+
+    Neither is hidden by ``fmax``, and a NaN bound does not pass for a
+    converged QP (HPIPM would stop at once and the plan would be the guess).
+    """
     funcs = codegen.load_stage_functions("vpmpcc", True)
     lay, n = funcs.layout, 10
     x0, X, U, P = _circle_problem(lay, n)
-    P[0, 4] = np.nan
+    P[row, 4] = np.nan
     qp = QpSolver(funcs, n, _bounds(lay), max_iter=5)
     out = qp._direct.solve(x0, X, U, P, _q(lay), max_iter=5)
     assert np.isnan(out.step) and np.isnan(out.cost) and out.qps == 1
-    assert not qp.solve(x0, X, U, P, _q(lay)).success
+    res = qp.solve(x0, X, U, P, _q(lay))
+    assert not res.success and not np.isfinite(res.cost)
 
 
 @pytest.mark.codegen
@@ -359,14 +365,3 @@ def test_direct_qp_recovers_after_a_nan_solve() -> None:
     assert again.success
     np.testing.assert_allclose(again.X, good.X, atol=1e-9)
     np.testing.assert_allclose(again.U, good.U, atol=1e-9)
-
-
-@pytest.mark.codegen
-def test_direct_qp_nan_in_a_bound_is_a_failure() -> None:
-    """A NaN corridor bound must not pass for a converged QP (the plan would be the guess)."""
-    funcs = codegen.load_stage_functions("vpmpcc", True)
-    lay, n = funcs.layout, 10
-    x0, X, U, P = _circle_problem(lay, n)
-    P[6, 4] = np.nan
-    res = QpSolver(funcs, n, _bounds(lay)).solve(x0, X, U, P, _q(lay))
-    assert not res.success and not np.isfinite(res.cost)
