@@ -19,6 +19,7 @@ the uncompiled CasADi functions.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -107,8 +108,10 @@ class GeneratedCode:
     compiler
         Compiler path used for the key.
     direct_qp
-        True when the source includes the direct HPIPM QP loop (it is then
-        compiled against and linked to CasADi's HPIPM).
+        True when the source includes the direct HPIPM QP loop.
+    link_flags
+        Compiler flags for CasADi's HPIPM headers and libraries that the
+        direct loop is compiled against and linked to (empty without it).
     """
 
     source: str
@@ -116,6 +119,7 @@ class GeneratedCode:
     layout: StageLayout
     compiler: str
     direct_qp: bool = False
+    link_flags: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -169,14 +173,6 @@ def _layout_defines(layout: StageLayout) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _link_flags(direct_qp: bool) -> list[str]:
-    paths = hpipm_paths() if direct_qp else None
-    if paths is None:
-        return []
-    include, lib = paths
-    return [f"-I{include}", f"-L{lib}", f"-Wl,-rpath,{lib}", "-lhpipm", "-lblasfeo"]
-
-
 def generate(
     formulation: str, friction_aware: bool, compiler: str, direct_qp: bool | None = None
 ) -> GeneratedCode:
@@ -189,12 +185,18 @@ def generate(
     compiler
         The compiler that will build it (part of the cache key).
     direct_qp
-        Append the direct HPIPM QP loop; None: when CasADi ships HPIPM
-        (:func:`hpipm_paths`).
+        Append the direct HPIPM QP loop: None when CasADi ships HPIPM
+        (:func:`hpipm_paths`), False never, True always (a build then fails
+        without HPIPM).
     """
     stage, terminal, layout = build_stage_functions(formulation, friction_aware)
+    paths = hpipm_paths() if direct_qp is not False else None
     if direct_qp is None:
-        direct_qp = hpipm_paths() is not None
+        direct_qp = paths is not None
+    link_flags: tuple[str, ...] = ()
+    if direct_qp and paths is not None:
+        include, lib = paths
+        link_flags = (f"-I{include}", f"-L{lib}", f"-Wl,-rpath,{lib}", "-lhpipm", "-lblasfeo")
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("vpbo_stage.c", {"with_header": False, "casadi_real": "double"})
         cg.add(stage)
@@ -204,13 +206,13 @@ def generate(
     if direct_qp:
         source += "\n" + _layout_defines(layout) + QP_SOURCE.read_text()
     digest = hashlib.sha256()
-    flags = " ".join([*CFLAGS, *_link_flags(direct_qp)])
+    flags = " ".join([*CFLAGS, *link_flags])
     for part in (source, ca.__version__, _compiler_id(compiler), flags, sys.platform):
         digest.update(part.encode())
         digest.update(b"\0")
     return GeneratedCode(
         source=source, key=digest.hexdigest()[:24], layout=layout, compiler=compiler,
-        direct_qp=direct_qp,
+        direct_qp=direct_qp, link_flags=link_flags,
     )
 
 
@@ -256,7 +258,7 @@ def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
     tmp = Path(tempfile.mkdtemp(prefix=f".build-{code.key}-", dir=root))
     try:
         (tmp / "vpbo_stage.c").write_text(code.source)
-        cmd = [code.compiler, *CFLAGS, "vpbo_stage.c", "-o", LIBRARY, *_link_flags(code.direct_qp), "-lm"]
+        cmd = [code.compiler, *CFLAGS, "vpbo_stage.c", "-o", LIBRARY, *code.link_flags, "-lm"]
         res = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
         if res.returncode != 0:
             raise CompileError(
@@ -332,8 +334,7 @@ def load_stage_functions(
         try:
             if marker.is_file():
                 raise CompileError(marker.read_text().strip())
-            path, elapsed = build(code, root)
-            funcs = load(path, code)
+            return _build_and_load(code, root)
         except (CompileError, RuntimeError) as exc:
             if not marker.is_file():
                 atomic_write_text(marker, f"{exc}\n")
@@ -344,8 +345,10 @@ def load_stage_functions(
                 stacklevel=2,
             )
             code = generate(formulation, friction_aware, compiler, direct_qp=False)
-        else:
-            return StageFunctions(funcs.stage, funcs.terminal, funcs.layout, True, elapsed, path, True)
+    return _build_and_load(code, root)
+
+
+def _build_and_load(code: GeneratedCode, root: Path | None) -> StageFunctions:
+    """Steps 2 and 3: :func:`build` (or the cache hit), then :func:`load`, with the compile time."""
     path, elapsed = build(code, root)
-    funcs = load(path, code)
-    return StageFunctions(funcs.stage, funcs.terminal, funcs.layout, True, elapsed, path, code.direct_qp)
+    return dataclasses.replace(load(path, code), compile_time=elapsed)
