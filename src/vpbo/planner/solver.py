@@ -23,9 +23,7 @@ import numpy as np
 from .codegen import DirectQpWarning, StageFunctions
 from .hpipm import HPIPM_SETTINGS, DirectQp, HpipmSettings
 from .ocp import build_nlp
-
-QP_INTERFACES: tuple[str, ...] = ("direct", "casadi")
-"""How :class:`QpSolver` reaches HPIPM: the compiled direct loop, or CasADi's ``conic`` interface."""
+from .spec import QP_INTERFACES
 
 
 @dataclass(frozen=True)
@@ -97,7 +95,7 @@ class QpSolver:
     max_violation
         Largest violation of the QP's constraints accepted as a solution.
     interface
-        One of :data:`QP_INTERFACES`; ``"direct"`` falls back to ``"casadi"``
+        One of :data:`~vpbo.planner.spec.QP_INTERFACES`; ``"direct"`` falls back to ``"casadi"``
         when the library has no direct loop (see :attr:`interface`).
     hpipm
         HPIPM's settings.
@@ -282,13 +280,13 @@ class QpSolver:
     ) -> SolveResult:
         """Solve from the guess ``(X, U)``; see the module docstring for shapes."""
         t0 = time.perf_counter()
-        X = np.array(X, dtype=float)
-        U = np.array(U, dtype=float)
-        X[:, 0] = x0
-        if self._direct is not None:
+        if self._direct is not None:  # copies the guess into its own buffers, x_0 = x0 there
             out = self._direct.solve(x0, X, U, P, q, self.max_iter, self.tol)
             X, U, cost, viol, iters = out.X, out.U, out.cost, out.violation, out.qps
         else:
+            X = np.array(X, dtype=float)
+            U = np.array(U, dtype=float)
+            X[:, 0] = x0
             iters = 0
             cost = float("nan")
             viol = float("nan")

@@ -17,6 +17,9 @@ from typing import Literal
 
 from ..errors import ParamsError
 
+QP_INTERFACES: tuple[str, ...] = ("direct", "casadi")
+"""How the QP solver reaches HPIPM: the loop compiled into the planner library, or CasADi's ``conic`` interface."""
+
 THETA_NAMES: tuple[str, ...] = (
     "N_p", "q_v", "gamma", "q_con", "q_lag", "q_dv", "q_ddelta", "q_dvp", "xi",
 )
@@ -260,7 +263,7 @@ class PlannerSpec:
             raise ParamsError(f"vp_normalization must be 'printed' or 'squared', got {self.vp_normalization!r}")
         if self.scheme not in ("rti", "sqp", "ipopt"):
             raise ParamsError(f"scheme must be 'rti', 'sqp' or 'ipopt', got {self.scheme!r}")
-        if self.qp_interface not in ("direct", "casadi"):
+        if self.qp_interface not in QP_INTERFACES:
             raise ParamsError(f"qp_interface must be 'direct' or 'casadi', got {self.qp_interface!r}")
         for name in ("a_y_max", "t_s", "control_period", "wheelbase", "car_width", "v_max",
                      "v_delta_max", "e_con_max", "e_lag_max", "steer_max", "steer_rate_max",
