@@ -98,7 +98,9 @@ CASADI_SYMBOL_EXPORT void vpbo_qp_free(vpbo_qp_mem *m) {
  * A solver for horizon N with input bounds lbu, ubu (nu,) and HPIPM's
  * settings: mode (0 speed_abs, 1 speed, 2 balance, 3 robust), iteration
  * limit and the tolerances on the stationarity, equality, inequality and
- * complementarity residuals. Returns NULL when memory is short.
+ * complementarity residuals. Returns NULL when memory is short, when the
+ * HPIPM loaded at run time does not match the headers compiled against, or
+ * when the stage functions need more arguments than are passed to them.
  */
 CASADI_SYMBOL_EXPORT vpbo_qp_mem *vpbo_qp_new(int N, const double *lbu, const double *ubu, int mode,
                                               int iter_max, double tol_stat, double tol_eq,
