@@ -24,9 +24,16 @@ import numpy as np
 from vpbo.params import default_params
 from vpbo.planner import codegen
 from vpbo.planner.solver import IpoptSolver
-from vpbo.race import RaceConfig, run_race
+from vpbo.race import RaceConfig, RaceLog, run_race
 from vpbo.setup import make_controller, make_setup
 from vpbo.track import load_track
+
+
+def _tick_ms(log: RaceLog) -> np.ndarray:
+    """Computation time of every control tick of the second lap (the whole run if it has one) [ms]."""
+    lap = log.lap_samples(1) if len(log.laps) > 1 else log.samples
+    ct = lap[:, 12]
+    return ct[np.isfinite(ct)] * 1e3
 
 
 def main() -> None:
@@ -57,15 +64,10 @@ def main() -> None:
             solver.solve = recording  # type: ignore[method-assign]
             cfg = RaceConfig(laps=2, lap_timeout=40)
             log = run_race(planner, setup.simulator(), track, setup.reference, cfg)
-            lap2 = log.lap_samples(1) if len(log.laps) > 1 else log.samples
-            ct = lap2[:, 12]
-            ct = ct[np.isfinite(ct)] * 1e3
+            ct = _tick_ms(log)
             cas_setup = make_setup(track, "vpmpcc", spec=setup.spec.replace(qp_interface="casadi"))
             cas = make_controller(cas_setup, theta, funcs=funcs)
-            log_cas = run_race(cas, cas_setup.simulator(), track, cas_setup.reference, cfg)
-            lap2c = log_cas.lap_samples(1) if len(log_cas.laps) > 1 else log_cas.samples
-            ct_cas = lap2c[:, 12]
-            ct_cas = ct_cas[np.isfinite(ct_cas)] * 1e3
+            ct_cas = _tick_ms(run_race(cas, cas_setup.simulator(), track, cas_setup.reference, cfg))
             ipopt = IpoptSolver("vpmpcc", True, n, (planner._lbu, planner._ubu))
             idx = np.linspace(len(captured) // 2, len(captured) - 1, args.ipopt_samples).astype(int)
             t_ipopt, t_rti = [], []
