@@ -152,9 +152,12 @@ def test_settings_round_trip_and_yaml(tmp_path):
         ("laps: {warm_up: 1}\n", "'warm_up'"),
         ("race: {timeout: 3}\n", "'timeout'"),
         ("simulator: {friction: 1}\n", "'friction'"),
+        ("setup: {rvp_friction: 1.5}\n", "rvp_friction must be a fraction in (0, 1]"),
+        ("setup: {friction_limit: false}\n", "'friction_limit'"),
+        ("setup: {friction_aware: 0}\n", "friction_aware"),
     ],
 )
-def test_unknown_config_keys_name_file_and_key(tmp_path, text, key):
+def test_config_errors_name_file_and_key(tmp_path, text, key):
     path = tmp_path / "bad.yaml"
     path.write_text(text)
     with pytest.raises(ConfigError) as info:
@@ -402,22 +405,6 @@ def _error_line(result) -> str:
     lines = [ln for ln in result.output.splitlines() if ln.startswith("vpbo: error:")]
     assert len(lines) == 1, result.output
     return lines[0]
-
-
-@pytest.mark.parametrize(
-    ("text", "phrase"),
-    [
-        ("setup: {rvp_friction: 1.5}\n", "rvp_friction must be a fraction in (0, 1]"),
-        ("setup: {friction_limit: false}\n", "'friction_limit'"),
-        ("setup: {friction_aware: 0}\n", "friction_aware"),
-    ],
-)
-def test_setup_section_errors_name_the_key(tmp_path, text, phrase):
-    path = tmp_path / "tune.yaml"
-    path.write_text(text)
-    with pytest.raises(ConfigError) as err:
-        TuningSettings.from_yaml(path)
-    assert phrase in str(err.value) and str(path) in str(err.value)
 
 
 def test_study_refuses_a_setup_built_with_other_options(setup, tmp_path):
