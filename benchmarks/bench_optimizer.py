@@ -27,8 +27,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from vpbo.benchmark_functions import HARTMANN6_MIN, hartmann6
-from vpbo.optimizer import BayesianOptimizer, Dimension, OptimizerConfig, Space
+from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space
+from vpbo.bo.test_functions import HARTMANN6_MIN, hartmann6
 
 
 def unit_space(d: int) -> Space:

@@ -21,11 +21,10 @@ import time
 
 import numpy as np
 
-from vpbo.params import default_params
 from vpbo.planner import codegen
 from vpbo.planner.solver import IpoptSolver
-from vpbo.race import RaceConfig, RaceLog, run_race
-from vpbo.setup import make_controller, make_setup
+from vpbo.planner.theta import default_params
+from vpbo.race import RaceConfig, RaceLog, make_controller, make_setup, run_race
 from vpbo.track import load_track
 
 

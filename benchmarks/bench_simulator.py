@@ -19,8 +19,8 @@ import math
 import platform
 import time
 
-from vpbo.controller import Command
-from vpbo.simulator import SimConfig, Simulator
+from vpbo.control import Command
+from vpbo.sim import SimConfig, Simulator
 from vpbo.track import load_track
 from vpbo.vehicle import VehicleParams
 

@@ -27,8 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from vpbo.optimizer import OptimizerConfig
-from vpbo.setup import make_setup
+from vpbo.bo import OptimizerConfig
+from vpbo.race import make_setup
 from vpbo.track import load_track
 from vpbo.tuning import TuningSettings, TuningStudy, process_pool
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from vpbo.optimizer import Space
+from vpbo.bo import Space
 from vpbo.tuning import EvaluationOutcome
 
 

@@ -57,8 +57,8 @@ def test_every_public_name_resolves_and_old_names_still_work():
     for name in vpbo.__all__:
         assert getattr(vpbo, name) is not None, name
     assert set(vpbo.__all__) <= set(dir(vpbo))
+    from vpbo.bo import BayesianOptimizer
     from vpbo.objective import evaluate
-    from vpbo.optimizer import BayesianOptimizer
     from vpbo.tuning import TuningStudy, run_tuning
 
     assert vpbo.evaluate_lap is evaluate
@@ -247,7 +247,7 @@ def test_optimizer_repr_and_plot():
 
 def test_profile_over_centerline_starts_at_the_start() -> None:
     """The RVP mapped onto centerline progress: rising abscissa in [0, L), same speeds, start at 0."""
-    from vpbo.plots_race import profile_over_centerline
+    from vpbo.viz.race import profile_over_centerline
 
     setup = vpbo.make_setup(vpbo.load_track("four_corners"), "vpmpcc")
     ref, track = setup.reference, setup.track

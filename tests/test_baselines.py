@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 
 from vpbo.baselines import Vtapp, VtappParams
-from vpbo.controller import Controller, Observation
+from vpbo.control import Controller, Observation
 from vpbo.errors import ParamsError
-from vpbo.race import RaceConfig, run_race
-from vpbo.setup import RaceSetup, make_controller, make_setup
-from vpbo.simulator import SimConfig, Simulator
+from vpbo.race import RaceConfig, RaceSetup, make_controller, make_setup, run_race
+from vpbo.sim import SimConfig, Simulator
 from vpbo.track import Track, load_track
 
 CIRCLE_RADIUS = 6.0

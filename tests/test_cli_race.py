@@ -8,7 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from vpbo import cli
-from vpbo.params import ParamsFile, default_params
+from vpbo.planner.theta import ParamsFile, default_params
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,7 @@ def test_params_round_trip(tmp_path) -> None:
 
 def test_shipped_parameters_per_track() -> None:
     """Built-in tracks with tuned parameters get them; other tracks the generic default."""
-    from vpbo.params import check_theta_range, tuned_tracks
+    from vpbo.planner.theta import check_theta_range, tuned_tracks
 
     assert "four_corners" in tuned_tracks("vpmpcc")
     tuned = default_params("vpmpcc", "four_corners")

@@ -235,7 +235,7 @@ def test_formats_has_checked_examples() -> None:
 
 @pytest.mark.parametrize(("where", "kind", "body"), _examples(), ids=lambda v: v if isinstance(v, str) else "")
 def test_example_file_loads(where: str, kind: str, body: str, tmp_path: Path) -> None:
-    from vpbo.params import ParamsFile
+    from vpbo.planner.theta import ParamsFile
     from vpbo.track import Track
     from vpbo.tuning import TuningSettings
     from vpbo.vehicle import VehicleParams
@@ -253,7 +253,7 @@ def test_example_file_loads(where: str, kind: str, body: str, tmp_path: Path) ->
     assert kind in loaders, f"{where}: unknown check kind {kind!r}"
     loaded = loaders[kind](path)
     if kind == "tuning-config":
-        from vpbo.setup import make_setup
+        from vpbo.race import make_setup
         from vpbo.track import load_track
         from vpbo.tuning import TuningProblem
 
@@ -263,10 +263,10 @@ def test_example_file_loads(where: str, kind: str, body: str, tmp_path: Path) ->
 def _field_sets() -> list[tuple[str, list[str]]]:
     from dataclasses import fields
 
+    from vpbo.bo import Dimension, OptimizerConfig
     from vpbo.objective import ObjectiveConfig
-    from vpbo.optimizer import Dimension, OptimizerConfig
     from vpbo.race import LOG_FIELDS, LapResult, RaceLog
-    from vpbo.simulator import SimConfig
+    from vpbo.sim import SimConfig
     from vpbo.tuning import EvaluationRecord, LapScore, LapSettings, RaceSettings, TuningSettings
     from vpbo.vehicle import VehicleParams
 
@@ -289,10 +289,10 @@ def test_formats_document_every_field(what: str, names: list[str]) -> None:
 def _defaults() -> dict[str, object]:
     from dataclasses import fields
 
-    from vpbo.optimizer import OptimizerConfig
+    from vpbo.bo import OptimizerConfig
     from vpbo.planner import PlannerSpec
-    from vpbo.setup import SetupOptions
-    from vpbo.simulator import SimConfig
+    from vpbo.race import SetupOptions
+    from vpbo.sim import SimConfig
     from vpbo.tuning import LapSettings, RaceSettings
 
     out: dict[str, object] = {}

@@ -19,7 +19,7 @@ def test_example_runs(name: str, monkeypatch: pytest.MonkeyPatch, capsys: pytest
 
 
 def test_example_config_and_params_files_load() -> None:
-    from vpbo.params import ParamsFile, check_theta_range
+    from vpbo.planner.theta import ParamsFile, check_theta_range
     from vpbo.tuning import TuningSettings
 
     settings = TuningSettings.from_yaml(EXAMPLES / "robust_tuning.yaml")

@@ -12,7 +12,6 @@ import yaml
 from click.testing import CliRunner
 from PIL import Image
 
-from vpbo import export as export_mod
 from vpbo.cli import _register, cli
 from vpbo.errors import ConfigError, VpboError
 from vpbo.export import (
@@ -31,6 +30,7 @@ from vpbo.export import (
     write_f1tenth_csvs,
     write_f1tenth_raceline,
 )
+from vpbo.export import f1tenth as export_mod
 from vpbo.raceline import CSV_HEADER, Raceline, compute_raceline
 from vpbo.track import Track, load_track
 

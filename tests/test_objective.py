@@ -9,13 +9,7 @@ import numpy as np
 import pytest
 
 from vpbo.errors import ConfigError
-from vpbo.objective import (
-    LapObservation,
-    ObjectiveConfig,
-    evaluate,
-    max_step,
-    trajectory_length,
-)
+from vpbo.objective import LapObservation, ObjectiveConfig, evaluate, max_step, trajectory_length
 
 
 def square(side: float, step: float = 0.1) -> np.ndarray:

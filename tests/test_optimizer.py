@@ -11,18 +11,17 @@ import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
-from vpbo.benchmark_functions import BRANIN_MIN, HARTMANN6_MIN, branin, hartmann6
-from vpbo.errors import ConfigError, ParamsError
-from vpbo.optimizer import (
+from vpbo.bo import (
     BayesianOptimizer,
     Dimension,
     OptimizerConfig,
     Space,
-    _MaternLikelihood,
-    _Posterior,
     convergence_iteration,
     log_expected_improvement,
 )
+from vpbo.bo.optimizer import _MaternLikelihood, _Posterior
+from vpbo.bo.test_functions import BRANIN_MIN, HARTMANN6_MIN, branin, hartmann6
+from vpbo.errors import ConfigError, ParamsError
 
 BRANIN_SPACE = Space((Dimension("x1", -5.0, 10.0), Dimension("x2", 0.0, 15.0)))
 UNIT6 = Space(tuple(Dimension(f"x{i + 1}", 0.0, 1.0) for i in range(6)))

@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 import pytest
 
-from vpbo.controller import Observation
+from vpbo.control import Observation
 from vpbo.errors import ParamsError
 from vpbo.planner import PlannerSpec, Theta, build_planner, codegen
 from vpbo.planner.hpipm import HpipmSettings
@@ -189,9 +189,8 @@ def test_theta_validation() -> None:
 
 
 def test_closed_loop_oval_two_laps_clean(oval_setup) -> None:
-    from vpbo.params import default_params
-    from vpbo.race import RaceConfig, run_race
-    from vpbo.setup import make_controller, make_setup
+    from vpbo.planner.theta import default_params
+    from vpbo.race import RaceConfig, make_controller, make_setup, run_race
 
     track, _ = oval_setup
     setup = make_setup(track, "vpmpcc")

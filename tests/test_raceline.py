@@ -10,13 +10,7 @@ from click.testing import CliRunner
 from scipy.optimize import brentq
 
 from vpbo.errors import ConfigError, TrackError
-from vpbo.raceline import (
-    CSV_HEADER,
-    Raceline,
-    compute_raceline,
-    min_curvature_offsets,
-    velocity_profile,
-)
+from vpbo.raceline import CSV_HEADER, Raceline, compute_raceline, min_curvature_offsets, velocity_profile
 from vpbo.track import Track, load_track
 from vpbo.vehicle import G, VehicleParams
 
@@ -297,7 +291,7 @@ def test_cli_reports_errors_in_one_line(tmp_path) -> None:
 def test_plot_functions_return_axes(tmp_path) -> None:
     from matplotlib.axes import Axes
 
-    from vpbo.plots import plot_raceline, plot_speed_profile, save_raceline_figure
+    from vpbo.viz.track import plot_raceline, plot_speed_profile, save_raceline_figure
 
     track = load_track("oval")
     line = compute_raceline(track, kind="centerline")

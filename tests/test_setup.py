@@ -10,7 +10,7 @@ from click.testing import CliRunner
 
 from vpbo import cli
 from vpbo.errors import ConfigError
-from vpbo.setup import SetupOptions, make_setup
+from vpbo.race import SetupOptions, make_setup
 from vpbo.track import load_track
 from vpbo.tuning import TuningSettings
 

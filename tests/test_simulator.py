@@ -9,18 +9,11 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from vpbo.config import from_mapping
-from vpbo.controller import Command
+from vpbo._config import from_mapping
+from vpbo.control import Command
 from vpbo.errors import ConfigError
-from vpbo.simulator import (
-    CarState,
-    SimConfig,
-    Simulator,
-    StepResult,
-    _TrackIndex,
-    dynamic_rhs,
-    scaled_vehicle,
-)
+from vpbo.sim import CarState, SimConfig, Simulator, StepResult, dynamic_rhs, scaled_vehicle
+from vpbo.sim.simulator import _TrackIndex
 from vpbo.track import Track, load_track
 from vpbo.vehicle import G, VehicleParams
 

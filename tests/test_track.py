@@ -11,8 +11,7 @@ from click.testing import CliRunner
 
 from vpbo.cli import _register, cli
 from vpbo.errors import TrackError
-from vpbo.track import Track, builtin_track_names, load_track
-from vpbo.trackgen import Straight, Turn, centerline_from_segments
+from vpbo.track import Straight, Track, Turn, builtin_track_names, centerline_from_segments, load_track
 
 
 def circle_points(radius: float, n: int) -> np.ndarray:

@@ -11,14 +11,7 @@ from click.testing import CliRunner
 
 from vpbo.cli import _register, cli
 from vpbo.errors import TrackError
-from vpbo.track import Track, load_track
-from vpbo.trackgen import (
-    Straight,
-    Turn,
-    builtin_layouts,
-    centerline_from_segments,
-    generate_track,
-)
+from vpbo.track import Straight, Track, Turn, builtin_layouts, centerline_from_segments, generate_track, load_track
 
 
 def test_rounded_square_length_and_radius() -> None:

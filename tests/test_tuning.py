@@ -26,13 +26,12 @@ from click.testing import CliRunner
 
 from conftest import Bowl
 from vpbo import cli
+from vpbo.bo import OptimizerConfig, Space
 from vpbo.errors import ConfigError, LogError
 from vpbo.objective import ObjectiveConfig
-from vpbo.optimizer import OptimizerConfig, Space
-from vpbo.params import ParamsFile
-from vpbo.race import LOG_FIELDS, LapResult, RaceLog
-from vpbo.setup import make_setup
-from vpbo.simulator import SimConfig
+from vpbo.planner.theta import ParamsFile
+from vpbo.race import LOG_FIELDS, LapResult, RaceLog, make_setup
+from vpbo.sim import SimConfig
 from vpbo.track import load_track
 from vpbo.tuning import (
     LOG_NAME,
@@ -376,7 +375,7 @@ def test_run_tuning_rejects_negative_iterations(setup):
 
 
 def test_convergence_plot():
-    from vpbo.plots_tuning import best_so_far, plot_convergence
+    from vpbo.viz.tuning import best_so_far, plot_convergence
 
     J = np.array([9.0, 7.0, 8.0, 6.5, 7.5])
     failed = np.array([True, False, False, False, True])
@@ -575,10 +574,10 @@ def test_cli_on_a_local_dask_cluster(tmp_path, real_run):
 SIGKILL_SCRIPT = """\
 import sys, time
 from dataclasses import dataclass
-from vpbo.setup import make_setup
-from vpbo.simulator import SimConfig
+from vpbo.race import make_setup
+from vpbo.sim import SimConfig
 from vpbo.track import load_track
-from vpbo.optimizer import OptimizerConfig
+from vpbo.bo import OptimizerConfig
 from vpbo.tuning import EvaluationOutcome, TuningSettings, TuningStudy
 
 @dataclass(frozen=True)
@@ -637,7 +636,7 @@ def test_plants_section_round_trip_and_errors(tmp_path):
 @pytest.mark.slow
 def test_an_evaluation_fails_when_a_further_plant_fails(setup):
     """θ races every plant; a plant with a third of the grip cannot be driven at the nominal RVP."""
-    from vpbo.params import default_params
+    from vpbo.planner.theta import default_params
     from vpbo.tuning import ClosedLoopEvaluator
 
     base = TuningSettings(laps=LapSettings(warmup=0, timed=1))
@@ -655,8 +654,8 @@ def test_an_evaluation_fails_when_a_further_plant_fails(setup):
 
 def test_an_exception_on_a_further_plant_is_recorded_as_error(setup, monkeypatch):
     """A closed loop that raises on an extra plant gives status "error", as on the main plant."""
-    from vpbo import tuning
-    from vpbo.params import default_params
+    from vpbo.planner.theta import default_params
+    from vpbo.tuning import study as tuning
 
     real = tuning.run_race
     calls = []

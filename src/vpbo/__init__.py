@@ -60,22 +60,21 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from .controller import Command, Controller, ControlOutput, Observation
-from .errors import ConfigError, LogError, ParamsError, TrackError, VpboError
-from .objective import LapObservation, ObjectiveConfig, ObjectiveResult
-from .objective import evaluate as evaluate_lap
-from .params import ParamsFile, default_params
-from .planner import PlannerSpec, Theta, build_planner
-from .race import LapResult, RaceConfig, RaceLog, run_race
-from .raceline import Raceline, compute_raceline
-from .setup import RaceSetup, SetupOptions, make_controller, make_setup
-from .simulator import SimConfig, Simulator
-from .track import Track, builtin_track_names, load_track
-from .vehicle import VehicleParams
+from vpbo.control import Command, Controller, ControlOutput, Observation
+from vpbo.errors import ConfigError, LogError, ParamsError, TrackError, VpboError
+from vpbo.objective import LapObservation, ObjectiveConfig, ObjectiveResult
+from vpbo.objective import evaluate as evaluate_lap
+from vpbo.planner import PlannerSpec, Theta, build_planner
+from vpbo.planner.theta import ParamsFile, default_params
+from vpbo.race import LapResult, RaceConfig, RaceLog, RaceSetup, SetupOptions, make_controller, make_setup, run_race
+from vpbo.raceline import Raceline, compute_raceline
+from vpbo.sim import SimConfig, Simulator
+from vpbo.track import Track, builtin_track_names, load_track
+from vpbo.vehicle import VehicleParams
 
 if TYPE_CHECKING:
-    from .optimizer import BayesianOptimizer, Dimension, OptimizerConfig, Space
-    from .tuning import (
+    from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space
+    from vpbo.tuning import (
         EvaluationRecord,
         LapSettings,
         RaceSettings,
@@ -90,11 +89,11 @@ if TYPE_CHECKING:
 __version__ = "0.1.0"
 
 _LAZY: dict[str, str] = {
-    **{name: ".tuning" for name in (
+    **{name: "vpbo.tuning" for name in (
         "EvaluationRecord", "LapSettings", "RaceSettings", "SpaceSettings", "TuningResult", "TuningSettings",
         "TuningStudy", "run_tuning", "score_race",
     )},
-    **{name: ".optimizer" for name in ("BayesianOptimizer", "Dimension", "OptimizerConfig", "Space")},
+    **{name: "vpbo.bo" for name in ("BayesianOptimizer", "Dimension", "OptimizerConfig", "Space")},
 }
 """Public names imported from their module on first access."""
 

@@ -44,10 +44,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .controller import Command, ControlOutput, Observation
-from .errors import ParamsError
-from .raceline import Raceline
-from .vehicle import VehicleParams
+from vpbo.control import Command, ControlOutput, Observation
+from vpbo.errors import ParamsError
+from vpbo.raceline import Raceline
+from vpbo.vehicle import VehicleParams
 
 
 @dataclass(frozen=True)

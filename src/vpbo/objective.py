@@ -32,8 +32,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .config import from_mapping
-from .errors import ConfigError
+from vpbo._config import from_mapping
+from vpbo.errors import ConfigError
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -300,13 +300,13 @@ class ObjectiveResult:
         return f"failed: {self.reason}" if self.failed else "ok"
 
     def __repr__(self) -> str:
-        from ._display import fmt
+        from vpbo._format import fmt
 
         parts = [f"{k} {fmt(self.terms[k], 3, 's')}" for k in _TERM_UNITS if k in self.terms and _TERM_UNITS[k] == "s"]
         return f"ObjectiveResult(J {fmt(self.J, 3, 's')}, {self._status()}; " + ", ".join(parts) + ")"
 
     def _repr_html_(self) -> str:
-        from ._display import fmt, html_table
+        from vpbo._format import fmt, html_table
 
         rows = [(k, fmt(self.terms[k], 3, _TERM_UNITS[k])) for k in _TERM_UNITS if k in self.terms]
         return html_table(f"Objective J = {self.J:.3f} s ({self._status()})", rows)
@@ -320,14 +320,14 @@ class ObjectiveResult:
             Axes to draw onto; a new pyplot figure when ``None``.
         title
             Axes title; by default ``J`` and the failure reason, if any
-            (:func:`vpbo.plots_tuning.plot_objective_terms`).
+            (:func:`vpbo.viz.tuning.plot_objective_terms`).
 
         Returns
         -------
         matplotlib.axes.Axes
         """
-        from ._display import axes_for
-        from .plots_tuning import plot_objective_terms
+        from vpbo._format import axes_for
+        from vpbo.viz.tuning import plot_objective_terms
 
         return plot_objective_terms(self, axes_for(ax, (6.0, 2.8)), title)
 

@@ -17,8 +17,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .config import from_mapping, read_yaml
-from .errors import ConfigError
+from vpbo._config import from_mapping, read_yaml
+from vpbo.errors import ConfigError
 
 G = 9.81
 """Gravitational acceleration [m/s^2]."""

@@ -10,7 +10,7 @@ import sys
 
 import click
 
-from ..errors import VpboError
+from vpbo.errors import VpboError
 
 
 class _Group(click.Group):
@@ -29,7 +29,7 @@ def cli() -> None:
 
 
 def _register() -> None:
-    from . import commands_race, commands_raceline, commands_tracks, commands_tune
+    from vpbo.cli import commands_race, commands_raceline, commands_tracks, commands_tune
 
     for module in (commands_tracks, commands_raceline, commands_race, commands_tune):
         for command in module.COMMANDS:

@@ -37,10 +37,9 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     """Race a planner for LAPS laps on the dynamic simulator."""
     from tqdm import tqdm
 
-    from ..params import ParamsFile, default_params
-    from ..race import RaceConfig, run_race
-    from ..setup import SetupOptions, make_controller, make_setup
-    from ..track import load_track
+    from vpbo.planner.theta import ParamsFile, default_params
+    from vpbo.race import RaceConfig, SetupOptions, make_controller, make_setup, run_race
+    from vpbo.track import load_track
 
     params = ParamsFile.load(params_path) if params_path else None
     name = planner or (params.planner if params else "vpmpcc")
@@ -88,7 +87,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
         click.echo(f"stopped: {log.event}")
     click.echo(f"fallbacks: {s['fallbacks']}; summary: {summary_path}; log: {log_path}")
     if plot:
-        from ..plots_race import save_race_figures
+        from vpbo.viz.race import save_race_figures
 
         for path in save_race_figures(log, track, setup.reference, out):
             click.echo(f"figure: {path}")

@@ -6,11 +6,11 @@ from pathlib import Path
 
 import click
 
-from ..export import check_output_directory, write_f1tenth_csvs
-from ..raceline import compute_raceline
-from ..track import load_track
-from ..vehicle import VehicleParams
-from .options import friction_scale_option, psi_option, vehicle_option
+from vpbo.cli.options import friction_scale_option, psi_option, vehicle_option
+from vpbo.export import check_output_directory, write_f1tenth_csvs
+from vpbo.raceline import compute_raceline
+from vpbo.track import load_track
+from vpbo.vehicle import VehicleParams
 
 
 @click.command("raceline")
@@ -54,7 +54,7 @@ def raceline(
 ) -> None:
     """Compute the reference line of TRACK (a file or a built-in name) and its limit lap."""
     if plot_path is not None:
-        from ..plots import image_format
+        from vpbo.viz.track import image_format
 
         image_format(plot_path)
     if csv_path is not None:
@@ -78,7 +78,7 @@ def raceline(
         click.echo(f"csv:             {csv_path}")
         click.echo(f"centerline csv:  {center_path}")
     if plot_path is not None:
-        from ..plots import save_raceline_figure
+        from vpbo.viz.track import save_raceline_figure
 
         save_raceline_figure(line, t, plot_path)
         click.echo(f"plot:            {plot_path}")

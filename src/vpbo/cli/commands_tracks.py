@@ -7,13 +7,12 @@ from pathlib import Path
 import click
 import numpy as np
 
-from ..errors import TrackError
-from ..export import check_output_directory, export_track, occupancy_grid
-from ..raceline import compute_raceline
-from ..track import Track, builtin_track_names, load_track
-from ..trackgen import generate_track
-from ..vehicle import VehicleParams
-from .options import friction_scale_option, psi_option, vehicle_option
+from vpbo.cli.options import friction_scale_option, psi_option, vehicle_option
+from vpbo.errors import TrackError
+from vpbo.export import check_output_directory, export_track, occupancy_grid
+from vpbo.raceline import compute_raceline
+from vpbo.track import Track, builtin_track_names, generate_track, load_track
+from vpbo.vehicle import VehicleParams
 
 
 def _summary(track: Track) -> tuple[float, float, float, float]:

@@ -11,7 +11,7 @@ from typing import Any
 
 import click
 
-from ..errors import LogError, VpboError
+from vpbo.errors import LogError, VpboError
 
 COMMANDS: list[click.Command] = []
 """CLI commands (registered by :mod:`vpbo.cli`)."""
@@ -20,7 +20,7 @@ OBJECTIVES = ("ofr", "baseline", "ablation1", "ablation2", "ablation3")
 
 
 def _stored_run(out: Path) -> dict[str, Any] | None:
-    from ..tuning import SETTINGS_NAME
+    from vpbo.tuning import SETTINGS_NAME
 
     path = out / SETTINGS_NAME
     if not path.exists():
@@ -132,9 +132,9 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     """
     from tqdm import tqdm
 
-    from ..setup import make_setup
-    from ..track import load_track
-    from ..tuning import TuningSettings, TuningStudy, process_pool
+    from vpbo.race import make_setup
+    from vpbo.track import load_track
+    from vpbo.tuning import TuningSettings, TuningStudy, process_pool
 
     trk = load_track(track)
     from_config = TuningSettings.from_yaml(config_path) if config_path else None
@@ -198,7 +198,7 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
             client.close()
     _print_summary(result, out)
     if validate_laps > 0 and result.best is not None:
-        from ..validation import validate_candidates, write_validation
+        from vpbo.tuning import validate_candidates, write_validation
 
         validation = validate_candidates(result, setup, validate_top, validate_laps, settings.simulator,
                                          settings.plants)

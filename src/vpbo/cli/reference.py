@@ -213,7 +213,7 @@ def render_reference(group: click.Group, name: str = "vpbo") -> str:
 
 def main() -> None:
     """Print the reference of the ``vpbo`` command line to stdout."""
-    from . import _register, cli
+    from vpbo.cli import _register, cli
 
     _register()
     sys.stdout.write(render_reference(cli))

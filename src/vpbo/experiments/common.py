@@ -12,14 +12,13 @@ from typing import Any
 
 import numpy as np
 
-from ..config import atomic_write_text, to_jsonable
-from ..planner import Theta
-from ..race import RaceLog
-from ..raceline import Raceline, compute_raceline
-from ..setup import RaceSetup, SetupOptions, make_setup
-from ..simulator import SimConfig
-from ..track import load_track
-from ..tuning import package_versions
+from vpbo._config import atomic_write_text, to_jsonable
+from vpbo.planner import Theta
+from vpbo.race import RaceLog, RaceSetup, SetupOptions, make_setup
+from vpbo.raceline import Raceline, compute_raceline
+from vpbo.sim import SimConfig
+from vpbo.track import load_track
+from vpbo.tuning import package_versions
 
 
 def setup_for(track: str, controller: str, friction_aware: bool = True) -> RaceSetup:

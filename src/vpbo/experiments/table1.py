@@ -28,9 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from ..tuning import LapSettings, TuningResult, TuningSettings, run_tuning
-from ..validation import theta_of
-from .common import provenance, race, setup_for, write_csv, write_json
+from vpbo.experiments.common import provenance, race, setup_for, write_csv, write_json
+from vpbo.tuning import LapSettings, TuningResult, TuningSettings, run_tuning, theta_of
 
 OBJECTIVES: tuple[str, ...] = ("baseline", "ofr", "ablation1", "ablation2", "ablation3")
 """The objectives of Table I, baseline first."""
@@ -260,8 +259,8 @@ def _figures(out: Path, results: dict[tuple[str, int], TuningResult], config: Ta
              slip: dict[str, list[float]]) -> None:
     from matplotlib.figure import Figure
 
-    from ..plots import save_figure
-    from ..plots_tuning import best_so_far
+    from vpbo.viz.track import save_figure
+    from vpbo.viz.tuning import best_so_far
 
     fig = Figure(figsize=(7.0, 4.5))
     ax = fig.add_subplot()

@@ -3,7 +3,7 @@
 VPMPCC and MPCC are tuned with OFR on the track (one run each, resumable,
 in ``out/tune-<planner>/``); from each run the optimum is the lowest-``J``
 evaluation among the ``validate_top`` best that completes ``laps``
-consecutive laps (:func:`~vpbo.validation.validate_candidates`), written as
+consecutive laps (:func:`~vpbo.tuning.robust.validate_candidates`), written as
 ``validation.json`` and ``best.json`` (its params file) in the run's directory. Each
 optimum and VTAPP then race ``laps`` laps from a standing start with the
 planners' friction-aware limit on (the default) and, as a second table,
@@ -23,18 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from ..race import RaceLog
-from ..tuning import TuningResult, TuningSettings, run_tuning
-from ..validation import theta_of, validate_candidates, write_validation
-from .common import (
-    limits_row,
-    provenance,
-    race,
-    setup_for,
-    table2_row,
-    write_csv,
-    write_json,
-)
+from vpbo.experiments.common import limits_row, provenance, race, setup_for, table2_row, write_csv, write_json
+from vpbo.race import RaceLog
+from vpbo.tuning import TuningResult, TuningSettings, run_tuning, theta_of, validate_candidates, write_validation
 
 PAPER_TABLE2: dict[str, dict[str, Any]] = {
     "limits": {"mean_lap_time": 15.88, "mean_vp": 3.95, "max_speed": 9.16},
@@ -160,8 +151,8 @@ def _sharpest_corner(setup_track: Any) -> tuple[float, float]:
 def _figures(out: Path, logs: dict[str, RaceLog], config: Table2Config) -> None:
     from matplotlib.figure import Figure
 
-    from ..plots import plot_track, save_figure
-    from ..plots_race import profile_over_centerline
+    from vpbo.viz.race import profile_over_centerline
+    from vpbo.viz.track import plot_track, save_figure
 
     setup = setup_for(config.track, "vpmpcc")
     track = setup.track

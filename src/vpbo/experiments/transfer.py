@@ -17,11 +17,11 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from ..params import ParamsFile, default_params
-from ..planner import Theta
-from ..simulator import SimConfig
-from ..track import builtin_track_names
-from .common import plant_limits, provenance, race, setup_for, table2_row, write_csv, write_json
+from vpbo.experiments.common import plant_limits, provenance, race, setup_for, table2_row, write_csv, write_json
+from vpbo.planner import Theta
+from vpbo.planner.theta import ParamsFile, default_params
+from vpbo.sim import SimConfig
+from vpbo.track import builtin_track_names
 
 CONDITIONS: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = (
     ("nominal", ()),
@@ -31,7 +31,7 @@ CONDITIONS: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = (
     ("mass +10%", (("mass_scale", 1.1),)),
     ("latency +50 ms", (("latency", 0.05),)),
 )
-"""Plant conditions: name and :class:`~vpbo.simulator.SimConfig` fields (latency = one control period)."""
+"""Plant conditions: name and :class:`~vpbo.sim.SimConfig` fields (latency = one control period)."""
 
 
 @dataclass(frozen=True)

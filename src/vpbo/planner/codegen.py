@@ -34,9 +34,9 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..config import atomic_write_text
-from ..errors import CompileError
-from .ocp import StageLayout, build_stage_functions
+from vpbo._config import atomic_write_text
+from vpbo.errors import CompileError
+from vpbo.planner.ocp import StageLayout, build_stage_functions
 
 QP_SOURCE = Path(__file__).with_name("ocp_qp.c")
 """C source of the direct HPIPM QP loop, appended to the generated stage code."""

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .ocp import StageLayout
+from vpbo.planner.ocp import StageLayout
 
 HPIPM_MODES: tuple[str, ...] = ("speed_abs", "speed", "balance", "robust")
 """HPIPM's modes, in the order of its ``enum hpipm_mode``."""

@@ -1,4 +1,4 @@
-"""The runtime planner: a :class:`~vpbo.controller.Controller` around the OCP.
+"""The runtime planner: a :class:`~vpbo.control.Controller` around the OCP.
 
 Per control tick the planner
 
@@ -24,13 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..controller import Command, ControlOutput, Observation
-from ..geometry import ClosedCurve
-from ..raceline import Raceline
-from .codegen import StageFunctions, load_stage_functions
-from .ocp import GLOBAL_PARAMS
-from .solver import IpoptSolver, QpSolver, SolveResult
-from .spec import PlannerSpec, Theta
+from vpbo.control import Command, ControlOutput, Observation
+from vpbo.geometry import ClosedCurve
+from vpbo.planner.codegen import StageFunctions, load_stage_functions
+from vpbo.planner.ocp import GLOBAL_PARAMS
+from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
+from vpbo.planner.spec import PlannerSpec, Theta
+from vpbo.raceline import Raceline
 
 
 @dataclass(frozen=True)

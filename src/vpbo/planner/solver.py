@@ -20,10 +20,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .codegen import DirectQpWarning, StageFunctions
-from .hpipm import HPIPM_SETTINGS, DirectQp, HpipmSettings
-from .ocp import build_nlp
-from .spec import QP_INTERFACES
+from vpbo.planner.codegen import DirectQpWarning, StageFunctions
+from vpbo.planner.hpipm import HPIPM_SETTINGS, DirectQp, HpipmSettings
+from vpbo.planner.ocp import build_nlp
+from vpbo.planner.spec import QP_INTERFACES
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from ..errors import ParamsError
+from vpbo.errors import ParamsError
 
 QP_INTERFACES: tuple[str, ...] = ("direct", "casadi")
 """How the QP solver reaches HPIPM: the loop compiled into the planner library, or CasADi's ``conic`` interface."""

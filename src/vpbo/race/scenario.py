@@ -12,14 +12,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .controller import Controller
-from .errors import ConfigError, ParamsError
-from .planner import PlannerSpec, StageFunctions, Theta, build_planner
-from .race import RaceConfig, RaceLog, run_race
-from .raceline import Raceline, compute_raceline
-from .simulator import SimConfig, Simulator
-from .track import Track
-from .vehicle import G, VehicleParams
+from vpbo.control import Controller
+from vpbo.errors import ConfigError, ParamsError
+from vpbo.planner import PlannerSpec, StageFunctions, Theta, build_planner
+from vpbo.race.runner import RaceConfig, RaceLog, run_race
+from vpbo.raceline import Raceline, compute_raceline
+from vpbo.sim import SimConfig, Simulator
+from vpbo.track import Track
+from vpbo.vehicle import G, VehicleParams
 
 CONTROLLERS: tuple[str, ...] = ("vpmpcc", "mpcc", "vtapp")
 """Controller names."""
@@ -158,7 +158,7 @@ class RaceSetup:
         return f"friction limit {'on' if self.spec.friction_aware else 'off'}"
 
     def _repr_html_(self) -> str:
-        from ._display import fmt, html_table
+        from vpbo._format import fmt, html_table
 
         ref, lim = self.reference, self.limits
         rows = [
@@ -216,7 +216,7 @@ def make_controller(
 ) -> Controller:
     """The controller of ``setup`` with parameters ``theta`` (planners only)."""
     if setup.controller == "vtapp":
-        from .baselines import Vtapp
+        from vpbo.baselines import Vtapp
 
         return Vtapp(setup.reference, setup.vehicle)
     if theta is None:

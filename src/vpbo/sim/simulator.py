@@ -3,7 +3,7 @@
 The car is a rigid single-track ("bicycle") body with Pacejka Magic-Formula
 lateral tyre forces, a speed servo with speed-dependent drive limit, a
 steering servo with lag and rate limit, command latency and measurement
-noise. It is driven by chassis commands (:class:`vpbo.controller.Command`)
+noise. It is driven by chassis commands (:class:`vpbo.control.Command`)
 and integrated by fixed-step fourth-order Runge-Kutta on plain Python
 floats, fast enough for hundreds of closed-loop laps in a tuning run.
 
@@ -65,13 +65,13 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from .config import from_mapping
-from .controller import Command, Observation
-from .errors import ConfigError
-from .vehicle import G, VehicleParams
+from vpbo._config import from_mapping
+from vpbo.control import Command, Observation
+from vpbo.errors import ConfigError
+from vpbo.vehicle import G, VehicleParams
 
 if TYPE_CHECKING:
-    from .track import Track
+    from vpbo.track import Track
 
 STATE_NAMES: tuple[str, ...] = ("x", "y", "psi", "vx", "vy", "r", "delta")
 """Names of the entries of the state vector, in order."""

@@ -36,9 +36,9 @@ import yaml
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
-from .config import atomic_write_text, read_text, read_yaml
-from .errors import TrackError
-from .geometry import ClosedCurve
+from vpbo._config import atomic_write_text, read_text, read_yaml
+from vpbo.errors import TrackError
+from vpbo.geometry import ClosedCurve
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -536,7 +536,7 @@ class Track:
         path
             Destination file.
         """
-        from .export import f1tenth_centerline_text
+        from vpbo.export import f1tenth_centerline_text
 
         atomic_write_text(path, f"# {self.name}\n" + f1tenth_centerline_text(self))
 
@@ -572,7 +572,7 @@ class Track:
                 f"min radius {s['min_radius']:.2f} m, {s['nodes']} nodes, source {self.source!r})")
 
     def _repr_html_(self) -> str:
-        from ._display import fmt, html_table
+        from vpbo._format import fmt, html_table
 
         s = self.summary()
         rows = [("length", fmt(s["length"], 2, "m")), ("width", _width_text(s["min_width"], s["max_width"])),
@@ -590,15 +590,15 @@ class Track:
             Axes to draw onto; a new pyplot figure when ``None``.
         centerline
             Also draw the centerline and the arrow from the start in the
-            direction of travel (:func:`vpbo.plots.plot_track`).
+            direction of travel (:func:`vpbo.viz.track.plot_track`).
 
         Returns
         -------
         matplotlib.axes.Axes
             The axes, equal aspect, metres on both axes.
         """
-        from ._display import axes_for
-        from .plots import plot_track
+        from vpbo._format import axes_for
+        from vpbo.viz.track import plot_track
 
         return plot_track(self, axes_for(ax, (7.0, 5.6)), centerline)
 

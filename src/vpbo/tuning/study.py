@@ -29,7 +29,7 @@ A study with an output directory keeps
     the evaluation finishes (see :class:`EvaluationRecord`). A run killed with
     SIGKILL loses at most the evaluations in flight. Resuming re-reads it and
     rebuilds the optimizer with
-    :meth:`~vpbo.optimizer.BayesianOptimizer.from_observations`, evaluating
+    :meth:`~vpbo.bo.BayesianOptimizer.from_observations`, evaluating
     nothing again; an unparseable *last* line (a write cut short) is reported
     and cut off, an unparseable line anywhere else is a
     :class:`~vpbo.errors.LogError` naming the file and line.
@@ -37,7 +37,7 @@ A study with an output directory keeps
     The resolved settings of the run; a resume with different settings is
     refused, naming the first differing key.
 ``best.json``
-    The best successful θ as a :class:`~vpbo.params.ParamsFile` (what
+    The best successful θ as a :class:`~vpbo.planner.theta.ParamsFile` (what
     ``vpbo race --params`` reads), replaced atomically after every
     improvement.
 ``summary.json``, ``convergence.png``
@@ -87,23 +87,15 @@ from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import numpy as np
 
-from .config import atomic_write_text, from_mapping, read_yaml, to_jsonable
-from .errors import ConfigError, LogError, ParamsError, VpboError
-from .objective import ObjectiveConfig, evaluate
-from .optimizer import (
-    BayesianOptimizer,
-    Dimension,
-    OptimizerConfig,
-    Space,
-    convergence_iteration,
-    dimensions_from_list,
-)
-from .params import ParamsFile, check_theta_range, default_params
-from .planner import THETA_NAMES, Theta, horizon_from_fraction, load_stage_functions
-from .race import RaceConfig, RaceLog, run_race
-from .setup import RaceSetup, SetupOptions, make_controller, make_setup
-from .simulator import SimConfig
-from .track import Track, load_track
+from vpbo._config import atomic_write_text, from_mapping, read_yaml, to_jsonable
+from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space, convergence_iteration, dimensions_from_list
+from vpbo.errors import ConfigError, LogError, ParamsError, VpboError
+from vpbo.objective import ObjectiveConfig, evaluate
+from vpbo.planner import THETA_NAMES, Theta, horizon_from_fraction, load_stage_functions
+from vpbo.planner.theta import ParamsFile, check_theta_range, default_params
+from vpbo.race import RaceConfig, RaceLog, RaceSetup, SetupOptions, make_controller, make_setup, run_race
+from vpbo.sim import SimConfig
+from vpbo.track import Track, load_track
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -395,7 +387,7 @@ class TuningSettings:
     setup
         The standard set-up's choices (reference-line margin, RVP friction,
         the planner's friction-aware limit, ...), see
-        :class:`~vpbo.setup.SetupOptions`; a study's set-up must have them.
+        :class:`~vpbo.race.scenario.SetupOptions`; a study's set-up must have them.
     start_from_default
         Evaluate the shipped default θ of the planner first (snapped onto the
         space), before the initial design.
@@ -1323,10 +1315,10 @@ class TuningResult:
         -------
         matplotlib.axes.Axes
             Iteration (1-based) against ``J`` [s]
-            (:func:`vpbo.plots_tuning.plot_convergence`).
+            (:func:`vpbo.viz.tuning.plot_convergence`).
         """
-        from ._display import axes_for
-        from .plots_tuning import plot_convergence
+        from vpbo._format import axes_for
+        from vpbo.viz.tuning import plot_convergence
 
         if title is None:
             title = f"{self.planner} on {self.track}, objective {self.objective}"
@@ -1340,7 +1332,7 @@ def _theta_text(theta: Mapping[str, float]) -> str:
 
 def _result_html(result: TuningResult, title: str) -> str:
     """HTML summary table of ``result`` under ``title``."""
-    from ._display import fmt, html_table
+    from vpbo._format import fmt, html_table
 
     s = result.summary()
     fails = ", ".join(f"{k} {v}" for k, v in s["failures"].items())
@@ -1604,7 +1596,7 @@ class TuningStudy:
         result = self.result()
         atomic_write_text(self.out_dir / SUMMARY_NAME, json.dumps(result.summary(), indent=2) + "\n")
         if result.history:
-            from .plots_tuning import save_convergence_figure
+            from vpbo.viz.tuning import save_convergence_figure
 
             save_convergence_figure(result, self.out_dir / FIGURE_NAME)
 
@@ -1799,7 +1791,7 @@ def run_tuning(
     Parameters
     ----------
     setup_or_track
-        A :class:`~vpbo.setup.RaceSetup`, a :class:`~vpbo.track.Track`, or a
+        A :class:`~vpbo.race.scenario.RaceSetup`, a :class:`~vpbo.track.Track`, or a
         track name or file (the standard set-up of ``planner`` is built).
     settings
         The run's settings.

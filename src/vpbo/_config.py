@@ -19,7 +19,7 @@ from typing import IO, Any, TypeVar
 import numpy as np
 import yaml
 
-from .errors import ConfigError
+from vpbo.errors import ConfigError
 
 T = TypeVar("T")
 

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from .errors import TrackError
-from .geometry import ClosedCurve
-from .track import Track
+from vpbo.errors import TrackError
+from vpbo.geometry import ClosedCurve
+from vpbo.track.model import Track
 
 _SMOOTH_SIGMA = 1.5
 """Standard deviation of the Gaussian smoothing of random centerlines [m]."""

@@ -24,9 +24,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .config import atomic_write_text, read_text
-from .errors import ParamsError
-from .planner.spec import THETA_LOWER, THETA_NAMES, THETA_UPPER, Theta
+from vpbo._config import atomic_write_text, read_text
+from vpbo.errors import ParamsError
+from vpbo.planner.spec import THETA_LOWER, THETA_NAMES, THETA_UPPER, Theta
 
 PLANNERS: tuple[str, ...] = ("vpmpcc", "mpcc")
 """Planners a params file can describe."""

@@ -1,6 +1,6 @@
 """Figures of closed-loop runs: trajectory coloured by speed, speed over s, solve times, cost.
 
-Like :mod:`vpbo.plots`, nothing here touches pyplot's global state.
+Like :mod:`vpbo.viz.track`, nothing here touches pyplot's global state.
 """
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .plots import plot_track, save_figure
-from .race import RaceLog
-from .raceline import Raceline
-from .track import Track
+from vpbo.race import RaceLog
+from vpbo.raceline import Raceline
+from vpbo.track import Track
+from vpbo.viz.track import plot_track, save_figure
 
 LEGEND_LAPS = 6
 """Largest number of laps :func:`plot_speed_over_s` labels one by one."""
@@ -41,7 +41,7 @@ def plot_trajectory(
     log
         The run.
     track
-        Its track (boundaries drawn in black, see :func:`vpbo.plots.plot_track`);
+        Its track (boundaries drawn in black, see :func:`vpbo.viz.track.plot_track`);
         ``None`` draws the path alone.
     ax
         Axes to draw on (a new figure if None).

@@ -3,8 +3,8 @@
 The result objects (:class:`~vpbo.track.Track`, :class:`~vpbo.raceline.Raceline`,
 :class:`~vpbo.race.RaceLog`, :class:`~vpbo.tuning.TuningResult`, ...) show a
 one-line ``repr`` and, in Jupyter, a small HTML table built here. Their
-``plot`` methods draw with the functions of :mod:`vpbo.plots`,
-:mod:`vpbo.plots_race` and :mod:`vpbo.plots_tuning` onto the axes returned
+``plot`` methods draw with the functions of :mod:`vpbo.viz.track`,
+:mod:`vpbo.viz.race` and :mod:`vpbo.viz.tuning` onto the axes returned
 by :func:`axes_for`.
 """
 

@@ -1,6 +1,6 @@
 """Figures of a tuning run.
 
-Like :mod:`vpbo.plots`, every function draws onto a matplotlib ``Axes`` it
+Like :mod:`vpbo.viz.track`, every function draws onto a matplotlib ``Axes`` it
 is given (or a new one) with the object-oriented API, so nothing touches
 pyplot's global state or needs a display.
 """
@@ -15,13 +15,13 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ._display import fmt
-from .optimizer import convergence_iteration
-from .plots import save_figure
+from vpbo._format import fmt
+from vpbo.bo import convergence_iteration
+from vpbo.viz.track import save_figure
 
 if TYPE_CHECKING:
-    from .objective import ObjectiveResult
-    from .tuning import TuningResult
+    from vpbo.objective import ObjectiveResult
+    from vpbo.tuning import TuningResult
 
 __all__ = ["best_so_far", "plot_convergence", "plot_objective_terms", "save_convergence_figure"]
 

@@ -18,12 +18,12 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
-from .config import atomic_write
-from .errors import ConfigError
+from vpbo._config import atomic_write
+from vpbo.errors import ConfigError
 
 if TYPE_CHECKING:
-    from .raceline import Raceline
-    from .track import Track
+    from vpbo.raceline import Raceline
+    from vpbo.track import Track
 
 
 def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 150) -> None:

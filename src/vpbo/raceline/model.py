@@ -84,14 +84,14 @@ from numpy.typing import ArrayLike
 from scipy.linalg import circulant
 from scipy.ndimage import maximum_filter1d
 
-from .errors import ConfigError, TrackError
-from .geometry import ClosedCurve
-from .vehicle import VehicleParams
+from vpbo.errors import ConfigError, TrackError
+from vpbo.geometry import ClosedCurve
+from vpbo.vehicle import VehicleParams
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from .track import Track
+    from vpbo.track import Track
 
 RacelineKind = Literal["mincurv", "centerline"]
 """Kinds of reference line: the minimum-curvature line or the centerline."""
@@ -258,7 +258,7 @@ class Raceline:
         path
             File to write; parent directories are created.
         """
-        from .export import write_f1tenth_raceline
+        from vpbo.export import write_f1tenth_raceline
 
         write_f1tenth_raceline(self, path)
 
@@ -288,7 +288,7 @@ class Raceline:
                 f"friction scale {self.friction_scale:g}, {len(self.s)} nodes)")
 
     def _repr_html_(self) -> str:
-        from ._display import fmt, html_table
+        from vpbo._format import fmt, html_table
 
         rows = [("length", fmt(self.length, 2, "m")), ("lap time", fmt(self.lap_time, 3, "s")),
                 ("mean speed", fmt(self.mean_speed, 2, "m/s")), ("max speed", fmt(self.max_speed, 2, "m/s")),
@@ -307,9 +307,9 @@ class Raceline:
             Axes to draw onto; a new pyplot figure when ``None``.
         kind
             ``"map"``: the line in the plane coloured by the profile speed
-            [m/s] (:func:`vpbo.plots.plot_raceline`); ``"speed"``: the
+            [m/s] (:func:`vpbo.viz.track.plot_raceline`); ``"speed"``: the
             profile, speed [m/s] over arc length [m]
-            (:func:`vpbo.plots.plot_speed_profile`).
+            (:func:`vpbo.viz.track.plot_speed_profile`).
         track
             For ``kind="map"``, the track drawn underneath (boundaries,
             centerline); ``None`` draws the line alone.
@@ -318,8 +318,8 @@ class Raceline:
         -------
         matplotlib.axes.Axes
         """
-        from ._display import axes_for
-        from .plots import plot_raceline, plot_speed_profile
+        from vpbo._format import axes_for
+        from vpbo.viz.track import plot_raceline, plot_speed_profile
 
         if kind == "map":
             return plot_raceline(self, track, axes_for(ax, (7.0, 5.6)))

@@ -1,7 +1,7 @@
 """Closed-loop racing: a controller on the simulator, logged and measured.
 
-:func:`run_race` drives any :class:`~vpbo.controller.Controller` on the
-:class:`~vpbo.simulator.Simulator` for a number of laps and returns a
+:func:`run_race` drives any :class:`~vpbo.control.Controller` on the
+:class:`~vpbo.sim.Simulator` for a number of laps and returns a
 :class:`RaceLog`: every logged sample (time, state, command, progress,
 deviation from the reference line, solve time, cost, status) and a
 :class:`LapResult` per lap with the metrics of the paper's Table II.
@@ -26,12 +26,12 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from .config import atomic_write_text, to_jsonable
-from .controller import Controller
-from .objective import LapObservation
-from .raceline import Raceline
-from .simulator import Simulator
-from .track import Track
+from vpbo._config import atomic_write_text, to_jsonable
+from vpbo.control import Controller
+from vpbo.objective import LapObservation
+from vpbo.raceline import Raceline
+from vpbo.sim import Simulator
+from vpbo.track import Track
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -286,7 +286,7 @@ class RaceLog:
         return text + (f"; stopped: {self.event})" if self.event else ")")
 
     def _repr_html_(self) -> str:
-        from ._display import fmt, html_table
+        from vpbo._format import fmt, html_table
 
         s = self.summary()
         title = (f"RaceLog: {self.controller} on {self.track}, {s['laps_completed']}/{s['laps_attempted']} laps, "
@@ -321,13 +321,13 @@ class RaceLog:
             Axes to draw onto; a new pyplot figure when ``None``.
         kind
             ``"trajectory"``: the driven path coloured by speed [m/s] on
-            ``track`` (:func:`vpbo.plots_race.plot_trajectory`);
+            ``track`` (:func:`vpbo.viz.race.plot_trajectory`);
             ``"speed"``: speed [m/s] over the progress in each lap [m], with
             ``reference``'s profile, the RVP, over the same progress when
-            ``track`` is given (:func:`vpbo.plots_race.plot_speed_over_s`);
+            ``track`` is given (:func:`vpbo.viz.race.plot_speed_over_s`);
             ``"solve_time"``: histogram of the computation time per control
-            tick [ms] (:func:`vpbo.plots_race.plot_solve_times`);
-            ``"cost"``: plan cost over time [s] (:func:`vpbo.plots_race.plot_cost`).
+            tick [ms] (:func:`vpbo.viz.race.plot_solve_times`);
+            ``"cost"``: plan cost over time [s] (:func:`vpbo.viz.race.plot_cost`).
         track
             The track drawn under the trajectory (``None``: the path alone).
         reference
@@ -340,8 +340,8 @@ class RaceLog:
         -------
         matplotlib.axes.Axes
         """
-        from ._display import axes_for
-        from .plots_race import plot_cost, plot_solve_times, plot_speed_over_s, plot_trajectory
+        from vpbo._format import axes_for
+        from vpbo.viz.race import plot_cost, plot_solve_times, plot_speed_over_s, plot_trajectory
 
         if kind == "trajectory":
             return plot_trajectory(self, track, axes_for(ax, (7.0, 5.6)), lap)

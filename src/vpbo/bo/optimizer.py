@@ -76,8 +76,8 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 from threadpoolctl import threadpool_limits
 
-from .config import from_mapping
-from .errors import ConfigError, ParamsError
+from vpbo._config import from_mapping
+from vpbo.errors import ConfigError, ParamsError
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -998,10 +998,10 @@ class BayesianOptimizer:
         -------
         matplotlib.axes.Axes
             Observation number (1-based) against the told value
-            (:func:`vpbo.plots_tuning.plot_convergence`).
+            (:func:`vpbo.viz.tuning.plot_convergence`).
         """
-        from ._display import axes_for
-        from .plots_tuning import plot_convergence
+        from vpbo._format import axes_for
+        from vpbo.viz.tuning import plot_convergence
 
         return plot_convergence(self.y, self.failed, axes_for(ax, (7.0, 4.2)), title, ylabel="y")
 

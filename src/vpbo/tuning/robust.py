@@ -16,11 +16,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from .config import atomic_write_text, to_jsonable
-from .planner import Theta
-from .setup import RaceSetup
-from .simulator import SimConfig
-from .tuning import BEST_NAME, EvaluationRecord, TuningResult, params_file
+from vpbo._config import atomic_write_text, to_jsonable
+from vpbo.planner import Theta
+from vpbo.race import RaceSetup
+from vpbo.sim import SimConfig
+from vpbo.tuning.study import BEST_NAME, EvaluationRecord, TuningResult, params_file
 
 VALIDATION_NAME = "validation.json"
 """File of :func:`write_validation` in a tuning directory."""

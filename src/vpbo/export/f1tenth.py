@@ -53,11 +53,11 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import ConfigError, VpboError
+from vpbo.errors import ConfigError, VpboError
 
 if TYPE_CHECKING:
-    from .raceline import Raceline
-    from .track import Track
+    from vpbo.raceline import Raceline
+    from vpbo.track import Track
 
 PsiZero = Literal["east", "north"]
 """Where ``psi = 0`` points: the +x axis (``"east"``) or the +y axis (``"north"``, TUM)."""

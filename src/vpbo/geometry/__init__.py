@@ -1,0 +1,7 @@
+"""vpbo.geometry."""
+
+from vpbo.geometry.curve import ClosedCurve
+
+__all__ = [
+    'ClosedCurve',
+]

@@ -1,0 +1,14 @@
+"""vpbo.raceline."""
+
+from vpbo.raceline.model import (
+    CSV_HEADER,
+    Raceline,
+    RacelineKind,
+    compute_raceline,
+    min_curvature_offsets,
+    velocity_profile,
+)
+
+__all__ = [
+    'CSV_HEADER', 'Raceline', 'RacelineKind', 'compute_raceline', 'min_curvature_offsets', 'velocity_profile',
+]
