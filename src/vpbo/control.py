@@ -8,7 +8,20 @@ another simulator can drive a controller through this interface alone.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Literal, Protocol, runtime_checkable
+
+PLANNER_NAMES: tuple[str, ...] = ("vpmpcc", "mpcc", "vtapp")
+"""Every controller vpbo can race, by the name the CLI, params files and logs use.
+
+The one registry of planner names: the first two are optimal-control planners
+(:data:`OCP_PLANNERS`, tuned by θ), ``"vtapp"`` is the pure-pursuit baseline.
+"""
+
+OCP_PLANNERS: tuple[str, ...] = ("vpmpcc", "mpcc")
+"""The planners built from an optimal control problem (a :class:`~vpbo.planner.PlannerSpec` formulation)."""
+
+Formulation = Literal["vpmpcc", "mpcc"]
+"""Type of an OCP planner's name."""
 
 
 @dataclass(frozen=True)

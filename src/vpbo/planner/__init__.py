@@ -2,7 +2,8 @@
 
 from vpbo.planner.codegen import StageFunctions, cache_dir, find_compiler, load_stage_functions
 from vpbo.planner.runtime import MpccPlanner, PlannerStats, build_planner
-from vpbo.planner.spec import THETA_LOWER, THETA_NAMES, THETA_UPPER, PlannerSpec, Theta, horizon_from_fraction
+from vpbo.planner.spec import PlannerSpec
+from vpbo.planner.theta import THETA_LOWER, THETA_NAMES, THETA_UPPER, Theta, horizon_from_fraction
 
 __all__ = [
     "THETA_LOWER", "THETA_NAMES", "THETA_UPPER", "MpccPlanner", "PlannerSpec", "PlannerStats",

@@ -29,7 +29,8 @@ from vpbo.geometry import ClosedCurve
 from vpbo.planner.codegen import StageFunctions, load_stage_functions
 from vpbo.planner.ocp import GLOBAL_PARAMS
 from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
-from vpbo.planner.spec import PlannerSpec, Theta
+from vpbo.planner.spec import PlannerSpec
+from vpbo.planner.theta import Theta
 from vpbo.raceline import Raceline
 
 

@@ -1,4 +1,7 @@
-"""The params file: a tuned planner's θ, as written by ``vpbo tune`` and read by ``vpbo race``.
+"""θ, the paper's nine planner parameters: names, bounds, the horizon rule, the range check, and
+the params file, a tuned planner's θ as written by ``vpbo tune`` and read by ``vpbo race``.
+
+The params file: a tuned planner's θ, as written by ``vpbo tune`` and read by ``vpbo race``.
 
 Format (JSON)::
 
@@ -25,10 +28,108 @@ from pathlib import Path
 from typing import Any
 
 from vpbo._config import atomic_write_text, read_text
+from vpbo.control import OCP_PLANNERS
 from vpbo.errors import ParamsError
-from vpbo.planner.spec import THETA_LOWER, THETA_NAMES, THETA_UPPER, Theta
 
-PLANNERS: tuple[str, ...] = ("vpmpcc", "mpcc")
+THETA_NAMES: tuple[str, ...] = (
+    "N_p", "q_v", "gamma", "q_con", "q_lag", "q_dv", "q_ddelta", "q_dvp", "xi",
+)
+"""Names of the nine planner parameters, in the paper's order."""
+
+THETA_LOWER: tuple[float, ...] = (0.1, 1.0, 1.0, 1.0, 1.0, 0.1, 1.0, 1.0, 0.01)
+"""The paper's lower bounds of θ (θ₁ is the horizon as a fraction of D_ref)."""
+
+THETA_UPPER: tuple[float, ...] = (1.0, 50.0, 10.0, 10.0, 10.0, 20.0, 50.0, 20.0, 0.4)
+"""The paper's upper bounds of θ."""
+
+
+@dataclass(frozen=True)
+class Theta:
+    """The planner's tunable parameters (the paper's θ).
+
+    Attributes
+    ----------
+    N_p
+        Prediction horizon [stages of T_s].
+    q_v
+        Weight of the velocity-prediction term f_VP (eq. 5) [-]; unused by MPCC.
+    gamma
+        Weight of the projected-velocity reward (eq. 3) [-].
+    q_con, q_lag
+        Weights of the normalised contouring and lag errors [-].
+    q_dv, q_ddelta, q_dvp
+        Weights of the changes of v [s^2/m^2], δ [1/rad^2] and v_p between stages.
+    xi
+        Corridor factor [-]: how much of the lateral room around the reference
+        line the plan may use (see :attr:`PlannerSpec.corridor_mode`).
+    """
+
+    N_p: int = 20
+    q_v: float = 3.0
+    gamma: float = 6.0
+    q_con: float = 3.9
+    q_lag: float = 1.0
+    q_dv: float = 19.0
+    q_ddelta: float = 28.0
+    q_dvp: float = 15.7
+    xi: float = 0.3
+
+    def __post_init__(self) -> None:
+        if isinstance(self.N_p, bool) or not isinstance(self.N_p, int):
+            raise ParamsError(f"N_p must be an integer number of stages, got {self.N_p!r}")
+        if not 2 <= self.N_p <= 200:
+            raise ParamsError(f"N_p must be between 2 and 200 stages, got {self.N_p}")
+        for name in THETA_NAMES[1:]:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ParamsError(f"{name} must be a number, got {value!r}")
+            if not math.isfinite(value) or value < 0.0:
+                raise ParamsError(f"{name} must be finite and >= 0, got {value}")
+        if not 0.0 < self.xi <= 1.0:
+            raise ParamsError(f"xi must be in (0, 1], got {self.xi}")
+
+    def as_dict(self) -> dict[str, float]:
+        """θ by name (``N_p`` as an int)."""
+        return {name: getattr(self, name) for name in THETA_NAMES}
+
+    def as_vector(self) -> tuple[float, ...]:
+        """θ as a tuple in the paper's order (N_p in stages)."""
+        return tuple(float(getattr(self, n)) for n in THETA_NAMES)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, object], source: str = "params") -> Theta:
+        """Build θ from a mapping of all nine names; unknown or missing names are errors."""
+        unknown = sorted(set(data) - set(THETA_NAMES))
+        if unknown:
+            raise ParamsError(f"{source}: unknown parameter {unknown[0]!r}")
+        missing = [n for n in THETA_NAMES if n not in data]
+        if missing:
+            raise ParamsError(f"{source}: missing parameter {missing[0]!r}")
+        values = dict(data)
+        n_p = values["N_p"]
+        if isinstance(n_p, float) and n_p.is_integer():
+            values["N_p"] = int(n_p)
+        try:
+            return cls(**values)  # type: ignore[arg-type]
+        except ParamsError as exc:
+            raise ParamsError(f"{source}: {exc}") from None
+
+    @classmethod
+    def from_vector(cls, values: tuple[float, ...] | list[float]) -> Theta:
+        """θ from nine numbers in the paper's order, ``values[0]`` the horizon in stages."""
+        if len(values) != 9:
+            raise ParamsError(f"θ needs 9 values, got {len(values)}")
+        data: dict[str, object] = dict(zip(THETA_NAMES, (float(v) for v in values)))
+        data["N_p"] = int(round(float(values[0])))
+        return cls.from_dict(data)
+
+
+def horizon_from_fraction(theta1: float, reference_length: float) -> int:
+    """The paper's horizon rule ``N_p = floor(θ₁ · D_ref)`` [stages]."""
+    return max(2, int(math.floor(theta1 * reference_length)))
+
+
+PLANNERS: tuple[str, ...] = OCP_PLANNERS
 """Planners a params file can describe."""
 
 HORIZON_RANGE: tuple[int, int] = (2, 120)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from vpbo.control import Controller
+from vpbo.control import PLANNER_NAMES, Controller
 from vpbo.errors import ConfigError, ParamsError
 from vpbo.planner import PlannerSpec, StageFunctions, Theta, build_planner
 from vpbo.race.runner import RaceConfig, RaceLog, run_race
@@ -20,9 +20,6 @@ from vpbo.raceline import Raceline, compute_raceline
 from vpbo.sim import SimConfig, Simulator
 from vpbo.track import Track
 from vpbo.vehicle import G, VehicleParams
-
-CONTROLLERS: tuple[str, ...] = ("vpmpcc", "mpcc", "vtapp")
-"""Controller names."""
 
 
 @dataclass(frozen=True)
@@ -180,8 +177,8 @@ def make_setup(
     spec: PlannerSpec | None = None,
 ) -> RaceSetup:
     """Build the standard set-up (computes the reference and limit lines)."""
-    if controller not in CONTROLLERS:
-        raise ParamsError(f"unknown planner {controller!r} (choose from {', '.join(CONTROLLERS)})")
+    if controller not in PLANNER_NAMES:
+        raise ParamsError(f"unknown planner {controller!r} (choose from {', '.join(PLANNER_NAMES)})")
     vehicle = VehicleParams() if vehicle is None else vehicle
     limits = compute_raceline(track, vehicle, friction_scale=1.0, margin=options.limits_margin)
     kind = "centerline" if controller == "mpcc" else "mincurv"
