@@ -340,7 +340,7 @@ def test_direct_qp_non_finite_data_is_a_failure(row: int) -> None:
     x0, X, U, P = _circle_problem(lay, n)
     P[row, 4] = np.nan
     qp = QpSolver(funcs, n, _bounds(lay), max_iter=5)
-    out = qp._direct.solve(x0, X, U, P, _q(lay), max_iter=5)
+    out = qp.backend.solve(x0, X, U, P, _q(lay), max_iter=5)
     assert np.isnan(out.step) and np.isnan(out.cost) and out.qps == 1
     res = qp.solve(x0, X, U, P, _q(lay))
     assert not res.success and not np.isfinite(res.cost)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import ctypes
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -54,8 +55,8 @@ HPIPM_SETTINGS = HpipmSettings()
 
 
 @dataclass(frozen=True)
-class DirectResult:
-    """Outcome of :meth:`DirectQp.solve`.
+class QpLoopResult:
+    """Outcome of a QP backend's ``solve`` (:class:`DirectQp`, :class:`~vpbo.planner.qp_casadi.CasadiQp`).
 
     Attributes
     ----------
@@ -71,9 +72,9 @@ class DirectResult:
         QPs solved.
     status
         HPIPM's status of the last QP (0 success, 1 iteration limit,
-        2 minimum step, 3 NaN, 4 inconsistent equalities).
+        2 minimum step, 3 NaN, 4 inconsistent equalities; -1 not reported).
     ipm_iterations
-        Interior-point iterations over all QPs.
+        Interior-point iterations over all QPs (-1 where the backend does not report them).
     """
 
     X: np.ndarray
@@ -84,6 +85,24 @@ class DirectResult:
     qps: int
     status: int
     ipm_iterations: int
+
+
+class QpBackend(Protocol):
+    """A QP loop for one horizon: :class:`DirectQp` (compiled C) or :class:`~vpbo.planner.qp_casadi.CasadiQp`."""
+
+    def solve(
+        self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, P: np.ndarray, q: np.ndarray,
+        max_iter: int = 1, tol: float = 0.0,
+    ) -> QpLoopResult:
+        """Up to ``max_iter`` Gauss-Newton QPs from the guess ``(X, U)``."""
+        ...
+
+
+def stage_order(nx: int, nu: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the states (nx*(N+1),) and inputs (nu*N,) in ``w = [x_0, u_0, ..., x_N]``."""
+    k_x = np.arange(horizon + 1)[:, None] * (nx + nu)
+    k_u = np.arange(horizon)[:, None] * (nx + nu) + nx
+    return (k_x + np.arange(nx)).ravel(), (k_u + np.arange(nu)).ravel()
 
 
 _PTR = ctypes.c_void_p  # arrays are passed as addresses of contiguous float64 buffers
@@ -158,7 +177,7 @@ class DirectQp:
     def solve(
         self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, P: np.ndarray, q: np.ndarray,
         max_iter: int = 1, tol: float = 0.0,
-    ) -> DirectResult:
+    ) -> QpLoopResult:
         """Up to ``max_iter`` QPs from the guess.
 
         Parameters
@@ -183,7 +202,7 @@ class DirectQp:
         self._q[:] = q
         self._solve(self._handle, *self._ptrs, int(max_iter), float(tol), self._info_ptr)
         info = self._info
-        return DirectResult(self._X.T.copy(), self._U.T.copy(), float(info[0]), float(info[1]),
+        return QpLoopResult(self._X.T.copy(), self._U.T.copy(), float(info[0]), float(info[1]),
                             float(info[2]), int(info[3]), int(info[4]), int(info[5]))
 
     def __del__(self) -> None:
