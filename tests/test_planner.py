@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import stat
 import warnings
@@ -364,3 +365,13 @@ def test_direct_qp_recovers_after_a_nan_solve() -> None:
     assert again.success
     np.testing.assert_allclose(again.X, good.X, atol=1e-9)
     np.testing.assert_allclose(again.U, good.U, atol=1e-9)
+
+
+def test_default_spec_is_the_default_car() -> None:
+    """``PlannerSpec()`` holds the default car's numbers: a_y,max = 0.85 μ g = 0.85 · 0.9 · 9.81 m/s²."""
+    from vpbo.vehicle import VehicleParams
+
+    assert PlannerSpec() == PlannerSpec.for_vehicle(VehicleParams(), nonlinear_understeer=False)
+    assert PlannerSpec().a_y_max == pytest.approx(0.85 * 0.9 * 9.81, rel=1e-3)
+    grippier = dataclasses.replace(VehicleParams(), mu=1.0)
+    assert PlannerSpec.for_vehicle(grippier).a_y_max == pytest.approx(0.85 * 9.81, rel=1e-3)

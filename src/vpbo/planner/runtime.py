@@ -32,6 +32,7 @@ from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
 from vpbo.planner.spec import PlannerSpec
 from vpbo.planner.theta import Theta
 from vpbo.raceline import Raceline
+from vpbo.vehicle import VehicleParams
 
 
 @dataclass(frozen=True)
@@ -399,7 +400,7 @@ class MpccPlanner:
 def build_planner(
     reference: Raceline,
     theta: Theta,
-    spec: PlannerSpec = PlannerSpec(),
+    spec: PlannerSpec | None = None,
     *,
     compile: bool = True,
     funcs: StageFunctions | None = None,
@@ -413,12 +414,14 @@ def build_planner(
     theta
         Planner parameters.
     spec
-        Planner settings.
+        Planner settings; default :meth:`PlannerSpec.for_vehicle` of the default car.
     compile
         Generate and compile C code (cached); False uses the CasADi functions directly.
     funcs
         Already loaded stage functions to reuse.
     """
+    if spec is None:
+        spec = PlannerSpec.for_vehicle(VehicleParams())
     if funcs is None:
         funcs = load_stage_functions(spec.formulation, spec.friction_aware, compile=compile)
     return MpccPlanner(reference, theta, spec, funcs)

@@ -16,6 +16,12 @@ from typing import Literal
 
 from vpbo.control import OCP_PLANNERS, Formulation
 from vpbo.errors import ParamsError
+from vpbo.vehicle import G, VehicleParams
+
+LATERAL_LIMIT: float = 0.85
+"""Default lateral-acceleration limit of the friction-aware planner, as a fraction of μ g [-]."""
+
+_VEHICLE = VehicleParams()  # the default car, whose numbers are PlannerSpec's defaults
 
 QP_INTERFACES: tuple[str, ...] = ("direct", "casadi")
 """How the QP solver reaches HPIPM: the loop compiled into the planner library, or CasADi's ``conic`` interface."""
@@ -123,27 +129,27 @@ class PlannerSpec:
 
     formulation: Formulation = "vpmpcc"
     friction_aware: bool = True
-    a_y_max: float = 7.9
+    a_y_max: float = LATERAL_LIMIT * _VEHICLE.mu * G
     t_s: float = 0.1
     control_period: float = 0.05
-    wheelbase: float = 0.32
-    rear_to_cg: float = 0.16
-    car_width: float = 0.31
+    wheelbase: float = _VEHICLE.wheelbase
+    rear_to_cg: float = _VEHICLE.l_r
+    car_width: float = _VEHICLE.width
     v_max: float = 15.0
     v_delta_max: float = 10.0
     vp_normalization: Literal["printed", "squared"] = "printed"
     e_con_max: float = 0.5
     e_lag_max: float = 0.5
-    steer_max: float = 0.4
-    steer_rate_max: float = 3.2
-    accel_max: float = 9.0
-    brake_max: float = 8.0
+    steer_max: float = min(0.4, _VEHICLE.steer_max)
+    steer_rate_max: float = _VEHICLE.steer_rate_max
+    accel_max: float = _VEHICLE.accel_max
+    brake_max: float = _VEHICLE.brake_max
     speed_from_measurement: bool = True
     delay_compensation: float = 0.15
-    understeer_gradient: float = 0.0049
+    understeer_gradient: float = max(_VEHICLE.understeer_gradient(), 0.0)
     understeer_curve: tuple[tuple[float, float], ...] = ()
     command_change_penalty: bool = True
-    steer_time_constant: float = 0.15
+    steer_time_constant: float = _VEHICLE.steer_time_constant
     corridor_mode: Literal["scale", "shrink"] = "scale"
     penalize_first_change: bool = True
     slack_linear: float = 100.0
@@ -154,6 +160,58 @@ class PlannerSpec:
     qp_interface: Literal["direct", "casadi"] = "direct"
     max_failures: int = 5
     brake_speed_factor: float = 0.5
+
+    @classmethod
+    def for_vehicle(
+        cls,
+        vehicle: VehicleParams,
+        formulation: Formulation = "vpmpcc",
+        *,
+        friction_aware: bool = True,
+        lateral_limit: float = LATERAL_LIMIT,
+        nonlinear_understeer: bool = True,
+        as_printed: bool = False,
+    ) -> PlannerSpec:
+        """The planner settings for ``vehicle``: the one place where vehicle numbers enter a spec.
+
+        Parameters
+        ----------
+        vehicle
+            The car: wheelbase, width, steering and drive limits, servo lag, grip and tyres.
+        formulation
+            ``"vpmpcc"`` or ``"mpcc"``.
+        friction_aware
+            Keep the soft lateral-acceleration limit ``lateral_limit · μ g``.
+        lateral_limit
+            That limit as a fraction of μ g [-].
+        nonlinear_understeer
+            Correct the steering command with the car's steady-state steering curve
+            (:meth:`~vpbo.vehicle.VehicleParams.understeer_curve`, at 90 % of its grip)
+            instead of its linear understeer gradient alone.
+        as_printed
+            Drop every addition to the paper's eq. (6) (chassis bounds, pose prediction,
+            steering correction, command-change penalty, speed from the measurement).
+        """
+        spec = cls(
+            formulation=formulation,
+            friction_aware=friction_aware,
+            a_y_max=lateral_limit * vehicle.mu * G,
+            wheelbase=vehicle.wheelbase,
+            rear_to_cg=vehicle.l_r,
+            car_width=vehicle.width,
+            steer_max=min(0.4, vehicle.steer_max),
+            steer_rate_max=vehicle.steer_rate_max,
+            steer_time_constant=vehicle.steer_time_constant,
+            brake_max=vehicle.brake_max,
+            accel_max=vehicle.accel_max,
+            understeer_gradient=max(vehicle.understeer_gradient(), 0.0),
+            understeer_curve=vehicle.understeer_curve(fraction=0.9) if nonlinear_understeer else (),
+        )
+        if as_printed:
+            spec = spec.replace(steer_rate_max=math.inf, accel_max=math.inf, brake_max=math.inf,
+                                delay_compensation=0.0, understeer_gradient=0.0, understeer_curve=(),
+                                command_change_penalty=False, speed_from_measurement=False)
+        return spec
 
     def __post_init__(self) -> None:
         if self.formulation not in OCP_PLANNERS:

@@ -9,7 +9,6 @@ spec. :func:`make_controller` builds the controller for a θ.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 from vpbo.control import PLANNER_NAMES, Controller
@@ -19,7 +18,7 @@ from vpbo.race.runner import RaceConfig, RaceLog, run_race
 from vpbo.raceline import Raceline, compute_raceline
 from vpbo.sim import SimConfig, Simulator
 from vpbo.track import Track
-from vpbo.vehicle import G, VehicleParams
+from vpbo.vehicle import VehicleParams
 
 
 @dataclass(frozen=True)
@@ -185,25 +184,11 @@ def make_setup(
     reference = compute_raceline(track, vehicle, kind=kind, friction_scale=options.rvp_friction,
                                  margin=options.raceline_margin)
     if spec is None:
-        spec = PlannerSpec(
-            formulation="mpcc" if controller == "mpcc" else "vpmpcc",
-            friction_aware=options.friction_aware,
-            a_y_max=options.lateral_limit * vehicle.mu * G,
-            wheelbase=vehicle.wheelbase,
-            rear_to_cg=vehicle.l_r,
-            car_width=vehicle.width,
-            steer_max=min(0.4, vehicle.steer_max),
-            steer_rate_max=vehicle.steer_rate_max,
-            steer_time_constant=vehicle.steer_time_constant,
-            brake_max=vehicle.brake_max,
-            accel_max=vehicle.accel_max,
-            understeer_gradient=max(vehicle.understeer_gradient(), 0.0),
-            understeer_curve=vehicle.understeer_curve(fraction=0.9) if options.nonlinear_understeer else (),
+        spec = PlannerSpec.for_vehicle(
+            vehicle, "mpcc" if controller == "mpcc" else "vpmpcc", friction_aware=options.friction_aware,
+            lateral_limit=options.lateral_limit, nonlinear_understeer=options.nonlinear_understeer,
+            as_printed=options.as_printed,
         )
-        if options.as_printed:
-            spec = spec.replace(steer_rate_max=math.inf, accel_max=math.inf, brake_max=math.inf,
-                                delay_compensation=0.0, understeer_gradient=0.0, understeer_curve=(),
-                                command_change_penalty=False, speed_from_measurement=False)
     return RaceSetup(track, controller, vehicle, reference, limits, spec, options)
 
 
