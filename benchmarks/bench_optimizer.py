@@ -9,7 +9,13 @@ Measured:
   search, over seeds (target: median BO regret <= 0.002);
 * ``failure_handling``: Hartmann-6 whose evaluations fail (value 5.0, above
   every successful value) when ``x6 > 0.8``, the optimum lying 0.14 inside
-  the boundary: median regret of ``clip`` against ``raw``.
+  the boundary: median regret of ``clip`` against ``raw``;
+* ``fast_path_9d`` (one BLAS thread, as the optimizer runs): whether the hand-written GP numerics of :mod:`vpbo.bo.gp`
+  are worth keeping: time of one log-marginal-likelihood + gradient evaluation
+  (:class:`~vpbo.bo.gp.MaternLikelihood` against scikit-learn's
+  ``log_marginal_likelihood``) and of the posterior mean and std at 4000
+  candidates (:class:`~vpbo.bo.gp.Posterior` against ``predict``), at 50, 100
+  and 200 observations, with the largest absolute differences.
 
 Run ``python benchmarks/bench_optimizer.py [--seeds 5] [--budget 60] [--quick]``.
 """
@@ -26,13 +32,71 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space
+from vpbo.bo.gp import JITTER, MaternLikelihood, Posterior, make_kernel
 from vpbo.bo.test_functions import HARTMANN6_MIN, hartmann6
+from vpbo.planner.theta import THETA_LOWER, THETA_NAMES, THETA_UPPER
 
 
 def unit_space(d: int) -> Space:
     return Space(tuple(Dimension(f"x{i + 1}", 0.0, 1.0) for i in range(d)))
+
+
+def theta_space() -> Space:
+    """The paper's nine-dimensional theta with its bounds."""
+    return Space(tuple(Dimension(n, lo, hi) for n, lo, hi in zip(THETA_NAMES, THETA_LOWER, THETA_UPPER, strict=True)))
+
+
+def _best_time(fn: Callable[[], object], repeats: int) -> float:
+    """Smallest wall time of ``repeats`` calls of ``fn`` [s]."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def fast_path(n_obs: int, repeats: int) -> dict[str, float]:
+    """Times [s] of the hand-written likelihood and posterior against scikit-learn's, in 9-D."""
+    from sklearn.gaussian_process import GaussianProcessRegressor
+
+    d = 9
+    rng = np.random.default_rng(7)
+    U = rng.random((n_obs, d))
+    y = np.sum((U - 0.3) ** 2, axis=1) + 0.3 * np.sin(7.0 * U).sum(axis=1)
+    y = (y - y.mean()) / y.std()
+    kernel = make_kernel(OptimizerConfig(), d).clone_with_theta(
+        np.log(np.r_[1.3, np.linspace(0.2, 1.5, d), 1e-3])
+    )
+    gpr = GaussianProcessRegressor(kernel, alpha=JITTER, optimizer=None).fit(U, y)
+    theta = gpr.kernel_.theta
+    lik = MaternLikelihood(U, y, JITTER)
+    t_fast = _best_time(lambda: lik(theta), 5 * repeats)
+    t_sk = _best_time(lambda: gpr.log_marginal_likelihood(theta, eval_gradient=True), 5 * repeats)
+    val, grad = lik(theta)
+    ref, ref_grad = gpr.log_marginal_likelihood(theta, eval_gradient=True)
+    k = gpr.kernel_
+    post = Posterior.build(U, y, float(k.k1.k1.constant_value), np.asarray(k.k1.k2.length_scale, dtype=float),
+                           float(k.k2.noise_level), JITTER)
+    Q = rng.random((4000, d))
+    p_fast = _best_time(lambda: post.mean_var(Q), repeats)
+    p_sk = _best_time(lambda: gpr.predict(Q, return_std=True), repeats)
+    mu, var = post.mean_var(Q)
+    m_ref, s_ref = gpr.predict(Q, return_std=True)
+    return {
+        "likelihood_fast_s": round(t_fast, 6),
+        "likelihood_sklearn_s": round(t_sk, 6),
+        "likelihood_speedup": round(t_sk / t_fast, 2),
+        "likelihood_max_abs_diff": float(max(abs(-val - ref), np.max(np.abs(-grad - ref_grad)))),
+        "posterior_fast_s": round(p_fast, 6),
+        "posterior_sklearn_s": round(p_sk, 6),
+        "posterior_speedup": round(p_sk / p_fast, 2),
+        "posterior_max_abs_diff": float(max(np.max(np.abs(mu - m_ref)),
+                                            np.max(np.abs(np.sqrt(var + float(k.k2.noise_level)) - s_ref)))),
+    }
 
 
 def run_bo(
@@ -57,7 +121,7 @@ def run_bo(
 def overhead(n_obs: int, repeats: int) -> dict[str, float]:
     """Median wall and CPU times of fit, acquisition and one proposal at
     ``n_obs`` observations in the paper's 9-D space."""
-    space = Space.paper_default()
+    space = theta_space()
     rng = np.random.default_rng(12345)
     U = rng.random((n_obs, space.ndim))
     y = np.sum((U - 0.3) ** 2, axis=1) + 0.3 * np.sin(7.0 * U).sum(axis=1)
@@ -107,6 +171,8 @@ def main(argv: list[str] | None = None) -> int:
 
     out["overhead_9d"] = {str(n): overhead(n, repeats) for n in (50, 100, 200)}
     out["overhead_target_s_at_200"] = 0.5
+    with threadpool_limits(limits=1, user_api="blas"):  # as the optimizer runs (blas_threads=1)
+        out["fast_path_9d"] = {str(n): fast_path(n, repeats) for n in (50, 100, 200)}
 
     space6 = unit_space(6)
 

@@ -30,7 +30,7 @@ from pathlib import Path
 from vpbo.bo import OptimizerConfig
 from vpbo.race import make_setup
 from vpbo.track import load_track
-from vpbo.tuning import TuningSettings, TuningStudy, process_pool
+from vpbo.tuning import TuningSettings, run_tuning
 
 
 def _summary(result, wall: float) -> dict[str, object]:
@@ -63,12 +63,7 @@ def run(evaluations: int, workers: int, out: Path, seed: int) -> dict[str, objec
     setup_s = time.perf_counter() - t_setup
     settings = TuningSettings(optimizer=OptimizerConfig(seed=seed), start_from_default=True)
     t0 = time.perf_counter()
-    with TuningStudy(setup, settings, out) as study:
-        if workers > 1:
-            with process_pool(workers) as pool:
-                result = study.run(evaluations, pool, workers)
-        else:
-            result = study.run(evaluations)
+    result = run_tuning(setup, settings, iterations=evaluations, out_dir=out, workers=workers)
     wall = time.perf_counter() - t0
     out_json = _summary(result, wall)
     out_json["setup_s"] = setup_s

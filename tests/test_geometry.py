@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vpbo.geometry import ClosedCurve
+from vpbo.geometry import ClosedCurve, wrap_angle
 from vpbo.track import load_track
 
 R = 5.0
@@ -215,3 +215,16 @@ def test_locate_matches_project_and_stays_on_the_guess_lap() -> None:
         assert abs(s - guess) <= 1.5 + 1e-12
         assert abs(s - 2.0 * curve.length - s0) < 1e-6
         assert d == pytest.approx(d0, abs=1e-9)
+
+
+# ------------------------------------------------------------------ angles
+def test_wrap_angle_scalars_and_arrays() -> None:
+    a = np.array([0.0, 0.5, math.pi, -math.pi, 3 * math.pi, -0.5 - 4 * math.pi, 7.0])
+    w = wrap_angle(a)
+    assert w.shape == a.shape
+    assert np.all((w > -math.pi) & (w <= math.pi))
+    np.testing.assert_allclose(np.cos(w), np.cos(a), atol=1e-12)
+    np.testing.assert_allclose(np.sin(w), np.sin(a), atol=1e-12)
+    assert w[2] == math.pi and w[3] == math.pi
+    assert isinstance(wrap_angle(7.0), float)
+    assert [wrap_angle(float(v)) for v in a] == w.tolist()

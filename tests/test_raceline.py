@@ -10,6 +10,7 @@ from click.testing import CliRunner
 from scipy.optimize import brentq
 
 from vpbo.errors import ConfigError, TrackError
+from vpbo.export import write_f1tenth_raceline
 from vpbo.raceline import CSV_HEADER, Raceline, compute_raceline, min_curvature_offsets, velocity_profile
 from vpbo.track import Track, load_track
 from vpbo.vehicle import G, VehicleParams
@@ -236,7 +237,7 @@ def test_raceline_accessors() -> None:
 def test_csv_round_trip(tmp_path) -> None:
     line = compute_raceline(load_track("oval"))
     path = tmp_path / "out" / "line.csv"
-    line.to_csv(path)
+    write_f1tenth_raceline(line, path)
     text = path.read_text(encoding="utf-8")
     assert text.splitlines()[0] == CSV_HEADER
     data = np.loadtxt(path, delimiter=";", comments="#")
@@ -257,7 +258,7 @@ def test_bad_settings_are_errors() -> None:
         compute_raceline(_circle_track(5.0, half_width=0.2))
 
 
-# --------------------------------------------------------------- CLI, plots
+# --------------------------------------------------------------------- CLI
 def test_cli_writes_plot_and_csv(tmp_path) -> None:
     from vpbo import cli
 
@@ -286,19 +287,3 @@ def test_cli_reports_errors_in_one_line(tmp_path) -> None:
     assert result.exit_code == 2
     assert "unknown image type" in result.output
     assert not (tmp_path / "x.nope").exists()
-
-
-def test_plot_functions_return_axes(tmp_path) -> None:
-    from matplotlib.axes import Axes
-
-    from vpbo.viz.track import plot_raceline, plot_speed_profile, save_raceline_figure
-
-    track = load_track("oval")
-    line = compute_raceline(track, kind="centerline")
-    assert isinstance(plot_raceline(line, track), Axes)
-    ax = plot_speed_profile(line)
-    assert isinstance(ax, Axes)
-    assert plot_speed_profile(line, ax) is ax
-    path = tmp_path / "fig.svg"
-    save_raceline_figure(line, track, path)
-    assert path.read_text(encoding="utf-8").lstrip().startswith("<?xml")

@@ -1,11 +1,10 @@
-"""Short text and HTML summaries of result objects, and the axes of their ``plot`` methods.
+"""Number formatting and the short HTML summaries of result objects.
 
 The result objects (:class:`~vpbo.track.Track`, :class:`~vpbo.raceline.Raceline`,
 :class:`~vpbo.race.RaceLog`, :class:`~vpbo.tuning.TuningResult`, ...) show a
-one-line ``repr`` and, in Jupyter, a small HTML table built here. Their
-``plot`` methods draw with the functions of :mod:`vpbo.viz.track`,
-:mod:`vpbo.viz.race` and :mod:`vpbo.viz.tuning` onto the axes returned
-by :func:`axes_for`.
+one-line ``repr`` and, in Jupyter, a small HTML table built here. This is a
+ground-floor module: text only, no matplotlib (the axes of the ``plot``
+methods come from :func:`vpbo.viz.figure.axes_for`).
 """
 
 from __future__ import annotations
@@ -13,10 +12,7 @@ from __future__ import annotations
 import html
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from matplotlib.axes import Axes
+from typing import Any
 
 Row = tuple[str, Any]
 """A ``(label, value)`` row of a summary table."""
@@ -59,6 +55,27 @@ def fmt(value: Any, digits: int = 3, unit: str = "") -> str:
     return f"{text} {unit}" if unit else text
 
 
+def fmt_trimmed(value: float, digits: int = 6) -> str:
+    """Format a number with at most ``digits`` decimals, trailing zeros dropped.
+
+    Parameters
+    ----------
+    value
+        A finite number.
+    digits
+        Most digits after the decimal point.
+
+    Returns
+    -------
+    str
+        ``f"{value:.{digits}f}"`` without trailing zeros, keeping one digit
+        after the point (``1.5``, ``2.0``, ``-0.0``): the numbers of the
+        track YAML files.
+    """
+    text = f"{value:.{digits}f}".rstrip("0")
+    return text + "0" if text.endswith(".") else text
+
+
 def html_table(title: str, rows: Sequence[Row], header: Sequence[str] | None = None) -> str:
     """A small HTML table with a bold caption.
 
@@ -86,26 +103,3 @@ def html_table(title: str, rows: Sequence[Row], header: Sequence[str] | None = N
         parts.append(f"<tr>{cells}</tr>")
     parts.append("</table></div>")
     return "".join(parts)
-
-
-def axes_for(ax: Axes | None, figsize: tuple[float, float] = (6.4, 4.8)) -> Axes:
-    """The axes to draw onto.
-
-    Parameters
-    ----------
-    ax
-        Axes given by the caller, returned unchanged; when ``None``, a new
-        pyplot figure with one axes is made (shown inline in Jupyter).
-    figsize
-        Size of a new figure [inch], ``(width, height)``.
-
-    Returns
-    -------
-    matplotlib.axes.Axes
-    """
-    if ax is not None:
-        return ax
-    import matplotlib.pyplot as plt
-
-    _, new = plt.subplots(figsize=figsize, layout="constrained")
-    return new

@@ -326,10 +326,10 @@ class ObjectiveResult:
         -------
         matplotlib.axes.Axes
         """
-        from vpbo._format import axes_for
+        from vpbo.viz.figure import axes_for
         from vpbo.viz.tuning import plot_objective_terms
 
-        return plot_objective_terms(self, axes_for(ax, (6.0, 2.8)), title)
+        return plot_objective_terms(self, axes_for(ax, (6.0, 2.8), pyplot=True), title)
 
 
 def _finite(value: Any) -> bool:

@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import click
 
+from vpbo._format import fmt
+from vpbo.control import PLANNER_NAMES
+
 COMMANDS: list[click.Command] = []
 
 
-def _fmt(value: object, scale: float = 1.0, digits: int = 3) -> str:
-    if isinstance(value, float):
-        return "-" if not math.isfinite(value) else f"{value * scale:.{digits}f}"
-    return str(value)
+def _fmt(value: float, scale: float = 1.0, digits: int = 3) -> str:
+    return fmt(value * scale, digits)
 
 
 @click.command("race")
@@ -21,7 +21,7 @@ def _fmt(value: object, scale: float = 1.0, digits: int = 3) -> str:
               help="Params file written by `vpbo tune` (default: the shipped parameters).")
 @click.option("--track", "track_name", default="four_corners", show_default=True,
               help="Built-in track name or track file.")
-@click.option("--planner", type=click.Choice(["vpmpcc", "mpcc", "vtapp"]), default=None,
+@click.option("--planner", type=click.Choice(list(PLANNER_NAMES)), default=None,
               help="Controller (default: the params file's planner, else vpmpcc).")
 @click.option("--laps", type=click.IntRange(1, 1000), default=25, show_default=True, help="Laps to race.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="race_out", show_default=True,

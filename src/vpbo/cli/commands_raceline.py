@@ -54,7 +54,7 @@ def raceline(
 ) -> None:
     """Compute the reference line of TRACK (a file or a built-in name) and its limit lap."""
     if plot_path is not None:
-        from vpbo.viz.track import image_format
+        from vpbo.viz.figure import image_format
 
         image_format(plot_path)
     if csv_path is not None:

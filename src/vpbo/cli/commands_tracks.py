@@ -9,7 +9,7 @@ import numpy as np
 
 from vpbo.cli.options import friction_scale_option, psi_option, vehicle_option
 from vpbo.errors import TrackError
-from vpbo.export import check_output_directory, export_track, occupancy_grid
+from vpbo.export import check_output_directory, export_track, occupancy_grid, write_centerline_csv
 from vpbo.raceline import compute_raceline
 from vpbo.track import Track, builtin_track_names, generate_track, load_track
 from vpbo.vehicle import VehicleParams
@@ -90,7 +90,7 @@ def generate(seed: int, out: Path | None, width: float) -> None:
     if suffix in (".yaml", ".yml"):
         track.to_yaml(path)
     elif suffix == ".csv":
-        track.to_csv(path)
+        write_centerline_csv(track, path)
     else:
         raise TrackError(f"{path}: output must end in .yaml, .yml or .csv")
     click.echo(f"{track.name}: {track.length:.2f} m -> {path}")

@@ -4,23 +4,23 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
 import click
 
-from vpbo.errors import LogError, VpboError
+from vpbo._format import fmt
+from vpbo.control import OCP_PLANNERS
+from vpbo.errors import LogError
+from vpbo.objective import KINDS
 
 COMMANDS: list[click.Command] = []
 """CLI commands (registered by :mod:`vpbo.cli`)."""
 
-OBJECTIVES = ("ofr", "baseline", "ablation1", "ablation2", "ablation3")
-
 
 def _stored_run(out: Path) -> dict[str, Any] | None:
-    from vpbo.tuning import SETTINGS_NAME
+    from vpbo.tuning.result import SETTINGS_NAME
 
     path = out / SETTINGS_NAME
     if not path.exists():
@@ -34,28 +34,14 @@ def _stored_run(out: Path) -> dict[str, Any] | None:
     return data
 
 
-def _fmt(value: float | None, digits: int = 3, unit: str = "") -> str:
-    if value is None or not math.isfinite(value):
-        return "-"
-    return f"{value:.{digits}f}{unit}"
-
-
-def _dask_executor(address: str) -> tuple[Any, Any, int]:
-    try:
-        from distributed import Client
-    except ImportError:
-        raise VpboError(
-            "--scheduler needs Dask's distributed package: pip install 'vpbo[distributed]'"
-        ) from None
-    try:
-        client = Client(address, timeout="20s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise VpboError(f"cannot connect to the Dask scheduler at {address}: {exc}") from None
-    threads = sum(client.nthreads().values())
-    return client, client.get_executor(pure=False), max(1, threads)
+def _lap(value: float | None) -> str:
+    """A lap time of the progress bar, ``"-"`` when there is none."""
+    return fmt(value, 2, "s")
 
 
 def _print_summary(result: Any, out: Path) -> None:
+    from vpbo.tuning.log import theta_text
+
     s = result.summary()
     fails = ", ".join(f"{k} {v}" for k, v in s["failures"].items())
     click.echo(
@@ -66,31 +52,39 @@ def _print_summary(result: Any, out: Path) -> None:
     if best is None:
         click.echo("no successful evaluation: best.json not written")
     else:
-        laps = ", ".join(_fmt(t, 3) for t in best["lap_times"])
-        theta = " ".join(
-            f"{k}={v}" if isinstance(v, int) else f"{k}={v:.4g}" for k, v in best["theta"].items()
-        )
-        click.echo(f"best J                 {_fmt(best['J'], 4)} (iteration {best['iteration']})")
-        click.echo(f"best lap time          {_fmt(best['lap_time'], 3, ' s')} (mean of the timed laps; "
+        laps = ", ".join(fmt(t, 3) for t in best["lap_times"])
+        click.echo(f"best J                 {best['J']:.4f} (iteration {best['iteration']})")
+        click.echo(f"best lap time          {fmt(best['lap_time'], 3, 's')} (mean of the timed laps; "
                    f"all laps {laps})")
-        click.echo(f"best θ                 {theta}")
+        click.echo(f"best θ                 {theta_text(best['theta'])}")
         click.echo(f"convergence iteration  {s['convergence_iteration']}")
     share = s["compile_share"] * 100.0
-    click.echo(f"compile time           {_fmt(s['compile_time'], 2, ' s')} of "
-               f"{_fmt(s['evaluation_time'], 1, ' s')} evaluation time ({share:.2f} %)")
-    click.echo(f"median evaluation      {_fmt(s['median_evaluation_time'], 2, ' s')}")
-    click.echo(f"wall time              {_fmt(s['session_wall_time'], 1, ' s')} "
+    click.echo(f"compile time           {fmt(s['compile_time'], 2, 's')} of "
+               f"{fmt(s['evaluation_time'], 1, 's')} evaluation time ({share:.2f} %)")
+    click.echo(f"median evaluation      {fmt(s['median_evaluation_time'], 2, 's')}")
+    click.echo(f"wall time              {fmt(s['session_wall_time'], 1, 's')} "
                f"({s['session_evaluations']} evaluations in this session)")
     click.echo(f"files in               {out}")
+
+
+def _print_validation(result: Any, laps: int, path: Path) -> None:
+    validation = result.validation
+    n = len(validation.candidates)
+    if validation.validated:
+        click.echo(f"validation: iteration {validation.record.iteration} (J {validation.record.J:.3f}) "
+                   f"completed {laps}/{laps} laps, candidate {n}; best.json is it ({path})")
+    else:
+        click.echo(f"validation: none of the {n} best evaluations completed {laps} laps; "
+                   f"best.json keeps the lowest J ({path})")
 
 
 @click.command("tune")
 @click.argument("track")
 @click.option("--iterations", type=click.IntRange(0, None), default=200, show_default=True,
               help="Total evaluations of the run (a resumed log's count included).")
-@click.option("--objective", type=click.Choice(OBJECTIVES), default=None,
+@click.option("--objective", type=click.Choice(KINDS), default=None,
               help="Objective (default: the config's, else ofr).")
-@click.option("--planner", type=click.Choice(["vpmpcc", "mpcc"]), default=None,
+@click.option("--planner", type=click.Choice(list(OCP_PLANNERS)), default=None,
               help="Planner to tune (default: the resumed run's, else vpmpcc).")
 @click.option("--workers", type=click.IntRange(1, None), default=None,
               help="Evaluations in parallel: a local process pool (default 1: in this process); "
@@ -132,9 +126,11 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     """
     from tqdm import tqdm
 
-    from vpbo.race import make_setup
     from vpbo.track import load_track
-    from vpbo.tuning import TuningSettings, TuningStudy, process_pool
+    from vpbo.tuning.executors import dask_executor
+    from vpbo.tuning.robust import VALIDATION_NAME
+    from vpbo.tuning.run import run_tuning
+    from vpbo.tuning.settings import TuningSettings
 
     trk = load_track(track)
     from_config = TuningSettings.from_yaml(config_path) if config_path else None
@@ -153,63 +149,60 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     if as_printed:
         settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, as_printed=True))
     stored_planner = stored.get("planner") if stored else None
-    name = planner or (stored_planner if stored_planner in ("vpmpcc", "mpcc") else "vpmpcc")
-    setup = make_setup(trk, name, options=settings.setup)
+    name = planner or (stored_planner if stored_planner in OCP_PLANNERS else "vpmpcc")
 
     def warn(msg: str) -> None:
         click.echo(f"vpbo: warning: {msg}", err=True)
 
+    bars: list[Any] = []
+    studies: list[Any] = []
+
+    def start(study: Any) -> None:
+        studies.append(study)
+        bar = tqdm(total=iterations, initial=min(study.n_evaluations, iterations), unit="eval",
+                   desc=f"tune {name}", file=sys.stderr, dynamic_ncols=True)
+        bars.append(bar)
+        if study.best is not None:
+            bar.set_postfix_str(f"best J {study.best.J:.3f}, lap {_lap(study.best.lap_time)}")
+
+    def progress(record: Any, study: Any) -> None:
+        bar = bars[0]
+        bar.update(1)
+        best = study.best
+        if best is None:
+            bar.set_postfix_str("no successful lap yet")
+        else:
+            bar.set_postfix_str(f"best J {best.J:.3f}, lap {_lap(best.lap_time)}")
+
+    def tuned(result: Any) -> None:
+        for bar in bars:
+            bar.close()
+        _print_summary(result, out)
+
     client = None
     executor = None
-    in_flight = 1
+    in_flight = None
     if scheduler is not None:
-        client, executor, threads = _dask_executor(scheduler)
+        client, executor, threads = dask_executor(scheduler)
         in_flight = workers if workers is not None else threads
-    elif workers is not None and workers > 1:
-        executor = process_pool(workers)
-        in_flight = workers
     try:
-        with TuningStudy(setup, settings, out, resume=resume, on_warning=warn) as study:
-            bar = tqdm(total=iterations, initial=min(study.n_evaluations, iterations), unit="eval",
-                       desc=f"tune {name}", file=sys.stderr, dynamic_ncols=True)
-
-            def progress(record: Any, st: Any) -> None:
-                bar.update(1)
-                best = st.best
-                if best is None:
-                    bar.set_postfix_str("no successful lap yet")
-                else:
-                    bar.set_postfix_str(f"best J {best.J:.3f}, lap {_fmt(best.lap_time, 2, ' s')}")
-
-            if study.best is not None:
-                bar.set_postfix_str(f"best J {study.best.J:.3f}, lap {_fmt(study.best.lap_time, 2, ' s')}")
-            try:
-                result = study.run(iterations, executor, in_flight, progress)
-            except KeyboardInterrupt:
-                bar.close()
-                click.echo(f"vpbo: interrupted after {study.n_evaluations} evaluations; "
-                           f"continue with: vpbo tune {track} --out {out} --resume", err=True)
-                sys.exit(130)
+        result = run_tuning(
+            trk, settings, planner=name, iterations=iterations, out_dir=out, resume=resume, workers=workers or 1,
+            executor=executor, max_in_flight=in_flight, callback=progress, on_start=start, on_warning=warn,
+            on_tuned=tuned, validate_laps=validate_laps, validate_top=validate_top,
+        )
+    except KeyboardInterrupt:
+        for bar in bars:
             bar.close()
+        done = studies[0].n_evaluations if studies else 0
+        click.echo(f"vpbo: interrupted after {done} evaluations; "
+                   f"continue with: vpbo tune {track} --out {out} --resume", err=True)
+        sys.exit(130)
     finally:
-        if executor is not None and client is None:
-            executor.shutdown(wait=True, cancel_futures=True)
         if client is not None:
             client.close()
-    _print_summary(result, out)
-    if validate_laps > 0 and result.best is not None:
-        from vpbo.tuning import validate_candidates, write_validation
-
-        validation = validate_candidates(result, setup, validate_top, validate_laps, settings.simulator,
-                                         settings.plants)
-        path = write_validation(out, result, validation)
-        n = len(validation.candidates)
-        if validation.validated:
-            click.echo(f"validation: iteration {validation.record.iteration} (J {validation.record.J:.3f}) "
-                       f"completed {validate_laps}/{validate_laps} laps, candidate {n}; best.json is it ({path})")
-        else:
-            click.echo(f"validation: none of the {n} best evaluations completed {validate_laps} laps; "
-                       f"best.json keeps the lowest J ({path})")
+    if result.validation is not None:
+        _print_validation(result, validate_laps, out / VALIDATION_NAME)
 
 
 COMMANDS.append(tune)

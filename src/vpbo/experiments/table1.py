@@ -29,9 +29,10 @@ from typing import Any
 import numpy as np
 
 from vpbo.experiments.common import provenance, race, setup_for, write_csv, write_json
+from vpbo.objective import KINDS
 from vpbo.tuning import LapSettings, TuningResult, TuningSettings, run_tuning, theta_of
 
-OBJECTIVES: tuple[str, ...] = ("baseline", "ofr", "ablation1", "ablation2", "ablation3")
+OBJECTIVES: tuple[str, ...] = ("baseline", *(k for k in KINDS if k != "baseline"))
 """The objectives of Table I, baseline first."""
 
 PAPER_TABLE1: dict[str, dict[str, float]] = {

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from vpbo.control import OCP_PLANNERS, PLANNER_NAMES
 from vpbo.experiments.common import limits_row, provenance, race, setup_for, table2_row, write_csv, write_json
 from vpbo.race import RaceLog
 from vpbo.tuning import TuningResult, TuningSettings, run_tuning, theta_of, validate_candidates, write_validation
@@ -37,6 +38,9 @@ PAPER_TABLE2: dict[str, dict[str, Any]] = {
                "max_speed": 6.39, "laps": 25, "std_ct": 4.64, "mean_ct": 7.04, "std_cost": 1.49, "std_ax": 1.39},
 }
 """The paper's Table II (real F1TENTH car, 25 laps)."""
+
+ROW_ORDER: tuple[str, ...] = tuple(sorted(PLANNER_NAMES, key=lambda n: PAPER_TABLE2[n]["mean_lap_time"]))
+"""The planners in the order of the paper's Table II rows (fastest first)."""
 
 
 @dataclass(frozen=True)
@@ -87,7 +91,7 @@ def run_table2(
     note = progress or (lambda _m: None)
     optima: dict[str, Any] = {}
     thetas = {}
-    for planner in ("vpmpcc", "mpcc"):
+    for planner in OCP_PLANNERS:
         setup = setup_for(config.track, planner)
         d = out / f"tune-{planner}"
         settings = TuningSettings().with_options(objective="ofr", seed=config.seed, n_initial=config.n_initial)
@@ -112,7 +116,7 @@ def run_table2(
     limits = limits_row(setup_for(config.track, "vpmpcc"))
     for key, aware in (("friction_on", True), ("friction_off", False)):
         rows = []
-        for name in ("vpmpcc", "vtapp", "mpcc"):
+        for name in ROW_ORDER:
             setup = setup_for(config.track, name, friction_aware=aware)
             log = race(setup, thetas.get(name), config.laps)
             row = table2_row(log, limits, config.laps)

@@ -1,7 +1,8 @@
 """vpbo.geometry."""
 
+from vpbo.geometry.angles import wrap_angle
 from vpbo.geometry.curve import ClosedCurve
 
 __all__ = [
-    'ClosedCurve',
+    'ClosedCurve', 'wrap_angle',
 ]

@@ -190,7 +190,23 @@ class CasadiQp:
         self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, P: np.ndarray, q: np.ndarray,
         max_iter: int = 1, tol: float = 0.0,
     ) -> QpLoopResult:
-        """Up to ``max_iter`` QPs from the guess; arguments as :meth:`vpbo.planner.hpipm.DirectQp.solve`."""
+        """Up to ``max_iter`` QPs from the guess.
+
+        Parameters
+        ----------
+        x0
+            Initial state (nx,).
+        X, U
+            Guess, shapes (nx, N+1) and (nu, N).
+        P
+            Per-stage parameters (np, N+1).
+        q
+            Global parameters (nq,).
+        max_iter
+            QPs at most (1 is one real-time iteration).
+        tol
+            Stop when the step's max-norm falls below it.
+        """
         X = np.array(X, dtype=float)
         U = np.array(U, dtype=float)
         X[:, 0] = x0

@@ -26,6 +26,7 @@ import numpy as np
 
 from vpbo.control import Command, ControlOutput, Observation
 from vpbo.geometry import ClosedCurve
+from vpbo.geometry.angles import wrap_angle
 from vpbo.planner.codegen import StageFunctions, load_stage_functions
 from vpbo.planner.ocp import GLOBAL_PARAMS
 from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
@@ -78,10 +79,6 @@ def local_projection(curve: ClosedCurve, point: np.ndarray, s_guess: float, wind
     """
     s, _ = curve.locate(float(point[0]), float(point[1]), float(s_guess), window)
     return s
-
-
-def _wrap_angle(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class MpccPlanner:
@@ -208,7 +205,7 @@ class MpccPlanner:
             if not abs(s - self._s) < 0.25 * length:
                 s_w, _ = curve.project(p)
                 s = self._s + (float(s_w) - float(curve.wrap(self._s)) + 0.5 * length) % length - 0.5 * length
-        phi = psi if self._phi is None else self._phi + _wrap_angle(psi - self._phi)
+        phi = psi if self._phi is None else self._phi + wrap_angle(psi - self._phi)
         self._s, self._phi = s, phi
         if self._u_last is None:
             v0 = max(obs.vx, 0.0)

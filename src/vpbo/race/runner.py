@@ -340,17 +340,17 @@ class RaceLog:
         -------
         matplotlib.axes.Axes
         """
-        from vpbo._format import axes_for
+        from vpbo.viz.figure import axes_for
         from vpbo.viz.race import plot_cost, plot_solve_times, plot_speed_over_s, plot_trajectory
 
         if kind == "trajectory":
-            return plot_trajectory(self, track, axes_for(ax, (7.0, 5.6)), lap)
+            return plot_trajectory(self, track, axes_for(ax, (7.0, 5.6), pyplot=True), lap)
         if kind == "speed":
-            return plot_speed_over_s(self, reference, axes_for(ax, (7.0, 3.2)), lap, track=track)
+            return plot_speed_over_s(self, reference, axes_for(ax, (7.0, 3.2), pyplot=True), lap, track=track)
         if kind == "solve_time":
-            return plot_solve_times(self, axes_for(ax, (6.0, 3.2)))
+            return plot_solve_times(self, axes_for(ax, (6.0, 3.2), pyplot=True))
         if kind == "cost":
-            return plot_cost(self, axes_for(ax, (7.0, 3.2)))
+            return plot_cost(self, axes_for(ax, (7.0, 3.2), pyplot=True))
         raise ValueError(f"kind must be 'trajectory', 'speed', 'solve_time' or 'cost', got {kind!r}")
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from vpbo.errors import TrackError
-from vpbo.geometry import ClosedCurve
+from vpbo.geometry.curve import ClosedCurve
 from vpbo.track.model import Track
 
 _SMOOTH_SIGMA = 1.5

@@ -7,44 +7,39 @@ validated (closed, no self-intersection of the centerline or of either
 boundary, no boundary folding over in a corner) and offer the Frenet
 projection and the track-limit tests the simulator and the planner use.
 
-YAML format::
-
-    name: oval                  # optional, defaults to the file stem
-    description: text           # optional
-    closed: true                # optional, must be true
-    spacing: 0.1                # optional resample spacing [m], default 0.1
-    centerline: [[x, y], ...]   # metres, in the direction of travel
-    width_left: 1.0             # metres, one number or one per point
-    width_right: 1.0
-
-Built-in tracks live in the package data (``vpbo/data/tracks/<name>.yaml``)
-and are loaded by name with :func:`load_track`.
+File formats and built-in tracks: :mod:`vpbo.track.io`; loading by name
+or path: :func:`load_track`.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import yaml
 from numpy.typing import ArrayLike
-from scipy.spatial import cKDTree
 
-from vpbo._config import atomic_write_text, read_text, read_yaml
+from vpbo._config import atomic_write_text
+from vpbo._format import fmt, html_table
 from vpbo.errors import TrackError
-from vpbo.geometry import ClosedCurve
+from vpbo.geometry.curve import ClosedCurve
+from vpbo.geometry.polyline import first_self_intersection
+from vpbo.track.io import (
+    TrackData,
+    builtin_track_names,
+    parse_track_mapping,
+    read_builtin_track,
+    read_track_csv,
+    read_track_yaml,
+    track_yaml_text,
+)
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-_YAML_KEYS = ("name", "description", "closed", "spacing", "centerline", "width_left", "width_right")
-_REQUIRED = ("centerline", "width_left", "width_right")
 _MIN_POINTS = 4
 
 
@@ -282,7 +277,7 @@ class Track:
             raise TrackError(
                 f"{source}: centerline needs at least {_MIN_POINTS} distinct points, got {len(pts)}"
             )
-        where = _first_self_intersection(np.vstack([pts, pts[:1]]))
+        where = first_self_intersection(np.vstack([pts, pts[:1]]))
         if where is not None:
             raise TrackError(
                 f"{source}: centerline is self-intersecting near ({where[0]:.2f}, {where[1]:.2f})"
@@ -291,7 +286,7 @@ class Track:
             curve = ClosedCurve.from_points(pts, spacing=float(spacing))
         except ValueError as exc:
             raise TrackError(f"{source}: cannot fit the centerline ({exc})") from None
-        where = _first_self_intersection(np.vstack([curve.xy, curve.xy[:1]]))
+        where = first_self_intersection(np.vstack([curve.xy, curve.xy[:1]]))
         if where is not None:
             raise TrackError(
                 f"{source}: centerline is self-intersecting near ({where[0]:.2f}, {where[1]:.2f})"
@@ -328,12 +323,37 @@ class Track:
                     f"width {w[i]:.3f} m >= corner radius {1.0 / abs(kappa[i]):.3f} m"
                 )
         for side, b in zip(("left", "right"), self.boundaries(), strict=True):
-            where = _first_self_intersection(np.vstack([b, b[:1]]))
+            where = first_self_intersection(np.vstack([b, b[:1]]))
             if where is not None:
                 raise TrackError(
                     f"{self.source}: {side} boundary is self-intersecting near "
                     f"({where[0]:.2f}, {where[1]:.2f}); the widths are too large for the layout"
                 )
+
+    @classmethod
+    def _from_data(cls, data: TrackData) -> Track:
+        """Build and validate a track from the contents of a track file.
+
+        Parameters
+        ----------
+        data
+            Name, points, widths, spacing, source and description, see
+            :class:`vpbo.track.io.TrackData`.
+
+        Raises
+        ------
+        TrackError
+            When the geometry is invalid (see the module docstring).
+        """
+        return cls.from_arrays(
+            data.name,
+            data.xy,
+            data.w_left,
+            data.w_right,
+            spacing=data.spacing,
+            source=data.source,
+            description=data.description,
+        )
 
     @classmethod
     def from_file(cls, path: str | os.PathLike[str]) -> Track:
@@ -361,7 +381,7 @@ class Track:
 
     @classmethod
     def from_yaml(cls, path: str | os.PathLike[str]) -> Track:
-        """Load a track from a YAML file (format in the module docstring).
+        """Load a track from a YAML file (format in :mod:`vpbo.track.io`).
 
         Parameters
         ----------
@@ -374,73 +394,11 @@ class Track:
             Unreadable file, invalid YAML, unknown or missing keys, or an
             invalid track; the message names the file.
         """
-        p = Path(path)
-        try:
-            data = read_yaml(p, error=TrackError)
-        except UnicodeDecodeError:
-            raise TrackError(f"{p}: cannot read (not UTF-8 text)") from None
-        return cls._from_mapping(data, str(p), p.stem)
+        return cls._from_data(read_track_yaml(path))
 
     @classmethod
     def _from_mapping(cls, data: Any, source: str, default_name: str) -> Track:
-        if not isinstance(data, dict):
-            raise TrackError(f"{source}: expected a mapping with keys {', '.join(_REQUIRED)}")
-        unknown = sorted(str(k) for k in data if k not in _YAML_KEYS)
-        if unknown:
-            raise TrackError(
-                f"{source}: unknown key {unknown[0]!r} (allowed: {', '.join(_YAML_KEYS)})"
-            )
-        missing = [k for k in _REQUIRED if k not in data]
-        if missing:
-            raise TrackError(f"{source}: missing required field {missing[0]!r}")
-        name = data.get("name", default_name)
-        if not isinstance(name, str) or not name:
-            raise TrackError(f"{source}: name must be a non-empty string, got {name!r}")
-        description = data.get("description", "")
-        if description is None:
-            description = ""
-        if not isinstance(description, str):
-            raise TrackError(f"{source}: description must be a string")
-        closed = data.get("closed", True)
-        if not isinstance(closed, bool):
-            raise TrackError(f"{source}: closed must be true or false, got {closed!r}")
-        if not closed:
-            raise TrackError(
-                f"{source}: open centerline (closed: false) is not supported; "
-                "a track must be a closed loop so that a lap can be driven"
-            )
-        spacing = data.get("spacing", 0.1)
-        if isinstance(spacing, bool) or not isinstance(spacing, int | float):
-            raise TrackError(f"{source}: spacing must be a number, got {spacing!r}")
-        if not (math.isfinite(spacing) and spacing > 0):
-            raise TrackError(f"{source}: spacing must be positive and finite, got {spacing!r}")
-        raw = data["centerline"]
-        if not isinstance(raw, list):
-            raise TrackError(f"{source}: centerline must be a list of [x, y] points")
-        pts = np.empty((len(raw), 2))
-        for i, point in enumerate(raw):
-            if not (isinstance(point, list | tuple) and len(point) == 2):
-                raise TrackError(f"{source}: centerline point {i} must be [x, y], got {point!r}")
-            for j, v in enumerate(point):
-                pts[i, j] = _number(v, f"centerline point {i}", source)
-        widths = {}
-        for key in ("width_left", "width_right"):
-            value = data[key]
-            if isinstance(value, list):
-                widths[key] = np.array(
-                    [_number(v, f"{key}[{i}]", source) for i, v in enumerate(value)]
-                )
-            else:
-                widths[key] = np.array(_number(value, key, source))
-        return cls.from_arrays(
-            name,
-            pts,
-            widths["width_left"],
-            widths["width_right"],
-            spacing=float(spacing),
-            source=source,
-            description=description,
-        )
+        return cls._from_data(parse_track_mapping(data, source, default_name))
 
     @classmethod
     def from_csv(cls, path: str | os.PathLike[str]) -> Track:
@@ -460,44 +418,28 @@ class Track:
         TrackError
             Unreadable file, malformed line, or an invalid track.
         """
-        p = Path(path)
-        try:
-            text = read_text(p, TrackError)
-        except UnicodeDecodeError as exc:
-            raise TrackError(f"{p}: cannot read ({exc})") from None
-        rows: list[list[float]] = []
-        header_allowed = True
-        for lineno, line in enumerate(text.splitlines(), start=1):
-            content = line.split("#", 1)[0].strip()
-            if not content:
-                continue
-            fields = [f.strip() for f in content.split(",")]
-            try:
-                values = [float(f) for f in fields]
-            except ValueError:
-                if header_allowed:
-                    header_allowed = False
-                    continue
-                raise TrackError(f"{p}: line {lineno}: not a number in {content!r}") from None
-            header_allowed = False
-            if len(values) != 4:
-                raise TrackError(
-                    f"{p}: line {lineno}: expected 4 comma-separated values x,y,w_right,w_left, "
-                    f"got {len(values)}"
-                )
-            if not all(math.isfinite(v) for v in values):
-                raise TrackError(f"{p}: line {lineno}: non-finite number in {content!r}")
-            rows.append(values)
-        if not rows:
-            raise TrackError(f"{p}: no track points found")
-        arr = np.array(rows)
-        return cls.from_arrays(p.stem, arr[:, :2], arr[:, 3], arr[:, 2], source=str(p))
+        return cls._from_data(read_track_csv(path))
 
     # ---------------------------------------------------------------- saving
-    def _widths_yaml(self, w: np.ndarray) -> str:
-        if np.allclose(w, w[0], rtol=0.0, atol=1e-9):
-            return _fmt(float(w[0]))
-        return "[" + ", ".join(_fmt(float(v)) for v in w) + "]"
+    def _to_data(self) -> TrackData:
+        """The track as the contents of a track file.
+
+        Returns
+        -------
+        TrackData
+            The centerline nodes, the widths at the nodes and the node
+            spacing [m], so that :meth:`_from_data` gives back the same nodes.
+        """
+        c = self.centerline
+        return TrackData(
+            name=self.name,
+            xy=np.asarray(c.xy),
+            w_left=self.w_left,
+            w_right=self.w_right,
+            spacing=c.length / len(c.s),
+            source=self.source,
+            description=self.description,
+        )
 
     def to_yaml(self, path: str | os.PathLike[str]) -> None:
         """Write the track as YAML, atomically.
@@ -510,35 +452,7 @@ class Track:
         path
             Destination file.
         """
-        c = self.centerline
-        # JSON strings are valid YAML double-quoted scalars.
-        lines = [f"name: {json.dumps(self.name)}"]
-        if self.description:
-            lines.append(f"description: {json.dumps(self.description)}")
-        lines += [
-            "closed: true",
-            f"spacing: {c.length / len(c.s)!r}",
-            f"width_left: {self._widths_yaml(self.w_left)}",
-            f"width_right: {self._widths_yaml(self.w_right)}",
-            "centerline:",
-        ]
-        lines += [f"  - [{_fmt(x)}, {_fmt(y)}]" for x, y in c.xy]
-        atomic_write_text(path, "\n".join(lines) + "\n")
-
-    def to_csv(self, path: str | os.PathLike[str]) -> None:
-        """Write the track as ``x,y,w_right,w_left`` CSV, atomically.
-
-        The file is ``# <name>`` followed by the F1TENTH centerline CSV of
-        :func:`vpbo.export.f1tenth_centerline_text` (one format for both).
-
-        Parameters
-        ----------
-        path
-            Destination file.
-        """
-        from vpbo.export import f1tenth_centerline_text
-
-        atomic_write_text(path, f"# {self.name}\n" + f1tenth_centerline_text(self))
+        atomic_write_text(path, track_yaml_text(self._to_data()))
 
     # --------------------------------------------------------------- display
     def summary(self) -> dict[str, Any]:
@@ -572,8 +486,6 @@ class Track:
                 f"min radius {s['min_radius']:.2f} m, {s['nodes']} nodes, source {self.source!r})")
 
     def _repr_html_(self) -> str:
-        from vpbo._format import fmt, html_table
-
         s = self.summary()
         rows = [("length", fmt(s["length"], 2, "m")), ("width", _width_text(s["min_width"], s["max_width"])),
                 ("min radius", fmt(s["min_radius"], 2, "m")), ("nodes", s["nodes"]), ("source", self.source)]
@@ -597,30 +509,15 @@ class Track:
         matplotlib.axes.Axes
             The axes, equal aspect, metres on both axes.
         """
-        from vpbo._format import axes_for
         from vpbo.viz.track import plot_track
 
-        return plot_track(self, axes_for(ax, (7.0, 5.6)), centerline)
+        return plot_track(self, ax, centerline, pyplot=True)
 
 
 # ---------------------------------------------------------------- helpers
 def _width_text(lo: float, hi: float) -> str:
     """Total width [m] as text: one value, or the range when it varies."""
     return f"{lo:.2f} m" if hi - lo < 5e-3 else f"{lo:.2f}-{hi:.2f} m"
-
-
-def _fmt(v: float) -> str:
-    text = f"{v:.6f}".rstrip("0")
-    return text + "0" if text.endswith(".") else text
-
-
-def _number(value: Any, what: str, source: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise TrackError(f"{source}: {what} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise TrackError(f"{source}: {what} is non-finite ({value!r})")
-    return v
 
 
 def _width_array(value: ArrayLike, k: int, key: str, source: str) -> np.ndarray:
@@ -652,93 +549,7 @@ def _input_arc_lengths(curve: ClosedCurve, pts: np.ndarray) -> np.ndarray:
     return guess
 
 
-def _first_self_intersection(poly: np.ndarray) -> np.ndarray | None:
-    """First crossing between non-adjacent edges of a closed polyline.
-
-    Parameters
-    ----------
-    poly
-        (N+1, 2) vertices with ``poly[-1] == poly[0]``.
-
-    Returns
-    -------
-    numpy.ndarray or None
-        (2,) a point near the crossing [m], or None when the polygon is simple.
-
-    Notes
-    -----
-    Two edges can only cross when their midpoints are within the longest edge
-    length of each other, so a KD-tree over edge midpoints yields the
-    candidate pairs; those are tested exactly, all at once.
-    """
-    a, b = poly[:-1], poly[1:]
-    n = len(a)
-    if n < 4:
-        return None
-    seg_len = np.linalg.norm(b - a, axis=1)
-    mid = 0.5 * (a + b)
-    pairs = cKDTree(mid).query_pairs(float(seg_len.max()) * (1.0 + 1e-9), output_type="ndarray")
-    if len(pairs) == 0:
-        return None
-    i, j = pairs[:, 0], pairs[:, 1]
-    gap = np.abs(i - j)
-    ok = (gap > 1) & (gap < n - 1)
-    i, j = i[ok], j[ok]
-    if len(i) == 0:
-        return None
-    tol = 1e-9 * max(1.0, float(np.abs(poly).max()))
-
-    def side(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-        pq = q - p
-        pr = r - p
-        return (pq[:, 0] * pr[:, 1] - pq[:, 1] * pr[:, 0]) / np.maximum(
-            np.linalg.norm(pq, axis=1), 1e-300
-        )
-
-    o1, o2 = side(a[i], b[i], a[j]), side(a[i], b[i], b[j])
-    o3, o4 = side(a[j], b[j], a[i]), side(a[j], b[j], b[i])
-    proper = (((o1 > tol) & (o2 < -tol)) | ((o1 < -tol) & (o2 > tol))) & (
-        ((o3 > tol) & (o4 < -tol)) | ((o3 < -tol) & (o4 > tol))
-    )
-
-    def on_segment(o: np.ndarray, p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-        pq = q - p
-        t = np.einsum("ij,ij->i", r - p, pq) / np.maximum(np.einsum("ij,ij->i", pq, pq), 1e-300)
-        return (np.abs(o) <= tol) & (t >= -1e-9) & (t <= 1.0 + 1e-9)
-
-    touch = (
-        on_segment(o1, a[i], b[i], a[j])
-        | on_segment(o2, a[i], b[i], b[j])
-        | on_segment(o3, a[j], b[j], a[i])
-        | on_segment(o4, a[j], b[j], b[i])
-    )
-    cross = proper | touch
-    if not np.any(cross):
-        return None
-    k = int(np.argmax(cross))
-    return 0.5 * (mid[i[k]] + mid[j[k]])
-
-
 # --------------------------------------------------------------- built-ins
-def _builtin_dir() -> Any:
-    return resources.files("vpbo").joinpath("data", "tracks")
-
-
-def builtin_track_names() -> list[str]:
-    """Names of the tracks shipped with vpbo.
-
-    Returns
-    -------
-    list of str
-        Sorted names, each loadable with :func:`load_track`.
-    """
-    try:
-        entries = list(_builtin_dir().iterdir())
-    except (FileNotFoundError, NotADirectoryError):
-        return []
-    return sorted(e.name[: -len(".yaml")] for e in entries if e.name.endswith(".yaml"))
-
-
 def load_track(name_or_path: str | os.PathLike[str]) -> Track:
     """Load a track file or a built-in track by name.
 
@@ -759,13 +570,7 @@ def load_track(name_or_path: str | os.PathLike[str]) -> Track:
     text = str(name_or_path)
     names = builtin_track_names()
     if text in names:
-        source = f"builtin:{text}"
-        try:
-            raw = _builtin_dir().joinpath(f"{text}.yaml").read_text(encoding="utf-8")
-            data = yaml.safe_load(raw)
-        except (OSError, yaml.YAMLError) as exc:
-            raise TrackError(f"{source}: cannot read built-in track ({exc})") from None
-        return Track._from_mapping(data, source, text)
+        return Track._from_data(read_builtin_track(text))
     if p.exists():
         raise TrackError(f"{p}: not a regular file")
     raise TrackError(

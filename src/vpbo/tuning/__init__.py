@@ -1,41 +1,31 @@
-"""vpbo.tuning."""
+"""vpbo.tuning: tuning a planner's θ by Bayesian optimization in closed loop with the simulator.
 
+Modules: :mod:`~vpbo.tuning.settings` (the settings schema),
+:mod:`~vpbo.tuning.scoring` (lap scores and ``J``), :mod:`~vpbo.tuning.problem`
+(the search space and the θ ↔ x mapping), :mod:`~vpbo.tuning.evaluation`
+(one evaluation in a worker), :mod:`~vpbo.tuning.log` (the evaluation log),
+:mod:`~vpbo.tuning.result` (the result of a run), :mod:`~vpbo.tuning.executors`
+(where evaluations run), :mod:`~vpbo.tuning.study` (the loop),
+:mod:`~vpbo.tuning.robust` (the long-race validation) and
+:mod:`~vpbo.tuning.run` (:func:`run_tuning`, a whole run).
+"""
+
+from vpbo.tuning.evaluation import ClosedLoopEvaluator, EvaluationOutcome, Evaluator, package_versions, worker_id
+from vpbo.tuning.executors import process_pool
+from vpbo.tuning.log import LOG_NAME, EvaluationRecord, LogContents, TuningLogWarning, read_log
+from vpbo.tuning.problem import TuningProblem, paper_space
+from vpbo.tuning.result import BEST_NAME, FIGURE_NAME, SETTINGS_NAME, SUMMARY_NAME, TuningResult, params_file
 from vpbo.tuning.robust import VALIDATION_NAME, Candidate, Validation, theta_of, validate_candidates, write_validation
-from vpbo.tuning.study import (
-    BEST_NAME,
-    FAIL_FACTOR,
-    FIGURE_NAME,
-    LOG_NAME,
-    SETTINGS_NAME,
-    SUMMARY_NAME,
-    ClosedLoopEvaluator,
-    EvaluationOutcome,
-    EvaluationRecord,
-    Evaluator,
-    LapScore,
-    LapSettings,
-    LogContents,
-    RaceSettings,
-    SpaceSettings,
-    TuningLogWarning,
-    TuningProblem,
-    TuningResult,
-    TuningSettings,
-    TuningStudy,
-    package_versions,
-    params_file,
-    process_pool,
-    read_log,
-    run_tuning,
-    score_race,
-    worker_id,
-)
+from vpbo.tuning.run import run_tuning
+from vpbo.tuning.scoring import LapScore, RaceScore, score_race
+from vpbo.tuning.settings import FAIL_FACTOR, LapSettings, RaceSettings, SpaceSettings, TuningSettings
+from vpbo.tuning.study import TuningStudy
 
 __all__ = [
     'BEST_NAME', 'Candidate', 'ClosedLoopEvaluator', 'EvaluationOutcome', 'EvaluationRecord', 'Evaluator',
-    'FAIL_FACTOR', 'FIGURE_NAME', 'LOG_NAME', 'LapScore', 'LapSettings', 'LogContents', 'RaceSettings',
+    'FAIL_FACTOR', 'FIGURE_NAME', 'LOG_NAME', 'LapScore', 'LapSettings', 'LogContents', 'RaceScore', 'RaceSettings',
     'SETTINGS_NAME', 'SUMMARY_NAME', 'SpaceSettings', 'TuningLogWarning', 'TuningProblem', 'TuningResult',
-    'TuningSettings', 'TuningStudy', 'VALIDATION_NAME', 'Validation', 'package_versions', 'params_file',
-    'process_pool', 'read_log', 'run_tuning', 'score_race', 'theta_of', 'validate_candidates', 'worker_id',
-    'write_validation',
+    'TuningSettings', 'TuningStudy', 'VALIDATION_NAME', 'Validation', 'package_versions', 'paper_space',
+    'params_file', 'process_pool', 'read_log', 'run_tuning', 'score_race', 'theta_of', 'validate_candidates',
+    'worker_id', 'write_validation',
 ]

@@ -4,8 +4,9 @@ A tuning evaluation drives a few laps (a warm-up and two timed laps by
 default). The best θ of a run sit at the edge of what the plant allows, and
 some of them fail only after more laps. :func:`validate_candidates` races
 the best evaluations of a run, lowest ``J`` first, for a long race each and
-returns the first that completes every lap; ``vpbo tune`` writes that one as
-``best.json`` (``--validate-laps``, ``--validate-top``) and records every
+returns the first that completes every lap; :func:`~vpbo.tuning.run.run_tuning`
+(``validate_laps``, ``validate_top``; ``vpbo tune --validate-laps``,
+``--validate-top``) writes that one as ``best.json`` and records every
 candidate raced in ``validation.json``.
 """
 
@@ -20,7 +21,8 @@ from vpbo._config import atomic_write_text, to_jsonable
 from vpbo.planner import Theta
 from vpbo.race import RaceSetup
 from vpbo.sim import SimConfig
-from vpbo.tuning.study import BEST_NAME, EvaluationRecord, TuningResult, params_file
+from vpbo.tuning.log import EvaluationRecord
+from vpbo.tuning.result import BEST_NAME, TuningResult, params_file
 
 VALIDATION_NAME = "validation.json"
 """File of :func:`write_validation` in a tuning directory."""

@@ -1,34 +1,27 @@
 """Figures of closed-loop runs: trajectory coloured by speed, speed over s, solve times, cost.
 
-Like :mod:`vpbo.viz.track`, nothing here touches pyplot's global state.
+Like :mod:`vpbo.viz.track`, nothing here touches pyplot's global state; new
+axes come from :func:`vpbo.viz.figure.axes_for`.
 """
 
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
-from vpbo.race import RaceLog
-from vpbo.raceline import Raceline
-from vpbo.track import Track
-from vpbo.viz.track import plot_track, save_figure
+from vpbo.viz.figure import axes_for, new_figure, save_figure
+from vpbo.viz.track import plot_track
+
+if TYPE_CHECKING:
+    from vpbo.race import RaceLog
+    from vpbo.raceline import Raceline
+    from vpbo.track import Track
 
 LEGEND_LAPS = 6
 """Largest number of laps :func:`plot_speed_over_s` labels one by one."""
-
-
-def _new_figure(figsize: tuple[float, float] = (7.0, 5.0)) -> Figure:
-    fig = Figure(figsize=figsize, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _axes(ax: Axes | None) -> Axes:
-    return _new_figure().add_subplot() if ax is None else ax
 
 
 def plot_trajectory(
@@ -54,7 +47,7 @@ def plot_trajectory(
         The axes, with equal aspect, metres on both axes and a colourbar of
         the speed [m/s].
     """
-    ax = _axes(ax)
+    ax = axes_for(ax, (7.0, 5.0))
     if track is not None:
         plot_track(track, ax, centerline=False)
     rows = log.samples if lap is None else log.lap_samples(lap)
@@ -123,7 +116,7 @@ def plot_speed_over_s(
     -------
     matplotlib.axes.Axes
     """
-    ax = _axes(ax)
+    ax = axes_for(ax, (7.0, 5.0))
     laps = [lap] if lap is not None else sorted({int(v) for v in log.column("lap")})
     for i in laps:
         rows = log.lap_samples(i)
@@ -144,7 +137,7 @@ def plot_speed_over_s(
 
 def plot_solve_times(log: RaceLog, ax: Axes | None = None) -> Axes:
     """Histogram of the controller's computation time per tick [ms]."""
-    ax = _axes(ax)
+    ax = axes_for(ax, (7.0, 5.0))
     t = log.column("solve_time")
     t = t[np.isfinite(t)] * 1e3
     ax.hist(t, bins=50)
@@ -155,7 +148,7 @@ def plot_solve_times(log: RaceLog, ax: Axes | None = None) -> Axes:
 
 def plot_cost(log: RaceLog, ax: Axes | None = None) -> Axes:
     """Plan cost over time (the paper's Fig. 8)."""
-    ax = _axes(ax)
+    ax = axes_for(ax, (7.0, 5.0))
     t, c = log.column("t"), log.column("cost")
     ok = np.isfinite(c)
     ax.plot(t[ok], c[ok], lw=0.8)
@@ -175,7 +168,7 @@ def save_race_figures(
     if np.isfinite(log.column("cost")).any():
         jobs.append(("cost.png", lambda ax: plot_cost(log, ax)))
     for name, draw in jobs:
-        fig = _new_figure()
+        fig = new_figure()
         draw(fig.add_subplot())
         path = os.path.join(os.fspath(directory), name)
         save_figure(fig, path, dpi=110)

@@ -1,85 +1,40 @@
-"""Figures.
+"""Figures of tracks and racelines.
 
 Every function draws onto a matplotlib ``Axes`` it is given, or onto a new
-one when ``ax`` is ``None``, and returns the ``Axes``. Figures are built
-with the object-oriented API (:class:`matplotlib.figure.Figure` and the Agg
-canvas), so nothing here touches pyplot's global state or needs a display.
+one from :func:`vpbo.viz.figure.axes_for` when ``ax`` is ``None``, and
+returns the ``Axes``. New figures are standalone (object-oriented API, Agg
+canvas), so nothing here touches pyplot's global state or needs a display,
+unless ``pyplot=True`` asks for a pyplot figure (the ``plot`` methods of
+:class:`~vpbo.track.Track` and :class:`~vpbo.raceline.Raceline`).
+``save_figure`` and ``image_format`` are re-exported from
+:mod:`vpbo.viz.figure` for older callers.
 """
 
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
-from matplotlib.figure import Figure
 
-from vpbo._config import atomic_write
-from vpbo.errors import ConfigError
+from vpbo.viz.figure import axes_for, image_format, new_figure, save_figure
 
 if TYPE_CHECKING:
     from vpbo.raceline import Raceline
     from vpbo.track import Track
 
-
-def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 150) -> None:
-    """Write ``fig`` to ``path`` atomically, in the format its suffix names.
-
-    Parent directories are created; the file gets mode 0644.
-
-    Raises
-    ------
-    ConfigError
-        If the suffix names no image format matplotlib can write.
-    """
-    fmt = image_format(path)
-    atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi), permissions=0o644, suffix=f".{fmt}")
-
-
-def image_format(path: str | os.PathLike[str]) -> str:
-    """The image format named by a file's suffix.
-
-    Parameters
-    ----------
-    path
-        Image file name.
-
-    Returns
-    -------
-    str
-        Format name for ``savefig`` (``"png"``, ``"pdf"``, ``"svg"``, ...).
-
-    Raises
-    ------
-    ConfigError
-        If the suffix names no format matplotlib can write.
-    """
-    p = Path(path)
-    fmt = p.suffix.lstrip(".").lower()
-    supported = FigureCanvasAgg(Figure()).get_supported_filetypes()
-    if fmt not in supported:
-        raise ConfigError(
-            f"{p}: unknown image type {p.suffix!r} (use one of "
-            f"{', '.join('.' + k for k in sorted(supported))})"
-        )
-    return fmt
-
-
-def _new_axes(figsize: tuple[float, float] = (6.4, 4.8)) -> Axes:
-    fig = Figure(figsize=figsize)
-    FigureCanvasAgg(fig)
-    return fig.add_subplot()
+__all__ = [
+    'image_format', 'plot_raceline', 'plot_speed_profile', 'plot_track', 'save_figure', 'save_raceline_figure',
+]
 
 
 def _closed(xy: np.ndarray) -> np.ndarray:
     return np.vstack([xy, xy[:1]])
 
 
-def plot_track(track: Track, ax: Axes | None = None, centerline: bool = True) -> Axes:
+def plot_track(track: Track, ax: Axes | None = None, centerline: bool = True, *, pyplot: bool = False) -> Axes:
     """Draw the track: both boundaries, the centerline and the direction of travel.
 
     Parameters
@@ -91,6 +46,8 @@ def plot_track(track: Track, ax: Axes | None = None, centerline: bool = True) ->
     centerline
         Also draw the centerline (dashed) and an arrow from the start
         (``s = 0``) in the direction of travel.
+    pyplot
+        Make a new figure with pyplot rather than a standalone one.
 
     Returns
     -------
@@ -98,8 +55,7 @@ def plot_track(track: Track, ax: Axes | None = None, centerline: bool = True) ->
         The axes, with equal aspect, metres on both axes and the track name
         and length as title.
     """
-    if ax is None:
-        ax = _new_axes((7.0, 5.6))
+    ax = axes_for(ax, (7.0, 5.6), pyplot=pyplot)
     left, right = track.boundaries()
     for boundary in (left, right):
         b = _closed(boundary)
@@ -120,7 +76,9 @@ def plot_track(track: Track, ax: Axes | None = None, centerline: bool = True) ->
     return ax
 
 
-def plot_raceline(raceline: Raceline, track: Track | None = None, ax: Axes | None = None) -> Axes:
+def plot_raceline(
+    raceline: Raceline, track: Track | None = None, ax: Axes | None = None, *, pyplot: bool = False
+) -> Axes:
     """Draw the reference line coloured by its speed, on its track.
 
     Parameters
@@ -132,6 +90,8 @@ def plot_raceline(raceline: Raceline, track: Track | None = None, ax: Axes | Non
         (see :func:`plot_track`); ``None`` draws the line alone.
     ax
         Axes to draw onto; a new figure is made when ``None``.
+    pyplot
+        Make a new figure with pyplot rather than a standalone one.
 
     Returns
     -------
@@ -139,8 +99,7 @@ def plot_raceline(raceline: Raceline, track: Track | None = None, ax: Axes | Non
         The axes, with equal aspect, metres on both axes and a colourbar of
         the speed [m/s].
     """
-    if ax is None:
-        ax = _new_axes((7.0, 5.6))
+    ax = axes_for(ax, (7.0, 5.6), pyplot=pyplot)
     if track is not None:
         plot_track(track, ax)
     pts = _closed(np.column_stack([raceline.x, raceline.y]))
@@ -164,7 +123,7 @@ def plot_raceline(raceline: Raceline, track: Track | None = None, ax: Axes | Non
     return ax
 
 
-def plot_speed_profile(raceline: Raceline, ax: Axes | None = None) -> Axes:
+def plot_speed_profile(raceline: Raceline, ax: Axes | None = None, *, pyplot: bool = False) -> Axes:
     """Draw the velocity profile over arc length.
 
     Parameters
@@ -173,14 +132,15 @@ def plot_speed_profile(raceline: Raceline, ax: Axes | None = None) -> Axes:
         The line and its velocity profile.
     ax
         Axes to draw onto; a new figure is made when ``None``.
+    pyplot
+        Make a new figure with pyplot rather than a standalone one.
 
     Returns
     -------
     matplotlib.axes.Axes
         The axes: speed [m/s] over arc length [m], with the mean speed.
     """
-    if ax is None:
-        ax = _new_axes((7.0, 3.0))
+    ax = axes_for(ax, (7.0, 3.0), pyplot=pyplot)
     s = np.append(raceline.s, raceline.length)
     v = np.append(raceline.v, raceline.v[0])
     ax.plot(s, v, color="tab:blue", linewidth=1.4, label="speed")
@@ -218,8 +178,7 @@ def save_raceline_figure(
     ConfigError
         If the suffix names no image format matplotlib can write.
     """
-    fig = Figure(figsize=(7.5, 9.0), layout="constrained")
-    FigureCanvasAgg(fig)
+    fig = new_figure((7.5, 9.0))
     ax_map, ax_speed = fig.subplots(2, 1, height_ratios=[2.6, 1.0])
     plot_raceline(raceline, track, ax_map)
     plot_speed_profile(raceline, ax_speed)

@@ -15,15 +15,20 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from vpbo._format import fmt
+from vpbo._format import fmt, html_table
 from vpbo.bo import convergence_iteration
+from vpbo.tuning.log import theta_text
+from vpbo.viz.figure import axes_for
 from vpbo.viz.track import save_figure
 
 if TYPE_CHECKING:
     from vpbo.objective import ObjectiveResult
-    from vpbo.tuning import TuningResult
+    from vpbo.tuning.result import TuningResult
 
-__all__ = ["best_so_far", "plot_convergence", "plot_objective_terms", "save_convergence_figure"]
+__all__ = [
+    "best_so_far", "plot_convergence", "plot_objective_terms", "plot_result", "result_html",
+    "save_convergence_figure",
+]
 
 
 def best_so_far(J: np.ndarray, failed: np.ndarray) -> np.ndarray:
@@ -159,6 +164,67 @@ def plot_objective_terms(result: ObjectiveResult, ax: Axes | None = None, title:
     return ax
 
 
+def _title(result: TuningResult) -> str:
+    return f"{result.planner} on {result.track}, objective {result.objective}"
+
+
+def plot_result(result: TuningResult, ax: Axes | None = None, *, title: str | None = None) -> Axes:
+    """Draw the convergence of a tuning run (what :meth:`TuningResult.plot <vpbo.tuning.TuningResult.plot>` shows).
+
+    Parameters
+    ----------
+    result
+        The run.
+    ax
+        Axes to draw onto; a new pyplot figure when ``None``.
+    title
+        Axes title; by default planner, track and objective.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        Iteration (1-based) against ``J`` [s] (:func:`plot_convergence`).
+    """
+    text = _title(result) if title is None else title
+    return plot_convergence(result.J, result.failed, axes_for(ax, (7.0, 4.2), pyplot=True), text)
+
+
+def result_html(result: TuningResult, title: str) -> str:
+    """HTML summary table of a tuning run under ``title`` (the Jupyter view of a result or study).
+
+    Parameters
+    ----------
+    result
+        The run.
+    title
+        Caption of the table.
+
+    Returns
+    -------
+    str
+        An HTML fragment: evaluations and failures, the best ``J``, lap time
+        and θ, the convergence iteration, the median evaluation time and the
+        compile share.
+    """
+    s = result.summary()
+    fails = ", ".join(f"{k} {v}" for k, v in s["failures"].items())
+    counts = f"{s['evaluations']} ({s['successful']} successful" + (f"; failed: {fails})" if fails else ")")
+    rows: list[tuple[str, object]] = [("evaluations", counts)]
+    best = s["best"]
+    if best is not None:
+        rows += [
+            ("best J", f"{fmt(best['J'], 4, 's')} (iteration {best['iteration']})"),
+            ("best lap time", f"{fmt(best['lap_time'], 3, 's')} (mean of the timed laps)"),
+            ("best θ", theta_text(best["theta"])),
+            ("convergence iteration", s["convergence_iteration"]),
+        ]
+    rows += [
+        ("median evaluation", fmt(s["median_evaluation_time"], 2, "s")),
+        ("compile share", f"{100.0 * s['compile_share']:.2f} %"),
+    ]
+    return html_table(title, rows)
+
+
 def save_convergence_figure(result: TuningResult, path: str | os.PathLike[str], dpi: int = 120) -> None:
     """Write the convergence figure of a tuning run.
 
@@ -174,6 +240,5 @@ def save_convergence_figure(result: TuningResult, path: str | os.PathLike[str], 
     fig = Figure(figsize=(7.0, 4.2), layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
-    title = f"{result.planner} on {result.track}, objective {result.objective}"
-    plot_convergence(result.J, result.failed, ax, title)
+    plot_convergence(result.J, result.failed, ax, _title(result))
     save_figure(fig, path, dpi)

@@ -1,4 +1,4 @@
-"""Track generation: layouts from straights and turns, seeded random tracks."""
+"""Track generation (vpbo.track.generate): layouts from straights and turns, seeded random tracks."""
 
 from __future__ import annotations
 

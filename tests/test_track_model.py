@@ -1,4 +1,5 @@
-"""Track: loading, validation, widths, track-limit tests, built-in tracks, CLI."""
+"""Track (vpbo.track.model): widths, track-limit tests, built-in track designs, geometry validation."""
+
 
 from __future__ import annotations
 
@@ -7,30 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from vpbo.cli import _register, cli
-from vpbo.errors import TrackError
-from vpbo.track import Straight, Track, Turn, builtin_track_names, centerline_from_segments, load_track
-
-
-def circle_points(radius: float, n: int) -> np.ndarray:
-    th = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
-    return np.column_stack([radius * np.cos(th), radius * np.sin(th)])
-
-
-def yaml_track(
-    path: Path,
-    pts: np.ndarray | list,
-    extra: str = "",
-    wl: object = 1.0,
-    wr: object = 1.0,
-    name: str = "t",
-) -> Path:
-    lines = [f"name: {name}", f"width_left: {wl}", f"width_right: {wr}", "centerline:"]
-    lines += [f"  - [{float(x)!r}, {float(y)!r}]" for x, y in np.asarray(pts, dtype=float)]
-    path.write_text("\n".join(lines) + "\n" + extra, encoding="utf-8")
-    return path
+from helpers_track import circle_points, load_error, yaml_track
+from vpbo.track import Straight, Track, Turn, centerline_from_segments, load_track
 
 
 @pytest.fixture(scope="module")
@@ -85,37 +65,6 @@ def test_per_point_widths_interpolate(tmp_path: Path) -> None:
     np.testing.assert_allclose(t.w_right, 0.7)
 
 
-def test_yaml_and_csv_round_trip(tmp_path: Path) -> None:
-    t = load_track("four_corners")
-    t.to_yaml(tmp_path / "a.yaml")
-    t.to_csv(tmp_path / "a.csv")
-    for loaded in (Track.from_file(tmp_path / "a.yaml"), load_track(tmp_path / "a.csv")):
-        assert len(loaded.centerline.s) == len(t.centerline.s)
-        assert loaded.length == pytest.approx(t.length, abs=1e-5)
-        np.testing.assert_allclose(loaded.centerline.xy, t.centerline.xy, atol=1e-5)
-        np.testing.assert_allclose(loaded.w_left, t.w_left, atol=1e-6)
-    assert Track.from_yaml(tmp_path / "a.yaml").name == "four_corners"
-
-
-def test_csv_header_comments_whitespace(tmp_path: Path) -> None:
-    pts = circle_points(5.0, 24)
-    lines = ["# a comment", "x_m, y_m, w_tr_right_m, w_tr_left_m", ""]
-    lines += [f" {x:.6f} , {y:.6f},0.8 , 1.2  # point" for x, y in pts]
-    (tmp_path / "c.csv").write_text("\n".join(lines) + "\n")
-    t = Track.from_csv(tmp_path / "c.csv")
-    assert t.name == "c"
-    np.testing.assert_allclose(t.w_right, 0.8)
-    np.testing.assert_allclose(t.w_left, 1.2)
-
-
-def test_load_track_by_name_and_path(tmp_path: Path) -> None:
-    assert load_track("oval").source == "builtin:oval"
-    p = yaml_track(tmp_path / "x.yaml", circle_points(5.0, 16))
-    assert load_track(str(p)).source == str(p)
-    with pytest.raises(TrackError, match="four_corners, oval, technical"):
-        load_track("no_such_track")
-
-
 # --------------------------------------------------------------- built-ins
 def _peaks(track: Track, threshold: float) -> list[tuple[float, float]]:
     """(peak |curvature|, heading change) of each region where |kappa| > threshold."""
@@ -132,10 +81,6 @@ def _peaks(track: Track, threshold: float) -> list[tuple[float, float]]:
     for a, b in zip(edges[::2] + 1, edges[1::2] + 1, strict=True):
         regions.append((float(np.max(np.abs(k[a:b]))), float(np.sum(k[a:b]) * c.length / n)))
     return regions
-
-
-def test_builtin_names() -> None:
-    assert builtin_track_names() == ["four_corners", "oval", "technical"]
 
 
 def test_four_corners_design() -> None:
@@ -185,99 +130,24 @@ def test_technical_design() -> None:
     )
 
 
-# ---------------------------------------------------------- bad input files
-def _raises(path: Path, phrase: str) -> str:
-    with pytest.raises(TrackError) as info:
-        load_track(path)
-    msg = str(info.value)
-    assert path.name in msg
-    assert phrase in msg
-    return msg
-
-
-def test_bad_missing_file(tmp_path: Path) -> None:
-    with pytest.raises(TrackError, match="missing.yaml"):
-        Track.from_yaml(tmp_path / "missing.yaml")
-    with pytest.raises(TrackError, match="no such track file"):
-        load_track(tmp_path / "missing.yaml")
-
-
-def test_bad_unreadable_bytes(tmp_path: Path) -> None:
-    p = tmp_path / "bytes.yaml"
-    p.write_bytes(b"name: \xff\xfe\x00bad\n")
-    _raises(p, "cannot read")
-    q = tmp_path / "bytes.csv"
-    q.write_bytes(b"\xff\xfe1,2,3,4\n")
-    _raises(q, "cannot read")
-
-
-def test_bad_yaml_syntax(tmp_path: Path) -> None:
-    p = tmp_path / "syntax.yaml"
-    p.write_text("name: [unclosed\ncenterline: 3\n")
-    _raises(p, "not valid YAML")
-
-
-def test_bad_not_a_mapping(tmp_path: Path) -> None:
-    p = tmp_path / "list.yaml"
-    p.write_text("- 1\n- 2\n")
-    _raises(p, "expected a mapping")
-
-
-def test_bad_unknown_key(tmp_path: Path) -> None:
-    p = yaml_track(tmp_path / "unknown.yaml", circle_points(5, 16), extra="widht: 3\n")
-    _raises(p, "unknown key 'widht'")
-
-
-def test_bad_missing_field(tmp_path: Path) -> None:
-    p = tmp_path / "nowidth.yaml"
-    p.write_text("name: x\nwidth_left: 1\ncenterline: [[0, 0], [1, 0], [1, 1], [0, 1]]\n")
-    _raises(p, "missing required field 'width_right'")
-
-
 def test_bad_too_few_points(tmp_path: Path) -> None:
     p = yaml_track(tmp_path / "few.yaml", [[0, 0], [5, 0], [0, 5], [0, 0]])
-    _raises(p, "at least 4 distinct points")
-
-
-def test_bad_point_shape(tmp_path: Path) -> None:
-    p = tmp_path / "shape.yaml"
-    p.write_text("width_left: 1\nwidth_right: 1\ncenterline: [[0, 0], [5, 0, 1], [5, 5], [0, 5]]\n")
-    _raises(p, "point 1 must be [x, y]")
-
-
-def test_bad_non_finite(tmp_path: Path) -> None:
-    pts = circle_points(5, 16).tolist()
-    p = yaml_track(tmp_path / "nan.yaml", pts)
-    text = p.read_text().replace(repr(float(pts[3][0])), ".nan", 1)
-    p.write_text(text)
-    _raises(p, "non-finite")
-    q = yaml_track(tmp_path / "infw.yaml", pts, wl=".inf")
-    _raises(q, "non-finite")
+    load_error(p, "at least 4 distinct points")
 
 
 def test_bad_width_not_positive(tmp_path: Path) -> None:
     p = yaml_track(tmp_path / "zero.yaml", circle_points(5, 16), wr=0)
-    _raises(p, "width_right must be > 0")
+    load_error(p, "width_right must be > 0")
     q = tmp_path / "neg.csv"
     q.write_text("".join(f"{x},{y},1.0,-0.5\n" for x, y in circle_points(5, 16)))
-    _raises(q, "width_left must be > 0")
-
-
-def test_bad_width_list_length(tmp_path: Path) -> None:
-    p = yaml_track(tmp_path / "wlen.yaml", circle_points(5, 16), wl=[1.0] * 15)
-    _raises(p, "width_left has 15 values but the centerline has 16 points")
-
-
-def test_bad_open_centerline(tmp_path: Path) -> None:
-    p = yaml_track(tmp_path / "open.yaml", circle_points(5, 16), extra="closed: false\n")
-    _raises(p, "open centerline")
+    load_error(q, "width_left must be > 0")
 
 
 def test_bad_self_intersecting_centerline(tmp_path: Path) -> None:
     th = np.linspace(0.0, 2.0 * math.pi, 101, endpoint=False) + 0.01
     eight = np.column_stack([10.0 * np.sin(th), 5.0 * np.sin(2.0 * th)])
     p = yaml_track(tmp_path / "eight.yaml", eight, wl=0.5, wr=0.5)
-    _raises(p, "centerline is self-intersecting")
+    load_error(p, "centerline is self-intersecting")
 
 
 def test_bad_self_intersecting_boundary(tmp_path: Path) -> None:
@@ -287,45 +157,11 @@ def test_bad_self_intersecting_boundary(tmp_path: Path) -> None:
     segs = [Straight(4.0), Turn(-a, 2.0, 0.0), Turn(math.pi + 2 * a, 3.0, 0.0), Turn(-a, 2.0, 0.0)]
     pts = centerline_from_segments(segs * 2, spacing=0.5)
     p = yaml_track(tmp_path / "dogbone.yaml", pts, wl=0.9, wr=0.9)
-    _raises(p, "left boundary is self-intersecting")
+    load_error(p, "left boundary is self-intersecting")
 
 
 def test_bad_boundary_folds_over(tmp_path: Path) -> None:
     # CCW circle of radius 2 m: the left side is inside; 2.2 m does not fit.
     p = yaml_track(tmp_path / "fold.yaml", circle_points(2.0, 40), wl=2.2, wr=0.5)
-    msg = _raises(p, "left boundary folds over")
+    msg = load_error(p, "left boundary folds over")
     assert "width 2.200 m >= corner radius 1.99" in msg
-
-
-def test_bad_csv_columns(tmp_path: Path) -> None:
-    p = tmp_path / "cols.csv"
-    p.write_text("x,y,w_right,w_left\n0,0,1,1\n1,0,1\n")
-    _raises(p, "line 3: expected 4 comma-separated values")
-
-
-def test_bad_suffix(tmp_path: Path) -> None:
-    p = tmp_path / "track.txt"
-    p.write_text("0,0,1,1\n")
-    _raises(p, "unknown track file type")
-
-
-def test_cli_bad_track_one_line_exit_2(tmp_path: Path) -> None:
-    _register()
-    p = yaml_track(tmp_path / "cli_bad.yaml", circle_points(5, 16), extra="bogus: 1\n")
-    result = CliRunner().invoke(cli, ["tracks", "info", str(p)])
-    assert result.exit_code == 2
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1
-    assert (
-        lines[0].startswith("vpbo: error: ") and "cli_bad.yaml" in lines[0] and "bogus" in lines[0]
-    )
-
-
-def test_cli_lists_builtins() -> None:
-    _register()
-    for args in (["tracks"], ["tracks", "list"]):
-        result = CliRunner().invoke(cli, args)
-        assert result.exit_code == 0, result.output
-        for name in ("four_corners", "oval", "technical"):
-            assert name in result.stdout
-        assert f"{load_track('four_corners').length:.2f}" in result.stdout

@@ -1,0 +1,159 @@
+"""Settings of the Bayesian optimizer (:class:`OptimizerConfig`) and their allowed values."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from vpbo._config import from_mapping
+from vpbo.errors import ConfigError
+
+__all__ = ["FAILURE_HANDLING", "LIARS", "PENDING_STRATEGIES", "OptimizerConfig"]
+
+FAILURE_HANDLING: tuple[str, ...] = ("clip", "raw")
+"""Allowed values of :attr:`OptimizerConfig.failure_handling`."""
+
+PENDING_STRATEGIES: tuple[str, ...] = ("constant_liar", "kriging_believer")
+"""Allowed values of :attr:`OptimizerConfig.pending_strategy`."""
+
+LIARS: tuple[str, ...] = ("min", "mean", "max")
+"""Allowed values of :attr:`OptimizerConfig.liar`."""
+
+
+@dataclass(frozen=True)
+class OptimizerConfig:
+    """Settings of :class:`BayesianOptimizer`.
+
+    Attributes
+    ----------
+    n_initial
+        Size of the scrambled Sobol initial design (after ``initial_points``).
+    seed
+        Seed of every random choice (design, GP restarts, candidates).
+    n_candidates
+        Quasi-random candidates scored per proposal; as many again are drawn
+        around the best observations.
+    n_restarts_optimizer
+        Random restarts of the GP hyperparameter fit.
+    n_refine
+        L-BFGS-B refinements of the acquisition, from the best candidates.
+    failure_handling
+        ``"clip"`` fits failed evaluations at the worst successful value,
+        ``"raw"`` at the value told.
+    pending_strategy
+        ``"constant_liar"`` or ``"kriging_believer"`` for pending points.
+    liar
+        Constant-liar value: ``"min"``, ``"mean"`` or ``"max"`` of the fitted
+        values.
+    xi
+        Expected-improvement jitter in units of the objective: the
+        improvement is counted from ``best - xi``.
+    initial_points
+        Known parameter vectors evaluated first, each of length ``d``.
+    length_scale_bounds
+        Bounds of the Matern length scales on the unit cube.
+    noise_bounds
+        Bounds of the white-noise variance relative to the standardised
+        output variance.
+    amplitude_bounds
+        Bounds of the constant kernel (signal variance, standardised).
+    blas_threads
+        BLAS threads used while fitting and proposing (``0`` leaves the
+        process setting alone). The matrices are small, and one thread
+        avoids the large slow-downs of threaded BLAS on a busy machine; the
+        thread count also changes round-off, so keep it fixed for runs that
+        must reproduce each other.
+    length_scale_prior
+        ``(shape, rate)`` of a Gamma prior on every length scale (unit-cube
+        coordinates; mode ``(shape - 1) / rate``), making the fit a MAP
+        estimate; ``None`` for plain maximum likelihood. The default
+        ``(3, 6)`` (mode 1/3) stops early fits from declaring a dimension
+        irrelevant (length scale at its upper bound), after which expected
+        improvement would park that coordinate on a bound.
+
+    Notes
+    -----
+    With ``failure_handling="clip"`` and fewer than two successful
+    evaluations, the fit uses the values as told. While fewer than two
+    distinct fitted values exist, proposals continue the Sobol sequence.
+    """
+
+    n_initial: int = 10
+    seed: int = 0
+    n_candidates: int = 2000
+    n_restarts_optimizer: int = 3
+    n_refine: int = 5
+    failure_handling: str = "clip"
+    pending_strategy: str = "constant_liar"
+    liar: str = "min"
+    xi: float = 0.0
+    initial_points: tuple[tuple[float, ...], ...] = ()
+    length_scale_bounds: tuple[float, float] = (1e-2, 1e2)
+    noise_bounds: tuple[float, float] = (1e-6, 1e-1)
+    amplitude_bounds: tuple[float, float] = (1e-2, 1e2)
+    blas_threads: int = 1
+    length_scale_prior: tuple[float, float] | None = (3.0, 6.0)
+
+    def __post_init__(self) -> None:
+        for name, minimum in (
+            ("n_initial", 0), ("n_candidates", 1), ("n_restarts_optimizer", 0), ("n_refine", 0),
+            ("blas_threads", 0),
+        ):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+                raise ConfigError(
+                    f"optimizer {name} must be an integer >= {minimum}, got {value!r}"
+                )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"optimizer seed must be a non-negative integer, got {self.seed!r}")
+        if self.failure_handling not in FAILURE_HANDLING:
+            raise ConfigError(
+                f"optimizer failure_handling must be one of {', '.join(FAILURE_HANDLING)}, "
+                f"got {self.failure_handling!r}"
+            )
+        if self.pending_strategy not in PENDING_STRATEGIES:
+            raise ConfigError(
+                f"optimizer pending_strategy must be one of {', '.join(PENDING_STRATEGIES)}, "
+                f"got {self.pending_strategy!r}"
+            )
+        if self.liar not in LIARS:
+            raise ConfigError(
+                f"optimizer liar must be one of {', '.join(LIARS)}, got {self.liar!r}"
+            )
+        if not math.isfinite(self.xi) or self.xi < 0.0:
+            raise ConfigError(f"optimizer xi must be finite and >= 0, got {self.xi!r}")
+        pts = tuple(tuple(float(v) for v in p) for p in self.initial_points)
+        for p in pts:
+            if not all(math.isfinite(v) for v in p):
+                raise ConfigError(f"optimizer initial_points: non-finite value in {p}")
+        object.__setattr__(self, "initial_points", pts)
+        for name in ("length_scale_bounds", "noise_bounds", "amplitude_bounds"):
+            lo, hi = (float(v) for v in getattr(self, name))
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
+                raise ConfigError(f"optimizer {name} must satisfy 0 < low < high, got {(lo, hi)}")
+            object.__setattr__(self, name, (lo, hi))
+        if self.length_scale_prior is not None:
+            shape, rate = (float(v) for v in self.length_scale_prior)
+            if not (math.isfinite(shape) and math.isfinite(rate) and shape >= 1.0 and rate > 0.0):
+                raise ConfigError(
+                    "optimizer length_scale_prior must be (shape >= 1, rate > 0), "
+                    f"got {self.length_scale_prior!r}"
+                )
+            object.__setattr__(self, "length_scale_prior", (shape, rate))
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Plain mapping accepted by :meth:`from_mapping` (JSON/YAML-ready)."""
+        data = asdict(self)
+        data["initial_points"] = [list(p) for p in self.initial_points]
+        data["length_scale_bounds"] = list(self.length_scale_bounds)
+        data["noise_bounds"] = list(self.noise_bounds)
+        data["amplitude_bounds"] = list(self.amplitude_bounds)
+        prior = self.length_scale_prior
+        data["length_scale_prior"] = None if prior is None else list(prior)
+        return data
+
+    @classmethod
+    def from_mapping(cls, data: Any, source: str = "optimizer") -> OptimizerConfig:
+        """Strictly build settings from a mapping (unknown keys are an error)."""
+        return from_mapping(cls, data, source)

@@ -1,0 +1,162 @@
+"""The tuning problem: the paper's θ search space and the θ ↔ x mapping.
+
+:func:`paper_space` is the paper's nine-dimensional θ with its bounds;
+:class:`TuningProblem` resolves :class:`~vpbo.tuning.settings.TuningSettings`
+on a set-up (search space, fixed parameters, objective scaled to the track,
+closed-loop settings) and maps a point ``x`` of the space to the planner's θ
+and back.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vpbo.bo import Dimension, Space
+from vpbo.control import OCP_PLANNERS
+from vpbo.errors import ConfigError, ParamsError
+from vpbo.objective import ObjectiveConfig
+from vpbo.planner import Theta, horizon_from_fraction
+from vpbo.planner.theta import THETA_LOWER, THETA_NAMES, THETA_UPPER, check_theta_range
+from vpbo.race import RaceConfig, RaceSetup
+from vpbo.sim import SimConfig
+
+if TYPE_CHECKING:
+    from vpbo.tuning.settings import LapSettings, TuningSettings
+
+__all__ = ["TuningProblem", "paper_space"]
+
+
+def paper_space() -> Space:
+    """The paper's nine-dimensional θ search space with its bounds.
+
+    The first dimension ``N_p`` is the continuous horizon multiplier in
+    ``[0.1, 1]`` (the planner uses ``floor(N_p * D_ref)`` stages).
+
+    Returns
+    -------
+    Space
+        Nine continuous dimensions named :data:`~vpbo.planner.theta.THETA_NAMES`,
+        bounded by :data:`~vpbo.planner.theta.THETA_LOWER` and
+        :data:`~vpbo.planner.theta.THETA_UPPER`.
+    """
+    return Space(
+        tuple(Dimension(n, lo, hi) for n, lo, hi in zip(THETA_NAMES, THETA_LOWER, THETA_UPPER, strict=True))
+    )
+
+
+@dataclass(frozen=True)
+class TuningProblem:
+    """A tuning problem resolved against a set-up: what one evaluation needs.
+
+    Attributes
+    ----------
+    setup
+        Track, reference line, limits and planner spec.
+    space
+        The search space.
+    fixed
+        Parameters not searched, ``(name, value)`` pairs.
+    objective
+        The objective, scaled to the track.
+    race
+        Closed-loop settings, with ``laps = warmup + timed``.
+    laps
+        Lap counts and the combination rule.
+    simulator
+        Plant settings.
+    compile
+        Use compiled stage functions.
+    plants
+        Further plants each evaluation races (see :attr:`TuningSettings.plants`).
+    """
+
+    setup: RaceSetup
+    space: Space
+    fixed: tuple[tuple[str, float], ...]
+    objective: ObjectiveConfig
+    race: RaceConfig
+    laps: LapSettings
+    simulator: SimConfig
+    compile: bool = True
+    plants: tuple[SimConfig, ...] = ()
+
+    @classmethod
+    def from_settings(cls, setup: RaceSetup, settings: TuningSettings) -> TuningProblem:
+        """Resolve ``settings`` on ``setup``.
+
+        Raises
+        ------
+        ConfigError
+            The planner is not tunable, or the space reaches values a params
+            file would reject.
+        """
+        if setup.controller not in OCP_PLANNERS:
+            raise ConfigError(
+                f"only the planners {' and '.join(OCP_PLANNERS)} can be tuned, not {setup.controller!r}"
+            )
+        d_ref = setup.reference_length
+        space = settings.space.space(setup.controller, d_ref)
+        fixed = tuple(sorted(settings.space.fixed_for(setup.controller).items()))
+        limit = setup.limits.lap_time
+        objective = settings.objective_config(limit, d_ref)
+        race = settings.race.race_config(settings.laps.warmup + settings.laps.timed, setup.spec.control_period, limit)
+        problem = cls(setup, space, fixed, objective, race, settings.laps, settings.simulator, settings.compile,
+                      settings.plants)
+        problem._check_corners()
+        return problem
+
+    def _check_corners(self) -> None:
+        for corner, label in ((self.space.bounds[:, 0], "lower"), (self.space.bounds[:, 1], "upper")):
+            try:
+                theta = self.theta(corner)
+                check_theta_range(theta, "space")
+            except ParamsError as exc:
+                raise ConfigError(f"space: its {label} bounds give an invalid θ ({exc})") from None
+
+    def theta(self, x: np.ndarray | Sequence[float]) -> Theta:
+        """The planner's θ at a point ``x`` of the space, shape ``(d,)``.
+
+        An integer ``N_p`` dimension is the horizon in stages; a continuous one
+        is the paper's fraction θ₁ (``N_p = floor(θ₁ · D_ref)``).
+        """
+        values: dict[str, object] = dict(self.fixed)
+        for dim, v in zip(self.space.dims, np.asarray(x, dtype=float)):
+            values[dim.name] = float(v)
+        if "N_p" in values:
+            n_p = float(values["N_p"])  # type: ignore[arg-type]
+            np_dim = next((d for d in self.space.dims if d.name == "N_p"), None)
+            if np_dim is not None and not np_dim.integer:
+                values["N_p"] = horizon_from_fraction(n_p, self.setup.reference_length)
+            else:
+                values["N_p"] = int(round(n_p))
+        defaults = Theta()
+        for name in THETA_NAMES:
+            values.setdefault(name, getattr(defaults, name))
+        return Theta.from_dict(values, "θ")
+
+    def point(self, theta: Theta) -> np.ndarray:
+        """The point of the space nearest to ``theta``, shape ``(d,)``: values
+        clipped to the bounds, integer dimensions rounded onto their grid."""
+        out = []
+        for dim in self.space.dims:
+            v = float(getattr(theta, dim.name))
+            if dim.name == "N_p" and not dim.integer:
+                v = (theta.N_p + 0.5) / self.setup.reference_length
+            v = min(max(v, dim.low), dim.high)
+            if dim.integer:
+                v = dim.low + dim.step * round((v - dim.low) / dim.step)
+                v = min(max(v, dim.low), dim.high)
+            out.append(v)
+        return np.array(out, dtype=float)
+
+    def x_by_name(self, x: np.ndarray | Sequence[float]) -> dict[str, float]:
+        """A point ``x`` of the space, shape ``(d,)``, as ``{dimension name: value}``: the
+        coordinates unchanged, integer dimensions rounded to ``int``."""
+        out: dict[str, float] = {}
+        for dim, v in zip(self.space.dims, np.asarray(x, dtype=float)):
+            out[dim.name] = int(round(v)) if dim.integer else float(v)
+        return out
