@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
             "cpus": os.cpu_count(),
             "load_avg_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
         },
-        "config": OptimizerConfig().to_mapping(),
+        "config": OptimizerConfig().to_dict(),
     }
 
     out["overhead_9d"] = {str(n): overhead(n, repeats) for n in (50, 100, 200)}

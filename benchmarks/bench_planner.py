@@ -50,7 +50,7 @@ def main() -> None:
         base = default_params("vpmpcc").theta
         results = []
         for n in args.horizons:
-            theta = type(base)(**{**base.as_dict(), "N_p": n})
+            theta = type(base)(**{**base.to_dict(), "N_p": n})
             planner = make_controller(setup, theta, funcs=funcs)
             captured: list[tuple] = []
             solver = planner._solver

@@ -20,7 +20,7 @@ def test_optimizer_config_validation() -> None:
     with pytest.raises(ConfigError, match="length_scale_bounds"):
         OptimizerConfig(length_scale_bounds=(1.0, 0.5))
     with pytest.raises(ConfigError, match="unknown key 'seeds'"):
-        OptimizerConfig.from_mapping({"seeds": 3})
-    cfg = OptimizerConfig.from_mapping({"seed": 3, "initial_points": [[0.5, 2.0]]})
+        OptimizerConfig.from_dict({"seeds": 3})
+    cfg = OptimizerConfig.from_dict({"seed": 3, "initial_points": [[0.5, 2.0]]})
     assert cfg.seed == 3 and cfg.initial_points == ((0.5, 2.0),)
-    assert OptimizerConfig.from_mapping(json.loads(json.dumps(cfg.to_mapping()))) == cfg
+    assert OptimizerConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg

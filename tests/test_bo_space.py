@@ -81,18 +81,18 @@ def test_validate_names_the_dimension() -> None:
 def test_space_from_mapping_is_strict() -> None:
     data = {"dims": [{"name": "a", "low": 0, "high": 1}, {"name": "n", "low": 2, "high": 8,
                                                           "integer": True, "step": 2}]}
-    space = Space.from_mapping(data)
+    space = Space.from_dict(data)
     assert space.names == ("a", "n") and space.dims[1].integer
-    assert Space.from_mapping(space.to_mapping()) == space
+    assert Space.from_dict(space.to_dict()) == space
     with pytest.raises(ConfigError, match="unknown key 'lo'"):
-        Space.from_mapping({"dims": [{"name": "a", "low": 0, "high": 1, "lo": 3}]})
+        Space.from_dict({"dims": [{"name": "a", "low": 0, "high": 1, "lo": 3}]})
     with pytest.raises(ConfigError, match="missing key 'high'"):
-        Space.from_mapping({"dims": [{"name": "a", "low": 0}]})
+        Space.from_dict({"dims": [{"name": "a", "low": 0}]})
     with pytest.raises(ConfigError, match="below high"):
-        Space.from_mapping({"dims": [{"name": "a", "low": 1, "high": 1}]})
+        Space.from_dict({"dims": [{"name": "a", "low": 1, "high": 1}]})
     with pytest.raises(ConfigError, match="duplicate"):
         Space((Dimension("a", 0, 1), Dimension("a", 0, 2)))
     with pytest.raises(ConfigError, match="unknown key"):
-        Space.from_mapping({"dimensions": []})
+        Space.from_dict({"dimensions": []})
     with pytest.raises(ConfigError, match="log"):
         Dimension("a", 0.0, 1.0, log=True)

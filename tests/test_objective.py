@@ -197,8 +197,8 @@ def test_bad_config(overrides: dict, match: str) -> None:
 
 
 def test_config_from_mapping() -> None:
-    cfg = ObjectiveConfig.from_mapping({"kind": "baseline", "alpha": 4, "lambdas": [1, 2, 3, -4]})
+    cfg = ObjectiveConfig.from_dict({"kind": "baseline", "alpha": 4, "lambdas": [1, 2, 3, -4]})
     assert cfg.kind == "baseline" and cfg.alpha == 4.0 and cfg.lambdas == (1.0, 2.0, 3.0, -4.0)
-    assert ObjectiveConfig.from_mapping(cfg.to_mapping()) == cfg
+    assert ObjectiveConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ConfigError, match="unknown key 'lambda'"):
-        ObjectiveConfig.from_mapping({"lambda": [1, 2, 3, -4]})
+        ObjectiveConfig.from_dict({"lambda": [1, 2, 3, -4]})

@@ -184,9 +184,9 @@ def test_theta_validation() -> None:
     with pytest.raises(ParamsError, match="xi"):
         Theta(xi=1.5)
     with pytest.raises(ParamsError, match="unknown parameter"):
-        Theta.from_dict({**Theta().as_dict(), "foo": 1})
+        Theta.from_dict({**Theta().to_dict(), "foo": 1})
     with pytest.raises(ParamsError, match="missing parameter"):
-        Theta.from_dict({k: v for k, v in Theta().as_dict().items() if k != "gamma"})
+        Theta.from_dict({k: v for k, v in Theta().to_dict().items() if k != "gamma"})
 
 
 def test_closed_loop_oval_two_laps_clean(oval_setup) -> None:

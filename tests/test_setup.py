@@ -43,12 +43,12 @@ def test_as_printed_drops_the_friction_limit_and_every_addition(oval, controller
 
 
 def test_as_printed_in_tuning_settings_round_trips_and_is_validated() -> None:
-    s = TuningSettings.from_mapping({"setup": {"as_printed": True}})
+    s = TuningSettings.from_dict({"setup": {"as_printed": True}})
     assert s.setup.as_printed and not s.setup.friction_aware
-    again = TuningSettings.from_mapping(json.loads(json.dumps(s.to_mapping())))
+    again = TuningSettings.from_dict(json.loads(json.dumps(s.to_dict())))
     assert again.setup == s.setup
     with pytest.raises(ConfigError, match="setup: as_printed: expected true or false"):
-        TuningSettings.from_mapping({"setup": {"as_printed": "yes"}})
+        TuningSettings.from_dict({"setup": {"as_printed": "yes"}})
 
 
 def test_cli_race_as_printed_labels_the_table(tmp_path) -> None:

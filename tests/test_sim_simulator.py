@@ -218,11 +218,11 @@ def test_sim_config_validation() -> None:
         from_mapping(SimConfig, {"dtt": 0.01}, "sim.yaml")
     cfg = from_mapping(SimConfig, {"latency": 0.02, "mu_scale": 0.8}, "sim.yaml")
     assert cfg.latency == 0.02 and cfg.mu_scale == 0.8
-    assert SimConfig.from_mapping({"latency": 0.02, "mu_scale": 0.8}, "sim.yaml") == cfg
+    assert SimConfig.from_dict({"latency": 0.02, "mu_scale": 0.8}, "sim.yaml") == cfg
     with pytest.raises(ConfigError, match=r"^sim.yaml: dt: must be positive"):
-        SimConfig.from_mapping({"dt": -0.01}, "sim.yaml")
+        SimConfig.from_dict({"dt": -0.01}, "sim.yaml")
     with pytest.raises(ConfigError, match=r"^sim.yaml: seed: expected an integer"):
-        SimConfig.from_mapping({"seed": 1.5}, "sim.yaml")
+        SimConfig.from_dict({"seed": 1.5}, "sim.yaml")
 
 
 def test_observation_noise_is_seeded() -> None:

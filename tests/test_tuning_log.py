@@ -89,7 +89,7 @@ def test_record_from_outcome_keeps_the_log_format():
     assert list(data) == LEGACY_KEYS
     assert data["lap_time"] == pytest.approx(9.1) and data["lap_times"] == [9.5, 9.0, 9.2]
     assert data["terms"] == {"L": 9.2, "B": None} and data["laps"][1]["terms"]["B"] is None
-    again = EvaluationRecord.from_mapping(data, "test")
+    again = EvaluationRecord.from_dict(data, "test")
     assert again.to_json() == line
     failed = EvaluationOutcome(J=20.0, failed=True, status="failed", reason="spin", failed_lap=1, laps=laps[:2])
     rec = EvaluationRecord.from_outcome(failed, iteration=2, asked=2, x={}, theta={}, seed=0, settings_hash="abc",

@@ -34,7 +34,7 @@ def test_no_candidate_raced_keeps_the_lowest_J(setup, tmp_path):
     before = (tmp_path / BEST_NAME).read_text()
     validation = validate_candidates(result, setup, 0, 3)
     assert validation.record == result.best and not validation.validated and validation.candidates == ()
-    assert theta_of(validation.record).as_dict() == result.best.theta
+    assert theta_of(validation.record).to_dict() == result.best.theta
     path = write_validation(tmp_path, result, validation)
     assert path == tmp_path / VALIDATION_NAME
     data = json.loads(path.read_text())

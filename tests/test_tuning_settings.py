@@ -47,7 +47,7 @@ def test_objective_is_scaled_to_the_track(setup):
     assert prob.objective == dataclasses.replace(scaled, J_fail=2.0 * scaled.J_fail)
     assert prob.objective.t_lb == pytest.approx(1.108 * t_limit)
     assert prob.objective.J_fail == pytest.approx(2.0 * 1.108 * t_limit)
-    given = TuningProblem.from_settings(setup, TuningSettings.from_mapping({"objective": {"J_fail": 30.0}}))
+    given = TuningProblem.from_settings(setup, TuningSettings.from_dict({"objective": {"J_fail": 30.0}}))
     assert given.objective.J_fail == 30.0
     assert prob.race.laps == 3
     assert prob.race.lap_timeout == pytest.approx(3.0 * t_limit)
@@ -60,7 +60,7 @@ def test_mpcc_space_fixes_unused_weights_and_fraction_horizon_follows_the_paper(
     theta = prob.theta(prob.space.bounds[:, 0])
     assert theta.q_v == 0.0 and theta.q_dvp == 1.0
     data = {"space": {"dims": [{"name": "N_p", "low": 0.1, "high": 0.5}], "fixed": {}}}
-    prob = TuningProblem.from_settings(mpcc, TuningSettings.from_mapping(data))
+    prob = TuningProblem.from_settings(mpcc, TuningSettings.from_dict(data))
     assert prob.space.ndim == 9 and not prob.space.dims[0].integer
     assert prob.theta([0.2, 3, 6, 3.9, 1, 19, 28, 15.7, 0.3]).N_p == math.floor(0.2 * mpcc.reference_length)
 
@@ -84,7 +84,7 @@ def test_settings_round_trip_and_yaml(tmp_path):
     assert s.objective_kind == "baseline" and s.optimizer.seed == 7 and s.laps.timed == 3
     assert s.space.dims[0].log and s.simulator.mu_scale == 0.95
     assert not s.setup.friction_aware and s.setup.rvp_friction == 0.8 and s.setup.lateral_limit == 0.85
-    again = TuningSettings.from_mapping(json.loads(json.dumps(s.to_mapping())))
+    again = TuningSettings.from_dict(json.loads(json.dumps(s.to_dict())))
     assert again == s
     assert s.with_options(objective="ofr", seed=1, n_initial=2).optimizer.n_initial == 2
 
@@ -113,15 +113,15 @@ def test_config_errors_name_file_and_key(tmp_path, text, key):
 
 
 def test_space_beyond_the_params_file_range_is_refused(setup):
-    bad = TuningSettings(space=SpaceSettings.from_mapping({"dims": [{"name": "gamma", "low": 1, "high": 40}]}))
+    bad = TuningSettings(space=SpaceSettings.from_dict({"dims": [{"name": "gamma", "low": 1, "high": 40}]}))
     with pytest.raises(ConfigError, match="gamma"):
         TuningProblem.from_settings(setup, bad)
 
 
 def test_plants_section_round_trip_and_errors(tmp_path):
-    s = TuningSettings.from_mapping({"plants": [{"mu_scale": 0.9}, {"latency": 0.05}]})
+    s = TuningSettings.from_dict({"plants": [{"mu_scale": 0.9}, {"latency": 0.05}]})
     assert [p.mu_scale for p in s.plants] == [0.9, 1.0] and s.plants[1].latency == 0.05
-    assert TuningSettings.from_mapping(json.loads(json.dumps(s.to_mapping()))) == s
+    assert TuningSettings.from_dict(json.loads(json.dumps(s.to_dict()))) == s
     path = tmp_path / "tune.yaml"
     path.write_text("plants: {mu_scale: 0.9}\n")
     with pytest.raises(ConfigError, match="plants: expected a list"):

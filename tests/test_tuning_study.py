@@ -153,7 +153,7 @@ def test_convergence_plot():
 
 
 def test_study_refuses_a_setup_built_with_other_options(setup, tmp_path):
-    settings = TuningSettings.from_mapping({"setup": {"friction_aware": False}})
+    settings = TuningSettings.from_dict({"setup": {"friction_aware": False}})
     with pytest.raises(ConfigError, match="options=settings.setup"):
         TuningStudy(setup, settings, tmp_path / "o")
     assert not (tmp_path / "o").exists()

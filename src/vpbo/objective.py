@@ -242,12 +242,12 @@ class ObjectiveConfig:
         return cls(**values)
 
     @classmethod
-    def from_mapping(cls, data: Any, source: str = "objective") -> ObjectiveConfig:
+    def from_dict(cls, data: Any, source: str = "objective") -> ObjectiveConfig:
         """Strictly build settings from a mapping (unknown keys are an error)."""
         return from_mapping(cls, data, source)
 
-    def to_mapping(self) -> dict[str, Any]:
-        """Plain mapping accepted by :meth:`from_mapping`."""
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping accepted by :meth:`from_dict`."""
         return {
             "kind": self.kind,
             "lambdas": list(self.lambdas),

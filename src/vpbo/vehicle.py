@@ -299,7 +299,7 @@ class VehicleParams:
         )
 
     @classmethod
-    def from_mapping(
+    def from_dict(
         cls, data: Any, source: str = "vehicle", base: VehicleParams | None = None
     ) -> VehicleParams:
         """Parameters from a mapping of overrides on ``base`` (default: F1TENTH).
@@ -336,7 +336,7 @@ class VehicleParams:
             out-of-range values, naming the file and key.
         """
         data = read_yaml(path)
-        return cls.from_mapping(data, str(path), base=cls.preset(preset))
+        return cls.from_dict(data, str(path), base=cls.preset(preset))
 
     @classmethod
     def load(cls, name_or_path: str | os.PathLike[str]) -> VehicleParams:

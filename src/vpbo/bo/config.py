@@ -142,8 +142,8 @@ class OptimizerConfig:
                 )
             object.__setattr__(self, "length_scale_prior", (shape, rate))
 
-    def to_mapping(self) -> dict[str, Any]:
-        """Plain mapping accepted by :meth:`from_mapping` (JSON/YAML-ready)."""
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping accepted by :meth:`from_dict` (JSON/YAML-ready)."""
         data = asdict(self)
         data["initial_points"] = [list(p) for p in self.initial_points]
         data["length_scale_bounds"] = list(self.length_scale_bounds)
@@ -154,6 +154,6 @@ class OptimizerConfig:
         return data
 
     @classmethod
-    def from_mapping(cls, data: Any, source: str = "optimizer") -> OptimizerConfig:
+    def from_dict(cls, data: Any, source: str = "optimizer") -> OptimizerConfig:
         """Strictly build settings from a mapping (unknown keys are an error)."""
         return from_mapping(cls, data, source)

@@ -308,8 +308,8 @@ class BayesianOptimizer:
         """JSON-ready record of the space, settings, observations and pending
         points; :meth:`from_state_dict` restores it."""
         return {
-            "space": self.space.to_mapping(),
-            "config": self.config.to_mapping(),
+            "space": self.space.to_dict(),
+            "config": self.config.to_dict(),
             "X": [[float(v) for v in x] for x in self._X],
             "y": [float(v) for v in self._y],
             "failed": [bool(v) for v in self._failed],
@@ -320,8 +320,8 @@ class BayesianOptimizer:
     def from_state_dict(cls, state: Mapping[str, Any]) -> BayesianOptimizer:
         """Rebuild an optimizer from :meth:`state_dict` output."""
         try:
-            space = Space.from_mapping(state["space"], "state: space")
-            config = OptimizerConfig.from_mapping(state["config"], "state: config")
+            space = Space.from_dict(state["space"], "state: space")
+            config = OptimizerConfig.from_dict(state["config"], "state: config")
             X, y, failed = state["X"], state["y"], state["failed"]
             pending = state.get("pending", [])
         except KeyError as exc:

@@ -284,12 +284,12 @@ class Space:
             raise ConfigError(f"no dimension named {dim.name!r} (have {', '.join(self.names)})")
         return Space(tuple(dim if d.name == dim.name else d for d in self.dims))
 
-    def to_mapping(self) -> dict[str, Any]:
-        """Plain mapping accepted by :meth:`from_mapping` (JSON/YAML-ready)."""
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping accepted by :meth:`from_dict` (JSON/YAML-ready)."""
         return {"dims": [asdict(d) for d in self.dims]}
 
     @classmethod
-    def from_mapping(cls, data: Any, source: str = "space") -> Space:
+    def from_dict(cls, data: Any, source: str = "space") -> Space:
         """Build a space from ``{"dims": [{"name", "low", "high", ...}, ...]}``.
 
         Unknown keys, missing fields and invalid bounds raise

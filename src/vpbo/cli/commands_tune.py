@@ -140,7 +140,7 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     if from_config is not None:
         settings = from_config
     elif stored is not None and isinstance(stored.get("settings"), dict):
-        settings = TuningSettings.from_mapping(stored["settings"], f"{out}/settings.json")
+        settings = TuningSettings.from_dict(stored["settings"], f"{out}/settings.json")
     else:
         settings = TuningSettings()
     settings = settings.with_options(objective=objective, seed=seed, n_initial=initial)

@@ -88,7 +88,7 @@ class Theta:
         if not 0.0 < self.xi <= 1.0:
             raise ParamsError(f"xi must be in (0, 1], got {self.xi}")
 
-    def as_dict(self) -> dict[str, float]:
+    def to_dict(self) -> dict[str, float]:
         """θ by name (``N_p`` as an int)."""
         return {name: getattr(self, name) for name in THETA_NAMES}
 
@@ -181,7 +181,7 @@ class ParamsFile:
 
     def to_json(self) -> str:
         """The file's text."""
-        body = {"planner": self.planner, "theta": self.theta.as_dict(), "track": self.track,
+        body = {"planner": self.planner, "theta": self.theta.to_dict(), "track": self.track,
                 "info": self.info}
         return json.dumps(body, indent=2, allow_nan=False) + "\n"
 
@@ -190,7 +190,7 @@ class ParamsFile:
         atomic_write_text(path, self.to_json())
 
     @classmethod
-    def from_mapping(cls, data: Any, source: str = "params") -> ParamsFile:
+    def from_dict(cls, data: Any, source: str = "params") -> ParamsFile:
         """Validate a parsed params mapping."""
         if not isinstance(data, dict):
             raise ParamsError(f"{source}: expected a JSON object")
@@ -230,7 +230,7 @@ class ParamsFile:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ParamsError(f"{p}: not valid JSON (line {exc.lineno})") from None
-        return cls.from_mapping(data, str(p))
+        return cls.from_dict(data, str(p))
 
 
 def default_params(planner: str, track: str | None = None) -> ParamsFile:
@@ -255,9 +255,9 @@ def default_params(planner: str, track: str | None = None) -> ParamsFile:
     data = resources.files("vpbo") / "data"
     if track is not None and track in tuned_tracks(planner):
         ref = data / "tuned" / f"{track}_{planner}.json"
-        return ParamsFile.from_mapping(json.loads(ref.read_text(encoding="utf-8")), f"tuned/{track}_{planner}.json")
+        return ParamsFile.from_dict(json.loads(ref.read_text(encoding="utf-8")), f"tuned/{track}_{planner}.json")
     ref = data / f"default_{planner}.json"
-    return ParamsFile.from_mapping(json.loads(ref.read_text(encoding="utf-8")), f"default_{planner}.json")
+    return ParamsFile.from_dict(json.loads(ref.read_text(encoding="utf-8")), f"default_{planner}.json")
 
 
 def tuned_tracks(planner: str) -> tuple[str, ...]:

@@ -109,7 +109,7 @@ class SimConfig:
             )
 
     @classmethod
-    def from_mapping(cls, data: Any, source: str = "simulator") -> SimConfig:
+    def from_dict(cls, data: Any, source: str = "simulator") -> SimConfig:
         """Settings from a mapping of overrides on the defaults.
 
         Raises

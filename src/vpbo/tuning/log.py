@@ -141,7 +141,7 @@ class EvaluationRecord:
         shared: dict[str, Any] = {name: getattr(outcome, name) for name in _OUTCOME_FIELDS}
         shared.update(
             J=float(outcome.J), failed=bool(outcome.failed), terms=to_jsonable(outcome.terms),
-            laps=tuple(s.to_json() for s in outcome.laps), versions=dict(outcome.versions),
+            laps=tuple(s.to_dict() for s in outcome.laps), versions=dict(outcome.versions),
         )
         timed = [s for s in outcome.laps if s.timed]
         lap_time = None
@@ -158,7 +158,7 @@ class EvaluationRecord:
         return json.dumps(to_jsonable(asdict(self)), allow_nan=False, separators=(",", ":"))
 
     @classmethod
-    def from_mapping(cls, data: Any, where: str) -> EvaluationRecord:
+    def from_dict(cls, data: Any, where: str) -> EvaluationRecord:
         """Validate a parsed log line.
 
         Raises
@@ -280,7 +280,7 @@ def read_log(path: str | os.PathLike[str]) -> LogContents:
         try:
             text = chunk.decode("utf-8")
             parsed = json.loads(text)
-            record = EvaluationRecord.from_mapping(parsed, where)
+            record = EvaluationRecord.from_dict(parsed, where)
         except (UnicodeDecodeError, json.JSONDecodeError, LogError) as exc:
             if last:
                 return LogContents(tuple(records), pos, line_no)

@@ -61,7 +61,7 @@ class LapScore:
     reason: str | None
     terms: dict[str, float]
 
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping (non-finite values become ``None``)."""
         return to_jsonable(asdict(self))
 

@@ -3,7 +3,7 @@
 :class:`TuningSettings` holds the sections ``objective``, ``optimizer``,
 ``space`` (:class:`SpaceSettings`), ``laps`` (:class:`LapSettings`), ``race``
 (:class:`RaceSettings`), ``simulator``, ``plants`` and ``setup``. Every
-``from_mapping`` is strict: an unknown key or an invalid value is a
+``from_dict`` is strict: an unknown key or an invalid value is a
 :class:`~vpbo.errors.ConfigError` naming the source (file) and the key.
 """
 
@@ -213,8 +213,8 @@ class SpaceSettings:
             raise ConfigError("space: every parameter is fixed; nothing to tune")
         return Space(kept)
 
-    def to_mapping(self) -> dict[str, Any]:
-        """Plain mapping accepted by :meth:`from_mapping`."""
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping accepted by :meth:`from_dict`."""
         out: dict[str, Any] = {
             "horizon": {"min": self.horizon_min, "max": self.horizon_max, "step": self.horizon_step},
             "dims": [asdict(d) for d in self.dims],
@@ -224,7 +224,7 @@ class SpaceSettings:
         return out
 
     @classmethod
-    def from_mapping(cls, data: Any, source: str = "space") -> SpaceSettings:
+    def from_dict(cls, data: Any, source: str = "space") -> SpaceSettings:
         """Strictly build from ``{horizon: {min, max, step}, dims: [...], fixed: {name: value}}``."""
         if data is None:
             return cls()
@@ -377,12 +377,12 @@ class TuningSettings:
             config = replace(config, J_fail=FAIL_FACTOR * config.J_fail)
         return config
 
-    def to_mapping(self) -> dict[str, Any]:
-        """Plain mapping (the YAML layout) accepted by :meth:`from_mapping`."""
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping (the YAML layout) accepted by :meth:`from_dict`."""
         return to_jsonable({
             "objective": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.objective},
-            "optimizer": self.optimizer.to_mapping(),
-            "space": self.space.to_mapping(),
+            "optimizer": self.optimizer.to_dict(),
+            "space": self.space.to_dict(),
             "laps": asdict(self.laps),
             "race": asdict(self.race),
             "simulator": asdict(self.simulator),
@@ -393,7 +393,7 @@ class TuningSettings:
         })
 
     @classmethod
-    def from_mapping(cls, data: Any, source: str = "settings") -> TuningSettings:
+    def from_dict(cls, data: Any, source: str = "settings") -> TuningSettings:
         """Strictly build settings from a mapping with the sections ``objective``,
         ``optimizer``, ``space``, ``laps``, ``race``, ``simulator``, ``plants``, ``setup`` and the keys
         ``start_from_default`` and ``compile``.
@@ -418,18 +418,18 @@ class TuningSettings:
             built = from_mapping(ObjectiveConfig, obj, f"{source}: objective")
             kwargs["objective"] = tuple((k, getattr(built, k)) for k in obj)
         if data.get("optimizer") is not None:
-            kwargs["optimizer"] = OptimizerConfig.from_mapping(data["optimizer"], f"{source}: optimizer")
+            kwargs["optimizer"] = OptimizerConfig.from_dict(data["optimizer"], f"{source}: optimizer")
         if "space" in data:
-            kwargs["space"] = SpaceSettings.from_mapping(data["space"], f"{source}: space")
+            kwargs["space"] = SpaceSettings.from_dict(data["space"], f"{source}: space")
         for key, cls_ in (("laps", LapSettings), ("race", RaceSettings), ("setup", SetupOptions)):
             if data.get(key) is not None:
                 kwargs[key] = _from_mapping_wrapped(cls_, data[key], f"{source}: {key}")
         if data.get("simulator") is not None:
-            kwargs["simulator"] = SimConfig.from_mapping(data["simulator"], f"{source}: simulator")
+            kwargs["simulator"] = SimConfig.from_dict(data["simulator"], f"{source}: simulator")
         if data.get("plants") is not None:
             if not isinstance(data["plants"], list):
                 raise ConfigError(f"{source}: plants: expected a list of simulator settings")
-            kwargs["plants"] = tuple(SimConfig.from_mapping(p, f"{source}: plants[{i}]")
+            kwargs["plants"] = tuple(SimConfig.from_dict(p, f"{source}: plants[{i}]")
                                      for i, p in enumerate(data["plants"]))
         for key in ("start_from_default", "compile"):
             if key in data:
@@ -444,7 +444,7 @@ class TuningSettings:
     @classmethod
     def from_yaml(cls, path: str | os.PathLike[str]) -> TuningSettings:
         """Read settings from a YAML file (strict; errors name the file and key)."""
-        return cls.from_mapping(read_yaml(path), str(path))
+        return cls.from_dict(read_yaml(path), str(path))
 
 
 def _from_mapping_wrapped(cls: type[Any], data: Any, source: str) -> Any:

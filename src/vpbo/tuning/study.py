@@ -186,7 +186,7 @@ class TuningStudy:
         self.track_name = setup.track.name
         self.planner = setup.controller
         self._settings_map = {
-            "track": self.track_name, "planner": self.planner, "settings": settings.to_mapping(),
+            "track": self.track_name, "planner": self.planner, "settings": settings.to_dict(),
         }
         optimizer_config = settings.optimizer
         if settings.start_from_default:
@@ -385,7 +385,7 @@ class TuningStudy:
     def _record(self, asked: int, x: np.ndarray, outcome: EvaluationOutcome) -> EvaluationRecord:
         return EvaluationRecord.from_outcome(
             outcome, iteration=len(self._history) + 1, asked=asked, x=self.problem.x_by_name(x),
-            theta=self.problem.theta(x).as_dict(), seed=self.settings.optimizer.seed,
+            theta=self.problem.theta(x).to_dict(), seed=self.settings.optimizer.seed,
             settings_hash=self.settings_hash,
             finished=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         )
