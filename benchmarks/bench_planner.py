@@ -62,11 +62,11 @@ def main() -> None:
 
             solver.solve = recording  # type: ignore[method-assign]
             cfg = RaceConfig(laps=2, lap_timeout=40)
-            log = run_race(planner, setup.simulator(), track, setup.reference, cfg)
+            log = run_race(planner, setup.make_simulator(), track, setup.reference, cfg)
             ct = _tick_ms(log)
             cas_setup = make_setup(track, "vpmpcc", spec=setup.spec.replace(qp_interface="casadi"))
             cas = make_controller(cas_setup, theta, funcs=funcs)
-            ct_cas = _tick_ms(run_race(cas, cas_setup.simulator(), track, cas_setup.reference, cfg))
+            ct_cas = _tick_ms(run_race(cas, cas_setup.make_simulator(), track, cas_setup.reference, cfg))
             ipopt = IpoptSolver("vpmpcc", True, n, (planner._lbu, planner._ubu))
             idx = np.linspace(len(captured) // 2, len(captured) - 1, args.ipopt_samples).astype(int)
             t_ipopt, t_rti = [], []
@@ -80,7 +80,7 @@ def main() -> None:
                 t_rti.append(time.perf_counter() - t)
             sqp_setup = make_setup(track, "vpmpcc", spec=setup.spec.replace(scheme="sqp"))
             sqp = make_controller(sqp_setup, theta, funcs=funcs)
-            log_sqp = run_race(sqp, sqp_setup.simulator(), track, sqp_setup.reference, cfg)
+            log_sqp = run_race(sqp, sqp_setup.make_simulator(), track, sqp_setup.reference, cfg)
             lt = [lap.lap_time for lap in log.laps]
             lt_sqp = [lap.lap_time for lap in log_sqp.laps]
             results.append({

@@ -14,7 +14,7 @@ def main(laps: int = 3) -> dict[str, object]:
     track = vpbo.load_track("four_corners")
     setup = vpbo.make_setup(track, "vpmpcc")
     planner = vpbo.make_controller(setup, vpbo.default_params("vpmpcc", "four_corners").theta)
-    log = vpbo.run_race(planner, setup.simulator(), track, setup.reference, vpbo.RaceConfig(laps=laps))
+    log = vpbo.run_race(planner, setup.make_simulator(), track, setup.reference, vpbo.RaceConfig(laps=laps))
     summary = log.summary()
     limit_vp = setup.limits.length / setup.limits.lap_time
     print(f"limits lap {setup.limits.lap_time:.2f} s; vpmpcc lap {summary['mean_lap_time']:.2f} s, "

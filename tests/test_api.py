@@ -41,7 +41,7 @@ def setup(track) -> vpbo.RaceSetup:
 @pytest.fixture(scope="module")
 def log(setup) -> vpbo.RaceLog:
     planner = vpbo.make_controller(setup, vpbo.default_params("vpmpcc").theta)
-    return vpbo.run_race(planner, setup.simulator(), setup.track, setup.reference, vpbo.RaceConfig(laps=2))
+    return vpbo.run_race(planner, setup.make_simulator(), setup.track, setup.reference, vpbo.RaceConfig(laps=2))
 
 
 def _ax() -> Axes:

@@ -181,7 +181,7 @@ def test_races_cleanly(name: str, laps: int) -> None:
     track = load_track(name)
     setup = make_setup(track, "vtapp")
     ctl = make_controller(setup)
-    log = run_race(ctl, setup.simulator(), track, setup.reference, RaceConfig(laps=laps))
+    log = run_race(ctl, setup.make_simulator(), track, setup.reference, RaceConfig(laps=laps))
     summary = log.summary()
     assert summary["failure"] is None, log.event
     assert summary["laps_completed"] == laps

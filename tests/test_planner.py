@@ -198,7 +198,7 @@ def test_closed_loop_oval_two_laps_clean(oval_setup) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         planner = make_controller(setup, default_params("vpmpcc").theta)
-    log = run_race(planner, setup.simulator(), track, setup.reference, RaceConfig(laps=2))
+    log = run_race(planner, setup.make_simulator(), track, setup.reference, RaceConfig(laps=2))
     assert log.completed_laps == 2, log.event
     s = log.summary()
     assert s["fallbacks"] == 0

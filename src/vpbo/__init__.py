@@ -12,7 +12,7 @@ The pipeline in a notebook::
     setup = vpbo.make_setup(track, "vpmpcc")           # reference line, RVP, vehicle limits
     setup.reference.plot(track=track)                  # the line coloured by speed
     planner = vpbo.make_controller(setup, vpbo.default_params("vpmpcc").theta)
-    log = vpbo.run_race(planner, setup.simulator(), track, setup.reference, vpbo.RaceConfig(laps=2))
+    log = vpbo.run_race(planner, setup.make_simulator(), track, setup.reference, vpbo.RaceConfig(laps=2))
     log.plot(track=track)                              # RaceLog; log.summary() is Table II's row
     objective = vpbo.ObjectiveConfig.for_track(setup.limits.lap_time, setup.reference_length)
     vpbo.evaluate_lap(log.lap_observation(1), objective)   # OFR, eqs. 7-10

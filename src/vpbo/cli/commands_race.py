@@ -61,7 +61,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
         bar.update(1)
         bar.set_postfix_str(f"last {getattr(lap, 'lap_time', float('nan')):.2f} s")
 
-    log = run_race(controller, setup.simulator(), track, setup.reference,
+    log = run_race(controller, setup.make_simulator(), track, setup.reference,
                    RaceConfig(laps=laps), on_lap=on_lap)
     bar.close()
     summary_path, log_path = log.write(out)

@@ -87,7 +87,7 @@ class RaceSetup:
     ----------
     track
         The track.
-    controller
+    planner
         ``"vpmpcc"``, ``"mpcc"`` or ``"vtapp"``.
     vehicle
         Vehicle parameters of the plant (and of the planner's limits).
@@ -103,7 +103,7 @@ class RaceSetup:
     """
 
     track: Track
-    controller: str
+    planner: str
     vehicle: VehicleParams
     reference: Raceline
     limits: Raceline
@@ -115,7 +115,7 @@ class RaceSetup:
         """D_ref [m]."""
         return self.reference.length
 
-    def simulator(self, config: SimConfig = SimConfig()) -> Simulator:
+    def make_simulator(self, config: SimConfig = SimConfig()) -> Simulator:
         """A fresh plant on this track."""
         return Simulator(self.vehicle, self.track, config)
 
@@ -138,11 +138,11 @@ class RaceSetup:
             :class:`~vpbo.race.RaceConfig` but ``laps``).
         """
         controller = make_controller(self, theta)
-        return run_race(controller, self.simulator(sim), self.track, self.reference, RaceConfig(laps=laps))
+        return run_race(controller, self.make_simulator(sim), self.track, self.reference, RaceConfig(laps=laps))
 
     def __repr__(self) -> str:
         ref, lim = self.reference, self.limits
-        return (f"RaceSetup({self.controller} on {self.track.name!r}: reference {ref.kind} {ref.length:.2f} m, "
+        return (f"RaceSetup({self.planner} on {self.track.name!r}: reference {ref.kind} {ref.length:.2f} m, "
                 f"RVP lap {ref.lap_time:.3f} s at {ref.friction_scale:g} μg; "
                 f"vehicle limits lap {lim.lap_time:.3f} s)")
 
@@ -163,33 +163,33 @@ class RaceSetup:
                     f"{ref.friction_scale:g} μg"),
             ("vehicle limits", f"lap {fmt(lim.lap_time, 3, 's')}, {fmt(lim.length, 2, 'm')}, "
                                f"mean {fmt(lim.mean_speed, 2, 'm/s')}"),
-            ("planner", f"{self.spec.formulation}, {self.planner_label}" if self.controller != "vtapp" else "vtapp"),
+            ("planner", f"{self.spec.formulation}, {self.planner_label}" if self.planner != "vtapp" else "vtapp"),
         ]
-        return html_table(f"RaceSetup: {self.controller} on {self.track.name}", rows)
+        return html_table(f"RaceSetup: {self.planner} on {self.track.name}", rows)
 
 
 def make_setup(
     track: Track,
-    controller: str = "vpmpcc",
+    planner: str = "vpmpcc",
     vehicle: VehicleParams | None = None,
     options: SetupOptions = SetupOptions(),
     spec: PlannerSpec | None = None,
 ) -> RaceSetup:
     """Build the standard set-up (computes the reference and limit lines)."""
-    if controller not in PLANNER_NAMES:
-        raise ParamsError(f"unknown planner {controller!r} (choose from {', '.join(PLANNER_NAMES)})")
+    if planner not in PLANNER_NAMES:
+        raise ParamsError(f"unknown planner {planner!r} (choose from {', '.join(PLANNER_NAMES)})")
     vehicle = VehicleParams() if vehicle is None else vehicle
     limits = compute_raceline(track, vehicle, friction_scale=1.0, margin=options.limits_margin)
-    kind = "centerline" if controller == "mpcc" else "mincurv"
+    kind = "centerline" if planner == "mpcc" else "mincurv"
     reference = compute_raceline(track, vehicle, kind=kind, friction_scale=options.rvp_friction,
                                  margin=options.raceline_margin)
     if spec is None:
         spec = PlannerSpec.for_vehicle(
-            vehicle, "mpcc" if controller == "mpcc" else "vpmpcc", friction_aware=options.friction_aware,
+            vehicle, "mpcc" if planner == "mpcc" else "vpmpcc", friction_aware=options.friction_aware,
             lateral_limit=options.lateral_limit, nonlinear_understeer=options.nonlinear_understeer,
             as_printed=options.as_printed,
         )
-    return RaceSetup(track, controller, vehicle, reference, limits, spec, options)
+    return RaceSetup(track, planner, vehicle, reference, limits, spec, options)
 
 
 def make_controller(
@@ -197,10 +197,10 @@ def make_controller(
     funcs: StageFunctions | None = None,
 ) -> Controller:
     """The controller of ``setup`` with parameters ``theta`` (planners only)."""
-    if setup.controller == "vtapp":
+    if setup.planner == "vtapp":
         from vpbo.baselines import Vtapp
 
         return Vtapp(setup.reference, setup.vehicle)
     if theta is None:
-        raise ParamsError(f"{setup.controller} needs planner parameters θ")
+        raise ParamsError(f"{setup.planner} needs planner parameters θ")
     return build_planner(setup.reference, theta, setup.spec, compile=compile, funcs=funcs)

@@ -133,7 +133,7 @@ class ClosedLoopEvaluator:
         planner = make_controller(setup, theta, funcs=funcs)
         t_race = time.perf_counter()
         try:
-            log = run_race(planner, setup.simulator(prob.simulator), setup.track, setup.reference, prob.race)
+            log = run_race(planner, setup.make_simulator(prob.simulator), setup.track, setup.reference, prob.race)
         except Exception as exc:  # a numerical failure of one θ must not end a 200-evaluation run
             t_end = time.perf_counter()
             return EvaluationOutcome(
@@ -151,7 +151,7 @@ class ClosedLoopEvaluator:
             if failed:
                 break
             try:
-                other = run_race(make_controller(setup, theta, funcs=funcs), setup.simulator(plant), setup.track,
+                other = run_race(make_controller(setup, theta, funcs=funcs), setup.make_simulator(plant), setup.track,
                                  setup.reference, prob.race)
             except Exception as exc:  # as on the main plant: recorded, never raised
                 J, failed, status = float(prob.objective.J_fail), True, "error"

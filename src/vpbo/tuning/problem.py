@@ -94,13 +94,13 @@ class TuningProblem:
             The planner is not tunable, or the space reaches values a params
             file would reject.
         """
-        if setup.controller not in OCP_PLANNERS:
+        if setup.planner not in OCP_PLANNERS:
             raise ConfigError(
-                f"only the planners {' and '.join(OCP_PLANNERS)} can be tuned, not {setup.controller!r}"
+                f"only the planners {' and '.join(OCP_PLANNERS)} can be tuned, not {setup.planner!r}"
             )
         d_ref = setup.reference_length
-        space = settings.space.space(setup.controller, d_ref)
-        fixed = tuple(sorted(settings.space.fixed_for(setup.controller).items()))
+        space = settings.space.space(setup.planner, d_ref)
+        fixed = tuple(sorted(settings.space.fixed_for(setup.planner).items()))
         limit = setup.limits.lap_time
         objective = settings.objective_config(limit, d_ref)
         race = settings.race.race_config(settings.laps.warmup + settings.laps.timed, setup.spec.control_period, limit)

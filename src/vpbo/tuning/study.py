@@ -184,13 +184,13 @@ class TuningStudy:
         self.problem = TuningProblem.from_settings(setup, settings)
         self.settings = settings
         self.track_name = setup.track.name
-        self.planner = setup.controller
+        self.planner = setup.planner
         self._settings_map = {
             "track": self.track_name, "planner": self.planner, "settings": settings.to_dict(),
         }
         optimizer_config = settings.optimizer
         if settings.start_from_default:
-            x0 = self.problem.point(default_params(setup.controller).theta)
+            x0 = self.problem.point(default_params(setup.planner).theta)
             pts = (tuple(float(v) for v in x0),) + optimizer_config.initial_points
             optimizer_config = replace(optimizer_config, initial_points=pts)
         self.evaluator: Evaluator = evaluator if evaluator is not None else ClosedLoopEvaluator(self.problem)
