@@ -1,9 +1,7 @@
 """θ, the paper's nine planner parameters: names, bounds, the horizon rule, the range check, and
 the params file, a tuned planner's θ as written by ``vpbo tune`` and read by ``vpbo race``.
 
-The params file: a tuned planner's θ, as written by ``vpbo tune`` and read by ``vpbo race``.
-
-Format (JSON)::
+The params file's format (JSON)::
 
     {
       "planner": "vpmpcc",               # or "mpcc"
