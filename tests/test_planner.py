@@ -26,7 +26,8 @@ RADIUS = 5.0
 def _q(lay, **over: float) -> np.ndarray:
     values = dict(q_v=0.3, gamma=6, q_con=3.9, q_lag=1, q_dv=19, q_ddelta=28, q_dvp=15.7, t_s=0.1,
                   wheelbase=0.32, v_max=15, e_con_max=0.5, e_lag_max=0.5, a_y_max=7.0, slack_lin=100,
-                  slack_quad=1000, dsteer_max=0.32, dv_up=0.9, dv_down=0.8, reg=1e-6)
+                  slack_quad=1000, dsteer_max=0.32, dv_up=0.9, dv_down=0.8, reg=1e-6, slip_gain=0.0,
+                  bound_lin=0.0, reg_step=0.0, v_over=1e3)
     values.update(over)
     return np.array([values[n] for n in GLOBAL_PARAMS])
 
@@ -48,6 +49,7 @@ def _circle_problem(lay, n: int, v0: float = 4.0):
     P = np.zeros((lay.np_stage, n + 1))
     P[0], P[1], P[2], P[3], P[4] = X[0], X[1], np.cos(ang), np.sin(ang), s
     P[5], P[6], P[7], P[8], P[9] = 6.0, -0.3, 0.3, 1.0, 1.0
+    P[10], P[11], P[12], P[13] = -1e3, 1e3, 1e3, 1e3  # track boundary, grip limits: inactive
     return X[:, 0].copy(), X, U, P
 
 
@@ -101,8 +103,8 @@ def test_missing_compiler_warns_and_runs_uncompiled(monkeypatch: pytest.MonkeyPa
 def _bounds(lay):
     inf = np.inf
     if lay.vp:
-        return np.array([0, -0.4, 0, 0, 0.0]), np.array([15, 0.4, 15, inf, inf])
-    return np.array([0, -0.4, 0, 0.0]), np.array([15, 0.4, inf, inf])
+        return np.array([0, -0.4, 0, 0, 0, 0.0]), np.array([15, 0.4, 15, inf, inf, inf])
+    return np.array([0, -0.4, 0, 0, 0.0]), np.array([15, 0.4, inf, inf, inf])
 
 
 @pytest.mark.parametrize("formulation", ["vpmpcc", "mpcc"])

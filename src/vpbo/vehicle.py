@@ -193,6 +193,16 @@ class VehicleParams:
         c_f, c_r = self.cornering_stiffness()
         return self.mass / self.wheelbase * (self.l_r / c_f - self.l_f / c_r)
 
+    def rear_slip_gain(self) -> float:
+        """Linear steady-state rear slip angle per lateral acceleration ``k = m l_f / (L C_r)`` [rad s^2/m].
+
+        In steady cornering the rear axle carries ``m a_y l_f / L`` of the side
+        force, so its slip angle is ``k a_y``: the rear axle moves at that angle
+        outward of its heading, which a kinematic model ignores.
+        """
+        _, c_r = self.cornering_stiffness()
+        return self.mass * self.l_f / (self.wheelbase * c_r)
+
     def steady_state_steer_offset(self, a_y: np.ndarray | float) -> np.ndarray:
         """Steering beyond the kinematic angle that steady cornering needs [rad].
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from vpbo._format import fmt
+from vpbo.cli.options import planner_variant_options, setup_additions
 from vpbo.control import PLANNER_NAMES
 
 COMMANDS: list[click.Command] = []
@@ -31,14 +32,17 @@ def _fmt(value: float, scale: float = 1.0, digits: int = 3) -> str:
 @click.option("--as-printed", is_flag=True,
               help="The paper's eq. (6) exactly as printed: no friction limit and none of the planner's "
                    "additions (chassis bounds, pose prediction, steering correction).")
+@planner_variant_options
 @click.option("--no-compile", is_flag=True, help="Use the uncompiled CasADi functions.")
 def race(params_path: str | None, track_name: str, planner: str | None, laps: int, out_dir: str,
-         plot: bool, no_friction_limit: bool, as_printed: bool, no_compile: bool) -> None:
+         plot: bool, no_friction_limit: bool, as_printed: bool, previous_planner: bool,
+         with_additions: tuple[str, ...], without: tuple[str, ...], latency: float | None, no_compile: bool) -> None:
     """Race a planner for LAPS laps on the dynamic simulator."""
     from tqdm import tqdm
 
     from vpbo.planner.theta import ParamsFile, default_params
-    from vpbo.race import RaceConfig, SetupOptions, make_controller, make_setup, run_race
+    from vpbo.race import SetupOptions, make_controller, make_setup, run_race
+    from vpbo.sim import SimConfig
     from vpbo.track import load_track
 
     params = ParamsFile.load(params_path) if params_path else None
@@ -46,7 +50,9 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     if params is not None and name != "vtapp" and params.planner != name:
         raise click.BadParameter(f"params file is for {params.planner}, not {name}", param_hint="--planner")
     track = load_track(track_name)
-    options = SetupOptions(friction_aware=not no_friction_limit, as_printed=as_printed)
+    options = SetupOptions(friction_aware=not no_friction_limit, as_printed=as_printed,
+                           additions=setup_additions(previous_planner, with_additions, without),
+                           latency=latency or 0.0)
     setup = make_setup(track, name, options=options)
     theta = None
     if name != "vtapp":
@@ -61,8 +67,8 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
         bar.update(1)
         bar.set_postfix_str(f"last {getattr(lap, 'lap_time', float('nan')):.2f} s")
 
-    log = run_race(controller, setup.make_simulator(), track, setup.reference,
-                   RaceConfig(laps=laps), on_lap=on_lap)
+    log = run_race(controller, setup.make_simulator(SimConfig(latency=options.latency)), track, setup.reference,
+                   setup.race_config(laps), on_lap=on_lap)
     bar.close()
     summary_path, log_path = log.write(out)
     s = log.summary()

@@ -11,6 +11,7 @@ from typing import Any
 import click
 
 from vpbo._format import fmt
+from vpbo.cli.options import planner_variant_options, setup_additions
 from vpbo.control import OCP_PLANNERS
 from vpbo.errors import LogError
 from vpbo.objective import KINDS
@@ -110,10 +111,12 @@ def _print_validation(result: Any, laps: int, path: Path) -> None:
                    "that completes them all as best.json (0: keep the lowest J unchecked).")
 @click.option("--validate-top", type=click.IntRange(1, None), default=30, show_default=True,
               help="Largest number of best evaluations raced by the validation.")
+@planner_variant_options
 def tune(track: str, iterations: int, objective: str | None, planner: str | None, workers: int | None,
          scheduler: str | None, seed: int | None, out_dir: str | None, resume: bool, config_path: str | None,
          initial: int | None, no_friction_limit: bool, as_printed: bool, validate_laps: int,
-         validate_top: int) -> None:
+         validate_top: int, previous_planner: bool, with_additions: tuple[str, ...], without: tuple[str, ...],
+         latency: float | None) -> None:
     """Tune the planner's θ on TRACK (a built-in name or a track file).
 
     Every evaluation races θ on the simulator (warm-up lap, then timed laps)
@@ -148,6 +151,13 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
         settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, friction_aware=False))
     if as_printed:
         settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, as_printed=True))
+    additions = setup_additions(previous_planner, with_additions, without)
+    if additions is not None:
+        settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, additions=additions))
+    if latency is not None:
+        settings = dataclasses.replace(
+            settings, setup=dataclasses.replace(settings.setup, latency=latency),
+            simulator=dataclasses.replace(settings.simulator, latency=latency))
     stored_planner = stored.get("planner") if stored else None
     name = planner or (stored_planner if stored_planner in OCP_PLANNERS else "vpmpcc")
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 
 psi_option = click.option(
@@ -31,3 +33,44 @@ friction_scale_option = click.option(
     help="Fraction of mu*g the raceline's velocity profile uses, in (0, 1]; 1.0 gives the vehicle limits.",
 )
 """``--friction-scale``: the grip fraction of a raceline's velocity profile (parameter ``friction_scale``)."""
+
+
+def planner_variant_options(func: Any) -> Any:
+    """``--previous-planner``, ``--with ADDITION``, ``--without ADDITION`` (repeatable) and ``--latency SECONDS``.
+
+    Parameters ``previous_planner``, ``with_additions``, ``without`` and ``latency``;
+    :func:`setup_additions` turns the first three into :attr:`vpbo.race.SetupOptions.additions`.
+    """
+    from vpbo.planner.spec import ADDITIONS
+
+    func = click.option(
+        "--latency", type=click.FloatRange(0.0, 1.0, max_open=True), default=None,
+        help="Actuation delay of the car [s]: the plant's latency, and what the planner plans for.",
+    )(func)
+    func = click.option(
+        "--without", multiple=True, default=(), type=click.Choice(list(ADDITIONS)),
+        help="Leave out one of the planner's default additions (repeatable; the ablations).",
+    )(func)
+    func = click.option(
+        "--with", "with_additions", multiple=True, default=(), type=click.Choice(list(ADDITIONS)),
+        help="Add one of the planner's optional additions (repeatable).",
+    )(func)
+    return click.option(
+        "--previous-planner", is_flag=True,
+        help="The first release's friction-aware planner: none of the additions.",
+    )(func)
+
+
+def setup_additions(
+    previous_planner: bool, with_additions: tuple[str, ...], without: tuple[str, ...]
+) -> tuple[str, ...] | None:
+    """:attr:`vpbo.race.SetupOptions.additions` for the options: ``()`` for ``--previous-planner``,
+    the default additions with ``--with`` added and ``--without`` removed, ``None`` (the defaults) for neither."""
+    from vpbo.planner.spec import ADDITIONS, DEFAULT_ADDITIONS
+
+    if previous_planner:
+        return ()
+    if not with_additions and not without:
+        return None
+    chosen = (set(DEFAULT_ADDITIONS) | set(with_additions)) - set(without)
+    return tuple(n for n in ADDITIONS if n in chosen)

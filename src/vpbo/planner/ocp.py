@@ -14,8 +14,9 @@ functions that do not depend on the horizon:
 
 States (VPMPCC) ``x = [p_x, p_y, φ, s, v⁻, δ⁻, v_p⁻]`` (rear-axle position
 [m], yaw [rad], arc length [m], the inputs of the previous stage); inputs
-``u = [v, δ, v_p, σ_c, σ_f]`` (speed [m/s], steering [rad], projected speed
-[m/s], slacks of the corridor and friction constraints). MPCC drops ``v_p``
+``u = [v, δ, v_p, σ_c, σ_f, σ_b]`` (speed [m/s], steering [rad], projected
+speed [m/s], slacks of the corridor, friction and track-boundary
+constraints). MPCC drops ``v_p``
 (``ṡ = v``).
 
 Per-stage parameters ``p`` (:data:`STAGE_PARAMS`) carry the reference line
@@ -31,24 +32,35 @@ import casadi as ca
 
 STAGE_PARAMS: tuple[str, ...] = (
     "ref_x", "ref_y", "tan_x", "tan_y", "ref_s", "v_rvp", "corr_lo", "corr_hi", "du_scale",
-    "dsteer_scale",
+    "dsteer_scale", "bound_lo", "bound_hi", "ay_lim", "dv_lo",
 )
 """Per-stage parameters: reference point [m], unit tangent, its arc length [m],
 RVP speed [m/s], corridor bounds on the contouring error [m], the factor
 (0 or 1) on the input-change penalty of that stage, and the factor [-] on
 its steering-change term (the squared gain from the planned steering angle
-to the steering command sent to the car, 1 without a correction)."""
+to the steering command sent to the car, 1 without a correction), and the
+track-boundary bounds on the contouring error [m] (the room to each
+boundary less half the car width and a margin), the stage's lateral
+acceleration limit [m/s^2] and its largest speed decrease [m/s] (the
+combined grip left by the previous plan's longitudinal and lateral
+acceleration at that stage)."""
 
 GLOBAL_PARAMS: tuple[str, ...] = (
     "q_v", "gamma", "q_con", "q_lag", "q_dv", "q_ddelta", "q_dvp",
     "t_s", "wheelbase", "v_max", "e_con_max", "e_lag_max", "a_y_max",
     "slack_lin", "slack_quad", "dsteer_max", "dv_up", "dv_down", "reg",
+    "slip_gain", "bound_lin", "reg_step", "v_over",
 )
 """Global parameters: the weights of θ (``q_v`` already divided by its
 normalisation), T_s [s], L [m], v_max [m/s], error normalisations [m],
 lateral-acceleration limit [m/s^2], slack penalties, the largest steering
 change per stage [rad], the largest speed increase and decrease per stage
-[m/s] and a small Hessian regularisation."""
+[m/s], the weight of a regularisation of the absolute states and inputs
+(``reg``, the first release's), the rear-axle slip gain [rad/(m/s^2)] of
+the prediction model, the exact-penalty weight of the track-boundary
+slack, the weight of the regularisation of the QP step (added to the
+Hessian only) and the largest speed above the RVP [m/s] before the
+friction slack is charged."""
 
 
 @dataclass(frozen=True)
@@ -86,24 +98,30 @@ class StageLayout:
         return 4 + self.n_in
 
     @property
+    def n_slack(self) -> int:
+        """Number of slack inputs ``σ_c, σ_f, σ_b`` (3)."""
+        return 3
+
+    @property
     def nu(self) -> int:
-        """Number of inputs: the chassis/progress inputs and the slacks ``σ_c, σ_f`` (5 for VPMPCC, 4 for MPCC)."""
-        return self.n_in + 2
+        """Number of inputs: the chassis/progress inputs and the slacks (6 for VPMPCC, 5 for MPCC)."""
+        return self.n_in + self.n_slack
 
     @property
     def ng(self) -> int:
         """Number of path-constraint rows per stage: two corridor rows, the steering and speed
-        changes, and two lateral-acceleration rows when friction aware (4 or 6)."""
-        return 4 + (2 if self.friction_aware else 0)
+        changes, two track-boundary rows, and when friction aware two lateral-acceleration rows
+        and the speed cap over the RVP (6 or 9)."""
+        return 6 + (3 if self.friction_aware else 0)
 
     @property
     def np_stage(self) -> int:
-        """Number of per-stage parameters, ``len(STAGE_PARAMS)`` (10)."""
+        """Number of per-stage parameters, ``len(STAGE_PARAMS)`` (14)."""
         return len(STAGE_PARAMS)
 
     @property
     def nq(self) -> int:
-        """Number of global parameters, ``len(GLOBAL_PARAMS)`` (19)."""
+        """Number of global parameters, ``len(GLOBAL_PARAMS)`` (23)."""
         return len(GLOBAL_PARAMS)
 
     def blocks(self) -> dict[str, tuple[int, int]]:
@@ -164,15 +182,19 @@ def _stage(
     ``lower <= h <= upper``."""
     n_in = lay.n_in
     (q_v, gamma, _qc, _ql, q_dv, q_dd, q_dvp, t_s, wheelbase, v_max, _ecm, _elm,
-     a_y_max, slack_lin, slack_quad, dsteer_max, dv_up, dv_down, reg) = ca.vertsplit(q)
+     a_y_max, slack_lin, slack_quad, dsteer_max, dv_up, dv_down, reg,
+     slip_gain, bound_lin, _reg_step, v_over) = ca.vertsplit(q)
     v, delta = u[0], u[1]
     vp = u[2] if lay.vp else u[0]
-    sig_c, sig_f = u[n_in], u[n_in + 1]
-    phi = x[2]
+    sig_c, sig_f, sig_b = u[n_in], u[n_in + 1], u[n_in + 2]
+    a_y = v**2 * ca.tan(delta) / wheelbase
+    # Rear-axle slip: the axle's velocity turns away from its heading by the linear
+    # steady-state slip angle at the planned lateral acceleration (0 without it).
+    course = x[2] - slip_gain * a_y
     x_next = ca.vertcat(
-        x[0] + t_s * v * ca.cos(phi),
-        x[1] + t_s * v * ca.sin(phi),
-        phi + t_s * v * ca.tan(delta) / wheelbase,
+        x[0] + t_s * v * ca.cos(course),
+        x[1] + t_s * v * ca.sin(course),
+        x[2] + t_s * v * ca.tan(delta) / wheelbase,
         x[3] + t_s * vp,
         u[0:n_in],
     )
@@ -182,20 +204,21 @@ def _stage(
         _state_cost(x, p, q)
         - gamma * vp / v_max * t_s
         + p[8] * ca.sum1(w_du * du**2)
-        + slack_lin * (sig_c + sig_f) + slack_quad * (sig_c**2 + sig_f**2)
+        + slack_lin * (sig_c + sig_f) + slack_quad * (sig_c**2 + sig_f**2 + sig_b**2)
+        + bound_lin * sig_b
         + reg * (ca.sumsqr(x) + ca.sumsqr(u))
     )
     if lay.vp:
         cost = cost + q_v * (v - p[5]) ** 2
     e_con, _ = _errors(x, p)
-    rows = [e_con + sig_c, e_con - sig_c, delta - x[5], v - x[4]]
-    lo = [p[6], -ca.inf, -dsteer_max, -dv_down]
-    hi = [ca.inf, p[7], dsteer_max, dv_up]
+    rows = [e_con + sig_c, e_con - sig_c, delta - x[5], v - x[4], e_con + sig_b, e_con - sig_b]
+    lo = [p[6], -ca.inf, -dsteer_max, -ca.fmin(dv_down, p[13]), p[10], -ca.inf]
+    hi = [ca.inf, p[7], dsteer_max, dv_up, ca.inf, p[11]]
     if lay.friction_aware:
-        a_y = v**2 * ca.tan(delta) / wheelbase
-        rows += [a_y - sig_f, a_y + sig_f]
-        lo += [-ca.inf, -a_y_max]
-        hi += [a_y_max, ca.inf]
+        a_lim = ca.fmin(a_y_max, p[12])
+        rows += [a_y - sig_f, a_y + sig_f, v - sig_f - p[5]]
+        lo += [-ca.inf, -a_lim, -ca.inf]
+        hi += [a_lim, ca.inf, v_over]
     return x_next, cost, ca.vertcat(*rows), ca.vertcat(*lo), ca.vertcat(*hi)
 
 
@@ -216,9 +239,9 @@ def build_stage_functions(formulation: str, friction_aware: bool) -> tuple[ca.Fu
     Returns
     -------
     stage
-        ``stage(x (nx,), u (nu,), p (10,), q (19,)) -> out (n_out,)``.
+        ``stage(x (nx,), u (nu,), p (14,), q (23,)) -> out (n_out,)``.
     terminal
-        ``terminal(x (nx,), p (10,), q (19,)) -> out (n_out_terminal,)``.
+        ``terminal(x (nx,), p (14,), q (23,)) -> out (n_out_terminal,)``.
     layout
         Sizes and packing of the outputs.
     """
@@ -232,7 +255,10 @@ def build_stage_functions(formulation: str, friction_aware: bool) -> tuple[ca.Fu
 
     grad_x = ca.gradient(cost, x)
     grad_u = ca.gradient(cost, u)
-    hess = ca.hessian(cost, ca.vertcat(x, u))[0]
+    # The step regularisation acts on the QP's Hessian only: it damps increments and
+    # leaves the cost and its gradient, and so the plan's optimum, unchanged.
+    reg_step = q[GLOBAL_PARAMS.index("reg_step")]
+    hess = ca.hessian(cost, ca.vertcat(x, u))[0] + 2.0 * reg_step * ca.SX.eye(nx + nu)
     packed = {
         "f": x_next, "A": ca.jacobian(x_next, x), "B": ca.jacobian(x_next, u),
         "l": cost, "gx": grad_x, "gu": grad_u,
@@ -244,7 +270,8 @@ def build_stage_functions(formulation: str, friction_aware: bool) -> tuple[ca.Fu
     stage = ca.Function("vpbo_stage", [x, u, p, q], [out], ["x", "u", "p", "q"], ["out"])
 
     cost_n = _terminal_cost(x, p, q)
-    out_n = ca.vertcat(cost_n, ca.gradient(cost_n, x), ca.vec(ca.densify(ca.hessian(cost_n, x)[0])))
+    hess_n = ca.hessian(cost_n, x)[0] + 2.0 * reg_step * ca.SX.eye(nx)
+    out_n = ca.vertcat(cost_n, ca.gradient(cost_n, x), ca.vec(ca.densify(hess_n)))
     terminal = ca.Function("vpbo_terminal", [x, p, q], [out_n], ["x", "p", "q"], ["out"])
     return stage, terminal, lay
 

@@ -81,6 +81,35 @@ def local_projection(curve: ClosedCurve, point: np.ndarray, s_guess: float, wind
     return s
 
 
+_REG = 1e-6
+"""Weight of the Hessian regularisation (of the QP step, or of the absolute states in the first release)."""
+
+_FAR = 1e3
+"""Bound [m] that leaves a constraint row inactive."""
+
+_MIN_LATERAL_SHARE = 0.3
+"""Share of the lateral grip a stage keeps however hard the previous plan accelerated there [-]."""
+
+_MIN_BRAKE_SHARE = 0.5
+"""Share of the braking grip a stage keeps however hard the previous plan turned there [-]."""
+
+
+def _foot_points(curve: ClosedCurve, xy: np.ndarray, s_guess: np.ndarray, iterations: int = 1) -> np.ndarray:
+    """Unwrapped arc lengths (K,) of the foot points of the positions ``xy`` (2, K) near ``s_guess`` (K,) [m].
+
+    Newton steps on the tangential offset, ``s += t·(p − r(s)) / (1 − κ(s) n·(p − r(s)))``.
+    """
+    s = np.asarray(s_guess, dtype=float).copy()
+    for _ in range(iterations):
+        r = curve.position(s).T
+        tan = curve.tangent(s).T
+        dp = xy - r
+        d = tan[0] * dp[1] - tan[1] * dp[0]
+        denom = np.maximum(1.0 - curve.curvature(s) * d, 0.2)
+        s += (tan[0] * dp[0] + tan[1] * dp[1]) / denom
+    return s
+
+
 class MpccPlanner:
     """VPMPCC or MPCC planner on a reference line.
 
@@ -112,12 +141,13 @@ class MpccPlanner:
         lay = funcs.layout
         self._lay = lay
         inf = np.inf
+        zeros, infs = [0.0] * lay.n_slack, [inf] * lay.n_slack
         if lay.vp:
-            self._lbu = np.array([0.0, -spec.steer_max, 0.0, 0.0, 0.0])
-            self._ubu = np.array([spec.v_max, spec.steer_max, spec.v_max, inf, inf])
+            self._lbu = np.array([0.0, -spec.steer_max, 0.0, *zeros])
+            self._ubu = np.array([spec.v_max, spec.steer_max, spec.v_max, *infs])
         else:
-            self._lbu = np.array([0.0, -spec.steer_max, 0.0, 0.0])
-            self._ubu = np.array([spec.v_max, spec.steer_max, inf, inf])
+            self._lbu = np.array([0.0, -spec.steer_max, *zeros])
+            self._ubu = np.array([spec.v_max, spec.steer_max, *infs])
         self._understeer_table = ([a for a, _ in spec.understeer_curve], [o for _, o in spec.understeer_curve])
         a_arr, o_arr = (np.array(col, dtype=float) for col in self._understeer_table)
         self._understeer_slopes = (a_arr, np.diff(o_arr) / np.diff(a_arr))
@@ -154,7 +184,11 @@ class MpccPlanner:
             "e_con_max": spec.e_con_max, "e_lag_max": spec.e_lag_max, "a_y_max": spec.a_y_max,
             "slack_lin": spec.slack_linear, "slack_quad": spec.slack_quadratic,
             "dsteer_max": spec.steer_rate_max * spec.t_s,
-            "dv_up": spec.accel_max * spec.t_s, "dv_down": spec.brake_max * spec.t_s, "reg": 1e-6,
+            "dv_up": spec.accel_max * spec.t_s, "dv_down": spec.brake_max * spec.t_s,
+            "reg": _REG if spec.regularization == "absolute" else 0.0,
+            "reg_step": _REG if spec.regularization == "step" else 0.0,
+            "slip_gain": spec.slip_gain, "bound_lin": spec.boundary_weight,
+            "v_over": spec.rvp_speed_margin,
         }
         self._q = np.array([values[name] for name in GLOBAL_PARAMS])
 
@@ -183,17 +217,18 @@ class MpccPlanner:
         spec, curve = self.spec, self.reference.curve
         c, sn = math.cos(obs.psi), math.sin(obs.psi)
         px, py, psi = obs.x - spec.rear_to_cg * c, obs.y - spec.rear_to_cg * sn, obs.psi
+        v = max(obs.vx, 0.0)
         if spec.delay_compensation > 0.0 and self._u_last is not None:
             n_sub = max(1, int(math.ceil(spec.delay_compensation / 0.01)))
             h = spec.delay_compensation / n_sub
-            v = max(obs.vx, 0.0)
             delta = self._kinematic_steer(v, obs.delta)
             target = float(self._u_last[1])
             alpha = h / max(spec.steer_time_constant, h)
             for _ in range(n_sub):
                 delta += alpha * (target - delta)
-                px += h * v * math.cos(psi)
-                py += h * v * math.sin(psi)
+                course = psi - spec.slip_gain * v * v * math.tan(delta) / spec.wheelbase
+                px += h * v * math.cos(course)
+                py += h * v * math.sin(course)
                 psi += h * v * math.tan(delta) / spec.wheelbase
         p = np.array([px, py])
         length = curve.length
@@ -294,7 +329,39 @@ class MpccPlanner:
         if not spec.penalize_first_change:
             P[8, 0] = 0.0
         P[9] = self._steer_gain_sq(U)
+        if spec.boundary_weight > 0.0:
+            clear = half + spec.boundary_margin
+            P[10] = -np.maximum(np.asarray(d_right) - clear, 0.0)
+            P[11] = np.maximum(np.asarray(d_left) - clear, 0.0)
+        else:
+            P[10], P[11] = -_FAR, _FAR
+        P[12], P[13] = self._grip_limits(U)
         return P
+
+    def _grip_limits(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-stage lateral-acceleration limit [m/s^2] and largest speed decrease [m/s], (N+1,) each.
+
+        Sequential convexification of the friction ellipse: each stage's lateral limit is what the
+        ellipse leaves beside the previous plan's longitudinal acceleration there, each axle's grip
+        scaled by its load under that acceleration (braking unloads the rear axle), and its braking
+        limit what the ellipse leaves beside the previous plan's lateral acceleration (never below
+        :data:`_MIN_BRAKE_SHARE` of the braking grip). Without the ``"ellipse"`` grip model: no limits.
+        """
+        spec = self.spec
+        n = U.shape[1]
+        if spec.grip != "ellipse":
+            return np.full(n + 1, _FAR), np.full(n + 1, _FAR)
+        v = U[0]
+        v_prev = np.concatenate([[self._v_start], v[:-1]])
+        a_x = (v - v_prev) / spec.t_s
+        a_y = v * v * np.tan(U[1]) / spec.wheelbase
+        use_x = np.minimum((a_x / spec.a_x_max) ** 2, 1.0 - _MIN_LATERAL_SHARE**2)
+        load = np.minimum(1.0 + np.minimum(a_x, 0.0) * spec.load_transfer_front,
+                          1.0 - np.maximum(a_x, 0.0) * spec.load_transfer_rear)
+        ay_lim = spec.a_y_max * np.sqrt(1.0 - use_x) * np.clip(load, _MIN_LATERAL_SHARE, 1.0)
+        use_y = np.minimum((a_y / spec.a_y_max) ** 2, 1.0 - _MIN_BRAKE_SHARE**2)
+        dv_lo = spec.t_s * spec.a_x_max * np.sqrt(1.0 - use_y)
+        return np.append(ay_lim, ay_lim[-1]), np.append(dv_lo, dv_lo[-1])
 
     def _understeer(self, a_y: float) -> float:
         """Steady-state steering beyond the kinematic angle at ``a_y`` [m/s^2], in rad."""
@@ -309,11 +376,24 @@ class MpccPlanner:
         w = (x - a_tab[i]) / (a_tab[i + 1] - a_tab[i])
         return math.copysign(o_tab[i] + w * (o_tab[i + 1] - o_tab[i]), a_y)
 
-    def _steer_command(self, v: float, delta: float) -> float:
-        """Kinematic steering plus the steady-state understeer correction [rad]."""
+    def _steer_command(self, v: float, delta: float, a_x: float = 0.0) -> float:
+        """Kinematic steering plus the steady-state understeer correction [rad].
+
+        With ``spec.load_aware_steering`` the correction is scaled by the car's understeer
+        gradient at the longitudinal acceleration ``a_x`` [m/s^2] over its value at rest:
+        braking loads the front axle and unloads the rear, so the car needs less steering
+        beyond the kinematic angle (it can oversteer), and accelerating needs more.
+        """
         spec = self.spec
         a_y = v * v * math.tan(delta) / spec.wheelbase
-        return float(np.clip(delta + self._understeer(a_y), -spec.steer_max, spec.steer_max))
+        offset = self._understeer(a_y)
+        if spec.load_aware_steering and spec.understeer_gradient > 0.0:
+            k_f = spec.understeer_gradient + spec.slip_gain_rear
+            rho_f = max(1.0 - a_x * spec.load_transfer_rear, 0.2)
+            rho_r = max(1.0 + a_x * spec.load_transfer_front, 0.2)
+            factor = (k_f / rho_f - spec.slip_gain_rear / rho_r) / spec.understeer_gradient
+            offset *= min(max(factor, 0.0), 2.0)
+        return float(np.clip(delta + offset, -spec.steer_max, spec.steer_max))
 
     def _kinematic_steer(self, v: float, delta: float) -> float:
         """The kinematic angle whose :meth:`_steer_command` is the road-wheel angle ``delta`` [rad]."""
@@ -344,7 +424,9 @@ class MpccPlanner:
             X, U = self._shifted(*self._plan)
             X[2] += 2 * np.pi * np.round((x0[2] - X[2, 0]) / (2 * np.pi))
         X[:, 0] = x0
-        P = self._stage_params(X[3], U)
+        self._v_start = float(x0[4])
+        s_ref = _foot_points(self.reference.curve, X[0:2], X[3]) if self.spec.reference_at_position else X[3]
+        P = self._stage_params(s_ref, U)
         assert self._solver is not None
         return self._solver.solve(x0, X, U, P, self._q), x0
 
@@ -363,7 +445,8 @@ class MpccPlanner:
             self._streak = 0
             self._plan = (result.X, result.U)
             u = result.U[:, 0]
-            command = Command(float(u[0]), self._steer_command(float(u[0]), float(u[1])))
+            a_x = (float(u[0]) - float(x0[4])) / spec.t_s
+            command = Command(float(u[0]), self._steer_command(float(u[0]), float(u[1]), a_x))
             self._u_last = np.asarray(u[:n_in], dtype=float)
             cost, fallback = result.cost, False
             X = result.X
@@ -378,7 +461,7 @@ class MpccPlanner:
                 u = Us[:, 0]
                 X = Xs
             else:
-                u = np.array([max(obs.vx, 0.0), obs.delta, max(obs.vx, 0.0)][:n_in] + [0.0, 0.0])
+                u = np.array([max(obs.vx, 0.0), obs.delta, max(obs.vx, 0.0)][:n_in] + [0.0] * self._lay.n_slack)
                 X = np.zeros((self._lay.nx, 1))
             v_cmd, delta = float(u[0]), float(u[1])
             if self._streak >= spec.max_failures:

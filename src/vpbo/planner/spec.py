@@ -23,6 +23,44 @@ LATERAL_LIMIT: float = 0.85
 
 _VEHICLE = VehicleParams()  # the default car, whose numbers are PlannerSpec's defaults
 
+_FAR_SPEED = 1e3  # [m/s] a speed margin that never binds
+
+RVP_SPEED_MARGIN: float = 0.3
+"""Speed above the RVP [m/s] the plan may reach before it pays, with the ``speed_cap`` addition."""
+
+ADDITIONS: tuple[str, ...] = (
+    "slip", "boundary", "step_regularization", "plant_delay", "load_steering", "reference_at_position",
+    "grip", "speed_cap",
+)
+"""The planner's additions since the first release, each switchable (:meth:`PlannerSpec.for_vehicle`,
+:attr:`vpbo.race.SetupOptions.additions`, ``vpbo race --with/--without``):
+
+``slip``
+    the rear axle's steady-state slip in the prediction model (:attr:`PlannerSpec.slip_gain`);
+``boundary``
+    the track boundary as an exact penalty (:attr:`PlannerSpec.boundary_weight`);
+``step_regularization``
+    the regularisation of the QP step instead of the absolute state (:attr:`PlannerSpec.regularization`);
+``plant_delay``
+    the pose predicted over the plant's latency plus the servo lag instead of a fixed 0.15 s;
+``load_steering``
+    the steering correction scaled by the understeer gradient under the planned acceleration
+    (:attr:`PlannerSpec.load_aware_steering`);
+``reference_at_position``
+    references taken at the planned position (:attr:`PlannerSpec.reference_at_position`);
+``grip``
+    each axle's friction ellipse with load transfer (:attr:`PlannerSpec.grip`);
+``speed_cap``
+    the RVP as a soft speed bound (:attr:`PlannerSpec.rvp_speed_margin`).
+"""
+
+DEFAULT_ADDITIONS: tuple[str, ...] = ADDITIONS[:4]
+"""The additions on by default: those that earn their place (docs/results.md, "The planner's
+additions"): ``slip`` gains 1.5-2 points of the limits on every built-in track, ``boundary``,
+``step_regularization`` and ``plant_delay`` change no lap time there and keep the plan inside
+the track, its cost flat over a race and its pose prediction matched to the car's latency. The
+other four cost lap time or completed laps there and are off unless asked for."""
+
 QP_INTERFACES: tuple[str, ...] = ("direct", "casadi")
 """How the QP solver reaches HPIPM: the loop compiled into the planner library, or CasADi's ``conic`` interface."""
 
@@ -109,6 +147,59 @@ class PlannerSpec:
         (otherwise only changes inside the horizon are penalised).
     slack_linear, slack_quadratic
         Penalties on the slack of the soft corridor and friction constraints.
+    grip
+        ``"ellipse"``: when friction aware, the planned longitudinal acceleration
+        (the speed change between stages over T_s) and lateral acceleration
+        ``v^2 tan δ / L`` stay inside the friction ellipse with semi-axes
+        ``a_x_max`` and ``a_y_max`` (soft, with the friction slack);
+        ``"lateral"``: only the lateral limit (the first release). The ellipse
+        is that of each axle: its share of the longitudinal force and its
+        lateral force inside its friction circle, its load shifted by the
+        planned acceleration (``load_transfer_front``/``_rear``), so braking
+        into a corner leaves the unloaded rear axle less lateral grip.
+    a_x_max
+        Longitudinal semi-axis of that ellipse [m/s^2] (≈ 0.85 μ g).
+    slip_gain
+        Rear-axle slip gain k [rad/(m/s^2)] of the prediction model: the rear
+        axle moves at ``φ − k · v^2 tan δ / L`` instead of along its heading,
+        the linear steady-state slip angle of the rear tyres
+        (:meth:`vpbo.vehicle.VehicleParams.rear_slip_gain`); 0 gives eq. (1).
+    boundary_weight
+        Exact-penalty weight [1/m] of the track-boundary slack: the contouring
+        error stays within the room to each track boundary less half the car
+        width and ``boundary_margin``, and a violation costs this much per
+        metre and stage, far more than any progress it could buy; 0 removes
+        the boundary rows' effect (the first release).
+    boundary_margin
+        Clearance [m] kept from the track boundary by those rows.
+    regularization
+        ``"step"``: a small regularisation of the QP's step (added to its
+        Hessian only, so the cost does not grow with the unwrapped arc length
+        and heading over a race); ``"absolute"``: of the absolute states and
+        inputs, as in the first release.
+    load_transfer_front, load_transfer_rear
+        ``h_cg / (g l_f)`` and ``h_cg / (g l_r)`` [s^2/m]: the fraction of
+        each axle's static load shifted per m/s^2 of acceleration (0: no
+        load transfer in the grip rows).
+    load_aware_steering
+        Scale the understeer correction of the steering command by the car's
+        understeer gradient at the planned longitudinal acceleration (the axle
+        loads shifted by ``load_transfer_front``/``_rear``, each axle's
+        cornering stiffness in proportion to its load) over its value at rest.
+    slip_gain_rear
+        The rear axle's share ``m l_f / (L C_r)`` [rad/(m/s^2)] of the
+        understeer gradient, for that scaling (the front's is the gradient plus it).
+    rvp_speed_margin
+        When friction aware, the plan's speed may exceed the RVP by this much
+        [m/s] before the friction slack is charged: the RVP, computed inside
+        the grip, is a speed bound as well as a target (the ``speed_cap``
+        addition uses :data:`RVP_SPEED_MARGIN`; the default 1e3 never binds).
+    reference_at_position
+        Take each stage's reference point, RVP speed and corridor at the foot
+        point of the previous plan's predicted *position* on the reference line;
+        off: at the plan's progress variable ``s``, which lags behind the car
+        when the lag weight is small and then shows the RVP of the road
+        already behind it (the first release).
     scheme
         ``"rti"``: one Gauss-Newton QP per tick (real-time iteration);
         ``"sqp"``: QPs until convergence; ``"ipopt"``: the NLP solved by
@@ -154,6 +245,18 @@ class PlannerSpec:
     penalize_first_change: bool = True
     slack_linear: float = 100.0
     slack_quadratic: float = 1000.0
+    grip: Literal["lateral", "ellipse"] = "lateral"
+    a_x_max: float = LATERAL_LIMIT * _VEHICLE.mu * G
+    slip_gain: float = _VEHICLE.rear_slip_gain()
+    boundary_weight: float = 1.0e3
+    boundary_margin: float = 0.05
+    regularization: Literal["step", "absolute"] = "step"
+    reference_at_position: bool = False
+    load_transfer_front: float = _VEHICLE.h_cg / (G * _VEHICLE.l_f)
+    load_transfer_rear: float = _VEHICLE.h_cg / (G * _VEHICLE.l_r)
+    rvp_speed_margin: float = _FAR_SPEED
+    load_aware_steering: bool = False
+    slip_gain_rear: float = _VEHICLE.rear_slip_gain()
     scheme: Literal["rti", "sqp", "ipopt"] = "rti"
     sqp_max_iter: int = 30
     sqp_tol: float = 1e-6
@@ -170,6 +273,8 @@ class PlannerSpec:
         friction_aware: bool = True,
         lateral_limit: float = LATERAL_LIMIT,
         nonlinear_understeer: bool = True,
+        latency: float = 0.0,
+        additions: tuple[str, ...] | None = None,
         as_printed: bool = False,
     ) -> PlannerSpec:
         """The planner settings for ``vehicle``: the one place where vehicle numbers enter a spec.
@@ -188,14 +293,41 @@ class PlannerSpec:
             Correct the steering command with the car's steady-state steering curve
             (:meth:`~vpbo.vehicle.VehicleParams.understeer_curve`, at 90 % of its grip)
             instead of its linear understeer gradient alone.
+        latency
+            The plant's actuation delay [s] (command to effect, e.g.
+            :attr:`vpbo.sim.SimConfig.latency`): the pose is predicted over it plus
+            the steering servo's lag before planning.
+        additions
+            The planner's additions of this release to keep, a subset of
+            :data:`ADDITIONS` (default: :data:`DEFAULT_ADDITIONS`); ``()`` gives the
+            first release's friction-aware planner.
         as_printed
             Drop every addition to the paper's eq. (6) (chassis bounds, pose prediction,
             steering correction, command-change penalty, speed from the measurement).
         """
+        keep = DEFAULT_ADDITIONS if additions is None else tuple(additions)
+        unknown = sorted(set(keep) - set(ADDITIONS))
+        if unknown:
+            raise ParamsError(f"unknown planner addition {unknown[0]!r} (choose from {', '.join(ADDITIONS)})")
+        if latency < 0.0 or not math.isfinite(latency):
+            raise ParamsError(f"latency must be finite and >= 0, got {latency}")
         spec = cls(
             formulation=formulation,
             friction_aware=friction_aware,
             a_y_max=lateral_limit * vehicle.mu * G,
+            a_x_max=lateral_limit * vehicle.mu * G,
+            grip="ellipse" if "grip" in keep else "lateral",
+            slip_gain=vehicle.rear_slip_gain() if "slip" in keep else 0.0,
+            boundary_weight=cls.boundary_weight if "boundary" in keep else 0.0,
+            regularization="step" if "step_regularization" in keep else "absolute",
+            reference_at_position="reference_at_position" in keep,
+            load_transfer_front=vehicle.h_cg / (G * vehicle.l_f),
+            load_transfer_rear=vehicle.h_cg / (G * vehicle.l_r),
+            rvp_speed_margin=RVP_SPEED_MARGIN if "speed_cap" in keep else _FAR_SPEED,
+            load_aware_steering="load_steering" in keep,
+            slip_gain_rear=vehicle.rear_slip_gain(),
+            delay_compensation=(latency + vehicle.steer_time_constant if "plant_delay" in keep
+                                else cls.delay_compensation),
             wheelbase=vehicle.wheelbase,
             rear_to_cg=vehicle.l_r,
             car_width=vehicle.width,
@@ -210,7 +342,10 @@ class PlannerSpec:
         if as_printed:
             spec = spec.replace(steer_rate_max=math.inf, accel_max=math.inf, brake_max=math.inf,
                                 delay_compensation=0.0, understeer_gradient=0.0, understeer_curve=(),
-                                command_change_penalty=False, speed_from_measurement=False)
+                                command_change_penalty=False, speed_from_measurement=False,
+                                grip="lateral", slip_gain=0.0, boundary_weight=0.0,
+                                regularization="absolute", reference_at_position=False,
+                                rvp_speed_margin=_FAR_SPEED, load_aware_steering=False)
         return spec
 
     def __post_init__(self) -> None:

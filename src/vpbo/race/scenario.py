@@ -14,11 +14,15 @@ from dataclasses import dataclass, field
 from vpbo.control import PLANNER_NAMES, Controller
 from vpbo.errors import ConfigError, ParamsError
 from vpbo.planner import PlannerSpec, StageFunctions, Theta, build_planner
+from vpbo.planner.spec import ADDITIONS, DEFAULT_ADDITIONS
 from vpbo.race.runner import RaceConfig, RaceLog, run_race
 from vpbo.raceline import Raceline, compute_raceline
 from vpbo.sim import SimConfig, Simulator
 from vpbo.track import Track
 from vpbo.vehicle import VehicleParams
+
+TIMEOUT_FACTOR: float = 3.0
+"""A lap times out after this many limits lap times (at least :attr:`RaceConfig.lap_timeout`) [-]."""
 
 
 @dataclass(frozen=True)
@@ -52,6 +56,15 @@ class SetupOptions:
         steering correction and its weighting of the steering-change
         penalty). Implies ``friction_aware=False`` and
         ``nonlinear_understeer=False``, which it sets.
+    additions
+        The planner's additions of this release to use, names from
+        :data:`vpbo.planner.spec.ADDITIONS`; ``None``: the default ones
+        (:data:`~vpbo.planner.spec.DEFAULT_ADDITIONS`); ``()``: the first
+        release's friction-aware planner.
+    latency
+        The plant's actuation delay [s] the planner plans for (its pose is
+        predicted over it); race on a plant with the same
+        :attr:`vpbo.sim.SimConfig.latency`.
     """
 
     rvp_friction: float = 0.9
@@ -61,6 +74,8 @@ class SetupOptions:
     limits_margin: float = 0.1
     nonlinear_understeer: bool = True
     as_printed: bool = False
+    additions: tuple[str, ...] | None = None
+    latency: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("rvp_friction", "lateral_limit"):
@@ -74,9 +89,24 @@ class SetupOptions:
         for name in ("friction_aware", "nonlinear_understeer", "as_printed"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"setup: {name} must be true or false, got {getattr(self, name)!r}")
+        if self.additions is not None:
+            chosen = tuple(self.additions)
+            bad = sorted(n for n in chosen if n not in ADDITIONS)
+            if bad:
+                raise ConfigError(
+                    f"setup: additions: unknown planner addition {bad[0]!r} (choose from {', '.join(ADDITIONS)})"
+                )
+            object.__setattr__(self, "additions", tuple(n for n in ADDITIONS if n in chosen))
+        if isinstance(self.latency, bool) or not isinstance(self.latency, int | float) or not 0.0 <= self.latency < 1.0:
+            raise ConfigError(f"setup: latency must be in [0, 1) s, got {self.latency!r}")
         if self.as_printed:
             object.__setattr__(self, "friction_aware", False)
             object.__setattr__(self, "nonlinear_understeer", False)
+
+    @property
+    def chosen_additions(self) -> tuple[str, ...]:
+        """The planner additions in use: :attr:`additions`, or the default ones."""
+        return DEFAULT_ADDITIONS if self.additions is None else tuple(self.additions)
 
 
 @dataclass(frozen=True)
@@ -134,11 +164,15 @@ class RaceSetup:
         Returns
         -------
         RaceLog
-            The run (:func:`vpbo.race.run_race` with the default
-            :class:`~vpbo.race.RaceConfig` but ``laps``).
+            The run (:func:`vpbo.race.run_race` with :meth:`race_config`).
         """
         controller = make_controller(self, theta)
-        return run_race(controller, self.make_simulator(sim), self.track, self.reference, RaceConfig(laps=laps))
+        return run_race(controller, self.make_simulator(sim), self.track, self.reference, self.race_config(laps))
+
+    def race_config(self, laps: int) -> RaceConfig:
+        """:class:`~vpbo.race.RaceConfig` for ``laps`` laps on this track: the defaults, with a lap
+        timeout of :data:`TIMEOUT_FACTOR` times the limits lap time when that exceeds the default 60 s."""
+        return RaceConfig(laps=laps, lap_timeout=max(RaceConfig.lap_timeout, TIMEOUT_FACTOR * self.limits.lap_time))
 
     def __repr__(self) -> str:
         ref, lim = self.reference, self.limits
@@ -148,10 +182,19 @@ class RaceSetup:
 
     @property
     def planner_label(self) -> str:
-        """``"friction limit on"``, ``"friction limit off"`` or ``"as printed"`` (the planner's set-up)."""
+        """The planner's set-up: ``"as printed"``, else ``"friction limit on"`` / ``"off"``, followed by
+        ``", first release"`` without any of this release's additions, or ``", with …"`` / ``", without …"``
+        naming the additions that differ from the default ones."""
         if self.options.as_printed:
             return "as printed"
-        return f"friction limit {'on' if self.spec.friction_aware else 'off'}"
+        label = f"friction limit {'on' if self.spec.friction_aware else 'off'}"
+        chosen = self.options.chosen_additions
+        if not chosen:
+            return label + ", first release"
+        extra = [n for n in chosen if n not in DEFAULT_ADDITIONS]
+        missing = [n for n in DEFAULT_ADDITIONS if n not in chosen]
+        return label + (f", with {', '.join(extra)}" if extra else "") + (
+            f", without {', '.join(missing)}" if missing else "")
 
     def _repr_html_(self) -> str:
         from vpbo._format import fmt, html_table
@@ -187,6 +230,7 @@ def make_setup(
         spec = PlannerSpec.for_vehicle(
             vehicle, "mpcc" if planner == "mpcc" else "vpmpcc", friction_aware=options.friction_aware,
             lateral_limit=options.lateral_limit, nonlinear_understeer=options.nonlinear_understeer,
+            latency=options.latency, additions=options.chosen_additions,
             as_printed=options.as_printed,
         )
     return RaceSetup(track, planner, vehicle, reference, limits, spec, options)

@@ -29,9 +29,7 @@ from vpbo.geometry.curve import ClosedCurve
 from vpbo.geometry.polyline import first_self_intersection
 from vpbo.track.io import (
     TrackData,
-    builtin_track_names,
     parse_track_mapping,
-    read_builtin_track,
     read_track_csv,
     read_track_yaml,
     track_yaml_text,
@@ -550,30 +548,3 @@ def _input_arc_lengths(curve: ClosedCurve, pts: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------- built-ins
-def load_track(name_or_path: str | os.PathLike[str]) -> Track:
-    """Load a track file or a built-in track by name.
-
-    Parameters
-    ----------
-    name_or_path
-        Path of an existing ``.yaml``/``.yml``/``.csv`` file, or the name of
-        a built-in track (see :func:`builtin_track_names`).
-
-    Raises
-    ------
-    TrackError
-        Neither an existing file nor a built-in name, or an invalid track.
-    """
-    p = Path(name_or_path)
-    if p.is_file():
-        return Track.from_file(p)
-    text = str(name_or_path)
-    names = builtin_track_names()
-    if text in names:
-        return Track._from_data(read_builtin_track(text))
-    if p.exists():
-        raise TrackError(f"{p}: not a regular file")
-    raise TrackError(
-        f"{text}: no such track file and not a built-in track "
-        f"(built-ins: {', '.join(names) if names else 'none installed'})"
-    )

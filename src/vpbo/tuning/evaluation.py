@@ -147,23 +147,28 @@ class ClosedLoopEvaluator:
         main = score_race(log, prob.objective, prob.laps)
         J, failed, reason, failed_lap, terms = main.J, main.failed, main.reason, main.failed_lap, main.terms
         status = "failed" if failed else "ok"
-        for k, plant in enumerate(prob.plants, 1):
+        runs = [(setup, prob.objective, prob.race, 1.0, plant, f"plant {k}") for k, plant in enumerate(prob.plants, 1)]
+        for case in prob.tracks:
+            name = case.setup.track.name
+            runs += [(case.setup, case.objective, case.race, case.scale, plant, f"{name}, plant {k}" if k else name)
+                     for k, plant in enumerate((prob.simulator, *prob.plants))]
+        for run_setup, objective, race, scale, plant, label in runs:
             if failed:
                 break
             try:
-                other = run_race(make_controller(setup, theta, funcs=funcs), setup.make_simulator(plant), setup.track,
-                                 setup.reference, prob.race)
+                other = run_race(make_controller(run_setup, theta, funcs=funcs), run_setup.make_simulator(plant),
+                                 run_setup.track, run_setup.reference, race)
             except Exception as exc:  # as on the main plant: recorded, never raised
                 J, failed, status = float(prob.objective.J_fail), True, "error"
-                reason = f"error (plant {k}): {type(exc).__name__}: {exc}"[:500]
+                reason = f"error ({label}): {type(exc).__name__}: {exc}"[:500]
                 break
-            score_k = score_race(other, prob.objective, prob.laps)
+            score_k = score_race(other, objective, prob.laps)
             if score_k.failed:
-                J, failed, reason = score_k.J, True, f"{score_k.reason} (plant {k})"
+                J, failed, reason = score_k.J * scale, True, f"{score_k.reason} ({label})"
                 failed_lap, terms = score_k.failed_lap, score_k.terms
                 status = "failed"
-            elif score_k.J > J:
-                J, terms = score_k.J, score_k.terms
+            elif score_k.J * scale > J:
+                J, terms = score_k.J * scale, score_k.terms
         t_end = time.perf_counter()
         return EvaluationOutcome(
             J=J, failed=failed, status=status, reason=reason, failed_lap=failed_lap,

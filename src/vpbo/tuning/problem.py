@@ -3,8 +3,9 @@
 :func:`paper_space` is the paper's nine-dimensional θ with its bounds;
 :class:`TuningProblem` resolves :class:`~vpbo.tuning.settings.TuningSettings`
 on a set-up (search space, fixed parameters, objective scaled to the track,
-closed-loop settings) and maps a point ``x`` of the space to the planner's θ
-and back.
+closed-loop settings, and the further tracks of a multi-track run as
+:class:`TrackCase` objects) and maps a point ``x`` of the space to the
+planner's θ and back.
 """
 
 from __future__ import annotations
@@ -21,13 +22,14 @@ from vpbo.errors import ConfigError, ParamsError
 from vpbo.objective import ObjectiveConfig
 from vpbo.planner import Theta, horizon_from_fraction
 from vpbo.planner.theta import THETA_LOWER, THETA_NAMES, THETA_UPPER, check_theta_range
-from vpbo.race import RaceConfig, RaceSetup
+from vpbo.race import RaceConfig, RaceSetup, make_setup
 from vpbo.sim import SimConfig
+from vpbo.track import load_track
 
 if TYPE_CHECKING:
     from vpbo.tuning.settings import LapSettings, TuningSettings
 
-__all__ = ["TuningProblem", "paper_space"]
+__all__ = ["TrackCase", "TuningProblem", "paper_space"]
 
 
 def paper_space() -> Space:
@@ -46,6 +48,29 @@ def paper_space() -> Space:
     return Space(
         tuple(Dimension(n, lo, hi) for n, lo, hi in zip(THETA_NAMES, THETA_LOWER, THETA_UPPER, strict=True))
     )
+
+
+@dataclass(frozen=True)
+class TrackCase:
+    """A further track of a multi-track tuning run (see :attr:`TuningSettings.tracks`).
+
+    Attributes
+    ----------
+    setup
+        Its set-up: the same planner, vehicle, options and spec as the tuned track.
+    objective
+        The objective scaled to this track.
+    race
+        Closed-loop settings on this track (its lap timeout).
+    scale
+        Factor [-] that puts this track's J on the tuned track's scale: the
+        tuned track's limits lap time over this track's.
+    """
+
+    setup: RaceSetup
+    objective: ObjectiveConfig
+    race: RaceConfig
+    scale: float
 
 
 @dataclass(frozen=True)
@@ -72,6 +97,8 @@ class TuningProblem:
         Use compiled stage functions.
     plants
         Further plants each evaluation races (see :attr:`TuningSettings.plants`).
+    tracks
+        Further tracks each evaluation races on every plant (see :attr:`TuningSettings.tracks`).
     """
 
     setup: RaceSetup
@@ -83,6 +110,7 @@ class TuningProblem:
     simulator: SimConfig
     compile: bool = True
     plants: tuple[SimConfig, ...] = ()
+    tracks: tuple[TrackCase, ...] = ()
 
     @classmethod
     def from_settings(cls, setup: RaceSetup, settings: TuningSettings) -> TuningProblem:
@@ -104,8 +132,17 @@ class TuningProblem:
         limit = setup.limits.lap_time
         objective = settings.objective_config(limit, d_ref)
         race = settings.race.race_config(settings.laps.warmup + settings.laps.timed, setup.spec.control_period, limit)
+        laps = settings.laps.warmup + settings.laps.timed
+        cases = []
+        for name in settings.tracks:
+            other = make_setup(load_track(name), setup.planner, setup.vehicle, settings.setup, setup.spec)
+            other_limit = other.limits.lap_time
+            cases.append(TrackCase(
+                other, settings.objective_config(other_limit, other.reference_length),
+                settings.race.race_config(laps, other.spec.control_period, other_limit), limit / other_limit,
+            ))
         problem = cls(setup, space, fixed, objective, race, settings.laps, settings.simulator, settings.compile,
-                      settings.plants)
+                      settings.plants, tuple(cases))
         problem._check_corners()
         return problem
 

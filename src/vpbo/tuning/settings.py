@@ -2,7 +2,7 @@
 
 :class:`TuningSettings` holds the sections ``objective``, ``optimizer``,
 ``space`` (:class:`SpaceSettings`), ``laps`` (:class:`LapSettings`), ``race``
-(:class:`RaceSettings`), ``simulator``, ``plants`` and ``setup``. Every
+(:class:`RaceSettings`), ``simulator``, ``plants``, ``tracks`` and ``setup``. Every
 ``from_dict`` is strict: an unknown key or an invalid value is a
 :class:`~vpbo.errors.ConfigError` naming the source (file) and the key.
 """
@@ -303,6 +303,13 @@ class TuningSettings:
         ``mu_scale: 0.9``): the evaluation fails if the race on any plant
         fails, and ``J`` is the worst over all plants; lap times and lap
         scores stay those of ``simulator``. Empty: the one plant.
+    tracks
+        Further tracks (built-in names or track files) each evaluation also
+        races θ on, on every plant: the evaluation fails if any race fails,
+        and ``J`` is the worst over all tracks and plants, each track's J
+        expressed on the tuned track's scale (times the ratio of the two
+        tracks' limits lap times). Use a horizon grid in stages (the
+        default), so that θ means the same on every track.
     setup
         The standard set-up's choices (reference-line margin, RVP friction,
         the planner's friction-aware limit, ...), see
@@ -321,6 +328,7 @@ class TuningSettings:
     race: RaceSettings = field(default_factory=RaceSettings)
     simulator: SimConfig = field(default_factory=SimConfig)
     plants: tuple[SimConfig, ...] = ()
+    tracks: tuple[str, ...] = ()
     setup: SetupOptions = field(default_factory=SetupOptions)
     start_from_default: bool = False
     compile: bool = True
@@ -338,6 +346,10 @@ class TuningSettings:
         if not all(isinstance(p, SimConfig) for p in plants):
             raise ConfigError("plants: expected a list of simulator settings")
         object.__setattr__(self, "plants", plants)
+        tracks = tuple(self.tracks)
+        if not all(isinstance(name, str) and name for name in tracks):
+            raise ConfigError("tracks: expected a list of track names or files")
+        object.__setattr__(self, "tracks", tracks)
 
     @property
     def objective_kind(self) -> str:
@@ -387,6 +399,7 @@ class TuningSettings:
             "race": asdict(self.race),
             "simulator": asdict(self.simulator),
             "plants": [asdict(p) for p in self.plants],
+            **({"tracks": list(self.tracks)} if self.tracks else {}),
             "setup": asdict(self.setup),
             "start_from_default": self.start_from_default,
             "compile": self.compile,
@@ -408,7 +421,7 @@ class TuningSettings:
         if not isinstance(data, Mapping):
             raise ConfigError(f"{source}: expected a mapping of settings sections")
         allowed = ("compile", "laps", "objective", "optimizer", "plants", "race", "setup", "simulator", "space",
-                   "start_from_default")
+                   "start_from_default", "tracks")
         unknown = sorted(set(map(str, data)) - set(allowed))
         if unknown:
             raise ConfigError(f"{source}: unknown key {unknown[0]!r} (allowed: {', '.join(allowed)})")
@@ -426,6 +439,11 @@ class TuningSettings:
                 kwargs[key] = _from_mapping_wrapped(cls_, data[key], f"{source}: {key}")
         if data.get("simulator") is not None:
             kwargs["simulator"] = SimConfig.from_dict(data["simulator"], f"{source}: simulator")
+        if data.get("tracks") is not None:
+            raw = data["tracks"]
+            if not isinstance(raw, list) or not all(isinstance(name, str) and name for name in raw):
+                raise ConfigError(f"{source}: tracks: expected a list of track names or files")
+            kwargs["tracks"] = tuple(raw)
         if data.get("plants") is not None:
             if not isinstance(data["plants"], list):
                 raise ConfigError(f"{source}: plants: expected a list of simulator settings")

@@ -1,0 +1,58 @@
+"""Loading a track by file or by name: the shipped tracks and the generated circuit suite.
+
+:func:`load_track` takes a track file, the name of a track shipped with
+vpbo (:func:`~vpbo.track.io.builtin_track_names`) or the name of a
+generated circuit ``circuit_<seed>`` (:func:`~vpbo.track.circuits.generate_circuit`;
+the development suite is :func:`suite_track_names`).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+from vpbo.errors import TrackError
+from vpbo.track.circuits import SUITE_SEEDS, generate_circuit
+from vpbo.track.io import builtin_track_names, read_builtin_track
+from vpbo.track.model import Track
+
+_CIRCUIT = re.compile(r"circuit_([1-9][0-9]{0,5})")
+
+
+def suite_track_names() -> list[str]:
+    """Names of the generated circuits of the development suite (``circuit_1`` ... ``circuit_8``)."""
+    return [f"circuit_{seed}" for seed in SUITE_SEEDS]
+
+
+def load_track(name_or_path: str | os.PathLike[str]) -> Track:
+    """Load a track file or a built-in track by name.
+
+    Parameters
+    ----------
+    name_or_path
+        Path of an existing ``.yaml``/``.yml``/``.csv`` file, the name of
+        a built-in track (see :func:`~vpbo.track.io.builtin_track_names`), or
+        ``circuit_<seed>``, a generated circuit (:func:`suite_track_names`).
+
+    Raises
+    ------
+    TrackError
+        Neither an existing file nor a built-in name, or an invalid track.
+    """
+    p = Path(name_or_path)
+    if p.is_file():
+        return Track.from_file(p)
+    text = str(name_or_path)
+    names = builtin_track_names()
+    if text in names:
+        return Track._from_data(read_builtin_track(text))
+    circuit = _CIRCUIT.fullmatch(text)
+    if circuit is not None and not p.exists():
+        return generate_circuit(int(circuit.group(1)))
+    if p.exists():
+        raise TrackError(f"{p}: not a regular file")
+    raise TrackError(
+        f"{text}: no such track file and not a built-in track "
+        f"(built-ins: {', '.join(names) if names else 'none installed'}; generated: circuit_<seed>)"
+    )

@@ -1,0 +1,248 @@
+"""The planner's additions: PlannerSpec.for_vehicle(additions=, latency=), SetupOptions, labels, CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from vpbo import cli
+from vpbo.cli.options import setup_additions
+from vpbo.errors import ConfigError, ParamsError
+from vpbo.planner import PlannerSpec
+from vpbo.planner.spec import ADDITIONS, DEFAULT_ADDITIONS
+from vpbo.race import RaceConfig, SetupOptions, make_setup
+from vpbo.race.scenario import TIMEOUT_FACTOR
+from vpbo.track import load_track
+from vpbo.vehicle import VehicleParams
+
+CAR = VehicleParams()
+
+
+@pytest.fixture(scope="module")
+def runner() -> CliRunner:
+    cli._register()
+    return CliRunner()
+
+
+@pytest.fixture(scope="module")
+def four_corners():
+    return load_track("four_corners")
+
+
+# --------------------------------------------------------------------------- vehicle
+
+
+def test_rear_slip_gain_formula() -> None:
+    """k = m l_f / (L C_r) with C_r from cornering_stiffness(); ≈ 0.00885 rad s²/m for the default car."""
+    _, c_r = CAR.cornering_stiffness()
+    expected = CAR.mass * CAR.l_f / (CAR.wheelbase * c_r)
+    assert CAR.rear_slip_gain() == pytest.approx(expected, rel=1e-9)
+    assert CAR.rear_slip_gain() == pytest.approx(0.00885, abs=5e-6)
+    # It is the rear share of the understeer gradient: K = m l_r / (L C_f) - k.
+    c_f, _ = CAR.cornering_stiffness()
+    assert CAR.understeer_gradient() == pytest.approx(CAR.mass * CAR.l_r / (CAR.wheelbase * c_f) - expected,
+                                                      rel=1e-9)
+
+
+# --------------------------------------------------------------------------- spec
+
+
+def test_no_additions_is_the_first_release() -> None:
+    """additions=() switches every addition off: the first release's values of each field."""
+    spec = PlannerSpec.for_vehicle(CAR, additions=())
+    assert spec.grip == "lateral"
+    assert spec.slip_gain == 0.0
+    assert spec.boundary_weight == 0.0
+    assert spec.regularization == "absolute"
+    assert spec.reference_at_position is False
+    assert spec.load_aware_steering is False
+    assert spec.rvp_speed_margin >= 1e3
+    assert spec.delay_compensation == 0.15
+    assert spec.friction_aware is True
+
+
+def test_default_additions() -> None:
+    """The default (None) is DEFAULT_ADDITIONS: slip, boundary, step regularisation and the plant's delay."""
+    assert DEFAULT_ADDITIONS == ("slip", "boundary", "step_regularization", "plant_delay")
+    spec = PlannerSpec.for_vehicle(CAR)
+    assert spec == PlannerSpec.for_vehicle(CAR, additions=DEFAULT_ADDITIONS)
+    assert spec.slip_gain == pytest.approx(CAR.rear_slip_gain(), rel=1e-12)
+    assert spec.boundary_weight > 0.0
+    assert spec.regularization == "step"
+    assert spec.grip == "lateral"
+    assert spec.reference_at_position is False and spec.load_aware_steering is False
+    assert spec.rvp_speed_margin >= 1e3
+    # plant_delay with no latency: the servo lag alone.
+    assert spec.delay_compensation == pytest.approx(CAR.steer_time_constant, abs=1e-15)
+
+
+def test_grip_and_speed_cap_additions() -> None:
+    """"grip" selects the friction ellipse; "speed_cap" the RVP speed margin of 0.3 m/s."""
+    assert PlannerSpec.for_vehicle(CAR, additions=("grip",)).grip == "ellipse"
+    assert PlannerSpec.for_vehicle(CAR, additions=(*DEFAULT_ADDITIONS, "grip")).grip == "ellipse"
+    assert PlannerSpec.for_vehicle(CAR, additions=("speed_cap",)).rvp_speed_margin == pytest.approx(0.3)
+
+
+def test_latency_with_plant_delay() -> None:
+    """With plant_delay the pose is predicted over the latency plus the servo lag; without it, a fixed 0.15 s."""
+    spec = PlannerSpec.for_vehicle(CAR, latency=0.05, additions=("plant_delay",))
+    assert spec.delay_compensation == pytest.approx(0.05 + CAR.steer_time_constant, abs=1e-12)
+    assert PlannerSpec.for_vehicle(CAR, latency=0.05, additions=()).delay_compensation == 0.15
+
+
+def test_unknown_addition_is_named() -> None:
+    with pytest.raises(ParamsError, match=r"unknown planner addition 'nope'"):
+        PlannerSpec.for_vehicle(CAR, additions=("slip", "nope"))
+
+
+@pytest.mark.parametrize("latency", [-0.01, float("nan"), float("inf")])
+def test_bad_latency(latency: float) -> None:
+    with pytest.raises(ParamsError, match="latency must be finite and >= 0"):
+        PlannerSpec.for_vehicle(CAR, latency=latency)
+
+
+def test_dataclass_defaults_are_the_default_car_with_default_additions() -> None:
+    """PlannerSpec() is for_vehicle(default car) with the linear understeer correction; lists differing fields."""
+    a = PlannerSpec()
+    b = PlannerSpec.for_vehicle(VehicleParams(), nonlinear_understeer=False)
+    diff = {f.name: (getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(PlannerSpec)
+            if getattr(a, f.name) != getattr(b, f.name)}
+    assert diff == {}
+
+
+# --------------------------------------------------------------------------- SetupOptions
+
+
+def test_setup_options_unknown_addition() -> None:
+    with pytest.raises(ConfigError) as info:
+        SetupOptions(additions=("nope",))
+    msg = str(info.value)
+    assert "\n" not in msg and msg.startswith("setup: additions:") and "'nope'" in msg
+
+
+@pytest.mark.parametrize("latency", [-1, 1.5, 1.0, True, "0.1"])
+def test_setup_options_bad_latency(latency: object) -> None:
+    with pytest.raises(ConfigError) as info:
+        SetupOptions(latency=latency)  # type: ignore[arg-type]
+    msg = str(info.value)
+    assert "\n" not in msg and msg.startswith("setup: latency")
+
+
+def test_setup_options_additions_order_and_default() -> None:
+    """additions are stored in ADDITIONS order, duplicates dropped; None means DEFAULT_ADDITIONS."""
+    assert SetupOptions(additions=("grip", "slip")).additions == ("slip", "grip")
+    assert SetupOptions(additions=("grip", "slip", "grip")).additions == ("slip", "grip")
+    assert SetupOptions().additions is None
+    assert SetupOptions().chosen_additions == DEFAULT_ADDITIONS
+    assert SetupOptions(additions=()).chosen_additions == ()
+    assert SetupOptions(latency=0.05).latency == 0.05
+
+
+# --------------------------------------------------------------------------- RaceSetup
+
+
+@pytest.mark.parametrize(
+    "additions, expected",
+    [
+        (None, "friction limit on"),
+        ((), "friction limit on, first release"),
+        ((*DEFAULT_ADDITIONS, "grip"), "friction limit on, with grip"),
+        (tuple(a for a in DEFAULT_ADDITIONS if a != "slip"), "friction limit on, without slip"),
+        (("grip", *DEFAULT_ADDITIONS[1:]), "friction limit on, with grip, without slip"),
+    ],
+)
+def test_planner_label(four_corners, additions, expected: str) -> None:
+    setup = make_setup(four_corners, options=SetupOptions(additions=additions))
+    assert setup.planner_label == expected
+
+
+def test_planner_label_friction_off_and_as_printed(four_corners) -> None:
+    assert make_setup(four_corners, options=SetupOptions(friction_aware=False)).planner_label == "friction limit off"
+    assert make_setup(four_corners, options=SetupOptions(as_printed=True)).planner_label == "as printed"
+
+
+def test_setup_spec_follows_options(four_corners) -> None:
+    """make_setup passes additions and latency to for_vehicle."""
+    setup = make_setup(four_corners, options=SetupOptions(additions=("plant_delay", "grip"), latency=0.05))
+    assert setup.spec == PlannerSpec.for_vehicle(setup.vehicle, additions=("plant_delay", "grip"), latency=0.05)
+
+
+def test_race_config_timeout_short_track(four_corners) -> None:
+    """four_corners' limits lap is ≈ 7.85 s: 3 × 7.85 < 60 s, so the default 60 s timeout stays."""
+    setup = make_setup(four_corners)
+    assert setup.limits.lap_time == pytest.approx(7.85, abs=0.05)
+    config = setup.race_config(4)
+    assert config.laps == 4
+    assert config.lap_timeout == RaceConfig.lap_timeout == 60.0
+
+
+def test_race_config_timeout_long_track() -> None:
+    """On a 330 m circuit the limits lap is over 20 s: the timeout is 3 × that lap time."""
+    setup = make_setup(load_track("circuit_1"))
+    assert TIMEOUT_FACTOR * setup.limits.lap_time > 60.0
+    assert setup.race_config(2).lap_timeout == pytest.approx(3.0 * setup.limits.lap_time, rel=1e-12)
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def test_setup_additions_options() -> None:
+    """--previous-planner → (), no option → None, --with grip --without slip → defaults + grip − slip."""
+    assert setup_additions(True, ("grip",), ()) == ()
+    assert setup_additions(False, (), ()) is None
+    expected = tuple(n for n in ADDITIONS if (n in DEFAULT_ADDITIONS or n == "grip") and n != "slip")
+    assert setup_additions(False, ("grip",), ("slip",)) == expected
+    assert expected == ("boundary", "step_regularization", "plant_delay", "grip")
+
+
+def test_cli_unknown_addition(runner: CliRunner, tmp_path: Path) -> None:
+    """--with nope is a usage error: status 2, one error line naming the option and the value, no race."""
+    res = runner.invoke(cli.cli, ["race", "--with", "nope", "--out", str(tmp_path / "out")])
+    assert res.exit_code == 2
+    errors = [line for line in res.output.splitlines() if "error" in line.lower()]
+    assert len(errors) == 1, res.output
+    assert "'nope'" in errors[0] and "--with" in errors[0]
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.codegen
+def test_cli_previous_planner(runner: CliRunner, tmp_path: Path) -> None:
+    """vpbo race --previous-planner races one lap and its table row says "first release"."""
+    res = runner.invoke(cli.cli, ["race", "--laps", "1", "--previous-planner", "--no-plot", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    row = next(line for line in res.output.splitlines() if line.startswith("vpmpcc ("))
+    assert "(friction limit on, first release)" in row
+    assert "1/1" in row
+    assert (tmp_path / "summary.json").is_file()
+
+
+# --------------------------------------------------------------------------- cost over a race
+
+
+def _lap_median_cost(log, lap: int) -> float:
+    """Median plan cost of the 0-based lap ``lap``."""
+    cost, laps = log.column("cost"), log.column("lap")
+    values = cost[(laps == lap) & np.isfinite(cost)]
+    assert values.size > 50
+    return float(np.median(values))
+
+
+@pytest.mark.slow
+@pytest.mark.codegen
+def test_plan_cost_is_flat_with_step_regularization(four_corners) -> None:
+    """The step regularisation keeps the plan cost flat over laps; the first release's absolute one
+    grows with the unwrapped arc length and heading (measured: 35.6 → 35.9 vs 41.8 → 97.6 over 25 laps)."""
+    from vpbo.planner.theta import default_params
+
+    theta = default_params("vpmpcc", "four_corners").theta
+    default = make_setup(four_corners).race(theta, 6)
+    first = make_setup(four_corners, options=SetupOptions(additions=())).race(theta, 6)
+    assert default.completed_laps == 6 and first.completed_laps == 6
+    d2, d6 = _lap_median_cost(default, 1), _lap_median_cost(default, 5)
+    f2, f6 = _lap_median_cost(first, 1), _lap_median_cost(first, 5)
+    assert abs(d6 - d2) <= 0.10 * d2
+    assert f6 > 1.03 * f2
