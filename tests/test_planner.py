@@ -27,7 +27,7 @@ def _q(lay, **over: float) -> np.ndarray:
     values = dict(q_v=0.3, gamma=6, q_con=3.9, q_lag=1, q_dv=19, q_ddelta=28, q_dvp=15.7, t_s=0.1,
                   wheelbase=0.32, v_max=15, e_con_max=0.5, e_lag_max=0.5, a_y_max=7.0, slack_lin=100,
                   slack_quad=1000, dsteer_max=0.32, dv_up=0.9, dv_down=0.8, reg=1e-6, slip_gain=0.0,
-                  bound_lin=0.0, reg_step=0.0, v_over=1e3)
+                  bound_lin=0.0, reg_step=0.0)
     values.update(over)
     return np.array([values[n] for n in GLOBAL_PARAMS])
 

@@ -21,6 +21,10 @@ from vpbo.vehicle import VehicleParams
 
 CAR = VehicleParams()
 
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+FIRST_RELEASE_PARAMS = EXAMPLES / "params" / "four_corners_vpmpcc_first_release.json"
+"""The first release's shipped four_corners θ, tuned with its planner (the shipped θ now is tuned with this one's)."""
+
 
 @pytest.fixture(scope="module")
 def runner() -> CliRunner:
@@ -60,7 +64,6 @@ def test_no_additions_is_the_first_release() -> None:
     assert spec.regularization == "absolute"
     assert spec.reference_at_position is False
     assert spec.load_aware_steering is False
-    assert spec.rvp_speed_margin >= 1e3
     assert spec.delay_compensation == 0.15
     assert spec.friction_aware is True
 
@@ -75,16 +78,14 @@ def test_default_additions() -> None:
     assert spec.regularization == "step"
     assert spec.grip == "lateral"
     assert spec.reference_at_position is False and spec.load_aware_steering is False
-    assert spec.rvp_speed_margin >= 1e3
     # plant_delay with no latency: the servo lag alone.
     assert spec.delay_compensation == pytest.approx(CAR.steer_time_constant, abs=1e-15)
 
 
-def test_grip_and_speed_cap_additions() -> None:
-    """"grip" selects the friction ellipse; "speed_cap" the RVP speed margin of 0.3 m/s."""
+def test_grip_addition() -> None:
+    """"grip" selects the friction ellipse, alone or with the defaults."""
     assert PlannerSpec.for_vehicle(CAR, additions=("grip",)).grip == "ellipse"
     assert PlannerSpec.for_vehicle(CAR, additions=(*DEFAULT_ADDITIONS, "grip")).grip == "ellipse"
-    assert PlannerSpec.for_vehicle(CAR, additions=("speed_cap",)).rvp_speed_margin == pytest.approx(0.3)
 
 
 def test_latency_with_plant_delay() -> None:
@@ -212,7 +213,8 @@ def test_cli_unknown_addition(runner: CliRunner, tmp_path: Path) -> None:
 @pytest.mark.codegen
 def test_cli_previous_planner(runner: CliRunner, tmp_path: Path) -> None:
     """vpbo race --previous-planner races one lap and its table row says "first release"."""
-    res = runner.invoke(cli.cli, ["race", "--laps", "1", "--previous-planner", "--no-plot", "--out", str(tmp_path)])
+    res = runner.invoke(cli.cli, ["race", "--laps", "1", "--previous-planner", "--no-plot", "--out", str(tmp_path),
+                                  "--params", str(FIRST_RELEASE_PARAMS)])
     assert res.exit_code == 0, res.output
     row = next(line for line in res.output.splitlines() if line.startswith("vpmpcc ("))
     assert "(friction limit on, first release)" in row
@@ -236,9 +238,9 @@ def _lap_median_cost(log, lap: int) -> float:
 def test_plan_cost_is_flat_with_step_regularization(four_corners) -> None:
     """The step regularisation keeps the plan cost flat over laps; the first release's absolute one
     grows with the unwrapped arc length and heading (measured: 35.6 → 35.9 vs 41.8 → 97.6 over 25 laps)."""
-    from vpbo.planner.theta import default_params
+    from vpbo.planner.theta import ParamsFile
 
-    theta = default_params("vpmpcc", "four_corners").theta
+    theta = ParamsFile.load(FIRST_RELEASE_PARAMS).theta  # the first release's shipped θ completes laps with both
     default = make_setup(four_corners).race(theta, 6)
     first = make_setup(four_corners, options=SetupOptions(additions=())).race(theta, 6)
     assert default.completed_laps == 6 and first.completed_laps == 6

@@ -49,7 +49,7 @@ GLOBAL_PARAMS: tuple[str, ...] = (
     "q_v", "gamma", "q_con", "q_lag", "q_dv", "q_ddelta", "q_dvp",
     "t_s", "wheelbase", "v_max", "e_con_max", "e_lag_max", "a_y_max",
     "slack_lin", "slack_quad", "dsteer_max", "dv_up", "dv_down", "reg",
-    "slip_gain", "bound_lin", "reg_step", "v_over",
+    "slip_gain", "bound_lin", "reg_step",
 )
 """Global parameters: the weights of θ (``q_v`` already divided by its
 normalisation), T_s [s], L [m], v_max [m/s], error normalisations [m],
@@ -59,8 +59,7 @@ change per stage [rad], the largest speed increase and decrease per stage
 (``reg``, the first release's), the rear-axle slip gain [rad/(m/s^2)] of
 the prediction model, the exact-penalty weight of the track-boundary
 slack, the weight of the regularisation of the QP step (added to the
-Hessian only) and the largest speed above the RVP [m/s] before the
-friction slack is charged."""
+Hessian only)."""
 
 
 @dataclass(frozen=True)
@@ -111,8 +110,8 @@ class StageLayout:
     def ng(self) -> int:
         """Number of path-constraint rows per stage: two corridor rows, the steering and speed
         changes, two track-boundary rows, and when friction aware two lateral-acceleration rows
-        and the speed cap over the RVP (6 or 9)."""
-        return 6 + (3 if self.friction_aware else 0)
+        (6 or 8)."""
+        return 6 + (2 if self.friction_aware else 0)
 
     @property
     def np_stage(self) -> int:
@@ -121,7 +120,7 @@ class StageLayout:
 
     @property
     def nq(self) -> int:
-        """Number of global parameters, ``len(GLOBAL_PARAMS)`` (23)."""
+        """Number of global parameters, ``len(GLOBAL_PARAMS)`` (22)."""
         return len(GLOBAL_PARAMS)
 
     def blocks(self) -> dict[str, tuple[int, int]]:
@@ -183,7 +182,7 @@ def _stage(
     n_in = lay.n_in
     (q_v, gamma, _qc, _ql, q_dv, q_dd, q_dvp, t_s, wheelbase, v_max, _ecm, _elm,
      a_y_max, slack_lin, slack_quad, dsteer_max, dv_up, dv_down, reg,
-     slip_gain, bound_lin, _reg_step, v_over) = ca.vertsplit(q)
+     slip_gain, bound_lin, _reg_step) = ca.vertsplit(q)
     v, delta = u[0], u[1]
     vp = u[2] if lay.vp else u[0]
     sig_c, sig_f, sig_b = u[n_in], u[n_in + 1], u[n_in + 2]
@@ -216,9 +215,9 @@ def _stage(
     hi = [ca.inf, p[7], dsteer_max, dv_up, ca.inf, p[11]]
     if lay.friction_aware:
         a_lim = ca.fmin(a_y_max, p[12])
-        rows += [a_y - sig_f, a_y + sig_f, v - sig_f - p[5]]
-        lo += [-ca.inf, -a_lim, -ca.inf]
-        hi += [a_lim, ca.inf, v_over]
+        rows += [a_y - sig_f, a_y + sig_f]
+        lo += [-ca.inf, -a_lim]
+        hi += [a_lim, ca.inf]
     return x_next, cost, ca.vertcat(*rows), ca.vertcat(*lo), ca.vertcat(*hi)
 
 
@@ -239,9 +238,9 @@ def build_stage_functions(formulation: str, friction_aware: bool) -> tuple[ca.Fu
     Returns
     -------
     stage
-        ``stage(x (nx,), u (nu,), p (14,), q (23,)) -> out (n_out,)``.
+        ``stage(x (nx,), u (nu,), p (14,), q (22,)) -> out (n_out,)``.
     terminal
-        ``terminal(x (nx,), p (14,), q (23,)) -> out (n_out_terminal,)``.
+        ``terminal(x (nx,), p (14,), q (22,)) -> out (n_out_terminal,)``.
     layout
         Sizes and packing of the outputs.
     """

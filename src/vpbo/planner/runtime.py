@@ -188,7 +188,6 @@ class MpccPlanner:
             "reg": _REG if spec.regularization == "absolute" else 0.0,
             "reg_step": _REG if spec.regularization == "step" else 0.0,
             "slip_gain": spec.slip_gain, "bound_lin": spec.boundary_weight,
-            "v_over": spec.rvp_speed_margin,
         }
         self._q = np.array([values[name] for name in GLOBAL_PARAMS])
 

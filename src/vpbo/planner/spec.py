@@ -23,14 +23,10 @@ LATERAL_LIMIT: float = 0.85
 
 _VEHICLE = VehicleParams()  # the default car, whose numbers are PlannerSpec's defaults
 
-_FAR_SPEED = 1e3  # [m/s] a speed margin that never binds
-
-RVP_SPEED_MARGIN: float = 0.3
-"""Speed above the RVP [m/s] the plan may reach before it pays, with the ``speed_cap`` addition."""
 
 ADDITIONS: tuple[str, ...] = (
     "slip", "boundary", "step_regularization", "plant_delay", "load_steering", "reference_at_position",
-    "grip", "speed_cap",
+    "grip",
 )
 """The planner's additions since the first release, each switchable (:meth:`PlannerSpec.for_vehicle`,
 :attr:`vpbo.race.SetupOptions.additions`, ``vpbo race --with/--without``):
@@ -49,9 +45,7 @@ ADDITIONS: tuple[str, ...] = (
 ``reference_at_position``
     references taken at the planned position (:attr:`PlannerSpec.reference_at_position`);
 ``grip``
-    each axle's friction ellipse with load transfer (:attr:`PlannerSpec.grip`);
-``speed_cap``
-    the RVP as a soft speed bound (:attr:`PlannerSpec.rvp_speed_margin`).
+    each axle's friction ellipse with load transfer (:attr:`PlannerSpec.grip`).
 """
 
 DEFAULT_ADDITIONS: tuple[str, ...] = ADDITIONS[:4]
@@ -59,7 +53,7 @@ DEFAULT_ADDITIONS: tuple[str, ...] = ADDITIONS[:4]
 additions"): ``slip`` gains 1.5-2 points of the limits on every built-in track, ``boundary``,
 ``step_regularization`` and ``plant_delay`` change no lap time there and keep the plan inside
 the track, its cost flat over a race and its pose prediction matched to the car's latency. The
-other four cost lap time or completed laps there and are off unless asked for."""
+other three cost lap time or completed laps there and are off unless asked for."""
 
 QP_INTERFACES: tuple[str, ...] = ("direct", "casadi")
 """How the QP solver reaches HPIPM: the loop compiled into the planner library, or CasADi's ``conic`` interface."""
@@ -189,11 +183,6 @@ class PlannerSpec:
     slip_gain_rear
         The rear axle's share ``m l_f / (L C_r)`` [rad/(m/s^2)] of the
         understeer gradient, for that scaling (the front's is the gradient plus it).
-    rvp_speed_margin
-        When friction aware, the plan's speed may exceed the RVP by this much
-        [m/s] before the friction slack is charged: the RVP, computed inside
-        the grip, is a speed bound as well as a target (the ``speed_cap``
-        addition uses :data:`RVP_SPEED_MARGIN`; the default 1e3 never binds).
     reference_at_position
         Take each stage's reference point, RVP speed and corridor at the foot
         point of the previous plan's predicted *position* on the reference line;
@@ -254,7 +243,6 @@ class PlannerSpec:
     reference_at_position: bool = False
     load_transfer_front: float = _VEHICLE.h_cg / (G * _VEHICLE.l_f)
     load_transfer_rear: float = _VEHICLE.h_cg / (G * _VEHICLE.l_r)
-    rvp_speed_margin: float = _FAR_SPEED
     load_aware_steering: bool = False
     slip_gain_rear: float = _VEHICLE.rear_slip_gain()
     scheme: Literal["rti", "sqp", "ipopt"] = "rti"
@@ -323,7 +311,6 @@ class PlannerSpec:
             reference_at_position="reference_at_position" in keep,
             load_transfer_front=vehicle.h_cg / (G * vehicle.l_f),
             load_transfer_rear=vehicle.h_cg / (G * vehicle.l_r),
-            rvp_speed_margin=RVP_SPEED_MARGIN if "speed_cap" in keep else _FAR_SPEED,
             load_aware_steering="load_steering" in keep,
             slip_gain_rear=vehicle.rear_slip_gain(),
             delay_compensation=(latency + vehicle.steer_time_constant if "plant_delay" in keep
@@ -345,7 +332,7 @@ class PlannerSpec:
                                 command_change_penalty=False, speed_from_measurement=False,
                                 grip="lateral", slip_gain=0.0, boundary_weight=0.0,
                                 regularization="absolute", reference_at_position=False,
-                                rvp_speed_margin=_FAR_SPEED, load_aware_steering=False)
+                                load_aware_steering=False)
         return spec
 
     def __post_init__(self) -> None:
