@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from conftest import Bowl
 from vpbo import cli
 from vpbo.bo import OptimizerConfig
-from vpbo.planner.theta import ParamsFile
+from vpbo.planner.theta import ParamsFile, default_params
 from vpbo.race import make_setup
 from vpbo.track import load_track
 from vpbo.tuning.log import LOG_NAME, read_log
@@ -119,7 +119,7 @@ def test_cli_real_tuning_run(real_run):
     records = read_log(out / LOG_NAME).records
     assert len(records) == 3
     first = records[0]
-    assert first.theta["N_p"] == 24 and first.status == "ok"
+    assert first.theta["N_p"] == default_params("vpmpcc").theta.N_p and first.status == "ok"  # starts from it
     assert len(first.lap_times) == 3 and first.lap_time == pytest.approx(np.mean(first.lap_times[1:]))
     assert first.J == max(lap["J"] for lap in first.laps if lap["timed"])
     params = ParamsFile.load(out / "best.json")
