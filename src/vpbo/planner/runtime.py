@@ -309,7 +309,7 @@ class MpccPlanner:
         out[n] = out[n - 1]
         return out
 
-    def _stage_params(self, s_bar: np.ndarray, U: np.ndarray) -> np.ndarray:
+    def _stage_params(self, s_bar: np.ndarray, U: np.ndarray, v_start: float) -> np.ndarray:
         spec, ref, theta = self.spec, self.reference, self.theta
         curve = ref.curve
         P = np.empty((self._lay.np_stage, s_bar.size))
@@ -334,10 +334,10 @@ class MpccPlanner:
             P[11] = np.maximum(np.asarray(d_left) - clear, 0.0)
         else:
             P[10], P[11] = -_FAR, _FAR
-        P[12], P[13] = self._grip_limits(U)
+        P[12], P[13] = self._grip_limits(U, v_start)
         return P
 
-    def _grip_limits(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _grip_limits(self, U: np.ndarray, v_start: float) -> tuple[np.ndarray, np.ndarray]:
         """Per-stage lateral-acceleration limit [m/s^2] and largest speed decrease [m/s], (N+1,) each.
 
         Sequential convexification of the friction ellipse: each stage's lateral limit is what the
@@ -345,13 +345,14 @@ class MpccPlanner:
         scaled by its load under that acceleration (braking unloads the rear axle), and its braking
         limit what the ellipse leaves beside the previous plan's lateral acceleration (never below
         :data:`_MIN_BRAKE_SHARE` of the braking grip). Without the ``"ellipse"`` grip model: no limits.
+        ``v_start`` is the speed before stage 0 [m/s] (the previous-speed state of x0).
         """
         spec = self.spec
         n = U.shape[1]
         if spec.grip != "ellipse":
             return np.full(n + 1, _FAR), np.full(n + 1, _FAR)
         v = U[0]
-        v_prev = np.concatenate([[self._v_start], v[:-1]])
+        v_prev = np.concatenate([[v_start], v[:-1]])
         a_x = (v - v_prev) / spec.t_s
         a_y = v * v * np.tan(U[1]) / spec.wheelbase
         use_x = np.minimum((a_x / spec.a_x_max) ** 2, 1.0 - _MIN_LATERAL_SHARE**2)
@@ -423,9 +424,8 @@ class MpccPlanner:
             X, U = self._shifted(*self._plan)
             X[2] += 2 * np.pi * np.round((x0[2] - X[2, 0]) / (2 * np.pi))
         X[:, 0] = x0
-        self._v_start = float(x0[4])
         s_ref = _foot_points(self.reference.curve, X[0:2], X[3]) if self.spec.reference_at_position else X[3]
-        P = self._stage_params(s_ref, U)
+        P = self._stage_params(s_ref, U, float(x0[4]))
         assert self._solver is not None
         return self._solver.solve(x0, X, U, P, self._q), x0
 
