@@ -13,6 +13,7 @@ from vpbo.errors import ParamsError
 from vpbo.race import RaceConfig, RaceSetup, make_controller, make_setup, run_race
 from vpbo.sim import SimConfig, Simulator
 from vpbo.track import Track, load_track
+from vpbo.vehicle import VehicleParams
 
 CIRCLE_RADIUS = 6.0
 
@@ -190,3 +191,21 @@ def test_races_cleanly(name: str, laps: int) -> None:
     assert 0.65 < fraction < 0.95, fraction
     assert float(summary["mean_lap_time"]) > setup.limits.lap_time  # type: ignore[arg-type]
     assert float(summary["max_abs_d"]) < 0.4  # type: ignore[arg-type]
+
+
+def test_vtapp_gains_follow_the_steering_servo():
+    """k_v = τ (the Routh–Hurwitz bound of pure pursuit with a first-order servo lag), floor 0.1 s."""
+    slow = VtappParams.for_vehicle(VehicleParams(steer_time_constant=0.25))
+    assert slow.lookahead_gain == 0.25 and slow.pose_preview == 0.25
+    assert slow.lookahead(10.0) == pytest.approx(0.3 + 0.25 * 10.0, abs=1e-12)
+    fast = VtappParams.for_vehicle(VehicleParams(steer_time_constant=0.02), speed_scale=0.8)
+    assert fast.lookahead_gain == 0.1 and fast.speed_scale == 0.8
+
+
+@pytest.mark.slow
+def test_vtapp_is_stable_at_high_speed_on_a_circuit():
+    """circuit_2's straights reach 13.5 m/s, where a look-ahead time of 0.1 s (< τ = 0.15 s) oscillated."""
+    setup = make_setup(load_track("circuit_2"), "vtapp")
+    log = setup.race(None, 1)
+    assert log.completed_laps == 1, log.event
+    assert log.summary()["max_speed"] > 12.0

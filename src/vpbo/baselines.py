@@ -81,7 +81,7 @@ class VtappParams:
     """
 
     lookahead_base: float = 0.3
-    lookahead_gain: float = 0.1
+    lookahead_gain: float = 0.15
     lookahead_min: float = 0.6
     lookahead_max: float = 3.0
     speed_preview: float = 0.15
@@ -108,6 +108,22 @@ class VtappParams:
                 f"VTAPP parameters: lookahead_min ({self.lookahead_min} m) exceeds "
                 f"lookahead_max ({self.lookahead_max} m)"
             )
+
+    @classmethod
+    def for_vehicle(cls, vehicle: VehicleParams, **changes: object) -> VtappParams:
+        """The gains for ``vehicle``: the look-ahead time and the pose preview from its steering servo.
+
+        With pursuit curvature ``2 e_L / L_d^2`` (``e_L`` the lateral offset of the pursuit point,
+        about ``e + T_L ė`` for look-ahead time ``T_L = L_d / v``) the lateral error obeys
+        ``ë = -(2 / T_L^2) e - (2 / T_L) ė``. A first-order servo lag ``τ`` makes the characteristic
+        polynomial ``τ s^3 + s^2 + (2 / T_L) s + 2 / T_L^2``, which the Routh–Hurwitz criterion
+        calls stable only for ``T_L > τ``. The look-ahead gain ``k_v`` is the look-ahead time at
+        high speed, so ``k_v = τ`` (``steer_time_constant``, never below 0.1 s) keeps the loop
+        stable at every speed, and the pose preview of ``τ`` offsets the lag itself; ``changes``
+        override any gain.
+        """
+        tau = max(vehicle.steer_time_constant, 0.1)
+        return replace(cls(lookahead_gain=tau, pose_preview=tau), **changes)  # type: ignore[arg-type]
 
     def lookahead(self, speed: float) -> float:
         """Look-ahead distance ``clip(l0 + k_v v, L_min, L_max)`` [m] at ``speed`` [m/s]."""
@@ -154,7 +170,7 @@ class Vtapp:
         Vehicle parameters: wheelbase, ``l_r``, steering limit and
         understeer gradient.
     params
-        Gains; the defaults race the built-in tracks cleanly.
+        Gains; default :meth:`VtappParams.for_vehicle` of ``vehicle``.
 
     Attributes
     ----------
@@ -169,7 +185,7 @@ class Vtapp:
     ) -> None:
         self.reference = reference
         self.vehicle = vehicle
-        self.params = VtappParams() if params is None else params
+        self.params = VtappParams.for_vehicle(vehicle) if params is None else params
         gradient = max(vehicle.understeer_gradient(), 0.0) * self.params.understeer_scale
         self._understeer = gradient if self.params.understeer else 0.0
         self._s_wrapped: float | None = None
