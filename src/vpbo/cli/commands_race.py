@@ -2,15 +2,23 @@
 
 from __future__ import annotations
 
+import dataclasses
+import sys
 from pathlib import Path
+from typing import Any
 
 import click
 
 from vpbo._format import fmt
 from vpbo.cli.options import planner_variant_options, setup_additions
+from vpbo.cli.progress import Progress, quiet_option
 from vpbo.control import PLANNER_NAMES
 
 COMMANDS: list[click.Command] = []
+"""CLI commands (registered by :mod:`vpbo.cli`)."""
+
+RACE_FAILED = 3
+"""Exit status of ``vpbo race`` when a lap was not completed."""
 
 
 def _fmt(value: float, scale: float = 1.0, digits: int = 3) -> str:
@@ -34,34 +42,51 @@ def _fmt(value: float, scale: float = 1.0, digits: int = 3) -> str:
                    "additions (chassis bounds, pose prediction, steering correction).")
 @planner_variant_options
 @click.option("--no-compile", is_flag=True, help="Use the uncompiled CasADi functions.")
+@click.option("--report", "report", is_flag=True,
+              help="Also write --out/report.html: the Table II row, the lap table and the figures in one page.")
+@quiet_option
 def race(params_path: str | None, track_name: str, planner: str | None, laps: int, out_dir: str,
          plot: bool, no_friction_limit: bool, as_printed: bool, previous_planner: bool,
-         with_additions: tuple[str, ...], without: tuple[str, ...], latency: float | None, no_compile: bool) -> None:
-    """Race a planner for LAPS laps on the dynamic simulator."""
-    from tqdm import tqdm
+         with_additions: tuple[str, ...], without: tuple[str, ...], latency: float | None, no_compile: bool,
+         report: bool, quiet: bool) -> None:
+    """Race a planner for LAPS laps on the dynamic simulator.
 
+    Writes summary.json and log.csv into --out (with --plot the figures, with
+    --report report.html). Exit status: 0 when every lap was completed, 3
+    when the race stopped early (off track, spin, stall, timeout; the outputs
+    are written all the same), 2 on a user error.
+    """
     from vpbo.planner.theta import ParamsFile, default_params
     from vpbo.race import SetupOptions, make_controller, make_setup, run_race
     from vpbo.sim import SimConfig
     from vpbo.track import load_track
 
+    progress = Progress(quiet)
     params = ParamsFile.load(params_path) if params_path else None
     name = planner or (params.planner if params else "vpmpcc")
     if params is not None and name != "vtapp" and params.planner != name:
         raise click.BadParameter(f"params file is for {params.planner}, not {name}", param_hint="--planner")
     track = load_track(track_name)
+    if params is not None and name != "vtapp" and params.track and params.track != track.name:
+        progress.warn(f"{params_path} was tuned on {params.track}, not on {track.name}: tuned θ sit at the edge "
+                      "of the track and plant they were tuned on (tune on this track with `vpbo tune`)")
     options = SetupOptions(friction_aware=not no_friction_limit, as_printed=as_printed,
                            additions=setup_additions(previous_planner, with_additions, without),
                            latency=latency or 0.0)
-    setup = make_setup(track, name, options=options)
+    with progress.step(f"set-up: reference line and vehicle limits of {track.name}"):
+        setup = make_setup(track, name, options=options)
     theta = None
+    source = "-"
     if name != "vtapp":
         builtin = track.name if track.source == f"builtin:{track.name}" else None
-        theta = (params or default_params(name, builtin)).theta
-    controller = make_controller(setup, theta, compile=not no_compile)
+        chosen = params or default_params(name, builtin)
+        theta = chosen.theta
+        source = str(params_path) if params is not None else f"shipped ({chosen.track or 'generic'})"
+    with progress.step(f"planner: {name}"):
+        controller = make_controller(setup, theta, compile=not no_compile)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    bar = tqdm(total=laps, unit="lap", desc=f"{name} on {track.name}", leave=False)
+    bar = progress.bar(laps, f"{name} on {track.name}", "lap")
 
     def on_lap(lap: object) -> None:
         bar.update(1)
@@ -70,8 +95,64 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     log = run_race(controller, setup.make_simulator(SimConfig(latency=options.latency)), track, setup.reference,
                    setup.race_config(laps), on_lap=on_lap)
     bar.close()
-    summary_path, log_path = log.write(out)
+    context = race_context(setup, track_name, source, theta, laps)
+    summary_path, log_path = log.write(out, context)
     s = log.summary()
+    for line in table_lines(s, setup, name, laps):
+        click.echo(line)
+    if log.event:
+        click.echo(f"stopped: {log.event}")
+    click.echo(f"fallbacks: {s['fallbacks']}; summary: {summary_path}; log: {log_path}")
+    if plot:
+        from vpbo.viz.race import save_race_figures
+
+        with progress.step("figures"):
+            paths = save_race_figures(log, track, setup.reference, out, limits=setup.limits)
+        for path in paths:
+            click.echo(f"figure: {path}")
+    if report:
+        from vpbo.viz.report import race_report
+
+        with progress.step("report"):
+            path = race_report(log, context, track, setup.reference, setup.limits).save(out / "report.html")
+        click.echo(f"report: {path}")
+    if s["laps_completed"] < laps:
+        sys.exit(RACE_FAILED)
+
+
+def race_context(setup: Any, track_spec: str, source: str, theta: Any, laps: int) -> dict[str, Any]:
+    """What ``summary.json`` records of a race under ``"race"``: enough for ``vpbo report`` to redraw it.
+
+    Parameters
+    ----------
+    setup
+        The race's :class:`~vpbo.race.RaceSetup`.
+    track_spec
+        The track as given on the command line (a built-in name or a file).
+    source
+        Where θ came from (a params file, or the shipped parameters).
+    theta
+        The planner's θ, or ``None`` (VTAPP).
+    laps
+        Laps requested [-].
+    """
+    from vpbo.tuning.evaluation import package_versions
+
+    lim = setup.limits
+    return {
+        "track": setup.track.name, "track_spec": track_spec, "track_source": setup.track.source,
+        "planner": setup.planner,
+        "planner_label": "vtapp" if setup.planner == "vtapp" else setup.planner_label,
+        "options": dataclasses.asdict(setup.options),
+        "params": source, "theta": None if theta is None else theta.to_dict(), "laps_requested": laps,
+        "limits": {"lap_time": lim.lap_time, "length": lim.length, "mean_vp": lim.length / lim.lap_time,
+                   "max_speed": lim.max_speed},
+        "versions": package_versions(),
+    }
+
+
+def table_lines(s: dict[str, Any], setup: Any, name: str, laps: int) -> list[str]:
+    """The rows of the paper's Table II that ``vpbo race`` prints: the vehicle limits and the race."""
     lim = setup.limits
     lim_vp = lim.length / lim.lap_time
     rows = [
@@ -87,16 +168,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     header = ("method", "lap time [s]", "vs limit", "mean vp [m/s]", "of limit", "max v [m/s]",
               "laps", "mean CT [ms]", "std CT [ms]", "std ax [m/s2]")
     widths = [max(len(str(r[i])) for r in (header, *rows)) for i in range(len(header))]
-    for r in (header, *rows):
-        click.echo("  ".join(str(c).ljust(w) for c, w in zip(r, widths)))
-    if log.event:
-        click.echo(f"stopped: {log.event}")
-    click.echo(f"fallbacks: {s['fallbacks']}; summary: {summary_path}; log: {log_path}")
-    if plot:
-        from vpbo.viz.race import save_race_figures
-
-        for path in save_race_figures(log, track, setup.reference, out):
-            click.echo(f"figure: {path}")
+    return ["  ".join(str(c).ljust(w) for c, w in zip(r, widths)).rstrip() for r in (header, *rows)]
 
 
 COMMANDS.append(race)

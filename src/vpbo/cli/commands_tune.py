@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
 
 import click
+from click.core import ParameterSource
 
 from vpbo._format import fmt
 from vpbo.cli.options import planner_variant_options, setup_additions
+from vpbo.cli.progress import Progress, quiet_option
 from vpbo.control import OCP_PLANNERS
 from vpbo.errors import LogError
 from vpbo.objective import KINDS
@@ -68,10 +71,14 @@ def _print_summary(result: Any, out: Path) -> None:
     click.echo(f"files in               {out}")
 
 
-def _print_validation(result: Any, laps: int, path: Path) -> None:
+def _print_validation(result: Any, path: Path) -> None:
     validation = result.validation
     n = len(validation.candidates)
-    if validation.validated:
+    laps = validation.laps
+    if validation.kept:
+        click.echo(f"validation: none of the {n} best evaluations completed {laps} laps; best.json keeps "
+                   f"iteration {validation.record.iteration}, validated in an earlier session ({path})")
+    elif validation.validated:
         click.echo(f"validation: iteration {validation.record.iteration} (J {validation.record.J:.3f}) "
                    f"completed {laps}/{laps} laps, candidate {n}; best.json is it ({path})")
     else:
@@ -112,29 +119,33 @@ def _print_validation(result: Any, laps: int, path: Path) -> None:
 @click.option("--validate-top", type=click.IntRange(1, None), default=30, show_default=True,
               help="Largest number of best evaluations raced by the validation.")
 @planner_variant_options
+@quiet_option
 def tune(track: str, iterations: int, objective: str | None, planner: str | None, workers: int | None,
          scheduler: str | None, seed: int | None, out_dir: str | None, resume: bool, config_path: str | None,
          initial: int | None, no_friction_limit: bool, as_printed: bool, validate_laps: int,
          validate_top: int, previous_planner: bool, with_additions: tuple[str, ...], without: tuple[str, ...],
-         latency: float | None) -> None:
+         latency: float | None, quiet: bool) -> None:
     """Tune the planner's θ on TRACK (a built-in name or a track file).
 
     Every evaluation races θ on the simulator (warm-up lap, then timed laps)
     and is appended to DIR/evaluations.jsonl at once; best.json (for
     `vpbo race --params`), summary.json and convergence.png are written into
-    DIR too. Interrupted runs continue with --resume. At the end the best
-    evaluations are raced --validate-laps laps each, lowest J first, and the
-    first that completes them all becomes best.json (validation.json lists
-    every candidate raced).
+    DIR too. Interrupted runs continue with --resume (Ctrl-C prints the
+    command, with the options given). At the end the best evaluations are
+    raced --validate-laps laps each, lowest J first, and the first that
+    completes them all becomes best.json, marked "validated": true
+    (validation.json lists every candidate raced); a resumed run keeps a
+    validated best.json unless a new validation chooses another. Last,
+    DIR/report.html is written (see `vpbo report`).
     """
-    from tqdm import tqdm
-
+    from vpbo.race import make_setup
     from vpbo.track import load_track
     from vpbo.tuning.executors import dask_executor
     from vpbo.tuning.robust import VALIDATION_NAME
     from vpbo.tuning.run import run_tuning
     from vpbo.tuning.settings import TuningSettings
 
+    progress = Progress(quiet)
     trk = load_track(track)
     from_config = TuningSettings.from_yaml(config_path) if config_path else None
     kind = objective or (from_config.objective_kind if from_config else "ofr")
@@ -160,22 +171,19 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
             simulator=dataclasses.replace(settings.simulator, latency=latency))
     stored_planner = stored.get("planner") if stored else None
     name = planner or (stored_planner if stored_planner in OCP_PLANNERS else "vpmpcc")
-
-    def warn(msg: str) -> None:
-        click.echo(f"vpbo: warning: {msg}", err=True)
+    again = continue_command(click.get_current_context(), out)
 
     bars: list[Any] = []
     studies: list[Any] = []
 
     def start(study: Any) -> None:
         studies.append(study)
-        bar = tqdm(total=iterations, initial=min(study.n_evaluations, iterations), unit="eval",
-                   desc=f"tune {name}", file=sys.stderr, dynamic_ncols=True)
+        bar = progress.bar(iterations, f"tune {name}", "eval", initial=min(study.n_evaluations, iterations))
         bars.append(bar)
         if study.best is not None:
-            bar.set_postfix_str(f"best J {study.best.J:.3f}, lap {_lap(study.best.lap_time)}")
+            bar.set_postfix_str(f"best J {study.best.J:.3f}, lap {_lap(study.best.lap_time)}", refresh=False)
 
-    def progress(record: Any, study: Any) -> None:
+    def step(record: Any, study: Any) -> None:
         bar = bars[0]
         bar.update(1)
         best = study.best
@@ -188,31 +196,104 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
         for bar in bars:
             bar.close()
         _print_summary(result, out)
+        held = studies[0].validated_best if studies else None
+        if held is not None:
+            click.echo(f"best.json              iteration {held[0].iteration}, validated over {held[1]} laps "
+                       "in an earlier session (kept until a validation chooses another)")
+
+    raced: dict[str, Any] = {}
+
+    def validation_lap(record: Any, lap: Any) -> None:
+        bar = raced.get("bar")
+        if bar is None or raced.get("key") != record.iteration or lap.index < raced.get("index", -1):
+            if bar is not None:
+                bar.close()
+            raced["n"] = raced.get("n", 0) + 1
+            bar = raced["bar"] = progress.bar(validate_laps, f"validate #{raced['n']}: iteration "
+                                              f"{record.iteration}", "lap")
+            raced["key"] = record.iteration
+        raced["index"] = lap.index
+        bar.update(1)
+        if not lap.completed:
+            bar.set_postfix_str(f"stopped: {lap.failure}")
 
     client = None
     executor = None
     in_flight = None
-    if scheduler is not None:
-        client, executor, threads = dask_executor(scheduler)
-        in_flight = workers if workers is not None else threads
     try:
+        with progress.step(f"set-up: reference line and vehicle limits of {trk.name}"):
+            setup = make_setup(trk, name, options=settings.setup)
+        if scheduler is not None:
+            with progress.step(f"connecting to the Dask scheduler at {scheduler}"):
+                client, executor, threads = dask_executor(scheduler)
+            in_flight = workers if workers is not None else threads
         result = run_tuning(
-            trk, settings, planner=name, iterations=iterations, out_dir=out, resume=resume, workers=workers or 1,
-            executor=executor, max_in_flight=in_flight, callback=progress, on_start=start, on_warning=warn,
+            setup, settings, iterations=iterations, out_dir=out, resume=resume, workers=workers or 1,
+            executor=executor, max_in_flight=in_flight, callback=step, on_start=start, on_warning=progress.warn,
             on_tuned=tuned, validate_laps=validate_laps, validate_top=validate_top,
+            on_validation_lap=validation_lap,
         )
     except KeyboardInterrupt:
-        for bar in bars:
+        for bar in (*bars, *([raced["bar"]] if "bar" in raced else [])):
             bar.close()
         done = studies[0].n_evaluations if studies else 0
-        click.echo(f"vpbo: interrupted after {done} evaluations; "
-                   f"continue with: vpbo tune {track} --out {out} --resume", err=True)
+        if studies:
+            _write_report(out, progress, quietly=True)
+        click.echo(f"vpbo: interrupted after {done} evaluations; continue with: {again}", err=True)
         sys.exit(130)
     finally:
         if client is not None:
             client.close()
+    if "bar" in raced:
+        raced["bar"].close()
     if result.validation is not None:
-        _print_validation(result, validate_laps, out / VALIDATION_NAME)
+        _print_validation(result, out / VALIDATION_NAME)
+    _write_report(out, progress)
+
+
+def _write_report(out: Path, progress: Progress, quietly: bool = False) -> None:
+    """Write the run's ``report.html``; after an interruption (``quietly``) a failure is only a warning."""
+    from vpbo.tuning.result import REPORT_NAME
+    from vpbo.viz.report_tuning import tuning_report
+
+    try:
+        with progress.step("report"):
+            path = tuning_report(out).save(out / REPORT_NAME)
+    except Exception as exc:  # the run's own files are written; the report is a view of them
+        if not quietly:
+            raise
+        progress.warn(f"the report was not written ({exc})")
+        return
+    click.echo(f"report                 {path}", err=quietly)
+
+
+def continue_command(ctx: click.Context, out: Path) -> str:
+    """The command line that continues this ``vpbo tune`` run: every option given, ``--out`` and ``--resume``.
+
+    Options are repeated as they were given on the command line (their
+    defaults need no repeating: a resume reads them the same way), and
+    ``--iterations`` always, so that copying the line continues to the same
+    total.
+    """
+    args = ["vpbo", "tune", str(ctx.params["track"])]
+    for param in ctx.command.params:
+        if not isinstance(param, click.Option) or param.name in ("out_dir", "resume") or param.name is None:
+            continue
+        source = ctx.get_parameter_source(param.name)
+        if param.name != "iterations" and source is not ParameterSource.COMMANDLINE:
+            continue
+        value = ctx.params[param.name]
+        flag = param.opts[0]
+        if param.is_flag:
+            if value:
+                args.append(flag)
+        elif param.multiple:
+            for v in value:
+                args += [flag, str(v)]
+        elif value is not None:
+            args += [flag, str(value)]
+    args += ["--out", str(out), "--resume"]
+    return shlex.join(args)
 
 
 COMMANDS.append(tune)

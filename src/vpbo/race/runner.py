@@ -28,6 +28,7 @@ import numpy as np
 
 from vpbo._config import atomic_write_text, to_jsonable
 from vpbo.control import Controller
+from vpbo.errors import LogError
 from vpbo.objective import LapObservation
 from vpbo.raceline import Raceline
 from vpbo.sim import Simulator
@@ -220,11 +221,23 @@ class RaceLog:
             "event": self.event,
         }
 
-    def write(self, directory: str | os.PathLike[str]) -> tuple[Path, Path]:
-        """Write ``summary.json`` (summary and laps) and ``log.csv`` into ``directory``."""
+    def write(self, directory: str | os.PathLike[str], context: dict[str, object] | None = None) -> tuple[Path, Path]:
+        """Write ``summary.json`` (summary, laps and, if given, ``context`` under ``"race"``) and ``log.csv``.
+
+        Parameters
+        ----------
+        directory
+            Output directory, created if missing.
+        context
+            JSON-ready description of the race (track, planner, θ, the
+            vehicle-limits row, versions; what ``vpbo race`` records for
+            ``vpbo report``), or ``None``.
+        """
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
-        summary = {"summary": self.summary(), "laps": [asdict(lap) for lap in self.laps]}
+        summary: dict[str, object] = {"summary": self.summary(), "laps": [asdict(lap) for lap in self.laps]}
+        if context is not None:
+            summary["race"] = context
         js = out / "summary.json"
         atomic_write_text(js, json.dumps(to_jsonable(summary), indent=2) + "\n")
         path = out / "log.csv"
@@ -235,6 +248,44 @@ class RaceLog:
             writer.writerows(np.round(self.samples, 6).tolist())
         os.replace(tmp, path)
         return js, path
+
+    @classmethod
+    def load(cls, directory: str | os.PathLike[str]) -> RaceLog:
+        """Read a race written by :meth:`write` (``summary.json`` and ``log.csv``).
+
+        Returns
+        -------
+        RaceLog
+            The laps and samples (rounded to 6 decimals, as written); the
+            solver statuses are not stored and come back empty.
+
+        Raises
+        ------
+        LogError
+            A missing or malformed file.
+        """
+        out = Path(directory)
+        js, path = out / "summary.json", out / "log.csv"
+        try:
+            data = json.loads(js.read_text(encoding="utf-8"))
+            s = data["summary"]
+            laps = tuple(LapResult(**{k: (float("nan") if v is None and k != "failure" else v)
+                                          for k, v in lap.items()})
+                         for lap in data["laps"])
+            with open(path, newline="", encoding="utf-8") as fh:
+                rows = list(csv.reader(fh))
+        except FileNotFoundError as exc:
+            raise LogError(f"{exc.filename}: not found; {out} is not a race's output directory") from None
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise LogError(f"{out}: not a valid race output ({type(exc).__name__}: {exc})") from None
+        if not rows or tuple(rows[0]) != LOG_FIELDS:
+            raise LogError(f"{path}: the header is not {','.join(LOG_FIELDS)}")
+        try:
+            samples = np.array(rows[1:], dtype=float).reshape(-1, len(LOG_FIELDS))
+        except ValueError:
+            raise LogError(f"{path}: a row is not {len(LOG_FIELDS)} numbers") from None
+        return cls(str(s["controller"]), str(s["track"]), float(s["reference_length"]), samples, laps,
+                   s.get("event"))
 
     def lap_observation(self, index: int) -> LapObservation:
         """The objective's observation ``z = {T_lap, d, P}`` of lap ``index``.
@@ -312,6 +363,7 @@ class RaceLog:
         track: Track | None = None,
         reference: Raceline | None = None,
         lap: int | None = None,
+        limits: Raceline | None = None,
     ) -> Axes:
         """Draw the run.
 
@@ -335,6 +387,8 @@ class RaceLog:
         lap
             Only this lap (all laps when ``None``), for ``"trajectory"`` and
             ``"speed"``.
+        limits
+            The vehicle-limits line, whose profile ``"speed"`` draws too.
 
         Returns
         -------
@@ -344,9 +398,10 @@ class RaceLog:
         from vpbo.viz.race import plot_cost, plot_solve_times, plot_speed_over_s, plot_trajectory
 
         if kind == "trajectory":
-            return plot_trajectory(self, track, axes_for(ax, (7.0, 5.6), pyplot=True), lap)
+            return plot_trajectory(self, track, axes_for(ax, (7.0, 5.6), pyplot=True), lap, reference=reference)
         if kind == "speed":
-            return plot_speed_over_s(self, reference, axes_for(ax, (7.0, 3.2), pyplot=True), lap, track=track)
+            return plot_speed_over_s(self, reference, axes_for(ax, (7.0, 3.2), pyplot=True), lap, track=track,
+                                     limits=limits)
         if kind == "solve_time":
             return plot_solve_times(self, axes_for(ax, (6.0, 3.2), pyplot=True))
         if kind == "cost":

@@ -14,8 +14,25 @@ from vpbo.tuning.evaluation import ClosedLoopEvaluator, EvaluationOutcome, Evalu
 from vpbo.tuning.executors import process_pool
 from vpbo.tuning.log import LOG_NAME, EvaluationRecord, LogContents, TuningLogWarning, read_log
 from vpbo.tuning.problem import TuningProblem, paper_space
-from vpbo.tuning.result import BEST_NAME, FIGURE_NAME, SETTINGS_NAME, SUMMARY_NAME, TuningResult, params_file
-from vpbo.tuning.robust import VALIDATION_NAME, Candidate, Validation, theta_of, validate_candidates, write_validation
+from vpbo.tuning.result import (
+    BEST_NAME,
+    FIGURE_NAME,
+    REPORT_NAME,
+    SETTINGS_NAME,
+    SUMMARY_NAME,
+    TuningResult,
+    params_file,
+    validated_best,
+)
+from vpbo.tuning.robust import (
+    VALIDATION_NAME,
+    Candidate,
+    Validation,
+    keep_validated,
+    theta_of,
+    validate_candidates,
+    write_validation,
+)
 from vpbo.tuning.run import run_tuning
 from vpbo.tuning.scoring import LapScore, RaceScore, score_race
 from vpbo.tuning.settings import FAIL_FACTOR, LapSettings, RaceSettings, SpaceSettings, TuningSettings
@@ -24,8 +41,8 @@ from vpbo.tuning.study import TuningStudy
 __all__ = [
     'BEST_NAME', 'Candidate', 'ClosedLoopEvaluator', 'EvaluationOutcome', 'EvaluationRecord', 'Evaluator',
     'FAIL_FACTOR', 'FIGURE_NAME', 'LOG_NAME', 'LapScore', 'LapSettings', 'LogContents', 'RaceScore', 'RaceSettings',
-    'SETTINGS_NAME', 'SUMMARY_NAME', 'SpaceSettings', 'TuningLogWarning', 'TuningProblem', 'TuningResult',
-    'TuningSettings', 'TuningStudy', 'VALIDATION_NAME', 'Validation', 'package_versions', 'paper_space',
-    'params_file', 'process_pool', 'read_log', 'run_tuning', 'score_race', 'theta_of', 'validate_candidates',
-    'worker_id', 'write_validation',
+    'REPORT_NAME', 'SETTINGS_NAME', 'SUMMARY_NAME', 'SpaceSettings', 'TuningLogWarning', 'TuningProblem',
+    'TuningResult', 'TuningSettings', 'TuningStudy', 'VALIDATION_NAME', 'Validation', 'keep_validated',
+    'package_versions', 'paper_space', 'params_file', 'process_pool', 'read_log', 'run_tuning', 'score_race',
+    'theta_of', 'validate_candidates', 'validated_best', 'worker_id', 'write_validation',
 ]

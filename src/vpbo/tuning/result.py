@@ -19,7 +19,7 @@ import numpy as np
 
 from vpbo._config import to_jsonable
 from vpbo.bo import convergence_iteration
-from vpbo.errors import LogError
+from vpbo.errors import LogError, VpboError
 from vpbo.planner import Theta
 from vpbo.planner.theta import ParamsFile
 from vpbo.tuning.log import LOG_NAME, EvaluationRecord, TuningLogWarning, read_log
@@ -30,7 +30,9 @@ if TYPE_CHECKING:
     from vpbo.tuning.robust import Validation
 
 __all__ = [
-    "BEST_NAME", "FIGURE_NAME", "SETTINGS_NAME", "SUMMARY_NAME", "TuningResult", "best_index", "params_file",
+    "BEST_NAME", "FIGURE_NAME", "REPORT_NAME", "SETTINGS_NAME", "SUMMARY_NAME", "TuningResult", "VALIDATION_NAME",
+    "best_index",
+    "params_file", "validated_best",
 ]
 
 SETTINGS_NAME = "settings.json"
@@ -44,6 +46,12 @@ SUMMARY_NAME = "summary.json"
 
 FIGURE_NAME = "convergence.png"
 """File of the convergence figure (:meth:`TuningResult.save_figure`)."""
+
+VALIDATION_NAME = "validation.json"
+"""File of the long-race validation (:func:`vpbo.tuning.robust.write_validation`)."""
+
+REPORT_NAME = "report.html"
+"""File of the run's HTML report (``vpbo report``, written by ``vpbo tune`` at the end)."""
 
 
 def best_index(history: Sequence[EvaluationRecord]) -> int | None:
@@ -239,10 +247,29 @@ class TuningResult:
         save_convergence_figure(self, path)
 
 
-def params_file(record: EvaluationRecord, planner: str, track: str, objective: str) -> ParamsFile:
-    """The params file (``best.json``) of an evaluation of a ``planner`` tuned on ``track`` with ``objective``."""
+def params_file(
+    record: EvaluationRecord, planner: str, track: str, objective: str, validated_laps: int | None = None
+) -> ParamsFile:
+    """The params file (``best.json``) of an evaluation of a ``planner`` tuned on ``track`` with ``objective``.
+
+    Parameters
+    ----------
+    record
+        The evaluation.
+    planner, track, objective
+        What was tuned, where, and with which objective.
+    validated_laps
+        Laps [-] the evaluation completed in the long-race validation
+        (:mod:`vpbo.tuning.robust`), or ``None`` when it was not validated.
+        ``info.validated`` is ``True`` exactly when it is given, and
+        ``info.validated_laps`` holds it.
+
+    Returns
+    -------
+    ParamsFile
+    """
     theta = Theta.from_dict(dict(record.theta), "best θ")
-    info = {
+    info: dict[str, Any] = {
         "source": "vpbo tune",
         "objective": objective,
         "J": record.J,
@@ -252,5 +279,47 @@ def params_file(record: EvaluationRecord, planner: str, track: str, objective: s
         "seed": record.seed,
         "settings_hash": record.settings_hash,
         "versions": record.versions,
+        "validated": validated_laps is not None,
     }
+    if validated_laps is not None:
+        info["validated_laps"] = int(validated_laps)
     return ParamsFile(planner=planner, theta=theta, track=track, info=to_jsonable(info))
+
+
+def validated_best(
+    directory: str | os.PathLike[str], history: Sequence[EvaluationRecord]
+) -> tuple[EvaluationRecord, int] | None:
+    """The evaluation of a run's ``best.json`` when that file is a validated choice of this run.
+
+    Parameters
+    ----------
+    directory
+        The run's directory.
+    history
+        The run's evaluations.
+
+    Returns
+    -------
+    ``(record, laps)``: the evaluation of ``history`` that ``best.json`` holds
+    and the laps it completed in the validation, when ``best.json`` says
+    ``info.validated`` and its iteration, settings hash and θ match that
+    evaluation; else ``None`` (no file, an unreadable one, an unvalidated one).
+    """
+    path = Path(directory) / BEST_NAME
+    if not path.is_file():
+        return None
+    try:
+        pf = ParamsFile.load(path)
+    except VpboError:
+        return None
+    info = pf.info or {}
+    if info.get("validated") is not True:
+        return None
+    iteration, laps = info.get("iteration"), info.get("validated_laps")
+    if not isinstance(iteration, int) or not isinstance(laps, int):
+        return None
+    for r in history:
+        if r.iteration == iteration:
+            ok = r.ok and r.settings_hash == info.get("settings_hash") and dict(r.theta) == pf.theta.to_dict()
+            return (r, laps) if ok else None
+    return None

@@ -13,19 +13,18 @@ candidate raced in ``validation.json``.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from vpbo._config import atomic_write_text, to_jsonable
+from vpbo.errors import LogError
 from vpbo.planner import Theta
-from vpbo.race import RaceSetup
+from vpbo.race import LapResult, RaceSetup, make_controller, run_race
 from vpbo.sim import SimConfig
 from vpbo.tuning.log import EvaluationRecord
-from vpbo.tuning.result import BEST_NAME, TuningResult, params_file
-
-VALIDATION_NAME = "validation.json"
-"""File of :func:`write_validation` in a tuning directory."""
+from vpbo.tuning.result import BEST_NAME, VALIDATION_NAME, TuningResult, params_file
 
 
 @dataclass(frozen=True)
@@ -68,12 +67,17 @@ class Validation:
         Every candidate raced, lowest ``J`` first.
     validated
         Whether ``record`` completed all ``laps``.
+    kept
+        ``record`` is the validated choice of an earlier session of the run
+        (:func:`keep_validated`), kept because none of this session's
+        candidates completed the laps; ``laps`` are then that validation's.
     """
 
     record: EvaluationRecord
     laps: int
     candidates: tuple[Candidate, ...]
     validated: bool
+    kept: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready mapping (the content of ``validation.json``)."""
@@ -82,9 +86,42 @@ class Validation:
             "chosen_J": self.record.J,
             "theta": dict(self.record.theta),
             "validated": self.validated,
+            "kept": self.kept,
             "laps": self.laps,
             "candidates": [c.__dict__ for c in self.candidates],
         })
+
+    @classmethod
+    def from_dict(
+        cls, data: Mapping[str, Any], history: tuple[EvaluationRecord, ...], source: str = VALIDATION_NAME
+    ) -> Validation:
+        """Read the content of ``validation.json`` back, with the run's evaluations.
+
+        Parameters
+        ----------
+        data
+            The parsed file.
+        history
+            The run's evaluations, in which the chosen iteration is looked up.
+        source
+            Name of the file, for errors.
+
+        Raises
+        ------
+        LogError
+            A malformed file, or a chosen iteration that is not in ``history``.
+        """
+        try:
+            chosen = int(data["chosen_iteration"])
+            names = [f.name for f in fields(Candidate)]
+            candidates = tuple(Candidate(**{n: c[n] for n in names}) for c in data["candidates"])
+            laps, validated, kept = int(data["laps"]), bool(data["validated"]), bool(data.get("kept", False))
+        except (KeyError, TypeError, ValueError):
+            raise LogError(f"{source}: not a valid validation file") from None
+        record = next((r for r in history if r.iteration == chosen), None)
+        if record is None:
+            raise LogError(f"{source}: iteration {chosen} is not in the run's log")
+        return cls(record, laps, candidates, validated, kept)
 
 
 def theta_of(record: EvaluationRecord) -> Theta:
@@ -94,7 +131,7 @@ def theta_of(record: EvaluationRecord) -> Theta:
 
 def validate_candidates(
     result: TuningResult, setup: RaceSetup, top: int, laps: int, sim: SimConfig = SimConfig(),
-    plants: tuple[SimConfig, ...] = (),
+    plants: tuple[SimConfig, ...] = (), on_lap: Callable[[EvaluationRecord, LapResult], None] | None = None,
 ) -> Validation:
     """The lowest-``J`` evaluation among the ``top`` best that completes ``laps`` consecutive laps.
 
@@ -116,6 +153,9 @@ def validate_candidates(
         tuning run's :attr:`~vpbo.tuning.TuningSettings.plants`); the
         recorded laps, failure and lap time are those of ``sim``, or of the
         first further plant that failed.
+    on_lap
+        Called after every lap raced, with the candidate and the lap
+        (progress bars).
 
     Raises
     ------
@@ -129,7 +169,10 @@ def validate_candidates(
     for r in ok[:top]:
         s: dict[str, Any] = {}
         for plant in (sim, *plants):
-            s_plant = setup.race(theta_of(r), laps, plant).summary()
+            lap_done = None if on_lap is None else (lambda lap, r=r: on_lap(r, lap))
+            log = run_race(make_controller(setup, theta_of(r)), setup.make_simulator(plant), setup.track,
+                           setup.reference, setup.race_config(laps), on_lap=lap_done)
+            s_plant = log.summary()
             s = s or s_plant
             if s_plant["laps_completed"] < laps:
                 s = s_plant
@@ -140,11 +183,39 @@ def validate_candidates(
     return Validation(ok[0], laps, tuple(checked), False)
 
 
-def write_validation(directory: str | Path, result: TuningResult, validation: Validation) -> Path:
-    """Write ``validation.json`` and replace ``best.json`` by the validated choice.
+def keep_validated(validation: Validation, held: tuple[EvaluationRecord, int] | None) -> Validation:
+    """``validation``, or the earlier validated choice ``held`` when this validation found none.
 
-    ``best.json`` is replaced only when a candidate completed every lap, so
-    an unvalidated run keeps its lowest-``J`` θ there.
+    Parameters
+    ----------
+    validation
+        The outcome of :func:`validate_candidates` in this session of a run.
+    held
+        The validated ``best.json`` of an earlier session of the same run,
+        as ``(record, laps)`` (:attr:`vpbo.tuning.TuningStudy.validated_best`), or ``None``.
+
+    Returns
+    -------
+    Validation
+        ``validation`` when it validated a candidate or nothing is held;
+        else the held record, validated over its laps, with ``kept`` set and
+        this session's candidates: a validated choice is never replaced by
+        an unvalidated one.
+    """
+    if validation.validated or held is None:
+        return validation
+    record, laps = held
+    return Validation(record, laps, validation.candidates, True, kept=True)
+
+
+def write_validation(directory: str | Path, result: TuningResult, validation: Validation) -> Path:
+    """Write ``best.json`` as the validation's choice, then ``validation.json``.
+
+    ``best.json`` holds ``validation.record`` in both cases: the validated
+    candidate (``info.validated`` true, ``info.validated_laps``), or, when no
+    candidate completed every lap, the lowest-``J`` evaluation
+    (``info.validated`` false), so that the two files always name the same
+    iteration.
 
     Returns
     -------
@@ -152,11 +223,8 @@ def write_validation(directory: str | Path, result: TuningResult, validation: Va
         The ``validation.json`` written.
     """
     d = Path(directory)
+    laps = validation.laps if validation.validated else None
+    params_file(validation.record, result.planner, result.track, result.objective, laps).save(d / BEST_NAME)
     path = d / VALIDATION_NAME
     atomic_write_text(path, json.dumps(validation.to_dict(), indent=2) + "\n")
-    if validation.validated:
-        pf = params_file(validation.record, result.planner, result.track, result.objective)
-        info = dict(pf.info or {})
-        info["validated_laps"] = validation.laps
-        replace(pf, info=info).save(d / BEST_NAME)
     return path

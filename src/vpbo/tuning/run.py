@@ -17,12 +17,12 @@ from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
-from vpbo.race import RaceSetup, make_setup
+from vpbo.race import LapResult, RaceSetup, make_setup
 from vpbo.track import Track, load_track
 from vpbo.tuning.executors import process_pool
 from vpbo.tuning.log import EvaluationRecord
 from vpbo.tuning.result import FIGURE_NAME, TuningResult
-from vpbo.tuning.robust import validate_candidates, write_validation
+from vpbo.tuning.robust import keep_validated, validate_candidates, write_validation
 from vpbo.tuning.settings import TuningSettings
 from vpbo.tuning.study import TuningStudy
 
@@ -53,6 +53,7 @@ def run_tuning(
     on_tuned: Callable[[TuningResult], None] | None = None,
     validate_laps: int = 0,
     validate_top: int = 30,
+    on_validation_lap: Callable[[EvaluationRecord, LapResult], None] | None = None,
 ) -> TuningResult:
     """Tune a planner in closed loop (the library form of ``vpbo tune``).
 
@@ -97,12 +98,25 @@ def run_tuning(
         in ``out_dir``). 0: no validation.
     validate_top
         Largest number of evaluations the validation races [-].
+    on_validation_lap
+        Called after every lap of the validation races, with the candidate
+        raced and the lap (progress bars).
 
     Returns
     -------
     The history, the best parameters (:attr:`TuningResult.best_params`),
     :meth:`TuningResult.summary` and, when validated,
     :attr:`TuningResult.validation`.
+
+    Notes
+    -----
+    A resumed run whose ``best.json`` is a validated choice
+    (:attr:`TuningStudy.validated_best <vpbo.tuning.study.TuningStudy.validated_best>`)
+    keeps it: the loop does not replace it, and when this session's
+    validation validates no candidate, that choice is kept
+    (:func:`~vpbo.tuning.robust.keep_validated`). Run as a script with
+    ``workers > 1``, the call must sit under ``if __name__ == "__main__":``
+    (the worker processes import the script).
 
     Examples
     --------
@@ -115,6 +129,7 @@ def run_tuning(
         track = setup_or_track if isinstance(setup_or_track, Track) else load_track(setup_or_track)
         setup = make_setup(track, planner, options=settings.setup)
     with TuningStudy(setup, settings, out_dir, resume=resume, on_warning=on_warning) as study:
+        held = study.validated_best
         if on_start is not None:
             on_start(study)
         finished = False
@@ -138,7 +153,8 @@ def run_tuning(
         on_tuned(result)
     if validate_laps > 0 and result.best is not None:
         validation = validate_candidates(result, setup, validate_top, validate_laps, settings.simulator,
-                                         settings.plants)
+                                         settings.plants, on_lap=on_validation_lap)
+        validation = keep_validated(validation, held)
         if out_dir is not None:
             write_validation(Path(out_dir), result, validation)
         result = replace(result, validation=validation)

@@ -26,8 +26,11 @@ A study with an output directory keeps
     refused, naming the first differing key.
 ``best.json``
     The best successful θ as a :class:`~vpbo.planner.theta.ParamsFile` (what
-    ``vpbo race --params`` reads), replaced atomically after every
-    improvement.
+    ``vpbo race --params`` reads, ``info.validated`` false), replaced
+    atomically after every improvement, until the long-race validation of
+    :func:`~vpbo.tuning.run.run_tuning` writes its choice there
+    (``info.validated`` true). A resumed run keeps a validated ``best.json``
+    (:attr:`TuningStudy.validated_best`): only a new validation replaces it.
 ``summary.json``
     Written at the end of a run (also after an interruption).
 ``convergence.png``
@@ -84,11 +87,14 @@ from vpbo.tuning.problem import TuningProblem
 from vpbo.tuning.result import (
     BEST_NAME,
     FIGURE_NAME,
+    REPORT_NAME,
     SETTINGS_NAME,
     SUMMARY_NAME,
+    VALIDATION_NAME,
     TuningResult,
     best_index,
     params_file,
+    validated_best,
 )
 from vpbo.tuning.settings import TuningSettings
 
@@ -157,6 +163,13 @@ class TuningStudy:
         Receives warnings about the log (default: :func:`warnings.warn` with
         :class:`TuningLogWarning`).
 
+    Attributes
+    ----------
+    validated_best
+        ``(record, laps)`` when a resumed run's ``best.json`` is the
+        validated choice of an earlier session (:func:`~vpbo.tuning.result.validated_best`):
+        the study then leaves ``best.json`` alone. ``None`` otherwise.
+
     Raises
     ------
     LogError
@@ -199,6 +212,7 @@ class TuningStudy:
         self.out_dir = None if out_dir is None else Path(out_dir)
         self._history: list[EvaluationRecord] = []
         self._writer: LogWriter | None = None
+        self.validated_best: tuple[EvaluationRecord, int] | None = None
         self._asked = 0
         self._session_wall = 0.0
         self._session_evals = 0
@@ -241,13 +255,14 @@ class TuningStudy:
                 )
             repair_tail(log, contents.good_bytes)
             self._history = list(contents.records)
+            self.validated_best = validated_best(out, self._history)
         else:
             try:
                 with open(log, "xb"):
                     pass
             except FileExistsError:
                 raise LogError(f"{log} already exists; pass --resume to continue that run") from None
-            for name in (BEST_NAME, SUMMARY_NAME, FIGURE_NAME):
+            for name in (BEST_NAME, SUMMARY_NAME, FIGURE_NAME, VALIDATION_NAME, REPORT_NAME):
                 with contextlib.suppress(FileNotFoundError):
                     (out / name).unlink()
         atomic_write_text(out / SETTINGS_NAME, json.dumps(
@@ -288,7 +303,7 @@ class TuningStudy:
         return np.array([r.x[n] for n in self.problem.space.names], dtype=float)
 
     def _write_best(self, record: EvaluationRecord) -> None:
-        if self.out_dir is not None:
+        if self.out_dir is not None and self.validated_best is None:
             params_file(record, self.planner, self.track_name, self.settings.objective_kind).save(
                 self.out_dir / BEST_NAME
             )

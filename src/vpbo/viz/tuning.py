@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from vpbo._format import fmt, html_table
 from vpbo.bo import convergence_iteration
@@ -23,11 +24,12 @@ from vpbo.viz.track import save_figure
 
 if TYPE_CHECKING:
     from vpbo.objective import ObjectiveResult
+    from vpbo.tuning.analysis import Importance
     from vpbo.tuning.result import TuningResult
 
 __all__ = [
-    "best_so_far", "plot_convergence", "plot_objective_terms", "plot_result", "result_html",
-    "save_convergence_figure",
+    "best_so_far", "plot_convergence", "plot_failures", "plot_importance", "plot_objective_terms", "plot_parallel",
+    "plot_result", "plot_slices", "result_html", "save_convergence_figure",
 ]
 
 
@@ -96,6 +98,7 @@ def plot_convergence(
             ax.axvline(conv, color="gray", linestyle="--", linewidth=1.0,
                        label=f"convergence iteration {conv}")
     ax.set_xlabel("iteration")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel(ylabel)
     if J.size:
         ax.set_xlim(0.5, J.size + 0.5)
@@ -242,3 +245,155 @@ def save_convergence_figure(result: TuningResult, path: str | os.PathLike[str], 
     ax = fig.add_subplot()
     plot_convergence(result.J, result.failed, ax, _title(result))
     save_figure(fig, path, dpi)
+
+
+def plot_importance(importance: Importance, ax: Axes | None = None) -> Axes:
+    """Horizontal bars of each parameter's importance (:func:`vpbo.tuning.analysis.parameter_importance`).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The parameters from the most important (top) down, shares in percent.
+    """
+    ax = axes_for(ax, (6.0, 3.6))
+    ranked = importance.ranked()
+    y = np.arange(len(ranked))[::-1]
+    ax.barh(y, [100.0 * v for _, v in ranked], color="tab:blue")
+    ax.set_yticks(y, [n for n, _ in ranked])
+    ax.set_xlabel("importance [%] (1/length scale of the GP, normalised)")
+    ax.set_title(f"parameter importance, {importance.n} evaluations")
+    ax.grid(True, axis="x", alpha=0.3)
+    return ax
+
+
+def plot_slices(names: tuple[str, ...], X: np.ndarray, J: np.ndarray, failed: np.ndarray, fig: Figure) -> Figure:
+    """One panel per parameter: ``J`` against its value, successful points coloured by iteration.
+
+    Parameters
+    ----------
+    names
+        Parameter names, length ``d``.
+    X
+        Shape ``(n, d)``: the evaluated points.
+    J
+        Shape ``(n,)`` [s].
+    failed
+        Shape ``(n,)``; failed evaluations are red crosses at their ``J`` (``J_fail``).
+    fig
+        The figure to fill with a grid of ``d`` axes.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    d = len(names)
+    cols = 3
+    rows = max(1, -(-d // cols))
+    axes = fig.subplots(rows, cols, squeeze=False, sharey=True)
+    it = np.arange(1, J.size + 1)
+    ok = ~failed
+    best = int(np.argmin(np.where(ok, J, np.inf))) if ok.any() else None
+    sc = None
+    for k, ax in enumerate(axes.flat):
+        if k >= d:
+            ax.set_visible(False)
+            continue
+        if ok.any():
+            sc = ax.scatter(X[ok, k], J[ok], c=it[ok], cmap="viridis", s=12)
+        if failed.any():
+            ax.plot(X[failed, k], J[failed], "x", color="tab:red", markersize=4)
+        if best is not None:
+            ax.plot([X[best, k]], [J[best]], "*", color="black", markersize=11)
+        ax.set_xlabel(names[k])
+        ax.grid(True, alpha=0.3)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("J [s]")
+    if sc is not None:
+        fig.colorbar(sc, ax=axes, label="iteration", shrink=0.8)
+    fig.suptitle("slices: J against each parameter (★ best, × failed)")
+    return fig
+
+
+def plot_parallel(names: tuple[str, ...], X: np.ndarray, J: np.ndarray, failed: np.ndarray,
+                  ax: Axes | None = None) -> Axes:
+    """Parallel coordinates: one line per evaluation over the parameters scaled to their observed range.
+
+    Successful evaluations are coloured by ``J`` (darker is better, drawn on
+    top), failed ones thin grey, the best black.
+
+    Parameters
+    ----------
+    names
+        Parameter names, length ``d``.
+    X
+        Shape ``(n, d)``: the evaluated points.
+    J
+        Shape ``(n,)`` [s].
+    failed
+        Shape ``(n,)``, bool.
+    ax
+        Axes to draw on (a new figure if None).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        Parameter index on the x axis, each labelled with its name and
+        observed range; the scaled value in ``[0, 1]`` on the y axis.
+    """
+    import matplotlib as mpl
+
+    ax = axes_for(ax, (9.0, 4.2))
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    span = np.where(hi - lo > 0, hi - lo, 1.0)
+    U = (X - lo) / span
+    pos = np.arange(len(names))
+    ok = ~failed
+    for u in U[failed]:
+        ax.plot(pos, u, color="0.75", lw=0.5, alpha=0.6)
+    if ok.any():
+        norm = mpl.colors.Normalize(vmin=float(J[ok].min()), vmax=float(J[ok].max()) or 1.0)
+        cmap = mpl.colormaps["viridis"]
+        for i in np.flatnonzero(ok)[np.argsort(-J[ok])]:
+            ax.plot(pos, U[i], color=cmap(norm(J[i])), lw=0.9, alpha=0.8)
+        best = np.flatnonzero(ok)[int(np.argmin(J[ok]))]
+        ax.plot(pos, U[best], color="black", lw=2.0, label="best")
+        ax.figure.colorbar(mpl.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label="J [s] (successful)")
+        ax.legend(loc="upper right", fontsize="small")
+    ax.set_xticks(pos, [f"{n}\n{lo[k]:.3g}–{hi[k]:.3g}" for k, n in enumerate(names)], fontsize="small")
+    ax.set_ylabel("scaled value [-]")
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_title("parallel coordinates (grey: failed)")
+    ax.grid(True, axis="x", alpha=0.5)
+    return ax
+
+
+def plot_failures(reasons: list[str | None], ax: Axes | None = None) -> Axes:
+    """Cumulative count of each outcome over the iterations: successes and every failure reason.
+
+    Parameters
+    ----------
+    reasons
+        Per evaluation in log order, its failure reason (the part before
+        ``":"``), or ``None`` for a success.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        Iteration (1-based, integer ticks) against the count so far.
+    """
+    ax = axes_for(ax, (7.0, 3.6))
+    it = np.arange(1, len(reasons) + 1)
+    kinds = ["successful"] + sorted({r for r in reasons if r is not None})
+    for kind in kinds:
+        hits = np.array([(r is None) if kind == "successful" else (r == kind) for r in reasons], dtype=float)
+        style = {"color": "black", "lw": 1.8} if kind == "successful" else {"lw": 1.2}
+        ax.step(it, np.cumsum(hits), where="post", label=f"{kind} ({int(hits.sum())})", **style)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("evaluations so far")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_title("outcomes over the run")
+    ax.grid(True, alpha=0.3)
+    if reasons:
+        ax.legend(fontsize="small", loc="upper left")
+    return ax

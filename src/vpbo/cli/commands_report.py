@@ -1,0 +1,38 @@
+"""``vpbo report``: one self-contained HTML page of a tuning run or of a race."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from vpbo.cli.progress import Progress, quiet_option
+
+COMMANDS: list[click.Command] = []
+"""CLI commands (registered by :mod:`vpbo.cli`)."""
+
+
+@click.command("report")
+@click.argument("run_dir", type=click.Path(file_okay=False))
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="HTML file to write (default: RUN_DIR/report.html).")
+@quiet_option
+def report(run_dir: str, out_path: str | None, quiet: bool) -> None:
+    """Write an HTML report of RUN_DIR, a `vpbo tune` directory or a `vpbo race --out` directory.
+
+    One file, figures embedded, viewable without network access. For a
+    tuning run: settings and versions, θ of the best, validated and shipped
+    parameters, convergence, parameter importance, slice and
+    parallel-coordinate plots, failure reasons over the iterations, the
+    validation races and every evaluation. For a race: the Table II row,
+    the lap table and the race figures.
+    """
+    from vpbo.viz.report import report_for_dir
+
+    with Progress(quiet).step(f"report of {run_dir}"):
+        page = report_for_dir(run_dir)
+        path = page.save(Path(out_path) if out_path else Path(run_dir) / "report.html")
+    click.echo(f"report: {path}")
+
+
+COMMANDS.append(report)
