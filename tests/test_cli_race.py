@@ -90,3 +90,38 @@ def test_params_file_that_is_not_utf8_is_one_clear_error(runner: CliRunner, tmp_
     r = runner.invoke(cli.cli, ["race", "--params", str(path), "--laps", "1", "--out", str(tmp_path / "o")])
     assert r.exit_code == 2
     assert "not valid JSON (not UTF-8 text)" in r.output
+
+
+def test_a_failed_race_exits_3_after_writing_its_outputs(runner: CliRunner, tmp_path) -> None:
+    """The paper's eq. (6) as printed leaves four_corners on the first lap with the shipped θ."""
+    res = runner.invoke(cli.cli, ["race", "--as-printed", "--laps", "3", "--out", str(tmp_path), "--quiet"])
+    assert res.exit_code == 3, res.output
+    assert "stopped: " in res.stdout and "0/3" in res.stdout
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["summary"]["laps_completed"] == 0 and summary["summary"]["failure"] is not None
+    assert summary["race"]["laps_requested"] == 3 and summary["race"]["options"]["as_printed"] is True
+    assert (tmp_path / "log.csv").stat().st_size > 0
+
+
+def test_params_from_another_track_are_raced_with_a_warning(runner: CliRunner, tmp_path) -> None:
+    params = default_params("vpmpcc", "four_corners")
+    path = tmp_path / "best.json"
+    params.save(path)
+    res = runner.invoke(cli.cli, ["race", "--track", "oval", "--params", str(path), "--laps", "1",
+                                  "--out", str(tmp_path / "o"), "--quiet"])
+    assert res.exit_code in (0, 3), res.output
+    warnings = [ln for ln in res.stderr.splitlines() if ln.startswith("vpbo: warning:")]
+    assert len(warnings) == 1 and "tuned on four_corners, not on oval" in warnings[0]
+    res = runner.invoke(cli.cli, ["race", "--params", str(path), "--laps", "1", "--out", str(tmp_path / "p"),
+                                  "--quiet"])
+    assert res.exit_code == 0 and "vpbo: warning:" not in res.output
+
+
+def test_quiet_race_prints_the_table_and_no_progress(runner: CliRunner, tmp_path) -> None:
+    res = runner.invoke(cli.cli, ["race", "--laps", "1", "--out", str(tmp_path), "--quiet"])
+    assert res.exit_code == 0 and res.stderr == ""
+    assert "vehicle limits" in res.stdout
+    res = runner.invoke(cli.cli, ["race", "--laps", "1", "--out", str(tmp_path)])
+    assert res.exit_code == 0
+    assert "set-up: reference line and vehicle limits of four_corners ..." in res.stderr
+    assert "1/1" in res.stderr  # the bar, left on the screen at the end
