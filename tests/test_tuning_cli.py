@@ -114,7 +114,7 @@ def real_run(tmp_path_factory):
 @pytest.mark.slow
 def test_cli_real_tuning_run(real_run):
     out, _, output, _ = real_run
-    for name in ("evaluations.jsonl", "best.json", "summary.json", "convergence.png"):
+    for name in ("evaluations.jsonl", "best.json", "summary.json", "convergence.png", "report.html"):
         assert (out / name).is_file()
     records = read_log(out / LOG_NAME).records
     assert len(records) == 3
@@ -134,8 +134,11 @@ def test_cli_real_tuning_run(real_run):
     assert raced == [r.iteration for r in ok[: len(raced)]]
     if validation["validated"]:
         assert validation["candidates"][-1]["laps_completed"] == 2
-        assert params.info["validated_laps"] == 2 and params.info["iteration"] == validation["chosen_iteration"]
-    assert "validation:" in output
+        assert params.info["validated_laps"] == 2 and params.info["validated"] is True
+    else:
+        assert params.info["validated"] is False
+    assert params.info["iteration"] == validation["chosen_iteration"]
+    assert "validation:" in output and f"report                 {out / 'report.html'}" in output
 
 
 @pytest.mark.slow
