@@ -186,3 +186,22 @@ def test_cli_process_pool(tmp_path, real_run):
     records = read_log(out / LOG_NAME).records
     assert len(records) == 3 and sorted(r.asked for r in records) == [1, 2, 3]
     assert all(str(os.getpid()) not in r.worker for r in records)
+
+
+@pytest.mark.slow
+def test_cli_resume_keeps_the_validated_best(real_run, tmp_path):
+    """A resume without validation never replaces a validated best.json, and says which iteration it holds."""
+    src, _, _, _ = real_run
+    out = tmp_path / "run"
+    shutil.copytree(src, out)
+    before = ParamsFile.load(out / "best.json")
+    if not before.info["validated"]:
+        pytest.skip("the 2-lap validation of the fixture's run validated no candidate")
+    text = (out / "best.json").read_text()
+    validation = (out / "validation.json").read_text()
+    r = _tune(["four_corners", "--iterations", "6", "--out", str(out), "--resume", "--quiet"])
+    assert r.exit_code == 0, r.output
+    assert (out / "best.json").read_text() == text and (out / "validation.json").read_text() == validation
+    assert (f"best.json              iteration {before.info['iteration']}, validated over 2 laps "
+            "in an earlier session") in r.stdout
+    assert r.stderr == ""
