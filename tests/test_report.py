@@ -124,11 +124,16 @@ def test_report_command_writes_one_file_or_one_error(tune_dir: Path, tmp_path: P
     empty.mkdir()
     r = _invoke(["report", str(empty)])
     assert r.exit_code == 2
-    lines = [ln for ln in r.output.splitlines() if ln.strip() and "..." not in ln]
+    lines = [ln for ln in r.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("vpbo: error:") and "neither a tuning run" in lines[0]
     assert list(empty.iterdir()) == []
     with pytest.raises(LogError, match="not a directory"):
         report_for_dir(tmp_path / "missing")
+    (empty / "settings.json").write_text("{}")
+    (empty / "evaluations.jsonl").write_text("")
+    r = _invoke(["report", str(empty), "--quiet"])
+    assert r.exit_code == 2 and r.output.startswith("vpbo: error:") and len(r.output.splitlines()) == 1
+    assert "settings.json: not a valid settings file" in r.output and not (empty / "report.html").exists()
 
 
 def _render(page: Path, tmp_path: Path) -> tuple[str, np.ndarray]:

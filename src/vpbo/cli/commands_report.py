@@ -27,9 +27,10 @@ def report(run_dir: str, out_path: str | None, quiet: bool) -> None:
     validation races and every evaluation. For a race: the Table II row,
     the lap table and the race figures.
     """
-    from vpbo.viz.report import report_for_dir
+    from vpbo.viz.report import report_for_dir, report_kind
 
-    with Progress(quiet).step(f"report of {run_dir}"):
+    kind = report_kind(run_dir)
+    with Progress(quiet).step(f"report of the {kind} in {run_dir}"):
         page = report_for_dir(run_dir)
         path = page.save(Path(out_path) if out_path else Path(run_dir) / "report.html")
     click.echo(f"report: {path}")

@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     from vpbo.raceline import Raceline
     from vpbo.track import Track
 
-__all__ = ["race_report", "race_report_from_dir", "report_for_dir"]
+__all__ = ["race_report", "race_report_from_dir", "report_for_dir", "report_kind"]
 
 # ----------------------------------------------------------------- races
 
@@ -167,14 +167,14 @@ def race_report_from_dir(directory: str | os.PathLike[str]) -> Report:
     return race_report(log, ctx, track, reference, limits)
 
 
-def report_for_dir(directory: str | os.PathLike[str]) -> Report:
-    """The report of a tuning run's directory or of a race output directory, whichever ``directory`` is.
+def report_kind(directory: str | os.PathLike[str]) -> str:
+    """``"tuning"`` for a tuning run's directory, ``"race"`` for a race output directory.
 
     Raises
     ------
     LogError
         ``directory`` is neither (no ``settings.json`` and ``evaluations.jsonl``,
-        nor ``summary.json`` and ``log.csv``).
+        nor ``summary.json`` and ``log.csv``), or not a directory.
     """
     from vpbo.tuning.log import LOG_NAME
     from vpbo.tuning.result import SETTINGS_NAME
@@ -183,8 +183,21 @@ def report_for_dir(directory: str | os.PathLike[str]) -> Report:
     if not d.is_dir():
         raise LogError(f"{d}: not a directory")
     if (d / SETTINGS_NAME).is_file() and (d / LOG_NAME).is_file():
-        return tuning_report(d)
+        return "tuning"
     if (d / "summary.json").is_file() and (d / "log.csv").is_file():
-        return race_report_from_dir(d)
+        return "race"
     raise LogError(f"{d}: neither a tuning run ({SETTINGS_NAME}, {LOG_NAME}) nor a race output "
                    "(summary.json, log.csv)")
+
+
+def report_for_dir(directory: str | os.PathLike[str]) -> Report:
+    """The report of a tuning run's directory or of a race output directory, whichever ``directory`` is.
+
+    Raises
+    ------
+    LogError
+        ``directory`` is neither (:func:`report_kind`), or holds a malformed file.
+    """
+    if report_kind(directory) == "tuning":
+        return tuning_report(directory)
+    return race_report_from_dir(directory)

@@ -23,7 +23,7 @@ from vpbo.errors import LogError, VpboError
 from vpbo.planner.theta import ParamsFile, default_params
 from vpbo.tuning.analysis import parameter_importance, run_arrays
 from vpbo.tuning.result import BEST_NAME, SETTINGS_NAME, VALIDATION_NAME, TuningResult
-from vpbo.tuning.robust import Validation
+from vpbo.tuning.robust import Validation, theta_of
 from vpbo.viz.figure import new_figure
 from vpbo.viz.page import Report, figure_html, table_html
 from vpbo.viz.tuning import plot_convergence, plot_failures, plot_importance, plot_parallel, plot_slices
@@ -46,7 +46,7 @@ def _theta_section(result: TuningResult, best_file: ParamsFile | None) -> str:
     columns: list[tuple[str, dict[str, Any]]] = []
     best = result.best
     if best is not None:
-        columns.append((f"best evaluation (iteration {best.iteration})", dict(best.theta)))
+        columns.append((f"best evaluation (iteration {best.iteration})", theta_of(best).to_dict()))
     if best_file is not None:
         info = best_file.info or {}
         state = (f"validated over {info.get('validated_laps')} laps" if info.get("validated") is True
