@@ -165,6 +165,17 @@ def test_importance_finds_the_parameter_that_matters():
     assert parameter_importance(("a",), X[:2, :1], J[:2], failed[:2]).importance.tolist() == [0.0]
 
 
+def test_importance_of_a_long_run_fits_a_subset(monkeypatch):
+    import vpbo.tuning.analysis as analysis
+
+    monkeypatch.setattr(analysis, "MAX_FIT", 25)
+    rng = np.random.default_rng(1)
+    X = rng.uniform(0.0, 1.0, size=(60, 3))
+    J = 5.0 + 10.0 * (X[:, 0] - 0.6) ** 2
+    imp = analysis.parameter_importance(("a", "b", "c"), X, J, np.zeros(60, dtype=bool))
+    assert imp.n == 25 and imp.ranked()[0][0] == "a"
+
+
 def test_run_arrays_follow_the_log(setup, tmp_path):
     with _study(setup, tmp_path) as study:
         result = study.run(4)

@@ -8,7 +8,10 @@ parameter ``i`` is ``(1 / ℓ_i) / Σ_j (1 / ℓ_j)``, with the length scales of
 a GP fitted to all evaluations on the unit cube of the observed ranges, the
 failed evaluations at the worst successful ``J`` (the optimizer's
 ``"clip"`` failure handling). The importances sum to 1; a parameter that
-never varied has importance 0.
+never varied has importance 0. The fit is one maximisation of the marginal
+likelihood from the optimizer's starting point (no restarts) on at most
+:data:`MAX_FIT` evaluations (a seeded random subset of a longer run), so a
+report of a 200-evaluation run takes a few seconds.
 """
 
 from __future__ import annotations
@@ -22,7 +25,12 @@ from vpbo.bo import OptimizerConfig
 from vpbo.bo.gp import fit_surrogate
 from vpbo.tuning.log import EvaluationRecord
 
-__all__ = ["Importance", "parameter_importance", "run_arrays"]
+__all__ = ["MAX_FIT", "Importance", "parameter_importance", "run_arrays"]
+
+MAX_FIT = 300
+"""Largest number of evaluations :func:`parameter_importance` fits [-]."""
+
+_FIT = OptimizerConfig(n_restarts_optimizer=0)
 
 
 @dataclass(frozen=True)
@@ -77,7 +85,7 @@ def run_arrays(history: Sequence[EvaluationRecord]) -> tuple[tuple[str, ...], np
 
 def parameter_importance(
     names: Sequence[str], X: np.ndarray, J: np.ndarray, failed: np.ndarray, seed: int = 0,
-    config: OptimizerConfig = OptimizerConfig(),
+    config: OptimizerConfig = _FIT,
 ) -> Importance:
     """Importance of each parameter from the length scales of a GP fitted to the evaluations.
 
@@ -93,10 +101,11 @@ def parameter_importance(
         Shape ``(n,)``: failure flags; failed values are replaced by the worst
         successful value before fitting (when there are two successes or more).
     seed
-        Seed of the hyperparameter restarts.
+        Seed of the hyperparameter restarts and of the subset of a run longer
+        than :data:`MAX_FIT`.
     config
         Kernel bounds, restarts and length-scale prior of the fit (the
-        optimizer's defaults).
+        optimizer's defaults, without restarts).
 
     Returns
     -------
@@ -107,6 +116,9 @@ def parameter_importance(
     X = np.asarray(X, dtype=float)
     y = np.asarray(J, dtype=float).copy()
     bad = np.asarray(failed, dtype=bool)
+    if X.shape[0] > MAX_FIT:
+        keep = np.sort(np.random.default_rng(seed).choice(X.shape[0], MAX_FIT, replace=False))
+        X, y, bad = X[keep], y[keep], bad[keep]
     d = len(names)
     zero = Importance(tuple(names), np.zeros(d), np.full(d, np.inf), int(X.shape[0]))
     ok = ~bad
