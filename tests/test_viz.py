@@ -141,3 +141,26 @@ def test_iteration_ticks_are_integers() -> None:
     labels = ax.get_legend_handles_labels()[1]
     assert labels == ["successful (2)", "off_track (1)", "spin (1)"]
     assert [float(y) for y in ax.get_lines()[0].get_ydata()] == [1.0, 1.0, 1.0, 2.0]
+
+
+def test_slices_and_parallel_coordinates_draw_every_evaluation() -> None:
+    from vpbo.viz.figure import new_figure
+    from vpbo.viz.tuning import plot_parallel, plot_slices
+
+    X = np.array([[1.0, 10.0], [2.0, 30.0], [3.0, 20.0], [4.0, 40.0]])
+    J = np.array([6.0, 5.0, 17.6, 7.0])
+    failed = np.array([False, False, True, False])
+    fig = plot_slices(("a", "b"), X, J, failed, new_figure((6.0, 3.0)))
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "a" and not fig.axes[2].get_visible()  # a 1 x 3 grid, two parameters
+    crosses = [ln for ln in ax.get_lines() if ln.get_marker() == "x"]
+    assert len(crosses) == 1 and list(crosses[0].get_xdata()) == [3.0]
+    y = float(crosses[0].get_ydata()[0])
+    assert 7.0 < y < 17.6 and y == pytest.approx(7.0 + 2 * 0.08 * 2.0)  # above the best-to-worst range
+    star = [ln for ln in ax.get_lines() if ln.get_marker() == "*"][0]
+    assert list(star.get_xdata()) == [2.0] and list(star.get_ydata()) == [5.0]
+    ax = plot_parallel(("a", "b"), X, J, failed)
+    lines = ax.get_lines()
+    assert len(lines) == 5  # four evaluations and the best drawn again
+    best = [ln for ln in lines if ln.get_label() == "best"][0]
+    assert list(best.get_ydata()) == pytest.approx([1 / 3, 2 / 3])  # (2 - 1) / 3, (30 - 10) / 30

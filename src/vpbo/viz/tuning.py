@@ -278,7 +278,8 @@ def plot_slices(names: tuple[str, ...], X: np.ndarray, J: np.ndarray, failed: np
     J
         Shape ``(n,)`` [s].
     failed
-        Shape ``(n,)``; failed evaluations are red crosses at their ``J`` (``J_fail``).
+        Shape ``(n,)``; failed evaluations are red crosses in a band above the
+        successful values (at their ``J``, ``J_fail``, when none succeeded).
     fig
         The figure to fill with a grid of ``d`` axes.
 
@@ -293,6 +294,11 @@ def plot_slices(names: tuple[str, ...], X: np.ndarray, J: np.ndarray, failed: np
     it = np.arange(1, J.size + 1)
     ok = ~failed
     best = int(np.argmin(np.where(ok, J, np.inf))) if ok.any() else None
+    y_fail = J[failed]
+    if ok.any() and failed.any():  # the failures in a band above the successful values, not at J_fail
+        lo, hi = float(J[ok].min()), float(J[ok].max())
+        pad = 0.08 * (hi - lo) if hi > lo else 0.1 * max(abs(hi), 1.0)
+        y_fail = np.full(int(failed.sum()), hi + 2.0 * pad)
     sc = None
     for k, ax in enumerate(axes.flat):
         if k >= d:
@@ -301,7 +307,7 @@ def plot_slices(names: tuple[str, ...], X: np.ndarray, J: np.ndarray, failed: np
         if ok.any():
             sc = ax.scatter(X[ok, k], J[ok], c=it[ok], cmap="viridis", s=12)
         if failed.any():
-            ax.plot(X[failed, k], J[failed], "x", color="tab:red", markersize=4)
+            ax.plot(X[failed, k], y_fail, "x", color="tab:red", markersize=4)
         if best is not None:
             ax.plot([X[best, k]], [J[best]], "*", color="black", markersize=11)
         ax.set_xlabel(names[k])
@@ -310,7 +316,7 @@ def plot_slices(names: tuple[str, ...], X: np.ndarray, J: np.ndarray, failed: np
         ax.set_ylabel("J [s]")
     if sc is not None:
         fig.colorbar(sc, ax=axes, label="iteration", shrink=0.8)
-    fig.suptitle("slices: J against each parameter (★ best, × failed)")
+    fig.suptitle("slices: J against each parameter (★ best; × failed, drawn above the successful values)")
     return fig
 
 
