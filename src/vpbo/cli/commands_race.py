@@ -25,6 +25,12 @@ def _fmt(value: float, scale: float = 1.0, digits: int = 3) -> str:
     return fmt(value * scale, digits)
 
 
+def _percent(share: float) -> str:
+    """``share`` in percent with two decimals, ``-`` when there is none (no completed lap)."""
+    text = _fmt(share, 100, 2)
+    return text if text == "-" else text + " %"
+
+
 @click.command("race")
 @click.option("--params", "params_path", type=click.Path(dir_okay=False), default=None,
               help="Params file written by `vpbo tune` (default: the shipped parameters).")
@@ -160,8 +166,8 @@ def table_lines(s: dict[str, Any], setup: Any, name: str, laps: int) -> list[str
          "-", "-", "-", "-"),
         (f"{name}" + ("" if name == "vtapp" else f" ({setup.planner_label})"),
          _fmt(s["mean_lap_time"]),
-         _fmt((s["mean_lap_time"] - lim.lap_time) / s["mean_lap_time"], 100, 2) + " %",
-         _fmt(s["mean_vp"]), _fmt(s["mean_vp"] / lim_vp, 100, 2) + " %", _fmt(s["max_speed"]),
+         _percent((s["mean_lap_time"] - lim.lap_time) / s["mean_lap_time"]),
+         _fmt(s["mean_vp"]), _percent(s["mean_vp"] / lim_vp), _fmt(s["max_speed"]),
          f"{s['laps_completed']}/{laps}", _fmt(s["mean_solve_time"], 1e3), _fmt(s["std_solve_time"], 1e3),
          _fmt(s["std_ax"])),
     ]
