@@ -238,7 +238,7 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
             bar.close()
         done = studies[0].n_evaluations if studies else 0
         if studies:
-            _write_report(out, progress, quietly=True)
+            _write_report(out, progress, interrupted=True)
         click.echo(f"vpbo: interrupted after {done} evaluations; continue with: {again}", err=True)
         sys.exit(130)
     finally:
@@ -251,20 +251,22 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     _write_report(out, progress)
 
 
-def _write_report(out: Path, progress: Progress, quietly: bool = False) -> None:
-    """Write the run's ``report.html``; after an interruption (``quietly``) a failure is only a warning."""
+def _write_report(out: Path, progress: Progress, interrupted: bool = False) -> None:
+    """Write the run's ``report.html`` (its line on stderr after an interruption).
+
+    The report is a view of the run's files, which are written by then: a
+    failure to draw it is a warning, not an error of the run.
+    """
     from vpbo.tuning.result import REPORT_NAME
     from vpbo.viz.report_tuning import tuning_report
 
     try:
         with progress.step("report"):
             path = tuning_report(out).save(out / REPORT_NAME)
-    except Exception as exc:  # the run's own files are written; the report is a view of them
-        if not quietly:
-            raise
-        progress.warn(f"the report was not written ({exc})")
+    except Exception as exc:
+        progress.warn(f"{out / REPORT_NAME} was not written ({type(exc).__name__}: {exc})")
         return
-    click.echo(f"report                 {path}", err=quietly)
+    click.echo(f"report                 {path}", err=interrupted)
 
 
 def continue_command(ctx: click.Context, out: Path) -> str:
