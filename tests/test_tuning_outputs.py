@@ -183,3 +183,20 @@ def test_run_arrays_follow_the_log(setup, tmp_path):
     assert names == tuple(result.history[0].x) and X.shape == (4, len(names))
     assert X[2, 1] == result.history[2].x[names[1]] and J.tolist() == result.J.tolist()
     assert failed.tolist() == result.failed.tolist()
+
+
+def test_a_report_that_cannot_be_drawn_is_a_warning(tmp_path, monkeypatch):
+    import vpbo.viz.report_tuning
+
+    def broken(directory):
+        raise RuntimeError("no figure today")
+
+    monkeypatch.setattr(vpbo.viz.report_tuning, "tuning_report", broken)
+    cli._register()
+    out = tmp_path / "run"
+    r = CliRunner().invoke(cli.cli, ["tune", "four_corners", "--iterations", "1", "--validate-laps", "0",
+                                     "--out", str(out), "--quiet"])
+    assert r.exit_code == 0, r.output
+    assert r.stderr.strip() == (f"vpbo: warning: {out / REPORT_NAME} was not written "
+                                "(RuntimeError: no figure today)")
+    assert (out / "summary.json").is_file() and not (out / REPORT_NAME).exists()
