@@ -147,7 +147,7 @@ def test_race_log_repr(log):
         ("trajectory", lambda ax: any(isinstance(c, PathCollection) for c in ax.collections)),
         ("speed", lambda ax: len(ax.lines) == 3),  # two laps and the reference profile
         ("solve_time", lambda ax: len(ax.patches) > 0),
-        ("cost", lambda ax: len(ax.lines) == 1),
+        ("cost", lambda ax: len(ax.lines) == 2),  # the cost and the start of lap 1
     ],
 )
 def test_race_log_plots(log, setup, kind, check):
@@ -158,7 +158,7 @@ def test_race_log_plots(log, setup, kind, check):
 
 def test_race_log_trajectory_on_the_track_and_one_lap(log, setup):
     ax = log.plot(_ax(), track=setup.track, lap=1)
-    assert len(ax.lines) == 2  # the boundaries
+    assert len(ax.lines) == 3  # the boundaries and the start marker
     (points,) = [c for c in ax.collections if isinstance(c, PathCollection)]
     assert len(points.get_offsets()) == log.lap_samples(1).shape[0]
     with pytest.raises(ValueError, match="kind"):
