@@ -143,9 +143,9 @@ def _render(page: Path, tmp_path: Path) -> tuple[str, np.ndarray]:
     base = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
             f"--user-data-dir={tmp_path / 'profile'}", "--window-size=1200,3000"]
     url = page.resolve().as_uri()
-    dom = subprocess.run([*base, "--dump-dom", url], capture_output=True, text=True, timeout=120, check=True).stdout
     shot = tmp_path / "shot.png"
-    subprocess.run([*base, f"--screenshot={shot}", url], capture_output=True, timeout=120, check=True)
+    dom = subprocess.run([*base, f"--screenshot={shot}", "--dump-dom", url], capture_output=True, text=True,
+                         timeout=120, check=True).stdout
     return dom, np.asarray(Image.open(shot).convert("RGB"))
 
 
@@ -156,7 +156,8 @@ def _assert_rendered(pixels: np.ndarray) -> None:
     assert (grey < 80).mean() > 0.002  # text and lines
     spread = pixels.max(axis=2).astype(int) - pixels.min(axis=2).astype(int)
     assert (spread > 60).mean() > 0.003  # colour: the figures drew
-    assert len(np.unique(pixels.reshape(-1, 3), axis=0)) > 200
+    packed = (pixels[..., 0].astype(np.int32) << 16) | (pixels[..., 1].astype(np.int32) << 8) | pixels[..., 2]
+    assert np.unique(packed).size > 200  # many colours, not a flat page
 
 
 def test_a_blank_page_does_not_pass_as_rendered() -> None:
@@ -168,7 +169,6 @@ def test_a_blank_page_does_not_pass_as_rendered() -> None:
         _assert_rendered(white)
 
 
-@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="no chromium binary (Debian package chromium)")
 def test_race_report_renders_in_chromium(race_dir: Path, tmp_path: Path) -> None:
     dom, pixels = _render(race_dir / REPORT_NAME, tmp_path)
@@ -178,7 +178,6 @@ def test_race_report_renders_in_chromium(race_dir: Path, tmp_path: Path) -> None
     _assert_rendered(pixels)
 
 
-@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="no chromium binary (Debian package chromium)")
 def test_tuning_report_renders_in_chromium(tune_dir: Path, tmp_path: Path) -> None:
     page = tuning_report(tune_dir).save(tmp_path / "report.html")
