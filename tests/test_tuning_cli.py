@@ -137,7 +137,8 @@ def test_cli_real_tuning_run(real_run):
         assert params.info["validated_laps"] == 2 and params.info["validated"] is True
     else:
         assert params.info["validated"] is False
-    assert params.info["iteration"] == validation["chosen_iteration"]
+    assert params.info["iteration"] == validation["chosen_iteration"] == summary["validation"]["chosen_iteration"]
+    assert summary["validation"]["validated"] == validation["validated"] == params.info["validated"]
     assert "validation:" in output and f"report                 {out / 'report.html'}" in output
 
 

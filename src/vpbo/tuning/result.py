@@ -129,7 +129,11 @@ class TuningResult:
         return convergence_iteration(y)
 
     def summary(self) -> dict[str, Any]:
-        """Run summary as plain JSON-ready types (the content of ``summary.json``)."""
+        """Run summary as plain JSON-ready types (the content of ``summary.json``).
+
+        ``best`` is the lowest-``J`` successful evaluation; ``validation`` (when
+        :attr:`validation` is set) names the evaluation that ``best.json`` holds.
+        """
         hist = self.history
         best = self.best
         reasons: dict[str, int] = {}
@@ -159,6 +163,11 @@ class TuningResult:
             "session_wall_time": self.wall_time,
             "session_evaluations": self.session_evaluations,
             "seed": hist[0].seed if hist else None,
+            "validation": None if self.validation is None else {
+                "chosen_iteration": self.validation.record.iteration, "validated": self.validation.validated,
+                "kept": self.validation.kept, "laps": self.validation.laps,
+                "candidates": len(self.validation.candidates),
+            },
         })
 
     @classmethod

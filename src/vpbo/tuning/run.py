@@ -12,16 +12,18 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import json
 import os
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
+from vpbo._config import atomic_write_text
 from vpbo.race import LapResult, RaceSetup, make_setup
 from vpbo.track import Track, load_track
 from vpbo.tuning.executors import process_pool
 from vpbo.tuning.log import EvaluationRecord
-from vpbo.tuning.result import FIGURE_NAME, TuningResult
+from vpbo.tuning.result import FIGURE_NAME, SUMMARY_NAME, TuningResult
 from vpbo.tuning.robust import keep_validated, validate_candidates, write_validation
 from vpbo.tuning.settings import TuningSettings
 from vpbo.tuning.study import TuningStudy
@@ -155,7 +157,8 @@ def run_tuning(
         validation = validate_candidates(result, setup, validate_top, validate_laps, settings.simulator,
                                          settings.plants, on_lap=on_validation_lap)
         validation = keep_validated(validation, held)
+        result = replace(result, validation=validation)
         if out_dir is not None:
             write_validation(Path(out_dir), result, validation)
-        result = replace(result, validation=validation)
+            atomic_write_text(Path(out_dir) / SUMMARY_NAME, json.dumps(result.summary(), indent=2) + "\n")
     return result
