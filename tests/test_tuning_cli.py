@@ -114,7 +114,7 @@ def real_run(tmp_path_factory):
 @pytest.mark.slow
 def test_cli_real_tuning_run(real_run):
     out, _, output, _ = real_run
-    for name in ("evaluations.jsonl", "best.json", "summary.json", "convergence.png"):
+    for name in ("evaluations.jsonl", "best.json", "summary.json", "convergence.png", "report.html"):
         assert (out / name).is_file()
     records = read_log(out / LOG_NAME).records
     assert len(records) == 3
@@ -134,8 +134,12 @@ def test_cli_real_tuning_run(real_run):
     assert raced == [r.iteration for r in ok[: len(raced)]]
     if validation["validated"]:
         assert validation["candidates"][-1]["laps_completed"] == 2
-        assert params.info["validated_laps"] == 2 and params.info["iteration"] == validation["chosen_iteration"]
-    assert "validation:" in output
+        assert params.info["validated_laps"] == 2 and params.info["validated"] is True
+    else:
+        assert params.info["validated"] is False
+    assert params.info["iteration"] == validation["chosen_iteration"] == summary["validation"]["chosen_iteration"]
+    assert summary["validation"]["validated"] == validation["validated"] == params.info["validated"]
+    assert "validation:" in output and f"report                 {out / 'report.html'}" in output
 
 
 @pytest.mark.slow
@@ -183,3 +187,22 @@ def test_cli_process_pool(tmp_path, real_run):
     records = read_log(out / LOG_NAME).records
     assert len(records) == 3 and sorted(r.asked for r in records) == [1, 2, 3]
     assert all(str(os.getpid()) not in r.worker for r in records)
+
+
+@pytest.mark.slow
+def test_cli_resume_keeps_the_validated_best(real_run, tmp_path):
+    """A resume without validation never replaces a validated best.json, and says which iteration it holds."""
+    src, _, _, _ = real_run
+    out = tmp_path / "run"
+    shutil.copytree(src, out)
+    before = ParamsFile.load(out / "best.json")
+    if not before.info["validated"]:
+        pytest.skip("the 2-lap validation of the fixture's run validated no candidate")
+    text = (out / "best.json").read_text()
+    validation = (out / "validation.json").read_text()
+    r = _tune(["four_corners", "--iterations", "6", "--out", str(out), "--resume", "--quiet"])
+    assert r.exit_code == 0, r.output
+    assert (out / "best.json").read_text() == text and (out / "validation.json").read_text() == validation
+    assert (f"best.json              iteration {before.info['iteration']}, validated over 2 laps "
+            "in an earlier session") in r.stdout
+    assert r.stderr == ""
