@@ -30,3 +30,7 @@ class CompileError(VpboError):
 
 class LogError(VpboError):
     """A tuning log is corrupt or inconsistent."""
+
+
+class TrackWarning(UserWarning):
+    """A track loads, but its geometry may not be what the file meant (a spline bowing between sparse points)."""

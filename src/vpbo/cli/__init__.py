@@ -1,22 +1,36 @@
 """The ``vpbo`` command line.
 
 Every user error (a :class:`~vpbo.errors.VpboError`) is printed as one line
-on stderr, ``vpbo: error: ...``, and the process exits with status 2.
+on stderr, ``vpbo: error: ...``, and the process exits with status 2; a
+:class:`~vpbo.errors.TrackWarning` as ``vpbo: warning: ...``.
 """
 
 from __future__ import annotations
 
 import sys
+import warnings
 
 import click
 
-from vpbo.errors import VpboError
+from vpbo.errors import TrackWarning, VpboError
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # type: ignore[no-untyped-def]
+    if issubclass(category, TrackWarning):
+        click.echo(f"vpbo: warning: {message}", err=True)
+    else:
+        _default_show(message, category, filename, lineno, file, line)
+
+
+_default_show = warnings.showwarning
 
 
 class _Group(click.Group):
     def invoke(self, ctx: click.Context):  # type: ignore[override]
         try:
-            return super().invoke(ctx)
+            with warnings.catch_warnings():
+                warnings.showwarning = _show_warning
+                return super().invoke(ctx)
         except VpboError as exc:
             click.echo(f"vpbo: error: {exc}", err=True)
             sys.exit(2)

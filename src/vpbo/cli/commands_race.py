@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from vpbo._format import fmt
-from vpbo.cli.options import planner_variant_options, setup_additions
+from vpbo.cli.options import planner_variant_options, setup_additions, smooth_option
 from vpbo.control import PLANNER_NAMES
 
 COMMANDS: list[click.Command] = []
@@ -32,10 +32,11 @@ def _fmt(value: float, scale: float = 1.0, digits: int = 3) -> str:
 @click.option("--as-printed", is_flag=True,
               help="The paper's eq. (6) exactly as printed: no friction limit and none of the planner's "
                    "additions (chassis bounds, pose prediction, steering correction).")
+@smooth_option
 @planner_variant_options
 @click.option("--no-compile", is_flag=True, help="Use the uncompiled CasADi functions.")
 def race(params_path: str | None, track_name: str, planner: str | None, laps: int, out_dir: str,
-         plot: bool, no_friction_limit: bool, as_printed: bool, previous_planner: bool,
+         plot: bool, no_friction_limit: bool, as_printed: bool, smooth: float | None, previous_planner: bool,
          with_additions: tuple[str, ...], without: tuple[str, ...], latency: float | None, no_compile: bool) -> None:
     """Race a planner for LAPS laps on the dynamic simulator."""
     from tqdm import tqdm
@@ -49,7 +50,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     name = planner or (params.planner if params else "vpmpcc")
     if params is not None and name != "vtapp" and params.planner != name:
         raise click.BadParameter(f"params file is for {params.planner}, not {name}", param_hint="--planner")
-    track = load_track(track_name)
+    track = load_track(track_name, smooth=smooth)
     options = SetupOptions(friction_aware=not no_friction_limit, as_printed=as_printed,
                            additions=setup_additions(previous_planner, with_additions, without),
                            latency=latency or 0.0)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from vpbo.cli.options import friction_scale_option, psi_option, vehicle_option
+from vpbo.cli.options import friction_scale_option, psi_option, smooth_option, vehicle_option
 from vpbo.export import check_output_directory, write_f1tenth_csvs
 from vpbo.raceline import compute_raceline
 from vpbo.track import load_track
@@ -43,6 +43,7 @@ from vpbo.vehicle import VehicleParams
     help="Reference line: the minimum-curvature line or the centerline.",
 )
 @vehicle_option
+@smooth_option
 def raceline(
     track: str,
     plot_path: Path | None,
@@ -51,6 +52,7 @@ def raceline(
     friction_scale: float,
     kind: str,
     vehicle_spec: str,
+    smooth: float | None,
 ) -> None:
     """Compute the reference line of TRACK (a file or a built-in name) and its limit lap."""
     if plot_path is not None:
@@ -59,7 +61,7 @@ def raceline(
         image_format(plot_path)
     if csv_path is not None:
         check_output_directory(csv_path.parent)
-    t = load_track(track)
+    t = load_track(track, smooth=smooth)
     vehicle = VehicleParams.load(vehicle_spec)
     line = compute_raceline(t, vehicle, kind=kind, friction_scale=friction_scale)
     a_lat = friction_scale * vehicle.a_lat_max

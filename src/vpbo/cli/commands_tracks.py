@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from vpbo.cli.options import friction_scale_option, psi_option, vehicle_option
+from vpbo.cli.options import friction_scale_option, psi_option, smooth_option, vehicle_option
 from vpbo.errors import TrackError
 from vpbo.export import check_output_directory, export_track, occupancy_grid, write_centerline_csv
 from vpbo.raceline import compute_raceline
@@ -57,9 +57,10 @@ def list_tracks() -> None:
 
 @tracks.command("info")
 @click.argument("track")
-def info(track: str) -> None:
+@smooth_option
+def info(track: str, smooth: float | None) -> None:
     """Load and validate TRACK (a file or a built-in name) and describe it."""
-    t = load_track(track)
+    t = load_track(track, smooth=smooth)
     length, lo, hi, r_min = _summary(t)
     click.echo(f"name:        {t.name}")
     click.echo(f"source:      {t.source}")
@@ -116,6 +117,7 @@ def generate(seed: int, out: Path | None, width: float) -> None:
 @psi_option
 @friction_scale_option
 @vehicle_option
+@smooth_option
 def export(
     track: str,
     directory: Path,
@@ -124,6 +126,7 @@ def export(
     psi_zero: str,
     friction_scale: float,
     vehicle_spec: str,
+    smooth: float | None,
 ) -> None:
     """Write TRACK as an F1TENTH map folder DIRECTORY.
 
@@ -133,7 +136,7 @@ def export(
     minimum-curvature line and its velocity profile) complete the
     f1tenth_racetracks layout. DIRECTORY is created if missing.
     """
-    t = load_track(track)
+    t = load_track(track, smooth=smooth)
     occupancy_grid(t, resolution, margin)
     check_output_directory(directory)
     vehicle = VehicleParams.load(vehicle_spec)

@@ -11,7 +11,7 @@ from typing import Any
 import click
 
 from vpbo._format import fmt
-from vpbo.cli.options import planner_variant_options, setup_additions
+from vpbo.cli.options import planner_variant_options, setup_additions, smooth_option
 from vpbo.control import OCP_PLANNERS
 from vpbo.errors import LogError
 from vpbo.objective import KINDS
@@ -111,11 +111,13 @@ def _print_validation(result: Any, laps: int, path: Path) -> None:
                    "that completes them all as best.json (0: keep the lowest J unchecked).")
 @click.option("--validate-top", type=click.IntRange(1, None), default=30, show_default=True,
               help="Largest number of best evaluations raced by the validation.")
+@smooth_option
 @planner_variant_options
 def tune(track: str, iterations: int, objective: str | None, planner: str | None, workers: int | None,
          scheduler: str | None, seed: int | None, out_dir: str | None, resume: bool, config_path: str | None,
          initial: int | None, no_friction_limit: bool, as_printed: bool, validate_laps: int,
-         validate_top: int, previous_planner: bool, with_additions: tuple[str, ...], without: tuple[str, ...],
+         validate_top: int, smooth: float | None, previous_planner: bool, with_additions: tuple[str, ...],
+         without: tuple[str, ...],
          latency: float | None) -> None:
     """Tune the planner's θ on TRACK (a built-in name or a track file).
 
@@ -135,7 +137,7 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     from vpbo.tuning.run import run_tuning
     from vpbo.tuning.settings import TuningSettings
 
-    trk = load_track(track)
+    trk = load_track(track, smooth=smooth)
     from_config = TuningSettings.from_yaml(config_path) if config_path else None
     kind = objective or (from_config.objective_kind if from_config else "ofr")
     out = Path(out_dir) if out_dir else Path(f"tune-{trk.name}-{planner or 'vpmpcc'}-{kind}")

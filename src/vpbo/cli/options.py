@@ -35,6 +35,17 @@ friction_scale_option = click.option(
 """``--friction-scale``: the grip fraction of a raceline's velocity profile (parameter ``friction_scale``)."""
 
 
+smooth_option = click.option(
+    "--smooth",
+    type=click.FloatRange(0.0, None, min_open=True),
+    default=None,
+    metavar="TOL",
+    help="Smooth a noisy centerline: a periodic smoothing spline whose RMS distance from the track's points "
+         "is at most TOL [m] (e.g. 0.05); overrides the track file's 'smooth' key.",
+)
+"""``--smooth TOL``: load the track with a smoothing spline (parameter ``smooth``)."""
+
+
 def planner_variant_options(func: Any) -> Any:
     """``--previous-planner``, ``--with ADDITION``, ``--without ADDITION`` (repeatable) and ``--latency SECONDS``.
 

@@ -15,6 +15,8 @@ YAML format::
     centerline: [[x, y], ...]   # metres, in the direction of travel
     width_left: 1.0             # metres, one number or one per point
     width_right: 1.0
+    smooth: 0.05                # optional: fit a smoothing spline whose RMS distance
+                                # from the points is at most this [m] (noisy points)
 
 CSV format: one point per line ``x,y,w_right,w_left`` [m]; a header line
 (the first line that is not a number), ``#`` comments and blank lines are
@@ -40,7 +42,7 @@ from vpbo._config import read_text, read_yaml
 from vpbo._format import fmt_trimmed
 from vpbo.errors import TrackError
 
-_YAML_KEYS = ("name", "description", "closed", "spacing", "centerline", "width_left", "width_right")
+_YAML_KEYS = ("name", "description", "closed", "spacing", "centerline", "width_left", "width_right", "smooth")
 _REQUIRED = ("centerline", "width_left", "width_right")
 
 
@@ -64,6 +66,9 @@ class TrackData:
         error messages.
     description
         Free text, may be empty.
+    smooth
+        ``None``: the centerline interpolates the points; else the
+        root-mean-square distance [m] a smoothing spline may keep from them.
     """
 
     name: str
@@ -73,6 +78,7 @@ class TrackData:
     spacing: float = 0.1
     source: str = "<memory>"
     description: str = ""
+    smooth: float | None = None
 
 
 def _number(value: Any, what: str, source: str) -> float:
@@ -136,6 +142,13 @@ def parse_track_mapping(data: Any, source: str, default_name: str) -> TrackData:
         raise TrackError(f"{source}: spacing must be a number, got {spacing!r}")
     if not (math.isfinite(spacing) and spacing > 0):
         raise TrackError(f"{source}: spacing must be positive and finite, got {spacing!r}")
+    smooth = data.get("smooth")
+    if smooth is not None:
+        if isinstance(smooth, bool) or not isinstance(smooth, int | float):
+            raise TrackError(f"{source}: smooth must be a number [m], got {smooth!r}")
+        if not (math.isfinite(smooth) and smooth > 0):
+            raise TrackError(f"{source}: smooth must be positive and finite [m], got {smooth!r}")
+        smooth = float(smooth)
     raw = data["centerline"]
     if not isinstance(raw, list):
         raise TrackError(f"{source}: centerline must be a list of [x, y] points")
@@ -162,6 +175,7 @@ def parse_track_mapping(data: Any, source: str, default_name: str) -> TrackData:
         spacing=float(spacing),
         source=source,
         description=description,
+        smooth=smooth,
     )
 
 
@@ -275,6 +289,7 @@ def track_yaml_text(data: TrackData) -> str:
     lines += [
         "closed: true",
         f"spacing: {data.spacing!r}",
+        *([f"smooth: {data.smooth!r}"] if data.smooth is not None else []),
         f"width_left: {_widths_yaml(data.w_left)}",
         f"width_right: {_widths_yaml(data.w_right)}",
         "centerline:",

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,9 +25,10 @@ from numpy.typing import ArrayLike
 
 from vpbo._config import atomic_write_text
 from vpbo._format import fmt, html_table
-from vpbo.errors import TrackError
+from vpbo.errors import TrackError, TrackWarning
 from vpbo.geometry.curve import ClosedCurve
 from vpbo.geometry.polyline import first_self_intersection
+from vpbo.geometry.smoothing import smooth_loop, spline_bowing
 from vpbo.track.io import (
     TrackData,
     parse_track_mapping,
@@ -233,6 +235,7 @@ class Track:
         spacing: float = 0.1,
         source: str = "<arrays>",
         description: str = "",
+        smooth: float | None = None,
     ) -> Track:
         """Build and validate a track from centerline points and widths.
 
@@ -251,11 +254,25 @@ class Track:
             Label used in error messages and stored on the track.
         description
             Free text.
+        smooth
+            ``None``: the centerline is the periodic spline through the points.
+            A tolerance [m] > 0: the periodic smoothing spline whose
+            root-mean-square distance from the points is at most that
+            (:func:`vpbo.geometry.smoothing.smooth_loop`); the widths are
+            carried over at each point's projection onto it.
 
         Raises
         ------
         TrackError
             When the geometry is invalid (see the module docstring).
+
+        Warns
+        -----
+        TrackWarning
+            When the spline departs more than
+            :data:`~vpbo.geometry.smoothing.BOW_TOLERANCE` from the straight
+            line over a gap between sparse points (between the smoothed
+            points when smoothing).
         """
         pts = np.asarray(xy, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 2:
@@ -280,10 +297,20 @@ class Track:
             raise TrackError(
                 f"{source}: centerline is self-intersecting near ({where[0]:.2f}, {where[1]:.2f})"
             )
+        smooth = _check_smooth(smooth, source)
         try:
-            curve = ClosedCurve.from_points(pts, spacing=float(spacing))
+            fitted = pts if smooth is None else smooth_loop(pts, smooth).xy
+            curve = ClosedCurve.from_points(fitted, spacing=float(spacing))
         except ValueError as exc:
             raise TrackError(f"{source}: cannot fit the centerline ({exc})") from None
+        bow = spline_bowing(fitted, curve.position(np.linspace(0.0, curve.length, 8 * len(pts) + len(curve.s),
+                                                            endpoint=False)))
+        if bow is not None:
+            warnings.warn(
+                f"{source}: the centerline spline bows {bow.deviation:.2f} m off the straight line between "
+                f"points {bow.index} and {(bow.index + 1) % len(pts)} (near ({bow.where[0]:.2f}, "
+                f"{bow.where[1]:.2f})); add points along that stretch if it is straight",
+                TrackWarning, stacklevel=2)
         where = first_self_intersection(np.vstack([curve.xy, curve.xy[:1]]))
         if where is not None:
             raise TrackError(
@@ -318,7 +345,9 @@ class Track:
                 i = int(np.argmax(sign * kappa * w))
                 raise TrackError(
                     f"{self.source}: {side} boundary folds over in a corner at s = {s[i]:.2f} m: "
-                    f"width {w[i]:.3f} m >= corner radius {1.0 / abs(kappa[i]):.3f} m"
+                    f"width {w[i]:.3f} m >= corner radius {1.0 / abs(kappa[i]):.3f} m; if the centerline "
+                    "points are noisy (surveyed or mapped), load it smoothed: 'smooth: 0.05' in the track "
+                    "file or --smooth 0.05 (the RMS distance [m] the points may keep from the centerline)"
                 )
         for side, b in zip(("left", "right"), self.boundaries(), strict=True):
             where = first_self_intersection(np.vstack([b, b[:1]]))
@@ -351,6 +380,7 @@ class Track:
             spacing=data.spacing,
             source=data.source,
             description=data.description,
+            smooth=data.smooth,
         )
 
     @classmethod
@@ -533,6 +563,14 @@ def _width_array(value: ArrayLike, k: int, key: str, source: str) -> np.ndarray:
         i = int(np.argmax(w <= 0))
         raise TrackError(f"{source}: {key} must be > 0, got {w[i]!r} at point {i}")
     return w.copy()
+
+
+def _check_smooth(value: float | None, source: str) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value > 0):
+        raise TrackError(f"{source}: smooth must be a positive number of metres, got {value!r}")
+    return float(value)
 
 
 def _input_arc_lengths(curve: ClosedCurve, pts: np.ndarray) -> np.ndarray:
