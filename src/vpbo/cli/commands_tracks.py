@@ -157,4 +157,73 @@ def export(
         click.echo(f"  {label + ':':<12}{path}")
 
 
+def _point(value: str | None) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    try:
+        x, y = (float(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected X,Y in metres, got {value!r}", param_hint="--start") from None
+    if not (np.isfinite(x) and np.isfinite(y)):
+        raise click.BadParameter(f"expected finite X,Y, got {value!r}", param_hint="--start")
+    return x, y
+
+
+@tracks.command("from-map")
+@click.argument("map_yaml", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Track file to write (.yaml, .yml, or .csv for x,y,w_right,w_left); default <name>.yaml.")
+@click.option("--start", default=None, metavar="X,Y",
+              help="A point [m] on the track: its free region is the track, and the centerline starts nearest "
+                   "to it (default: the largest free region, started nearest to (0, 0)).")
+@click.option("--direction", type=click.Choice(["ccw", "cw"]), default="ccw", show_default=True,
+              help="Direction of travel: counter-clockwise (infield on the left) or clockwise.")
+@click.option("--name", default=None, help="Track name (default: the map file's stem without _map).")
+@click.option("--spacing", type=click.FloatRange(0.0, None, min_open=True), default=0.1, show_default=True,
+              help="Node spacing of the centerline [m].")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write a figure of the track over the map (.png, .pdf or .svg).")
+def from_map(map_yaml: Path, out: Path | None, start: str | None, direction: str, name: str | None,
+             spacing: float, plot_path: Path | None) -> None:
+    """Make a track from a ROS map_server occupancy map MAP_YAML (yaml + pgm/png).
+
+    The free space is cleaned (speckle, small obstacles, gaps in walls; unknown
+    cells count as walls), the one loop of free space around one infield is
+    found, and its centerline (the points equidistant from both walls) is
+    traced, smoothed and resampled; the widths come from the distance to each
+    wall. A map with no closed loop, or with several, is an error.
+    """
+    from vpbo.track.frommap import track_from_map
+    from vpbo.track.mapfile import read_map
+
+    point = _point(start)
+    stem = map_yaml.stem[:-4] if map_yaml.stem.endswith("_map") and len(map_yaml.stem) > 4 else map_yaml.stem
+    track_name = name or stem
+    path = out if out is not None else Path(f"{track_name}.yaml")
+    if path.suffix.lower() not in (".yaml", ".yml", ".csv"):
+        raise TrackError(f"{path}: output must end in .yaml, .yml or .csv")
+    check_output_directory(path.parent)
+    if plot_path is not None:
+        from vpbo.viz.figure import image_format
+
+        image_format(plot_path)
+        check_output_directory(plot_path.parent)
+    found = track_from_map(read_map(map_yaml), name=track_name, start=point, direction=direction, spacing=spacing)
+    t = found.track
+    if path.suffix.lower() == ".csv":
+        write_centerline_csv(t, path)
+    else:
+        t.to_yaml(path)
+    length, lo, hi, r_min = _summary(t)
+    click.echo(f"{t.name}: {length:.2f} m, width {_width_text(lo, hi)} m, min radius {r_min:.2f} m -> {path}")
+    if plot_path is not None:
+        from vpbo.viz.figure import new_figure, save_figure
+        from vpbo.viz.track import plot_map_track
+
+        fig = new_figure((8.0, 6.4))
+        plot_map_track(found, fig.add_subplot(1, 1, 1))
+        save_figure(fig, plot_path)
+        click.echo(f"  figure:     {plot_path}")
+
+
 COMMANDS: list[click.Command] = [tracks]

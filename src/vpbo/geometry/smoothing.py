@@ -29,7 +29,7 @@ from scipy import sparse
 from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
-__all__ = ["BOW_TOLERANCE", "Bowing", "SmoothFit", "smooth_loop", "spline_bowing"]
+__all__ = ["BOW_TOLERANCE", "Bowing", "SmoothFit", "smooth_loop", "smooth_loop_wavelength", "spline_bowing"]
 
 BOW_TOLERANCE = 0.05
 """Largest distance [m] an interpolating spline may depart from the straight line between two sparse points
@@ -84,6 +84,57 @@ def _distances(pts: np.ndarray, c: np.ndarray) -> np.ndarray:
     return out
 
 
+def _check_points(xy: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    pts = np.asarray(xy, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 4:
+        raise ValueError(f"need (K, 2) points with K >= 4, got shape {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError("points must be finite")
+    h = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+    if np.any(h <= 0):
+        raise ValueError("consecutive points must differ")
+    return pts, h
+
+
+def _penalty(h: np.ndarray) -> sparse.csc_matrix:
+    d2 = _second_difference(h)
+    weight = sparse.diags(0.5 * (h + np.roll(h, 1)))
+    return (d2.T @ weight @ d2).tocsc()
+
+
+def smooth_loop_wavelength(xy: ArrayLike, wavelength: float) -> SmoothFit:
+    """Smooth the points of a closed loop with a fixed cut-off wavelength.
+
+    Parameters
+    ----------
+    xy
+        (K, 2) points of the loop [m] in order, evenly spaced, K >= 4.
+    wavelength
+        Wavelength [m], > 0, along the loop at which a wiggle keeps half its amplitude; a wiggle of
+        half that wavelength keeps 1/17 of it, one of twice that wavelength 94 %.
+
+    Returns
+    -------
+    SmoothFit
+        With ``tolerance`` the RMS distance reached.
+
+    Notes
+    -----
+    The smoother of :func:`smooth_loop` with the weight ``lam = (wavelength / 2 pi)^4 / h``,
+    ``h`` the mean spacing: for evenly spaced points it passes a wiggle of angular
+    wavenumber ``w`` [1/m] with the factor ``1 / (1 + lam h w^4)``. A circle of radius R
+    shrinks by about ``lam h / R^3`` (0.3 mm for R = 1.3 m at a 1 m wavelength).
+    """
+    pts, h = _check_points(xy)
+    if not (math.isfinite(wavelength) and wavelength > 0):
+        raise ValueError(f"wavelength must be a positive number of metres, got {wavelength!r}")
+    lam = (wavelength / (2.0 * math.pi)) ** 4 / float(np.mean(h))
+    c = splu(sparse.identity(len(pts), format="csc") + lam * _penalty(h)).solve(pts)
+    dist = _distances(pts, c)
+    rms = float(np.sqrt(np.mean(dist**2)))
+    return SmoothFit(c, rms, rms, float(dist.max()))
+
+
 def smooth_loop(xy: ArrayLike, tolerance: float) -> SmoothFit:
     """Smooth the points of a closed loop, keeping them within ``tolerance`` (RMS) of the result.
 
@@ -114,20 +165,11 @@ def smooth_loop(xy: ArrayLike, tolerance: float) -> SmoothFit:
     polygon through ``c`` is at most ``tolerance`` (bisection in ``log lam``,
     60 steps); the curve fitted through ``c`` is then an interpolating spline.
     """
-    pts = np.asarray(xy, dtype=float)
-    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 4:
-        raise ValueError(f"need (K, 2) points with K >= 4, got shape {pts.shape}")
-    if not np.all(np.isfinite(pts)):
-        raise ValueError("points must be finite")
     tol = float(tolerance)
     if not (math.isfinite(tol) and tol > 0):
         raise ValueError(f"tolerance must be a positive number of metres, got {tolerance!r}")
-    h = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
-    if np.any(h <= 0):
-        raise ValueError("consecutive points must differ")
-    d2 = _second_difference(h)
-    weight = sparse.diags(0.5 * (h + np.roll(h, 1)))
-    penalty = (d2.T @ weight @ d2).tocsc()
+    pts, h = _check_points(xy)
+    penalty = _penalty(h)
     eye = sparse.identity(len(pts), format="csc")
 
     def solve(log_lam: float) -> tuple[np.ndarray, float]:

@@ -24,9 +24,11 @@ from vpbo.viz.figure import axes_for, image_format, new_figure, save_figure
 if TYPE_CHECKING:
     from vpbo.raceline import Raceline
     from vpbo.track import Track
+    from vpbo.track.frommap import MapTrack
 
 __all__ = [
-    'image_format', 'plot_raceline', 'plot_speed_profile', 'plot_track', 'save_figure', 'save_raceline_figure',
+    'image_format', 'plot_map_track', 'plot_raceline', 'plot_speed_profile', 'plot_track', 'save_figure',
+    'save_raceline_figure',
 ]
 
 
@@ -73,6 +75,44 @@ def plot_track(track: Track, ax: Axes | None = None, centerline: bool = True, *,
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(f"{track.name}: {track.length:.2f} m")
+    return ax
+
+
+def plot_map_track(found: MapTrack, ax: Axes | None = None, *, pyplot: bool = False) -> Axes:
+    """Draw a track found in an occupancy map over the map.
+
+    Parameters
+    ----------
+    found
+        The track, its map and the cleaned free region (:func:`vpbo.track.frommap.track_from_map`).
+    ax
+        Axes to draw onto; a new figure is made when ``None``.
+    pyplot
+        Make a new figure with pyplot rather than a standalone one.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        World coordinates [m]: the map in gray (occupied black, unknown mid gray, free white), the
+        free region the track was found in tinted, the track's boundaries and centerline on top.
+    """
+    from matplotlib.transforms import Affine2D
+
+    ax = axes_for(ax, (7.0, 5.6), pyplot=pyplot)
+    grid = found.map
+    h, w = grid.shape
+    shade = np.where(grid.free, 1.0, np.where(grid.occupied, 0.0, 0.6))
+    rgb = np.repeat(shade[..., None], 3, axis=2)
+    rgb[found.free] = (0.85, 0.93, 1.0)
+    ox, oy, yaw = grid.origin
+    image = ax.imshow(rgb, extent=(0.0, w * grid.resolution, 0.0, h * grid.resolution), origin="upper",
+                      interpolation="nearest", zorder=0)
+    image.set_transform(Affine2D().rotate(yaw).translate(ox, oy) + ax.transData)
+    corners = grid.pixel_to_world(np.array([-0.5, -0.5, h - 0.5, h - 0.5]), np.array([-0.5, w - 0.5, -0.5, w - 0.5]))
+    ax.update_datalim(corners)
+    plot_track(found.track, ax)
+    ax.autoscale_view()
+    ax.set_title(f"{found.track.name} from {os.path.basename(grid.source)}: {found.track.length:.2f} m")
     return ax
 
 
