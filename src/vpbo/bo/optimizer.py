@@ -210,6 +210,21 @@ class BayesianOptimizer:
         """Drop all pending points (e.g. evaluations that were abandoned)."""
         self._pending.clear()
 
+    def add_pending(self, x: np.ndarray | Sequence[float]) -> None:
+        """Mark a point as pending: proposed (by an earlier optimizer on the same observations), not yet told.
+
+        Parameters
+        ----------
+        x
+            Parameter vector, shape ``(d,)``.
+
+        Raises
+        ------
+        ParamsError
+            ``x`` is not a valid point of the space.
+        """
+        self._pending.append(self.space.validate(x))
+
     def __repr__(self) -> str:
         d = self.space.ndim
         text = (f"BayesianOptimizer({d} dimension{'' if d == 1 else 's'} ({', '.join(self.space.names)}), "

@@ -43,9 +43,9 @@ def cli() -> None:
 
 
 def _register() -> None:
-    from vpbo.cli import commands_race, commands_raceline, commands_tracks, commands_tune
+    from vpbo.cli import commands_car, commands_race, commands_raceline, commands_tracks, commands_tune
 
-    for module in (commands_tracks, commands_raceline, commands_race, commands_tune):
+    for module in (commands_tracks, commands_raceline, commands_race, commands_tune, commands_car):
         for command in module.COMMANDS:
             cli.add_command(command)
 

@@ -6,12 +6,16 @@ Modules: :mod:`~vpbo.tuning.settings` (the settings schema),
 (one evaluation in a worker), :mod:`~vpbo.tuning.log` (the evaluation log),
 :mod:`~vpbo.tuning.result` (the result of a run), :mod:`~vpbo.tuning.executors`
 (where evaluations run), :mod:`~vpbo.tuning.study` (the loop),
-:mod:`~vpbo.tuning.robust` (the long-race validation) and
-:mod:`~vpbo.tuning.run` (:func:`run_tuning`, a whole run).
+:mod:`~vpbo.tuning.robust` (the long-race validation),
+:mod:`~vpbo.tuning.run` (:func:`run_tuning`, a whole run), :mod:`~vpbo.tuning.laplog`
+(the lap logs of a real car, scored as a race) and :mod:`~vpbo.tuning.car` (:class:`CarRun`,
+tuning on the car by ask and tell).
 """
 
+from vpbo.tuning.car import CarRun, Proposal
 from vpbo.tuning.evaluation import ClosedLoopEvaluator, EvaluationOutcome, Evaluator, package_versions, worker_id
 from vpbo.tuning.executors import process_pool
+from vpbo.tuning.laplog import LAP_LOG_COLUMNS, LapLog, read_lap_log, score_lap_log, write_lap_log
 from vpbo.tuning.log import LOG_NAME, EvaluationRecord, LogContents, TuningLogWarning, read_log
 from vpbo.tuning.problem import TuningProblem, paper_space
 from vpbo.tuning.result import BEST_NAME, FIGURE_NAME, SETTINGS_NAME, SUMMARY_NAME, TuningResult, params_file
@@ -22,10 +26,11 @@ from vpbo.tuning.settings import FAIL_FACTOR, LapSettings, RaceSettings, SpaceSe
 from vpbo.tuning.study import TuningStudy
 
 __all__ = [
-    'BEST_NAME', 'Candidate', 'ClosedLoopEvaluator', 'EvaluationOutcome', 'EvaluationRecord', 'Evaluator',
-    'FAIL_FACTOR', 'FIGURE_NAME', 'LOG_NAME', 'LapScore', 'LapSettings', 'LogContents', 'RaceScore', 'RaceSettings',
-    'SETTINGS_NAME', 'SUMMARY_NAME', 'SpaceSettings', 'TuningLogWarning', 'TuningProblem', 'TuningResult',
-    'TuningSettings', 'TuningStudy', 'VALIDATION_NAME', 'Validation', 'package_versions', 'paper_space',
-    'params_file', 'process_pool', 'read_log', 'run_tuning', 'score_race', 'theta_of', 'validate_candidates',
-    'worker_id', 'write_validation',
+    'BEST_NAME', 'Candidate', 'CarRun', 'ClosedLoopEvaluator', 'EvaluationOutcome', 'EvaluationRecord', 'Evaluator',
+    'FAIL_FACTOR', 'FIGURE_NAME', 'LAP_LOG_COLUMNS', 'LOG_NAME', 'LapLog', 'LapScore', 'LapSettings', 'LogContents',
+    'Proposal', 'RaceScore', 'RaceSettings', 'SETTINGS_NAME', 'SUMMARY_NAME', 'SpaceSettings', 'TuningLogWarning',
+    'TuningProblem', 'TuningResult', 'TuningSettings', 'TuningStudy', 'VALIDATION_NAME', 'Validation',
+    'package_versions', 'paper_space', 'params_file', 'process_pool', 'read_lap_log', 'read_log', 'run_tuning',
+    'score_lap_log', 'score_race', 'theta_of', 'validate_candidates', 'worker_id', 'write_lap_log',
+    'write_validation',
 ]

@@ -17,17 +17,18 @@ evaluation is the mean of its timed laps.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from vpbo._config import to_jsonable
-from vpbo.objective import ObjectiveConfig, evaluate
+from vpbo.objective import LapObservation, ObjectiveConfig, evaluate
 from vpbo.race import RaceLog
 from vpbo.tuning.settings import LapSettings
 
-__all__ = ["LapScore", "RaceScore", "score_race"]
+__all__ = ["LapScore", "RaceScore", "score_observations", "score_race"]
 
 
 @dataclass(frozen=True)
@@ -118,11 +119,32 @@ def score_race(log: RaceLog, objective: ObjectiveConfig, laps: LapSettings) -> R
         driven. A race that ended before all laps were driven without a
         recorded failure fails with reason ``"unfinished"``.
     """
+    return score_observations([log.lap_observation(i) for i in range(len(log.laps))], objective, laps)
+
+
+def score_observations(
+    observations: Sequence[LapObservation], objective: ObjectiveConfig, laps: LapSettings
+) -> RaceScore:
+    """Score the laps of a race given as the objective's observations (:func:`score_race` on a race log).
+
+    Parameters
+    ----------
+    observations
+        Every lap driven, warm-up first, up to and including the first failed one.
+    objective
+        The objective.
+    laps
+        Lap counts and the combination rule.
+
+    Returns
+    -------
+    RaceScore
+        As :func:`score_race`; the lap time of a lap is its observation's (``nan`` unless finished).
+    """
     scores: list[LapScore] = []
-    for i in range(len(log.laps)):
-        res = evaluate(log.lap_observation(i), objective)
-        scores.append(LapScore(i, i >= laps.warmup, log.laps[i].lap_time, res.J, res.failed, res.reason,
-                               dict(res.terms)))
+    for i, obs in enumerate(observations):
+        res = evaluate(obs, objective)
+        scores.append(LapScore(i, i >= laps.warmup, obs.lap_time, res.J, res.failed, res.reason, dict(res.terms)))
     n_laps = laps.warmup + laps.timed
     first_fail = next((s for s in scores if s.failed), None)
     if first_fail is not None:

@@ -390,6 +390,28 @@ class TuningStudy:
             finished=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         )
 
+    def record_outcome(self, asked: int, x: np.ndarray, outcome: EvaluationOutcome) -> EvaluationRecord:
+        """Tell the optimizer an evaluation made outside :meth:`run` and append it to the log.
+
+        Parameters
+        ----------
+        asked
+            1-based order in which the point was proposed.
+        x
+            The point, shape ``(d,)``, exactly as the optimizer proposed it.
+        outcome
+            Its evaluation.
+
+        Returns
+        -------
+        EvaluationRecord
+            The record appended (``best.json`` is replaced when it improves).
+        """
+        record = self._record(asked, x, outcome)
+        self._accept(record, x)
+        self._session_evals += 1
+        return record
+
     def _accept(self, record: EvaluationRecord, x: np.ndarray) -> bool:
         previous = self.best
         self.optimizer.tell(x, record.J, record.failed)
