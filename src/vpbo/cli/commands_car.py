@@ -86,4 +86,26 @@ def tell(run_dir: Path, proposal_id: str, lap_log: Path | None, failed: str | No
     _print_summary(run.result(), run_dir)
 
 
-COMMANDS.extend([ask, tell])
+@click.command("lap-log")
+@click.argument("bag", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Lap log CSV to write (time,x,y,yaw,speed).")
+@click.option("--topic", default=None, help="The nav_msgs/Odometry topic (default: the bag's only one).")
+@click.option("--release-speed", type=click.FloatRange(0.0, None, min_open=True), default=0.1, show_default=True,
+              help="Speed [m/s] above which the car has left the start line; time counts from the message before.")
+def lap_log(bag: Path, out: Path, topic: str | None, release_speed: float) -> None:
+    """Convert the car's odometry in a ROS bag BAG (rosbag2 sqlite3/MCAP, or ROS 1) into a lap log.
+
+    Needs the rosbags package (pip install 'vpbo[ros]'). The recording must
+    start with the car standing at the start line.
+    """
+    from vpbo.export import check_output_directory
+    from vpbo.tuning.bag import lap_log_from_bag
+
+    check_output_directory(out.parent)
+    log = lap_log_from_bag(bag, topic, release_speed)
+    log.write(out)
+    click.echo(f"{len(log.time)} samples over {log.time[-1]:.2f} s -> {out}")
+
+
+COMMANDS.extend([ask, tell, lap_log])

@@ -74,6 +74,18 @@ class LapLog:
     speed: np.ndarray
     source: str = "<lap log>"
 
+    def write(self, path: str | os.PathLike[str]) -> None:
+        """Write the log as CSV (full precision), atomically.
+
+        Parameters
+        ----------
+        path
+            Destination file.
+        """
+        cols = np.column_stack([self.time, self.x, self.y, self.yaw, self.speed])
+        lines = [",".join(LAP_LOG_COLUMNS)] + [",".join(repr(float(v)) for v in row) for row in cols]
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
 
 def read_lap_log(path: str | os.PathLike[str]) -> LapLog:
     """Read and check a lap log.
@@ -147,9 +159,7 @@ def write_lap_log(log: RaceLog, path: str | os.PathLike[str]) -> None:
     path
         Destination CSV file.
     """
-    cols = np.column_stack([log.column(n) for n in ("t", "x", "y", "psi", "vx")])
-    lines = [",".join(LAP_LOG_COLUMNS)] + [",".join(repr(float(v)) for v in row) for row in cols]
-    atomic_write_text(path, "\n".join(lines) + "\n")
+    LapLog(*(log.column(n) for n in ("t", "x", "y", "psi", "vx")), source=log.controller).write(path)
 
 
 def _observations(problem: TuningProblem, lap_log: LapLog, n_laps: int) -> tuple[list[LapObservation], int, bool]:
