@@ -178,11 +178,24 @@ class CarRun:
         data = self._proposals()["outstanding"]
         return tuple(sorted((self._proposal(k, v) for k, v in data.items()), key=lambda p: p.asked))
 
-    def _open(self, data: dict[str, Any]) -> TuningStudy:
+    def _open(self) -> tuple[TuningStudy, dict[str, Any]]:
+        """The study (holding the log's lock) and the proposals read under that lock, as its pending points."""
         study = TuningStudy(self.setup, self.settings, self.out_dir, resume=True)
-        for entry in data["outstanding"].values():
-            study.optimizer.add_pending(np.array(entry["x"], dtype=float))
-        return study
+        try:
+            data = self._proposals()
+            for entry in data["outstanding"].values():
+                study.optimizer.add_pending(np.array(entry["x"], dtype=float))
+        except BaseException:
+            study.close()
+            raise
+        return study, data
+
+    def _check_outstanding(self, pid: str, data: dict[str, Any]) -> None:
+        if pid not in data["outstanding"]:
+            told = pid.isdigit() and 0 < int(pid) <= data["asked"]
+            waiting = ", ".join(sorted(data["outstanding"])) or "none"
+            raise LogError(f"{self.out_dir}: proposal {pid!r} {'was told already' if told else 'does not exist'} "
+                           f"(outstanding: {waiting})")
 
     def ask(self, n: int = 1) -> list[Proposal]:
         """Propose ``n`` θ and write their params files.
@@ -198,9 +211,9 @@ class CarRun:
         """
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ConfigError(f"the number of proposals must be an integer >= 1, got {n!r}")
-        data = self._proposals()
         out: list[Proposal] = []
-        with self._open(data) as study:
+        study, data = self._open()
+        with study:
             asked = max(data["asked"], max((r.asked for r in study.history), default=0))
             for _ in range(n):
                 (x,) = study.optimizer.ask(1)
@@ -241,16 +254,13 @@ class CarRun:
         LogError
             An unknown id, or a bad log; nothing in the run directory is changed then.
         """
-        data = self._proposals()
-        if pid not in data["outstanding"]:
-            told = pid.isdigit() and 0 < int(pid) <= data["asked"]
-            waiting = ", ".join(sorted(data["outstanding"])) or "none"
-            raise LogError(f"{self.out_dir}: proposal {pid!r} {'was told already' if told else 'does not exist'} "
-                           f"(outstanding: {waiting})")
+        self._check_outstanding(pid, self._proposals())
         log = read_lap_log(lap_log) if lap_log is not None else None
         outcome = score_lap_log(self.problem, log, failed)
-        entry = data["outstanding"][pid]
-        with self._open(data) as study:
+        study, data = self._open()
+        with study:
+            self._check_outstanding(pid, data)  # told meanwhile by another process?
+            entry = data["outstanding"][pid]
             record = study.record_outcome(int(entry["asked"]), np.array(entry["x"], dtype=float), outcome)
             del data["outstanding"][pid]
             atomic_write_text(self.out_dir / PROPOSALS_NAME, json.dumps(data, indent=2) + "\n")
