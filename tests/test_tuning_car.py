@@ -110,6 +110,9 @@ def test_ask_tell_round_and_files(runner: CliRunner, oval, tmp_path: Path) -> No
     # told twice, or an unknown id: one line, exit 2
     assert "was told already" in _error_line(runner.invoke(cli.cli, ["tell", str(run), pid, "--failed", "x"]))
     assert "does not exist" in _error_line(runner.invoke(cli.cli, ["tell", str(run), "0099", "--failed", "x"]))
+    # --count 0: the summary and the outstanding proposals, nothing proposed
+    status = _ok(runner.invoke(cli.cli, ["ask", str(run), "--count", "0"]))
+    assert "1 evaluations, 1 successful" in status and status.rstrip().endswith("outstanding: none")
     # a started run takes no new settings
     assert "--track only starts a new one" in _error_line(runner.invoke(cli.cli, ["ask", str(run), "--track", "oval"]))
 

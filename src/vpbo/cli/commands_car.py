@@ -24,8 +24,9 @@ COMMANDS: list[click.Command] = []
               help="YAML settings of a new run (as vpbo tune --config); without it the run starts from the "
                    "shipped θ (start_from_default).")
 @click.option("--seed", type=click.IntRange(0, None), default=None, help="Seed of the optimizer of a new run.")
-@click.option("--count", type=click.IntRange(1, 100), default=1, show_default=True,
-              help="Number of θ to propose (they stay outstanding until told).")
+@click.option("--count", type=click.IntRange(0, 100), default=1, show_default=True,
+              help="Number of θ to propose (they stay outstanding until told); 0 proposes nothing and prints "
+                   "the run's summary and the outstanding proposals.")
 @smooth_option
 def ask(run_dir: Path, track: str | None, planner: str | None, config_path: str | None, seed: int | None,
         count: int, smooth: float | None) -> None:
@@ -52,6 +53,12 @@ def ask(run_dir: Path, track: str | None, planner: str | None, config_path: str 
         if given:
             raise ConfigError(f"{run_dir}: a run already; {given[0]} only starts a new one")
         run = CarRun(run_dir)
+    if count == 0:
+        from vpbo.cli.commands_tune import _print_summary
+
+        _print_summary(run.result(), run_dir)
+        click.echo(f"outstanding: {', '.join(p.id for p in run.outstanding) or 'none'}")
+        return
     for p in run.ask(count):
         click.echo(f"{p.id}  {p.path}")
     waiting = run.outstanding
