@@ -42,7 +42,7 @@ def _files(folder: Path) -> dict[str, bytes]:
 # ---------------------------------------------------------------- round trips
 @pytest.mark.parametrize("name", builtin_track_names())
 def test_export_then_from_map_round_trip(name: str, runner: CliRunner, limits, tmp_path: Path) -> None:
-    # Measured at 5 cm/pixel: Hausdorff 0.6-2.4 cm, widths within 2.4 cm, limit lap +0.16 to +0.31 %.
+    # Measured at 5 cm/pixel: Hausdorff 0.9-2.4 cm, widths within 2.6 cm, limit lap +0.15 to +0.32 %.
     res = runner.invoke(cli.cli, ["tracks", "export", name, str(tmp_path / "map")])
     assert res.exit_code == 0, res.output
     out = tmp_path / f"{name}.yaml"
@@ -61,7 +61,7 @@ def test_export_then_from_map_round_trip(name: str, runner: CliRunner, limits, t
 @pytest.mark.parametrize("name", builtin_track_names())
 def test_degraded_slam_map_round_trip(name: str, runner: CliRunner, limits, tmp_path: Path) -> None:
     # Speckle, 10 cm wall gaps, unknown cells outside the walls and in the infield, a rotated origin (seeded).
-    # Measured: Hausdorff 1.8-2.7 cm, widths within 8.8 cm, limit lap +0.2 to +0.5 %.
+    # Measured: Hausdorff 1.5-2.4 cm, widths within 4.9-6.3 cm, limit lap +0.31 to +0.40 %.
     original = load_track(name)
     path = degraded_map(original, tmp_path, YAWS[name], seed=0)
     img = np.asarray(Image.open(tmp_path / f"{name}_map.png"))

@@ -9,8 +9,11 @@ map of the venue, or a map written by ``vpbo tracks export``) into a
    cones, chair legs, thin obstacles) become free. A morphological opening
    with a disc of radius ``open_radius`` removes free speckle in walls and
    cuts passages narrower than twice that radius (a gap in a wall that lets
-   the free space leak out). The track is the connected free region that holds
-   ``start`` (default: the largest), with its small islands filled again.
+   the free space leak out). The track is the connected free region of the
+   opened free space that holds ``start`` (default: the largest), given back
+   the free pixels within ``open_radius`` of it that the opening took (the
+   opening would widen every speckle dent in a wall to the disc's size), with
+   its small islands filled again.
 2. **The loop.** The region's complement falls into the *outside* (the part
    reaching the image border) and *islands*. A track surrounds exactly one
    island (the infield): none is an error (no closed loop: an open corridor
@@ -22,8 +25,8 @@ map of the venue, or a map written by ``vpbo tracks export``) into a
    both boundaries, traced with sub-pixel accuracy by marching squares
    (``contourpy``, matplotlib's contouring), its longest closed line. It is
    resampled every 2 pixels and smoothed: wiggles shorter than
-   :data:`SMOOTH_WAVELENGTH` (or 20 pixels) are damped, the bends of a track
-   are kept (a 1.3 m radius loses 0.3 mm;
+   :data:`SMOOTH_WAVELENGTH` (or 30 pixels) are damped, the bends of a track
+   are kept (a 1.3 m radius loses 1.5 mm;
    :func:`~vpbo.geometry.smoothing.smooth_loop_wavelength`), oriented (``direction``,
    counter-clockwise by default) and started at the point nearest ``start``.
 4. **Widths.** ``d_in`` and ``d_out`` at the centerline nodes, their running
@@ -63,8 +66,8 @@ WIDTH_WINDOW = 0.3
 """Length of the running median of the widths along the centerline [m]: a dent in a wall shorter
 than half of it (a speckle pixel on the wall) does not narrow the track."""
 
-SMOOTH_WAVELENGTH = 1.0
-"""Cut-off wavelength of the centerline's smoothing [m] (at least 20 pixels)."""
+SMOOTH_WAVELENGTH = 1.5
+"""Cut-off wavelength of the centerline's smoothing [m] (at least 30 pixels)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,9 +188,11 @@ def track_from_map(
     free = np.pad(grid.free, 1, constant_values=False)
     max_hole = hole_area / res**2
     free = _fill_small_islands(free, max_hole)
-    if open_radius > 0 and open_radius / res >= 0.5:
-        free = ndimage.binary_opening(free, structure=_disc(open_radius / res))
-    labels, n = ndimage.label(free)
+    cleaned = free
+    disc = _disc(open_radius / res) if open_radius > 0 and open_radius / res >= 0.5 else None
+    if disc is not None:
+        cleaned = ndimage.binary_opening(free, structure=disc)
+    labels, n = ndimage.label(cleaned)
     if n == 0:
         raise TrackError(f"{where}: the map has no free space (check negate and the thresholds)")
     if start is not None:
@@ -199,7 +204,12 @@ def track_from_map(
             raise TrackError(f"{where}: the start ({start[0]:g}, {start[1]:g}) is not in the free space of the map")
     else:
         label = int(np.argmax(np.bincount(labels.ravel())[1:])) + 1
-    region = _fill_small_islands(labels == label, max_hole)
+    region = labels == label
+    if disc is not None:  # give back what the opening took from the region's own edges (not what it cut off)
+        grown, _ = ndimage.label(ndimage.binary_dilation(region, structure=disc) & free)
+        keep = np.unique(grown[region])
+        region = np.isin(grown, keep[keep > 0])
+    region = _fill_small_islands(region, max_hole)
     # 2. outside and islands
     rest, n_rest = ndimage.label(~region)
     border = set(np.unique(np.concatenate([rest[0], rest[-1], rest[:, 0], rest[:, -1]])).tolist()) - {0}
@@ -231,7 +241,7 @@ def track_from_map(
     t = np.arange(m) * (s[-1] / m)
     xy = np.column_stack([np.interp(t, s, np.append(xy[:, 0], xy[0, 0])),
                           np.interp(t, s, np.append(xy[:, 1], xy[0, 1]))])
-    xy = smooth_loop_wavelength(xy, max(SMOOTH_WAVELENGTH, 20.0 * res)).xy
+    xy = smooth_loop_wavelength(xy, max(SMOOTH_WAVELENGTH, 30.0 * res)).xy
     x, y = xy[:, 0], xy[:, 1]
     if sign * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)) < 0:
         xy = xy[::-1]
