@@ -28,3 +28,14 @@ def test_example_config_and_params_files_load() -> None:
         params = ParamsFile.load(path)
         assert params.planner == "vpmpcc" and params.track == "four_corners"
         check_theta_range(params.theta, str(path))
+
+
+@pytest.mark.slow
+def test_simulated_car_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                               capsys: pytest.CaptureFixture[str]) -> None:
+    # The ask/tell loop with the simulator as the car, through separate `vpbo` processes: one evaluation.
+    monkeypatch.setattr(sys, "argv", ["simulated_car.py", str(tmp_path / "run"), "1"])
+    runpy.run_path(str(EXAMPLES / "simulated_car.py"), run_name="__main__")
+    out = capsys.readouterr().out
+    assert out.startswith("0001: J ") and "1 evaluations" in out and "outstanding: none" in out
+    assert (tmp_path / "run" / "best.json").is_file()
