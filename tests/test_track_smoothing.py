@@ -170,3 +170,37 @@ def test_cli_prints_the_bowing_warning_on_one_line(tmp_path: Path) -> None:
     warning = [ln for ln in res.output.splitlines() if ln.startswith("vpbo: warning:")]
     assert len(warning) == 1 and "bows 0.55 m" in warning[0]
     assert math.isfinite(float(res.output.split("length:")[1].split("m")[0]))
+
+
+# ------------------------------------------------------------ tuning runs
+def test_a_tuning_run_records_the_smoothing(tmp_path: Path) -> None:
+    import json
+
+    from conftest import Bowl
+    from vpbo.bo import OptimizerConfig
+    from vpbo.errors import LogError
+    from vpbo.race import make_setup
+    from vpbo.tuning import TuningProblem, TuningSettings, TuningStudy
+
+    settings = TuningSettings(optimizer=OptimizerConfig(n_initial=2, n_candidates=64, n_restarts_optimizer=0))
+    smoothed = make_setup(load_track("oval", smooth=0.05), "vpmpcc")
+    assert smoothed.track.smooth == 0.05 and load_track("oval").smooth is None
+    space = TuningProblem.from_settings(smoothed, settings).space
+    with TuningStudy(smoothed, settings, tmp_path, evaluator=Bowl(space)) as study:
+        study.run(2)
+    assert json.loads((tmp_path / "settings.json").read_text())["track_smooth"] == 0.05
+    plain = make_setup(load_track("oval"), "vpmpcc")
+    with pytest.raises(LogError, match="started with track_smooth = 0.05"):
+        TuningStudy(plain, settings, tmp_path, resume=True, evaluator=Bowl(space))
+    with TuningStudy(smoothed, settings, tmp_path, resume=True, evaluator=Bowl(space)) as study:
+        assert study.n_evaluations == 2
+    # the command line takes the smoothing from the run when --resume is given without --smooth
+    cli._register()
+    runner = CliRunner()
+    out = tmp_path / "cli"
+    args = ["tune", "oval", "--iterations", "0", "--validate-laps", "0", "--out", str(out)]
+    assert runner.invoke(cli.cli, [*args, "--smooth", "0.05"]).exit_code == 0
+    res = runner.invoke(cli.cli, [*args, "--resume"])
+    assert res.exit_code == 0, res.output
+    other = runner.invoke(cli.cli, [*args, "--resume", "--smooth", "0.07"])
+    assert other.exit_code == 2 and "track_smooth = 0.05, now 0.07" in other.output

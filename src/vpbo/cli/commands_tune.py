@@ -142,6 +142,8 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     kind = objective or (from_config.objective_kind if from_config else "ofr")
     out = Path(out_dir) if out_dir else Path(f"tune-{trk.name}-{planner or 'vpmpcc'}-{kind}")
     stored = _stored_run(out) if resume else None
+    if smooth is None and stored is not None and stored.get("track_smooth") is not None:
+        trk = load_track(track, smooth=stored["track_smooth"])  # the run's smoothing, recorded in settings.json
     if from_config is not None:
         settings = from_config
     elif stored is not None and isinstance(stored.get("settings"), dict):

@@ -63,6 +63,8 @@ class Track:
         free label for tracks built in memory.
     description
         Free text, may be empty.
+    smooth
+        The smoothing tolerance the centerline was fitted with [m], or ``None`` (interpolated).
     """
 
     name: str
@@ -71,6 +73,7 @@ class Track:
     w_right: np.ndarray
     source: str = "<memory>"
     description: str = ""
+    smooth: float | None = None
 
     def __post_init__(self) -> None:
         m = len(self.centerline.s)
@@ -327,6 +330,7 @@ class Track:
             w_right=wr_nodes,
             source=source,
             description=description,
+            smooth=smooth,
         )
         track._validate_boundaries()
         return track

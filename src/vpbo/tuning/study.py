@@ -98,8 +98,9 @@ if TYPE_CHECKING:
 __all__ = ["TuningStudy"]
 
 
-def _settings_digest(track: str, planner: str, settings: Mapping[str, Any]) -> str:
-    body = json.dumps({"track": track, "planner": planner, "settings": settings}, sort_keys=True)
+def _settings_digest(track: str, planner: str, settings: Mapping[str, Any], smooth: float | None = None) -> str:
+    extra = {} if smooth is None else {"track_smooth": smooth}
+    body = json.dumps({"track": track, "planner": planner, "settings": settings, **extra}, sort_keys=True)
     return hashlib.sha256(body.encode()).hexdigest()[:16]
 
 
@@ -195,7 +196,10 @@ class TuningStudy:
             optimizer_config = replace(optimizer_config, initial_points=pts)
         self.evaluator: Evaluator = evaluator if evaluator is not None else ClosedLoopEvaluator(self.problem)
         self._warn = on_warning or (lambda msg: warnings.warn(msg, TuningLogWarning, stacklevel=3))
-        self.settings_hash = _settings_digest(self.track_name, self.planner, self._settings_map["settings"])
+        if setup.track.smooth is not None:  # a smoothed track: recorded, so that a resume must smooth it too
+            self._settings_map["track_smooth"] = setup.track.smooth
+        self.settings_hash = _settings_digest(self.track_name, self.planner, self._settings_map["settings"],
+                                              setup.track.smooth)
         self.out_dir = None if out_dir is None else Path(out_dir)
         self._history: list[EvaluationRecord] = []
         self._writer: LogWriter | None = None
@@ -263,7 +267,8 @@ class TuningStudy:
                 stored = json.loads(path.read_text(encoding="utf-8"))
             except (OSError, ValueError):
                 raise LogError(f"{path}: not a valid settings file") from None
-            stored = {k: stored.get(k) for k in ("track", "planner", "settings")}
+            keys = ("track", "planner", "settings", "track_smooth")
+            stored = {k: stored[k] for k in keys if k in stored}
             diff = _first_difference(stored, to_jsonable(self._settings_map))
             if diff is not None:
                 raise LogError(
