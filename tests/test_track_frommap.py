@@ -158,3 +158,18 @@ def test_start_outside_the_free_space(tmp_path: Path) -> None:
     path = _box_map(tmp_path, [(40, 80, 60, 140)])
     with pytest.raises(TrackError, match=r"start \(100, 100\) is not in the free space"):
         track_from_map(read_map(path), start=(100.0, 100.0))
+
+
+def test_pgm_and_colour_images_read_as_the_png(tmp_path: Path) -> None:
+    # slam_toolbox / map_saver write PGM; a colour image is read as the mean of its channels.
+    deg = read_map(degraded_map(load_track("oval"), tmp_path, 0.5, seed=2))
+    gray = np.asarray(Image.open(tmp_path / "oval_map.png"))
+    Image.fromarray(gray).save(tmp_path / "oval.pgm")
+    rgb = np.stack([gray, gray, gray], axis=-1)
+    Image.fromarray(rgb).save(tmp_path / "oval_rgb.png")
+    text = (tmp_path / "oval_map.yaml").read_text(encoding="utf-8")
+    for image in ("oval.pgm", "oval_rgb.png"):
+        (tmp_path / "other.yaml").write_text(text.replace("oval_map.png", image), encoding="utf-8")
+        other = read_map(tmp_path / "other.yaml")
+        np.testing.assert_array_equal(other.free, deg.free)
+        np.testing.assert_array_equal(other.occupied, deg.occupied)
