@@ -120,6 +120,23 @@ def test_no_loop_or_several_loops(runner: CliRunner, tmp_path: Path, islands, ph
     assert _files(tmp_path) == before  # nothing written
 
 
+def test_a_larger_obstacle_is_noise_with_a_larger_hole_area(runner: CliRunner, tmp_path: Path) -> None:
+    # Two infields of 2.5 x 2 m and 0.5 x 0.5 m (0.25 m² + a pixel row): several loops, unless --hole-area 0.3.
+    path = _box_map(tmp_path, [(40, 80, 40, 90), (40, 51, 120, 130)])
+    out = tmp_path / "t.yaml"
+    res = runner.invoke(cli.cli, ["tracks", "from-map", str(path), "--out", str(out)])
+    assert "several loops" in _one_line(res) and "--hole-area" in _one_line(res)
+    res = runner.invoke(cli.cli, ["tracks", "from-map", str(path), "--out", str(out), "--hole-area", "0.3"])
+    assert "folds over" in _one_line(res)  # one loop now; a rectangle's corners are too sharp for its widths
+
+
+def _one_line(res) -> str:
+    assert res.exit_code == 2
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1, res.output
+    return lines[0]
+
+
 def test_one_island_is_a_loop_and_small_obstacles_are_noise(tmp_path: Path) -> None:
     # A ring of radii 1 and 2.4 m (centerline radius 1.7 m, 0.7 m each side) with a 15 x 15 cm box on it.
     yy, xx = np.mgrid[0:120, 0:120]

@@ -12,6 +12,7 @@ from vpbo.errors import TrackError
 from vpbo.export import check_output_directory, export_track, occupancy_grid, write_centerline_csv
 from vpbo.raceline import compute_raceline
 from vpbo.track import Track, builtin_track_names, generate_track, load_track
+from vpbo.track.frommap import HOLE_AREA, OPEN_RADIUS
 from vpbo.vehicle import VehicleParams
 
 
@@ -181,10 +182,16 @@ def _point(value: str | None) -> tuple[float, float] | None:
 @click.option("--name", default=None, help="Track name (default: the map file's stem without _map).")
 @click.option("--spacing", type=click.FloatRange(0.0, None, min_open=True), default=0.1, show_default=True,
               help="Node spacing of the centerline [m].")
+@click.option("--hole-area", type=click.FloatRange(0.0, None), default=HOLE_AREA, show_default=True,
+              help="Islands of non-free cells inside the free space up to this area [m²] are noise (speckle, "
+                   "cones, small obstacles) and become free.")
+@click.option("--open-radius", type=click.FloatRange(0.0, None), default=OPEN_RADIUS, show_default=True,
+              help="Radius [m] of the opening that removes free speckle and cuts gaps narrower than twice it "
+                   "(0: none).")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write a figure of the track over the map (.png, .pdf or .svg).")
 def from_map(map_yaml: Path, out: Path | None, start: str | None, direction: str, name: str | None,
-             spacing: float, plot_path: Path | None) -> None:
+             spacing: float, hole_area: float, open_radius: float, plot_path: Path | None) -> None:
     """Make a track from a ROS map_server occupancy map MAP_YAML (yaml + pgm/png).
 
     The free space is cleaned (speckle, small obstacles, gaps in walls; unknown
@@ -208,7 +215,8 @@ def from_map(map_yaml: Path, out: Path | None, start: str | None, direction: str
 
         image_format(plot_path)
         check_output_directory(plot_path.parent)
-    found = track_from_map(read_map(map_yaml), name=track_name, start=point, direction=direction, spacing=spacing)
+    found = track_from_map(read_map(map_yaml), name=track_name, start=point, direction=direction, spacing=spacing,
+                           hole_area=hole_area, open_radius=open_radius)
     t = found.track
     if path.suffix.lower() == ".csv":
         write_centerline_csv(t, path)

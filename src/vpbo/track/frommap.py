@@ -222,7 +222,7 @@ def track_from_map(
         sizes = ", ".join(f"{float(np.sum(rest == k)) * res**2:.2f}" for k in islands[:5])
         raise TrackError(f"{where}: several loops: the free space surrounds {len(islands)} separate islands "
                          f"({sizes} m²); a track is one loop around one infield (a figure 8 is not supported), "
-                         "edit the map or raise the noise threshold")
+                         f"edit the map, or count larger islands as noise (--hole-area, now {hole_area:g} m²)")
     outside = np.isin(rest, sorted(border))
     infield = rest == islands[0]
     d_out = ndimage.distance_transform_edt(~outside) * res
