@@ -10,7 +10,7 @@ from typing import Any
 import click
 
 from vpbo._format import fmt
-from vpbo.cli.options import planner_variant_options, setup_additions
+from vpbo.cli.options import planner_variant_options, setup_additions, smooth_option
 from vpbo.cli.progress import Progress, quiet_option
 from vpbo.control import PLANNER_NAMES
 
@@ -46,13 +46,14 @@ def _percent(share: float) -> str:
 @click.option("--as-printed", is_flag=True,
               help="The paper's eq. (6) exactly as printed: no friction limit and none of the planner's "
                    "additions (chassis bounds, pose prediction, steering correction).")
+@smooth_option
 @planner_variant_options
 @click.option("--no-compile", is_flag=True, help="Use the uncompiled CasADi functions.")
 @click.option("--report", "report", is_flag=True,
               help="Also write --out/report.html: the Table II row, the lap table and the figures in one page.")
 @quiet_option
 def race(params_path: str | None, track_name: str, planner: str | None, laps: int, out_dir: str,
-         plot: bool, no_friction_limit: bool, as_printed: bool, previous_planner: bool,
+         plot: bool, no_friction_limit: bool, as_printed: bool, smooth: float | None, previous_planner: bool,
          with_additions: tuple[str, ...], without: tuple[str, ...], latency: float | None, no_compile: bool,
          report: bool, quiet: bool) -> None:
     """Race a planner for LAPS laps on the dynamic simulator.
@@ -72,7 +73,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     name = planner or (params.planner if params else "vpmpcc")
     if params is not None and name != "vtapp" and params.planner != name:
         raise click.BadParameter(f"params file is for {params.planner}, not {name}", param_hint="--planner")
-    track = load_track(track_name)
+    track = load_track(track_name, smooth=smooth)
     if params is not None and name != "vtapp" and params.track and params.track != track.name:
         progress.warn(f"{params_path} was tuned on {params.track}, not on {track.name}: tuned θ sit at the edge "
                       "of the track and plant they were tuned on (tune on this track with `vpbo tune`)")

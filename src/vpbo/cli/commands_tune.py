@@ -13,7 +13,7 @@ import click
 from click.core import ParameterSource
 
 from vpbo._format import fmt
-from vpbo.cli.options import planner_variant_options, setup_additions
+from vpbo.cli.options import planner_variant_options, setup_additions, smooth_option
 from vpbo.cli.progress import Progress, quiet_option
 from vpbo.control import OCP_PLANNERS
 from vpbo.errors import LogError
@@ -118,13 +118,14 @@ def _print_validation(result: Any, path: Path) -> None:
                    "that completes them all as best.json (0: keep the lowest J unchecked).")
 @click.option("--validate-top", type=click.IntRange(1, None), default=30, show_default=True,
               help="Largest number of best evaluations raced by the validation.")
+@smooth_option
 @planner_variant_options
 @quiet_option
 def tune(track: str, iterations: int, objective: str | None, planner: str | None, workers: int | None,
          scheduler: str | None, seed: int | None, out_dir: str | None, resume: bool, config_path: str | None,
          initial: int | None, no_friction_limit: bool, as_printed: bool, validate_laps: int,
-         validate_top: int, previous_planner: bool, with_additions: tuple[str, ...], without: tuple[str, ...],
-         latency: float | None, quiet: bool) -> None:
+         validate_top: int, smooth: float | None, previous_planner: bool, with_additions: tuple[str, ...],
+         without: tuple[str, ...], latency: float | None, quiet: bool) -> None:
     """Tune the planner's θ on TRACK (a built-in name or a track file).
 
     Every evaluation races θ on the simulator (warm-up lap, then timed laps)
@@ -146,11 +147,13 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     from vpbo.tuning.settings import TuningSettings
 
     progress = Progress(quiet)
-    trk = load_track(track)
+    trk = load_track(track, smooth=smooth)
     from_config = TuningSettings.from_yaml(config_path) if config_path else None
     kind = objective or (from_config.objective_kind if from_config else "ofr")
     out = Path(out_dir) if out_dir else Path(f"tune-{trk.name}-{planner or 'vpmpcc'}-{kind}")
     stored = _stored_run(out) if resume else None
+    if smooth is None and stored is not None and stored.get("track_smooth") is not None:
+        trk = load_track(track, smooth=stored["track_smooth"])  # the run's smoothing, recorded in settings.json
     if from_config is not None:
         settings = from_config
     elif stored is not None and isinstance(stored.get("settings"), dict):

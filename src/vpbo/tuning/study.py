@@ -104,8 +104,9 @@ if TYPE_CHECKING:
 __all__ = ["TuningStudy"]
 
 
-def _settings_digest(track: str, planner: str, settings: Mapping[str, Any]) -> str:
-    body = json.dumps({"track": track, "planner": planner, "settings": settings}, sort_keys=True)
+def _settings_digest(track: str, planner: str, settings: Mapping[str, Any], smooth: float | None = None) -> str:
+    extra = {} if smooth is None else {"track_smooth": smooth}
+    body = json.dumps({"track": track, "planner": planner, "settings": settings, **extra}, sort_keys=True)
     return hashlib.sha256(body.encode()).hexdigest()[:16]
 
 
@@ -208,7 +209,10 @@ class TuningStudy:
             optimizer_config = replace(optimizer_config, initial_points=pts)
         self.evaluator: Evaluator = evaluator if evaluator is not None else ClosedLoopEvaluator(self.problem)
         self._warn = on_warning or (lambda msg: warnings.warn(msg, TuningLogWarning, stacklevel=3))
-        self.settings_hash = _settings_digest(self.track_name, self.planner, self._settings_map["settings"])
+        if setup.track.smooth is not None:  # a smoothed track: recorded, so that a resume must smooth it too
+            self._settings_map["track_smooth"] = setup.track.smooth
+        self.settings_hash = _settings_digest(self.track_name, self.planner, self._settings_map["settings"],
+                                              setup.track.smooth)
         self.out_dir = None if out_dir is None else Path(out_dir)
         self._history: list[EvaluationRecord] = []
         self._writer: LogWriter | None = None
@@ -278,7 +282,8 @@ class TuningStudy:
                 stored = json.loads(path.read_text(encoding="utf-8"))
             except (OSError, ValueError):
                 raise LogError(f"{path}: not a valid settings file") from None
-            stored = {k: stored.get(k) for k in ("track", "planner", "settings")}
+            keys = ("track", "planner", "settings", "track_smooth")
+            stored = {k: stored[k] for k in keys if k in stored}
             diff = _first_difference(stored, to_jsonable(self._settings_map))
             if diff is not None:
                 raise LogError(
@@ -404,6 +409,28 @@ class TuningStudy:
             settings_hash=self.settings_hash,
             finished=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         )
+
+    def record_outcome(self, asked: int, x: np.ndarray, outcome: EvaluationOutcome) -> EvaluationRecord:
+        """Tell the optimizer an evaluation made outside :meth:`run` and append it to the log.
+
+        Parameters
+        ----------
+        asked
+            1-based order in which the point was proposed.
+        x
+            The point, shape ``(d,)``, exactly as the optimizer proposed it.
+        outcome
+            Its evaluation.
+
+        Returns
+        -------
+        EvaluationRecord
+            The record appended (``best.json`` is replaced when it improves).
+        """
+        record = self._record(asked, x, outcome)
+        self._accept(record, x)
+        self._session_evals += 1
+        return record
 
     def _accept(self, record: EvaluationRecord, x: np.ndarray) -> bool:
         previous = self.best
