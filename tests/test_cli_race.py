@@ -89,4 +89,4 @@ def test_params_file_that_is_not_utf8_is_one_clear_error(runner: CliRunner, tmp_
     path.write_bytes(b"\xff\xfe{")
     r = runner.invoke(cli.cli, ["race", "--params", str(path), "--laps", "1", "--out", str(tmp_path / "o")])
     assert r.exit_code == 2
-    assert "not valid JSON (not UTF-8 text)" in r.output
+    assert "not UTF-8 text" in r.output and r.output.count("\n") == 1

@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 from helpers_export import read_map, read_raceline, world_to_pixel
 from vpbo.cli import _register, cli
-from vpbo.errors import ConfigError, VpboError
+from vpbo.errors import ConfigError, TrackError, VpboError
 from vpbo.export import (
     FREE,
     ExportError,
@@ -77,10 +77,9 @@ def test_export_errors_write_nothing(tmp_path: Path, track: Track, line: Racelin
     with pytest.raises(ConfigError):
         export_track(track, line, tmp_path / "bad", resolution=-1.0)
     assert not (tmp_path / "bad").exists()
-    odd = Track.from_arrays("a/b", track.centerline.xy, track.w_left, track.w_right)
-    with pytest.raises(ExportError, match="file name"):
-        export_track(odd, line, tmp_path / "odd")
-    assert not (tmp_path / "odd").exists()
+    # A name that is no file name is refused when the track is made, before any export.
+    with pytest.raises(TrackError, match="becomes part of file names"):
+        Track.from_arrays("a/b", track.centerline.xy, track.w_left, track.w_right)
     assert issubclass(ExportError, VpboError)
 
 

@@ -61,7 +61,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from vpbo.control import Command, Controller, ControlOutput, Observation
-from vpbo.errors import ConfigError, LogError, ParamsError, TrackError, VpboError
+from vpbo.errors import ConfigError, LogError, ParamsError, TrackError, VpboError, show
 from vpbo.objective import LapObservation, ObjectiveConfig, ObjectiveResult
 from vpbo.objective import evaluate as evaluate_lap
 from vpbo.planner import PlannerSpec, Theta, build_planner
@@ -112,7 +112,7 @@ __all__ = [
 def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
     if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+        raise AttributeError(f"module {show(__name__)} has no attribute {show(name)}")
     value = getattr(importlib.import_module(module, __name__), name)
     globals()[name] = value
     return value

@@ -8,6 +8,7 @@ mapping and rejects unknown keys, wrong types and non-finite numbers with a
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import tempfile
@@ -19,77 +20,184 @@ from typing import IO, Any, TypeVar
 import numpy as np
 import yaml
 
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, show
 
 T = TypeVar("T")
 
+MAX_INPUT_BYTES = 16 * 1024 * 1024
+"""Largest settings, track, vehicle or params file read [bytes] (16 MiB)."""
 
-def read_text(path: str | os.PathLike[str], error: type[Exception] = ConfigError) -> str:
-    """Read a UTF-8 text file, turning a missing or unreadable file into one ``error`` naming it.
+MAX_NESTING = 64
+"""Deepest nesting of lists and mappings accepted in a YAML or JSON input [-]."""
+
+
+def read_text(
+    path: str | os.PathLike[str], error: type[Exception] = ConfigError, max_bytes: int = MAX_INPUT_BYTES
+) -> str:
+    """Read a UTF-8 text file, turning every way it can fail into one ``error`` naming it.
 
     Parameters
     ----------
     path
         File to read.
     error
-        Exception class raised: ``"<path>: file not found"`` or
-        ``"<path>: cannot read (<reason>)"``. Text that is not UTF-8 raises
-        :class:`UnicodeDecodeError`.
+        Exception class raised: ``"<path>: file not found"``,
+        ``"<path>: cannot read (<reason>)"`` (also for text that is not UTF-8),
+        ``"<path>: larger than <n> MiB"``.
+    max_bytes
+        Largest file accepted [bytes]; only that much (plus one byte) is
+        ever read, so a huge file or an endless device costs nothing.
     """
     p = Path(path)
     try:
-        return p.read_text(encoding="utf-8")
+        if p.is_dir():
+            raise error(f"{p}: is a directory, not a file")
+        with open(p, "rb") as fh:
+            raw = fh.read(max_bytes + 1)
     except FileNotFoundError:
         raise error(f"{p}: file not found") from None
     except OSError as exc:
         raise error(f"{p}: cannot read ({exc.strerror or exc})") from None
+    if len(raw) > max_bytes:
+        raise error(f"{p}: larger than {max_bytes / 2**20:g} MiB; not read")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{p}: cannot read (not UTF-8 text at byte {exc.start}; a binary file?)") from None
+
+
+class StrictYamlLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses aliases, duplicate keys and deep nesting.
+
+    Aliases (``*name``) are refused outright: they are what makes a few
+    hundred bytes of YAML expand into gigabytes ("billion laughs"), and no
+    vpbo file needs them. A key given twice in one mapping is an error rather
+    than the last one silently winning. Lists and mappings nested deeper than
+    :data:`MAX_NESTING` are refused before Python's recursion limit is met.
+    """
+
+    def __init__(self, stream: Any) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:  # noqa: D102
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise yaml.constructor.ConstructorError(
+                None, None, "YAML aliases (*name) are not accepted", event.start_mark)
+        self._depth += 1
+        try:
+            if self._depth > MAX_NESTING:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"nested more than {MAX_NESTING} levels deep", self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:  # noqa: D102
+        if isinstance(node, yaml.MappingNode):
+            seen: set[Any] = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    duplicate = key in seen
+                    seen.add(key)
+                except TypeError:
+                    continue
+                if duplicate:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"key {show(key)} appears twice in one mapping", key_node.start_mark)
+        return super().construct_mapping(node, deep)
+
+
+def parse_yaml(text: str, source: str, error: type[Exception] = ConfigError) -> Any:
+    """Parse YAML text with :class:`StrictYamlLoader`.
+
+    Parameters
+    ----------
+    text
+        The document.
+    source
+        Name of the document in error messages (a file name).
+    error
+        Exception class raised: ``"<source>: not valid YAML at line <n> (<problem>)"``.
+    """
+    try:
+        return yaml.load(text, Loader=StrictYamlLoader)  # noqa: S506 (a SafeLoader subclass)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None)
+        detail = f" ({problem})" if problem else ""
+        raise error(f"{source}: not valid YAML{where}{detail}") from None
+    except RecursionError:
+        raise error(f"{source}: not valid YAML (nested too deeply)") from None
+
+
+def parse_json(text: str, source: str, error: type[Exception] = ConfigError) -> Any:
+    """Parse JSON text, turning a syntax error or nesting too deep for Python into one ``error``.
+
+    Parameters
+    ----------
+    text
+        The document.
+    source
+        Name of the document in error messages.
+    error
+        Exception class raised: ``"<source>: not valid JSON (line <n>)"`` or
+        ``"<source>: not valid JSON (nested too deeply)"``.
+    """
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise error(f"{source}: not valid JSON (line {exc.lineno})") from None
+    except RecursionError:
+        raise error(f"{source}: not valid JSON (nested too deeply)") from None
 
 
 def read_yaml(path: str | os.PathLike[str], error: type[Exception] = ConfigError) -> Any:
-    """Read a YAML file with ``yaml.safe_load``.
+    """Read a YAML file with :class:`StrictYamlLoader` (no aliases, no duplicate keys).
 
     Parameters
     ----------
     path
-        File to read.
+        File to read (at most :data:`MAX_INPUT_BYTES`).
     error
         Exception class raised (with the file name in the message) when the
-        file is missing or is not valid YAML.
+        file is missing, unreadable, too large, not UTF-8 or not valid YAML.
     """
     p = Path(path)
-    text = read_text(p, error)
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise error(f"{p}: not valid YAML{where}") from None
+    return parse_yaml(read_text(p, error), str(p), error)
 
 
 def _coerce(value: Any, annotation: Any, where: str, error: type[Exception]) -> Any:
     origin = typing.get_origin(annotation)
     if annotation is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise error(f"{where}: expected a number, got {value!r}")
-        if not math.isfinite(float(value)):
-            raise error(f"{where}: must be finite, got {value!r}")
-        return float(value)
+            raise error(f"{where}: expected a number, got {show(value)}")
+        try:
+            number = float(value)
+        except OverflowError:
+            number = math.inf
+        if not math.isfinite(number):
+            raise error(f"{where}: must be finite, got {show(value)}")
+        return number
     if annotation is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise error(f"{where}: expected an integer, got {value!r}")
+            raise error(f"{where}: expected an integer, got {show(value)}")
         return int(value)
     if annotation is bool:
         if not isinstance(value, bool):
-            raise error(f"{where}: expected true or false, got {value!r}")
+            raise error(f"{where}: expected true or false, got {show(value)}")
         return value
     if annotation is str:
         if not isinstance(value, str):
-            raise error(f"{where}: expected a string, got {value!r}")
+            raise error(f"{where}: expected a string, got {show(value)}")
         return value
     if origin is tuple:
         args = typing.get_args(annotation)
         if not isinstance(value, list | tuple):
-            raise error(f"{where}: expected a list, got {value!r}")
+            raise error(f"{where}: expected a list, got {show(value)}")
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_coerce(v, args[0], f"{where}[{i}]", error) for i, v in enumerate(value))
         if len(value) != len(args):
@@ -106,11 +214,11 @@ def _coerce(value: Any, annotation: Any, where: str, error: type[Exception]) -> 
                 return _coerce(value, a, where, error)
             except error:
                 continue
-        raise error(f"{where}: invalid value {value!r}")
+        raise error(f"{where}: invalid value {show(value)}")
     if typing.get_origin(annotation) is typing.Literal:
         choices = typing.get_args(annotation)
         if value not in choices:
-            raise error(f"{where}: must be one of {', '.join(map(str, choices))}, got {value!r}")
+            raise error(f"{where}: must be one of {', '.join(map(str, choices))}, got {show(value)}")
         return value
     if dataclasses.is_dataclass(annotation):
         return from_mapping(annotation, value, where, error)
@@ -149,7 +257,7 @@ def from_mapping(
     unknown = sorted(set(map(str, data)) - set(fields))
     if unknown:
         raise error(
-            f"{source}: unknown key {unknown[0]!r} (allowed: {', '.join(sorted(fields))})"
+            f"{source}: unknown key {show(unknown[0])} (allowed: {', '.join(sorted(fields))})"
         )
     values: dict[str, Any] = {}
     for name, value in data.items():

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from vpbo._config import from_mapping
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, show
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -98,7 +98,7 @@ class LapObservation:
         if points.ndim != 2 or points.shape[1] != 2:
             raise ValueError(f"points must have shape (N, 2), got {np.shape(self.points)}")
         if self.failure is not None and (not isinstance(self.failure, str) or not self.failure):
-            raise ValueError(f"failure must be a non-empty string or None, got {self.failure!r}")
+            raise ValueError(f"failure must be a non-empty string or None, got {show(self.failure)}")
         d.setflags(write=False)
         points.setflags(write=False)
         object.__setattr__(self, "d", d)
@@ -165,14 +165,14 @@ class ObjectiveConfig:
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ConfigError(
-                f"objective kind must be one of {', '.join(KINDS)}, got {self.kind!r}"
+                f"objective kind must be one of {', '.join(KINDS)}, got {show(self.kind)}"
             )
         try:
             lambdas = tuple(float(v) for v in self.lambdas)
         except (TypeError, ValueError):
-            raise ConfigError(f"objective lambdas must be four numbers, got {self.lambdas!r}") from None
+            raise ConfigError(f"objective lambdas must be four numbers, got {show(self.lambdas)}") from None
         if len(lambdas) != 4 or not all(math.isfinite(v) for v in lambdas):
-            raise ConfigError(f"objective lambdas must be four finite numbers, got {self.lambdas!r}")
+            raise ConfigError(f"objective lambdas must be four finite numbers, got {show(self.lambdas)}")
         l1, l2, l3, l4 = lambdas
         if l1 < 0.0:
             raise ConfigError(f"objective lambda1 must be >= 0, got {l1}")
@@ -186,13 +186,13 @@ class ObjectiveConfig:
         for name in ("t_lb", "d_tol", "d_ub", "D_ref"):
             value = getattr(self, name)
             if not _finite(value) or value <= 0.0:
-                raise ConfigError(f"objective {name} must be positive and finite, got {value!r}")
+                raise ConfigError(f"objective {name} must be positive and finite, got {show(value)}")
         for name in ("D_lb", "alpha"):
             value = getattr(self, name)
             if not _finite(value) or value < 0.0:
-                raise ConfigError(f"objective {name} must be >= 0 and finite, got {value!r}")
+                raise ConfigError(f"objective {name} must be >= 0 and finite, got {show(value)}")
         if not _finite(self.J_fail):
-            raise ConfigError(f"objective J_fail must be finite, got {self.J_fail!r}")
+            raise ConfigError(f"objective J_fail must be finite, got {show(self.J_fail)}")
 
     @classmethod
     def paper(cls, kind: str = "ofr") -> ObjectiveConfig:
@@ -224,9 +224,9 @@ class ObjectiveConfig:
         for ablation 1, unless overridden.
         """
         if not _finite(limit_lap_time) or limit_lap_time <= 0.0:
-            raise ConfigError(f"limit lap time must be positive, got {limit_lap_time!r}")
+            raise ConfigError(f"limit lap time must be positive, got {show(limit_lap_time)}")
         if not _finite(reference_length) or reference_length <= 0.0:
-            raise ConfigError(f"reference length must be positive, got {reference_length!r}")
+            raise ConfigError(f"reference length must be positive, got {show(reference_length)}")
         kind = overrides.get("kind", "ofr")
         t_lb = PAPER_LIMIT_RATIO_T_LB * float(limit_lap_time)
         values: dict[str, Any] = {
@@ -237,7 +237,7 @@ class ObjectiveConfig:
         }
         unknown = sorted(set(overrides) - {f.name for f in fields(cls)})
         if unknown:
-            raise ConfigError(f"objective: unknown setting {unknown[0]!r}")
+            raise ConfigError(f"objective: unknown setting {show(unknown[0])}")
         values.update(overrides)
         return cls(**values)
 

@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from vpbo._config import from_mapping, read_yaml
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, show
 
 G = 9.81
 """Gravitational acceleration [m/s^2]."""
@@ -305,7 +305,7 @@ class VehicleParams:
         if name == "f1tenth":
             return cls.f1tenth()
         raise ConfigError(
-            f"unknown vehicle preset {name!r} (available: {', '.join(PRESET_NAMES)})"
+            f"unknown vehicle preset {show(name)} (available: {', '.join(PRESET_NAMES)})"
         )
 
     @classmethod

@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from vpbo._config import from_mapping
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, show
 
 __all__ = ["FAILURE_HANDLING", "LIARS", "PENDING_STRATEGIES", "OptimizerConfig"]
 
@@ -103,10 +103,10 @@ class OptimizerConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
                 raise ConfigError(
-                    f"optimizer {name} must be an integer >= {minimum}, got {value!r}"
+                    f"optimizer {name} must be an integer >= {minimum}, got {show(value)}"
                 )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError(f"optimizer seed must be a non-negative integer, got {self.seed!r}")
+            raise ConfigError(f"optimizer seed must be a non-negative integer, got {show(self.seed)}")
         if self.failure_handling not in FAILURE_HANDLING:
             raise ConfigError(
                 f"optimizer failure_handling must be one of {', '.join(FAILURE_HANDLING)}, "
@@ -119,10 +119,10 @@ class OptimizerConfig:
             )
         if self.liar not in LIARS:
             raise ConfigError(
-                f"optimizer liar must be one of {', '.join(LIARS)}, got {self.liar!r}"
+                f"optimizer liar must be one of {', '.join(LIARS)}, got {show(self.liar)}"
             )
         if not math.isfinite(self.xi) or self.xi < 0.0:
-            raise ConfigError(f"optimizer xi must be finite and >= 0, got {self.xi!r}")
+            raise ConfigError(f"optimizer xi must be finite and >= 0, got {show(self.xi)}")
         pts = tuple(tuple(float(v) for v in p) for p in self.initial_points)
         for p in pts:
             if not all(math.isfinite(v) for v in p):

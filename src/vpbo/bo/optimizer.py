@@ -73,7 +73,7 @@ from vpbo.bo.acquisition import log_expected_improvement, log_expected_improveme
 from vpbo.bo.config import OptimizerConfig
 from vpbo.bo.gp import Posterior, Surrogate, fit_surrogate
 from vpbo.bo.space import Space
-from vpbo.errors import ConfigError, ParamsError
+from vpbo.errors import ConfigError, ParamsError, show
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -194,7 +194,7 @@ class BayesianOptimizer:
         xv = self.space.validate(x)
         yv = float(y)
         if not math.isfinite(yv):
-            raise ValueError(f"objective value must be finite, got {y!r}")
+            raise ValueError(f"objective value must be finite, got {show(y)}")
         self._X.append(xv)
         self._y.append(yv)
         self._failed.append(bool(failed))
@@ -254,7 +254,7 @@ class BayesianOptimizer:
         to an evaluated or pending point.
         """
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ValueError(f"ask needs n >= 1, got {n!r}")
+            raise ValueError(f"ask needs n >= 1, got {show(n)}")
         batch: list[np.ndarray] = []
         model: Surrogate | None = None
         model_ready = False
@@ -325,7 +325,7 @@ class BayesianOptimizer:
             X, y, failed = state["X"], state["y"], state["failed"]
             pending = state.get("pending", [])
         except KeyError as exc:
-            raise ConfigError(f"optimizer state: missing key {exc.args[0]!r}") from None
+            raise ConfigError(f"optimizer state: missing key {show(exc.args[0])}") from None
         opt = cls.from_observations(space, config, X, y, failed)
         for p in pending:
             opt._pending.append(space.validate(p))

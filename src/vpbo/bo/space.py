@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from vpbo._config import from_mapping
-from vpbo.errors import ConfigError, ParamsError
+from vpbo.errors import ConfigError, ParamsError, show
 
 __all__ = ["Dimension", "Space", "dimensions_from_list"]
 
@@ -51,13 +51,13 @@ class Dimension:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
-            raise ConfigError(f"dimension name must be a non-empty string, got {self.name!r}")
+            raise ConfigError(f"dimension name must be a non-empty string, got {show(self.name)}")
         for attr in ("low", "high"):
             value = getattr(self, attr)
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ConfigError(f"dimension {self.name}: {attr} must be a number, got {value!r}")
+                raise ConfigError(f"dimension {self.name}: {attr} must be a number, got {show(value)}")
             if not math.isfinite(value):
-                raise ConfigError(f"dimension {self.name}: {attr} must be finite, got {value!r}")
+                raise ConfigError(f"dimension {self.name}: {attr} must be finite, got {show(value)}")
         if not self.low < self.high:
             raise ConfigError(
                 f"dimension {self.name}: low ({self.low}) must be below high ({self.high})"
@@ -105,11 +105,11 @@ class Space:
             raise ConfigError("a search space needs at least one dimension")
         for d in dims:
             if not isinstance(d, Dimension):
-                raise ConfigError(f"space dimensions must be Dimension objects, got {d!r}")
+                raise ConfigError(f"space dimensions must be Dimension objects, got {show(d)}")
         names = [d.name for d in dims]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
-            raise ConfigError(f"duplicate dimension name {dup[0]!r}")
+            raise ConfigError(f"duplicate dimension name {show(dup[0])}")
         object.__setattr__(self, "dims", dims)
 
     def __len__(self) -> int:
@@ -235,7 +235,7 @@ class Space:
         try:
             a = np.asarray(x, dtype=float)
         except (TypeError, ValueError):
-            raise ParamsError(f"parameter vector is not numeric: {x!r}") from None
+            raise ParamsError(f"parameter vector is not numeric: {show(x)}") from None
         if a.ndim != 1 or a.shape[0] != self.ndim:
             raise ParamsError(
                 f"parameter vector must have {self.ndim} values ({', '.join(self.names)}), "
@@ -281,7 +281,7 @@ class Space:
     def with_dimension(self, dim: Dimension) -> Space:
         """Replace the dimension of the same name by ``dim``."""
         if dim.name not in self.names:
-            raise ConfigError(f"no dimension named {dim.name!r} (have {', '.join(self.names)})")
+            raise ConfigError(f"no dimension named {show(dim.name)} (have {', '.join(self.names)})")
         return Space(tuple(dim if d.name == dim.name else d for d in self.dims))
 
     def to_dict(self) -> dict[str, Any]:
@@ -299,7 +299,7 @@ class Space:
             raise ConfigError(f"{source}: expected a mapping with key 'dims'")
         unknown = sorted(set(map(str, data)) - {"dims"})
         if unknown:
-            raise ConfigError(f"{source}: unknown key {unknown[0]!r} (allowed: dims)")
+            raise ConfigError(f"{source}: unknown key {show(unknown[0])} (allowed: dims)")
         raw = data.get("dims")
         if not isinstance(raw, list | tuple) or not raw:
             raise ConfigError(f"{source}: dims must be a non-empty list")
@@ -315,6 +315,6 @@ def dimensions_from_list(raw: Sequence[Any], source: str = "space") -> tuple[Dim
             raise ConfigError(f"{where}: expected a mapping")
         for key in ("name", "low", "high"):
             if key not in item:
-                raise ConfigError(f"{where}: missing key {key!r}")
+                raise ConfigError(f"{where}: missing key {show(key)}")
         dims.append(from_mapping(Dimension, item, where))
     return tuple(dims)

@@ -1,7 +1,8 @@
 """The ``vpbo`` command line.
 
-Every user error (a :class:`~vpbo.errors.VpboError`) is printed as one line
-on stderr, ``vpbo: error: ...``, and the process exits with status 2.
+Every user error (a :class:`~vpbo.errors.VpboError`, or an :class:`OSError`
+of a file the command reads or writes) is printed as one line on stderr,
+``vpbo: error: ...``, and the process exits with status 2.
 """
 
 from __future__ import annotations
@@ -19,6 +20,16 @@ class _Group(click.Group):
             return super().invoke(ctx)
         except VpboError as exc:
             click.echo(f"vpbo: error: {exc}", err=True)
+            sys.exit(2)
+        except click.UsageError as exc:
+            # One line, like every other user error: the message and where to look.
+            command = exc.ctx.command_path if exc.ctx is not None else "vpbo"
+            click.echo(f"vpbo: error: {exc.format_message()} (see: {command} --help)", err=True)
+            sys.exit(2)
+        except OSError as exc:
+            # A file the command reads or writes (an --out under /proc, a full disk, ...).
+            where = f"{exc.filename}: " if exc.filename else ""
+            click.echo(f"vpbo: error: {where}{exc.strerror or exc}", err=True)
             sys.exit(2)
 
 

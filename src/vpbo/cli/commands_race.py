@@ -40,11 +40,13 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     """Race a planner for LAPS laps on the dynamic simulator."""
     from tqdm import tqdm
 
+    from vpbo.export import check_output_directory
     from vpbo.planner.theta import ParamsFile, default_params
     from vpbo.race import SetupOptions, make_controller, make_setup, run_race
     from vpbo.sim import SimConfig
     from vpbo.track import load_track
 
+    check_output_directory(out_dir)
     params = ParamsFile.load(params_path) if params_path else None
     name = planner or (params.planner if params else "vpmpcc")
     if params is not None and name != "vtapp" and params.planner != name:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import click
@@ -73,7 +74,8 @@ def info(track: str) -> None:
 
 @tracks.command("generate")
 @click.option(
-    "--seed", type=int, required=True, help="Random seed; the same seed gives the same track."
+    "--seed", type=click.IntRange(0, None), required=True,
+    help="Random seed (an integer >= 0); the same seed gives the same track.",
 )
 @click.option(
     "--out",
@@ -82,11 +84,17 @@ def info(track: str) -> None:
     help="Output file (.yaml, or .csv for x,y,w_right,w_left); default random_<seed>.yaml.",
 )
 @click.option("--width", type=float, default=1.8, show_default=True, help="Total track width [m].")
-def generate(seed: int, out: Path | None, width: float) -> None:
-    """Generate a random closed track and write it to a file."""
+@click.option("--force", is_flag=True, help="Replace the output file if it exists.")
+def generate(seed: int, out: Path | None, width: float, force: bool) -> None:
+    """Generate a random closed track and write it to a file (an existing file only with --force)."""
     track = generate_track(seed, width=width)
     path = out if out is not None else Path(f"{track.name}.yaml")
     suffix = path.suffix.lower()
+    if suffix not in (".yaml", ".yml", ".csv"):
+        raise TrackError(f"{path}: output must end in .yaml, .yml or .csv")
+    if os.path.lexists(path) and not force:
+        raise TrackError(f"{path}: exists; pass --force to replace it")
+    check_output_directory(path.parent)
     if suffix in (".yaml", ".yml"):
         track.to_yaml(path)
     elif suffix == ".csv":

@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from vpbo._config import atomic_write_text
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, show
 from vpbo.export.files import ExportError, write_files
 from vpbo.geometry.angles import wrap_angle
 from vpbo.raceline.model import CSV_HEADER
@@ -106,7 +106,7 @@ def f1tenth_raceline_text(raceline: Raceline, psi_zero: PsiZero = "east") -> str
         psi = wrap_angle(np.asarray(raceline.psi, dtype=float) - 0.5 * math.pi)
         convention = "psi = heading from the +y axis (north), counter-clockwise, in (-pi, pi] (TUM convention)"
     else:
-        raise ConfigError(f"unknown psi convention {psi_zero!r} (allowed: east, north)")
+        raise ConfigError(f"unknown psi convention {show(psi_zero)} (allowed: east, north)")
     info = (
         f"# {_one_line(raceline.track_name)} {raceline.kind} raceline, {raceline.length:.4f} m, "
         f"lap {raceline.lap_time:.4f} s at friction scale {raceline.friction_scale:g}; {convention}"

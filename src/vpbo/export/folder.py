@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from vpbo.errors import show
 from vpbo.export.f1tenth import PsiZero, f1tenth_centerline_text, f1tenth_raceline_text
 from vpbo.export.files import ExportError, check_output_directory, write_files
 from vpbo.export.rosmap import OccupancyMap, occupancy_grid
@@ -56,7 +57,7 @@ class TrackExport:
 def _file_stem(name: str) -> str:
     text = str(name)
     if not text or text in (".", "..") or any(ch in text for ch in ("/", "\\", "\0")):
-        raise ExportError(f"track name {name!r} cannot be used as a file name")
+        raise ExportError(f"track name {show(name)} cannot be used as a file name")
     return text
 
 

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, show
 
 if TYPE_CHECKING:
     from vpbo.track.model import Track
@@ -220,12 +220,12 @@ class OccupancyMap:
 
 def _check_positive(value: float, what: str, unit: str, allow_zero: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ConfigError(f"{what} must be a number [{unit}], got {value!r}")
+        raise ConfigError(f"{what} must be a number [{unit}], got {show(value)}")
     v = float(value)
     ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
     if not ok:
         bound = ">= 0" if allow_zero else "> 0"
-        raise ConfigError(f"{what} must be a finite number {bound} [{unit}], got {value!r}")
+        raise ConfigError(f"{what} must be a finite number {bound} [{unit}], got {show(value)}")
     return v
 
 
@@ -287,7 +287,7 @@ def occupancy_grid(track: Track, resolution: float = 0.05, margin: float = 1.0) 
     height = max(1, int(math.ceil((hi[1] - oy) / res)))
     if width * height > MAX_PIXELS:
         raise ConfigError(
-            f"resolution {res!r} m/pixel gives a {width} x {height} pixel map "
+            f"resolution {show(res)} m/pixel gives a {width} x {height} pixel map "
             f"(more than {MAX_PIXELS:,} pixels); use a coarser resolution"
         )
 

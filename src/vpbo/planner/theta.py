@@ -25,9 +25,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from vpbo._config import atomic_write_text, read_text
+from vpbo._config import atomic_write_text, parse_json, read_text
 from vpbo.control import OCP_PLANNERS
-from vpbo.errors import ParamsError
+from vpbo.errors import ParamsError, show
 
 THETA_NAMES: tuple[str, ...] = (
     "N_p", "q_v", "gamma", "q_con", "q_lag", "q_dv", "q_ddelta", "q_dvp", "xi",
@@ -39,6 +39,10 @@ THETA_LOWER: tuple[float, ...] = (0.1, 1.0, 1.0, 1.0, 1.0, 0.1, 1.0, 1.0, 0.01)
 
 THETA_UPPER: tuple[float, ...] = (1.0, 50.0, 10.0, 10.0, 10.0, 20.0, 50.0, 20.0, 0.4)
 """The paper's upper bounds of θ."""
+
+
+HORIZON_RANGE: tuple[int, int] = (2, 120)
+"""Allowed horizon N_p [stages]."""
 
 
 @dataclass(frozen=True)
@@ -74,13 +78,14 @@ class Theta:
 
     def __post_init__(self) -> None:
         if isinstance(self.N_p, bool) or not isinstance(self.N_p, int):
-            raise ParamsError(f"N_p must be an integer number of stages, got {self.N_p!r}")
-        if not 2 <= self.N_p <= 200:
-            raise ParamsError(f"N_p must be between 2 and 200 stages, got {self.N_p}")
+            raise ParamsError(f"N_p must be an integer number of stages, got {show(self.N_p)}")
+        if not HORIZON_RANGE[0] <= self.N_p <= HORIZON_RANGE[1]:
+            raise ParamsError(f"N_p must be between {HORIZON_RANGE[0]} and {HORIZON_RANGE[1]} stages, "
+                              f"got {self.N_p}")
         for name in THETA_NAMES[1:]:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ParamsError(f"{name} must be a number, got {value!r}")
+                raise ParamsError(f"{name} must be a number, got {show(value)}")
             if not math.isfinite(value) or value < 0.0:
                 raise ParamsError(f"{name} must be finite and >= 0, got {value}")
         if not 0.0 < self.xi <= 1.0:
@@ -99,10 +104,10 @@ class Theta:
         """Build θ from a mapping of all nine names; unknown or missing names are errors."""
         unknown = sorted(set(data) - set(THETA_NAMES))
         if unknown:
-            raise ParamsError(f"{source}: unknown parameter {unknown[0]!r}")
+            raise ParamsError(f"{source}: unknown parameter {show(unknown[0])}")
         missing = [n for n in THETA_NAMES if n not in data]
         if missing:
-            raise ParamsError(f"{source}: missing parameter {missing[0]!r}")
+            raise ParamsError(f"{source}: missing parameter {show(missing[0])}")
         values = dict(data)
         n_p = values["N_p"]
         if isinstance(n_p, float) and n_p.is_integer():
@@ -129,10 +134,6 @@ def horizon_from_fraction(theta1: float, reference_length: float) -> int:
 
 PLANNERS: tuple[str, ...] = OCP_PLANNERS
 """Planners a params file can describe."""
-
-HORIZON_RANGE: tuple[int, int] = (2, 120)
-"""Allowed horizon N_p [stages]."""
-
 
 def check_theta_range(theta: Theta, source: str = "params") -> None:
     """Raise :class:`ParamsError` if a weight lies outside the paper's bounds.
@@ -175,7 +176,7 @@ class ParamsFile:
 
     def __post_init__(self) -> None:
         if self.planner not in PLANNERS:
-            raise ParamsError(f"planner must be one of {', '.join(PLANNERS)}, got {self.planner!r}")
+            raise ParamsError(f"planner must be one of {', '.join(PLANNERS)}, got {show(self.planner)}")
 
     def to_json(self) -> str:
         """The file's text."""
@@ -194,10 +195,10 @@ class ParamsFile:
             raise ParamsError(f"{source}: expected a JSON object")
         unknown = sorted(set(data) - {"planner", "theta", "track", "info"})
         if unknown:
-            raise ParamsError(f"{source}: unknown key {unknown[0]!r}")
+            raise ParamsError(f"{source}: unknown key {show(unknown[0])}")
         for key in ("planner", "theta"):
             if key not in data:
-                raise ParamsError(f"{source}: missing key {key!r}")
+                raise ParamsError(f"{source}: missing key {show(key)}")
         if not isinstance(data["theta"], dict):
             raise ParamsError(f"{source}: 'theta' must be an object of the nine parameters")
         for name, value in data["theta"].items():
@@ -220,14 +221,7 @@ class ParamsFile:
     def load(cls, path: str | os.PathLike[str]) -> ParamsFile:
         """Read and validate a params file."""
         p = Path(path)
-        try:
-            text = read_text(p, ParamsError)
-        except UnicodeDecodeError:
-            raise ParamsError(f"{p}: not valid JSON (not UTF-8 text)") from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ParamsError(f"{p}: not valid JSON (line {exc.lineno})") from None
+        data = parse_json(read_text(p, ParamsError), str(p), ParamsError)
         return cls.from_dict(data, str(p))
 
 
@@ -249,7 +243,7 @@ def default_params(planner: str, track: str | None = None) -> ParamsFile:
         The planner, θ, the track it was tuned on and where it came from.
     """
     if planner not in PLANNERS:
-        raise ParamsError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
+        raise ParamsError(f"planner must be one of {', '.join(PLANNERS)}, got {show(planner)}")
     data = resources.files("vpbo") / "data"
     if track is not None and track in tuned_tracks(planner):
         ref = data / "tuned" / f"{track}_{planner}.json"

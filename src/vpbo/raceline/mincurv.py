@@ -66,7 +66,7 @@ import numpy as np
 from scipy.linalg import circulant
 from scipy.ndimage import maximum_filter1d
 
-from vpbo.errors import ConfigError, TrackError
+from vpbo.errors import ConfigError, TrackError, show
 from vpbo.geometry.curve import ClosedCurve
 from vpbo.vehicle import VehicleParams
 
@@ -192,7 +192,7 @@ def _mincurv_step(ref: ClosedCurve, corridor: _Corridor, regularization: float) 
     alpha = np.asarray(res["x"], dtype=float).reshape(-1)
     if not (solver.stats().get("success", False) and np.all(np.isfinite(alpha))):
         raise TrackError(
-            f"track {corridor.track.name!r}: the minimum-curvature QP failed "
+            f"track {show(corridor.track.name)}: the minimum-curvature QP failed "
             f"({solver.stats().get('return_status', 'unknown status')})"
         )
     return r + np.clip(alpha, lb, ub)[:, None] * nrm
@@ -323,7 +323,7 @@ def min_curvature_line(
     if narrow.size:
         i = int(narrow[0])
         raise TrackError(
-            f"track {track.name!r} is too narrow for the car at s = {center.s[i]:.2f} m: "
+            f"track {show(track.name)} is too narrow for the car at s = {center.s[i]:.2f} m: "
             f"width {track.w_left[i] + track.w_right[i]:.3f} m < {2.0 * clear:.3f} m "
             "(car width plus twice the margin)"
         )

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from vpbo._format import fmt, html_table
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, show
 from vpbo.geometry.curve import ClosedCurve
 from vpbo.raceline.mincurv import QP_REGULARIZATION, QP_SPACING, min_curvature_line
 from vpbo.raceline.velocity import node_times, velocity_profile
@@ -228,7 +228,7 @@ class Raceline:
             return plot_raceline(self, track, ax, pyplot=True)
         if kind == "speed":
             return plot_speed_profile(self, ax, pyplot=True)
-        raise ValueError(f"kind must be 'map' or 'speed', got {kind!r}")
+        raise ValueError(f"kind must be 'map' or 'speed', got {show(kind)}")
 
 
 def compute_raceline(
@@ -279,7 +279,7 @@ def compute_raceline(
         If the track is too narrow for the car and margin.
     """
     if kind not in ("mincurv", "centerline"):
-        raise ConfigError(f"unknown raceline kind {kind!r} (allowed: centerline, mincurv)")
+        raise ConfigError(f"unknown raceline kind {show(kind)} (allowed: centerline, mincurv)")
     if not (math.isfinite(spacing) and spacing > 0.0):
         raise ConfigError(f"spacing must be positive, got {spacing}")
     if not (math.isfinite(friction_scale) and 0.0 < friction_scale <= 1.0):

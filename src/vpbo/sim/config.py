@@ -7,7 +7,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from vpbo._config import from_mapping
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, show
 
 
 @dataclass(frozen=True)
@@ -86,16 +86,16 @@ class SimConfig:
             value = getattr(self, f.name)
             if f.name in ("seed",):
                 if isinstance(value, bool) or not isinstance(value, int):
-                    raise ConfigError(f"simulator setting seed: expected an integer, got {value!r}")
+                    raise ConfigError(f"simulator setting seed: expected an integer, got {show(value)}")
                 continue
             if f.name in ("load_transfer", "check_track"):
                 if not isinstance(value, bool):
                     raise ConfigError(
-                        f"simulator setting {f.name}: expected true or false, got {value!r}"
+                        f"simulator setting {f.name}: expected true or false, got {show(value)}"
                     )
                 continue
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ConfigError(f"simulator setting {f.name}: expected a number, got {value!r}")
+                raise ConfigError(f"simulator setting {f.name}: expected a number, got {show(value)}")
             if not math.isfinite(value):
                 raise ConfigError(f"simulator setting {f.name}: must be finite, got {value}")
             if f.name in positive and value <= 0.0:

@@ -34,11 +34,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from vpbo._config import read_text, read_yaml
+from vpbo._config import parse_yaml, read_text, read_yaml
 from vpbo._format import fmt_trimmed
-from vpbo.errors import TrackError
+from vpbo.errors import TrackError, show
 
 _YAML_KEYS = ("name", "description", "closed", "spacing", "centerline", "width_left", "width_right")
 _REQUIRED = ("centerline", "width_left", "width_right")
@@ -77,11 +76,54 @@ class TrackData:
 
 def _number(value: Any, what: str, source: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise TrackError(f"{source}: {what} must be a number, got {value!r}")
-    v = float(value)
+        raise TrackError(f"{source}: {what} must be a number, got {show(value)}")
+    try:
+        v = float(value)
+    except OverflowError:
+        v = math.inf
     if not math.isfinite(v):
-        raise TrackError(f"{source}: {what} is non-finite ({value!r})")
+        raise TrackError(f"{source}: {what} is non-finite ({show(value)})")
     return v
+
+
+NAME_MAX = 64
+"""Longest track name [characters]."""
+
+_NAME_PUNCTUATION = frozenset(" ._+-()")
+
+
+def check_track_name(name: object, source: str) -> str:
+    """Check that a track name is safe to use in a file or directory name.
+
+    A name is 1 to :data:`NAME_MAX` characters: letters, digits, spaces and
+    ``. _ + - ( )``, not starting with ``.`` or a space. So a name never
+    holds a path separator, ``..``, a control character or a leading dash,
+    and ``tune-<name>-...`` always stays in the working directory.
+
+    Parameters
+    ----------
+    name
+        The name to check.
+    source
+        Where the name came from, for the message.
+
+    Raises
+    ------
+    TrackError
+        The name is not a string or breaks the rule above.
+    """
+    if not isinstance(name, str) or not name:
+        raise TrackError(f"{source}: name must be a non-empty string, got {show(name)}")
+    if len(name) > NAME_MAX:
+        raise TrackError(f"{source}: name is longer than {NAME_MAX} characters")
+    bad = next((c for c in name if not (c.isalnum() or c in _NAME_PUNCTUATION)), None)
+    if bad is not None or name[0] in ". -" or ".." in name:
+        what = f"the character {bad!r}" if bad is not None else "a leading '.', ' ' or '-', or '..'"
+        raise TrackError(
+            f"{source}: name {show(name)} contains {what}; a track name may hold letters, digits, "
+            "spaces and . _ + - ( ) and becomes part of file names"
+        )
+    return name
 
 
 def parse_track_mapping(data: Any, source: str, default_name: str) -> TrackData:
@@ -110,14 +152,12 @@ def parse_track_mapping(data: Any, source: str, default_name: str) -> TrackData:
     unknown = sorted(str(k) for k in data if k not in _YAML_KEYS)
     if unknown:
         raise TrackError(
-            f"{source}: unknown key {unknown[0]!r} (allowed: {', '.join(_YAML_KEYS)})"
+            f"{source}: unknown key {show(unknown[0])} (allowed: {', '.join(_YAML_KEYS)})"
         )
     missing = [k for k in _REQUIRED if k not in data]
     if missing:
-        raise TrackError(f"{source}: missing required field {missing[0]!r}")
-    name = data.get("name", default_name)
-    if not isinstance(name, str) or not name:
-        raise TrackError(f"{source}: name must be a non-empty string, got {name!r}")
+        raise TrackError(f"{source}: missing required field {show(missing[0])}")
+    name = check_track_name(data.get("name", default_name), source)
     description = data.get("description", "")
     if description is None:
         description = ""
@@ -125,7 +165,7 @@ def parse_track_mapping(data: Any, source: str, default_name: str) -> TrackData:
         raise TrackError(f"{source}: description must be a string")
     closed = data.get("closed", True)
     if not isinstance(closed, bool):
-        raise TrackError(f"{source}: closed must be true or false, got {closed!r}")
+        raise TrackError(f"{source}: closed must be true or false, got {show(closed)}")
     if not closed:
         raise TrackError(
             f"{source}: open centerline (closed: false) is not supported; "
@@ -133,16 +173,16 @@ def parse_track_mapping(data: Any, source: str, default_name: str) -> TrackData:
         )
     spacing = data.get("spacing", 0.1)
     if isinstance(spacing, bool) or not isinstance(spacing, int | float):
-        raise TrackError(f"{source}: spacing must be a number, got {spacing!r}")
+        raise TrackError(f"{source}: spacing must be a number, got {show(spacing)}")
     if not (math.isfinite(spacing) and spacing > 0):
-        raise TrackError(f"{source}: spacing must be positive and finite, got {spacing!r}")
+        raise TrackError(f"{source}: spacing must be positive and finite, got {show(spacing)}")
     raw = data["centerline"]
     if not isinstance(raw, list):
         raise TrackError(f"{source}: centerline must be a list of [x, y] points")
     pts = np.empty((len(raw), 2))
     for i, point in enumerate(raw):
         if not (isinstance(point, list | tuple) and len(point) == 2):
-            raise TrackError(f"{source}: centerline point {i} must be [x, y], got {point!r}")
+            raise TrackError(f"{source}: centerline point {i} must be [x, y], got {show(point)}")
         for j, v in enumerate(point):
             pts[i, j] = _number(v, f"centerline point {i}", source)
     widths = {}
@@ -184,10 +224,7 @@ def read_track_yaml(path: str | os.PathLike[str]) -> TrackData:
         names the file.
     """
     p = Path(path)
-    try:
-        data = read_yaml(p, error=TrackError)
-    except UnicodeDecodeError:
-        raise TrackError(f"{p}: cannot read (not UTF-8 text)") from None
+    data = read_yaml(p, error=TrackError)
     return parse_track_mapping(data, str(p), p.stem)
 
 
@@ -213,10 +250,7 @@ def read_track_csv(path: str | os.PathLike[str]) -> TrackData:
         Unreadable file, malformed line or no points.
     """
     p = Path(path)
-    try:
-        text = read_text(p, TrackError)
-    except UnicodeDecodeError as exc:
-        raise TrackError(f"{p}: cannot read ({exc})") from None
+    text = read_text(p, TrackError)
     rows: list[list[float]] = []
     header_allowed = True
     for lineno, line in enumerate(text.splitlines(), start=1):
@@ -230,7 +264,7 @@ def read_track_csv(path: str | os.PathLike[str]) -> TrackData:
             if header_allowed:
                 header_allowed = False
                 continue
-            raise TrackError(f"{p}: line {lineno}: not a number in {content!r}") from None
+            raise TrackError(f"{p}: line {lineno}: not a number in {show(content)}") from None
         header_allowed = False
         if len(values) != 4:
             raise TrackError(
@@ -238,7 +272,7 @@ def read_track_csv(path: str | os.PathLike[str]) -> TrackData:
                 f"got {len(values)}"
             )
         if not all(math.isfinite(v) for v in values):
-            raise TrackError(f"{p}: line {lineno}: non-finite number in {content!r}")
+            raise TrackError(f"{p}: line {lineno}: non-finite number in {show(content)}")
         rows.append(values)
     if not rows:
         raise TrackError(f"{p}: no track points found")
@@ -324,7 +358,7 @@ def read_builtin_track(name: str) -> TrackData:
     source = f"builtin:{name}"
     try:
         raw = _builtin_dir().joinpath(f"{name}.yaml").read_text(encoding="utf-8")
-        data = yaml.safe_load(raw)
-    except (OSError, yaml.YAMLError) as exc:
+    except OSError as exc:
         raise TrackError(f"{source}: cannot read built-in track ({exc})") from None
+    data = parse_yaml(raw, source, TrackError)
     return parse_track_mapping(data, source, name)

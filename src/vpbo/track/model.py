@@ -24,11 +24,12 @@ from numpy.typing import ArrayLike
 
 from vpbo._config import atomic_write_text
 from vpbo._format import fmt, html_table
-from vpbo.errors import TrackError
+from vpbo.errors import TrackError, show
 from vpbo.geometry.curve import ClosedCurve
 from vpbo.geometry.polyline import first_self_intersection
 from vpbo.track.io import (
     TrackData,
+    check_track_name,
     parse_track_mapping,
     read_track_csv,
     read_track_yaml,
@@ -39,6 +40,9 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
 _MIN_POINTS = 4
+
+MAX_NODES = 200_000
+"""Most centerline points read, and most nodes of the resampled centerline [-] (20 km at 0.1 m)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,6 +75,7 @@ class Track:
     description: str = ""
 
     def __post_init__(self) -> None:
+        check_track_name(self.name, self.source)
         m = len(self.centerline.s)
         for attr in ("w_left", "w_right"):
             w = np.array(getattr(self, attr), dtype=float).reshape(-1)
@@ -266,7 +271,15 @@ class Track:
         if not np.all(np.isfinite(pts)):
             raise TrackError(f"{source}: centerline has non-finite coordinates")
         if not (isinstance(spacing, int | float) and math.isfinite(spacing) and spacing > 0):
-            raise TrackError(f"{source}: spacing must be a positive number, got {spacing!r}")
+            raise TrackError(f"{source}: spacing must be a positive number, got {show(spacing)}")
+        if k > MAX_NODES:
+            raise TrackError(f"{source}: centerline has {k} points, more than the {MAX_NODES} accepted")
+        nodes = float(np.sum(np.linalg.norm(np.diff(pts, axis=0, append=pts[:1]), axis=1))) / spacing
+        if nodes > MAX_NODES:
+            raise TrackError(
+                f"{source}: a centerline of {nodes * spacing:.4g} m at spacing {spacing:g} m would have "
+                f"{nodes:.3g} nodes, more than the {MAX_NODES} accepted; use a larger spacing"
+            )
         # Drop consecutive duplicates, including a repeated closing point.
         nxt = np.roll(pts, -1, axis=0)
         keep = np.linalg.norm(nxt - pts, axis=1) > 1e-9
@@ -374,7 +387,7 @@ class Track:
         if suffix == ".csv":
             return cls.from_csv(p)
         raise TrackError(
-            f"{p}: unknown track file type {p.suffix!r} (expected .yaml, .yml or .csv)"
+            f"{p}: unknown track file type {show(p.suffix)} (expected .yaml, .yml or .csv)"
         )
 
     @classmethod
@@ -531,7 +544,7 @@ def _width_array(value: ArrayLike, k: int, key: str, source: str) -> np.ndarray:
         raise TrackError(f"{source}: {key} has non-finite values")
     if np.any(w <= 0):
         i = int(np.argmax(w <= 0))
-        raise TrackError(f"{source}: {key} must be > 0, got {w[i]!r} at point {i}")
+        raise TrackError(f"{source}: {key} must be > 0, got {show(w[i])} at point {i}")
     return w.copy()
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from vpbo.bo import Dimension, Space
 from vpbo.control import OCP_PLANNERS
-from vpbo.errors import ConfigError, ParamsError
+from vpbo.errors import ConfigError, ParamsError, show
 from vpbo.objective import ObjectiveConfig
 from vpbo.planner import Theta, horizon_from_fraction
 from vpbo.planner.theta import THETA_LOWER, THETA_NAMES, THETA_UPPER, check_theta_range
@@ -124,7 +124,7 @@ class TuningProblem:
         """
         if setup.planner not in OCP_PLANNERS:
             raise ConfigError(
-                f"only the planners {' and '.join(OCP_PLANNERS)} can be tuned, not {setup.planner!r}"
+                f"only the planners {' and '.join(OCP_PLANNERS)} can be tuned, not {show(setup.planner)}"
             )
         d_ref = setup.reference_length
         space = settings.space.space(setup.planner, d_ref)

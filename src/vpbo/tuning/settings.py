@@ -17,9 +17,10 @@ from typing import Any, Literal
 
 from vpbo._config import from_mapping, read_yaml, to_jsonable
 from vpbo.bo import Dimension, OptimizerConfig, Space, dimensions_from_list
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, show
 from vpbo.objective import ObjectiveConfig
 from vpbo.planner import THETA_NAMES
+from vpbo.planner.theta import HORIZON_RANGE
 from vpbo.race import RaceConfig, SetupOptions
 from vpbo.sim import SimConfig
 from vpbo.tuning.problem import paper_space
@@ -47,11 +48,11 @@ class LapSettings:
 
     def __post_init__(self) -> None:
         if isinstance(self.warmup, bool) or not isinstance(self.warmup, int) or self.warmup < 0:
-            raise ConfigError(f"laps: warmup must be an integer >= 0, got {self.warmup!r}")
+            raise ConfigError(f"laps: warmup must be an integer >= 0, got {show(self.warmup)}")
         if isinstance(self.timed, bool) or not isinstance(self.timed, int) or self.timed < 1:
-            raise ConfigError(f"laps: timed must be an integer >= 1, got {self.timed!r}")
+            raise ConfigError(f"laps: timed must be an integer >= 1, got {show(self.timed)}")
         if self.aggregate not in ("max", "mean"):
-            raise ConfigError(f"laps: aggregate must be 'max' or 'mean', got {self.aggregate!r}")
+            raise ConfigError(f"laps: aggregate must be 'max' or 'mean', got {show(self.aggregate)}")
 
 
 _RACE_DEFAULTS = RaceConfig()
@@ -90,13 +91,13 @@ class RaceSettings:
 
     def __post_init__(self) -> None:
         if self.lap_timeout is not None and not (math.isfinite(self.lap_timeout) and self.lap_timeout > 0):
-            raise ConfigError(f"race: lap_timeout must be positive, got {self.lap_timeout!r}")
+            raise ConfigError(f"race: lap_timeout must be positive, got {show(self.lap_timeout)}")
         for name in ("timeout_factor", "stall_speed", "stall_time"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise ConfigError(f"race: {name} must be positive, got {value!r}")
+                raise ConfigError(f"race: {name} must be positive, got {show(value)}")
         if isinstance(self.log_substeps, bool) or not isinstance(self.log_substeps, int) or self.log_substeps < 1:
-            raise ConfigError(f"race: log_substeps must be an integer >= 1, got {self.log_substeps!r}")
+            raise ConfigError(f"race: log_substeps must be an integer >= 1, got {show(self.log_substeps)}")
 
     def race_config(self, laps: int, control_period: float, limit_lap_time: float) -> RaceConfig:
         """The :class:`~vpbo.race.RaceConfig` of an evaluation.
@@ -157,29 +158,33 @@ class SpaceSettings:
         for name in ("horizon_max", "horizon_step"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"space: {name} must be a positive integer, got {value!r}")
+                raise ConfigError(f"space: {name} must be a positive integer, got {show(value)}")
         if self.horizon_min is not None and (
             isinstance(self.horizon_min, bool) or not isinstance(self.horizon_min, int) or self.horizon_min < 2
         ):
-            raise ConfigError(f"space: horizon min must be an integer >= 2, got {self.horizon_min!r}")
+            raise ConfigError(f"space: horizon min must be an integer >= 2, got {show(self.horizon_min)}")
+        top = HORIZON_RANGE[1]
+        if self.horizon_max > top or (self.horizon_min is not None and self.horizon_min > top):
+            raise ConfigError(f"space: the horizon must stay within {HORIZON_RANGE[0]}-{top} stages, got "
+                              f"min {show(self.horizon_min)}, max {show(self.horizon_max)}")
         dims = tuple(self.dims)
         names = [d.name for d in dims]
         for n in names:
             if n not in THETA_NAMES:
-                raise ConfigError(f"space: unknown parameter {n!r} in dims (have {', '.join(THETA_NAMES)})")
+                raise ConfigError(f"space: unknown parameter {show(n)} in dims (have {', '.join(THETA_NAMES)})")
             if names.count(n) > 1:
-                raise ConfigError(f"space: parameter {n!r} appears twice in dims")
+                raise ConfigError(f"space: parameter {show(n)} appears twice in dims")
         object.__setattr__(self, "dims", dims)
         if self.fixed is not None:
             fixed = tuple((str(k), float(v)) for k, v in self.fixed)
             keys = [k for k, _ in fixed]
             for k in keys:
                 if k not in THETA_NAMES:
-                    raise ConfigError(f"space: unknown fixed parameter {k!r} (have {', '.join(THETA_NAMES)})")
+                    raise ConfigError(f"space: unknown fixed parameter {show(k)} (have {', '.join(THETA_NAMES)})")
                 if keys.count(k) > 1:
-                    raise ConfigError(f"space: fixed parameter {k!r} given twice")
+                    raise ConfigError(f"space: fixed parameter {show(k)} given twice")
                 if k in names:
-                    raise ConfigError(f"space: parameter {k!r} is both fixed and in dims")
+                    raise ConfigError(f"space: parameter {show(k)} is both fixed and in dims")
             object.__setattr__(self, "fixed", tuple(sorted(fixed)))
 
     def fixed_for(self, planner: str) -> dict[str, float]:
@@ -232,7 +237,7 @@ class SpaceSettings:
             raise ConfigError(f"{source}: expected a mapping")
         unknown = sorted(set(map(str, data)) - {"horizon", "dims", "fixed"})
         if unknown:
-            raise ConfigError(f"{source}: unknown key {unknown[0]!r} (allowed: dims, fixed, horizon)")
+            raise ConfigError(f"{source}: unknown key {show(unknown[0])} (allowed: dims, fixed, horizon)")
         kwargs: dict[str, Any] = {}
         horizon = data.get("horizon")
         if horizon is not None:
@@ -240,12 +245,12 @@ class SpaceSettings:
                 raise ConfigError(f"{source}: horizon: expected a mapping with min, max, step")
             bad = sorted(set(map(str, horizon)) - {"min", "max", "step"})
             if bad:
-                raise ConfigError(f"{source}: horizon: unknown key {bad[0]!r} (allowed: max, min, step)")
+                raise ConfigError(f"{source}: horizon: unknown key {show(bad[0])} (allowed: max, min, step)")
             for key, attr in (("min", "horizon_min"), ("max", "horizon_max"), ("step", "horizon_step")):
                 if key in horizon and not (key == "min" and horizon[key] is None):
                     value = horizon[key]
                     if isinstance(value, bool) or not isinstance(value, int):
-                        raise ConfigError(f"{source}: horizon: {key}: expected an integer, got {value!r}")
+                        raise ConfigError(f"{source}: horizon: {key}: expected an integer, got {show(value)}")
                     kwargs[attr] = value
         raw_dims = data.get("dims")
         if raw_dims is not None:
@@ -259,13 +264,14 @@ class SpaceSettings:
             pairs = []
             for k, v in fixed.items():
                 if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
-                    raise ConfigError(f"{source}: fixed: {k}: expected a finite number, got {v!r}")
+                    raise ConfigError(f"{source}: fixed: {k}: expected a finite number, got {show(v)}")
                 pairs.append((str(k), float(v)))
             kwargs["fixed"] = tuple(pairs)
         try:
             return cls(**kwargs)
         except ConfigError as exc:
-            raise ConfigError(f"{source}: {exc}") from None
+            message = str(exc).removeprefix("space: ")
+            raise ConfigError(f"{source}: {message}") from None
 
 
 _OBJECTIVE_FIELDS = tuple(f.name for f in fields(ObjectiveConfig))
@@ -338,7 +344,7 @@ class TuningSettings:
         unknown = sorted(set(items) - set(_OBJECTIVE_FIELDS))
         if unknown:
             allowed = ", ".join(sorted(_OBJECTIVE_FIELDS))
-            raise ConfigError(f"objective: unknown key {unknown[0]!r} (allowed: {allowed})")
+            raise ConfigError(f"objective: unknown key {show(unknown[0])} (allowed: {allowed})")
         ObjectiveConfig(**items)
         normal = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in items.items()))
         object.__setattr__(self, "objective", normal)
@@ -424,7 +430,7 @@ class TuningSettings:
                    "start_from_default", "tracks")
         unknown = sorted(set(map(str, data)) - set(allowed))
         if unknown:
-            raise ConfigError(f"{source}: unknown key {unknown[0]!r} (allowed: {', '.join(allowed)})")
+            raise ConfigError(f"{source}: unknown key {show(unknown[0])} (allowed: {', '.join(allowed)})")
         kwargs: dict[str, Any] = {}
         obj = data.get("objective")
         if obj is not None:
@@ -452,7 +458,7 @@ class TuningSettings:
         for key in ("start_from_default", "compile"):
             if key in data:
                 if not isinstance(data[key], bool):
-                    raise ConfigError(f"{source}: {key}: expected true or false, got {data[key]!r}")
+                    raise ConfigError(f"{source}: {key}: expected true or false, got {show(data[key])}")
                 kwargs[key] = data[key]
         try:
             return cls(**kwargs)

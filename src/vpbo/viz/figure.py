@@ -18,7 +18,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from vpbo._config import atomic_write
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, show
 
 
 def new_figure(figsize: tuple[float, float] = (7.0, 5.0)) -> Figure:
@@ -104,7 +104,7 @@ def image_format(path: str | os.PathLike[str]) -> str:
     supported = FigureCanvasAgg(Figure()).get_supported_filetypes()
     if fmt not in supported:
         raise ConfigError(
-            f"{p}: unknown image type {p.suffix!r} (use one of "
+            f"{p}: unknown image type {show(p.suffix)} (use one of "
             f"{', '.join('.' + k for k in sorted(supported))})"
         )
     return fmt

@@ -1,0 +1,2 @@
+space:
+  fixed: {xi: -0.5}

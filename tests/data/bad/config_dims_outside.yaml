@@ -1,0 +1,2 @@
+space:
+  dims: [{name: q_v, low: 1, high: 500}]

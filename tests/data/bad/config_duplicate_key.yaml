@@ -1,0 +1,4 @@
+objective:
+  kind: ofr
+objective:
+  kind: baseline

@@ -1,0 +1,2 @@
+space:
+  horizon: {min: 2, max: 500}

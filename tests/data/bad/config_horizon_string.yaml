@@ -1,0 +1,2 @@
+space:
+  horizon: {min: two}

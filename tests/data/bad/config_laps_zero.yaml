@@ -1,0 +1,2 @@
+laps:
+  timed: 0

@@ -1,0 +1,2 @@
+objective:
+  t_lb: .nan

@@ -1,0 +1,2 @@
+optimizer:
+  seed: 1.5

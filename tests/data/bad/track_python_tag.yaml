@@ -1,0 +1,1 @@
+name: !!python/object/apply:os.system ['true']
