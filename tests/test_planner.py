@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import stat
 import warnings
@@ -76,17 +77,17 @@ def test_generated_code_matches_casadi(compiled: codegen.StageFunctions) -> None
 
 @pytest.mark.codegen
 def test_cache_hit_permissions_and_corrupt_entry_rebuilt(tmp_path) -> None:
-    first = codegen.load_stage_functions("mpcc", True, root=tmp_path)
+    first = codegen.load_stage_functions("mpcc", True, root=tmp_path / "cache")
     assert first.compiled and first.compile_time > 0
-    assert stat.S_IMODE(os.stat(tmp_path).st_mode) == 0o700
-    again = codegen.load_stage_functions("mpcc", True, root=tmp_path)
+    assert stat.S_IMODE(os.stat(tmp_path / "cache").st_mode) == 0o700
+    again = codegen.load_stage_functions("mpcc", True, root=tmp_path / "cache")
     assert again.compile_time == 0.0 and again.path == first.path
     with open(first.path, "ab") as fh:
         fh.write(b"tampered")
-    rebuilt = codegen.load_stage_functions("mpcc", True, root=tmp_path)
+    rebuilt = codegen.load_stage_functions("mpcc", True, root=tmp_path / "cache")
     assert rebuilt.compile_time > 0
     manifest = (first.path.parent / codegen.MANIFEST).read_text()
-    assert codegen._sha256(rebuilt.path) in manifest
+    assert codegen._sha256(rebuilt.path, codegen._checksum_key(tmp_path / "cache")) in manifest
 
 
 def test_missing_compiler_warns_and_runs_uncompiled(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -316,10 +317,21 @@ def test_direct_loop_build_failure_warns_and_falls_back(monkeypatch: pytest.Monk
     assert QpSolver(funcs, 10, _bounds(lay)).solve(x0, X, U, P, _q(lay)).success
     markers = list((tmp_path / "cache").glob(codegen.FAILED_PREFIX + "*.txt"))
     assert len(markers) == 1 and "does not compile" in markers[0].read_text()
-    # The failure is recorded: the next load goes straight to the fallback, compiling nothing.
+    # The failure is retried once (it may have been transient), then recorded for this version:
+    # the third load goes straight to the fallback, compiling nothing.
+    with pytest.warns(codegen.DirectQpWarning, match="delete it to retry"):
+        codegen.load_stage_functions("mpcc", True, root=tmp_path / "cache")
+    assert json.loads(markers[0].read_text())["attempts"] == 2
     with pytest.warns(codegen.DirectQpWarning, match="delete it to retry"):
         again = codegen.load_stage_functions("mpcc", True, root=tmp_path / "cache")
     assert again.compile_time == 0.0 and again.path == funcs.path and not again.direct_qp
+    # A marker written by another vpbo version is retried: the build runs (and fails) again.
+    record = json.loads(markers[0].read_text())
+    markers[0].write_text(json.dumps({**record, "vpbo": "0.0.0"}))
+    with pytest.warns(codegen.DirectQpWarning, match="compiling the planner failed"):
+        codegen.load_stage_functions("mpcc", True, root=tmp_path / "cache")
+    record = json.loads(markers[0].read_text())
+    assert record["attempts"] == 1 and "does not compile" in record["reason"] and record["vpbo"] != "0.0.0"
 
 
 def test_qp_interface_is_validated() -> None:

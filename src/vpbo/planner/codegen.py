@@ -8,10 +8,13 @@ QP assembly and HPIPM, see :mod:`vpbo.planner.hpipm`) compiled against
 CasADi's HPIPM, so one tick is one call into C. A compiled library is cached under a hash of everything
 that shapes it (formulation, friction option, the generated source itself,
 the CasADi version, the compiler and its flags), with a manifest holding
-the library's SHA-256. An entry is built in a private temporary directory
-and renamed into place, so concurrent processes share it safely; a library
-is loaded only after its manifest and checksum match, and a corrupt or
-mismatched entry is rebuilt.
+the library's keyed checksum (HMAC-SHA256 under a secret kept in the
+cache). An entry is built in a private temporary directory and published
+with one rename, so concurrent processes share it safely and no process ever
+deletes an entry another has published and may be loading. A library is
+loaded only when its entry is a real directory owned by the current user and
+writable by nobody else, and its manifest and checksum match; anything else
+is rebuilt.
 
 When no C compiler is found, :func:`load_stage_functions` warns and returns
 the uncompiled CasADi functions.
@@ -19,11 +22,16 @@ the uncompiled CasADi functions.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import errno
 import hashlib
+import hmac
 import json
 import os
+import secrets
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
@@ -49,6 +57,12 @@ LIBRARY = "libvpbo_stage.so"
 FAILED_PREFIX = "direct-qp-failed-"
 """Prefix of the file that records, per cache key, that the direct QP loop did not build or load."""
 
+KEY_FILE = ".checksum-key"
+"""File of the cache's secret key for the libraries' checksums (0600)."""
+
+FAILED_ATTEMPTS = 2
+"""Attempts at the direct QP loop per vpbo version before its failure marker is final [-]."""
+
 
 class CompilerMissingWarning(UserWarning):
     """No C compiler: the planner runs its uncompiled CasADi functions."""
@@ -71,15 +85,101 @@ def hpipm_paths() -> tuple[Path, Path] | None:
 
 
 def cache_dir() -> Path:
-    """The solver cache directory.
+    """The solver cache directory: the ``vpbo`` subdirectory of a base directory.
 
-    ``$VPBO_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/vpbo`` or ``~/.cache/vpbo``.
+    The base is ``$VPBO_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME``, else
+    ``~/.cache``. vpbo creates the ``vpbo`` subdirectory itself (mode 0700)
+    and never changes the mode of the base, which may be shared (``/tmp``).
     """
-    env = os.environ.get("VPBO_CACHE_DIR")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    base = os.environ.get("VPBO_CACHE_DIR") or os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "vpbo"
+
+
+def _vpbo_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("vpbo")
+    except Exception:  # pragma: no cover - not installed as a distribution
+        return "unknown"
+
+
+def _untrusted(path: Path, kind: str) -> str | None:
+    """Why ``path`` cannot be trusted as a cache ``kind`` (``"dir"`` or ``"file"``), or None.
+
+    It must exist as itself (not through a symlink), be of that kind, be
+    owned by the current user and be writable by nobody else.
+    """
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return "missing"
+    except OSError as exc:
+        return f"cannot stat ({exc.strerror or exc})"
+    if stat.S_ISLNK(st.st_mode):
+        return "is a symbolic link"
+    if kind == "dir" and not stat.S_ISDIR(st.st_mode):
+        return "is not a directory"
+    if kind == "file" and not stat.S_ISREG(st.st_mode):
+        return "is not a regular file"
+    if hasattr(os, "geteuid") and st.st_uid != os.geteuid():
+        return f"is owned by uid {st.st_uid}, not by the current user"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"is writable by group or others (mode {stat.S_IMODE(st.st_mode):04o})"
+    return None
+
+
+def _secure_root(root: Path) -> Path:
+    """Create the cache directory (0700) if missing, else check that it can be trusted.
+
+    Raises
+    ------
+    CompileError
+        The directory is a symlink, not ours, or writable by others.
+    """
+    if not os.path.lexists(root):
+        root.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.mkdir(root, 0o700)
+            os.chmod(root, 0o700)  # the directory is ours: no umask in its mode
+        except FileExistsError:
+            pass
+        except OSError as exc:
+            raise CompileError(f"{root}: cannot create the solver cache ({exc.strerror or exc})") from None
+    why = _untrusted(root, "dir")
+    if why is not None:
+        raise CompileError(
+            f"{root}: solver cache refused: it {why}; point VPBO_CACHE_DIR at a directory of your own"
+        )
+    return root
+
+
+def _checksum_key(root: Path) -> bytes:
+    """The cache's secret key, created (32 random bytes, 0600) on first use."""
+    path = root / KEY_FILE
+    if not os.path.lexists(path):
+        fd, tmp = tempfile.mkstemp(prefix=".key-", dir=root)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(secrets.token_bytes(32))
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.chmod(tmp, 0o600)
+            try:
+                os.link(tmp, path)  # never replaces a key another process made first
+            except FileExistsError:
+                pass
+        finally:
+            os.unlink(tmp)
+    why = _untrusted(path, "file")
+    if why is None and stat.S_IMODE(os.lstat(path).st_mode) & 0o077:
+        why = "is readable by group or others"
+    if why is not None:
+        raise CompileError(f"{path}: solver cache key refused: it {why}; delete it")
+    key = path.read_bytes()
+    if len(key) != 32:
+        raise CompileError(f"{path}: solver cache key is damaged; delete it")
+    return key
 
 
 def find_compiler() -> str | None:
@@ -216,43 +316,79 @@ def generate(
     )
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
+def _sha256(path: Path, key: bytes | None = None) -> str:
+    """SHA-256 of a file, or its HMAC-SHA256 under ``key``."""
+    h = hmac.new(key, digestmod=hashlib.sha256) if key is not None else hashlib.sha256()
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 16), b""):
             h.update(chunk)
     return h.hexdigest()
 
 
-def _entry_ok(entry: Path, code: GeneratedCode) -> bool:
+def entry_problem(entry: Path, code: GeneratedCode, key: bytes) -> str | None:
+    """Why the cache entry ``entry`` cannot be loaded for ``code``, or None when it can.
+
+    The entry, its manifest and its library must each be a real directory or
+    file (no symlink) owned by the current user and writable by nobody else;
+    the manifest must name ``code.key`` and the library's HMAC-SHA256 under
+    the cache's key must match the manifest's ``hmac``.
+    """
+    for path, kind in ((entry, "dir"), (entry / MANIFEST, "file"), (entry / LIBRARY, "file")):
+        why = _untrusted(path, kind)
+        if why is not None:
+            return f"{path.name} {why}"
     try:
-        manifest = json.loads((entry / MANIFEST).read_text())
+        manifest = json.loads((entry / MANIFEST).read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        return False
+        return "manifest.json is not valid JSON"
     if not isinstance(manifest, dict) or manifest.get("key") != code.key:
-        return False
-    lib = entry / LIBRARY
+        return "manifest.json is for another key"
     try:
-        return lib.is_file() and manifest.get("sha256") == _sha256(lib)
-    except OSError:
-        return False
+        digest = _sha256(entry / LIBRARY, key)
+    except OSError as exc:
+        return f"{LIBRARY} cannot be read ({exc.strerror or exc})"
+    if not hmac.compare_digest(str(manifest.get("hmac", "")), digest):
+        return f"{LIBRARY} does not match the checksum in manifest.json"
+    return None
+
+
+def _entry_ok(entry: Path, code: GeneratedCode, key: bytes) -> bool:
+    return entry_problem(entry, code, key) is None
+
+
+def _remove_stale(entry: Path, root: Path) -> None:
+    """Move an invalid entry out of the way with one rename, then delete the moved copy.
+
+    Only the process whose rename succeeded deletes it, and a valid entry is
+    never touched (the caller checked it just before).
+    """
+    stale = root / f".stale-{entry.name}-{secrets.token_hex(4)}"
+    try:
+        os.rename(entry, stale)
+    except FileNotFoundError:
+        return
+    if os.path.islink(stale) or not stale.is_dir():
+        stale.unlink()
+    else:
+        shutil.rmtree(stale, ignore_errors=True)
 
 
 def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
     """Compile generated code into the cache, unless a valid entry exists (step 2 of 3).
 
+    The library is compiled in a private temporary directory of the cache
+    and published with one ``rename``. When another process published a
+    valid entry meanwhile, that one is used and this build discarded; an
+    entry that fails :func:`entry_problem` is moved aside and replaced.
+
     Returns
     -------
     The library path and the compile wall time [s] (0 on a cache hit).
     """
-    root = cache_dir() if root is None else root
-    root.mkdir(parents=True, exist_ok=True, mode=0o700)
-    try:
-        os.chmod(root, 0o700)
-    except OSError:
-        pass
+    root = _secure_root(cache_dir() if root is None else root)
+    key = _checksum_key(root)
     entry = root / code.key
-    if _entry_ok(entry, code):
+    if _entry_ok(entry, code, key):
         return entry / LIBRARY, 0.0
     t0 = time.perf_counter()
     tmp = Path(tempfile.mkdtemp(prefix=f".build-{code.key}-", dir=root))
@@ -264,8 +400,10 @@ def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
             raise CompileError(
                 f"compiling the planner failed ({' '.join(cmd)}): {res.stderr.strip()[:500]}"
             )
+        os.chmod(tmp / LIBRARY, 0o700)
         manifest = {
             "key": code.key,
+            "hmac": _sha256(tmp / LIBRARY, key),
             "sha256": _sha256(tmp / LIBRARY),
             "formulation": code.layout.formulation,
             "friction_aware": code.layout.friction_aware,
@@ -276,29 +414,45 @@ def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         }
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
+        os.chmod(tmp / MANIFEST, 0o600)
         elapsed = time.perf_counter() - t0
-        if entry.exists():
-            shutil.rmtree(entry, ignore_errors=True)
-        try:
-            os.rename(tmp, entry)
-        except OSError:
-            if not _entry_ok(entry, code):
-                raise
-            shutil.rmtree(tmp, ignore_errors=True)
-        return entry / LIBRARY, elapsed
+        for _ in range(3):
+            if _entry_ok(entry, code, key):
+                return entry / LIBRARY, elapsed  # another process published first: use its entry
+            if os.path.lexists(entry):
+                _remove_stale(entry, root)
+            try:
+                os.rename(tmp, entry)
+                return entry / LIBRARY, elapsed
+            except OSError as exc:
+                if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY, errno.EISDIR, errno.ENOTDIR):
+                    raise
+        raise CompileError(f"{entry}: could not publish the compiled planner in the cache")
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
 
 
 def load(path: Path, code: GeneratedCode) -> StageFunctions:
-    """Load a compiled library after checking its manifest (step 3 of 3)."""
+    """Load a compiled library after checking its entry and manifest (step 3 of 3)."""
     entry = path.parent
-    if not _entry_ok(entry, code):
-        raise CompileError(f"{path}: cache entry does not match its manifest; refusing to load")
+    problem = entry_problem(entry, code, _checksum_key(_secure_root(entry.parent)))
+    if problem is not None:
+        raise CompileError(f"{path}: cache entry refused ({problem}); not loaded")
     stage = ca.external("vpbo_stage", str(path))
     terminal = ca.external("vpbo_terminal", str(path))
     return StageFunctions(stage, terminal, code.layout, compiled=True, path=path, direct_qp=code.direct_qp)
+
+
+def _read_marker(marker: Path) -> dict[str, object] | None:
+    """The failure marker of the direct QP loop, or None when absent, unreadable or untrusted."""
+    if _untrusted(marker, "file") is not None:
+        return None
+    try:
+        data = json.loads(marker.read_text(encoding="utf-8")[:10_000])
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
 
 
 def load_stage_functions(
@@ -329,15 +483,26 @@ def load_stage_functions(
         return StageFunctions(stage, terminal, layout, compiled=False)
     code = generate(formulation, friction_aware, compiler)
     if code.direct_qp:
-        root = cache_dir() if root is None else root
+        root = _secure_root(cache_dir() if root is None else root)
         marker = root / f"{FAILED_PREFIX}{code.key}.txt"
+        record = _read_marker(marker)
+        version = _vpbo_version()
+        attempts = 0
+        if record is not None and record.get("vpbo") == version:
+            attempts = int(record.get("attempts", FAILED_ATTEMPTS)) if isinstance(
+                record.get("attempts"), int) else FAILED_ATTEMPTS
         try:
-            if marker.is_file():
-                raise CompileError(marker.read_text().strip())
-            return _build_and_load(code, root)
+            if record is not None and attempts >= FAILED_ATTEMPTS:
+                raise CompileError(str(record.get("reason", "recorded failure"))[:500])
+            funcs = _build_and_load(code, root)
+            if record is not None:
+                with contextlib.suppress(OSError):
+                    marker.unlink()  # the retry worked: the failure was transient
+            return funcs
         except (CompileError, RuntimeError) as exc:
-            if not marker.is_file():
-                atomic_write_text(marker, f"{exc}\n")
+            if record is None or attempts < FAILED_ATTEMPTS:
+                atomic_write_text(marker, json.dumps(
+                    {"vpbo": version, "attempts": attempts + 1, "reason": str(exc)[:2000]}) + "\n")
             warnings.warn(
                 f"the direct HPIPM QP loop is not available ({str(exc)[:300]}; recorded in {marker}, "
                 "delete it to retry); the planner uses CasADi's HPIPM interface, which is slower",
