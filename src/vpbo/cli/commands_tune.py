@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -195,6 +196,10 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     if scheduler is not None:
         client, executor, threads = dask_executor(scheduler)
         in_flight = workers if workers is not None else threads
+    def terminated(signum: int, frame: Any) -> None:
+        raise SystemExit(128 + signum)  # unwinds through run_tuning: pool shut down, summary written
+
+    previous = signal.signal(signal.SIGTERM, terminated)
     try:
         result = run_tuning(
             trk, settings, planner=name, iterations=iterations, out_dir=out, resume=resume, workers=workers or 1,
@@ -209,6 +214,7 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
                    f"continue with: vpbo tune {track} --out {out} --resume", err=True)
         sys.exit(130)
     finally:
+        signal.signal(signal.SIGTERM, previous)
         if client is not None:
             client.close()
     if result.validation is not None:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from vpbo._config import to_jsonable
-from vpbo.errors import LogError
+from vpbo.errors import LogError, show
 from vpbo.tuning.evaluation import EvaluationOutcome
 
 __all__ = [
@@ -171,7 +171,7 @@ class EvaluationRecord:
         names = [f.name for f in fields(cls)]
         missing = [n for n in names if n not in data]
         if missing:
-            raise LogError(f"{where}: missing field {missing[0]!r}")
+            raise LogError(f"{where}: missing field {show(missing[0])}")
         try:
             J = float(data["J"])
             if not math.isfinite(J):
@@ -196,7 +196,7 @@ class EvaluationRecord:
                 values[key] = float(data[key])
             extra = sorted(set(values) - set(names))
             if extra:
-                raise LogError(f"{where}: unknown field {extra[0]!r}")
+                raise LogError(f"{where}: unknown field {show(extra[0])}")
             return cls(**values)
         except LogError:
             raise
@@ -280,13 +280,13 @@ def read_log(path: str | os.PathLike[str]) -> LogContents:
         try:
             text = chunk.decode("utf-8")
             parsed = json.loads(text)
-            record = EvaluationRecord.from_dict(parsed, where)
-        except (UnicodeDecodeError, json.JSONDecodeError, LogError) as exc:
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
             if last:
                 return LogContents(tuple(records), pos, line_no)
-            if isinstance(exc, LogError):
-                raise
             raise LogError(f"{where}: not a valid JSON record") from None
+        # A write cut short never leaves a whole JSON object: a record that
+        # parses but is incomplete or wrong is damage, not a torn write.
+        record = EvaluationRecord.from_dict(parsed, where)
         if record.iteration != len(records) + 1:
             raise LogError(f"{where}: iteration {record.iteration}, expected {len(records) + 1}")
         records.append(record)

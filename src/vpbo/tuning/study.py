@@ -74,11 +74,11 @@ import numpy as np
 
 from vpbo._config import atomic_write_text, to_jsonable
 from vpbo.bo import BayesianOptimizer
-from vpbo.errors import ConfigError, LogError, ParamsError, VpboError
+from vpbo.errors import ConfigError, LogError, ParamsError, VpboError, show
 from vpbo.planner.theta import default_params
 from vpbo.race import RaceSetup
 from vpbo.tuning.evaluation import ClosedLoopEvaluator, EvaluationOutcome, Evaluator
-from vpbo.tuning.executors import InlineExecutor
+from vpbo.tuning.executors import InlineExecutor, is_worker_death
 from vpbo.tuning.log import LOG_NAME, EvaluationRecord, LogWriter, TuningLogWarning, read_log, repair_tail
 from vpbo.tuning.problem import TuningProblem
 from vpbo.tuning.result import (
@@ -96,6 +96,9 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
 __all__ = ["TuningStudy"]
+
+WORKER_RETRIES = 1
+"""Times an evaluation whose worker process died is evaluated again before it is recorded as failed [-]."""
 
 
 def _settings_digest(track: str, planner: str, settings: Mapping[str, Any]) -> str:
@@ -224,12 +227,31 @@ class TuningStudy:
         log = out / LOG_NAME
         if out.exists() and not out.is_dir():
             raise LogError(f"{out}: exists and is not a directory")
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise LogError(f"{out}: cannot create the output directory ({exc.strerror or exc})") from None
         if log.exists() and not resume:
             raise LogError(
                 f"{log} already exists; pass --resume to continue that run, or choose another --out"
             )
-        if resume and log.exists():
+        if not log.exists():
+            if any(out.iterdir()):
+                raise LogError(
+                    f"{out}: the directory is not empty and holds no tuning run ({LOG_NAME}); "
+                    "choose a new or empty directory for --out"
+                )
+            try:
+                with open(log, "xb"):
+                    pass
+            except FileExistsError:
+                raise LogError(f"{log} already exists; pass --resume to continue that run") from None
+            except OSError as exc:
+                raise LogError(f"{log}: cannot create the log ({exc.strerror or exc})") from None
+        # The lock comes first: a second process resuming the same run must not
+        # touch settings.json or the log before it is refused.
+        self._writer = LogWriter(log)
+        try:
             self._check_settings(out / SETTINGS_NAME, log)
             contents = read_log(log)
             for r in contents.records:
@@ -241,18 +263,11 @@ class TuningStudy:
                 )
             repair_tail(log, contents.good_bytes)
             self._history = list(contents.records)
-        else:
-            try:
-                with open(log, "xb"):
-                    pass
-            except FileExistsError:
-                raise LogError(f"{log} already exists; pass --resume to continue that run") from None
-            for name in (BEST_NAME, SUMMARY_NAME, FIGURE_NAME):
-                with contextlib.suppress(FileNotFoundError):
-                    (out / name).unlink()
-        atomic_write_text(out / SETTINGS_NAME, json.dumps(
-            to_jsonable({**self._settings_map, "settings_hash": self.settings_hash}), indent=2) + "\n")
-        self._writer = LogWriter(log)
+            atomic_write_text(out / SETTINGS_NAME, json.dumps(
+                to_jsonable({**self._settings_map, "settings_hash": self.settings_hash}), indent=2) + "\n")
+        except BaseException:
+            self.close()
+            raise
         best = best_index(self._history)
         if best is not None:
             self._write_best(self._history[best])
@@ -401,6 +416,15 @@ class TuningStudy:
             self._write_best(record)
         return improved
 
+    def _submit(self, ex: cf.Executor, x: np.ndarray) -> cf.Future[EvaluationOutcome]:
+        try:
+            return ex.submit(self.evaluator, tuple(float(v) for v in x))
+        except BrokenProcessPool as exc:
+            raise VpboError(
+                f"a worker process died ({exc}); the log holds {len(self._history)} evaluations, "
+                "continue with --resume"
+            ) from None
+
     def run(
         self,
         iterations: int,
@@ -430,21 +454,21 @@ class TuningStudy:
         ``summary.json`` is written in both cases.
         """
         if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
-            raise ConfigError(f"iterations must be an integer >= 0, got {iterations!r}")
+            raise ConfigError(f"iterations must be an integer >= 0, got {show(iterations)}")
         ex: cf.Executor = executor if executor is not None else InlineExecutor()
         limit = max_in_flight if max_in_flight is not None else int(getattr(ex, "_max_workers", 1) or 1)
         if limit < 1:
             raise ConfigError(f"max_in_flight must be >= 1, got {limit}")
         t0 = time.perf_counter()
         pending: dict[cf.Future[EvaluationOutcome], tuple[int, np.ndarray]] = {}
+        deaths: dict[int, int] = {}
         finished = False
         try:
             while True:
                 while len(pending) < limit and len(self._history) + len(pending) < iterations:
                     (x,) = self.optimizer.ask(1)
                     self._asked += 1
-                    fut = ex.submit(self.evaluator, tuple(float(v) for v in x))
-                    pending[fut] = (self._asked, x)
+                    pending[self._submit(ex, x)] = (self._asked, x)
                 if not pending:
                     break
                 done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
@@ -452,11 +476,20 @@ class TuningStudy:
                     asked, x = pending.pop(fut)
                     try:
                         outcome = fut.result()
-                    except BrokenProcessPool as exc:
-                        raise VpboError(
-                            f"a worker process died ({exc}); the log holds {len(self._history)} evaluations, "
-                            "continue with --resume"
-                        ) from None
+                    except Exception as exc:
+                        if not is_worker_death(exc):
+                            raise
+                        deaths[asked] = deaths.get(asked, 0) + 1
+                        if deaths[asked] <= WORKER_RETRIES:
+                            self._warn(f"a worker process died during evaluation {asked} ({exc}); "
+                                       "evaluating it again")
+                            pending[self._submit(ex, x)] = (asked, x)
+                            continue
+                        outcome = EvaluationOutcome(
+                            J=float(self.problem.objective.J_fail), failed=True, status="error",
+                            reason=f"worker died: {type(exc).__name__}: {exc}"[:500], worker="dead")
+                        self._warn(f"a worker process died again during evaluation {asked}; "
+                                   "it is recorded as failed (reason: worker died)")
                     record = self._record(asked, x, outcome)
                     self._accept(record, x)
                     self._session_evals += 1
