@@ -66,52 +66,62 @@ def read_text(
         raise error(f"{p}: cannot read (not UTF-8 text at byte {exc.start}; a binary file?)") from None
 
 
-class StrictYamlLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses aliases, duplicate keys and deep nesting.
+_BASE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+"""libyaml's safe loader when PyYAML was built with it (about 8 times faster), else the Python one."""
 
-    Aliases (``*name``) are refused outright: they are what makes a few
-    hundred bytes of YAML expand into gigabytes ("billion laughs"), and no
-    vpbo file needs them. A key given twice in one mapping is an error rather
-    than the last one silently winning. Lists and mappings nested deeper than
-    :data:`MAX_NESTING` are refused before Python's recursion limit is met.
+
+class StrictYamlLoader(_BASE_LOADER):  # type: ignore[misc, valid-type]
+    """A safe YAML loader that refuses a key given twice in one mapping.
+
+    :func:`parse_yaml` first checks the document's event stream for aliases
+    and deep nesting (:func:`check_yaml_events`), then loads it with this
+    loader; a key given twice is an error rather than the last one silently
+    winning.
     """
-
-    def __init__(self, stream: Any) -> None:
-        super().__init__(stream)
-        self._depth = 0
-
-    def compose_node(self, parent: Any, index: Any) -> Any:  # noqa: D102
-        if self.check_event(yaml.AliasEvent):
-            event = self.peek_event()
-            raise yaml.constructor.ConstructorError(
-                None, None, "YAML aliases (*name) are not accepted", event.start_mark)
-        self._depth += 1
-        try:
-            if self._depth > MAX_NESTING:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"nested more than {MAX_NESTING} levels deep", self.peek_event().start_mark)
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
 
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:  # noqa: D102
         if isinstance(node, yaml.MappingNode):
-            seen: set[Any] = set()
+            seen: set[tuple[str, str]] = set()
             for key_node, _ in node.value:
-                key = self.construct_object(key_node, deep=True)
-                try:
-                    duplicate = key in seen
-                    seen.add(key)
-                except TypeError:
+                if not isinstance(key_node, yaml.ScalarNode):
                     continue
-                if duplicate:
+                key = (key_node.tag, key_node.value)
+                if key in seen:
                     raise yaml.constructor.ConstructorError(
-                        None, None, f"key {show(key)} appears twice in one mapping", key_node.start_mark)
+                        None, None, f"key {show(key_node.value)} appears twice in one mapping",
+                        key_node.start_mark)
+                seen.add(key)
         return super().construct_mapping(node, deep)
 
 
+def check_yaml_events(text: str) -> None:
+    """Refuse aliases and nesting deeper than :data:`MAX_NESTING` by reading the document's events.
+
+    Aliases (``*name``) are refused outright: they are what makes a few
+    hundred bytes of YAML expand into gigabytes ("billion laughs"), and no
+    vpbo file needs them. Reading the events costs a fraction of loading.
+
+    Raises
+    ------
+    yaml.YAMLError
+        With the position of the alias or of the collection nested too deeply.
+    """
+    depth = 0
+    for event in yaml.parse(text, Loader=_BASE_LOADER):
+        if isinstance(event, yaml.AliasEvent):
+            raise yaml.constructor.ConstructorError(
+                None, None, "YAML aliases (*name) are not accepted", event.start_mark)
+        if isinstance(event, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_NESTING:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"nested more than {MAX_NESTING} levels deep", event.start_mark)
+        elif isinstance(event, yaml.CollectionEndEvent):
+            depth -= 1
+
+
 def parse_yaml(text: str, source: str, error: type[Exception] = ConfigError) -> Any:
-    """Parse YAML text with :class:`StrictYamlLoader`.
+    """Parse YAML text safely and strictly: no aliases, no duplicate keys, at most 64 levels deep.
 
     Parameters
     ----------
@@ -123,12 +133,13 @@ def parse_yaml(text: str, source: str, error: type[Exception] = ConfigError) -> 
         Exception class raised: ``"<source>: not valid YAML at line <n> (<problem>)"``.
     """
     try:
-        return yaml.load(text, Loader=StrictYamlLoader)  # noqa: S506 (a SafeLoader subclass)
+        check_yaml_events(text)
+        return yaml.load(text, Loader=StrictYamlLoader)  # noqa: S506 (a safe loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None)
-        detail = f" ({problem})" if problem else ""
+        detail = f" ({' '.join(str(problem).split())})" if problem else ""
         raise error(f"{source}: not valid YAML{where}{detail}") from None
     except RecursionError:
         raise error(f"{source}: not valid YAML (nested too deeply)") from None
@@ -156,7 +167,7 @@ def parse_json(text: str, source: str, error: type[Exception] = ConfigError) -> 
 
 
 def read_yaml(path: str | os.PathLike[str], error: type[Exception] = ConfigError) -> Any:
-    """Read a YAML file with :class:`StrictYamlLoader` (no aliases, no duplicate keys).
+    """Read a YAML file with :func:`parse_yaml` (no aliases, no duplicate keys).
 
     Parameters
     ----------

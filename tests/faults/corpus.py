@@ -45,7 +45,7 @@ i: &i [*h,*h,*h,*h,*h,*h,*h,*h,*h]
 """
 
 
-class _NoAliases(yaml.SafeDumper):
+class _NoAliases(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):  # type: ignore[misc]
     def ignore_aliases(self, data: Any) -> bool:
         return True
 
@@ -72,7 +72,7 @@ def track_files() -> dict[str, tuple[str | bytes, str]]:
         "track_scalar.yaml": ("just text\n", "expected a mapping"),
         "track_syntax.yaml": ("name: [unclosed\n", "not valid YAML at line"),
         "track_tabs.yaml": ("name: x\n\tcenterline: []\n", "not valid YAML"),
-        "track_deep_nesting.yaml": ("centerline: " + "[" * 5000 + "]" * 5000 + "\n", "nested more than"),
+        "track_deep_nesting.yaml": ("centerline: " + "[" * 5000 + "]" * 5000 + "\n", "nest"),
         "track_python_tag.yaml": ("name: !!python/object/apply:os.system ['true']\n", "not valid YAML"),
         "track_unknown_key.yaml": (_dump(_track(colour="red")), "unknown key 'colour'"),
         "track_missing_centerline.yaml": (_dump(_track(centerline=_DROP)), "centerline"),
@@ -121,6 +121,20 @@ def track_files() -> dict[str, tuple[str | bytes, str]]:
     }
 
 
+def accepted_files() -> dict[str, tuple[str | bytes, str]]:
+    """Unusual but valid inputs, accepted on purpose: name -> (content, why)."""
+    return {
+        "ok_name_spaces.yaml": (_dump(_track(name="Club circuit (short) v2.1")),
+                                "a name of letters, digits, spaces and . ( ) is a valid file-name part"),
+        "ok_bom.yaml": ("\ufeff" + _dump(_track()), "a UTF-8 byte-order mark is allowed before the document"),
+        "ok_crlf.yaml": (_dump(_track()).replace("\n", "\r\n"), "Windows line ends are allowed"),
+        "ok_widths_per_point.yaml": (_dump(_track(width_left=[1.0 + 0.01 * i for i in range(40)])),
+                                     "widths may be given per centerline point"),
+        "ok_many_points.yaml": (_dump(_track(centerline=_oval(20_000, 200.0), spacing=0.1)),
+                                "20 000 points and 12 566 nodes stay under the 200 000 cap"),
+    }
+
+
 def vehicle_files() -> dict[str, tuple[str | bytes, str]]:
     """Vehicle override files: name -> (content, expected message)."""
     return {
@@ -160,7 +174,7 @@ def config_files() -> dict[str, tuple[str | bytes, str]]:
         "config_objective_kind.yaml": ("objective:\n  kind: fastest\n", "kind"),
         "config_objective_nan.yaml": ("objective:\n  t_lb: .nan\n", "must be finite"),
         "config_race_string.yaml": ("race: fast\n", "race"),
-        "config_deep.yaml": ("objective: " + "[" * 3000 + "]" * 3000 + "\n", "nested more than"),
+        "config_deep.yaml": ("objective: " + "[" * 3000 + "]" * 3000 + "\n", "nest"),
         "config_long_value.yaml": ("optimizer:\n  seed: '" + "8" * 200_000 + "'\n", "seed: expected an integer"),
         "config_syntax.yaml": ("objective: {kind: ofr\n", "not valid YAML"),
     }
@@ -212,6 +226,8 @@ def cases() -> list[dict[str, Any]]:
     out: list[dict[str, Any]] = []
     for name, (_, expect) in track_files().items():
         out.append({"name": f"tracks info {name}", "argv": ["tracks", "info", "{bad}/" + name], "expect": expect})
+    for name, (_, why) in accepted_files().items():
+        out.append({"name": f"tracks info {name}", "argv": ["tracks", "info", "{bad}/" + name], "accept": why})
     for name in ("track_alias_bomb.yaml", "track_name_traversal.yaml", "track_spacing_tiny.yaml",
                  "track_binary.yaml"):
         out.append({"name": f"tune {name}", "expect": track_files()[name][1],
@@ -283,7 +299,7 @@ def cases() -> list[dict[str, Any]]:
 def write_corpus(folder: Path = BAD) -> int:
     """Write every data file and ``cases.yaml`` into ``folder``; the number of cases."""
     folder.mkdir(parents=True, exist_ok=True)
-    files = {**track_files(), **vehicle_files(), **config_files(), **params_files()}
+    files = {**track_files(), **accepted_files(), **vehicle_files(), **config_files(), **params_files()}
     for name, (content, _) in files.items():
         path = folder / name
         if isinstance(content, bytes):

@@ -176,6 +176,7 @@ def kill_main_series(workdir: Path, kills: int, iterations: int, seed: int, work
     after the kill. After the last kill the run is resumed to the end.
     """
     rng = random.Random(seed)
+    workdir.mkdir(parents=True, exist_ok=True)
     out = workdir / "run"
     script = workdir / "run.py"
     script.write_text(RUN_SCRIPT.format(here=str(HERE)))

@@ -75,3 +75,42 @@ def test_kill_minus_9_of_the_main_process_loses_nothing_and_leaves_no_process(tm
     assert counts.kills == 4
     assert (counts.lost, counts.duplicated, counts.corrupt, counts.orphans) == (0, 0, 0, 0)
     assert counts.evaluations == 20
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL])
+def test_vpbo_tune_leaves_no_process_behind(tmp_path: Path, signum: int) -> None:
+    """A real ``vpbo tune --workers 2``: SIGTERM exits 143 with summary.json; after either signal no process is left."""
+    import subprocess
+    import sys
+
+    from process_cases import _running, descendants
+
+    cfg = tmp_path / "tune.yaml"
+    cfg.write_text("optimizer: {n_initial: 3, seed: 4}\nlaps: {warmup: 1, timed: 1}\n")
+    out = tmp_path / "run"
+    vpbo = Path(sys.executable).with_name("vpbo")
+    proc = subprocess.Popen([str(vpbo), "tune", "four_corners", "--workers", "2", "--iterations", "50",
+                             "--validate-laps", "0", "--config", str(cfg), "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        log = out / "evaluations.jsonl"
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not (log.exists() and log.read_bytes().count(b"\n") >= 1):
+            time.sleep(0.05)
+        family = descendants(proc.pid)
+        assert len(family) >= 3  # forkserver, resource tracker and the workers
+        os.kill(proc.pid, signum)
+        code = proc.wait(60)
+        end = time.monotonic() + 5
+        while time.monotonic() < end and any(_running(p) for p in family):
+            time.sleep(0.1)
+        assert [p for p in family if _running(p)] == []
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    if signum == signal.SIGTERM:
+        assert code == 143 and "terminated after" in (proc.stderr.read() if proc.stderr else "")
+        assert (out / "summary.json").is_file()
+    records = read_log(out / "evaluations.jsonl").records
+    assert len(records) >= 1 and len({r.asked for r in records}) == len(records)

@@ -196,8 +196,11 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     if scheduler is not None:
         client, executor, threads = dask_executor(scheduler)
         in_flight = workers if workers is not None else threads
+    class Terminated(BaseException):
+        """SIGTERM, raised in the main thread so that run_tuning unwinds (pool shut down, summary written)."""
+
     def terminated(signum: int, frame: Any) -> None:
-        raise SystemExit(128 + signum)  # unwinds through run_tuning: pool shut down, summary written
+        raise Terminated()
 
     previous = signal.signal(signal.SIGTERM, terminated)
     try:
@@ -206,13 +209,14 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
             executor=executor, max_in_flight=in_flight, callback=progress, on_start=start, on_warning=warn,
             on_tuned=tuned, validate_laps=validate_laps, validate_top=validate_top,
         )
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Terminated) as exc:
         for bar in bars:
             bar.close()
         done = studies[0].n_evaluations if studies else 0
-        click.echo(f"vpbo: interrupted after {done} evaluations; "
+        what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        click.echo(f"vpbo: {what} after {done} evaluations; "
                    f"continue with: vpbo tune {track} --out {out} --resume", err=True)
-        sys.exit(130)
+        sys.exit(143 if isinstance(exc, Terminated) else 130)
     finally:
         signal.signal(signal.SIGTERM, previous)
         if client is not None:

@@ -150,7 +150,7 @@ class TuningProblem:
         for corner, label in ((self.space.bounds[:, 0], "lower"), (self.space.bounds[:, 1], "upper")):
             try:
                 theta = self.theta(corner)
-                check_theta_range(theta, "space")
+                check_theta_range(theta, "θ")
             except ParamsError as exc:
                 raise ConfigError(f"space: its {label} bounds give an invalid θ ({exc})") from None
 

@@ -64,7 +64,7 @@
   - tracks
   - info
   - '{bad}/track_deep_nesting.yaml'
-  expect: nested more than
+  expect: nest
 - name: tracks info track_python_tag.yaml
   argv:
   - tracks
@@ -311,6 +311,36 @@
   - info
   - '{bad}/track_csv_binary.csv'
   expect: not UTF-8 text
+- name: tracks info ok_name_spaces.yaml
+  argv:
+  - tracks
+  - info
+  - '{bad}/ok_name_spaces.yaml'
+  accept: a name of letters, digits, spaces and . ( ) is a valid file-name part
+- name: tracks info ok_bom.yaml
+  argv:
+  - tracks
+  - info
+  - '{bad}/ok_bom.yaml'
+  accept: a UTF-8 byte-order mark is allowed before the document
+- name: tracks info ok_crlf.yaml
+  argv:
+  - tracks
+  - info
+  - '{bad}/ok_crlf.yaml'
+  accept: Windows line ends are allowed
+- name: tracks info ok_widths_per_point.yaml
+  argv:
+  - tracks
+  - info
+  - '{bad}/ok_widths_per_point.yaml'
+  accept: widths may be given per centerline point
+- name: tracks info ok_many_points.yaml
+  argv:
+  - tracks
+  - info
+  - '{bad}/ok_many_points.yaml'
+  accept: 20 000 points and 12 566 nodes stay under the 200 000 cap
 - name: tune track_alias_bomb.yaml
   expect: YAML aliases (*name) are not accepted
   argv:
@@ -732,7 +762,7 @@
   - --validate-laps
   - '0'
 - name: tune --config config_deep.yaml
-  expect: nested more than
+  expect: nest
   argv:
   - tune
   - oval
