@@ -46,7 +46,7 @@ def test_worker_killed_mid_evaluation_is_retried_and_the_run_goes_on(tmp_path: P
     assert len({r.asked for r in records}) == 8  # none lost, none twice
     assert all(r.ok for r in records)  # the killed evaluations succeeded on their second try
     assert pool.restarts == 1
-    assert any("evaluating it again" in w for w in warnings)
+    assert any("evaluating it again, alone" in w for w in warnings)
 
 
 def test_a_point_that_kills_its_worker_every_time_is_recorded_failed(tmp_path: Path) -> None:

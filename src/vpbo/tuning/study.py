@@ -462,13 +462,22 @@ class TuningStudy:
         t0 = time.perf_counter()
         pending: dict[cf.Future[EvaluationOutcome], tuple[int, np.ndarray]] = {}
         deaths: dict[int, int] = {}
+        # Evaluations whose worker died. A broken process pool fails every evaluation in
+        # flight, not only the one that killed it, so each is evaluated again alone: a
+        # second death is then certainly its own.
+        retries: list[tuple[int, np.ndarray]] = []
         finished = False
         try:
             while True:
-                while len(pending) < limit and len(self._history) + len(pending) < iterations:
-                    (x,) = self.optimizer.ask(1)
-                    self._asked += 1
-                    pending[self._submit(ex, x)] = (self._asked, x)
+                if retries:
+                    if not pending:
+                        asked, x = retries.pop(0)
+                        pending[self._submit(ex, x)] = (asked, x)
+                else:
+                    while len(pending) < limit and len(self._history) + len(pending) < iterations:
+                        (x,) = self.optimizer.ask(1)
+                        self._asked += 1
+                        pending[self._submit(ex, x)] = (self._asked, x)
                 if not pending:
                     break
                 done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
@@ -482,14 +491,14 @@ class TuningStudy:
                         deaths[asked] = deaths.get(asked, 0) + 1
                         if deaths[asked] <= WORKER_RETRIES:
                             self._warn(f"a worker process died during evaluation {asked} ({exc}); "
-                                       "evaluating it again")
-                            pending[self._submit(ex, x)] = (asked, x)
+                                       "evaluating it again, alone")
+                            retries.append((asked, x))
                             continue
                         outcome = EvaluationOutcome(
                             J=float(self.problem.objective.J_fail), failed=True, status="error",
                             reason=f"worker died: {type(exc).__name__}: {exc}"[:500], worker="dead")
-                        self._warn(f"a worker process died again during evaluation {asked}; "
-                                   "it is recorded as failed (reason: worker died)")
+                        self._warn(f"a worker process died again during evaluation {asked}, which ran "
+                                   "alone; it is recorded as failed (reason: worker died)")
                     record = self._record(asked, x, outcome)
                     self._accept(record, x)
                     self._session_evals += 1
