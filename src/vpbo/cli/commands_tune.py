@@ -96,7 +96,8 @@ def _print_validation(result: Any, laps: int, path: Path) -> None:
 @click.option("--seed", type=click.IntRange(0, None), default=None,
               help="Seed of the optimizer (default: the config's, else 0).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
-              help="Directory of the run's files (default: tune-TRACK-PLANNER-OBJECTIVE).")
+              help="Directory of the run's files (default: tune-TRACK-PLANNER-OBJECTIVE): new, empty, "
+                   "or the directory of a tuning run.")
 @click.option("--resume", is_flag=True, help="Continue the run whose log is in --out.")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
               help="YAML settings: objective, optimizer, space, laps, race, simulator, setup.")
