@@ -14,6 +14,8 @@ from process_cases import kill_main_series, make_study
 from vpbo.tuning.executors import ProcessPool
 from vpbo.tuning.log import read_log
 
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from Linux /proc")
+
 
 def _kill_one_worker_when_busy(pool: ProcessPool, study_holder: list, done: threading.Event) -> None:
     while not done.is_set():
