@@ -89,7 +89,7 @@ def test_params_file_that_is_not_utf8_is_one_clear_error(runner: CliRunner, tmp_
     path.write_bytes(b"\xff\xfe{")
     r = runner.invoke(cli.cli, ["race", "--params", str(path), "--laps", "1", "--out", str(tmp_path / "o")])
     assert r.exit_code == 2
-    assert "not valid JSON (not UTF-8 text)" in r.output
+    assert "not UTF-8 text" in r.output and r.output.count("\n") == 1
 
 
 def test_a_failed_race_exits_3_after_writing_its_outputs(runner: CliRunner, tmp_path) -> None:

@@ -63,12 +63,14 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     when the race stopped early (off track, spin, stall, timeout; the outputs
     are written all the same), 2 on a user error.
     """
+    from vpbo.export import check_output_directory
     from vpbo.planner.theta import ParamsFile, default_params
     from vpbo.race import SetupOptions, make_controller, make_setup, run_race
     from vpbo.sim import SimConfig
     from vpbo.track import load_track
 
     progress = Progress(quiet)
+    check_output_directory(out_dir)
     params = ParamsFile.load(params_path) if params_path else None
     name = planner or (params.planner if params else "vpmpcc")
     if params is not None and name != "vtapp" and params.planner != name:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import shlex
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -102,7 +103,8 @@ def _print_validation(result: Any, path: Path) -> None:
 @click.option("--seed", type=click.IntRange(0, None), default=None,
               help="Seed of the optimizer (default: the config's, else 0).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
-              help="Directory of the run's files (default: tune-TRACK-PLANNER-OBJECTIVE).")
+              help="Directory of the run's files (default: tune-TRACK-PLANNER-OBJECTIVE): new, empty, "
+                   "or the directory of a tuning run.")
 @click.option("--resume", is_flag=True, help="Continue the run whose log is in --out.")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
               help="YAML settings: objective, optimizer, space, laps, race, simulator, setup.")
@@ -223,6 +225,14 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     client = None
     executor = None
     in_flight = None
+
+    class Terminated(BaseException):
+        """SIGTERM, raised in the main thread so that run_tuning unwinds (pool shut down, summary written)."""
+
+    def terminated(signum: int, frame: Any) -> None:
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, terminated)
     try:
         with progress.step(f"set-up: reference line and vehicle limits of {trk.name}"):
             setup = make_setup(trk, name, options=settings.setup)
@@ -236,15 +246,17 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
             on_tuned=tuned, validate_laps=validate_laps, validate_top=validate_top,
             on_validation_lap=validation_lap,
         )
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Terminated) as exc:
         for bar in (*bars, *([raced["bar"]] if "bar" in raced else [])):
             bar.close()
         done = studies[0].n_evaluations if studies else 0
         if studies:
             _write_report(out, progress, interrupted=True)
-        click.echo(f"vpbo: interrupted after {done} evaluations; continue with: {again}", err=True)
-        sys.exit(130)
+        what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        click.echo(f"vpbo: {what} after {done} evaluations; continue with: {again}", err=True)
+        sys.exit(143 if isinstance(exc, Terminated) else 130)
     finally:
+        signal.signal(signal.SIGTERM, previous)
         if client is not None:
             client.close()
     if "bar" in raced:
