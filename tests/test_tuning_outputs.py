@@ -120,12 +120,13 @@ def test_validation_file_round_trips_and_refuses_garbage(setup, tmp_path):
         Validation.from_dict({**v.to_dict(), "chosen_iteration": 99}, result.history)
 
 
-def test_a_fresh_run_removes_stale_outputs(setup, tmp_path):
+def test_a_fresh_run_never_inherits_or_deletes_stale_outputs(setup, tmp_path):
+    """Outputs without their log are refused as --out (never deleted, never mixed with a new run)."""
     for name in (VALIDATION_NAME, REPORT_NAME):
         (tmp_path / name).write_text("from an earlier run")
-    with _study(setup, tmp_path) as study:
-        study.run(2)
-    assert not (tmp_path / VALIDATION_NAME).exists() and not (tmp_path / REPORT_NAME).exists()
+    with pytest.raises(LogError, match="not empty and holds no tuning run"):
+        _study(setup, tmp_path)
+    assert all((tmp_path / name).read_text() == "from an earlier run" for name in (VALIDATION_NAME, REPORT_NAME))
 
 
 def test_interrupt_prints_a_continue_command_with_every_option(tmp_path, monkeypatch):

@@ -4,7 +4,8 @@ Each case runs in this process through click's test runner, in a fresh
 working directory, with a SIGALRM deadline. The outcome is one of
 
 ``error``
-    exit status 2 and exactly one line on stderr, ``vpbo: error: ...``;
+    exit status 2 and exactly one line on stderr, ``vpbo: error: ...``, beside the step lines of
+    the progress output;
 ``accepted``
     exit status 0;
 ``traceback``
@@ -22,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import re
 import signal
 import time
 from collections.abc import Iterator
@@ -92,6 +94,10 @@ def _snapshot(*folders: Path) -> dict[Path, str]:
     return out
 
 
+_STEP_LINE = re.compile(r"^[^\n]* \.\.\.( failed| \d+\.\d s)$")
+"""A step line of :class:`vpbo.cli.progress.Progress` on stderr."""
+
+
 def run_case(case: dict[str, Any], work: Path, folder: Path = BAD, deadline: float = DEADLINE) -> CaseResult:
     """Run ``case`` with ``work`` (an empty directory) as working directory and ``{tmp}``."""
     from vpbo import cli
@@ -121,7 +127,8 @@ def run_case(case: dict[str, Any], work: Path, folder: Path = BAD, deadline: flo
     if result.exit_code == 0:
         return CaseResult(case["name"], "accepted", result.stdout.strip()[:200], seconds)
     if result.exit_code == 2 and result.exception is None or isinstance(result.exception, SystemExit):
-        lines = [line for line in stderr.splitlines() if line.strip()]
+        # Step lines of the progress output ("set-up: ... ... failed") come before the error.
+        lines = [line for line in stderr.splitlines() if line.strip() and not _STEP_LINE.match(line)]
         if result.exit_code == 2 and len(lines) == 1 and lines[0].startswith("vpbo: error: "):
             created = [p for p in after if p not in before]
             if created:

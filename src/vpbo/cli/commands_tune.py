@@ -145,6 +145,7 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     from vpbo.track import load_track
     from vpbo.tuning.executors import dask_executor
     from vpbo.tuning.robust import VALIDATION_NAME
+    from vpbo.export import check_output_directory
     from vpbo.tuning.run import run_tuning
     from vpbo.tuning.settings import TuningSettings
 
@@ -153,6 +154,7 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     from_config = TuningSettings.from_yaml(config_path) if config_path else None
     kind = objective or (from_config.objective_kind if from_config else "ofr")
     out = Path(out_dir) if out_dir else Path(f"tune-{trk.name}-{planner or 'vpmpcc'}-{kind}")
+    check_output_directory(out)  # before the set-up: a bad --out is reported at once
     stored = _stored_run(out) if resume else None
     if smooth is None and stored is not None and stored.get("track_smooth") is not None:
         trk = load_track(track, smooth=stored["track_smooth"])  # the run's smoothing, recorded in settings.json

@@ -29,6 +29,8 @@ from scipy import sparse
 from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
+from vpbo.geometry.curve import ClosedCurve
+
 __all__ = ["BOW_TOLERANCE", "Bowing", "SmoothFit", "smooth_loop", "smooth_loop_wavelength", "spline_bowing"]
 
 BOW_TOLERANCE = 0.05
@@ -258,3 +260,16 @@ def spline_bowing(
         if off[j] > tolerance and (worst is None or off[j] > worst.deviation):
             worst = Bowing(int(i), float(off[j]), seg[j].copy())
     return worst
+
+
+def input_arc_lengths(curve: ClosedCurve, pts: np.ndarray) -> np.ndarray:
+    """Arc lengths (K,) [m] of the input points ``pts`` (K, 2) on the curve fitted to them, increasing
+    from 0 (the chord-length guess when the projection does not keep their order)."""
+    chord = np.linalg.norm(np.diff(np.vstack([pts, pts[:1]]), axis=0), axis=1)
+    guess = np.concatenate([[0.0], np.cumsum(chord[:-1])]) * (curve.length / np.sum(chord))
+    s, _ = curve.project(pts, s_hint=guess, window=max(1.0, 2.0 * float(chord.max())))
+    s = guess + ((s - guess + 0.5 * curve.length) % curve.length - 0.5 * curve.length)
+    s[0] = 0.0
+    if np.all(np.diff(s) > 0) and s[-1] < curve.length:
+        return s
+    return guess

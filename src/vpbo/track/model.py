@@ -28,7 +28,7 @@ from vpbo._format import fmt, html_table
 from vpbo.errors import TrackError, TrackWarning, show
 from vpbo.geometry.curve import ClosedCurve
 from vpbo.geometry.polyline import first_self_intersection
-from vpbo.geometry.smoothing import smooth_loop, spline_bowing
+from vpbo.geometry.smoothing import input_arc_lengths, smooth_loop, spline_bowing
 from vpbo.track.io import (
     TrackData,
     check_track_name,
@@ -332,7 +332,7 @@ class Track:
             raise TrackError(
                 f"{source}: centerline is self-intersecting near ({where[0]:.2f}, {where[1]:.2f})"
             )
-        s_in = _input_arc_lengths(curve, pts)
+        s_in = input_arc_lengths(curve, pts)
         s_ext = np.append(s_in, curve.length)
         wl_nodes = np.interp(curve.s, s_ext, np.append(wl, wl[0]))
         wr_nodes = np.interp(curve.s, s_ext, np.append(wr, wr[0]))
@@ -588,18 +588,6 @@ def _check_smooth(value: float | None, source: str) -> float | None:
     if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value > 0):
         raise TrackError(f"{source}: smooth must be a positive number of metres, got {value!r}")
     return float(value)
-
-
-def _input_arc_lengths(curve: ClosedCurve, pts: np.ndarray) -> np.ndarray:
-    """Arc length of the input points on the fitted curve, increasing from 0."""
-    chord = np.linalg.norm(np.diff(np.vstack([pts, pts[:1]]), axis=0), axis=1)
-    guess = np.concatenate([[0.0], np.cumsum(chord[:-1])]) * (curve.length / np.sum(chord))
-    s, _ = curve.project(pts, s_hint=guess, window=max(1.0, 2.0 * float(chord.max())))
-    s = guess + ((s - guess + 0.5 * curve.length) % curve.length - 0.5 * curve.length)
-    s[0] = 0.0
-    if np.all(np.diff(s) > 0) and s[-1] < curve.length:
-        return s
-    return guess
 
 
 # --------------------------------------------------------------- built-ins
