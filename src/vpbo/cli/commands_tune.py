@@ -141,11 +141,11 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     validated best.json unless a new validation chooses another. Last,
     DIR/report.html is written (see `vpbo report`).
     """
+    from vpbo.export import check_output_directory
     from vpbo.race import make_setup
     from vpbo.track import load_track
     from vpbo.tuning.executors import dask_executor
     from vpbo.tuning.robust import VALIDATION_NAME
-    from vpbo.export import check_output_directory
     from vpbo.tuning.run import run_tuning
     from vpbo.tuning.settings import TuningSettings
 
