@@ -282,7 +282,7 @@ def cases() -> list[dict[str, Any]]:
         ("tune --objective bogus", ["tune", "oval", "--objective", "bogus"], "--objective"),
         ("tune --out under /proc", ["tune", "oval", "--iterations", "1", "--out", "/proc/vpbo"], "/proc"),
         ("tune --out under a file", ["tune", "oval", "--iterations", "1", "--out", "{bad}/params_list.json/o"],
-         "cannot create the output directory"),
+         "is not a directory"),
         ("tune --out a file", ["tune", "oval", "--iterations", "1", "--out", "{bad}/params_list.json"],
          "file"),
         ("tune --config missing", ["tune", "oval", "--config", "{tmp}/none.yaml"], "file not found"),

@@ -1276,7 +1276,7 @@
   - '1'
   - --out
   - '{bad}/params_list.json/o'
-  expect: cannot create the output directory
+  expect: is not a directory
 - name: tune --out a file
   argv:
   - tune
