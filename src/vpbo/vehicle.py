@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
@@ -95,6 +95,23 @@ class VehicleParams:
     speed_time_constant
         Time constant of the speed servo that turns a commanded speed into a
         longitudinal acceleration request [s].
+    brake_time_constant
+        Time constant of the speed servo when it brakes [s]; 0: the same as
+        ``speed_time_constant``.
+    accel_switch_speed
+        0 (default): the drive limit falls linearly to zero at
+        ``accel_zero_speed``. Positive: the F1TENTH gym's (CommonRoad's)
+        limit, ``accel_max * min(1, accel_switch_speed / v)`` [m/s], and
+        ``accel_zero_speed`` is unused.
+    tyre_model
+        ``"pacejka"``: the Magic Formula of ``b``, ``c``, ``e``, ``d`` (with
+        the friction ellipse). ``"linear"``: the F1TENTH gym's linear tyres,
+        side force ``mu * c_s * F_z * alpha`` per axle without saturation or
+        ellipse; the ``b``, ``c``, ``e``, ``d`` factors are then unused.
+    c_sf, c_sr
+        Front / rear cornering stiffness per unit load of the linear tyres
+        [1/rad] (the gym's ``C_Sf``, ``C_Sr``): the axle's cornering stiffness
+        is ``mu * c_s * F_z`` [N/rad].
     """
 
     mass: float = 3.7
@@ -122,20 +139,29 @@ class VehicleParams:
     drag: float = 0.0136
     v_max: float = 15.0
     speed_time_constant: float = 0.1
+    brake_time_constant: float = 0.0
+    accel_switch_speed: float = 0.0
+    tyre_model: Literal["pacejka", "linear"] = "pacejka"
+    c_sf: float = 4.718
+    c_sr: float = 5.4562
 
     def __post_init__(self) -> None:
+        if self.tyre_model not in TYRE_MODELS:
+            raise ConfigError(
+                f"vehicle parameter tyre_model: must be one of {', '.join(TYRE_MODELS)}, got {show(self.tyre_model)}"
+            )
         for name in (
             "mass", "l_f", "l_r", "inertia_z", "length", "width", "mu",
             "b_f", "c_f", "b_r", "c_r", "d_f", "d_r", "steer_max", "steer_rate_max",
             "accel_max", "accel_zero_speed", "brake_max", "v_max",
-            "speed_time_constant",
+            "speed_time_constant", "c_sf", "c_sr",
         ):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ConfigError(
                     f"vehicle parameter {name}: must be positive and finite, got {value}"
                 )
-        for name in ("h_cg", "drag", "steer_time_constant"):
+        for name in ("h_cg", "drag", "steer_time_constant", "brake_time_constant", "accel_switch_speed"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ConfigError(f"vehicle parameter {name}: must be >= 0 and finite, got {value}")
@@ -147,7 +173,7 @@ class VehicleParams:
             raise ConfigError(
                 f"vehicle parameter steer_max: must be below pi/2 rad, got {self.steer_max}"
             )
-        grip = self.mu * max(self.d_f, self.d_r) * G
+        grip = self.mu * G * (max(self.d_f, self.d_r) if self.tyre_model == "pacejka" else 1.0)
         if (
             self.h_cg * min(self.accel_max, grip) >= self.l_r * G
             or self.h_cg * min(self.brake_max, grip) >= self.l_f * G
@@ -163,9 +189,28 @@ class VehicleParams:
         return self.l_f + self.l_r
 
     @property
+    def linear_tyres(self) -> bool:
+        """Whether the tyres are the gym's linear ones (``tyre_model == "linear"``)."""
+        return self.tyre_model == "linear"
+
+    @property
+    def grip_factors(self) -> tuple[float, float]:
+        """Front and rear peak factors ``d_f``, ``d_r`` of the Magic Formula; ``(1, 1)`` for linear tyres [-]."""
+        return (1.0, 1.0) if self.linear_tyres else (self.d_f, self.d_r)
+
+    @property
     def a_lat_max(self) -> float:
-        """Peak steady-state lateral acceleration, ``mu * min(d_f, d_r) * g`` [m/s^2]."""
-        return self.mu * min(self.d_f, self.d_r) * G
+        """Peak steady-state lateral acceleration, ``mu * min(d_f, d_r) * g`` [m/s^2].
+
+        Linear tyres never saturate; their nominal limit is the friction
+        circle ``mu * g``, which the reference line and the planner respect.
+        """
+        return self.mu * min(self.grip_factors) * G
+
+    @property
+    def brake_tau(self) -> float:
+        """Time constant of the speed servo when braking [s]."""
+        return self.brake_time_constant if self.brake_time_constant > 0.0 else self.speed_time_constant
 
     def axle_loads(self) -> tuple[float, float]:
         """Static normal loads on the front and rear axle [N]."""
@@ -176,9 +221,11 @@ class VehicleParams:
         """Front and rear axle cornering stiffness at the static loads [N/rad].
 
         ``C = b * c * mu * d * F_z``, the slope of the Magic Formula at zero
-        slip.
+        slip; ``C = mu * c_s * F_z`` for linear tyres.
         """
         fz_f, fz_r = self.axle_loads()
+        if self.linear_tyres:
+            return self.mu * self.c_sf * fz_f, self.mu * self.c_sr * fz_r
         return (
             self.b_f * self.c_f * self.mu * self.d_f * fz_f,
             self.b_r * self.c_r * self.mu * self.d_r * fz_r,
@@ -224,9 +271,13 @@ class VehicleParams:
         numpy.ndarray
             Same shape: ``sign(a_y) (alpha_f - alpha_r)`` [rad]. Near zero it
             equals ``understeer_gradient() * a_y``. Beyond 99 % of either
-            axle's peak force the value at 99 % is returned.
+            axle's peak force the value at 99 % is returned. Linear tyres
+            give ``understeer_gradient() * a_y`` at every ``a_y``.
         """
         a = np.asarray(a_y, dtype=float)
+        if self.linear_tyres:
+            # Each axle's slip angle is its share of m a_y over mu c_s F_z: a_y / (mu c_s g).
+            return a / (self.mu * G) * (1.0 / self.c_sf - 1.0 / self.c_sr)
         alphas = []
         for b, c, e, d in ((self.b_f, self.c_f, self.e_f, self.d_f), (self.b_r, self.c_r, self.e_r, self.d_r)):
             y = np.minimum(np.abs(a) / (self.mu * d * G), 0.99)
@@ -270,8 +321,13 @@ class VehicleParams:
 
         Returns
         -------
-        Same shape as ``v``: ``accel_max * max(1 - v / accel_zero_speed, 0)``.
+        Same shape as ``v``: ``accel_max * max(1 - v / accel_zero_speed, 0)``,
+        or ``accel_max * min(1, accel_switch_speed / v)`` when
+        ``accel_switch_speed`` is positive.
         """
+        if self.accel_switch_speed > 0.0:
+            speed = np.maximum(np.asarray(v, dtype=float), self.accel_switch_speed)
+            return self.accel_max * self.accel_switch_speed / speed
         return self.accel_max * np.maximum(1.0 - np.asarray(v) / self.accel_zero_speed, 0.0)
 
     def with_overrides(self, **values: Any) -> VehicleParams:
@@ -282,6 +338,27 @@ class VehicleParams:
     def f1tenth(cls) -> VehicleParams:
         """The default F1TENTH preset."""
         return cls()
+
+    @classmethod
+    def f1tenth_gym(cls) -> VehicleParams:
+        """The F1TENTH gym's default car (f1tenth_gym v1.0.0, ``F110Env.default_config``).
+
+        Its numbers: m 3.74 kg, l_f 0.15875 m, l_r 0.17145 m, I_z 0.04712
+        kg m^2, h_cg 0.074 m, mu 1.0489, linear tyres of C_Sf 4.718 / C_Sr
+        5.4562 per unit load [1/rad], steering +-0.4189 rad at 3.2 rad/s
+        (a pure rate limit: no servo lag), a_max 9.51 m/s^2 (drive and
+        brake) above v_switch 7.319 m/s falling as 1/v, v_max 20 m/s, the
+        gym's speed controller (gain 10 a_max / v_max accelerating, 10 a_max
+        / 5 braking, hence 0.210 s and 0.0526 s), no drag, body 0.58 x 0.31 m.
+        """
+        return cls(
+            mass=3.74, l_f=0.15875, l_r=0.17145, inertia_z=0.04712, h_cg=0.074,
+            length=0.58, width=0.31, mu=1.0489, steer_max=0.4189, steer_rate_max=3.2,
+            steer_time_constant=0.0, accel_max=9.51, accel_switch_speed=7.319,
+            brake_max=9.51, drag=0.0, v_max=20.0,
+            speed_time_constant=20.0 / (10.0 * 9.51), brake_time_constant=5.0 / (10.0 * 9.51),
+            tyre_model="linear", c_sf=4.718, c_sr=5.4562,
+        )
 
     @staticmethod
     def preset_names() -> tuple[str, ...]:
@@ -295,7 +372,7 @@ class VehicleParams:
         Parameters
         ----------
         name
-            One of :meth:`preset_names` (``"f1tenth"``).
+            One of :meth:`preset_names` (``"f1tenth"``, ``"f1tenth_gym"``).
 
         Raises
         ------
@@ -304,6 +381,8 @@ class VehicleParams:
         """
         if name == "f1tenth":
             return cls.f1tenth()
+        if name == "f1tenth_gym":
+            return cls.f1tenth_gym()
         raise ConfigError(
             f"unknown vehicle preset {show(name)} (available: {', '.join(PRESET_NAMES)})"
         )
@@ -337,7 +416,8 @@ class VehicleParams:
         path
             YAML file holding a mapping of field name to value (SI units).
         preset
-            Name of the preset the file overrides.
+            Name of the preset the file overrides; a ``preset:`` key in the
+            file takes precedence.
 
         Raises
         ------
@@ -346,6 +426,14 @@ class VehicleParams:
             out-of-range values, naming the file and key.
         """
         data = read_yaml(path)
+        if isinstance(data, dict) and "preset" in data:
+            data = dict(data)
+            named = data.pop("preset")
+            if not isinstance(named, str) or named not in PRESET_NAMES:
+                raise ConfigError(
+                    f"{path}: preset: unknown vehicle preset {show(named)} (available: {', '.join(PRESET_NAMES)})"
+                )
+            preset = named
         return cls.from_dict(data, str(path), base=cls.preset(preset))
 
     @classmethod
@@ -357,8 +445,11 @@ class VehicleParams:
         return cls.from_yaml(name_or_path)
 
 
-PRESET_NAMES: tuple[str, ...] = ("f1tenth",)
+PRESET_NAMES: tuple[str, ...] = ("f1tenth", "f1tenth_gym")
 """Names of the built-in vehicle presets."""
+
+TYRE_MODELS: tuple[str, ...] = ("pacejka", "linear")
+"""Values of :attr:`VehicleParams.tyre_model`."""
 
 
 def kinematic_rhs_casadi(wheelbase: float) -> ca.Function:

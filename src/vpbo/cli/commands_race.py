@@ -10,7 +10,13 @@ from typing import Any
 import click
 
 from vpbo._format import fmt
-from vpbo.cli.options import planner_variant_options, setup_additions, smooth_option
+from vpbo.cli.options import (
+    planner_variant_options,
+    race_limit_options,
+    setup_additions,
+    smooth_option,
+    vehicle_option,
+)
 from vpbo.cli.progress import Progress, quiet_option
 from vpbo.control import PLANNER_NAMES
 
@@ -46,6 +52,8 @@ def _percent(share: float) -> str:
 @click.option("--as-printed", is_flag=True,
               help="The paper's eq. (6) exactly as printed: no friction limit and none of the planner's "
                    "additions (chassis bounds, pose prediction, steering correction).")
+@vehicle_option
+@race_limit_options
 @smooth_option
 @planner_variant_options
 @click.option("--no-compile", is_flag=True, help="Use the uncompiled CasADi functions.")
@@ -53,7 +61,8 @@ def _percent(share: float) -> str:
               help="Also write --out/report.html: the Table II row, the lap table and the figures in one page.")
 @quiet_option
 def race(params_path: str | None, track_name: str, planner: str | None, laps: int, out_dir: str,
-         plot: bool, no_friction_limit: bool, as_printed: bool, smooth: float | None, previous_planner: bool,
+         plot: bool, no_friction_limit: bool, as_printed: bool, vehicle_spec: str, lap_timeout: float | None,
+         margin: float | None, smooth: float | None, previous_planner: bool,
          with_additions: tuple[str, ...], without: tuple[str, ...], latency: float | None, no_compile: bool,
          report: bool, quiet: bool) -> None:
     """Race a planner for LAPS laps on the dynamic simulator.
@@ -68,9 +77,11 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     from vpbo.race import SetupOptions, make_controller, make_setup, run_race
     from vpbo.sim import SimConfig
     from vpbo.track import load_track
+    from vpbo.vehicle import VehicleParams
 
     progress = Progress(quiet)
     check_output_directory(out_dir)
+    vehicle = VehicleParams.load(vehicle_spec)
     params = ParamsFile.load(params_path) if params_path else None
     name = planner or (params.planner if params else "vpmpcc")
     if params is not None and name != "vtapp" and params.planner != name:
@@ -81,14 +92,16 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
                       "of the track and plant they were tuned on (tune on this track with `vpbo tune`)")
     options = SetupOptions(friction_aware=not no_friction_limit, as_printed=as_printed,
                            additions=setup_additions(previous_planner, with_additions, without),
-                           latency=latency or 0.0)
+                           latency=latency or 0.0,
+                           **({} if margin is None else {"raceline_margin": margin}))
     with progress.step(f"set-up: reference line and vehicle limits of {track.name}"):
-        setup = make_setup(track, name, options=options)
+        setup = make_setup(track, name, vehicle, options=options)
+    race_config = setup.race_config(laps, lap_timeout)
     theta = None
     source = "-"
     if name != "vtapp":
         builtin = track.name if track.source == f"builtin:{track.name}" else None
-        chosen = params or default_params(name, builtin)
+        chosen = params or default_params(name, builtin, vehicle)
         theta = chosen.theta
         source = str(params_path) if params is not None else f"shipped ({chosen.track or 'generic'})"
     with progress.step(f"planner: {name}"):
@@ -102,7 +115,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
         bar.set_postfix_str(f"last {getattr(lap, 'lap_time', float('nan')):.2f} s")
 
     log = run_race(controller, setup.make_simulator(SimConfig(latency=options.latency)), track, setup.reference,
-                   setup.race_config(laps), on_lap=on_lap)
+                   race_config, on_lap=on_lap)
     bar.close()
     context = race_context(setup, track_name, source, theta, laps)
     summary_path, log_path = log.write(out, context)
@@ -154,6 +167,7 @@ def race_context(setup: Any, track_spec: str, source: str, theta: Any, laps: int
         "planner_label": "vtapp" if setup.planner == "vtapp" else setup.planner_label,
         "options": dataclasses.asdict(setup.options),
         "params": source, "theta": None if theta is None else theta.to_dict(), "laps_requested": laps,
+        "vehicle": dataclasses.asdict(setup.vehicle),
         "limits": {"lap_time": lim.lap_time, "length": lim.length, "mean_vp": lim.length / lim.lap_time,
                    "max_speed": lim.max_speed},
         "versions": package_versions(),

@@ -14,7 +14,7 @@ import click
 from click.core import ParameterSource
 
 from vpbo._format import fmt
-from vpbo.cli.options import planner_variant_options, setup_additions, smooth_option
+from vpbo.cli.options import planner_variant_options, race_limit_options, setup_additions, smooth_option
 from vpbo.cli.progress import Progress, quiet_option
 from vpbo.control import OCP_PLANNERS
 from vpbo.errors import LogError
@@ -120,13 +120,18 @@ def _print_validation(result: Any, path: Path) -> None:
                    "that completes them all as best.json (0: keep the lowest J unchecked).")
 @click.option("--validate-top", type=click.IntRange(1, None), default=30, show_default=True,
               help="Largest number of best evaluations raced by the validation.")
+@click.option("--vehicle", "vehicle_spec", default=None,
+              help="Vehicle preset name, or a YAML file of overrides on the F1TENTH preset (default: the "
+                   "config's vehicle, else the resumed run's, else f1tenth; recorded in settings.json).")
+@race_limit_options
 @smooth_option
 @planner_variant_options
 @quiet_option
 def tune(track: str, iterations: int, objective: str | None, planner: str | None, workers: int | None,
          scheduler: str | None, seed: int | None, out_dir: str | None, resume: bool, config_path: str | None,
          initial: int | None, no_friction_limit: bool, as_printed: bool, validate_laps: int,
-         validate_top: int, smooth: float | None, previous_planner: bool, with_additions: tuple[str, ...],
+         validate_top: int, vehicle_spec: str | None, lap_timeout: float | None, margin: float | None,
+         smooth: float | None, previous_planner: bool, with_additions: tuple[str, ...],
          without: tuple[str, ...], latency: float | None, quiet: bool) -> None:
     """Tune the planner's θ on TRACK (a built-in name or a track file).
 
@@ -147,8 +152,10 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     from vpbo.tuning.robust import VALIDATION_NAME
     from vpbo.tuning.run import run_tuning
     from vpbo.tuning.settings import TuningSettings
+    from vpbo.vehicle import VehicleParams
 
     progress = Progress(quiet)
+    vehicle = VehicleParams.load(vehicle_spec) if vehicle_spec is not None else None
     trk = load_track(track, smooth=smooth)
     from_config = TuningSettings.from_yaml(config_path) if config_path else None
     kind = objective or (from_config.objective_kind if from_config else "ofr")
@@ -174,6 +181,12 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
         settings = dataclasses.replace(
             settings, setup=dataclasses.replace(settings.setup, latency=latency),
             simulator=dataclasses.replace(settings.simulator, latency=latency))
+    if vehicle is not None:
+        settings = dataclasses.replace(settings, vehicle=vehicle)
+    if lap_timeout is not None:
+        settings = dataclasses.replace(settings, race=dataclasses.replace(settings.race, lap_timeout=lap_timeout))
+    if margin is not None:
+        settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, raceline_margin=margin))
     stored_planner = stored.get("planner") if stored else None
     name = planner or (stored_planner if stored_planner in OCP_PLANNERS else "vpmpcc")
     again = continue_command(click.get_current_context(), out)
@@ -235,7 +248,7 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     previous = signal.signal(signal.SIGTERM, terminated)
     try:
         with progress.step(f"set-up: reference line and vehicle limits of {trk.name}"):
-            setup = make_setup(trk, name, options=settings.setup)
+            setup = make_setup(trk, name, settings.vehicle, options=settings.setup)
         if scheduler is not None:
             with progress.step(f"connecting to the Dask scheduler at {scheduler}"):
                 client, executor, threads = dask_executor(scheduler)

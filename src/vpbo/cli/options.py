@@ -35,6 +35,19 @@ friction_scale_option = click.option(
 """``--friction-scale``: the grip fraction of a raceline's velocity profile (parameter ``friction_scale``)."""
 
 
+def race_limit_options(func: Any) -> Any:
+    """``--lap-timeout SECONDS`` and ``--margin METRES`` (parameters ``lap_timeout`` and ``margin``)."""
+    func = click.option(
+        "--margin", type=click.FloatRange(0.0, 5.0, max_open=True), default=None, metavar="METRES",
+        help="Clearance the reference line keeps from the boundaries beyond half the car width [m] "
+             "(default 0.3; lower it for narrow tracks).",
+    )(func)
+    return click.option(
+        "--lap-timeout", type=click.FloatRange(0.0, None, min_open=True), default=None, metavar="SECONDS",
+        help="Longest allowed lap [s] (default: 3 times the vehicle-limits lap time of the track and car).",
+    )(func)
+
+
 smooth_option = click.option(
     "--smooth",
     type=click.FloatRange(0.0, None, min_open=True),

@@ -28,6 +28,7 @@ from typing import Any
 from vpbo._config import atomic_write_text, parse_json, read_text
 from vpbo.control import OCP_PLANNERS
 from vpbo.errors import ParamsError, show
+from vpbo.vehicle import VehicleParams
 
 THETA_NAMES: tuple[str, ...] = (
     "N_p", "q_v", "gamma", "q_con", "q_lag", "q_dv", "q_ddelta", "q_dvp", "xi",
@@ -225,7 +226,7 @@ class ParamsFile:
         return cls.from_dict(data, str(p))
 
 
-def default_params(planner: str, track: str | None = None) -> ParamsFile:
+def default_params(planner: str, track: str | None = None, vehicle: VehicleParams | None = None) -> ParamsFile:
     """The shipped parameters of ``planner``.
 
     Parameters
@@ -236,6 +237,11 @@ def default_params(planner: str, track: str | None = None) -> ParamsFile:
         Name of a built-in track, or ``None``. When vpbo ships parameters
         tuned on that track (:func:`tuned_tracks`), those are returned;
         otherwise the generic default, which races every built-in track.
+    vehicle
+        The car (default: the default car). For a car that equals a preset
+        with parameters of its own (``data/tuned/<preset>/``), those are
+        returned: ``<track>_<planner>.json`` for the track, else
+        ``default_<planner>.json``; any other car gets the parameters above.
 
     Returns
     -------
@@ -245,11 +251,25 @@ def default_params(planner: str, track: str | None = None) -> ParamsFile:
     if planner not in PLANNERS:
         raise ParamsError(f"planner must be one of {', '.join(PLANNERS)}, got {show(planner)}")
     data = resources.files("vpbo") / "data"
+    preset = _preset_of(vehicle)
+    if preset is not None and preset != "f1tenth":
+        own = data / "tuned" / preset
+        for name in ((f"{track}_{planner}.json",) if track is not None else ()) + (f"default_{planner}.json",):
+            ref = own / name
+            if ref.is_file():
+                return ParamsFile.from_dict(json.loads(ref.read_text(encoding="utf-8")), f"tuned/{preset}/{name}")
     if track is not None and track in tuned_tracks(planner):
         ref = data / "tuned" / f"{track}_{planner}.json"
         return ParamsFile.from_dict(json.loads(ref.read_text(encoding="utf-8")), f"tuned/{track}_{planner}.json")
     ref = data / f"default_{planner}.json"
     return ParamsFile.from_dict(json.loads(ref.read_text(encoding="utf-8")), f"default_{planner}.json")
+
+
+def _preset_of(vehicle: VehicleParams | None) -> str | None:
+    """The name of the preset ``vehicle`` equals, ``"f1tenth"`` for ``None``, else ``None``."""
+    if vehicle is None:
+        return "f1tenth"
+    return next((n for n in VehicleParams.preset_names() if VehicleParams.preset(n) == vehicle), None)
 
 
 def tuned_tracks(planner: str) -> tuple[str, ...]:

@@ -22,7 +22,7 @@ from vpbo.track import Track
 from vpbo.vehicle import VehicleParams
 
 TIMEOUT_FACTOR: float = 3.0
-"""A lap times out after this many limits lap times (at least :attr:`RaceConfig.lap_timeout`) [-]."""
+"""By default a lap times out after this many vehicle-limits lap times [-]."""
 
 
 @dataclass(frozen=True)
@@ -169,10 +169,21 @@ class RaceSetup:
         controller = make_controller(self, theta)
         return run_race(controller, self.make_simulator(sim), self.track, self.reference, self.race_config(laps))
 
-    def race_config(self, laps: int) -> RaceConfig:
-        """:class:`~vpbo.race.RaceConfig` for ``laps`` laps on this track: the defaults, with a lap
-        timeout of :data:`TIMEOUT_FACTOR` times the limits lap time when that exceeds the default 60 s."""
-        return RaceConfig(laps=laps, lap_timeout=max(RaceConfig.lap_timeout, TIMEOUT_FACTOR * self.limits.lap_time))
+    def race_config(self, laps: int, lap_timeout: float | None = None) -> RaceConfig:
+        """:class:`~vpbo.race.RaceConfig` for ``laps`` laps on this track.
+
+        Parameters
+        ----------
+        laps
+            Laps to race [-].
+        lap_timeout
+            Longest allowed lap [s]; ``None``: :data:`TIMEOUT_FACTOR` times the vehicle-limits
+            lap time of this track and car.
+        """
+        timeout = TIMEOUT_FACTOR * self.limits.lap_time if lap_timeout is None else lap_timeout
+        if not (timeout > 0.0 and timeout < float("inf")):
+            raise ConfigError(f"lap timeout must be positive and finite, got {timeout!r}")
+        return RaceConfig(laps=laps, lap_timeout=timeout)
 
     def __repr__(self) -> str:
         ref, lim = self.reference, self.limits

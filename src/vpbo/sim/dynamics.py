@@ -31,7 +31,13 @@ velocity [m/s], yaw rate [rad/s] and the actual steering angle [rad].
   atan(B a))))`` per axle with slip angles ``a_f = delta - atan2(vy + l_f r,
   vx)`` and ``a_r = -atan2(vy - l_r r, vx)``. The factor ``sqrt(1 - k^2)``
   keeps every axle inside its friction ellipse,
-  ``sqrt(F_x^2 + F_y^2) <= mu d F_z``.
+  ``sqrt(F_x^2 + F_y^2) <= mu d F_z``. With ``tyre_model = "linear"`` (the
+  F1TENTH gym's tyres) ``F_y = mu c_s F_z a`` instead, unsaturated and
+  without the ellipse, ``d = 1``; the normal loads shift under
+  acceleration as in the gym (``F_zf = m (g l_r - a h) / L``).
+* Drive limit: :meth:`~vpbo.vehicle.VehicleParams.drive_accel_limit`
+  (linear fall-off, or the gym's ``a_max v_switch / v``); the speed servo
+  brakes with ``brake_time_constant`` when it is set.
 * Body: ``m (vx' - vy r) = F_xr + F_xf cos(delta) - F_yf sin(delta) - drag
   vx |vx|``, ``m (vy' + vx r) = F_yr + F_xf sin(delta) + F_yf cos(delta)``,
   ``I_z r' = l_f (F_yf cos(delta) + F_xf sin(delta)) - l_r F_yr``, the front
@@ -78,8 +84,8 @@ def scaled_vehicle(vehicle: VehicleParams, config: SimConfig) -> VehicleParams:
     """The vehicle the plant simulates, after the model-mismatch factors.
 
     ``mu`` is scaled by ``mu_scale``, ``mass`` by ``mass_scale``,
-    ``inertia_z`` by ``inertia_scale`` and ``b_f``, ``b_r`` by
-    ``stiffness_scale``. A heavier car keeps the nominal motor, brake and
+    ``inertia_z`` by ``inertia_scale`` and ``b_f``, ``b_r`` (``c_sf``,
+    ``c_sr`` of linear tyres) by ``stiffness_scale``. A heavier car keeps the nominal motor, brake and
     speed-servo forces: ``accel_max`` and ``brake_max`` are divided and
     ``speed_time_constant`` multiplied by ``mass_scale``.
     """
@@ -91,9 +97,12 @@ def scaled_vehicle(vehicle: VehicleParams, config: SimConfig) -> VehicleParams:
         inertia_z=vehicle.inertia_z * config.inertia_scale,
         b_f=vehicle.b_f * config.stiffness_scale,
         b_r=vehicle.b_r * config.stiffness_scale,
+        c_sf=vehicle.c_sf * config.stiffness_scale,
+        c_sr=vehicle.c_sr * config.stiffness_scale,
         accel_max=vehicle.accel_max / ms,
         brake_max=vehicle.brake_max / ms,
         speed_time_constant=vehicle.speed_time_constant * ms,
+        brake_time_constant=vehicle.brake_time_constant * ms,
     )
 
 
@@ -121,8 +130,12 @@ def build_rhs(
     fzf0 = m * G * lr / wb
     fzr0 = m * G * lf / wb
     lt = m * vp.h_cg / wb if load_transfer else 0.0
-    muf = vp.mu * vp.d_f
-    mur = vp.mu * vp.d_r
+    d_f, d_r = vp.grip_factors
+    muf = vp.mu * d_f
+    mur = vp.mu * d_r
+    linear = vp.linear_tyres
+    csf = vp.mu * vp.c_sf
+    csr = vp.mu * vp.c_sr
     inv_gf = 1.0 / (muf * G)
     inv_gr = 1.0 / (mur * G)
     bf, cf, ef = vp.b_f, vp.c_f, vp.e_f
@@ -131,8 +144,11 @@ def build_rhs(
     inv_tau_s = 1.0 / tau_s if tau_s > 0.0 else 1e12
     rate = vp.steer_rate_max
     inv_tau_v = 1.0 / vp.speed_time_constant
+    inv_tau_b = 1.0 / vp.brake_tau
     a0 = vp.accel_max
     a0_v0 = vp.accel_max / vp.accel_zero_speed
+    v_switch = vp.accel_switch_speed
+    a0_vs = vp.accel_max * v_switch
     brake = vp.brake_max
     kd = vp.drag * inv_m
     lo2, hi2 = blend_low * blend_low, blend_high * blend_high
@@ -147,8 +163,11 @@ def build_rhs(
             dd = rate
         elif dd < -rate:
             dd = -rate
-        a = (vc - vx) * inv_tau_v
-        lim = a0 - a0_v0 * vx
+        a = (vc - vx) * (inv_tau_v if vc >= vx else inv_tau_b)
+        if v_switch > 0.0:
+            lim = a0_vs / vx if vx > v_switch else a0
+        else:
+            lim = a0 - a0_v0 * vx
         if lim > a0:
             lim = a0
         elif lim < 0.0:
@@ -190,10 +209,14 @@ def build_rhs(
             u = (sqrt(sp2) - blend_low) * inv_band
             w = u * u * (3.0 - 2.0 * u)
         if w != 0.0:
-            z = bf * (delta - atan2(vy + lf * r, vx))
-            fyf = muf * fzf * sqrt(1.0 - kf * kf) * sin(cf * atan(z - ef * (z - atan(z))))
-            z = -br * atan2(vy - lr * r, vx)
-            fyr = mur * fzr * sqrt(1.0 - kr * kr) * sin(cr * atan(z - er * (z - atan(z))))
+            if linear:
+                fyf = csf * fzf * (delta - atan2(vy + lf * r, vx))
+                fyr = -csr * fzr * atan2(vy - lr * r, vx)
+            else:
+                z = bf * (delta - atan2(vy + lf * r, vx))
+                fyf = muf * fzf * sqrt(1.0 - kf * kf) * sin(cf * atan(z - ef * (z - atan(z))))
+                z = -br * atan2(vy - lr * r, vx)
+                fyr = mur * fzr * sqrt(1.0 - kr * kr) * sin(cr * atan(z - er * (z - atan(z))))
             cd = cos(delta)
             sd = sin(delta)
             ffx = fxf * cd - fyf * sd
@@ -230,15 +253,20 @@ def stable_substep(vp: VehicleParams, config: SimConfig) -> float:
     """
     wb = vp.wheelbase
     fzf0, fzr0 = vp.axle_loads()
-    muf, mur = vp.mu * vp.d_f, vp.mu * vp.d_r
+    d_f, d_r = vp.grip_factors
+    muf, mur = vp.mu * d_f, vp.mu * d_r
     lt = vp.mass * vp.h_cg / wb if config.load_transfer else 0.0
     lam = 0.0
     for a in np.linspace(-vp.brake_max, vp.accel_max, 161):
         kf = min(max(a / (muf * G), -1.0), 1.0)
         kr = min(max(a / (mur * G), -1.0), 1.0)
         dz = lt * (kf * muf * fzf0 + kr * mur * fzr0) / vp.mass
-        c_f = vp.b_f * vp.c_f * muf * max(fzf0 - dz, 0.0) * math.sqrt(1.0 - kf * kf)
-        c_r = vp.b_r * vp.c_r * mur * max(fzr0 + dz, 0.0) * math.sqrt(1.0 - kr * kr)
+        if vp.linear_tyres:
+            c_f = vp.mu * vp.c_sf * max(fzf0 - dz, 0.0)
+            c_r = vp.mu * vp.c_sr * max(fzr0 + dz, 0.0)
+        else:
+            c_f = vp.b_f * vp.c_f * muf * max(fzf0 - dz, 0.0) * math.sqrt(1.0 - kf * kf)
+            c_r = vp.b_r * vp.c_r * mur * max(fzr0 + dz, 0.0) * math.sqrt(1.0 - kr * kr)
         off = vp.l_f * c_f - vp.l_r * c_r
         mat = np.array(
             [

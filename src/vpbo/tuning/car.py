@@ -115,7 +115,7 @@ class CarRun:
         except (KeyError, TypeError):
             raise LogError(f"{self.out_dir}: {CAR_NAME} or {SETTINGS_NAME} lacks a field") from None
         track = load_track(self.track_spec, smooth=self.smooth)
-        self.setup = make_setup(track, self.planner, options=self.settings.setup)
+        self.setup = make_setup(track, self.planner, self.settings.vehicle, options=self.settings.setup)
         self.problem = TuningProblem.from_settings(self.setup, self.settings)
 
     @classmethod
@@ -152,7 +152,7 @@ class CarRun:
         if (out / LOG_NAME).exists() or (out / CAR_NAME).exists():
             raise LogError(f"{out}: holds a run already; ask without --track, --config, --planner or --seed")
         spec = str(Path(track).resolve()) if Path(track).is_file() else track
-        setup = make_setup(load_track(spec, smooth=smooth), planner, options=settings.setup)
+        setup = make_setup(load_track(spec, smooth=smooth), planner, settings.vehicle, options=settings.setup)
         with TuningStudy(setup, settings, out):
             pass
         atomic_write_text(out / CAR_NAME, json.dumps({"track": spec, "smooth": smooth}, indent=2) + "\n")

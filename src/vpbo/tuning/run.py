@@ -129,7 +129,7 @@ def run_tuning(
         setup = setup_or_track
     else:
         track = setup_or_track if isinstance(setup_or_track, Track) else load_track(setup_or_track)
-        setup = make_setup(track, planner, options=settings.setup)
+        setup = make_setup(track, planner, settings.vehicle, options=settings.setup)
     with TuningStudy(setup, settings, out_dir, resume=resume, on_warning=on_warning) as study:
         held = study.validated_best
         if on_start is not None:

@@ -2,7 +2,8 @@
 
 :class:`TuningSettings` holds the sections ``objective``, ``optimizer``,
 ``space`` (:class:`SpaceSettings`), ``laps`` (:class:`LapSettings`), ``race``
-(:class:`RaceSettings`), ``simulator``, ``plants``, ``tracks`` and ``setup``. Every
+(:class:`RaceSettings`), ``simulator``, ``plants``, ``tracks``, ``setup`` and
+``vehicle``. Every
 ``from_dict`` is strict: an unknown key or an invalid value is a
 :class:`~vpbo.errors.ConfigError` naming the source (file) and the key.
 """
@@ -24,6 +25,7 @@ from vpbo.planner.theta import HORIZON_RANGE
 from vpbo.race import RaceConfig, SetupOptions
 from vpbo.sim import SimConfig
 from vpbo.tuning.problem import paper_space
+from vpbo.vehicle import VehicleParams
 
 __all__ = ["FAIL_FACTOR", "LapSettings", "RaceSettings", "SpaceSettings", "TuningSettings"]
 
@@ -320,6 +322,11 @@ class TuningSettings:
         The standard set-up's choices (reference-line margin, RVP friction,
         the planner's friction-aware limit, ...), see
         :class:`~vpbo.race.scenario.SetupOptions`; a study's set-up must have them.
+    vehicle
+        The car of the plant and of the planner's settings (a preset name, a
+        vehicle file, or a mapping of overrides with an optional ``preset``
+        key in the YAML); recorded in ``settings.json`` when it is not the
+        default car, so that a resume with another car is refused.
     start_from_default
         Evaluate the shipped default θ of the planner first (snapped onto the
         space), before the initial design.
@@ -338,8 +345,11 @@ class TuningSettings:
     setup: SetupOptions = field(default_factory=SetupOptions)
     start_from_default: bool = False
     compile: bool = True
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.vehicle, VehicleParams):
+            raise ConfigError("vehicle: expected vehicle parameters")
         items = dict(self.objective)
         unknown = sorted(set(items) - set(_OBJECTIVE_FIELDS))
         if unknown:
@@ -409,13 +419,15 @@ class TuningSettings:
             "setup": asdict(self.setup),
             "start_from_default": self.start_from_default,
             "compile": self.compile,
+            **({"vehicle": asdict(self.vehicle)} if self.vehicle != VehicleParams() else {}),
         })
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "settings") -> TuningSettings:
         """Strictly build settings from a mapping with the sections ``objective``,
         ``optimizer``, ``space``, ``laps``, ``race``, ``simulator``, ``plants``, ``setup`` and the keys
-        ``start_from_default`` and ``compile``.
+        ``start_from_default``, ``compile`` and ``vehicle`` (a preset name or vehicle file, or a mapping
+        of overrides on the ``preset`` it names, default ``f1tenth``).
 
         Raises
         ------
@@ -427,7 +439,7 @@ class TuningSettings:
         if not isinstance(data, Mapping):
             raise ConfigError(f"{source}: expected a mapping of settings sections")
         allowed = ("compile", "laps", "objective", "optimizer", "plants", "race", "setup", "simulator", "space",
-                   "start_from_default", "tracks")
+                   "start_from_default", "tracks", "vehicle")
         unknown = sorted(set(map(str, data)) - set(allowed))
         if unknown:
             raise ConfigError(f"{source}: unknown key {show(unknown[0])} (allowed: {', '.join(allowed)})")
@@ -455,6 +467,8 @@ class TuningSettings:
                 raise ConfigError(f"{source}: plants: expected a list of simulator settings")
             kwargs["plants"] = tuple(SimConfig.from_dict(p, f"{source}: plants[{i}]")
                                      for i, p in enumerate(data["plants"]))
+        if data.get("vehicle") is not None:
+            kwargs["vehicle"] = _vehicle(data["vehicle"], f"{source}: vehicle")
         for key in ("start_from_default", "compile"):
             if key in data:
                 if not isinstance(data[key], bool):
@@ -469,6 +483,23 @@ class TuningSettings:
     def from_yaml(cls, path: str | os.PathLike[str]) -> TuningSettings:
         """Read settings from a YAML file (strict; errors name the file and key)."""
         return cls.from_dict(read_yaml(path), str(path))
+
+
+def _vehicle(data: Any, source: str) -> VehicleParams:
+    """The ``vehicle`` key: a preset name or vehicle file, or a mapping of overrides on its ``preset``."""
+    if isinstance(data, str):
+        try:
+            return VehicleParams.load(data)
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: {exc}") from None
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{source}: expected a preset name, a vehicle file or a mapping of vehicle parameters")
+    values = dict(data)
+    preset = values.pop("preset", "f1tenth")
+    if not isinstance(preset, str) or preset not in VehicleParams.preset_names():
+        raise ConfigError(f"{source}: preset: unknown vehicle preset {show(preset)} "
+                          f"(available: {', '.join(VehicleParams.preset_names())})")
+    return VehicleParams.from_dict(values, source, base=VehicleParams.preset(preset))
 
 
 def _from_mapping_wrapped(cls: type[Any], data: Any, source: str) -> Any:

@@ -195,6 +195,11 @@ class TuningStudy:
                 f"({setup.options} against {settings.setup}); build it with "
                 "make_setup(track, planner, options=settings.setup)"
             )
+        if setup.vehicle != settings.vehicle:
+            raise ConfigError(
+                "the set-up was built for another car than the settings' vehicle; build it with "
+                "make_setup(track, planner, settings.vehicle, options=settings.setup)"
+            )
         self.setup = setup
         self.problem = TuningProblem.from_settings(setup, settings)
         self.settings = settings

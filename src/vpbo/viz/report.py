@@ -129,6 +129,7 @@ def _rebuild(ctx: Mapping[str, Any]) -> tuple[Track | None, Raceline | None, Rac
     """The track, reference line and limits line of a recorded race, when they can be rebuilt."""
     from vpbo.race import SetupOptions, make_setup
     from vpbo.track import load_track
+    from vpbo.vehicle import VehicleParams
 
     source = str(ctx.get("track_source") or "")
     spec = source[len("builtin:"):] if source.startswith("builtin:") else source
@@ -139,7 +140,8 @@ def _rebuild(ctx: Mapping[str, Any]) -> tuple[Track | None, Raceline | None, Rac
         options = dict(ctx.get("options") or {})
         if isinstance(options.get("additions"), list):
             options["additions"] = tuple(options["additions"])
-        setup = make_setup(track, str(ctx.get("planner", "vpmpcc")), options=SetupOptions(**options))
+        vehicle = VehicleParams.from_dict(ctx["vehicle"], "vehicle") if isinstance(ctx.get("vehicle"), dict) else None
+        setup = make_setup(track, str(ctx.get("planner", "vpmpcc")), vehicle, options=SetupOptions(**options))
     except (VpboError, TypeError, ValueError):
         return None, None, None
     return track, setup.reference, setup.limits
