@@ -1,4 +1,4 @@
-"""``--vehicle``, ``--lap-timeout`` and ``--margin`` on ``vpbo race`` and ``vpbo tune``; the tuning config's ``vehicle``."""
+"""`--vehicle`, `--lap-timeout`, `--margin` on `vpbo race` and `vpbo tune`; the tuning config's `vehicle` key."""
 
 from __future__ import annotations
 

@@ -123,6 +123,15 @@ def generate(seed: int, out: Path | None, width: float, force: bool) -> None:
     show_default=True,
     help="Occupied border of the map around the track boundaries [m].",
 )
+@click.option(
+    "--format",
+    "layout",
+    type=click.Choice(["f1tenth_racetracks", "f1tenth_gym"]),
+    default="f1tenth_racetracks",
+    show_default=True,
+    help="f1tenth_racetracks: the files in DIRECTORY; f1tenth_gym: in DIRECTORY/<name>/, the map yaml "
+         "without 'mode' (DIRECTORY is the gym's maps folder).",
+)
 @psi_option
 @friction_scale_option
 @vehicle_option
@@ -132,6 +141,7 @@ def export(
     directory: Path,
     resolution: float,
     margin: float,
+    layout: str,
     psi_zero: str,
     friction_scale: float,
     vehicle_spec: str,
@@ -143,14 +153,17 @@ def export(
     map (free 254 on the track, occupied 0 elsewhere); <name>_centerline.csv
     (x,y,w_right,w_left) and <name>_raceline.csv (s;x;y;psi;kappa;vx;ax, the
     minimum-curvature line and its velocity profile) complete the
-    f1tenth_racetracks layout. DIRECTORY is created if missing.
+    f1tenth_racetracks layout. DIRECTORY is created if missing. With
+    --format f1tenth_gym the files go into DIRECTORY/<name>/ and the map
+    yaml has no 'mode' key, the layout the F1TENTH gym loads maps from.
     """
     t = load_track(track, smooth=smooth)
     occupancy_grid(t, resolution, margin)
     check_output_directory(directory)
     vehicle = VehicleParams.load(vehicle_spec)
     line = compute_raceline(t, vehicle, friction_scale=friction_scale)
-    out = export_track(t, line, directory, resolution, margin, psi_zero=psi_zero)
+    out = export_track(t, line, directory, resolution, margin, psi_zero=psi_zero,
+                       layout="f1tenth_gym" if layout == "f1tenth_gym" else "f1tenth_racetracks")
     grid = out.occupancy
     ox, oy, _ = grid.origin
     click.echo(

@@ -6,7 +6,10 @@
     <dir>/<name>_raceline.csv
 
 The occupancy map of :mod:`vpbo.export.rosmap` and the CSV files of
-:mod:`vpbo.export.f1tenth`, written together (:func:`export_track`).
+:mod:`vpbo.export.f1tenth`, written together (:func:`export_track`). The
+F1TENTH gym (``layout="f1tenth_gym"``) finds a map named ``<name>`` only as
+``<maps folder>/<name>/<name>_map.yaml`` and rejects a ``mode`` key in it:
+that layout writes the same four files into ``<dir>/<name>/`` without it.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 from vpbo.errors import show
 from vpbo.export.f1tenth import PsiZero, f1tenth_centerline_text, f1tenth_raceline_text
@@ -68,6 +71,7 @@ def export_track(
     resolution: float = 0.05,
     margin: float = 1.0,
     psi_zero: PsiZero = "east",
+    layout: Literal["f1tenth_racetracks", "f1tenth_gym"] = "f1tenth_racetracks",
 ) -> TrackExport:
     """Write a track folder in the ``f1tenth_racetracks`` layout.
 
@@ -86,6 +90,11 @@ def export_track(
     psi_zero
         Heading convention of the raceline CSV, see
         :func:`f1tenth_raceline_text`.
+    layout
+        ``"f1tenth_racetracks"``: the files in ``directory``, the map YAML
+        with ``mode: trinary`` (ROS ``map_server``). ``"f1tenth_gym"``: the
+        files in ``directory/<name>/`` (``directory`` is the gym's maps
+        folder), the YAML without ``mode``.
 
     Returns
     -------
@@ -107,7 +116,11 @@ def export_track(
     place together.
     """
     stem = _file_stem(track.name)
+    if layout not in ("f1tenth_racetracks", "f1tenth_gym"):
+        raise ExportError(f"unknown export layout {show(layout)} (choose f1tenth_racetracks or f1tenth_gym)")
     folder = check_output_directory(directory)
+    if layout == "f1tenth_gym":
+        folder = check_output_directory(folder / stem)
     grid = occupancy_grid(track, resolution, margin)
     raceline_text = f1tenth_raceline_text(raceline, psi_zero)
     result = TrackExport(
@@ -121,7 +134,7 @@ def export_track(
     write_files(
         [
             (result.map_image, grid.png_bytes()),
-            (result.map_yaml, grid.yaml_text(result.map_image.name).encode("utf-8")),
+            (result.map_yaml, grid.yaml_text(result.map_image.name, mode=layout != "f1tenth_gym").encode("utf-8")),
             (result.centerline_csv, f1tenth_centerline_text(track).encode("utf-8")),
             (result.raceline_csv, raceline_text.encode("utf-8")),
         ]

@@ -188,7 +188,7 @@ class OccupancyMap:
         Image.fromarray(np.ascontiguousarray(self.image)).save(buf, format="PNG")
         return buf.getvalue()
 
-    def yaml_text(self, image: str) -> str:
+    def yaml_text(self, image: str, mode: bool = True) -> str:
         """The ``map_server`` YAML description of the map.
 
         Parameters
@@ -196,11 +196,14 @@ class OccupancyMap:
         image
             Image file name as written in the YAML, relative to the YAML
             file's folder.
+        mode
+            Write ``mode: trinary``; the F1TENTH gym rejects the key
+            (its ``TrackSpec`` has no such field), so its maps go without.
 
         Returns
         -------
         str
-            YAML with ``image``, ``mode`` (trinary), ``resolution`` [m/pixel],
+            YAML with ``image``, ``mode`` (trinary, unless ``mode`` is false), ``resolution`` [m/pixel],
             ``origin`` [m, m, rad], ``negate`` (0), ``occupied_thresh`` and
             ``free_thresh``.
         """
@@ -208,7 +211,7 @@ class OccupancyMap:
         ox, oy, yaw = self.origin
         lines = [
             f"image: {name}",
-            "mode: trinary",
+            *(["mode: trinary"] if mode else []),
             f"resolution: {self.resolution!r}",
             f"origin: [{ox!r}, {oy!r}, {yaw!r}]",
             "negate: 0",
