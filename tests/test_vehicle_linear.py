@@ -24,6 +24,7 @@ def test_preset_holds_the_gyms_default_car() -> None:
     assert (GYM.c_sf, GYM.c_sr, GYM.steer_max, GYM.steer_rate_max) == (4.718, 5.4562, 0.4189, 3.2)
     assert (GYM.accel_max, GYM.brake_max, GYM.v_max, GYM.accel_switch_speed) == (9.51, 9.51, 20.0, 7.319)
     assert GYM.tyre_model == "linear" and GYM.steer_time_constant == 0.0 and GYM.drag == 0.0
+    assert GYM.steer_servo == "bang_bang" and GYM.steer_delay == 0.02  # its servo behind a two-step buffer
     # The gym's speed controller: gain 10 a_max / v_max accelerating, 10 a_max / |v_min| (v_min = -5) braking.
     assert GYM.speed_time_constant == pytest.approx(1.0 / (10 * 9.51 / 20), rel=1e-12)
     assert GYM.brake_tau == pytest.approx(1.0 / (10 * 9.51 / 5), rel=1e-12)
@@ -79,7 +80,7 @@ def test_gym_drive_limit_and_speed_servo() -> None:
 
 def test_steady_state_yaw_rate_of_the_linear_car() -> None:
     """Constant speed and steering: r = v delta / (L + K v^2) (the linear single-track model, e.g. Gillespie)."""
-    sim = Simulator(GYM, None, SimConfig(load_transfer=False))
+    sim = Simulator(GYM.with_overrides(steer_servo="lag", steer_delay=0.0), None, SimConfig(load_transfer=False))
     v, delta = 6.0, 0.05
     sim.reset(0.0, 0.0, 0.0, v)
     for _ in range(80):
@@ -90,15 +91,28 @@ def test_steady_state_yaw_rate_of_the_linear_car() -> None:
     assert abs(r - v * delta / GYM.wheelbase) > 0.1 * r  # distinguishable from the kinematic value
 
 
+def test_gym_steering_servo_and_buffer() -> None:
+    """Two steps (0.02 s) of dead time, then full rate, 3.2 rad/s x 0.01 s = 0.032 rad a step, dithering
+    between the two grid values around the command (the gym's ``pid_steer`` and steering buffer)."""
+    sim = Simulator(GYM, None, SimConfig(dt=0.01))
+    sim.reset(0.0, 0.0, 0.0, 3.0)
+    seen = [sim.step(Command(3.0, 0.1), 0.01).state.delta for _ in range(9)]
+    np.testing.assert_allclose(seen, [0.0, 0.0, 0.032, 0.064, 0.096, 0.128, 0.096, 0.128, 0.096], atol=1e-12)
+    lag = Simulator(VehicleParams(), None, SimConfig(dt=0.01))  # the default car: first-order lag, no dead time
+    lag.reset(0.0, 0.0, 0.0, 3.0)
+    first = lag.step(Command(3.0, 0.1), 0.01).state.delta
+    assert 0.0 < first < 0.032 and first == pytest.approx(0.1 * (1 - math.exp(-0.01 / 0.15)), rel=0.01)
+
+
 def test_planner_settings_come_from_the_gym_car() -> None:
     spec = PlannerSpec.for_vehicle(GYM)
     assert spec.wheelbase == pytest.approx(0.3302) and spec.rear_to_cg == 0.17145
     assert spec.a_y_max == pytest.approx(0.85 * 1.0489 * G)
     assert spec.accel_max == 9.51 and spec.brake_max == 9.51 and spec.steer_rate_max == 3.2
-    assert spec.delay_compensation == pytest.approx(0.0)  # no servo lag, no latency
+    assert spec.delay_compensation == pytest.approx(0.02)  # no servo lag: the steering buffer alone
     assert spec.understeer_gradient == pytest.approx(GYM.understeer_gradient())
     assert spec.slip_gain == pytest.approx(GYM.rear_slip_gain())
-    assert PlannerSpec.for_vehicle(GYM, latency=0.02).delay_compensation == pytest.approx(0.02)
+    assert PlannerSpec.for_vehicle(GYM, latency=0.03).delay_compensation == pytest.approx(0.05)
 
 
 def test_shipped_params_are_chosen_per_vehicle() -> None:

@@ -119,11 +119,13 @@ class VtappParams:
         polynomial ``τ s^3 + s^2 + (2 / T_L) s + 2 / T_L^2``, which the Routh–Hurwitz criterion
         calls stable only for ``T_L > τ``. The look-ahead gain ``k_v`` is the look-ahead time at
         high speed, so ``k_v = τ`` (``steer_time_constant``, never below 0.1 s) keeps the loop
-        stable at every speed, and the pose preview of ``τ`` offsets the lag itself; ``changes``
-        override any gain.
+        stable at every speed, and a pose preview of the servo's delay, ``τ`` plus the steering's dead
+        time ``steer_delay`` (no floor: a car without lag, such as the F1TENTH gym's, previews only
+        its dead time), offsets the delay itself; the dead time counts towards ``k_v`` too.
+        ``changes`` override any gain.
         """
-        tau = max(vehicle.steer_time_constant, 0.1)
-        return replace(cls(lookahead_gain=tau, pose_preview=tau), **changes)  # type: ignore[arg-type]
+        delay = vehicle.steer_time_constant + vehicle.steer_delay
+        return replace(cls(lookahead_gain=max(delay, 0.1), pose_preview=delay), **changes)  # type: ignore[arg-type]
 
     def lookahead(self, speed: float) -> float:
         """Look-ahead distance ``clip(l0 + k_v v, L_min, L_max)`` [m] at ``speed`` [m/s]."""

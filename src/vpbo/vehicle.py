@@ -112,6 +112,16 @@ class VehicleParams:
         Front / rear cornering stiffness per unit load of the linear tyres
         [1/rad] (the gym's ``C_Sf``, ``C_Sr``): the axle's cornering stiffness
         is ``mu * c_s * F_z`` [N/rad].
+    steer_servo
+        ``"lag"``: the steering follows its command with
+        ``steer_time_constant`` under the rate limit. ``"bang_bang"``: the
+        F1TENTH gym's servo, full rate towards the command over each
+        simulator sub-step (:attr:`vpbo.sim.SimConfig.dt`, 0.01 s like the
+        gym's step) unless within 1e-4 rad of it, so the angle dithers by
+        ``steer_rate_max * dt`` around the command.
+    steer_delay
+        Dead time of the steering command alone [s], on top of the plant's
+        latency (the gym's two-step steering buffer: 0.02 s).
     """
 
     mass: float = 3.7
@@ -144,8 +154,14 @@ class VehicleParams:
     tyre_model: Literal["pacejka", "linear"] = "pacejka"
     c_sf: float = 4.718
     c_sr: float = 5.4562
+    steer_servo: Literal["lag", "bang_bang"] = "lag"
+    steer_delay: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.steer_servo not in ("lag", "bang_bang"):
+            raise ConfigError(
+                f"vehicle parameter steer_servo: must be one of lag, bang_bang, got {show(self.steer_servo)}"
+            )
         if self.tyre_model not in TYRE_MODELS:
             raise ConfigError(
                 f"vehicle parameter tyre_model: must be one of {', '.join(TYRE_MODELS)}, got {show(self.tyre_model)}"
@@ -161,7 +177,8 @@ class VehicleParams:
                 raise ConfigError(
                     f"vehicle parameter {name}: must be positive and finite, got {value}"
                 )
-        for name in ("h_cg", "drag", "steer_time_constant", "brake_time_constant", "accel_switch_speed"):
+        for name in ("h_cg", "drag", "steer_time_constant", "brake_time_constant", "accel_switch_speed",
+                     "steer_delay"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ConfigError(f"vehicle parameter {name}: must be >= 0 and finite, got {value}")
@@ -346,7 +363,8 @@ class VehicleParams:
         Its numbers: m 3.74 kg, l_f 0.15875 m, l_r 0.17145 m, I_z 0.04712
         kg m^2, h_cg 0.074 m, mu 1.0489, linear tyres of C_Sf 4.718 / C_Sr
         5.4562 per unit load [1/rad], steering +-0.4189 rad at 3.2 rad/s
-        (a pure rate limit: no servo lag), a_max 9.51 m/s^2 (drive and
+        (its bang-bang servo behind a two-step, 0.02 s, steering buffer;
+        no first-order lag), a_max 9.51 m/s^2 (drive and
         brake) above v_switch 7.319 m/s falling as 1/v, v_max 20 m/s, the
         gym's speed controller (gain 10 a_max / v_max accelerating, 10 a_max
         / 5 braking, hence 0.210 s and 0.0526 s), no drag, body 0.58 x 0.31 m.
@@ -357,7 +375,7 @@ class VehicleParams:
             steer_time_constant=0.0, accel_max=9.51, accel_switch_speed=7.319,
             brake_max=9.51, drag=0.0, v_max=20.0,
             speed_time_constant=20.0 / (10.0 * 9.51), brake_time_constant=5.0 / (10.0 * 9.51),
-            tyre_model="linear", c_sf=4.718, c_sr=5.4562,
+            tyre_model="linear", c_sf=4.718, c_sr=5.4562, steer_servo="bang_bang", steer_delay=0.02,
         )
 
     @staticmethod

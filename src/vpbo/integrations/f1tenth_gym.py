@@ -195,8 +195,8 @@ def observation_from_gym(features: Mapping[str, Any], t: float, previous_psi: fl
 
 
 def action_from_command(command: Command) -> np.ndarray:
-    """The gym's action for a command: ``[[steering angle [rad], speed [m/s]]]``, shape ``(1, 2)``."""
-    return np.array([[command.delta, command.v]], dtype=float)
+    """The gym's action for a command: ``[[steering angle [rad], speed [m/s]]]``, shape ``(1, 2)``, float32."""
+    return np.array([[command.delta, command.v]], dtype=np.float32)
 
 
 @dataclass(frozen=True)

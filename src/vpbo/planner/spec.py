@@ -283,8 +283,10 @@ class PlannerSpec:
             instead of its linear understeer gradient alone.
         latency
             The plant's actuation delay [s] (command to effect, e.g.
-            :attr:`vpbo.sim.SimConfig.latency`): the pose is predicted over it plus
-            the steering servo's lag before planning.
+            :attr:`vpbo.sim.SimConfig.latency`): with the ``plant_delay`` addition the
+            pose is predicted over it plus the steering servo's lag and the steering's
+            dead time (``steer_time_constant + steer_delay``), without it over the
+            latter alone.
         additions
             The planner's additions of this release to keep, a subset of
             :data:`ADDITIONS` (default: :data:`DEFAULT_ADDITIONS`); ``()`` gives the
@@ -313,8 +315,8 @@ class PlannerSpec:
             load_transfer_rear=vehicle.h_cg / (G * vehicle.l_r),
             load_aware_steering="load_steering" in keep,
             slip_gain_rear=vehicle.rear_slip_gain(),
-            delay_compensation=(latency + vehicle.steer_time_constant if "plant_delay" in keep
-                                else cls.delay_compensation),
+            delay_compensation=(vehicle.steer_time_constant + vehicle.steer_delay
+                                + (latency if "plant_delay" in keep else 0.0)),
             wheelbase=vehicle.wheelbase,
             rear_to_cg=vehicle.l_r,
             car_width=vehicle.width,

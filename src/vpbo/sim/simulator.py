@@ -32,6 +32,9 @@ from vpbo.sim.dynamics import build_rhs, clip_command, scaled_vehicle, stable_su
 from vpbo.track.index import TrackIndex
 from vpbo.vehicle import VehicleParams
 
+BANG_BANG_DEADBAND = 1e-4
+"""A ``bang_bang`` steering servo holds still within this distance of its command [rad] (the gym's)."""
+
 if TYPE_CHECKING:
     from vpbo.track.model import Track
 
@@ -173,6 +176,8 @@ class Simulator:
         self._rhs = rhs
         self._queue: deque[tuple[float, float, float]] = deque()
         self._active = (0.0, 0.0)
+        self._steer_queue: deque[tuple[float, float]] = deque()
+        self._steer_active = 0.0
         self._rng = np.random.default_rng(config.seed)
         self._t = 0.0
         self._x = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -257,6 +262,8 @@ class Simulator:
         self._t = 0.0
         self._queue.clear()
         self._active = clip_command(self._eff, vals[3], 0.0)
+        self._steer_queue.clear()
+        self._steer_active = 0.0
         self._rng = np.random.default_rng(self._config.seed)
         self._travel = 0.0
         self._s_hint = None
@@ -333,6 +340,11 @@ class Simulator:
             queue.clear()
             self._active = cmd
         vc, dc = self._active
+        steer_delay = self._eff.steer_delay
+        steer_queue = self._steer_queue
+        if steer_delay > 0.0:
+            steer_queue.append((t0 + cfg.latency + steer_delay, cmd[1]))
+        bang_bang = self._eff.steer_servo == "bang_bang"
         rhs = self._rhs
         isfinite = math.isfinite
         steer_max = self._eff.steer_max
@@ -346,15 +358,24 @@ class Simulator:
             t = t0 + i * h
             while queue and queue[0][0] <= t + eps:
                 _, vc, dc = queue.popleft()
-            a1, b1, c1, d1, e1, f1, g1 = rhs(psi, vx, vy, r, d, vc, dc)
+            ds = dc
+            if steer_delay > 0.0:
+                while steer_queue and steer_queue[0][0] <= t + eps:
+                    self._steer_active = steer_queue.popleft()[1]
+                ds = self._steer_active
+            if bang_bang:
+                # The gym's servo: full rate towards the command for the whole sub-step.
+                gap = ds - d
+                ds = d if abs(gap) <= BANG_BANG_DEADBAND else d + (1e6 if gap > 0.0 else -1e6)
+            a1, b1, c1, d1, e1, f1, g1 = rhs(psi, vx, vy, r, d, vc, ds)
             a2, b2, c2, d2, e2, f2, g2 = rhs(
-                psi + hh * c1, vx + hh * d1, vy + hh * e1, r + hh * f1, d + hh * g1, vc, dc
+                psi + hh * c1, vx + hh * d1, vy + hh * e1, r + hh * f1, d + hh * g1, vc, ds
             )
             a3, b3, c3, d3, e3, f3, g3 = rhs(
-                psi + hh * c2, vx + hh * d2, vy + hh * e2, r + hh * f2, d + hh * g2, vc, dc
+                psi + hh * c2, vx + hh * d2, vy + hh * e2, r + hh * f2, d + hh * g2, vc, ds
             )
             a4, b4, c4, d4, e4, f4, g4 = rhs(
-                psi + h * c3, vx + h * d3, vy + h * e3, r + h * f3, d + h * g3, vc, dc
+                psi + h * c3, vx + h * d3, vy + h * e3, r + h * f3, d + h * g3, vc, ds
             )
             nx = x + h6 * (a1 + 2.0 * (a2 + a3) + a4)
             ny = y + h6 * (b1 + 2.0 * (b2 + b3) + b4)

@@ -1,0 +1,185 @@
+"""vpbo.integrations.f1tenth_gym: the mapping to the gym's conventions, and (with the gym installed) races in it.
+
+The gym's tests skip without f1tenth_gym (install it from its repository, branch v1.0.0, to run them).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from vpbo.control import Command
+from vpbo.errors import ConfigError
+from vpbo.export import export_track
+from vpbo.integrations.f1tenth_gym import (
+    FEATURES,
+    GymRace,
+    action_from_command,
+    gym_config,
+    gym_params,
+    observation_from_gym,
+)
+from vpbo.raceline import compute_raceline
+from vpbo.track import load_track
+from vpbo.vehicle import VehicleParams
+
+GYM_CAR = VehicleParams.preset("f1tenth_gym")
+GYM_DEFAULT_PARAMS = {  # f1tenth_gym v1.0.0, F110Env.default_config()["params"]
+    "mu": 1.0489, "C_Sf": 4.718, "C_Sr": 5.4562, "lf": 0.15875, "lr": 0.17145, "h": 0.074, "m": 3.74,
+    "I": 0.04712, "s_min": -0.4189, "s_max": 0.4189, "sv_min": -3.2, "sv_max": 3.2, "v_switch": 7.319,
+    "a_max": 9.51, "v_min": -5.0, "v_max": 20.0, "width": 0.31, "length": 0.58,
+}
+
+
+def _features(**values: float) -> dict[str, float]:
+    base = {name: 0.0 for name in FEATURES}
+    base.update(values)
+    return base
+
+
+def test_the_preset_gives_the_gyms_default_params() -> None:
+    params = gym_params(GYM_CAR)
+    assert params.keys() == GYM_DEFAULT_PARAMS.keys()
+    for key, value in GYM_DEFAULT_PARAMS.items():
+        assert params[key] == pytest.approx(value, rel=1e-12), key
+    with pytest.raises(ConfigError, match="linear tyres"):
+        gym_params(VehicleParams())
+    config = gym_config("four_corners", GYM_CAR)
+    assert config["control_input"] == ["speed", "steering_angle"] and config["timestep"] == 0.01
+    assert config["observation_config"] == {"type": "features", "features": list(FEATURES)}
+
+
+def test_observation_mapping() -> None:
+    """CG position and body-frame velocities pass through in SI units; the yaw is unwrapped next to the last."""
+    obs = observation_from_gym(_features(pose_x=1.5, pose_y=-2.0, pose_theta=0.3, linear_vel_x=4.0,
+                                         linear_vel_y=-0.2, ang_vel_z=0.7, delta=0.05), t=1.25)
+    assert (obs.t, obs.x, obs.y, obs.psi, obs.vx, obs.vy, obs.yaw_rate, obs.delta) == pytest.approx(
+        (1.25, 1.5, -2.0, 0.3, 4.0, -0.2, 0.7, 0.05))
+    # The gym wraps its yaw to [0, 2 pi): 2 pi - 0.1 is -0.1 on a first reading ...
+    assert observation_from_gym(_features(pose_theta=2 * math.pi - 0.1), 0.0).psi == pytest.approx(-0.1)
+    # ... and continues a yaw that has turned past a full circle.
+    later = observation_from_gym(_features(pose_theta=0.02), 0.05, previous_psi=2 * math.pi - 0.03)
+    assert later.psi == pytest.approx(2 * math.pi + 0.02)
+    back = observation_from_gym(_features(pose_theta=2 * math.pi - 0.02), 0.05, previous_psi=-4 * math.pi + 0.01)
+    assert back.psi == pytest.approx(-4 * math.pi - 0.02)
+    assert observation_from_gym(_features(delta=0.3), 0.0, delta=0.11).delta == 0.11  # the filtered reading
+
+
+def test_action_order_is_steering_then_speed() -> None:
+    action = action_from_command(Command(v=6.5, delta=-0.2))
+    assert action.shape == (1, 2)
+    np.testing.assert_allclose(action, [[-0.2, 6.5]], rtol=1e-7)
+
+
+def test_race_table() -> None:
+    race = GymRace("vtapp", (9.0, 8.5, 8.7), 3)
+    assert race.completed and race.mean_lap_time == pytest.approx(8.6)
+    assert race.table(7.74)[-1] == "  mean flying lap 8.600 s (90.0 % of the vehicle limits' speed)"
+
+
+def test_gym_export_layout(tmp_path) -> None:
+    """<maps>/<name>/<name>_map.yaml with exactly the keys of the gym's TrackSpec (no 'mode')."""
+    track = load_track("oval")
+    out = export_track(track, compute_raceline(track, GYM_CAR), tmp_path, layout="f1tenth_gym")
+    assert out.map_yaml == tmp_path / "oval" / "oval_map.yaml"
+    spec = yaml.safe_load(out.map_yaml.read_text())
+    assert set(spec) == {"image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh"}
+    assert (tmp_path / "oval" / spec["image"]).is_file()
+    default = export_track(track, compute_raceline(track, GYM_CAR), tmp_path / "ros")
+    assert yaml.safe_load(default.map_yaml.read_text())["mode"] == "trinary"  # map_server keeps it
+
+
+# ------------------------------------------------------------------ with the gym installed
+
+
+def _maps_dir() -> Path:
+    from f1tenth_gym.envs.track import utils
+
+    return Path(utils.__file__).parent.parent.parent.parent / "maps"
+
+
+def test_export_loads_in_the_gym_unchanged(tmp_path) -> None:
+    """``vpbo tracks export --format f1tenth_gym`` into the gym's maps folder; the gym loads it by name."""
+    pytest.importorskip("f1tenth_gym")
+    from click.testing import CliRunner
+    from f1tenth_gym.envs.track import Track as GymTrack
+
+    from vpbo import cli
+
+    maps = _maps_dir()
+    target = maps / "oval"
+    if target.exists():
+        pytest.skip(f"{target} exists already")
+    try:
+        cli._register()
+        r = CliRunner().invoke(cli.cli, ["tracks", "export", "oval", str(maps), "--format", "f1tenth_gym",
+                                         "--vehicle", "f1tenth_gym"])
+        assert r.exit_code == 0, r.output
+        gym_track = GymTrack.from_track_name("oval")
+        assert gym_track.spec.resolution == 0.05
+        vpbo_track = load_track("oval")
+        assert gym_track.centerline.length == pytest.approx(vpbo_track.length, rel=0.01)
+        assert gym_track.raceline.length == pytest.approx(compute_raceline(vpbo_track, GYM_CAR).length, rel=0.01)
+    finally:
+        shutil.rmtree(target, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def gym_env(tmp_path_factory):
+    pytest.importorskip("f1tenth_gym")
+    from vpbo.integrations.f1tenth_gym import load_gym_track, make_env
+
+    folder = tmp_path_factory.mktemp("maps")
+    track = load_track("oval")
+    export_track(track, compute_raceline(track, GYM_CAR), folder, layout="f1tenth_gym")
+    return make_env(load_gym_track(folder / "oval"), GYM_CAR), track
+
+
+def test_gym_conventions_against_vpbo_simulator(gym_env) -> None:
+    """Same manoeuvre in the gym and in vpbo's simulator with the preset: the CG, the wrapped yaw,
+    the body-frame velocities and the servo agree (tolerances: the two integrate the same car differently)."""
+    from vpbo.integrations.f1tenth_gym import action_from_command as act
+    from vpbo.sim import SimConfig, Simulator
+
+    env, _ = gym_env
+    start = (0.0, 0.0, -0.4)
+    obs, _ = env.reset(options={"poses": np.array([start])})
+    sim = Simulator(GYM_CAR, None, SimConfig())
+    sim.reset(*start)
+    psi = None
+    for k in range(20):
+        cmd = Command(4.0, 0.1 if k >= 10 else 0.0)
+        for _ in range(5):
+            obs, *_ = env.step(act(cmd))
+        o = observation_from_gym(obs["agent_0"], 0.05 * (k + 1), psi)
+        psi = o.psi
+        sim.step(cmd, 0.05)
+    s = sim.state
+    assert 0.0 <= float(obs["agent_0"]["pose_theta"]) < 2 * math.pi
+    assert o.psi == pytest.approx(s.psi, abs=0.03)
+    assert (o.x, o.y) == pytest.approx((s.x, s.y), abs=0.05)
+    assert o.vx == pytest.approx(s.vx, rel=0.03)
+    assert o.vy < 0.0 and s.vy < 0.0 and o.vy == pytest.approx(s.vy, rel=0.25)  # the CG slides outward
+    assert o.yaw_rate == pytest.approx(s.r, rel=0.06)
+    assert o.delta == pytest.approx(s.delta, abs=1e-6)  # the same servo: the same grid of angles
+
+
+@pytest.mark.slow
+def test_vtapp_laps_in_the_gym_match_vpbo_simulator(gym_env) -> None:
+    """Two laps of VTAPP on the oval: no collision, lap times within 5 % of vpbo's simulator with the preset."""
+    from vpbo.integrations.f1tenth_gym import race_in_gym
+    from vpbo.race import make_controller, make_setup
+
+    env, track = gym_env
+    setup = make_setup(track, "vtapp", GYM_CAR)
+    race = race_in_gym(make_controller(setup), env, track, 2, lap_timeout=setup.race_config(2).lap_timeout)
+    assert race.completed and not race.event, race.table()
+    own = setup.race(None, 2)
+    assert len(own.laps) == 2 and all(lap.completed for lap in own.laps)
+    for mine, theirs in zip(race.lap_times, (lap.lap_time for lap in own.laps), strict=True):
+        assert mine == pytest.approx(theirs, rel=0.05)
