@@ -173,12 +173,13 @@ def test_setup_spec_follows_options(four_corners) -> None:
 
 
 def test_race_config_timeout_short_track(four_corners) -> None:
-    """four_corners' limits lap is ≈ 7.85 s: 3 × 7.85 < 60 s, so the default 60 s timeout stays."""
+    """four_corners' limits lap is ≈ 7.85 s: the timeout is 3 × that, ≈ 23.5 s, not a constant."""
     setup = make_setup(four_corners)
     assert setup.limits.lap_time == pytest.approx(7.85, abs=0.05)
     config = setup.race_config(4)
     assert config.laps == 4
-    assert config.lap_timeout == RaceConfig.lap_timeout == 60.0
+    assert config.lap_timeout == pytest.approx(3 * setup.limits.lap_time) and config.lap_timeout < 25.0
+    assert setup.race_config(4, 60.0).lap_timeout == RaceConfig.lap_timeout == 60.0
 
 
 def test_race_config_timeout_long_track() -> None:

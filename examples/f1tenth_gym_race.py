@@ -1,0 +1,43 @@
+"""Race a vpbo controller in the F1TENTH gym and beside it in vpbo's simulator, with the same car.
+
+    python examples/f1tenth_gym_race.py [TRACK] [PLANNER] [LAPS]
+
+Defaults: ``oval vtapp 5``. Needs f1tenth_gym (v1.0.0) installed. The track is exported in the
+gym's layout into a temporary folder and loaded with the gym's own loaders; the car is the
+``f1tenth_gym`` preset, and VPMPCC uses the parameters shipped for it.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+from vpbo import load_track, make_controller, make_setup
+from vpbo.export import export_track
+from vpbo.integrations.f1tenth_gym import load_gym_track, make_env, race_in_gym
+from vpbo.planner.theta import default_params
+from vpbo.raceline import compute_raceline
+from vpbo.vehicle import VehicleParams
+
+
+def main(track_name: str = "oval", planner: str = "vtapp", laps: int = 5) -> None:
+    car = VehicleParams.preset("f1tenth_gym")
+    track = load_track(track_name)
+    setup = make_setup(track, planner, car)
+    theta = None if planner == "vtapp" else default_params(planner, track.name, car).theta
+    timeout = setup.race_config(laps).lap_timeout
+    with tempfile.TemporaryDirectory() as maps:
+        export_track(track, compute_raceline(track, car), maps, layout="f1tenth_gym")
+        env = make_env(load_gym_track(Path(maps) / track.name), car)
+        race = race_in_gym(make_controller(setup, theta), env, track, laps, lap_timeout=timeout)
+    print("\n".join(race.table(setup.limits.lap_time)))
+    own = setup.race(theta, laps)
+    times = [lap.lap_time for lap in own.laps if lap.completed]
+    print(f"vpbo's simulator, same car: {len(times)}/{laps} laps, "
+          + ", ".join(f"{t:.3f}" for t in times) + (f"; stopped: {own.event}" if own.event else ""))
+
+
+if __name__ == "__main__":
+    args = sys.argv[1:]
+    main(*(args[:2]), *([int(args[2])] if len(args) > 2 else []))
