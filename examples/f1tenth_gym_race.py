@@ -1,8 +1,9 @@
 """Race a vpbo controller in the F1TENTH gym and beside it in vpbo's simulator, with the same car.
 
-    python examples/f1tenth_gym_race.py [TRACK] [PLANNER] [LAPS]
+    python examples/f1tenth_gym_race.py [TRACK] [PLANNER] [LAPS] [MARGIN]
 
-Defaults: ``oval vtapp 5``. Needs f1tenth_gym (v1.0.0) installed. The track is exported in the
+Defaults: ``oval vtapp 5 0.3`` (MARGIN: the reference line's clearance [m]; 0.45 keeps both
+planners off the gym's walls on the built-in tracks). Needs f1tenth_gym (v1.0.0) installed. The track is exported in the
 gym's layout into a temporary folder and loaded with the gym's own loaders; the car is the
 ``f1tenth_gym`` preset, and VPMPCC uses the parameters shipped for it.
 """
@@ -13,7 +14,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from vpbo import load_track, make_controller, make_setup
+from vpbo import SetupOptions, load_track, make_controller, make_setup
 from vpbo.export import export_track
 from vpbo.integrations.f1tenth_gym import load_gym_track, make_env, race_in_gym
 from vpbo.planner.theta import default_params
@@ -21,10 +22,10 @@ from vpbo.raceline import compute_raceline
 from vpbo.vehicle import VehicleParams
 
 
-def main(track_name: str = "oval", planner: str = "vtapp", laps: int = 5) -> None:
+def main(track_name: str = "oval", planner: str = "vtapp", laps: int = 5, margin: float = 0.3) -> None:
     car = VehicleParams.preset("f1tenth_gym")
     track = load_track(track_name)
-    setup = make_setup(track, planner, car)
+    setup = make_setup(track, planner, car, options=SetupOptions(raceline_margin=margin))
     theta = None if planner == "vtapp" else default_params(planner, track.name, car).theta
     timeout = setup.race_config(laps).lap_timeout
     with tempfile.TemporaryDirectory() as maps:
@@ -40,4 +41,4 @@ def main(track_name: str = "oval", planner: str = "vtapp", laps: int = 5) -> Non
 
 if __name__ == "__main__":
     args = sys.argv[1:]
-    main(*(args[:2]), *([int(args[2])] if len(args) > 2 else []))
+    main(*(args[:2]), *([int(args[2])] if len(args) > 2 else []), *([float(args[3])] if len(args) > 3 else []))

@@ -183,3 +183,18 @@ def test_vtapp_laps_in_the_gym_match_vpbo_simulator(gym_env) -> None:
     assert len(own.laps) == 2 and all(lap.completed for lap in own.laps)
     for mine, theirs in zip(race.lap_times, (lap.lap_time for lap in own.laps), strict=True):
         assert mine == pytest.approx(theirs, rel=0.05)
+
+
+@pytest.mark.slow
+def test_vpmpcc_with_the_shipped_gym_theta_races_in_the_gym(gym_env) -> None:
+    """The θ shipped for the f1tenth_gym car, reference line 0.45 m clear: two laps of the oval, no collision."""
+    from vpbo.integrations.f1tenth_gym import race_in_gym
+    from vpbo.planner.theta import default_params
+    from vpbo.race import SetupOptions, make_controller, make_setup
+
+    env, track = gym_env
+    setup = make_setup(track, "vpmpcc", GYM_CAR, options=SetupOptions(raceline_margin=0.45))
+    theta = default_params("vpmpcc", track.name, GYM_CAR).theta
+    race = race_in_gym(make_controller(setup, theta), env, track, 2, lap_timeout=setup.race_config(2).lap_timeout)
+    assert race.completed and not race.event, race.table()
+    assert all(0.9 * setup.limits.lap_time < t < 2.0 * setup.limits.lap_time for t in race.lap_times)
