@@ -1221,7 +1221,7 @@
   - --track
   - oval
   expect: directory
-- name: race --vehicle (no such option)
+- name: race --vehicle binary file
   argv:
   - race
   - --track
@@ -1230,7 +1230,16 @@
   - '1'
   - --vehicle
   - '{bad}/vehicle_binary.yaml'
-  expect: No such option
+  expect: not UTF-8
+- name: tune --vehicle binary file
+  argv:
+  - tune
+  - oval
+  - --iterations
+  - '1'
+  - --vehicle
+  - '{bad}/vehicle_binary.yaml'
+  expect: not UTF-8
 - name: tune --iterations -1
   argv:
   - tune
