@@ -169,7 +169,6 @@ def test_gym_conventions_against_vpbo_simulator(gym_env) -> None:
     assert o.delta == pytest.approx(s.delta, abs=1e-6)  # the same servo: the same grid of angles
 
 
-@pytest.mark.slow
 def test_vtapp_laps_in_the_gym_match_vpbo_simulator(gym_env) -> None:
     """Two laps of VTAPP on the oval: no collision, lap times within 5 % of vpbo's simulator with the preset."""
     from vpbo.integrations.f1tenth_gym import race_in_gym
@@ -185,7 +184,6 @@ def test_vtapp_laps_in_the_gym_match_vpbo_simulator(gym_env) -> None:
         assert mine == pytest.approx(theirs, rel=0.05)
 
 
-@pytest.mark.slow
 def test_vpmpcc_with_the_shipped_gym_theta_races_in_the_gym(gym_env) -> None:
     """The θ shipped for the f1tenth_gym car, reference line 0.45 m clear: two laps of the oval, no collision."""
     from vpbo.integrations.f1tenth_gym import race_in_gym
