@@ -124,7 +124,7 @@ class VtappParams:
         its dead time), offsets the delay itself; the dead time counts towards ``k_v`` too.
         ``changes`` override any gain.
         """
-        delay = vehicle.steer_time_constant + vehicle.steer_delay
+        delay = vehicle.steer_response_delay
         return replace(cls(lookahead_gain=max(delay, 0.1), pose_preview=delay), **changes)  # type: ignore[arg-type]
 
     def lookahead(self, speed: float) -> float:

@@ -206,6 +206,12 @@ class VehicleParams:
         return self.l_f + self.l_r
 
     @property
+    def steer_response_delay(self) -> float:
+        """How long the steering takes to answer a command: the servo lag plus the dead time,
+        ``steer_time_constant + steer_delay`` [s]."""
+        return self.steer_time_constant + self.steer_delay
+
+    @property
     def linear_tyres(self) -> bool:
         """Whether the tyres are the gym's linear ones (``tyre_model == "linear"``)."""
         return self.tyre_model == "linear"

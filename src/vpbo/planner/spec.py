@@ -315,8 +315,7 @@ class PlannerSpec:
             load_transfer_rear=vehicle.h_cg / (G * vehicle.l_r),
             load_aware_steering="load_steering" in keep,
             slip_gain_rear=vehicle.rear_slip_gain(),
-            delay_compensation=(vehicle.steer_time_constant + vehicle.steer_delay
-                                + (latency if "plant_delay" in keep else 0.0)),
+            delay_compensation=vehicle.steer_response_delay + (latency if "plant_delay" in keep else 0.0),
             wheelbase=vehicle.wheelbase,
             rear_to_cg=vehicle.l_r,
             car_width=vehicle.width,
