@@ -274,7 +274,8 @@ def _layout_defines(layout: StageLayout) -> str:
 
 
 def generate(
-    formulation: str, friction_aware: bool, compiler: str, direct_qp: bool | None = None
+    formulation: str, friction_aware: bool, compiler: str, direct_qp: bool | None = None,
+    model: str = "kinematic",
 ) -> GeneratedCode:
     """Generate the C code of the stage functions (step 1 of 3).
 
@@ -288,8 +289,10 @@ def generate(
         Append the direct HPIPM QP loop: None when CasADi ships HPIPM
         (:func:`hpipm_paths`), False never, True always (a build then fails
         without HPIPM).
+    model
+        The prediction model (:data:`~vpbo.planner.ocp.MODELS`).
     """
-    stage, terminal, layout = build_stage_functions(formulation, friction_aware)
+    stage, terminal, layout = build_stage_functions(formulation, friction_aware, model)
     paths = hpipm_paths() if direct_qp is not False else None
     if direct_qp is None:
         direct_qp = paths is not None
@@ -407,6 +410,7 @@ def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
             "sha256": _sha256(tmp / LIBRARY),
             "formulation": code.layout.formulation,
             "friction_aware": code.layout.friction_aware,
+            "model": code.layout.model,
             "direct_qp": code.direct_qp,
             "casadi": ca.__version__,
             "compiler": _compiler_id(code.compiler),
@@ -456,7 +460,8 @@ def _read_marker(marker: Path) -> dict[str, object] | None:
 
 
 def load_stage_functions(
-    formulation: str, friction_aware: bool, *, compile: bool = True, root: Path | None = None
+    formulation: str, friction_aware: bool, *, compile: bool = True, root: Path | None = None,
+    model: str = "kinematic",
 ) -> StageFunctions:
     """Generate, build (or fetch from the cache) and load the stage functions.
 
@@ -470,6 +475,8 @@ def load_stage_functions(
         False returns the uncompiled CasADi functions.
     root
         Cache directory (default :func:`cache_dir`).
+    model
+        The prediction model (:data:`~vpbo.planner.ocp.MODELS`).
     """
     compiler = find_compiler() if compile else None
     if compiler is None:
@@ -479,9 +486,9 @@ def load_stage_functions(
                 CompilerMissingWarning,
                 stacklevel=2,
             )
-        stage, terminal, layout = build_stage_functions(formulation, friction_aware)
+        stage, terminal, layout = build_stage_functions(formulation, friction_aware, model)
         return StageFunctions(stage, terminal, layout, compiled=False)
-    code = generate(formulation, friction_aware, compiler)
+    code = generate(formulation, friction_aware, compiler, model=model)
     if code.direct_qp:
         root = _secure_root(cache_dir() if root is None else root)
         marker = root / f"{FAILED_PREFIX}{code.key}.txt"
@@ -509,7 +516,7 @@ def load_stage_functions(
                 DirectQpWarning,
                 stacklevel=2,
             )
-            code = generate(formulation, friction_aware, compiler, direct_qp=False)
+            code = generate(formulation, friction_aware, compiler, direct_qp=False, model=model)
     return _build_and_load(code, root)
 
 

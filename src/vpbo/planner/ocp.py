@@ -30,6 +30,12 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from vpbo.planner import dynamics
+
+MODELS: tuple[str, ...] = ("kinematic", "dynamic")
+"""Prediction models: the kinematic bicycle of eq. (1) or the dynamic single-track model of
+:mod:`vpbo.planner.dynamics` (the ``dynamics`` addition)."""
+
 STAGE_PARAMS: tuple[str, ...] = (
     "ref_x", "ref_y", "tan_x", "tan_y", "ref_s", "v_rvp", "corr_lo", "corr_hi", "du_scale",
     "dsteer_scale", "bound_lo", "bound_hi", "ay_lim", "dv_lo",
@@ -72,6 +78,10 @@ class StageLayout:
         ``"vpmpcc"`` or ``"mpcc"``.
     friction_aware
         Whether the friction constraint rows exist.
+    model
+        ``"kinematic"`` or ``"dynamic"`` (:data:`MODELS`): the dynamic model appends
+        ``[v_x, v_y, r, δ]`` to the state and :data:`vpbo.planner.dynamics.DYNAMIC_PARAMS`
+        to the global parameters.
     nx, nu, ng
         Numbers of states, inputs and path-constraint rows per stage.
     n_out, n_out_terminal
@@ -80,6 +90,16 @@ class StageLayout:
 
     formulation: str
     friction_aware: bool
+    model: str = "kinematic"
+
+    def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise ValueError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
+
+    @property
+    def dynamic(self) -> bool:
+        """True for the dynamic single-track prediction model."""
+        return self.model == "dynamic"
 
     @property
     def vp(self) -> bool:
@@ -93,8 +113,9 @@ class StageLayout:
 
     @property
     def nx(self) -> int:
-        """Number of states: ``[p_x, p_y, φ, s]`` and the previous inputs (7 for VPMPCC, 6 for MPCC)."""
-        return 4 + self.n_in
+        """Number of states: ``[p_x, p_y, φ, s]``, the previous inputs and, with the dynamic model,
+        ``[v_x, v_y, r, δ]`` (kinematic: 7 for VPMPCC, 6 for MPCC; dynamic: 11, 10)."""
+        return 4 + self.n_in + (4 if self.dynamic else 0)
 
     @property
     def n_slack(self) -> int:
@@ -120,8 +141,9 @@ class StageLayout:
 
     @property
     def nq(self) -> int:
-        """Number of global parameters, ``len(GLOBAL_PARAMS)`` (22)."""
-        return len(GLOBAL_PARAMS)
+        """Number of global parameters: ``len(GLOBAL_PARAMS)`` (22), and with the dynamic model
+        the vehicle's :data:`~vpbo.planner.dynamics.DYNAMIC_PARAMS` after them (47)."""
+        return len(GLOBAL_PARAMS) + (len(dynamics.DYNAMIC_PARAMS) if self.dynamic else 0)
 
     def blocks(self) -> dict[str, tuple[int, int]]:
         """Shape of each packed block of ``stage``, in packing order (column-major)."""
@@ -182,21 +204,29 @@ def _stage(
     n_in = lay.n_in
     (q_v, gamma, _qc, _ql, q_dv, q_dd, q_dvp, t_s, wheelbase, v_max, _ecm, _elm,
      a_y_max, slack_lin, slack_quad, dsteer_max, dv_up, dv_down, reg,
-     slip_gain, bound_lin, _reg_step) = ca.vertsplit(q)
+     slip_gain, bound_lin, _reg_step) = ca.vertsplit(q[:len(GLOBAL_PARAMS)])
     v, delta = u[0], u[1]
     vp = u[2] if lay.vp else u[0]
     sig_c, sig_f, sig_b = u[n_in], u[n_in + 1], u[n_in + 2]
-    a_y = v**2 * ca.tan(delta) / wheelbase
-    # Rear-axle slip: the axle's velocity turns away from its heading by the linear
-    # steady-state slip angle at the planned lateral acceleration (0 without it).
-    course = x[2] - slip_gain * a_y
-    x_next = ca.vertcat(
-        x[0] + t_s * v * ca.cos(course),
-        x[1] + t_s * v * ca.sin(course),
-        x[2] + t_s * v * ca.tan(delta) / wheelbase,
-        x[3] + t_s * vp,
-        u[0:n_in],
-    )
+    if lay.dynamic:
+        # The car's own dynamics: x[4 + n_in:] = [v_x, v_y, r, δ], the commands v, δ.
+        d = q[len(GLOBAL_PARAMS):]
+        body = ca.vertcat(x[0:3], x[4 + n_in:])
+        nxt = dynamics.step(body, v, delta, d, t_s)
+        a_y = body[3] * body[5]
+        x_next = ca.vertcat(nxt[0:3], x[3] + t_s * vp, u[0:n_in], nxt[3:])
+    else:
+        a_y = v**2 * ca.tan(delta) / wheelbase
+        # Rear-axle slip: the axle's velocity turns away from its heading by the linear
+        # steady-state slip angle at the planned lateral acceleration (0 without it).
+        course = x[2] - slip_gain * a_y
+        x_next = ca.vertcat(
+            x[0] + t_s * v * ca.cos(course),
+            x[1] + t_s * v * ca.sin(course),
+            x[2] + t_s * v * ca.tan(delta) / wheelbase,
+            x[3] + t_s * vp,
+            u[0:n_in],
+        )
     du = u[0:n_in] - x[4:4 + n_in]
     w_du = ca.vertcat(q_dv, q_dd * p[9], q_dvp) if lay.vp else ca.vertcat(q_dv, q_dd * p[9])
     cost = (
@@ -225,7 +255,9 @@ def _terminal_cost(x: ca.SX, p: ca.SX, q: ca.SX) -> ca.SX:
     return _state_cost(x, p, q) + q[GLOBAL_PARAMS.index("reg")] * ca.sumsqr(x)
 
 
-def build_stage_functions(formulation: str, friction_aware: bool) -> tuple[ca.Function, ca.Function, StageLayout]:
+def build_stage_functions(
+    formulation: str, friction_aware: bool, model: str = "kinematic"
+) -> tuple[ca.Function, ca.Function, StageLayout]:
     """Build the stage and terminal functions of the OCP.
 
     Parameters
@@ -234,17 +266,19 @@ def build_stage_functions(formulation: str, friction_aware: bool) -> tuple[ca.Fu
         ``"vpmpcc"`` or ``"mpcc"``.
     friction_aware
         Include the soft lateral-acceleration limit.
+    model
+        The prediction model, one of :data:`MODELS`.
 
     Returns
     -------
     stage
-        ``stage(x (nx,), u (nu,), p (14,), q (22,)) -> out (n_out,)``.
+        ``stage(x (nx,), u (nu,), p (14,), q (nq,)) -> out (n_out,)``.
     terminal
-        ``terminal(x (nx,), p (14,), q (22,)) -> out (n_out_terminal,)``.
+        ``terminal(x (nx,), p (14,), q (nq,)) -> out (n_out_terminal,)``.
     layout
         Sizes and packing of the outputs.
     """
-    lay = StageLayout(formulation, friction_aware)
+    lay = StageLayout(formulation, friction_aware, model)
     nx, nu = lay.nx, lay.nu
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
@@ -276,7 +310,7 @@ def build_stage_functions(formulation: str, friction_aware: bool) -> tuple[ca.Fu
 
 
 def build_nlp(
-    formulation: str, friction_aware: bool, horizon: int
+    formulation: str, friction_aware: bool, horizon: int, model: str = "kinematic"
 ) -> tuple[dict[str, ca.SX], StageLayout]:
     """The same OCP as one NLP in stage order, for general NLP solvers.
 
@@ -290,7 +324,7 @@ def build_nlp(
     A dict with keys ``x``, ``p``, ``f``, ``g``, ``lbg``, ``ubg`` and ``x0_sym`` (the ``x0``
     symbol, the first ``nx`` entries of ``p``), and the layout.
     """
-    lay = StageLayout(formulation, friction_aware)
+    lay = StageLayout(formulation, friction_aware, model)
     nx, nu = lay.nx, lay.nu
     P = ca.SX.sym("P", lay.np_stage, horizon + 1)
     q = ca.SX.sym("q", lay.nq)

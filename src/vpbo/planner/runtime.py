@@ -132,7 +132,7 @@ class MpccPlanner:
     ) -> None:
         if funcs.layout.formulation != spec.formulation or (
             funcs.layout.friction_aware != spec.friction_aware
-        ):
+        ) or funcs.layout.model != spec.model:
             raise ValueError("stage functions do not match the planner spec")
         self.reference = reference
         self.spec = spec
@@ -168,7 +168,8 @@ class MpccPlanner:
         if self._solver is None or theta.N_p != self._solver.horizon:
             bounds = (self._lbu, self._ubu)
             if spec.scheme == "ipopt":
-                self._solver = IpoptSolver(spec.formulation, spec.friction_aware, theta.N_p, bounds)
+                self._solver = IpoptSolver(spec.formulation, spec.friction_aware, theta.N_p, bounds,
+                                           model=spec.model)
             else:
                 max_iter = 1 if spec.scheme == "rti" else spec.sqp_max_iter
                 self._solver = QpSolver(self.funcs, theta.N_p, bounds, max_iter, spec.sqp_tol,
@@ -189,7 +190,7 @@ class MpccPlanner:
             "reg_step": _REG if spec.regularization == "step" else 0.0,
             "slip_gain": spec.slip_gain, "bound_lin": spec.boundary_weight,
         }
-        self._q = np.array([values[name] for name in GLOBAL_PARAMS])
+        self._q = np.array([values[name] for name in GLOBAL_PARAMS] + list(spec.vehicle_dynamics))
 
     def reset(self, obs: Observation | None) -> None:
         """Forget the warm start, the arc-length history and the counters."""
@@ -247,6 +248,8 @@ class MpccPlanner:
         u_prev = self._u_last.copy()
         if spec.speed_from_measurement:
             u_prev[0] = max(obs.vx, 0.0)
+        if self._lay.dynamic:
+            return np.concatenate([[p[0], p[1], phi, s], u_prev, [obs.vx, obs.vy, obs.yaw_rate, obs.delta]])
         return np.concatenate([[p[0], p[1], phi, s], u_prev])
 
     def _cold_guess(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -271,6 +274,12 @@ class MpccPlanner:
         kappa = ref.curve.curvature(sk)
         U[1] = np.clip(np.arctan(spec.wheelbase * kappa[:N]), -spec.steer_max, spec.steer_max)
         X[4:4 + lay.n_in, 1:] = U[: lay.n_in]
+        if lay.dynamic:
+            base = 4 + lay.n_in
+            X[base, 1:] = U[0]
+            X[base + 2, :N] = U[0] * np.tan(U[1]) / spec.wheelbase
+            X[base + 2, N] = X[base + 2, N - 1]
+            X[base + 3, 1:] = U[1]
         X[:, 0] = x0
         return X, U
 
@@ -502,5 +511,5 @@ def build_planner(
     if spec is None:
         spec = PlannerSpec.for_vehicle(VehicleParams())
     if funcs is None:
-        funcs = load_stage_functions(spec.formulation, spec.friction_aware, compile=compile)
+        funcs = load_stage_functions(spec.formulation, spec.friction_aware, compile=compile, model=spec.model)
     return MpccPlanner(reference, theta, spec, funcs)

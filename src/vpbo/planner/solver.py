@@ -151,6 +151,8 @@ class IpoptSolver:
         ``(lower (nu,), upper (nu,))`` input bounds.
     tol
         IPOPT tolerance.
+    model
+        The prediction model (:data:`~vpbo.planner.ocp.MODELS`).
     """
 
     def __init__(
@@ -160,8 +162,9 @@ class IpoptSolver:
         horizon: int,
         bounds_u: tuple[np.ndarray, np.ndarray],
         tol: float = 1e-8,
+        model: str = "kinematic",
     ) -> None:
-        nlp, lay = build_nlp(formulation, friction_aware, horizon)
+        nlp, lay = build_nlp(formulation, friction_aware, horizon, model)
         self.layout = lay
         self.horizon = N = horizon
         self._g_bounds = ca.Function("g_bounds", [nlp["p"]], [nlp["lbg"], nlp["ubg"]])

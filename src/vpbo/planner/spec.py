@@ -16,6 +16,7 @@ from typing import Literal
 
 from vpbo.control import OCP_PLANNERS, Formulation
 from vpbo.errors import ParamsError
+from vpbo.planner.dynamics import DYNAMIC_PARAMS, dynamic_params
 from vpbo.vehicle import G, VehicleParams
 
 LATERAL_LIMIT: float = 0.85
@@ -26,7 +27,7 @@ _VEHICLE = VehicleParams()  # the default car, whose numbers are PlannerSpec's d
 
 ADDITIONS: tuple[str, ...] = (
     "slip", "boundary", "step_regularization", "plant_delay", "load_steering", "reference_at_position",
-    "grip",
+    "grip", "dynamics",
 )
 """The planner's additions since the first release, each switchable (:meth:`PlannerSpec.for_vehicle`,
 :attr:`vpbo.race.SetupOptions.additions`, ``vpbo race --with/--without``):
@@ -45,7 +46,12 @@ ADDITIONS: tuple[str, ...] = (
 ``reference_at_position``
     references taken at the planned position (:attr:`PlannerSpec.reference_at_position`);
 ``grip``
-    each axle's friction ellipse with load transfer (:attr:`PlannerSpec.grip`).
+    each axle's friction ellipse with load transfer (:attr:`PlannerSpec.grip`);
+``dynamics``
+    the dynamic single-track prediction model (:mod:`vpbo.planner.dynamics`,
+    :attr:`PlannerSpec.model`): the car's lateral velocity, yaw rate, steering servo and
+    speed servo predicted, the steering commanded as planned (no steady-state correction,
+    no ``slip``), the pose predicted only over the dead time and latency.
 """
 
 DEFAULT_ADDITIONS: tuple[str, ...] = ADDITIONS[:4]
@@ -201,6 +207,12 @@ class PlannerSpec:
         ``"casadi"`` when the library has none); ``"casadi"``, CasADi's
         ``conic`` interface (same QP and HPIPM settings, about twice the
         time per QP).
+    model
+        The prediction model: ``"kinematic"`` (eq. 1) or ``"dynamic"`` (the single-track
+        model of :mod:`vpbo.planner.dynamics`, which shapes the generated code).
+    vehicle_dynamics
+        The vehicle's :data:`~vpbo.planner.dynamics.DYNAMIC_PARAMS` for the dynamic model
+        (empty for the kinematic one).
     max_failures
         Consecutive failed solves after which the planner brakes.
     brake_speed_factor
@@ -249,6 +261,8 @@ class PlannerSpec:
     sqp_max_iter: int = 30
     sqp_tol: float = 1e-6
     qp_interface: Literal["direct", "casadi"] = "direct"
+    model: Literal["kinematic", "dynamic"] = "kinematic"
+    vehicle_dynamics: tuple[float, ...] = ()
     max_failures: int = 5
     brake_speed_factor: float = 0.5
 
@@ -327,8 +341,16 @@ class PlannerSpec:
             understeer_gradient=max(vehicle.understeer_gradient(), 0.0),
             understeer_curve=vehicle.understeer_curve(fraction=0.9) if nonlinear_understeer else (),
         )
+        if "dynamics" in keep:
+            spec = spec.replace(
+                model="dynamic", vehicle_dynamics=dynamic_params(vehicle), slip_gain=0.0,
+                understeer_gradient=0.0, understeer_curve=(), command_change_penalty=False,
+                load_aware_steering=False, speed_from_measurement=False,
+                delay_compensation=vehicle.steer_delay + (latency if "plant_delay" in keep else 0.0),
+            )
         if as_printed:
-            spec = spec.replace(steer_rate_max=math.inf, accel_max=math.inf, brake_max=math.inf,
+            spec = spec.replace(model="kinematic", vehicle_dynamics=(),
+                                steer_rate_max=math.inf, accel_max=math.inf, brake_max=math.inf,
                                 delay_compensation=0.0, understeer_gradient=0.0, understeer_curve=(),
                                 command_change_penalty=False, speed_from_measurement=False,
                                 grip="lateral", slip_gain=0.0, boundary_weight=0.0,
@@ -345,6 +367,12 @@ class PlannerSpec:
             raise ParamsError(f"vp_normalization must be 'printed' or 'squared', got {self.vp_normalization!r}")
         if self.scheme not in ("rti", "sqp", "ipopt"):
             raise ParamsError(f"scheme must be 'rti', 'sqp' or 'ipopt', got {self.scheme!r}")
+        if self.model not in ("kinematic", "dynamic"):
+            raise ParamsError(f"model must be 'kinematic' or 'dynamic', got {self.model!r}")
+        dyn = tuple(float(v) for v in self.vehicle_dynamics)
+        if self.model == "dynamic" and (len(dyn) != len(DYNAMIC_PARAMS) or not all(map(math.isfinite, dyn))):
+            raise ParamsError(f"the dynamic model needs {len(DYNAMIC_PARAMS)} finite vehicle_dynamics values")
+        object.__setattr__(self, "vehicle_dynamics", dyn)
         if self.qp_interface not in QP_INTERFACES:
             raise ParamsError(f"qp_interface must be 'direct' or 'casadi', got {self.qp_interface!r}")
         for name in ("a_y_max", "t_s", "control_period", "wheelbase", "car_width", "v_max",
