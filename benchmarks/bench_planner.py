@@ -6,7 +6,8 @@ direct HPIPM loop) on four_corners and records every tick's computation time
 QP solved through CasADi's HPIPM interface instead, then re-solves a sample
 of the same OCPs with plain IPOPT (no code generation) from the same warm
 starts, and races the same lap with the fully converged SQP scheme to
-compare lap times. Prints one JSON object.
+compare lap times; when the default planner uses the dynamic prediction model, it also
+races the same lap with the kinematic one, side by side. Prints one JSON object.
 
 Usage: python benchmarks/bench_planner.py [--horizons 20 30 45 60] [--ipopt-samples 40]
 """
@@ -23,8 +24,9 @@ import numpy as np
 
 from vpbo.planner import codegen
 from vpbo.planner.solver import IpoptSolver
+from vpbo.planner.spec import DEFAULT_ADDITIONS
 from vpbo.planner.theta import default_params
-from vpbo.race import RaceConfig, RaceLog, make_controller, make_setup, run_race
+from vpbo.race import RaceConfig, RaceLog, SetupOptions, make_controller, make_setup, run_race
 from vpbo.track import load_track
 
 
@@ -43,10 +45,17 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         os.environ["VPBO_CACHE_DIR"] = cache
         t0 = time.perf_counter()
-        funcs = codegen.load_stage_functions("vpmpcc", True)
-        compile_wall = time.perf_counter() - t0
         track = load_track("four_corners")
         setup = make_setup(track, "vpmpcc")
+        model = setup.spec.model
+        funcs = codegen.load_stage_functions("vpmpcc", True, model=model)
+        compile_wall = time.perf_counter() - t0
+        kin_spec = setup.spec
+        if model != "kinematic":
+            kin_setup = make_setup(track, "vpmpcc", options=SetupOptions(
+                additions=tuple(a for a in DEFAULT_ADDITIONS if a != "dynamics")))
+            kin_spec = kin_setup.spec
+            kin_funcs = codegen.load_stage_functions("vpmpcc", True, model=kin_spec.model)
         base = default_params("vpmpcc").theta
         results = []
         for n in args.horizons:
@@ -67,7 +76,11 @@ def main() -> None:
             cas_setup = make_setup(track, "vpmpcc", spec=setup.spec.replace(qp_interface="casadi"))
             cas = make_controller(cas_setup, theta, funcs=funcs)
             ct_cas = _tick_ms(run_race(cas, cas_setup.make_simulator(), track, cas_setup.reference, cfg))
-            ipopt = IpoptSolver("vpmpcc", True, n, (planner._lbu, planner._ubu))
+            ct_kin = ct
+            if model != "kinematic":
+                kin = make_controller(kin_setup, theta, funcs=kin_funcs)
+                ct_kin = _tick_ms(run_race(kin, kin_setup.make_simulator(), track, kin_setup.reference, cfg))
+            ipopt = IpoptSolver("vpmpcc", True, n, (planner._lbu, planner._ubu), model=model)
             idx = np.linspace(len(captured) // 2, len(captured) - 1, args.ipopt_samples).astype(int)
             t_ipopt, t_rti = [], []
             for i in idx:
@@ -89,6 +102,8 @@ def main() -> None:
                 "tick_ms": {"mean": float(ct.mean()), "p50": float(np.median(ct)),
                             "p99": float(np.percentile(ct, 99)), "max": float(ct.max())},
                 "qp_interface": solver.interface,
+                "kinematic_tick_ms": {"mean": float(ct_kin.mean()), "p99": float(np.percentile(ct_kin, 99))},
+                "over_kinematic_tick": float(ct.mean() / ct_kin.mean()),
                 "qp_only_ms_median": float(np.median(t_rti) * 1e3),
                 "casadi_interface_tick_ms_mean": float(ct_cas.mean()),
                 "casadi_interface_over_tick": float(ct_cas.mean() / ct.mean()),
@@ -98,7 +113,8 @@ def main() -> None:
                 "lap_time_converged_sqp": lt_sqp[-1] if lt_sqp else None,
                 "lap_time_rel_diff": (abs(lt[-1] - lt_sqp[-1]) / lt_sqp[-1]) if lt and lt_sqp else None,
             })
-    print(json.dumps({"benchmark": "planner", "compile_s": compile_wall, "results": results}, indent=2))
+    print(json.dumps({"benchmark": "planner", "model": model, "compile_s": compile_wall,
+                      "results": results}, indent=2))
 
 
 if __name__ == "__main__":

@@ -57,8 +57,11 @@ class Method:
 
 
 def planner_methods(params: str | None = None) -> tuple[Method, ...]:
-    """VPMPCC with this release's planner and with the first release's, MPCC and VTAPP, shipped θ."""
-    return (Method("vpmpcc", params=params), Method("vpmpcc, first release", params=params, additions=()),
+    """VPMPCC with this release's planner, with the kinematic prediction model of the previous release
+    (``without dynamics``) and with the first release's planner, MPCC and VTAPP, shipped θ."""
+    kinematic = tuple(a for a in DEFAULT_ADDITIONS if a != "dynamics")
+    return (Method("vpmpcc", params=params), Method("vpmpcc, kinematic", params=params, additions=kinematic),
+            Method("vpmpcc, first release", params=params, additions=()),
             Method("mpcc", planner="mpcc"), Method("vtapp", planner="vtapp"))
 
 

@@ -50,10 +50,10 @@ limit [m/s^2] and the drag coefficient over the mass [1/m]."""
 N_STATES: int = 7
 """States of the model, ``[p_x, p_y, φ, v_x, v_y, r, δ]``."""
 
-SUBSTEPS: int = 4
-"""Runge-Kutta sub-steps per prediction step (0.025 s at T_s = 0.1 s)."""
+SUBSTEPS: int = 2
+"""Runge-Kutta sub-steps per prediction step (0.05 s at T_s = 0.1 s)."""
 
-SLIP_SPEED_FLOOR: float = 2.0
+SLIP_SPEED_FLOOR: float = 4.0
 """Least longitudinal speed [m/s] in the slip angles: the fastest tyre mode then stays within
 RK4's stability region at :data:`SUBSTEPS` sub-steps of 0.1 s for the shipped cars."""
 

@@ -54,12 +54,15 @@ ADDITIONS: tuple[str, ...] = (
     no ``slip``), the pose predicted only over the dead time and latency.
 """
 
-DEFAULT_ADDITIONS: tuple[str, ...] = ADDITIONS[:4]
+DEFAULT_ADDITIONS: tuple[str, ...] = (*ADDITIONS[:4], "dynamics")
 """The additions on by default: those that earn their place (docs/results.md, "The planner's
-additions"): ``slip`` gains 1.5-2 points of the limits on every built-in track, ``boundary``,
-``step_regularization`` and ``plant_delay`` change no lap time there and keep the plan inside
-the track, its cost flat over a race and its pose prediction matched to the car's latency. The
-other three cost lap time or completed laps there and are off unless asked for."""
+additions"). ``dynamics`` is what makes the planner hold generated circuits at 10-14 m/s (every
+track of the suite, where the kinematic planner completes 4 of 11); ``boundary``,
+``step_regularization`` and ``plant_delay`` keep the plan inside the track, its cost flat over a
+race and its pose prediction matched to the car's latency. ``slip`` stays in the set so that
+``without dynamics`` gives the kinematic planner of the previous release; the dynamic model has
+its own slip and ignores it. The other three cost lap time or completed laps and are off unless
+asked for."""
 
 QP_INTERFACES: tuple[str, ...] = ("direct", "casadi")
 """How the QP solver reaches HPIPM: the loop compiled into the planner library, or CasADi's ``conic`` interface."""
