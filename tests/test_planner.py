@@ -385,7 +385,8 @@ def test_default_spec_is_the_default_car() -> None:
     """``PlannerSpec()`` holds the default car's numbers: a_y,max = 0.85 μ g = 0.85 · 0.9 · 9.81 m/s²."""
     from vpbo.vehicle import VehicleParams
 
-    assert PlannerSpec() == PlannerSpec.for_vehicle(VehicleParams(), nonlinear_understeer=False)
+    kinematic = ("slip", "boundary", "step_regularization", "plant_delay")
+    assert PlannerSpec() == PlannerSpec.for_vehicle(VehicleParams(), nonlinear_understeer=False, additions=kinematic)
     assert PlannerSpec().a_y_max == pytest.approx(0.85 * 0.9 * 9.81, rel=1e-3)
     grippier = dataclasses.replace(VehicleParams(), mu=1.0)
     assert PlannerSpec.for_vehicle(grippier).a_y_max == pytest.approx(0.85 * 9.81, rel=1e-3)

@@ -69,17 +69,33 @@ def test_no_additions_is_the_first_release() -> None:
 
 
 def test_default_additions() -> None:
-    """The default (None) is DEFAULT_ADDITIONS: slip, boundary, step regularisation and the plant's delay."""
-    assert DEFAULT_ADDITIONS == ("slip", "boundary", "step_regularization", "plant_delay")
+    """The default (None) is DEFAULT_ADDITIONS: slip, boundary, step regularisation, the plant's delay and
+    the dynamic model, which replaces slip and the steering correction by the car's own dynamics."""
+    assert DEFAULT_ADDITIONS == ("slip", "boundary", "step_regularization", "plant_delay", "dynamics")
     spec = PlannerSpec.for_vehicle(CAR)
     assert spec == PlannerSpec.for_vehicle(CAR, additions=DEFAULT_ADDITIONS)
-    assert spec.slip_gain == pytest.approx(CAR.rear_slip_gain(), rel=1e-12)
+    assert spec.model == "dynamic"
+    assert spec.slip_gain == 0.0 and spec.understeer_curve == () and spec.understeer_gradient == 0.0
+    assert spec.command_change_penalty is False and spec.speed_from_measurement is False
+    # the servo lag is in the model: the pose is predicted over the dead time alone (0 for this car)
+    assert spec.delay_compensation == CAR.steer_delay == 0.0
+    kinematic = PlannerSpec.for_vehicle(CAR, additions=DEFAULT_ADDITIONS[:4])
+    assert kinematic.model == "kinematic"
+    assert kinematic.slip_gain == pytest.approx(CAR.rear_slip_gain(), rel=1e-12)
+    # plant_delay with no latency: the servo lag alone.
+    assert kinematic.delay_compensation == pytest.approx(CAR.steer_time_constant, abs=1e-15)
     assert spec.boundary_weight > 0.0
     assert spec.regularization == "step"
     assert spec.grip == "lateral"
     assert spec.reference_at_position is False and spec.load_aware_steering is False
-    # plant_delay with no latency: the servo lag alone.
-    assert spec.delay_compensation == pytest.approx(CAR.steer_time_constant, abs=1e-15)
+
+
+def test_dynamics_delay_is_dead_time_and_latency() -> None:
+    """With the dynamic model the pose is predicted over the steering's dead time plus the latency only."""
+    gym = VehicleParams.preset("f1tenth_gym")
+    spec = PlannerSpec.for_vehicle(gym, latency=0.05)
+    assert spec.delay_compensation == pytest.approx(gym.steer_delay + 0.05, abs=1e-12) == pytest.approx(0.07)
+    assert len(spec.vehicle_dynamics) == 25
 
 
 def test_grip_addition() -> None:
@@ -107,9 +123,10 @@ def test_bad_latency(latency: float) -> None:
 
 
 def test_dataclass_defaults_are_the_default_car_with_default_additions() -> None:
-    """PlannerSpec() is for_vehicle(default car) with the linear understeer correction; lists differing fields."""
+    """PlannerSpec() is for_vehicle(default car) with the kinematic model (the default additions but
+    ``dynamics``) and the linear understeer correction; lists differing fields."""
     a = PlannerSpec()
-    b = PlannerSpec.for_vehicle(VehicleParams(), nonlinear_understeer=False)
+    b = PlannerSpec.for_vehicle(VehicleParams(), nonlinear_understeer=False, additions=DEFAULT_ADDITIONS[:4])
     diff = {f.name: (getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(PlannerSpec)
             if getattr(a, f.name) != getattr(b, f.name)}
     assert diff == {}
@@ -198,7 +215,7 @@ def test_setup_additions_options() -> None:
     assert setup_additions(False, (), ()) is None
     expected = tuple(n for n in ADDITIONS if (n in DEFAULT_ADDITIONS or n == "grip") and n != "slip")
     assert setup_additions(False, ("grip",), ("slip",)) == expected
-    assert expected == ("boundary", "step_regularization", "plant_delay", "grip")
+    assert expected == ("boundary", "step_regularization", "plant_delay", "grip", "dynamics")
 
 
 def test_cli_unknown_addition(runner: CliRunner, tmp_path: Path) -> None:

@@ -22,9 +22,13 @@ def oval():
 
 def test_default_setup_has_the_planner_additions(oval) -> None:
     spec = make_setup(oval, "vpmpcc").spec
-    assert spec.friction_aware and spec.command_change_penalty and spec.speed_from_measurement
-    assert spec.delay_compensation == 0.15 and spec.understeer_curve
+    assert spec.friction_aware and spec.model == "dynamic" and len(spec.vehicle_dynamics) == 25
+    assert spec.delay_compensation == 0.0  # the servo lag is in the model; the default car has no dead time
     assert math.isfinite(spec.steer_rate_max) and math.isfinite(spec.accel_max)
+    kinematic = make_setup(oval, "vpmpcc", options=SetupOptions(additions=(
+        "slip", "boundary", "step_regularization", "plant_delay"))).spec
+    assert kinematic.command_change_penalty and kinematic.speed_from_measurement
+    assert kinematic.delay_compensation == 0.15 and kinematic.understeer_curve
 
 
 @pytest.mark.parametrize("controller", ["vpmpcc", "mpcc"])

@@ -10,6 +10,7 @@ import pytest
 from vpbo.control import Command
 from vpbo.errors import ConfigError
 from vpbo.planner import PlannerSpec
+from vpbo.planner.dynamics import DYNAMIC_PARAMS, MIN_STEER_LAG
 from vpbo.planner.theta import default_params
 from vpbo.sim import SimConfig, Simulator
 from vpbo.sim.dynamics import dynamic_rhs
@@ -105,7 +106,12 @@ def test_gym_steering_servo_and_buffer() -> None:
 
 
 def test_planner_settings_come_from_the_gym_car() -> None:
-    spec = PlannerSpec.for_vehicle(GYM)
+    dyn = PlannerSpec.for_vehicle(GYM)
+    assert dyn.model == "dynamic" and dyn.delay_compensation == pytest.approx(0.02)
+    linear = dict(zip(DYNAMIC_PARAMS, dyn.vehicle_dynamics))
+    assert linear["linear"] == 1.0 and linear["cs_f"] == pytest.approx(1.0489 * 4.718)
+    assert linear["accel_switch"] == pytest.approx(7.319) and linear["tau_steer"] == MIN_STEER_LAG
+    spec = PlannerSpec.for_vehicle(GYM, additions=("slip", "boundary", "step_regularization", "plant_delay"))
     assert spec.wheelbase == pytest.approx(0.3302) and spec.rear_to_cg == 0.17145
     assert spec.a_y_max == pytest.approx(0.85 * 1.0489 * G)
     assert spec.accel_max == 9.51 and spec.brake_max == 9.51 and spec.steer_rate_max == 3.2
@@ -113,6 +119,7 @@ def test_planner_settings_come_from_the_gym_car() -> None:
     assert spec.understeer_gradient == pytest.approx(GYM.understeer_gradient())
     assert spec.slip_gain == pytest.approx(GYM.rear_slip_gain())
     assert PlannerSpec.for_vehicle(GYM, latency=0.03).delay_compensation == pytest.approx(0.05)
+    assert spec.replace(delay_compensation=0.0) != dyn
 
 
 def test_shipped_params_are_chosen_per_vehicle() -> None:

@@ -206,7 +206,9 @@ def _stage(
      a_y_max, slack_lin, slack_quad, dsteer_max, dv_up, dv_down, reg,
      slip_gain, bound_lin, _reg_step) = ca.vertsplit(q[:len(GLOBAL_PARAMS)])
     v, delta = u[0], u[1]
-    vp = u[2] if lay.vp else u[0]
+    # MPCC ties progress to the speed: the commanded one, or with the dynamic model the car's own,
+    # which lags the command through the speed servo.
+    vp = u[2] if lay.vp else (x[4 + n_in] if lay.dynamic else u[0])
     sig_c, sig_f, sig_b = u[n_in], u[n_in + 1], u[n_in + 2]
     if lay.dynamic:
         # The car's own dynamics: x[4 + n_in:] = [v_x, v_y, r, δ], the commands v, δ.

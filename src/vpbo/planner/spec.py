@@ -73,6 +73,10 @@ QP_INTERFACES: tuple[str, ...] = ("direct", "casadi")
 class PlannerSpec:
     """Everything that defines a planner apart from θ.
 
+    The dataclass defaults are the default car's kinematic planner (the default additions but
+    ``dynamics``, the linear understeer correction); :meth:`for_vehicle` gives the planner that
+    ``vpbo race`` uses.
+
     Attributes
     ----------
     formulation
