@@ -120,6 +120,15 @@ def rhs(x: ca.SX, v_cmd: ca.SX, d_cmd: ca.SX, d: ca.SX) -> ca.SX:
     )
 
 
+def predictor() -> ca.Function:
+    """``predict(x (7,), v_cmd, d_cmd, d (25,), t) -> x (7,)``: :func:`step` as a function, for
+    predicting the measured state over the commands in flight (the dead time and latency)."""
+    x = ca.SX.sym("x", N_STATES)
+    v_cmd, d_cmd, t = ca.SX.sym("v_cmd"), ca.SX.sym("d_cmd"), ca.SX.sym("t")
+    d = ca.SX.sym("d", len(DYNAMIC_PARAMS))
+    return ca.Function("vpbo_predict", [x, v_cmd, d_cmd, d, t], [step(x, v_cmd, d_cmd, d, t)])
+
+
 def step(x: ca.SX, v_cmd: ca.SX, d_cmd: ca.SX, d: ca.SX, t_s: ca.SX) -> ca.SX:
     """The state (7,) after ``t_s`` [s] of constant commands: :data:`SUBSTEPS` RK4 steps."""
     h = t_s / SUBSTEPS

@@ -27,6 +27,7 @@ import numpy as np
 from vpbo.control import Command, ControlOutput, Observation
 from vpbo.geometry import ClosedCurve
 from vpbo.geometry.angles import wrap_angle
+from vpbo.planner import dynamics
 from vpbo.planner.codegen import StageFunctions, load_stage_functions
 from vpbo.planner.ocp import GLOBAL_PARAMS
 from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
@@ -151,6 +152,7 @@ class MpccPlanner:
         self._understeer_table = ([a for a, _ in spec.understeer_curve], [o for _, o in spec.understeer_curve])
         a_arr, o_arr = (np.array(col, dtype=float) for col in self._understeer_table)
         self._understeer_slopes = (a_arr, np.diff(o_arr) / np.diff(a_arr))
+        self._predict = dynamics.predictor() if lay.dynamic else None
         self._solver: QpSolver | IpoptSolver | None = None
         self.theta = theta
         self.set_theta(theta)
@@ -218,7 +220,14 @@ class MpccPlanner:
         c, sn = math.cos(obs.psi), math.sin(obs.psi)
         px, py, psi = obs.x - spec.rear_to_cg * c, obs.y - spec.rear_to_cg * sn, obs.psi
         v = max(obs.vx, 0.0)
-        if spec.delay_compensation > 0.0 and self._u_last is not None:
+        body = np.array([px, py, psi, obs.vx, obs.vy, obs.yaw_rate, obs.delta])
+        if self._predict is not None:
+            if spec.delay_compensation > 0.0 and self._u_last is not None:
+                # the dynamic model over the commands in flight: pose, velocities and steering alike
+                body = np.asarray(self._predict(body, float(self._u_last[0]), float(self._u_last[1]),
+                                                spec.vehicle_dynamics, spec.delay_compensation)).ravel()
+            px, py, psi = float(body[0]), float(body[1]), float(body[2])
+        elif spec.delay_compensation > 0.0 and self._u_last is not None:
             n_sub = max(1, int(math.ceil(spec.delay_compensation / 0.01)))
             h = spec.delay_compensation / n_sub
             delta = self._kinematic_steer(v, obs.delta)
@@ -249,7 +258,7 @@ class MpccPlanner:
         if spec.speed_from_measurement:
             u_prev[0] = max(obs.vx, 0.0)
         if self._lay.dynamic:
-            return np.concatenate([[p[0], p[1], phi, s], u_prev, [obs.vx, obs.vy, obs.yaw_rate, obs.delta]])
+            return np.concatenate([[p[0], p[1], phi, s], u_prev, body[3:]])
         return np.concatenate([[p[0], p[1], phi, s], u_prev])
 
     def _cold_guess(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
