@@ -23,10 +23,14 @@ def test_example_config_and_params_files_load() -> None:
     from vpbo.tuning import TuningSettings
 
     settings = TuningSettings.from_yaml(EXAMPLES / "robust_tuning.yaml")
-    assert [p.mu_scale for p in settings.plants] == [0.9, 1.0] and settings.plants[1].latency == 0.05
+    assert [p.mu_scale for p in settings.plants] == [0.9, 1.0, 1.0] and settings.plants[1].latency == 0.05
+    assert settings.plants[2].mass_scale == 1.1
+    generic = TuningSettings.from_yaml(EXAMPLES / "generic_tuning.yaml")
+    assert generic.tracks == ("oval", "technical", "circuit_2", "circuit_6") and generic.plants[0].mu_scale == 0.9
+    assert TuningSettings.from_yaml(EXAMPLES / "mpcc_tuning.yaml").tracks == ("oval", "technical")
     for path in sorted((EXAMPLES / "params").glob("*.json")):
         params = ParamsFile.load(path)
-        assert params.planner == "vpmpcc" and params.track == "four_corners"
+        assert params.planner == ("mpcc" if path.name.startswith("default_mpcc") else "vpmpcc") and params.track == "four_corners"
         check_theta_range(params.theta, str(path))
 
 
