@@ -30,7 +30,8 @@ def test_example_config_and_params_files_load() -> None:
     assert TuningSettings.from_yaml(EXAMPLES / "mpcc_tuning.yaml").tracks == ("oval", "technical")
     for path in sorted((EXAMPLES / "params").glob("*.json")):
         params = ParamsFile.load(path)
-        assert params.planner == ("mpcc" if path.name.startswith("default_mpcc") else "vpmpcc") and params.track == "four_corners"
+        assert params.planner == ("mpcc" if path.name.startswith("default_mpcc") else "vpmpcc")
+        assert params.track == "four_corners"
         check_theta_range(params.theta, str(path))
 
 
