@@ -266,3 +266,34 @@ def test_plan_cost_is_flat_with_step_regularization(four_corners) -> None:
     f2, f6 = _lap_median_cost(first, 1), _lap_median_cost(first, 5)
     assert abs(d6 - d2) <= 0.10 * d2
     assert f6 > 1.03 * f2
+
+
+def test_tune_records_the_additions_by_name(runner: CliRunner, tmp_path: Path) -> None:
+    """A new run writes the additions in use into settings.json, not null, so that a later change of the
+    default additions cannot change the planner of a resumed run."""
+    import json
+
+    out = tmp_path / "run"
+    res = runner.invoke(cli.cli, ["tune", "four_corners", "--iterations", "1", "--workers", "1",
+                                   "--validate-laps", "0", "--out", str(out), "--quiet"])
+    assert res.exit_code == 0, res.output
+    stored = json.loads((out / "settings.json").read_text())["settings"]["setup"]["additions"]
+    assert tuple(stored) == DEFAULT_ADDITIONS
+
+
+def test_resuming_a_run_without_recorded_additions_warns(runner: CliRunner, tmp_path: Path) -> None:
+    """A run whose settings.json names no additions (written through the API with the defaults) resumes with
+    today's default additions and says so in one warning line."""
+    from vpbo.race import make_setup as setup_for
+    from vpbo.tuning import TuningSettings, run_tuning
+    from vpbo.tuning.settings import LapSettings
+
+    out = tmp_path / "run"
+    settings = TuningSettings(laps=LapSettings(warmup=1, timed=1))
+    assert settings.setup.additions is None
+    run_tuning(setup_for(load_track("four_corners")), settings, iterations=1, out_dir=out)
+    res = runner.invoke(cli.cli, ["tune", "four_corners", "--iterations", "2", "--workers", "1",
+                                   "--validate-laps", "0", "--out", str(out), "--resume", "--quiet"])
+    assert res.exit_code == 0, res.output
+    warnings = [line for line in res.output.splitlines() if line.startswith("vpbo: warning:")]
+    assert len(warnings) == 1 and "names no planner additions" in warnings[0] and "dynamics" in warnings[0]

@@ -179,6 +179,13 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     additions = setup_additions(previous_planner, with_additions, without)
     if additions is not None:
         settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, additions=additions))
+    elif settings.setup.additions is None:
+        if stored is not None:
+            progress.warn(f"{out}/settings.json names no planner additions; the run continues with today's "
+                          f"default ones ({', '.join(settings.setup.chosen_additions)})")
+        else:  # recorded by name, so that a later change of the defaults cannot change a resumed run's planner
+            settings = dataclasses.replace(settings, setup=dataclasses.replace(
+                settings.setup, additions=settings.setup.chosen_additions))
     if latency is not None:
         settings = dataclasses.replace(
             settings, setup=dataclasses.replace(settings.setup, latency=latency),
