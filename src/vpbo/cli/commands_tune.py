@@ -180,12 +180,15 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     if additions is not None:
         settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, additions=additions))
     elif settings.setup.additions is None:
-        if stored is not None:
+        stored_setup = stored.get("settings", {}).get("setup", {}) if stored is not None else {}
+        recorded = stored_setup.get("additions") if isinstance(stored_setup, dict) else None
+        if stored is None or isinstance(recorded, list):
+            # recorded by name, so that a later change of the defaults cannot change a resumed run's planner
+            names = settings.setup.chosen_additions if stored is None else tuple(str(n) for n in recorded)
+            settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, additions=names))
+        else:
             progress.warn(f"{out}/settings.json names no planner additions; the run continues with today's "
                           f"default ones ({', '.join(settings.setup.chosen_additions)})")
-        else:  # recorded by name, so that a later change of the defaults cannot change a resumed run's planner
-            settings = dataclasses.replace(settings, setup=dataclasses.replace(
-                settings.setup, additions=settings.setup.chosen_additions))
     if latency is not None:
         settings = dataclasses.replace(
             settings, setup=dataclasses.replace(settings.setup, latency=latency),
