@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from vpbo.cli.options import smooth_option
+from vpbo.cli.options import recorded_additions, smooth_option
 from vpbo.control import OCP_PLANNERS
 from vpbo.errors import ConfigError
 
@@ -46,9 +46,7 @@ def ask(run_dir: Path, track: str | None, planner: str | None, config_path: str 
         settings = (TuningSettings.from_yaml(config_path) if config_path
                     else dataclasses.replace(TuningSettings(), start_from_default=True))
         settings = settings.with_options(seed=seed)
-        if settings.setup.additions is None:  # recorded by name, as vpbo tune does
-            settings = dataclasses.replace(settings, setup=dataclasses.replace(
-                settings.setup, additions=settings.setup.chosen_additions))
+        settings, _ = recorded_additions(settings, None)  # a new run: the additions by name, as vpbo tune
         run = CarRun.create(run_dir, track, settings, planner or "vpmpcc", smooth)
     else:
         given = [name for name, v in (("--track", track), ("--planner", planner), ("--config", config_path),

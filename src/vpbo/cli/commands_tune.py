@@ -14,7 +14,13 @@ import click
 from click.core import ParameterSource
 
 from vpbo._format import fmt
-from vpbo.cli.options import planner_variant_options, race_limit_options, setup_additions, smooth_option
+from vpbo.cli.options import (
+    planner_variant_options,
+    race_limit_options,
+    recorded_additions,
+    setup_additions,
+    smooth_option,
+)
 from vpbo.cli.progress import Progress, quiet_option
 from vpbo.control import OCP_PLANNERS
 from vpbo.errors import LogError
@@ -179,16 +185,10 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     additions = setup_additions(previous_planner, with_additions, without)
     if additions is not None:
         settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, additions=additions))
-    elif settings.setup.additions is None:
-        stored_setup = stored.get("settings", {}).get("setup", {}) if stored is not None else {}
-        recorded = stored_setup.get("additions") if isinstance(stored_setup, dict) else None
-        if stored is None or isinstance(recorded, list):
-            # recorded by name, so that a later change of the defaults cannot change a resumed run's planner
-            names = settings.setup.chosen_additions if stored is None else tuple(str(n) for n in recorded)
-            settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, additions=names))
-        else:
-            progress.warn(f"{out}/settings.json names no planner additions; the run continues with today's "
-                          f"default ones ({', '.join(settings.setup.chosen_additions)})")
+    else:
+        settings, unnamed = recorded_additions(settings, stored)
+        if unnamed is not None:
+            progress.warn(f"{out}/{unnamed}")
     if latency is not None:
         settings = dataclasses.replace(
             settings, setup=dataclasses.replace(settings.setup, latency=latency),
