@@ -24,7 +24,7 @@ import numpy as np
 
 from vpbo.planner import codegen
 from vpbo.planner.solver import IpoptSolver
-from vpbo.planner.spec import DEFAULT_ADDITIONS
+from vpbo.planner.spec import KINEMATIC_ADDITIONS
 from vpbo.planner.theta import default_params
 from vpbo.race import RaceConfig, RaceLog, SetupOptions, make_controller, make_setup, run_race
 from vpbo.track import load_track
@@ -52,8 +52,7 @@ def main() -> None:
         compile_wall = time.perf_counter() - t0
         kin_spec = setup.spec
         if model != "kinematic":
-            kin_setup = make_setup(track, "vpmpcc", options=SetupOptions(
-                additions=tuple(a for a in DEFAULT_ADDITIONS if a != "dynamics")))
+            kin_setup = make_setup(track, "vpmpcc", options=SetupOptions(additions=KINEMATIC_ADDITIONS))
             kin_spec = kin_setup.spec
             kin_funcs = codegen.load_stage_functions("vpmpcc", True, model=kin_spec.model)
         base = default_params("vpmpcc").theta

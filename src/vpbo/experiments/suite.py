@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from vpbo.experiments.common import limits_row, provenance, table2_row, write_csv, write_json
-from vpbo.planner.spec import ADDITIONS, DEFAULT_ADDITIONS
+from vpbo.planner.spec import ADDITIONS, DEFAULT_ADDITIONS, KINEMATIC_ADDITIONS
 from vpbo.planner.theta import ParamsFile, default_params
 from vpbo.race import SetupOptions, make_setup
 from vpbo.track import builtin_track_names, load_track, suite_track_names
@@ -59,8 +59,8 @@ class Method:
 def planner_methods(params: str | None = None) -> tuple[Method, ...]:
     """VPMPCC with this release's planner, with the kinematic prediction model of the previous release
     (``without dynamics``) and with the first release's planner, MPCC and VTAPP, shipped θ."""
-    kinematic = tuple(a for a in DEFAULT_ADDITIONS if a != "dynamics")
-    return (Method("vpmpcc", params=params), Method("vpmpcc, kinematic", params=params, additions=kinematic),
+    return (Method("vpmpcc", params=params),
+            Method("vpmpcc, kinematic", params=params, additions=KINEMATIC_ADDITIONS),
             Method("vpmpcc, first release", params=params, additions=()),
             Method("mpcc", planner="mpcc"), Method("vtapp", planner="vtapp"))
 

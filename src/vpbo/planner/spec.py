@@ -17,6 +17,7 @@ from typing import Literal
 from vpbo.control import OCP_PLANNERS, Formulation
 from vpbo.errors import ParamsError
 from vpbo.planner.dynamics import DYNAMIC_PARAMS, dynamic_params
+from vpbo.planner.ocp import MODELS
 from vpbo.vehicle import G, VehicleParams
 
 LATERAL_LIMIT: float = 0.85
@@ -54,7 +55,11 @@ ADDITIONS: tuple[str, ...] = (
     no ``slip``), the pose predicted only over the dead time and latency.
 """
 
-DEFAULT_ADDITIONS: tuple[str, ...] = (*ADDITIONS[:4], "dynamics")
+KINEMATIC_ADDITIONS: tuple[str, ...] = ADDITIONS[:4]
+"""The default additions without ``dynamics``: the previous release's planner, on the kinematic model
+(``vpbo race --without dynamics``)."""
+
+DEFAULT_ADDITIONS: tuple[str, ...] = (*KINEMATIC_ADDITIONS, "dynamics")
 """The additions on by default: those that earn their place (docs/results.md, "The planner's
 additions"). ``dynamics`` is what makes the planner hold generated circuits at 10-14 m/s (every
 track of the suite, where the kinematic planner completes 4 of 11); ``boundary``,
@@ -374,8 +379,8 @@ class PlannerSpec:
             raise ParamsError(f"vp_normalization must be 'printed' or 'squared', got {self.vp_normalization!r}")
         if self.scheme not in ("rti", "sqp", "ipopt"):
             raise ParamsError(f"scheme must be 'rti', 'sqp' or 'ipopt', got {self.scheme!r}")
-        if self.model not in ("kinematic", "dynamic"):
-            raise ParamsError(f"model must be 'kinematic' or 'dynamic', got {self.model!r}")
+        if self.model not in MODELS:
+            raise ParamsError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
         dyn = tuple(float(v) for v in self.vehicle_dynamics)
         if self.model == "dynamic" and (len(dyn) != len(DYNAMIC_PARAMS) or not all(map(math.isfinite, dyn))):
             raise ParamsError(f"the dynamic model needs {len(DYNAMIC_PARAMS)} finite vehicle_dynamics values")
