@@ -1,7 +1,7 @@
 """Reproduce the paper's Table I: tuning VPMPCC with the baseline objective, OFR and Ablations 1-3.
 
-Full run (the published numbers, about 40 minutes on 2 cores; resumable,
-rerun the same command after an interruption)::
+Full run (the published numbers: 6 objectives x 10 seeds x 200 evaluations, about
+100 minutes on 2 cores; resumable, rerun the same command after an interruption)::
 
     python examples/reproduce_table1.py --out results/table1
 
@@ -23,7 +23,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="results/table1", help="output directory (resumable)")
     ap.add_argument("--small", action="store_true", help="tiny budget: 1 seed, 3 evaluations, 1 lap each")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    ap.add_argument("--seeds", type=int, nargs="+", default=list(range(10)))
     ap.add_argument("--iterations", type=int, default=200)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)

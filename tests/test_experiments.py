@@ -41,14 +41,15 @@ def _run(name: str, out: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 def test_reproduce_table1_small(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     _run("reproduce_table1.py", tmp_path, monkeypatch)
     summary = json.loads((tmp_path / "table1.json").read_text())
-    assert {r["objective"] for r in summary["runs"]} == {"baseline", "ofr", "ablation1", "ablation2", "ablation3"}
+    assert {r["objective"] for r in summary["runs"]} == {
+        "baseline", "ofr", "ofr_relative", "ablation1", "ablation2", "ablation3"}
     assert all(r["evaluations"] == 3 for r in summary["runs"])
     assert summary["objectives"]["baseline"]["vs_baseline"]["training_efficiency"] == 0.0
     assert (tmp_path / "table1_convergence.png").stat().st_size > 0
     from vpbo.experiments import table1_markdown
 
     text = table1_markdown(summary)
-    assert text.count("\n") == 2 + 5 and "| ofr |" in text and "failed evaluations" in text
+    assert text.count("\n") == 2 + 6 and "| ofr_relative |" in text and "| ofr |" in text and "failed evaluations" in text
     # Resuming a finished experiment evaluates nothing again.
     before = (tmp_path / "ofr" / "seed0" / "evaluations.jsonl").read_text()
     _run("reproduce_table1.py", tmp_path, monkeypatch)

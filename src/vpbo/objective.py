@@ -13,6 +13,13 @@ OFR (the paper's eqs. 7-10)::
                  or the trajectory is shorter than D_lb ("short")
         L + I + B otherwise
 
+``"ofr_relative"`` is OFR with track-relative weights: the same ``J``, with
+``lambda2`` and ``lambda4`` (seconds) scaled by ``T_limit / 15.88 s`` and
+``lambda3`` (per metre) by ``62.8 m / D_ref``, the paper's limits lap time
+and reference length (:meth:`ObjectiveConfig.for_track`), so that every
+term costs the same share of the lap for the same relative change of the
+trajectory on any track.
+
 The comparison objectives of the Experimental section replace ``L + I + B``
 by: baseline ``T_lap + alpha * mean(|d|)``, ablation 1 ``L + B``, ablation 2
 ``T_lap + B + I``, ablation 3 ``L + I``; the failure rules are the same.
@@ -48,8 +55,14 @@ __all__ = [
     "trajectory_length",
 ]
 
-KINDS: tuple[str, ...] = ("ofr", "baseline", "ablation1", "ablation2", "ablation3")
+KINDS: tuple[str, ...] = ("ofr", "ofr_relative", "baseline", "ablation1", "ablation2", "ablation3")
 """Known objective kinds."""
+
+PAPER_T_LIMIT = 15.88
+"""Lap time of the vehicle-limits row on the paper's track [s]."""
+
+PAPER_D_REF = 62.8
+"""Length of the reference line on the paper's track [m]."""
 
 PAPER_LIMIT_RATIO_T_LB = 1.108
 """``t_lb / T_limit`` on the paper's track (17.6 s over its ideal-handling lap)."""
@@ -118,8 +131,9 @@ class ObjectiveConfig:
     Attributes
     ----------
     kind
-        ``"ofr"``, ``"baseline"``, ``"ablation1"``, ``"ablation2"`` or
-        ``"ablation3"``.
+        ``"ofr"``, ``"ofr_relative"`` (OFR; :meth:`for_track` scales its
+        weights to the track), ``"baseline"``, ``"ablation1"``,
+        ``"ablation2"`` or ``"ablation3"``.
     lambdas
         ``(lambda1, lambda2, lambda3, lambda4)``: lap-time reward slope [-],
         trajectory-length term amplitude [s], its slope [1/m], and the
@@ -221,7 +235,12 @@ class ObjectiveConfig:
         Settings with ``t_lb = 1.108 * T_limit``, ``D_lb = 0.955 * D_ref``
         (``60 / 62.8``), ``D_ref = reference_length`` and ``J_fail = t_lb``
         (the paper's 17.6 = its ``t_lb``), or ``J_fail = t_lb * 35 / 17.6``
-        for ablation 1, unless overridden.
+        for ablation 1, unless overridden. For ``kind="ofr_relative"`` the
+        weights are scaled too (unless ``lambdas`` is given): with
+        ``tau = T_limit / 15.88 s`` and ``rho = D_ref / 62.8 m``,
+        ``(lambda1, lambda2 * tau, lambda3 / rho, lambda4 * tau)`` -- the
+        seconds-valued weights with the limits lap time, the per-metre one
+        with the reference length, the dimensionless ``lambda1`` unchanged.
         """
         if not _finite(limit_lap_time) or limit_lap_time <= 0.0:
             raise ConfigError(f"limit lap time must be positive, got {show(limit_lap_time)}")
@@ -238,6 +257,11 @@ class ObjectiveConfig:
         unknown = sorted(set(overrides) - {f.name for f in fields(cls)})
         if unknown:
             raise ConfigError(f"objective: unknown setting {show(unknown[0])}")
+        if kind == "ofr_relative" and "lambdas" not in overrides:
+            tau = float(limit_lap_time) / PAPER_T_LIMIT
+            rho = float(reference_length) / PAPER_D_REF
+            l1, l2, l3, l4 = cls.lambdas
+            values["lambdas"] = (l1, l2 * tau, l3 / rho, l4 * tau)
         values.update(overrides)
         return cls(**values)
 
@@ -413,7 +437,7 @@ def evaluate(obs: LapObservation, config: ObjectiveConfig) -> ObjectiveResult:
         return ObjectiveResult(float(config.J_fail), True, reason, terms)
 
     kind = config.kind
-    if kind == "ofr":
+    if kind in ("ofr", "ofr_relative"):
         J = terms["L"] + terms["I"] + terms["B"]
     elif kind == "baseline":
         J = T + terms["deviation"]

@@ -9,7 +9,7 @@ from typing import Any
 from vpbo._config import from_mapping
 from vpbo.errors import ConfigError, show
 
-__all__ = ["FAILURE_HANDLING", "LIARS", "PENDING_STRATEGIES", "OptimizerConfig"]
+__all__ = ["CONSTANT_MEANS", "FAILURE_HANDLING", "LIARS", "PENDING_STRATEGIES", "OptimizerConfig"]
 
 FAILURE_HANDLING: tuple[str, ...] = ("clip", "raw")
 """Allowed values of :attr:`OptimizerConfig.failure_handling`."""
@@ -19,6 +19,9 @@ PENDING_STRATEGIES: tuple[str, ...] = ("constant_liar", "kriging_believer")
 
 LIARS: tuple[str, ...] = ("min", "mean", "max")
 """Allowed values of :attr:`OptimizerConfig.liar`."""
+
+CONSTANT_MEANS: tuple[str, ...] = ("gls", "sample")
+"""Allowed values of :attr:`OptimizerConfig.constant_mean`."""
 
 
 @dataclass(frozen=True)
@@ -42,10 +45,23 @@ class OptimizerConfig:
         ``"clip"`` fits failed evaluations at the worst successful value,
         ``"raw"`` at the value told.
     pending_strategy
-        ``"constant_liar"`` or ``"kriging_believer"`` for pending points.
+        Value given to pending points (asked, not yet told) while proposing:
+        ``"kriging_believer"`` (the GP posterior mean there) or
+        ``"constant_liar"`` (the ``liar`` value). On Hartmann-6 with four
+        evaluations always pending, the believer keeps refining the best
+        region where the constant liar (``"min"``) stops 0.02 short of it
+        (``benchmarks/bench_optimizer.py``).
     liar
         Constant-liar value: ``"min"``, ``"mean"`` or ``"max"`` of the fitted
         values.
+    constant_mean
+        The GP's constant prior mean, the value predicted far from every
+        observation: ``"gls"`` estimates it by generalised least squares
+        with the fitted kernel (ordinary kriging, ``1' K^-1 y / 1' K^-1 1``),
+        so that the many evaluations a search places near its best points
+        count about as one; ``"sample"`` uses the plain mean of the fitted
+        values, which those evaluations pull towards the best value, making
+        every unexplored region look promising.
     xi
         Expected-improvement jitter in units of the objective: the
         improvement is counted from ``best - xi``.
@@ -82,11 +98,12 @@ class OptimizerConfig:
     n_initial: int = 10
     seed: int = 0
     n_candidates: int = 2000
-    n_restarts_optimizer: int = 3
+    n_restarts_optimizer: int = 1
     n_refine: int = 5
     failure_handling: str = "clip"
-    pending_strategy: str = "constant_liar"
+    pending_strategy: str = "kriging_believer"
     liar: str = "min"
+    constant_mean: str = "gls"
     xi: float = 0.0
     initial_points: tuple[tuple[float, ...], ...] = ()
     length_scale_bounds: tuple[float, float] = (1e-2, 1e2)
@@ -116,6 +133,11 @@ class OptimizerConfig:
             raise ConfigError(
                 f"optimizer pending_strategy must be one of {', '.join(PENDING_STRATEGIES)}, "
                 f"got {self.pending_strategy!r}"
+            )
+        if self.constant_mean not in CONSTANT_MEANS:
+            raise ConfigError(
+                f"optimizer constant_mean must be one of {', '.join(CONSTANT_MEANS)}, "
+                f"got {show(self.constant_mean)}"
             )
         if self.liar not in LIARS:
             raise ConfigError(

@@ -305,11 +305,13 @@ class Surrogate:
     posterior
         Posterior of the standardised latent function.
     y_fit
-        Standardised fitted values, shape ``(n,)``.
+        Standardised fitted values, shape ``(n,)``, centred on the prior mean
+        (``constant_mean``).
     y_mean, y_std
         The standardisation: ``y = y_mean + y_std * y_fit``.
     gpr
-        The fitted scikit-learn model.
+        The fitted scikit-learn model (hyperparameters; its own predictions
+        use the plain standardisation, without the ``"gls"`` re-centring).
     """
 
     posterior: Posterior
@@ -336,6 +338,9 @@ def fit_surrogate(U: np.ndarray, y: np.ndarray, config: OptimizerConfig, seed: i
     Returns
     -------
     The fitted surrogate, or ``None`` while the values are (numerically) all equal.
+    With ``config.constant_mean == "gls"`` the standardised values are
+    re-centred on their generalised-least-squares mean after the fit (the
+    hyperparameters are those fitted to the plain standardisation).
     """
     y_mean = float(y.mean())
     y_std = float(y.std())
@@ -361,4 +366,25 @@ def fit_surrogate(U: np.ndarray, y: np.ndarray, config: OptimizerConfig, seed: i
         length_scales = np.full(d, float(length_scales[0]))
     noise = float(k.k2.noise_level)
     post = Posterior.build(U, ys, amplitude, length_scales, noise, JITTER)
+    if config.constant_mean == "gls":
+        post, ys, y_mean = _gls_centred(post, ys, y_mean, y_std)
     return Surrogate(post, ys, y_mean, y_std, gpr)
+
+
+def _gls_centred(
+    post: Posterior, ys: np.ndarray, y_mean: float, y_std: float
+) -> tuple[Posterior, np.ndarray, float]:
+    """Re-centre the standardised values on their generalised-least-squares mean.
+
+    With ``a = K^-1 1``, the constant mean is ``m = a' ys / a' 1`` (ordinary
+    kriging). Returns the posterior of ``ys - m`` (same factor, ``alpha - m a``),
+    those values, and the standardisation offset ``y_mean + m y_std``.
+    """
+    a = cho_solve((post.L, True), np.ones(ys.shape[0]), check_finite=False)
+    total = float(a.sum())
+    if not (math.isfinite(total) and total > 0.0):
+        return post, ys, y_mean
+    m = float(a @ ys) / total
+    shifted = Posterior(post.X, post.amplitude, post.length_scales, post.noise, post.jitter, post.L,
+                        post.alpha - m * a)
+    return shifted, ys - m, y_mean + m * y_std

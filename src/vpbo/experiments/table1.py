@@ -76,7 +76,7 @@ class Table1Config:
     track: str = "four_corners"
     planner: str = "vpmpcc"
     objectives: tuple[str, ...] = OBJECTIVES
-    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    seeds: tuple[int, ...] = tuple(range(10))
     iterations: int = 200
     workers: int = 2
     n_initial: int | None = None
@@ -112,8 +112,10 @@ def run_table1(
     """
     out = Path(out)
     setup = setup_for(config.track, config.planner)
-    for objective in config.objectives:
-        for seed in config.seeds:
+    # Seed by seed, every objective within a seed, so that an interrupted experiment
+    # holds the same seeds for every objective.
+    for seed in config.seeds:
+        for objective in config.objectives:
             d = run_dir(out, objective, seed)
             settings = TuningSettings().with_options(objective=objective, seed=seed, n_initial=config.n_initial)
             if config.laps is not None:
