@@ -236,8 +236,8 @@ def test_optimizer_repr_and_plot():
     opt = vpbo.BayesianOptimizer(space, vpbo.OptimizerConfig(n_initial=3, n_candidates=128, seed=0))
     assert "0 observations" in repr(opt)
     for _ in range(5):
-        (x,) = opt.ask()
-        opt.tell(x, float((x[0] - 0.5) ** 2))
+        (trial,) = opt.ask()
+        opt.tell(trial, float((trial.params["x"] - 0.5) ** 2))
     text = repr(opt)
     assert "5 observations" in text and f"best y {opt.best[1]:.6g}" in text
     ax = _ax()

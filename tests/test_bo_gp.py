@@ -110,7 +110,7 @@ def test_fit_surrogate_uses_the_sklearn_model() -> None:
     rng = np.random.default_rng(2)
     U = rng.random((25, 2))
     y = np.sin(6 * U[:, 0]) + U[:, 1] ** 2
-    cfg = OptimizerConfig(seed=0)
+    cfg = OptimizerConfig(seed=0, constant_mean="sample")
     model = fit_surrogate(U, y, cfg, seed=123)
     assert model is not None
     assert str(model.gpr.kernel) == str(make_kernel(cfg, 2))
@@ -119,3 +119,30 @@ def test_fit_surrogate_uses_the_sklearn_model() -> None:
     np.testing.assert_allclose(mu, m_ref, rtol=0, atol=1e-8)
     np.testing.assert_allclose(model.y_mean + model.y_std * model.y_fit, y, rtol=1e-12)
     assert fit_surrogate(U, np.full(25, 3.0), cfg, seed=0) is None
+
+
+def test_gls_constant_mean_is_the_ordinary_kriging_estimate() -> None:
+    """With ``constant_mean="gls"`` the prior mean is ``1'K^-1 y / 1'K^-1 1`` for the fitted kernel:
+    far from the data the posterior mean returns to it, not to the sample mean, and the
+    posterior at the data is unchanged (same hyperparameters, same interpolant up to the noise)."""
+    rng = np.random.default_rng(4)
+    # A cluster of low values around (0.2, 0.2), as a search leaves it, plus a spread design.
+    U = np.vstack([rng.random((10, 2)), 0.2 + 0.02 * rng.standard_normal((15, 2))])
+    y = np.sum((U - 0.2) ** 2, axis=1)
+    sample = fit_surrogate(U, y, OptimizerConfig(seed=0, constant_mean="sample"), seed=1)
+    gls = fit_surrogate(U, y, OptimizerConfig(seed=0, constant_mean="gls"), seed=1)
+    assert sample is not None and gls is not None
+    np.testing.assert_allclose(gls.posterior.length_scales, sample.posterior.length_scales)
+    p = sample.posterior
+    K = p.amplitude * matern52(scaled_dist(U, U, p.length_scales))[0] + (p.noise + p.jitter) * np.eye(25)
+    a = np.linalg.solve(K, np.ones(25))
+    m = float(a @ sample.y_fit / a.sum())
+    np.testing.assert_allclose(gls.y_mean, sample.y_mean + m * sample.y_std, rtol=1e-9)
+    np.testing.assert_allclose(gls.y_mean + gls.y_std * gls.y_fit, y, rtol=1e-10, atol=1e-12)
+    far = np.array([[50.0, 50.0]])
+    assert gls.y_mean + gls.y_std * gls.posterior.mean_var(far)[0][0] == pytest.approx(gls.y_mean, abs=1e-9)
+    # The 15 clustered low values pull the sample mean down; the GLS mean counts the cluster about once.
+    assert gls.y_mean > sample.y_mean + 0.1 * sample.y_std
+    mu_s = sample.y_mean + sample.y_std * sample.posterior.mean_var(U)[0]
+    mu_g = gls.y_mean + gls.y_std * gls.posterior.mean_var(U)[0]
+    np.testing.assert_allclose(mu_g, mu_s, atol=1e-3 * float(y.std()))

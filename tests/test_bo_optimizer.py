@@ -19,9 +19,13 @@ UNIT6 = Space(tuple(Dimension(f"x{i + 1}", 0.0, 1.0) for i in range(6)))
 
 def run(opt: BayesianOptimizer, f, budget: int) -> BayesianOptimizer:
     for _ in range(budget):
-        (x,) = opt.ask()
-        opt.tell(x, f(x))
+        (trial,) = opt.ask()
+        opt.tell(trial, f(trial.x))
     return opt
+
+
+def xs(trials) -> np.ndarray:
+    return np.array([t.x for t in trials])
 
 
 def test_public_names_of_the_package() -> None:
@@ -29,7 +33,7 @@ def test_public_names_of_the_package() -> None:
     from vpbo.bo import convergence_iteration, dimensions_from_list, log_expected_improvement
 
     assert set(vpbo.bo.__all__) == {
-        "BayesianOptimizer", "Dimension", "OptimizerConfig", "Space", "convergence_iteration",
+        "BayesianOptimizer", "Dimension", "OptimizerConfig", "Space", "Trial", "convergence_iteration",
         "dimensions_from_list", "log_expected_improvement",
     }
     assert callable(convergence_iteration) and callable(dimensions_from_list) and callable(log_expected_improvement)
@@ -53,10 +57,11 @@ def test_initial_design_order() -> None:
     start = ((2.0, 3.0), (9.0, 1.0))
     opt = BayesianOptimizer(BRANIN_SPACE, OptimizerConfig(seed=4, n_initial=4,
                                                            initial_points=start))
-    xs = opt.ask(6)
-    np.testing.assert_array_equal(xs[0], [2.0, 3.0])
-    np.testing.assert_array_equal(xs[1], [9.0, 1.0])
-    U = BRANIN_SPACE.to_unit(np.array(xs[2:]))
+    trials = opt.ask(6)
+    assert [t.id for t in trials] == [0, 1, 2, 3, 4, 5]
+    np.testing.assert_array_equal(trials[0].x, [2.0, 3.0])
+    np.testing.assert_array_equal(trials[1].x, [9.0, 1.0])
+    U = BRANIN_SPACE.to_unit(xs(trials[2:]))
     # a scrambled Sobol design puts one point in each quarter of every axis
     for j in range(2):
         assert sorted(np.floor(U[:, j] * 4).astype(int).tolist()) == [0, 1, 2, 3]
@@ -78,20 +83,23 @@ def test_from_observations_reproduces_next_ask() -> None:
     cfg = OptimizerConfig(seed=11)
     a = run(BayesianOptimizer(BRANIN_SPACE, cfg), branin, 14)
     b = BayesianOptimizer.from_observations(BRANIN_SPACE, cfg, a.X, a.y, a.failed)
-    np.testing.assert_array_equal(a.ask(2)[1], b.ask(2)[1])
+    np.testing.assert_array_equal(a.ask(2)[1].x, b.ask(2)[1].x)
     state = json.loads(json.dumps(a.state_dict()))
     c = BayesianOptimizer.from_state_dict(state)
     assert len(c.pending) == 2
+    assert [t.id for t in c.pending_trials] == [t.id for t in a.pending_trials] == [14, 15]
     c.forget_pending()
     a.forget_pending()
-    np.testing.assert_array_equal(a.ask()[0], c.ask()[0])
+    ta, tc = a.ask()[0], c.ask()[0]
+    np.testing.assert_array_equal(ta.x, tc.x)
+    assert ta.id == tc.id == 16
 
 
 def test_from_observations_inside_initial_design() -> None:
     cfg = OptimizerConfig(seed=2, n_initial=8)
     a = run(BayesianOptimizer(BRANIN_SPACE, cfg), branin, 3)
     b = BayesianOptimizer.from_observations(BRANIN_SPACE, cfg, a.X, a.y)
-    np.testing.assert_array_equal(a.ask(3), b.ask(3))
+    np.testing.assert_array_equal(xs(a.ask(3)), xs(b.ask(3)))
 
 
 def test_integer_dimension_on_grid_and_no_duplicates() -> None:
@@ -115,11 +123,12 @@ def test_exhausted_integer_space() -> None:
     opt = BayesianOptimizer(space, OptimizerConfig(seed=0, n_initial=4, n_candidates=64))
     seen = set()
     for _ in range(12):
-        (x,) = opt.ask()
-        key = tuple(x.tolist())
-        assert key not in seen
-        seen.add(key)
-        opt.tell(x, float(x[0] - 1.3) ** 2 + float(x[1] - 0.6) ** 2)
+        (trial,) = opt.ask()
+        a, b = trial.params["a"], trial.params["b"]
+        assert type(a) is int and type(b) is int
+        assert (a, b) not in seen
+        seen.add((a, b))
+        opt.tell(trial, (a - 1.3) ** 2 + (b - 0.6) ** 2)
     assert len(seen) == 12
     with pytest.raises(ParamsError, match="no untried point"):
         opt.ask()
@@ -134,13 +143,15 @@ def test_batch_asks_are_distinct(strategy: str) -> None:
     )
     batch = opt.ask(4)
     more = opt.ask(2)
-    P = BRANIN_SPACE.to_unit(np.array(batch + more))
+    P = BRANIN_SPACE.to_unit(xs(batch + more))
     allp = np.vstack([BRANIN_SPACE.to_unit(opt.X), P])
     dist = np.max(np.abs(allp[:, None, :] - allp[None, :, :]), axis=2) + np.eye(len(allp))
     assert dist.min() > 1e-3
     assert len(opt.pending) == 6
-    opt.tell(batch[1], branin(batch[1]))
+    opt.tell(batch[1], branin(batch[1].x))
     assert len(opt.pending) == 5
+    opt.forget_pending(more[0].id)
+    assert [t.id for t in opt.pending_trials] == [batch[0].id, batch[2].id, batch[3].id, more[1].id]
     opt.forget_pending()
     assert len(opt.pending) == 0
 
@@ -162,8 +173,8 @@ def test_tell_validates() -> None:
 def test_all_failures_fall_back_to_space_filling() -> None:
     opt = BayesianOptimizer(BRANIN_SPACE, OptimizerConfig(seed=0, n_initial=3))
     for _ in range(6):
-        (x,) = opt.ask()
-        opt.tell(x, 17.6, failed=True)
+        (trial,) = opt.ask()
+        opt.tell(trial, 17.6, failed=True)
     assert opt.best[1] == 17.6
     assert len({tuple(r) for r in opt.X.tolist()}) == 6
 
@@ -212,11 +223,95 @@ def test_clip_beats_raw_with_failure_region() -> None:
                 BRANIN_SPACE, OptimizerConfig(seed=seed, failure_handling=mode)
             )
             for _ in range(30):
-                (x,) = opt.ask()
-                y, failed = f(x)
-                opt.tell(x, y, failed=failed)
+                (trial,) = opt.ask()
+                y, failed = f(trial.x)
+                opt.tell(trial, y, failed=failed)
             assert opt.y[opt.failed].tolist() == [1000.0] * int(opt.failed.sum())
             regrets.append(opt.best[1] - BRANIN_MIN)
         med[mode] = statistics.median(regrets)
     assert med["clip"] < 0.3
     assert med["clip"] < med["raw"]
+
+
+def test_pending_trials_are_told_by_id_not_by_value() -> None:
+    """Two trials at the same point (one registered with add_pending) stay two pending
+    trials; telling one by id leaves the other, and a trial told twice is an error."""
+    opt = run(BayesianOptimizer(BRANIN_SPACE, OptimizerConfig(seed=3)), branin, 12)
+    (t,) = opt.ask()
+    twin = opt.add_pending(t.x)
+    assert twin.id == t.id + 1 and len(opt.pending) == 2
+    opt.tell(t.id, branin(t.x))
+    assert [p.id for p in opt.pending_trials] == [twin.id]
+    with pytest.raises(ValueError, match=f"trial {t.id} is not pending"):
+        opt.tell(t, 1.0)
+    with pytest.raises(ValueError, match="is not pending"):
+        opt.tell(999, 1.0)
+    # a plain vector is an outside observation: pending trials are left alone
+    opt.tell(np.array([0.0, 0.0]), branin(np.array([0.0, 0.0])))
+    assert [p.id for p in opt.pending_trials] == [twin.id] and opt.n_observations == 14
+
+
+def test_failure_told_without_a_value() -> None:
+    """A failure needs no value: it is recorded as nan, fitted at the worst successful value,
+    kept out of ``best``, and survives the state round trip."""
+    opt = run(BayesianOptimizer(BRANIN_SPACE, OptimizerConfig(seed=2, n_initial=6)), branin, 6)
+    (t,) = opt.ask()
+    opt.tell(t, failed=True)
+    assert math.isnan(opt.y[-1]) and opt.failed[-1]
+    assert opt.best[1] == pytest.approx(float(np.min(opt.y[:6])))
+    with pytest.raises(ValueError, match="needs its value"):
+        opt.tell(opt.ask()[0])
+    ok = ~opt.failed
+    mean, _ = opt.predict(opt.X[~ok])
+    # the fit holds the failed point at (about) the worst successful value
+    assert mean[0] == pytest.approx(float(opt.y[ok].max()), rel=0.05)
+    state = json.loads(json.dumps(opt.state_dict()))
+    assert state["y"][-1] is None
+    again = BayesianOptimizer.from_state_dict(state)
+    assert math.isnan(again.y[-1]) and again.failed[-1]
+    again.forget_pending()
+    opt.forget_pending()
+    np.testing.assert_array_equal(opt.ask()[0].x, again.ask()[0].x)
+    only_failures = BayesianOptimizer(BRANIN_SPACE, OptimizerConfig(seed=0, n_initial=2))
+    for _ in range(4):
+        only_failures.tell(only_failures.ask()[0], failed=True)
+    with pytest.raises(ValueError, match="no observations with a value"):
+        _ = only_failures.best
+
+
+def test_trial_params_give_integer_dimensions_as_int() -> None:
+    space = Space((Dimension("N", 6, 40, integer=True, step=2), Dimension("q", 0.1, 10.0, log=True)))
+    opt = BayesianOptimizer(space, OptimizerConfig(seed=0, n_initial=3, n_candidates=128))
+    for _ in range(6):
+        (t,) = opt.ask()
+        n, q = t.params["N"], t.params["q"]
+        assert type(n) is int and n % 2 == 0 and 6 <= n <= 40 and t.x[0] == n
+        assert type(q) is float and 0.1 <= q <= 10.0
+        assert repr(t).startswith(f"Trial(id={t.id}, N={n}, q=")
+        with pytest.raises(ValueError):
+            t.x[0] = 1.0  # read-only
+        opt.tell(t, (n - 21) ** 2 / 100.0 + math.log(q) ** 2)
+    assert type(opt.best_params["N"]) is int
+
+
+@pytest.mark.slow
+def test_kriging_believer_keeps_refining_with_four_pending() -> None:
+    """Hartmann-6, four evaluations pending at all times (tell the oldest, ask one more),
+    60 evaluations, seeds 0 and 1 (neither stalls in the -3.20 local minimum):
+    the kriging believer ends within 2e-3 of the minimum; the constant liar, which holds the
+    pending points at the best value, stops about 0.02-0.03 short (measured over seeds 0-9:
+    medians 1.6e-4 against 0.031, ``benchmarks/bench_optimizer.py``)."""
+    def async4(strategy: str, seed: int) -> float:
+        opt = BayesianOptimizer(UNIT6, OptimizerConfig(seed=seed, pending_strategy=strategy))
+        queue = opt.ask(4)
+        while queue:
+            t = queue.pop(0)
+            opt.tell(t, hartmann6(t.x))
+            if opt.n_observations + len(queue) < 60:
+                queue += opt.ask(1)
+        assert opt.n_observations == 60 and len(opt.pending) == 0
+        return opt.best[1] - HARTMANN6_MIN
+
+    for seed in (0, 1):
+        assert async4("kriging_believer", seed) < 2e-3
+        assert async4("constant_liar", seed) > 5e-3

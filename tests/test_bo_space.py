@@ -96,3 +96,12 @@ def test_space_from_mapping_is_strict() -> None:
         Space.from_dict({"dimensions": []})
     with pytest.raises(ConfigError, match="log"):
         Dimension("a", 0.0, 1.0, log=True)
+
+
+def test_params_by_name_with_ints() -> None:
+    space = Space((Dimension("N", 6, 40, integer=True, step=2), Dimension("g", 0.1, 10.0, log=True)))
+    p = space.params([20.0000000001, 2.5])
+    assert p == {"N": 20, "g": 2.5} and type(p["N"]) is int and type(p["g"]) is float
+    assert list(p) == ["N", "g"]
+    with pytest.raises(ParamsError, match="not on its grid"):
+        space.params([21.0, 2.5])

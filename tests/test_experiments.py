@@ -49,7 +49,8 @@ def test_reproduce_table1_small(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
     from vpbo.experiments import table1_markdown
 
     text = table1_markdown(summary)
-    assert text.count("\n") == 2 + 6 and "| ofr_relative |" in text and "| ofr |" in text and "failed evaluations" in text
+    assert text.count("\n") == 2 + 6 and "| ofr_relative |" in text
+    assert "| ofr |" in text and "failed evaluations" in text
     # Resuming a finished experiment evaluates nothing again.
     before = (tmp_path / "ofr" / "seed0" / "evaluations.jsonl").read_text()
     _run("reproduce_table1.py", tmp_path, monkeypatch)

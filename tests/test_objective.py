@@ -202,3 +202,29 @@ def test_config_from_mapping() -> None:
     assert ObjectiveConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ConfigError, match="unknown key 'lambda'"):
         ObjectiveConfig.from_dict({"lambda": [1, 2, 3, -4]})
+
+
+def test_ofr_relative_scales_the_weights_with_the_track() -> None:
+    """``ofr_relative``: lambda2, lambda4 scale with T_limits / 15.88 s, lambda3 with 62.8 m / D_ref
+    (docs/paper.md), so that 1 % more path costs the same share of the limits lap on any track."""
+    paper = ObjectiveConfig.for_track(15.88, 62.8, kind="ofr_relative")
+    assert paper.lambdas == pytest.approx((20.0, 10.0, 0.5, -100.0))
+    fc = ObjectiveConfig.for_track(7.845, 63.03, kind="ofr_relative")
+    tau, rho = 7.845 / 15.88, 63.03 / 62.8
+    assert fc.lambdas == pytest.approx((20.0, 10.0 * tau, 0.5 / rho, -100.0 * tau))
+    assert fc.lambdas[1] * fc.lambdas[2] == pytest.approx(2.462, abs=1e-3)  # s per metre of extra path
+    # same relative change -> same share of the limits lap: I / T_limits at D = 1.01 D_ref
+    share = [c.lambdas[1] * math.tanh(c.lambdas[2] * 0.01 * c.D_ref) / t
+             for c, t in ((paper, 15.88), (fc, 7.845))]
+    assert share[0] == pytest.approx(share[1], rel=1e-12)
+    # ofr keeps the paper's weights; t_lb, D_lb, J_fail scale as for ofr; explicit lambdas win
+    ofr = ObjectiveConfig.for_track(7.845, 63.03)
+    assert ofr.lambdas == (20.0, 10.0, 0.5, -100.0)
+    assert (fc.t_lb, fc.D_lb, fc.J_fail) == (ofr.t_lb, ofr.D_lb, ofr.J_fail)
+    assert ObjectiveConfig.for_track(7.845, 63.03, kind="ofr_relative", lambdas=(1, 2, 3, -4)).lambdas == (1, 2, 3, -4)
+    # J is L + I + B with the scaled weights
+    obs = LapObservation(8.0, np.full(500, 0.1), np.column_stack([np.linspace(0, 63.5, 500), np.zeros(500)]))
+    r = evaluate(obs, fc)
+    assert not r.failed
+    assert r.J == pytest.approx(r.terms["L"] + r.terms["I"] + r.terms["B"])
+    assert r.terms["I"] == pytest.approx(fc.lambdas[1] * math.tanh(fc.lambdas[2] * (63.5 - 63.03)))

@@ -72,8 +72,8 @@ def make_study(out: Path | None, resume: bool, seconds: float, poison_first: boo
 
 def _first_point() -> tuple[tuple[float, ...], ...]:
     study = _make_study(None, False, 0.0, ())
-    (x,) = study.optimizer.ask(1)
-    return (tuple(round(float(v), 9) for v in x),)
+    (trial,) = study.optimizer.ask(1)
+    return (tuple(round(float(v), 9) for v in trial.x),)
 
 
 def _make_study(out: Path | None, resume: bool, seconds: float, poison: tuple[tuple[float, ...], ...], **kw):

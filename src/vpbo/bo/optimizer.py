@@ -1,52 +1,58 @@
 """Gaussian-process Bayesian optimization with an ask/tell interface.
 
 The optimizer minimises a black-box function over a box of named parameters
-(:class:`Space`). It is used by the tuning loop, but works alone::
+(:class:`Space`). It is used by the tuning loop, but works alone
+(``docs/optimizer.md``)::
 
     space = Space((Dimension("x1", -5.0, 10.0), Dimension("x2", 0.0, 15.0)))
     opt = BayesianOptimizer(space, OptimizerConfig(seed=1))
     for _ in range(60):
-        (x,) = opt.ask()
-        opt.tell(x, f(x))
+        (trial,) = opt.ask()
+        opt.tell(trial, f(trial.x))
     x_best, y_best = opt.best
 
 Model
 -----
 Inputs are mapped to the unit cube (log dimensions on a log scale, integer
-dimensions onto their grid), outputs are standardised to zero mean and unit
-variance. The surrogate (:mod:`vpbo.bo.gp`) is a scikit-learn ``GaussianProcessRegressor``
-with the kernel ``ConstantKernel * Matern(nu=2.5, one length scale per dimension)
-+ WhiteKernel``; its hyperparameters are refitted at every new observation
-by maximising the marginal likelihood times a weak Gamma prior on the length
-scales (``length_scale_prior``; ``None`` gives plain maximum likelihood),
-from the kernel's initial values and ``n_restarts_optimizer`` seeded random
-restarts. The likelihood and its gradient are evaluated by a vectorised
-routine (the quantity scikit-learn computes, several times faster for ARD
-kernels at 200 points), handed to scikit-learn as its ``optimizer``.
-Predictions use the closed-form posterior of the fitted model.
+dimensions onto their grid), outputs are standardised to unit variance and
+centred on the GP's constant mean (``constant_mean``: by default its
+generalised-least-squares estimate). The surrogate (:mod:`vpbo.bo.gp`) is a
+scikit-learn ``GaussianProcessRegressor`` with the kernel ``ConstantKernel *
+Matern(nu=2.5, one length scale per dimension) + WhiteKernel``; its
+hyperparameters are refitted at every new observation by maximising the
+marginal likelihood times a weak Gamma prior on the length scales
+(``length_scale_prior``; ``None`` gives plain maximum likelihood), from the
+kernel's initial values and ``n_restarts_optimizer`` seeded random restarts.
+The likelihood and its gradient are evaluated by a vectorised routine (the
+quantity scikit-learn computes, several times faster for ARD kernels at 200
+points), handed to scikit-learn as its ``optimizer``. Predictions use the
+closed-form posterior of the fitted model.
 
 Acquisition
 -----------
 Expected improvement (EI) of the latent function, maximised in the numerically
-stable log form (:mod:`vpbo.bo.acquisition`): scored on scrambled Sobol candidates plus Gaussian
-perturbations around the best observations, then refined by L-BFGS-B (with
-the analytic gradient) from the best ``n_refine`` candidates. Integer
-dimensions are searched on their grid: refined points are rounded and their
-grid neighbours re-scored. A point already evaluated or pending is never
-proposed again; the next best distinct candidate is taken instead.
+stable log form (:mod:`vpbo.bo.acquisition`): scored on scrambled Sobol
+candidates plus Gaussian perturbations around the best observations, then
+refined by L-BFGS-B (with the analytic gradient) from the best ``n_refine``
+candidates (:mod:`vpbo.bo.proposal`). Integer dimensions are searched on their
+grid: refined points are rounded and their grid neighbours re-scored. A point
+already evaluated or pending is never proposed again; the next best distinct
+candidate is taken instead.
 
-Failures and batches
---------------------
-A failed evaluation is recorded with the value it was told (for the racing
-objective, ``J_fail``). For the fit, ``failure_handling="clip"`` replaces
-failed values by the worst successful value, so that a large failure
+Failures and pending points
+---------------------------
+A failed evaluation is told with ``failed=True``, with or without a value (for
+the racing objective, ``J_fail``). For the fit, ``failure_handling="clip"``
+replaces failed values by the worst successful value, so that a large failure
 constant does not dominate the standardisation and distort the model of the
-region that matters; ``"raw"`` fits the recorded values. Points asked but not
-yet told are pending: while proposing the rest of a batch, each pending point
-enters the fit with a constant-liar value (``liar``: the minimum, mean or
-maximum of the fitted values) or, for ``pending_strategy="kriging_believer"``,
-with the GP posterior mean, both with the hyperparameters fitted to the told
-data only.
+region that matters; ``"raw"`` fits the recorded values. A failure told
+without a value is fitted at the worst successful value in either mode.
+Points asked but not yet told are pending, identified by the id of the
+:class:`~vpbo.bo.trial.Trial` that ``ask`` returned: while proposing, each
+pending point enters the fit at the GP posterior mean
+(``pending_strategy="kriging_believer"``) or at a constant-liar value
+(``liar``: the minimum, mean or maximum of the fitted values), with the
+hyperparameters fitted to the told data only.
 
 Determinism
 -----------
@@ -54,7 +60,7 @@ All randomness is derived from ``config.seed`` and the counts of observations
 and pending points, never from hidden state, so
 :meth:`BayesianOptimizer.from_observations` rebuilds an optimizer whose next
 ask equals that of the uninterrupted one. The expected-improvement target is
-the best fitted value (or the best lie of a pending point, if lower).
+the best fitted value (or the best stand-in value of a pending point, if lower).
 """
 
 from __future__ import annotations
@@ -65,20 +71,20 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.optimize import minimize
 from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
-from vpbo.bo.acquisition import log_expected_improvement, log_expected_improvement_grad
+from vpbo.bo import proposal
 from vpbo.bo.config import OptimizerConfig
-from vpbo.bo.gp import Posterior, Surrogate, fit_surrogate
+from vpbo.bo.gp import Surrogate, fit_surrogate
 from vpbo.bo.space import Space
+from vpbo.bo.trial import Trial
 from vpbo.errors import ConfigError, ParamsError, show
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-__all__ = ["BayesianOptimizer"]
+__all__ = ["BayesianOptimizer", "Trial"]
 
 _DUPLICATE_TOL = 1e-6
 
@@ -90,6 +96,10 @@ def _rng(seed: int, *key: int) -> np.random.Generator:
 _STREAM_DESIGN = 0
 _STREAM_FIT = 1
 _STREAM_ACQ = 2
+
+
+def _is_id(value: Any) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
 
 
 class BayesianOptimizer:
@@ -106,8 +116,8 @@ class BayesianOptimizer:
     -----
     ``ask`` proposes first the ``config.initial_points``, then ``n_initial``
     points of a scrambled Sobol design, then maximisers of expected
-    improvement. Asked points stay pending until told (or until
-    :meth:`forget_pending`).
+    improvement. Asked points stay pending until told by their trial (or
+    until :meth:`forget_pending`).
     """
 
     def __init__(self, space: Space, config: OptimizerConfig | None = None) -> None:
@@ -117,7 +127,8 @@ class BayesianOptimizer:
         self._X: list[np.ndarray] = []
         self._y: list[float] = []
         self._failed: list[bool] = []
-        self._pending: list[np.ndarray] = []
+        self._pending: dict[int, np.ndarray] = {}
+        self._next_id = 0
         self._model_cache: tuple[int, Surrogate | None] | None = None
 
     # -- records ----------------------------------------------------------
@@ -131,7 +142,7 @@ class BayesianOptimizer:
 
     @property
     def y(self) -> np.ndarray:
-        """Told values, shape ``(n,)`` (failed ones as told, e.g. ``J_fail``)."""
+        """Told values, shape ``(n,)`` (failed ones as told, ``nan`` when told without a value)."""
         return np.array(self._y, dtype=float)
 
     @property
@@ -141,10 +152,15 @@ class BayesianOptimizer:
 
     @property
     def pending(self) -> np.ndarray:
-        """Asked but not yet told parameter vectors, shape ``(p, d)``."""
+        """Asked but not yet told parameter vectors, shape ``(p, d)``, in proposal order."""
         if not self._pending:
             return np.empty((0, self.space.ndim))
-        return np.array(self._pending)
+        return np.array(list(self._pending.values()))
+
+    @property
+    def pending_trials(self) -> tuple[Trial, ...]:
+        """The pending trials, in proposal order."""
+        return tuple(self._trial(i, x) for i, x in self._pending.items())
 
     @property
     def n_observations(self) -> int:
@@ -153,64 +169,110 @@ class BayesianOptimizer:
 
     @property
     def best(self) -> tuple[np.ndarray, float]:
-        """``(x, y)`` of the best successful evaluation (or of the best overall
-        when none succeeded); ``x`` has shape ``(d,)``.
+        """``(x, y)`` of the best successful evaluation (or of the best failed
+        one with a value, when none succeeded); ``x`` has shape ``(d,)``.
 
         Raises
         ------
         ValueError
-            Nothing has been told yet.
+            Nothing with a value has been told yet.
         """
-        if not self._y:
-            raise ValueError("no observations yet")
         y = self.y
         ok = ~self.failed
-        pool = np.flatnonzero(ok) if ok.any() else np.arange(len(y))
+        if ok.any():
+            pool = np.flatnonzero(ok)
+        else:
+            pool = np.flatnonzero(np.isfinite(y))
+        if pool.size == 0:
+            raise ValueError("no observations with a value yet")
         i = int(pool[np.argmin(y[pool])])
         return self._X[i].copy(), float(y[i])
 
+    @property
+    def best_params(self) -> dict[str, int | float]:
+        """:attr:`best`'s point by name (integer dimensions as ``int``)."""
+        return self.space.params(self.best[0])
+
     # -- ask / tell ---------------------------------------------------------
 
-    def tell(self, x: np.ndarray | Sequence[float], y: float, failed: bool = False) -> None:
+    def tell(
+        self,
+        trial: Trial | int | np.ndarray | Sequence[float],
+        y: float | None = None,
+        failed: bool = False,
+    ) -> None:
         """Record an evaluation.
 
         Parameters
         ----------
-        x
-            Parameter vector, shape ``(d,)``; removed from the pending points
-            if it is one of them.
+        trial
+            The :class:`Trial` that :meth:`ask` (or :meth:`add_pending`) returned,
+            or its id: the trial stops being pending. A parameter vector, shape
+            ``(d,)``, records an evaluation of a point the optimizer did not
+            propose (pending trials are left alone).
         y
-            Objective value (finite; for a failure, the failure value).
+            Objective value (finite). May be omitted for a failure.
         failed
             Whether the evaluation failed.
 
         Raises
         ------
-        ParamsError
-            ``x`` is not a valid point of the space.
         ValueError
-            ``y`` is not a finite number.
+            The trial is not pending (told already, forgotten or never asked), a
+            successful evaluation has no value, or ``y`` is not finite.
+        ParamsError
+            A parameter vector that is not a valid point of the space.
         """
-        xv = self.space.validate(x)
-        yv = float(y)
-        if not math.isfinite(yv):
-            raise ValueError(f"objective value must be finite, got {show(y)}")
-        self._X.append(xv)
+        tid: int | None = None
+        if isinstance(trial, Trial) or _is_id(trial):
+            tid = int(trial.id) if isinstance(trial, Trial) else int(trial)
+            if tid not in self._pending:
+                raise ValueError(f"trial {tid} is not pending (told already, forgotten or never asked)")
+            xv = self._pending[tid]
+        else:
+            xv = self.space.validate(trial)
+        if y is None:
+            if not failed:
+                raise ValueError("a successful evaluation needs its value y (a failure may omit it: failed=True)")
+            yv = math.nan
+        else:
+            if isinstance(y, bool):
+                raise ValueError(f"objective value must be a number, got {show(y)}")
+            try:
+                yv = float(y)
+            except (TypeError, ValueError):
+                raise ValueError(f"objective value must be a number, got {show(y)}") from None
+            if not math.isfinite(yv):
+                raise ValueError(f"objective value must be finite, got {show(y)}")
+        self._X.append(xv.copy())
         self._y.append(yv)
         self._failed.append(bool(failed))
-        if self._pending:
-            u = self.space.to_unit(xv[None, :])
-            P = self.space.to_unit(np.array(self._pending))
-            hit = np.flatnonzero(np.max(np.abs(P - u), axis=1) <= _DUPLICATE_TOL)
-            if hit.size:
-                del self._pending[int(hit[0])]
+        if tid is not None:
+            del self._pending[tid]
         self._model_cache = None
 
-    def forget_pending(self) -> None:
-        """Drop all pending points (e.g. evaluations that were abandoned)."""
-        self._pending.clear()
+    def forget_pending(self, trial: Trial | int | None = None) -> None:
+        """Drop a pending trial (an evaluation abandoned), or all of them.
 
-    def add_pending(self, x: np.ndarray | Sequence[float]) -> None:
+        Parameters
+        ----------
+        trial
+            The trial or its id; ``None`` drops every pending trial.
+
+        Raises
+        ------
+        ValueError
+            The trial is not pending.
+        """
+        if trial is None:
+            self._pending.clear()
+            return
+        tid = int(trial.id) if isinstance(trial, Trial) else int(trial)
+        if tid not in self._pending:
+            raise ValueError(f"trial {tid} is not pending")
+        del self._pending[tid]
+
+    def add_pending(self, x: np.ndarray | Sequence[float]) -> Trial:
         """Mark a point as pending: proposed (by an earlier optimizer on the same observations), not yet told.
 
         Parameters
@@ -218,18 +280,23 @@ class BayesianOptimizer:
         x
             Parameter vector, shape ``(d,)``.
 
+        Returns
+        -------
+        Trial
+            The pending trial, to be told like one from :meth:`ask`.
+
         Raises
         ------
         ParamsError
             ``x`` is not a valid point of the space.
         """
-        self._pending.append(self.space.validate(x))
+        return self._register(self.space.validate(x))
 
     def __repr__(self) -> str:
         d = self.space.ndim
         text = (f"BayesianOptimizer({d} dimension{'' if d == 1 else 's'} ({', '.join(self.space.names)}), "
                 f"{self.n_observations} observations, {len(self._pending)} pending")
-        if self._y:
+        with contextlib.suppress(ValueError):
             _, y_best = self.best
             text += f", best y {y_best:.6g}"
         return text + ")"
@@ -255,7 +322,7 @@ class BayesianOptimizer:
 
         return plot_convergence(self.y, self.failed, axes_for(ax, (7.0, 4.2), pyplot=True), title, ylabel="y")
 
-    def ask(self, n: int = 1) -> list[np.ndarray]:
+    def ask(self, n: int = 1) -> list[Trial]:
         """Propose ``n`` new points; they stay pending until told.
 
         Parameters
@@ -265,8 +332,9 @@ class BayesianOptimizer:
 
         Returns
         -------
-        ``n`` distinct parameter vectors, each of shape ``(d,)``, none equal
-        to an evaluated or pending point.
+        list of Trial
+            ``n`` trials with distinct points, none equal to an evaluated or
+            pending point.
         """
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ValueError(f"ask needs n >= 1, got {show(n)}")
@@ -287,8 +355,7 @@ class BayesianOptimizer:
                     else:
                         x = self._propose(model, batch, index, taken)
                 batch.append(x)
-        self._pending.extend(batch)
-        return [b.copy() for b in batch]
+        return [self._register(x) for x in batch]
 
     def predict(self, X: np.ndarray | Sequence[Any]) -> tuple[np.ndarray, np.ndarray]:
         """Posterior of the objective given the told evaluations.
@@ -321,14 +388,16 @@ class BayesianOptimizer:
 
     def state_dict(self) -> dict[str, Any]:
         """JSON-ready record of the space, settings, observations and pending
-        points; :meth:`from_state_dict` restores it."""
+        trials; :meth:`from_state_dict` restores it (a failure told without a
+        value has ``y`` ``null``)."""
         return {
             "space": self.space.to_dict(),
             "config": self.config.to_dict(),
             "X": [[float(v) for v in x] for x in self._X],
-            "y": [float(v) for v in self._y],
+            "y": [float(v) if math.isfinite(v) else None for v in self._y],
             "failed": [bool(v) for v in self._failed],
-            "pending": [[float(v) for v in x] for x in self._pending],
+            "pending": [{"id": i, "x": [float(v) for v in x]} for i, x in self._pending.items()],
+            "next_id": self._next_id,
         }
 
     @classmethod
@@ -343,7 +412,18 @@ class BayesianOptimizer:
             raise ConfigError(f"optimizer state: missing key {show(exc.args[0])}") from None
         opt = cls.from_observations(space, config, X, y, failed)
         for p in pending:
-            opt._pending.append(space.validate(p))
+            if isinstance(p, Mapping):
+                tid = p.get("id")
+                if not _is_id(tid) or tid in opt._pending:
+                    raise ConfigError(f"optimizer state: pending trial id {show(tid)} is not a new integer")
+                opt._pending[int(tid)] = space.validate(p.get("x"))
+                opt._next_id = max(opt._next_id, int(tid) + 1)
+            else:
+                opt.add_pending(p)
+        next_id = state.get("next_id", opt._next_id)
+        if not _is_id(next_id):
+            raise ConfigError(f"optimizer state: next_id must be an integer, got {show(next_id)}")
+        opt._next_id = max(opt._next_id, int(next_id))
         return opt
 
     @classmethod
@@ -352,7 +432,7 @@ class BayesianOptimizer:
         space: Space,
         config: OptimizerConfig,
         X: np.ndarray | Sequence[Sequence[float]],
-        y: np.ndarray | Sequence[float],
+        y: np.ndarray | Sequence[float | None],
         failed: np.ndarray | Sequence[bool] | None = None,
     ) -> BayesianOptimizer:
         """An optimizer that has been told ``X``, ``y`` (in order), with no
@@ -363,7 +443,7 @@ class BayesianOptimizer:
         X
             Parameter vectors, shape ``(n, d)``.
         y
-            Values, shape ``(n,)``.
+            Values, shape ``(n,)``; ``None`` or ``nan`` for a failure told without one.
         failed
             Failure flags, shape ``(n,)``; all ``False`` when omitted.
         """
@@ -376,10 +456,20 @@ class BayesianOptimizer:
                 f"X, y and failed must have the same length, got {len(Xa)}, {len(ya)}, {len(fa)}"
             )
         for xi_, yi, fi in zip(Xa, ya, fa, strict=True):
-            opt.tell(xi_, yi, fi)
+            missing = yi is None or (isinstance(yi, float) and math.isnan(yi))
+            opt.tell(xi_, None if missing else yi, fi)
         return opt
 
     # -- internals ----------------------------------------------------------
+
+    def _trial(self, tid: int, x: np.ndarray) -> Trial:
+        return Trial(tid, x, self.space.params(x))
+
+    def _register(self, x: np.ndarray) -> Trial:
+        tid = self._next_id
+        self._next_id += 1
+        self._pending[tid] = x
+        return self._trial(tid, x)
 
     def _blas_limit(self) -> contextlib.AbstractContextManager[Any]:
         if self.config.blas_threads > 0:
@@ -387,7 +477,7 @@ class BayesianOptimizer:
         return contextlib.nullcontext()
 
     def _taken_unit(self, batch: list[np.ndarray]) -> np.ndarray:
-        pts = self._X + self._pending + batch
+        pts = self._X + list(self._pending.values()) + batch
         if not pts:
             return np.empty((0, self.space.ndim))
         return self.space.to_unit(np.array(pts))
@@ -434,14 +524,20 @@ class BayesianOptimizer:
                 return self.space.from_unit(u)
         raise ParamsError("the search space has no untried point left")
 
-    def _fit_values(self) -> np.ndarray:
-        y = self.y
+    def _fit_values(self) -> np.ndarray | None:
+        """The values the GP is fitted to, or ``None`` when none has a value."""
+        y = self.y.copy()
         failed = self.failed
-        if self.config.failure_handling == "clip" and failed.any():
-            ok = ~failed
-            if ok.sum() >= 2:
-                y = y.copy()
-                y[failed] = y[ok].max()
+        ok = ~failed
+        if self.config.failure_handling == "clip" and failed.any() and ok.sum() >= 2:
+            y[failed] = y[ok].max()
+        missing = ~np.isfinite(y)
+        if missing.any():
+            ok_values = y[ok & ~missing]
+            pool = ok_values if ok_values.size else y[~missing]
+            if pool.size == 0:
+                return None
+            y[missing] = pool.max()
         return y
 
     def _model(self) -> Surrogate | None:
@@ -457,40 +553,27 @@ class BayesianOptimizer:
         if n < 2:
             return None
         y = self._fit_values()
+        if y is None:
+            return None
         seed = int(_rng(self.config.seed, _STREAM_FIT, n).integers(2**31 - 1))
         return fit_surrogate(self.space.to_unit(self.X), y, self.config, seed)
-
-    def _liar_posterior(
-        self, model: Surrogate, batch: list[np.ndarray]
-    ) -> tuple[Posterior, float]:
-        """Posterior with the pending points at their lies, and the incumbent."""
-        best = float(model.y_fit.min())
-        pend = self._pending + batch
-        if not pend:
-            return model.posterior, best
-        Up = self.space.to_unit(np.array(pend))
-        if self.config.pending_strategy == "kriging_believer":
-            lies = model.posterior.mean_var(Up)[0]
-        else:
-            fn = {"min": np.min, "mean": np.mean, "max": np.max}[self.config.liar]
-            lies = np.full(len(pend), float(fn(model.y_fit)))
-        post = model.posterior.condition(Up, lies, model.y_fit)
-        return post, min(best, float(lies.min()))
 
     def _propose(
         self, model: Surrogate, batch: list[np.ndarray], index: int, taken: np.ndarray
     ) -> np.ndarray:
-        post, best = self._liar_posterior(model, batch)
+        pend = list(self._pending.values()) + batch
+        Up = self.space.to_unit(np.array(pend)) if pend else np.empty((0, self.space.ndim))
+        post, best = proposal.pending_posterior(model, Up, self.config.pending_strategy, self.config.liar)
         xi = self.config.xi / model.y_std
         rng = _rng(self.config.seed, _STREAM_ACQ, index)
-        cand = self._candidates(model, rng)
-        scores = self._score(post, cand, best, xi)
+        cand = proposal.candidates(self.space, model, len(self._y), self.config.n_candidates, rng)
+        scores = proposal.score(post, cand, best, xi)
         pool = [cand]
         pool_scores = [scores]
-        refined = self._refine(post, cand, scores, best, xi)
+        refined = proposal.refine(self.space, post, cand, scores, best, xi, self.config.n_refine)
         if refined.shape[0]:
             pool.append(refined)
-            pool_scores.append(self._score(post, refined, best, xi))
+            pool_scores.append(proposal.score(post, refined, best, xi))
         allc = np.vstack(pool)
         alls = np.concatenate(pool_scores)
         for i in np.argsort(-alls, kind="stable"):
@@ -498,73 +581,3 @@ class BayesianOptimizer:
             if not self._is_taken(u, taken):
                 return self.space.from_unit(u)
         return self._space_filling_point(index, taken)
-
-    def _candidates(self, model: Surrogate, rng: np.random.Generator) -> np.ndarray:
-        d = self.space.ndim
-        n = self.config.n_candidates
-        engine = qmc.Sobol(d, scramble=True, seed=rng)
-        m = max(0, math.ceil(math.log2(n)))
-        glob = engine.random_base2(m)[:n]
-        X = model.posterior.X[: len(self._y)]
-        order = np.argsort(model.y_fit, kind="stable")
-        n_centres = min(5, len(order))
-        weights = 0.5 ** np.arange(n_centres)
-        weights /= weights.sum()
-        centres = X[order[rng.choice(n_centres, size=n, p=weights)]]
-        ls = np.minimum(model.posterior.length_scales, 1.0)
-        scale = np.exp(rng.uniform(math.log(0.01), math.log(0.5), size=(n, 1)))
-        step = rng.standard_normal((n, d)) * scale * ls[None, :]
-        if d > 1:
-            mask = rng.random((n, d)) < np.clip(rng.random((n, 1)), 1.0 / d, 1.0)
-            none = ~mask.any(axis=1)
-            mask[none, rng.integers(d, size=int(none.sum()))] = True
-            step = step * mask
-        local = np.clip(centres + step, 0.0, 1.0)
-        return self.space.snap_unit(np.vstack([glob, local]))
-
-    @staticmethod
-    def _score(post: Posterior, U: np.ndarray, best: float, xi: float) -> np.ndarray:
-        mu, var = post.mean_var(U)
-        return log_expected_improvement(mu, np.sqrt(var), best, xi)
-
-    def _refine(
-        self, post: Posterior, cand: np.ndarray, scores: np.ndarray, best: float, xi: float
-    ) -> np.ndarray:
-        k = self.config.n_refine
-        if k == 0:
-            return np.empty((0, self.space.ndim))
-        starts: list[np.ndarray] = []
-        for i in np.argsort(-scores, kind="stable"):
-            u = cand[i]
-            if all(np.max(np.abs(u - s)) > 1e-3 for s in starts):
-                starts.append(u)
-            if len(starts) == k:
-                break
-
-        def negative(u: np.ndarray) -> tuple[float, np.ndarray]:
-            mu, var, dmu, dvar = post.mean_var_grad(u)
-            val, grad = log_expected_improvement_grad(mu, var, dmu, dvar, best, xi)
-            return -val, -grad
-
-        bounds = [(0.0, 1.0)] * self.space.ndim
-        out = []
-        for s in starts:
-            res = minimize(
-                negative, s, jac=True, method="L-BFGS-B", bounds=bounds,
-                options={"maxiter": 200},
-            )
-            u = np.clip(np.asarray(res.x, dtype=float), 0.0, 1.0)
-            out.append(u)
-        U = np.array(out)
-        int_dims = [j for j, dim in enumerate(self.space.dims) if dim.integer]
-        if not int_dims:
-            return U
-        grid = [self.space.snap_unit(U)]
-        for j in int_dims:
-            dim = self.space.dims[j]
-            n_steps = (dim.high - dim.low) / dim.step
-            for rounding in (np.floor, np.ceil):
-                V = U.copy()
-                V[:, j] = rounding(V[:, j] * n_steps) / n_steps
-                grid.append(self.space.snap_unit(V))
-        return np.vstack(grid)

@@ -257,6 +257,29 @@ class Space:
                     )
         return a.copy()
 
+    def params(self, x: np.ndarray | Sequence[Any]) -> dict[str, int | float]:
+        """One parameter vector as a mapping ``name -> value``.
+
+        Parameters
+        ----------
+        x
+            Parameter vector, shape ``(d,)`` (checked by :meth:`validate`).
+
+        Returns
+        -------
+        dict
+            In the order of the dimensions; integer dimensions as Python
+            ``int`` on their grid, the others as ``float``.
+        """
+        a = self.validate(x)
+        out: dict[str, int | float] = {}
+        for d, v in zip(self.dims, a, strict=True):
+            if d.integer:
+                out[d.name] = int(round(d.low)) + d.step * int(round((float(v) - d.low) / d.step))
+            else:
+                out[d.name] = float(v)
+        return out
+
     def contains(self, x: np.ndarray | Sequence[Any]) -> bool:
         """Whether ``x`` (shape ``(d,)``) passes :meth:`validate`."""
         try:

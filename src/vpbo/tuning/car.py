@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from vpbo._config import atomic_write_text
+from vpbo.bo import Trial
 from vpbo.errors import ConfigError, LogError
 from vpbo.planner.theta import ParamsFile
 from vpbo.race import make_setup
@@ -178,17 +179,18 @@ class CarRun:
         data = self._proposals()["outstanding"]
         return tuple(sorted((self._proposal(k, v) for k, v in data.items()), key=lambda p: p.asked))
 
-    def _open(self) -> tuple[TuningStudy, dict[str, Any]]:
-        """The study (holding the log's lock) and the proposals read under that lock, as its pending points."""
+    def _open(self) -> tuple[TuningStudy, dict[str, Any], dict[str, Trial]]:
+        """The study (holding the log's lock), the proposals read under that lock, and
+        its pending trials by proposal id."""
         study = TuningStudy(self.setup, self.settings, self.out_dir, resume=True)
         try:
             data = self._proposals()
-            for entry in data["outstanding"].values():
-                study.optimizer.add_pending(np.array(entry["x"], dtype=float))
+            trials = {pid: study.optimizer.add_pending(np.array(entry["x"], dtype=float))
+                      for pid, entry in data["outstanding"].items()}
         except BaseException:
             study.close()
             raise
-        return study, data
+        return study, data, trials
 
     def _check_outstanding(self, pid: str, data: dict[str, Any]) -> None:
         if pid not in data["outstanding"]:
@@ -212,11 +214,12 @@ class CarRun:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ConfigError(f"the number of proposals must be an integer >= 1, got {n!r}")
         out: list[Proposal] = []
-        study, data = self._open()
+        study, data, _ = self._open()
         with study:
             asked = max(data["asked"], max((r.asked for r in study.history), default=0))
             for _ in range(n):
-                (x,) = study.optimizer.ask(1)
+                (trial,) = study.optimizer.ask(1)
+                x = trial.x
                 asked += 1
                 pid = f"{asked:04d}"
                 theta = self.problem.theta(x)
@@ -257,11 +260,11 @@ class CarRun:
         self._check_outstanding(pid, self._proposals())
         log = read_lap_log(lap_log) if lap_log is not None else None
         outcome = score_lap_log(self.problem, log, failed)
-        study, data = self._open()
+        study, data, trials = self._open()
         with study:
             self._check_outstanding(pid, data)  # told meanwhile by another process?
             entry = data["outstanding"][pid]
-            record = study.record_outcome(int(entry["asked"]), np.array(entry["x"], dtype=float), outcome)
+            record = study.record_outcome(int(entry["asked"]), trials[pid], outcome)
             del data["outstanding"][pid]
             atomic_write_text(self.out_dir / PROPOSALS_NAME, json.dumps(data, indent=2) + "\n")
             study.write_summary()

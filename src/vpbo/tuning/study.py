@@ -42,7 +42,7 @@ Parallel evaluations
 :meth:`TuningStudy.run` keeps up to ``max_in_flight`` evaluations running on
 any :class:`concurrent.futures.Executor` (a process pool, Dask's
 ``Client.get_executor()``, ...); points proposed while others are running
-get the optimizer's pending-point strategy (constant liar by default). With
+get the optimizer's pending-point strategy (kriging believer by default). With
 one evaluation in flight the sequence of θ depends on the seed only.
 
 Compile share
@@ -76,7 +76,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from vpbo._config import atomic_write_text, to_jsonable
-from vpbo.bo import BayesianOptimizer
+from vpbo.bo import BayesianOptimizer, Trial
 from vpbo.errors import ConfigError, LogError, ParamsError, VpboError, show
 from vpbo.planner.theta import default_params
 from vpbo.race import RaceSetup
@@ -428,7 +428,7 @@ class TuningStudy:
             finished=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         )
 
-    def record_outcome(self, asked: int, x: np.ndarray, outcome: EvaluationOutcome) -> EvaluationRecord:
+    def record_outcome(self, asked: int, x: Trial | np.ndarray, outcome: EvaluationOutcome) -> EvaluationRecord:
         """Tell the optimizer an evaluation made outside :meth:`run` and append it to the log.
 
         Parameters
@@ -436,7 +436,8 @@ class TuningStudy:
         asked
             1-based order in which the point was proposed.
         x
-            The point, shape ``(d,)``, exactly as the optimizer proposed it.
+            The optimizer's pending trial (it stops being pending), or the point,
+            shape ``(d,)``, exactly as the optimizer proposed it.
         outcome
             Its evaluation.
 
@@ -445,12 +446,12 @@ class TuningStudy:
         EvaluationRecord
             The record appended (``best.json`` is replaced when it improves).
         """
-        record = self._record(asked, x, outcome)
+        record = self._record(asked, x.x if isinstance(x, Trial) else x, outcome)
         self._accept(record, x)
         self._session_evals += 1
         return record
 
-    def _accept(self, record: EvaluationRecord, x: np.ndarray) -> bool:
+    def _accept(self, record: EvaluationRecord, x: Trial | np.ndarray) -> bool:
         previous = self.best
         self.optimizer.tell(x, record.J, record.failed)
         if self._writer is not None:
@@ -505,29 +506,29 @@ class TuningStudy:
         if limit < 1:
             raise ConfigError(f"max_in_flight must be >= 1, got {limit}")
         t0 = time.perf_counter()
-        pending: dict[cf.Future[EvaluationOutcome], tuple[int, np.ndarray]] = {}
+        pending: dict[cf.Future[EvaluationOutcome], tuple[int, Trial]] = {}
         deaths: dict[int, int] = {}
         # Evaluations whose worker died. A broken process pool fails every evaluation in
         # flight, not only the one that killed it, so each is evaluated again alone: a
         # second death is then certainly its own.
-        retries: list[tuple[int, np.ndarray]] = []
+        retries: list[tuple[int, Trial]] = []
         finished = False
         try:
             while True:
                 if retries:
                     if not pending:
-                        asked, x = retries.pop(0)
-                        pending[self._submit(ex, x)] = (asked, x)
+                        asked, trial = retries.pop(0)
+                        pending[self._submit(ex, trial.x)] = (asked, trial)
                 else:
                     while len(pending) < limit and len(self._history) + len(pending) < iterations:
-                        (x,) = self.optimizer.ask(1)
+                        (trial,) = self.optimizer.ask(1)
                         self._asked += 1
-                        pending[self._submit(ex, x)] = (self._asked, x)
+                        pending[self._submit(ex, trial.x)] = (self._asked, trial)
                 if not pending:
                     break
                 done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
                 for fut in sorted(done, key=lambda f: pending[f][0]):
-                    asked, x = pending.pop(fut)
+                    asked, trial = pending.pop(fut)
                     try:
                         outcome = fut.result()
                     except Exception as exc:
@@ -537,15 +538,15 @@ class TuningStudy:
                         if deaths[asked] <= WORKER_RETRIES:
                             self._warn(f"a worker process died during evaluation {asked} ({exc}); "
                                        "evaluating it again, alone")
-                            retries.append((asked, x))
+                            retries.append((asked, trial))
                             continue
                         outcome = EvaluationOutcome(
                             J=float(self.problem.objective.J_fail), failed=True, status="error",
                             reason=f"worker died: {type(exc).__name__}: {exc}"[:500], worker="dead")
                         self._warn(f"a worker process died again during evaluation {asked}, which ran "
                                    "alone; it is recorded as failed (reason: worker died)")
-                    record = self._record(asked, x, outcome)
-                    self._accept(record, x)
+                    record = self._record(asked, trial.x, outcome)
+                    self._accept(record, trial)
                     self._session_evals += 1
                     if callback is not None:
                         callback(record, self)
