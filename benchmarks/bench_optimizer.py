@@ -2,11 +2,21 @@
 
 Measured:
 
+* ``h6_seq_median_regret``, ``h6_async4_median_regret``, ``h6_batch4_median_regret``:
+  Hartmann-6 regret after 60 evaluations, median over seeds (default 10), one
+  evaluation at a time, with four evaluations pending at all times (tell the
+  oldest, ask one more: what ``vpbo tune --workers 4`` does) and in batches of
+  four; the same with the constant liar (``h6_async4_constant_liar_median_regret``),
+  and per mode the seeds whose regret stays above 0.1 (the -3.20 local minimum).
+  Targets: async4 <= 2 x seq and <= 2e-3; at most one seed in ten above 0.1;
+* ``ask_s_at_200``: wall time of one ask at 200 observations in the paper's 9-D
+  space, median over ten consecutive asks (each told before the next), for vpbo
+  and, when Optuna is installed (a benchmark-only dependency: ``pip install optuna
+  torch``), for Optuna's ``GPSampler`` on the same observations, one thread each,
+  in the same run (target: vpbo <= Optuna); ``ask_s_at_100`` likewise;
 * ``overhead``: wall time of one proposal (GP fit + acquisition) at 50, 100
   and 200 observations in the paper's 9-D space, median over repeats
   (target: <= 0.5 s at 200 on a 2-core machine);
-* ``hartmann6``: regret after 60 evaluations, BO against uniform random
-  search, over seeds (target: median BO regret <= 0.002);
 * ``failure_handling``: Hartmann-6 whose evaluations fail (value 5.0, above
   every successful value) when ``x6 > 0.8``, the optimum lying 0.14 inside
   the boundary: median regret of ``clip`` against ``raw``;
@@ -17,7 +27,7 @@ Measured:
   candidates (:class:`~vpbo.bo.gp.Posterior` against ``predict``), at 50, 100
   and 200 observations, with the largest absolute differences.
 
-Run ``python benchmarks/bench_optimizer.py [--seeds 5] [--budget 60] [--quick]``.
+Run ``python benchmarks/bench_optimizer.py [--seeds 10] [--budget 60] [--quick]``.
 """
 
 from __future__ import annotations
@@ -110,12 +120,83 @@ def run_bo(
     times = []
     for i in range(budget):
         t0 = time.perf_counter()
-        (x,) = opt.ask()
+        (trial,) = opt.ask()
         if i >= config.n_initial:
             times.append(time.perf_counter() - t0)
-        y, failed = f(x)
-        opt.tell(x, y, failed=failed)
+        y, failed = f(trial.x)
+        opt.tell(trial, y, failed=failed)
     return opt.best[1], times
+
+
+def h6_regret(mode: str, config: OptimizerConfig, budget: int, q: int = 4) -> float:
+    """Hartmann-6 regret after ``budget`` evaluations: ``"seq"`` one at a time, ``"async"``
+    with ``q`` pending at all times (the oldest told first), ``"batch"`` ``q`` at once."""
+    opt = BayesianOptimizer(unit_space(6), config)
+    if mode == "seq":
+        for _ in range(budget):
+            (t,) = opt.ask()
+            opt.tell(t, hartmann6(t.x))
+    elif mode == "batch":
+        while opt.n_observations < budget:
+            for t in opt.ask(min(q, budget - opt.n_observations)):
+                opt.tell(t, hartmann6(t.x))
+    else:
+        queue = opt.ask(q)
+        while queue:
+            t = queue.pop(0)
+            opt.tell(t, hartmann6(t.x))
+            if opt.n_observations + len(queue) < budget:
+                queue += opt.ask(1)
+    return opt.best[1] - HARTMANN6_MIN
+
+
+def _synthetic(U: np.ndarray) -> np.ndarray:
+    return np.sum((U - 0.3) ** 2, axis=1) + 0.3 * np.sin(7.0 * U).sum(axis=1)
+
+
+def ask_times_vpbo(n_obs: int, steps: int) -> list[float]:
+    """Wall times [s] of ``steps`` consecutive asks from ``n_obs`` observations (9-D), each told."""
+    space = theta_space()
+    U = np.random.default_rng(12345).random((n_obs, space.ndim))
+    opt = BayesianOptimizer.from_observations(space, OptimizerConfig(seed=0), space.from_unit(U), _synthetic(U))
+    times = []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        (t,) = opt.ask()
+        times.append(time.perf_counter() - t0)
+        opt.tell(t, float(_synthetic(space.to_unit(t.x[None, :]))[0]))
+    return times
+
+
+def ask_times_optuna(n_obs: int, steps: int) -> list[float] | None:
+    """The same for Optuna's GPSampler (one torch thread), or ``None`` without Optuna."""
+    try:
+        import optuna
+        import torch
+    except ImportError:
+        return None
+    torch.set_num_threads(1)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    space = theta_space()
+    dists: dict[str, optuna.distributions.BaseDistribution] = {}
+    for d in space.dims:
+        if d.integer:
+            dists[d.name] = optuna.distributions.IntDistribution(int(d.low), int(d.high), step=d.step)
+        else:
+            dists[d.name] = optuna.distributions.FloatDistribution(d.low, d.high, log=d.log)
+    study = optuna.create_study(sampler=optuna.samplers.GPSampler(seed=0))
+    U = np.random.default_rng(12345).random((n_obs, space.ndim))
+    X = space.from_unit(U)
+    for x, y in zip(X, _synthetic(U), strict=True):
+        study.add_trial(optuna.trial.create_trial(params=space.params(x), distributions=dists, value=float(y)))
+    times = []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        trial = study.ask(dists)
+        times.append(time.perf_counter() - t0)
+        x = np.array([trial.params[n] for n in space.names], dtype=float)
+        study.tell(trial, float(_synthetic(space.to_unit(x[None, :]))[0]))
+    return times
 
 
 def overhead(n_obs: int, repeats: int) -> dict[str, float]:
@@ -151,10 +232,11 @@ def overhead(n_obs: int, repeats: int) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--budget", type=int, default=60)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="2 seeds, 3 repeats")
+    parser.add_argument("--only-h6", action="store_true", help="only the Hartmann-6 and ask-time figures")
     args = parser.parse_args(argv)
     seeds = 2 if args.quick else args.seeds
     repeats = 3 if args.quick else args.repeats
@@ -169,34 +251,45 @@ def main(argv: list[str] | None = None) -> int:
         "config": OptimizerConfig().to_dict(),
     }
 
-    out["overhead_9d"] = {str(n): overhead(n, repeats) for n in (50, 100, 200)}
-    out["overhead_target_s_at_200"] = 0.5
-    with threadpool_limits(limits=1, user_api="blas"):  # as the optimizer runs (blas_threads=1)
-        out["fast_path_9d"] = {str(n): fast_path(n, repeats) for n in (50, 100, 200)}
-
     space6 = unit_space(6)
 
     def h6(x: np.ndarray) -> tuple[float, bool]:
         return hartmann6(x), False
 
-    bo_regret, rs_regret, ask_times = [], [], []
+    h6_runs: dict[str, list[float]] = {}
+    for mode, kw in (("seq", {}), ("async4", {}), ("batch4", {}),
+                     ("async4_constant_liar", {"pending_strategy": "constant_liar"})):
+        h6_runs[mode] = [h6_regret(mode.split("4")[0], OptimizerConfig(seed=s, **kw), args.budget)
+                         for s in range(seeds)]
+    for mode, regrets in h6_runs.items():
+        out[f"h6_{mode}_median_regret"] = round(statistics.median(regrets), 7)
+    out["h6_seeds_above_0.1"] = {mode: sum(r > 0.1 for r in regrets) for mode, regrets in h6_runs.items()}
+    out["h6_regrets"] = {mode: [round(r, 6) for r in regrets] for mode, regrets in h6_runs.items()}
+    out["h6_async4_over_seq"] = round(out["h6_async4_median_regret"] / out["h6_seq_median_regret"], 2)
+    out["h6_targets"] = {"async4_over_seq_max": 2.0, "async4_median_regret_max": 2e-3, "seeds_above_0.1_max": 1}
+
+    for n_obs in (100, 200):
+        with threadpool_limits(limits=1, user_api="blas"):
+            ours = ask_times_vpbo(n_obs, 10)
+            theirs = ask_times_optuna(n_obs, 10)
+        out[f"ask_s_at_{n_obs}"] = {
+            "vpbo": round(statistics.median(ours), 4),
+            "optuna_gp": None if theirs is None else round(statistics.median(theirs), 4),
+        }
+    if out["ask_s_at_200"]["optuna_gp"] is not None:
+        out["ask_s_at_200"]["vpbo_over_optuna"] = round(
+            out["ask_s_at_200"]["vpbo"] / out["ask_s_at_200"]["optuna_gp"], 2)
+
+    rs_regret = []
     for s in range(seeds):
-        best, times = run_bo(h6, space6, OptimizerConfig(seed=s), args.budget)
-        bo_regret.append(best - HARTMANN6_MIN)
-        ask_times.extend(times)
         rng = np.random.default_rng(1000 + s)
-        rs = min(hartmann6(x) for x in rng.random((args.budget, 6)))
-        rs_regret.append(rs - HARTMANN6_MIN)
-    out["hartmann6"] = {
-        "budget": args.budget,
-        "seeds": list(range(seeds)),
-        "bo_regret": [round(r, 6) for r in bo_regret],
-        "bo_median_regret": round(statistics.median(bo_regret), 6),
-        "random_regret": [round(r, 6) for r in rs_regret],
-        "random_median_regret": round(statistics.median(rs_regret), 6),
-        "median_ask_s": round(statistics.median(ask_times), 4),
-        "target_median_regret": 0.002,
-    }
+        rs_regret.append(min(hartmann6(x) for x in rng.random((args.budget, 6))) - HARTMANN6_MIN)
+    out["hartmann6_random_search_median_regret"] = round(statistics.median(rs_regret), 6)
+    if args.only_h6:
+        out["wall_time_s"] = round(time.perf_counter() - t_start, 1)
+        json.dump(out, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
 
     def h6_fail(x: np.ndarray) -> tuple[float, bool]:
         if x[5] > 0.8:
@@ -209,9 +302,9 @@ def main(argv: list[str] | None = None) -> int:
         for s in range(seeds):
             opt = BayesianOptimizer(space6, OptimizerConfig(seed=s, failure_handling=mode))
             for _ in range(args.budget):
-                (x,) = opt.ask()
-                y, failed = h6_fail(x)
-                opt.tell(x, y, failed=failed)
+                (trial,) = opt.ask()
+                y, failed = h6_fail(trial.x)
+                opt.tell(trial, y, failed=failed)
             regrets.append(opt.best[1] - HARTMANN6_MIN)
             n_failed.append(int(opt.failed.sum()))
         fh[mode] = {
@@ -220,6 +313,10 @@ def main(argv: list[str] | None = None) -> int:
             "failed_evaluations": n_failed,
         }
     out["failure_handling_hartmann6"] = fh
+    out["overhead_9d"] = {str(n): overhead(n, repeats) for n in (50, 100, 200)}
+    out["overhead_target_s_at_200"] = 0.5
+    with threadpool_limits(limits=1, user_api="blas"):  # as the optimizer runs (blas_threads=1)
+        out["fast_path_9d"] = {str(n): fast_path(n, repeats) for n in (50, 100, 200)}
     out["wall_time_s"] = round(time.perf_counter() - t_start, 1)
     json.dump(out, sys.stdout, indent=2)
     sys.stdout.write("\n")

@@ -44,3 +44,20 @@ def test_simulated_car_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     out = capsys.readouterr().out
     assert out.startswith("0001: J ") and "1 evaluations" in out and "outstanding: none" in out
     assert (tmp_path / "run" / "best.json").is_file()
+
+
+def test_ask_tell_example(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """Four threads, four trials pending at all times, told out of order: 40 evaluations reach
+    the grid-restricted Branin minimum 0.43234 (x1 = -3.0792, x2 = 12, found by a bounded
+    scalar search per grid value) within 0.01, with the crash region's failures told without a
+    value and x2 returned as an int."""
+    monkeypatch.setattr(sys, "argv", ["ask_tell.py", "40"])
+    ns = runpy.run_path(str(EXAMPLES / "ask_tell.py"), run_name="not_main")
+    opt = ns["main"](40)
+    assert opt.n_observations == 40 and len(opt.pending) == 0
+    assert opt.best[1] == pytest.approx(0.43234, abs=0.01)
+    assert opt.best_params["x2"] == 12 and type(opt.best_params["x2"]) is int
+    assert all(v != v for v, f in zip(opt.y, opt.failed, strict=True) if f)  # failures hold nan
+    U = opt.space.to_unit(opt.X)
+    assert len({tuple(u) for u in U.round(9)}) == 40
+    assert "40 evaluations" in capsys.readouterr().out
