@@ -83,11 +83,11 @@ def test_transfer_small(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None
     _run("transfer.py", tmp_path, monkeypatch)
     rows = json.loads((tmp_path / "transfer.json").read_text())["rows"]
     assert {r["condition"] for r in rows} == {"nominal", "mu -10%"}
-    assert {r["method"] for r in rows} == {"vpmpcc (tuned)", "vpmpcc (generic default)", "vtapp"}
+    assert {r["method"] for r in rows} == {"vpmpcc (tuned)", "vpmpcc (generic default)", "vtapp", "mpcc"}
     nominal = [r for r in rows if r["condition"] == "nominal" and r["method"] == "vtapp"][0]
     assert nominal["laps"] == 1 and np.isfinite(nominal["vp_ratio"])
     from vpbo.experiments import transfer_markdown
 
     text = transfer_markdown(json.loads((tmp_path / "transfer.json").read_text()))
-    assert text.splitlines()[0] == "| track | plant | vpmpcc (tuned) | vpmpcc (generic default) | vtapp |"
+    assert text.splitlines()[0] == "| track | plant | vpmpcc (tuned) | vpmpcc (generic default) | vtapp | mpcc |"
     assert len(text.splitlines()) == 2 + 2

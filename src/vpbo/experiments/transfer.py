@@ -4,8 +4,8 @@ The paper trains in simulation and races the same θ on the real car; here
 the same question is asked of the simulator. The θ (by default the shipped
 parameters tuned on ``four_corners``) races ``laps`` laps on every built-in
 track and, on each, on plants whose friction, mass or latency differ from
-the planner's model, which stays nominal. The generic shipped VPMPCC θ and
-VTAPP race the same conditions for comparison. Each condition's limits row
+the planner's model, which stays nominal. The generic shipped VPMPCC θ,
+VTAPP and MPCC (its shipped default θ) race the same conditions for comparison. Each condition's limits row
 is that of the perturbed plant (friction and mass scaled; latency does not
 change it).
 """
@@ -50,7 +50,7 @@ class TransferConfig:
     laps
         Laps per race.
     references
-        Also race the generic shipped VPMPCC θ and VTAPP.
+        Also race the generic shipped VPMPCC θ, VTAPP and MPCC (shipped default θ).
     """
 
     params: str | None = None
@@ -76,7 +76,8 @@ def run_transfer(
     tuned = ParamsFile.load(config.params) if config.params else default_params("vpmpcc", "four_corners")
     methods: list[tuple[str, str, Theta | None]] = [("vpmpcc (tuned)", "vpmpcc", tuned.theta)]
     if config.references:
-        methods += [("vpmpcc (generic default)", "vpmpcc", default_params("vpmpcc").theta), ("vtapp", "vtapp", None)]
+        methods += [("vpmpcc (generic default)", "vpmpcc", default_params("vpmpcc").theta), ("vtapp", "vtapp", None),
+                    ("mpcc", "mpcc", default_params("mpcc").theta)]
     rows = []
     for track in config.tracks or builtin_track_names():
         setups = {ctl: setup_for(track, ctl) for ctl in {m[1] for m in methods}}
