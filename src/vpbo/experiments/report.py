@@ -33,12 +33,13 @@ def table1_markdown(summary: Mapping[str, Any]) -> str:
     Columns: optimal lap time [s], its change against the baseline, the
     convergence iteration (last improvement of the objective's own J), the
     training efficiency ``(N_BL − N) / N_BL``, the iterations to a lap time
-    within the target of the best lap of all runs, the runs reaching it, and
-    the median share of failed evaluations.
+    within 2 % and within 1 % of the best optimal lap of all runs with the runs
+    reaching each, and the median share of failed evaluations.
     """
     rows = []
     for name, s in summary["objectives"].items():
         lap, conv, tgt = s["optimal_lap_time"], s["convergence_iteration"], s["iterations_to_target"]
+        tight = s.get("iterations_to_tight_target")
         fail = s.get("failure_rate", {}).get("median")
         vs = s.get("vs_baseline", {})
         rows.append([
@@ -49,11 +50,16 @@ def table1_markdown(summary: Mapping[str, Any]) -> str:
             _pct(vs.get("training_efficiency")),
             f"{_num(tgt['median'], '.0f')} [{_num(tgt['q25'], '.0f')}, {_num(tgt['q75'], '.0f')}]",
             f"{s['runs_reaching_target']}/{s['runs']}",
-            _pct(fail),
         ])
-    return _table(["objective", "optimal lap time [s]", "vs BL", "convergence iteration", "training efficiency",
-                   f"iterations to ≤ {summary['target_lap_time']:.3f} s", "runs reaching it",
-                   "failed evaluations"], rows)
+        if tight is not None:
+            rows[-1] += [f"{_num(tight['median'], '.0f')} [{_num(tight['q25'], '.0f')}, {_num(tight['q75'], '.0f')}]",
+                         f"{s['runs_reaching_tight_target']}/{s['runs']}"]
+        rows[-1].append(_pct(fail))
+    header = ["objective", "optimal lap time [s]", "vs BL", "convergence iteration", "training efficiency",
+              f"iterations to ≤ {summary['target_lap_time']:.3f} s (2 %)", "runs reaching it"]
+    if "tight_target_lap_time" in summary:
+        header += [f"iterations to ≤ {summary['tight_target_lap_time']:.3f} s (1 %)", "runs reaching it"]
+    return _table([*header, "failed evaluations"], rows)
 
 
 def table2_markdown(summary: Mapping[str, Any], key: str = "friction_on") -> str:

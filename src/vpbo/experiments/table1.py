@@ -7,9 +7,9 @@ iteration (the paper's: the last iteration at which the best ``J``
 improved). Because each objective's ``J`` has its own scale, a second,
 objective-free convergence measure is reported too: the first iteration at
 which a successful evaluation reached a lap time within ``target_tolerance``
-of the best lap time of all runs. Medians and quartiles over seeds, and the
-paper's ratios from the medians: training efficiency ``(N_BL − N) / N_BL``
-and lap-time change ``(T − T_BL) / T_BL``.
+(2 %) and within ``tight_tolerance`` (1 %) of the best optimal lap time of all
+runs. Medians and quartiles over seeds, and the paper's ratios from the
+medians: training efficiency ``(N_BL − N) / N_BL`` and lap-time change ``(T − T_BL) / T_BL``.
 
 The slip-angle comparison (the paper's Fig. 6b) races each run's optimum
 for ``slip_laps`` laps after a warm-up lap and collects the body slip angle
@@ -71,6 +71,8 @@ class Table1Config:
         Laps raced with each optimum for the slip-angle distribution (0 skips).
     target_tolerance
         Relative lap-time tolerance of the objective-free convergence measure [-].
+    tight_tolerance
+        The same measure's second, tighter tolerance [-].
     """
 
     track: str = "four_corners"
@@ -83,6 +85,7 @@ class Table1Config:
     laps: LapSettings | None = None
     slip_laps: int = 2
     target_tolerance: float = 0.02
+    tight_tolerance: float = 0.01
 
 
 def run_dir(out: Path, objective: str, seed: int) -> Path:
@@ -175,6 +178,7 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
                if (run_dir(out, o, s) / "evaluations.jsonl").is_file()}
     best_laps = [r.best.lap_time for r in results.values() if r.best is not None and r.best.lap_time is not None]
     target = (1.0 + config.target_tolerance) * min(best_laps) if best_laps else float("nan")
+    tight = (1.0 + config.tight_tolerance) * min(best_laps) if best_laps else float("nan")
     runs = []
     for (o, s), res in results.items():
         best = res.best
@@ -185,6 +189,7 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
             "optimal_iteration": None if best is None else best.iteration,
             "convergence_iteration": res.convergence_iteration,
             "iterations_to_target": _first_within(res, target),
+            "iterations_to_tight_target": _first_within(res, tight),
             "failure_rate": float(np.mean(res.failed)) if len(res.history) else None,
             "fastest_lap_time": min((r.lap_time for r in res.history if r.ok and r.lap_time is not None),
                                     default=None),
@@ -201,7 +206,12 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
             ]),
             "failure_rate": _stats([r["failure_rate"] for r in rows]),
             "fastest_lap_time": _stats([r["fastest_lap_time"] for r in rows]),
+            "iterations_to_tight_target": _stats([
+                float(r["iterations_to_tight_target"]) if r["iterations_to_tight_target"] is not None
+                else float("inf") for r in rows
+            ]),
             "runs_reaching_target": sum(1 for r in rows if r["iterations_to_target"] is not None),
+            "runs_reaching_tight_target": sum(1 for r in rows if r["iterations_to_tight_target"] is not None),
             "runs": len(rows),
         }
     base = objectives.get("baseline")
@@ -212,6 +222,7 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
     summary = {
         "config": {**asdict(config), "laps": None if config.laps is None else asdict(config.laps)},
         "target_lap_time": target,
+        "tight_target_lap_time": tight,
         "runs": runs,
         "objectives": objectives,
         "slip": {k: v for k, v in slip.items() if k != "samples"},
@@ -235,6 +246,7 @@ def _ratios(base: dict[str, Any], stats: dict[str, Any]) -> dict[str, float | No
     return {
         "training_efficiency": ratio("convergence_iteration", 1.0),
         "training_efficiency_to_target": ratio("iterations_to_target", 1.0),
+        "training_efficiency_to_tight_target": ratio("iterations_to_tight_target", 1.0),
         "lap_time_change": ratio("optimal_lap_time", -1.0),
     }
 
