@@ -17,13 +17,14 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 def test_paper_ratios_from_the_papers_table() -> None:
     """The paper's Table I: (133 - 76) / 133 = 42.86 %, (16.12 - 17.73) / 17.73 = -9.07 %."""
-    base = {"convergence_iteration": _stats([133.0]), "iterations_to_target": _stats([133.0]),
+    base = {"convergence_iteration": _stats([133.0]), "iterations_to_target": {"2%": _stats([133.0])},
             "optimal_lap_time": _stats([17.73])}
-    ofr = {"convergence_iteration": _stats([76.0]), "iterations_to_target": _stats([76.0]),
+    ofr = {"convergence_iteration": _stats([76.0]), "iterations_to_target": {"2%": _stats([76.0])},
            "optimal_lap_time": _stats([16.12])}
     r = _ratios(base, ofr)
     assert r["training_efficiency"] == pytest.approx(0.4286, abs=1e-4)
     assert r["lap_time_change"] == pytest.approx(-0.0908, abs=1e-4)
+    assert r["training_efficiency_to_target"]["2%"] == pytest.approx(0.4286, abs=1e-4)
 
 
 def test_stats_count_never_reached_as_infinite() -> None:

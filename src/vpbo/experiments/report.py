@@ -32,33 +32,32 @@ def table1_markdown(summary: Mapping[str, Any]) -> str:
 
     Columns: optimal lap time [s], its change against the baseline, the
     convergence iteration (last improvement of the objective's own J), the
-    training efficiency ``(N_BL − N) / N_BL``, the iterations to a lap time
-    within 2 % and within 1 % of the best optimal lap of all runs with the runs
-    reaching each, and the median share of failed evaluations.
+    training efficiency ``(N_BL − N) / N_BL``, per tolerance the iterations to
+    a lap time within it of the best optimal lap of all runs (median
+    [quartiles], and the runs reaching it), and the median share of failed
+    evaluations.
     """
+    targets = summary["target_lap_times"]
     rows = []
     for name, s in summary["objectives"].items():
-        lap, conv, tgt = s["optimal_lap_time"], s["convergence_iteration"], s["iterations_to_target"]
-        tight = s.get("iterations_to_tight_target")
+        lap, conv = s["optimal_lap_time"], s["convergence_iteration"]
         fail = s.get("failure_rate", {}).get("median")
         vs = s.get("vs_baseline", {})
-        rows.append([
+        row = [
             name,
             f"{_num(lap['median'])} [{_num(lap['q25'])}, {_num(lap['q75'])}]",
             _pct(vs.get("lap_time_change")),
             f"{_num(conv['median'], '.0f')} [{_num(conv['q25'], '.0f')}, {_num(conv['q75'], '.0f')}]",
             _pct(vs.get("training_efficiency")),
-            f"{_num(tgt['median'], '.0f')} [{_num(tgt['q25'], '.0f')}, {_num(tgt['q75'], '.0f')}]",
-            f"{s['runs_reaching_target']}/{s['runs']}",
-        ])
-        if tight is not None:
-            rows[-1] += [f"{_num(tight['median'], '.0f')} [{_num(tight['q25'], '.0f')}, {_num(tight['q75'], '.0f')}]",
-                         f"{s['runs_reaching_tight_target']}/{s['runs']}"]
-        rows[-1].append(_pct(fail))
-    header = ["objective", "optimal lap time [s]", "vs BL", "convergence iteration", "training efficiency",
-              f"iterations to ≤ {summary['target_lap_time']:.3f} s (2 %)", "runs reaching it"]
-    if "tight_target_lap_time" in summary:
-        header += [f"iterations to ≤ {summary['tight_target_lap_time']:.3f} s (1 %)", "runs reaching it"]
+        ]
+        for k in targets:
+            t = s["iterations_to_target"][k]
+            row.append(f"{_num(t['median'], '.0f')} [{_num(t['q25'], '.0f')}, {_num(t['q75'], '.0f')}] "
+                       f"({s['runs_reaching_target'][k]}/{s['runs']})")
+        row.append(_pct(fail))
+        rows.append(row)
+    header = ["objective", "optimal lap time [s]", "vs BL", "convergence iteration", "training efficiency"]
+    header += [f"iterations to ≤ {lap:.3f} s ({k}; runs)" for k, lap in targets.items()]
     return _table([*header, "failed evaluations"], rows)
 
 

@@ -6,8 +6,8 @@ and seed, one tuning run of VPMPCC on a track; per run the optimal lap time
 iteration (the paper's: the last iteration at which the best ``J``
 improved). Because each objective's ``J`` has its own scale, a second,
 objective-free convergence measure is reported too: the first iteration at
-which a successful evaluation reached a lap time within ``target_tolerance``
-(2 %) and within ``tight_tolerance`` (1 %) of the best optimal lap time of all
+which a successful evaluation reached a lap time within each of
+``target_tolerances`` (2 %, 1 % and 0.5 %) of the best optimal lap time of all
 runs. Medians and quartiles over seeds, and the paper's ratios from the
 medians: training efficiency ``(N_BL − N) / N_BL`` and lap-time change ``(T − T_BL) / T_BL``.
 
@@ -69,10 +69,9 @@ class Table1Config:
         Laps per evaluation (``None``: the tuning default).
     slip_laps
         Laps raced with each optimum for the slip-angle distribution (0 skips).
-    target_tolerance
-        Relative lap-time tolerance of the objective-free convergence measure [-].
-    tight_tolerance
-        The same measure's second, tighter tolerance [-].
+    target_tolerances
+        Relative lap-time tolerances of the objective-free convergence measure [-],
+        loosest first.
     """
 
     track: str = "four_corners"
@@ -84,8 +83,7 @@ class Table1Config:
     n_initial: int | None = None
     laps: LapSettings | None = None
     slip_laps: int = 2
-    target_tolerance: float = 0.02
-    tight_tolerance: float = 0.01
+    target_tolerances: tuple[float, ...] = (0.02, 0.01, 0.005)
 
 
 def run_dir(out: Path, objective: str, seed: int) -> Path:
@@ -166,10 +164,12 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
     -------
     dict
         ``runs`` (per run: objective, seed, evaluations, successes, optimal
-        lap time [s], convergence iteration, iteration to the target lap
-        time, share of failed evaluations, fastest successful lap time of
-        the run [s]), ``objectives`` (medians and quartiles over seeds, the
-        paper's ratios against the baseline), ``target_lap_time`` [s],
+        lap time [s], convergence iteration, ``iterations_within_<k>``: the
+        first iteration within each tolerance ``k`` ("2%", ...) of the best
+        optimum, share of failed evaluations, fastest successful lap time of
+        the run [s]), ``objectives`` (medians and quartiles over seeds, per
+        tolerance the iterations and the runs reaching it, the paper's ratios
+        against the baseline), ``target_lap_times`` (per tolerance) [s],
         ``slip`` (percentiles of the body slip angle [rad] along the
         optima), ``paper`` (the paper's Table I) and provenance.
     """
@@ -177,8 +177,8 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
     results = {(o, s): TuningResult.load(run_dir(out, o, s)) for o in config.objectives for s in config.seeds
                if (run_dir(out, o, s) / "evaluations.jsonl").is_file()}
     best_laps = [r.best.lap_time for r in results.values() if r.best is not None and r.best.lap_time is not None]
-    target = (1.0 + config.target_tolerance) * min(best_laps) if best_laps else float("nan")
-    tight = (1.0 + config.tight_tolerance) * min(best_laps) if best_laps else float("nan")
+    best_lap = min(best_laps) if best_laps else float("nan")
+    targets = {tolerance_key(t): (1.0 + t) * best_lap for t in config.target_tolerances}
     runs = []
     for (o, s), res in results.items():
         best = res.best
@@ -188,8 +188,7 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
             "optimal_lap_time": None if best is None else best.lap_time,
             "optimal_iteration": None if best is None else best.iteration,
             "convergence_iteration": res.convergence_iteration,
-            "iterations_to_target": _first_within(res, target),
-            "iterations_to_tight_target": _first_within(res, tight),
+            **{f"iterations_within_{k}": _first_within(res, lap) for k, lap in targets.items()},
             "failure_rate": float(np.mean(res.failed)) if len(res.history) else None,
             "fastest_lap_time": min((r.lap_time for r in res.history if r.ok and r.lap_time is not None),
                                     default=None),
@@ -200,18 +199,14 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
         objectives[o] = {
             "optimal_lap_time": _stats([r["optimal_lap_time"] for r in rows]),
             "convergence_iteration": _stats([float(r["convergence_iteration"]) for r in rows]),
-            "iterations_to_target": _stats([
-                float(r["iterations_to_target"]) if r["iterations_to_target"] is not None else float("inf")
+            "iterations_to_target": {k: _stats([
+                float(r[f"iterations_within_{k}"]) if r[f"iterations_within_{k}"] is not None else float("inf")
                 for r in rows
-            ]),
+            ]) for k in targets},
+            "runs_reaching_target": {k: sum(1 for r in rows if r[f"iterations_within_{k}"] is not None)
+                                     for k in targets},
             "failure_rate": _stats([r["failure_rate"] for r in rows]),
             "fastest_lap_time": _stats([r["fastest_lap_time"] for r in rows]),
-            "iterations_to_tight_target": _stats([
-                float(r["iterations_to_tight_target"]) if r["iterations_to_tight_target"] is not None
-                else float("inf") for r in rows
-            ]),
-            "runs_reaching_target": sum(1 for r in rows if r["iterations_to_target"] is not None),
-            "runs_reaching_tight_target": sum(1 for r in rows if r["iterations_to_tight_target"] is not None),
             "runs": len(rows),
         }
     base = objectives.get("baseline")
@@ -221,8 +216,7 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
     slip = _slip_angles(results, config) if config.slip_laps > 0 else {}
     summary = {
         "config": {**asdict(config), "laps": None if config.laps is None else asdict(config.laps)},
-        "target_lap_time": target,
-        "tight_target_lap_time": tight,
+        "target_lap_times": targets,
         "runs": runs,
         "objectives": objectives,
         "slip": {k: v for k, v in slip.items() if k != "samples"},
@@ -236,17 +230,29 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
     return summary
 
 
-def _ratios(base: dict[str, Any], stats: dict[str, Any]) -> dict[str, float | None]:
+def tolerance_key(tolerance: float) -> str:
+    """Key of a relative tolerance in the summary: ``0.02`` -> ``"2%"``, ``0.005`` -> ``"0.5%"``."""
+    return f"{100.0 * tolerance:g}%"
+
+
+def ratio_of(base: dict[str, Any], stats: dict[str, Any], sign: float) -> float | None:
+    """``sign * (b - v) / b`` of the medians ``b`` (baseline) and ``v``, or ``None``."""
+    b, v = base["median"], stats["median"]
+    if b is None or v is None or not np.isfinite(b) or not np.isfinite(v) or b == 0:
+        return None
+    return sign * (b - v) / b
+
+
+def _ratios(base: dict[str, Any], stats: dict[str, Any]) -> dict[str, Any]:
     def ratio(key: str, sign: float) -> float | None:
-        b, v = base[key]["median"], stats[key]["median"]
-        if b is None or v is None or not np.isfinite(b) or not np.isfinite(v) or b == 0:
-            return None
-        return sign * (b - v) / b
+        return ratio_of(base[key], stats[key], sign)
 
     return {
         "training_efficiency": ratio("convergence_iteration", 1.0),
-        "training_efficiency_to_target": ratio("iterations_to_target", 1.0),
-        "training_efficiency_to_tight_target": ratio("iterations_to_tight_target", 1.0),
+        "training_efficiency_to_target": {
+            k: ratio_of(base["iterations_to_target"][k], stats["iterations_to_target"][k], 1.0)
+            for k in base.get("iterations_to_target", {}) if k in stats.get("iterations_to_target", {})
+        },
         "lap_time_change": ratio("optimal_lap_time", -1.0),
     }
 
