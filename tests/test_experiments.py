@@ -78,6 +78,22 @@ def test_reproduce_table2_small(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
 
     text = table2_markdown(summary, "friction_off")
     assert text.count("\n") == 2 + 4 and "| vehicle limits |" in text and "| vtapp |" in text
+    # The seeds' table: two copies of this run, the second with VTAPP 0.1 s slower.
+    from vpbo.experiments import summarize_seeds, table2_seeds_markdown
+
+    for k, extra in ((3, 0.0), (4, 0.1)):
+        data = json.loads((tmp_path / "table2.json").read_text())
+        data["friction_on"][1]["mean_lap_time"] += extra
+        (tmp_path / "many" / f"seed{k}").mkdir(parents=True)
+        (tmp_path / "many" / f"seed{k}" / "table2.json").write_text(json.dumps(data))
+    seeds = summarize_seeds(tmp_path / "many", (3, 4, 5))  # seed 5 was never run
+    assert list(seeds["seeds"]) == ["3", "4"]
+    t_vtapp = summary["friction_on"][1]["mean_lap_time"]
+    assert seeds["spread"]["vtapp"]["mean_lap_time"] == pytest.approx([t_vtapp, t_vtapp + 0.1])
+    assert seeds["spread"]["vtapp"]["completed"] == "2/2"
+    assert json.loads((tmp_path / "many" / "table2_seeds.json").read_text())["spread"] == seeds["spread"]
+    lines = table2_seeds_markdown(seeds).splitlines()
+    assert lines[0] == "| seed | vpmpcc | vtapp | mpcc |" and len(lines) == 4 and "N_p = " in lines[2]
 
 
 def test_transfer_small(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

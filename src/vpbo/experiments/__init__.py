@@ -9,13 +9,13 @@ and ``examples/transfer.py`` are their command-line front ends, and
 
 from __future__ import annotations
 
-from vpbo.experiments.report import table1_markdown, table2_markdown, transfer_markdown
+from vpbo.experiments.report import table1_markdown, table2_markdown, table2_seeds_markdown, transfer_markdown
 from vpbo.experiments.table1 import OBJECTIVES, Table1Config, run_table1, summarize_table1
-from vpbo.experiments.table2 import Table2Config, run_table2
+from vpbo.experiments.table2 import Table2Config, run_table2, summarize_seeds
 from vpbo.experiments.transfer import CONDITIONS, TransferConfig, run_transfer
 
 __all__ = [
     "CONDITIONS", "OBJECTIVES", "Table1Config", "Table2Config", "TransferConfig", "run_table1",
-    "run_table2", "run_transfer", "summarize_table1", "table1_markdown", "table2_markdown",
-    "transfer_markdown",
+    "run_table2", "run_transfer", "summarize_seeds", "summarize_table1", "table1_markdown", "table2_markdown",
+    "table2_seeds_markdown", "transfer_markdown",
 ]

@@ -114,3 +114,20 @@ def transfer_markdown(summary: Mapping[str, Any]) -> str:
         cells[(key[0], key[1], r["method"])] = cell
     rows = [[t, c] + [cells.get((t, c, m), "—") for m in methods] for t, c in keys]
     return _table(["track", "plant"] + methods, rows)
+
+
+def table2_seeds_markdown(summary: Mapping[str, Any]) -> str:
+    """One row per seed of ``table2_seeds.json``: each method's mean lap time and share of the limits."""
+    names = list(next(iter(summary["seeds"].values()), {}))
+    rows = []
+    for k, per in summary["seeds"].items():
+        row = [k]
+        for name in names:
+            r = per[name]
+            cell = (f"{_num(r['mean_lap_time'], unit=' s')}, {_pct(r['vp_ratio'])}" if r["laps"] == r["laps_attempted"]
+                    else f"{r['failure']} in lap {r['laps'] + 1}")
+            if "N_p" in r:
+                cell += f" (N_p = {int(r['N_p'])})"
+            row.append(cell)
+        rows.append(row)
+    return _table(["seed", *names], rows)

@@ -16,6 +16,7 @@ speed over the lap and the plan cost over time.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -195,3 +196,49 @@ def _figures(out: Path, logs: dict[str, RaceLog], config: Table2Config) -> None:
     ax_c.legend(fontsize="small")
     fig.tight_layout()
     save_figure(fig, out / "table2_lap.png", dpi=120)
+
+
+def summarize_seeds(out: str | Path, seeds: tuple[int, ...]) -> dict[str, Any]:
+    """Collect the runs ``out/seed<k>/table2.json`` of several seeds into ``out/table2_seeds.json``.
+
+    Returns
+    -------
+    dict
+        ``seeds``: per seed and method (friction-aware table) the mean lap time
+        [s], the share of the limits' mean projected velocity, laps completed,
+        the failure with the friction limit off, and for the tuned planners N_p,
+        the optimum's iteration and the candidates raced before one completed
+        the laps; ``spread``: per method the range over the seeds of the mean
+        lap time [s] and of that share; provenance.
+    """
+    out = Path(out)
+    per_seed: dict[str, Any] = {}
+    for k in seeds:
+        path = out / f"seed{k}" / "table2.json"
+        if not path.is_file():
+            continue
+        data = json.loads(path.read_text())
+        off = {r["controller"]: r for r in data["friction_off"]}
+        rows: dict[str, Any] = {}
+        for r in data["friction_on"]:
+            name = r["controller"]
+            row: dict[str, Any] = {"mean_lap_time": r["mean_lap_time"] if r["laps"] else None,
+                                   "vp_ratio": r["vp_ratio"] if r["laps"] else None,
+                                   "laps": r["laps"], "laps_attempted": r["laps_attempted"],
+                                   "failure": r["failure"], "friction_off_failure": off[name]["failure"]}
+            opt = data["optima"].get(name)
+            if opt is not None:
+                row.update(N_p=opt["theta"]["N_p"], iteration=opt["iteration"],
+                           candidates_raced=len(opt["candidates"]), validated=opt["validated"])
+            rows[name] = row
+        per_seed[str(k)] = rows
+    spread: dict[str, Any] = {}
+    for name in ROW_ORDER:
+        laps = [r[name]["mean_lap_time"] for r in per_seed.values() if r[name]["mean_lap_time"] is not None]
+        ratios = [r[name]["vp_ratio"] for r in per_seed.values() if r[name]["vp_ratio"] is not None]
+        spread[name] = {"mean_lap_time": [min(laps), max(laps)] if laps else None,
+                        "vp_ratio": [min(ratios), max(ratios)] if ratios else None,
+                        "completed": f"{len(laps)}/{len(per_seed)}"}
+    summary = {"seeds": per_seed, "spread": spread, **provenance()}
+    write_json(out / "table2_seeds.json", summary)
+    return summary
