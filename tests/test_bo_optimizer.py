@@ -246,6 +246,12 @@ def test_pending_trials_are_told_by_id_not_by_value() -> None:
         opt.tell(t, 1.0)
     with pytest.raises(ValueError, match="is not pending"):
         opt.tell(999, 1.0)
+    other = BayesianOptimizer(BRANIN_SPACE, OptimizerConfig(seed=4))
+    for _ in range(twin.id + 1):
+        stranger = other.ask()[0]
+    assert stranger.id == twin.id
+    with pytest.raises(ValueError, match="not this optimizer's"):
+        opt.tell(stranger, 1.0)
     # a plain vector is an outside observation: pending trials are left alone
     opt.tell(np.array([0.0, 0.0]), branin(np.array([0.0, 0.0])))
     assert [p.id for p in opt.pending_trials] == [twin.id] and opt.n_observations == 14

@@ -229,6 +229,8 @@ class BayesianOptimizer:
             if tid not in self._pending:
                 raise ValueError(f"trial {tid} is not pending (told already, forgotten or never asked)")
             xv = self._pending[tid]
+            if isinstance(trial, Trial) and not np.array_equal(trial.x, xv):
+                raise ValueError(f"trial {tid} is not this optimizer's: its point differs from the pending one")
         else:
             xv = self.space.validate(trial)
         if y is None:
