@@ -38,7 +38,9 @@ class OptimizerConfig:
         Quasi-random candidates scored per proposal; as many again are drawn
         around the best observations.
     n_restarts_optimizer
-        Random restarts of the GP hyperparameter fit.
+        Random restarts of the GP hyperparameter fit, beside the start from the
+        kernel's initial values. On Hartmann-6 a restart changed no regret
+        beyond noise and doubled the ask time at 200 observations.
     n_refine
         L-BFGS-B refinements of the acquisition, from the best candidates.
     failure_handling
@@ -98,7 +100,7 @@ class OptimizerConfig:
     n_initial: int = 10
     seed: int = 0
     n_candidates: int = 2000
-    n_restarts_optimizer: int = 1
+    n_restarts_optimizer: int = 0
     n_refine: int = 5
     failure_handling: str = "clip"
     pending_strategy: str = "kriging_believer"
