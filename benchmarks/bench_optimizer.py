@@ -109,25 +109,6 @@ def fast_path(n_obs: int, repeats: int) -> dict[str, float]:
     }
 
 
-def run_bo(
-    f: Callable[[np.ndarray], tuple[float, bool]],
-    space: Space,
-    config: OptimizerConfig,
-    budget: int,
-) -> tuple[float, list[float]]:
-    """Best successful value after ``budget`` evaluations, and ask times [s]."""
-    opt = BayesianOptimizer(space, config)
-    times = []
-    for i in range(budget):
-        t0 = time.perf_counter()
-        (trial,) = opt.ask()
-        if i >= config.n_initial:
-            times.append(time.perf_counter() - t0)
-        y, failed = f(trial.x)
-        opt.tell(trial, y, failed=failed)
-    return opt.best[1], times
-
-
 def h6_regret(mode: str, config: OptimizerConfig, budget: int, q: int = 4) -> float:
     """Hartmann-6 regret after ``budget`` evaluations: ``"seq"`` one at a time, ``"async"``
     with ``q`` pending at all times (the oldest told first), ``"batch"`` ``q`` at once."""
