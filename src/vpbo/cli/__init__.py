@@ -59,11 +59,13 @@ def _register() -> None:
         commands_race,
         commands_raceline,
         commands_report,
+        commands_ros,
         commands_tracks,
         commands_tune,
     )
 
-    for module in (commands_tracks, commands_raceline, commands_race, commands_tune, commands_car, commands_report):
+    for module in (commands_tracks, commands_raceline, commands_race, commands_tune, commands_car, commands_report,
+                   commands_ros):
         for command in module.COMMANDS:
             cli.add_command(command)
 
