@@ -155,7 +155,7 @@ def spin(ros: SimpleNamespace, node: Any, until: Callable[[], str | None], perio
 
     Exceptions raised in callbacks propagate.
     """
-    executor = ros.SingleThreadedExecutor()
+    executor = ros.SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
         while True:

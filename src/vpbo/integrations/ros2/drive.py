@@ -28,6 +28,7 @@ import json
 import math
 import time
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -43,7 +44,7 @@ from vpbo.integrations.ros2.odometry import SteeringEstimate, YawTracker, pose_o
 from vpbo.integrations.ros2.safety import Mode, Supervisor, limit_speed
 from vpbo.integrations.ros2.settings import DriveSettings, settings_from_values
 
-__all__ = ["DriveNode", "load_drive", "run_drive"]
+__all__ = ["DriveNode", "drive_loop", "load_drive", "run_drive"]
 
 NODE_NAME = "vpbo_drive"
 """Name of the driving node (the key of its section in a ROS parameter file)."""
@@ -276,17 +277,9 @@ class DriveNode:
                               json.dumps(to_jsonable(self.summary(reason)), indent=2) + "\n")
 
 
-def load_drive(settings: DriveSettings) -> tuple[Any, Controller, dict[str, Any]]:
-    """The set-up, the ready controller (built and run once at the start pose) and the run's context.
-
-    Raises
-    ------
-    VpboError
-        A bad track, vehicle or params file, or an output directory that cannot be written.
-    """
+def _load_files(settings: DriveSettings) -> tuple[Any, Any, Any]:
     from vpbo.export import check_output_directory
-    from vpbo.planner.theta import ParamsFile, default_params
-    from vpbo.race import SetupOptions, make_controller, make_setup
+    from vpbo.planner.theta import ParamsFile
     from vpbo.track import load_track
     from vpbo.vehicle import VehicleParams
 
@@ -298,6 +291,30 @@ def load_drive(settings: DriveSettings) -> tuple[Any, Controller, dict[str, Any]
     if params is not None and planner != "vtapp" and params.planner != planner:
         raise ConfigError(f"parameter planner: {settings.params} is for {params.planner}, not {planner}")
     track = load_track(settings.track, smooth=settings.smooth or None)
+    return vehicle, params, track
+
+
+def load_drive(settings: DriveSettings, files: tuple[Any, Any, Any] | None = None,
+               ) -> tuple[Any, Controller, dict[str, Any]]:
+    """The set-up, the ready controller (built and run once at the start pose) and the run's context.
+
+    Parameters
+    ----------
+    settings
+        The node's settings (track, vehicle, params file, planner, margin, latency, compile).
+    files
+        The vehicle, params file and track already read from ``settings``, or ``None`` to read them.
+
+    Raises
+    ------
+    VpboError
+        A bad track, vehicle or params file, or an output directory that cannot be written.
+    """
+    from vpbo.planner.theta import default_params
+    from vpbo.race import SetupOptions, make_controller, make_setup
+
+    vehicle, params, track = _load_files(settings) if files is None else files
+    planner = settings.planner or (params.planner if params else "vpmpcc")
     setup = make_setup(track, planner, vehicle, options=SetupOptions(raceline_margin=settings.margin,
                                                                      latency=settings.latency))
     theta, source = None, "-"
@@ -313,8 +330,28 @@ def load_drive(settings: DriveSettings) -> tuple[Any, Controller, dict[str, Any]
     controller.step(start)
     controller.reset(start)
     context = {"track": track.name, "track_spec": settings.track, "planner": planner, "params": source,
-               "theta": None if theta is None else theta.to_dict()}
+               "theta": None if theta is None else theta.to_dict(),
+               "settings": {k: getattr(settings, k) for k in DriveSettings.__dataclass_fields__}}
     return setup, controller, context
+
+
+def drive_loop(drive: DriveNode, until: Callable[[], str | None]) -> tuple[int, str]:
+    """Spin ``drive`` until ``until()`` or the node gives a reason, or a callback raises; then stop the car.
+
+    Returns
+    -------
+    tuple of int and str
+        The exit status (0, or 1 after an exception, which is logged with its traceback) and the
+        reason of the stop.
+    """
+    try:
+        reason = _ros.spin(drive.ros, drive.node, lambda: until() or drive.finished)
+        status = 0
+    except Exception as exc:
+        status, reason = 1, f"exception: {type(exc).__name__}: {exc}"
+        drive.log.error(f"{reason}\n{traceback.format_exc()}")
+    drive.stop(reason)
+    return status, reason
 
 
 def run_drive(args: list[str], given: dict[str, Any] | None = None) -> int:
@@ -334,27 +371,19 @@ def run_drive(args: list[str], given: dict[str, Any] | None = None) -> int:
     """
     ros = _ros.require_ros()
     node = _ros.create_node(ros, NODE_NAME, args, given or {})
-    drive: DriveNode | None = None
     signals = _ros.StopSignals()
     try:
         settings = _ros.declare_settings(ros, node, DriveSettings,
                                          lambda v: settings_from_values(DriveSettings, v, NODE_NAME))
+        files = _load_files(settings)
         log = node.get_logger()
         log.info(f"set-up and planner for {settings.track} (compiling, or from the solver cache)")
         t0 = time.monotonic()
-        setup, controller, context = load_drive(settings)
-        context["settings"] = {k: getattr(settings, k) for k in DriveSettings.__dataclass_fields__}
+        setup, controller, context = load_drive(settings, files)
         log.info(f"planner ready in {time.monotonic() - t0:.1f} s")
         drive = DriveNode(ros=ros, node=node, settings=settings, setup=setup, controller=controller,
                           context=context)
-        status, reason = 0, "?"
-        try:
-            reason = _ros.spin(ros, node, lambda: signals.reason or drive.finished if drive else None)
-        except Exception as exc:
-            status, reason = 1, f"exception: {type(exc).__name__}: {exc}"
-            log.error(f"{reason}\n{traceback.format_exc()}")
-        drive.stop(reason)
-        return status
+        return drive_loop(drive, lambda: signals.reason)[0]
     finally:
         signals.restore()
         _ros.shutdown(ros, node)
