@@ -46,6 +46,9 @@ from vpbo.integrations.ros2.settings import DriveSettings, settings_from_values
 
 __all__ = ["DriveNode", "drive_loop", "load_drive", "run_drive"]
 
+START_TOLERANCE = 0.5
+"""Distance from the start of the reference line [m] beyond which the release is warned of."""
+
 NODE_NAME = "vpbo_drive"
 """Name of the driving node (the key of its section in a ROS parameter file)."""
 
@@ -193,6 +196,11 @@ class DriveNode:
             if not self.recorder.released:
                 self.recorder.release(self._pose[1])
                 self.log.info("released: the run's time and laps count from here")
+                p0 = self.setup.reference.curve.position(0.0)
+                away = math.hypot(self._pose[2] - float(p0[0]), self._pose[3] - float(p0[1]))
+                if away > START_TOLERANCE:
+                    self.log.warn(f"the car is {away:.2f} m from the start of the reference line: the lap log "
+                                  "counts laps from the start line (check the frame and the start)")
             self.controller.reset(self.observation(now))
             self._enter(mode, "driving")
         arrival = self._pose[0]
