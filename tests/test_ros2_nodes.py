@@ -7,6 +7,7 @@ loopback only (:mod:`helpers_ros`).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 import subprocess
@@ -242,3 +243,94 @@ def test_without_ros_one_line_and_a_non_zero_exit(tmp_path: Path) -> None:
         err = done.stderr.decode().strip().splitlines()
         assert done.returncode == 2
         assert len(err) == 1 and err[0].startswith("vpbo: error: ROS 2 is not available"), err
+
+
+# ----------------------------------------------------------------------------- in process
+def _in_process_drive(listener: Listener, tmp_path: Path, controller_for) -> tuple[object, object]:  # type: ignore[no-untyped-def]
+    """A DriveNode on the listener's domain (its own context), with the controller ``controller_for(setup)``."""
+    from vpbo.integrations.ros2 import DriveNode, DriveSettings
+    from vpbo.integrations.ros2._ros import require_ros
+    from vpbo.race import make_setup
+    from vpbo.track import load_track
+
+    ros = require_ros()
+    settings = DriveSettings(track="four_corners", odom_topic="/odom", pose_point="cg", speed_cap=4.0,
+                             start_enabled=True, out=str(tmp_path / "out"))
+    setup = make_setup(load_track("four_corners"))
+    node = rclpy.create_node("vpbo_drive", context=listener.context)
+    return DriveNode(ros=ros, node=node, settings=settings, setup=setup, controller=controller_for(setup)), node
+
+
+def test_a_failing_solver_falls_back_as_in_the_runner_and_is_counted(graph, tmp_path: Path) -> None:
+    from vpbo.planner.theta import default_params
+    from vpbo.race import make_controller
+
+    _, listener, _ = graph
+    car = OdometrySource(listener)
+    fallbacks = listener.record(Int64, "/vpbo/fallbacks")
+    planners = []
+
+    def build(setup):  # type: ignore[no-untyped-def]
+        planner = make_controller(setup, default_params("vpmpcc").theta)
+        planners.append(planner)
+        return planner
+
+    drive, node = _in_process_drive(listener, tmp_path, build)
+    planner = planners[0]
+    from vpbo.integrations.ros2 import _ros
+    from vpbo.integrations.ros2.drive import drive_loop
+
+    # drive until 2.5 m/s, then every solve fails
+    _ros.spin(drive.ros, node, lambda: "fast" if car.sim.state.vx >= 2.5 else None)
+    real = planner._solver.solve
+
+    def broken(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise RuntimeError("injected solver failure")
+
+    planner._solver.solve = broken
+    before, first = drive.fallbacks, drive.ticks
+    n = planner.spec.max_failures + 3
+    status, reason = drive_loop(drive, lambda: "done" if drive.ticks >= first + n else None)
+    planner._solver.solve = real
+    assert status == 0 and reason == "done"
+    assert drive.fallbacks - before == drive.ticks - first >= n
+    time.sleep(0.2)
+    assert fallbacks.items[-1][1].data == drive.fallbacks
+    stats = planner.stats
+    # the runner's fallback: the shifted plan, then braking after max_failures failures in a row
+    assert stats.failures == drive.fallbacks and stats.brakes == stats.failures - planner.spec.max_failures + 1
+    node.destroy_node()
+
+
+def test_an_exception_in_the_node_publishes_a_stop_and_exits_non_zero(graph, tmp_path: Path) -> None:
+    from vpbo.integrations.ros2.drive import drive_loop
+    from vpbo.race import make_controller
+
+    _, listener, _ = graph
+    car = OdometrySource(listener)
+
+    class Exploding:
+        """VTAPP until the car does 2 m/s, then a bug."""
+
+        name = "exploding"
+
+        def __init__(self, setup) -> None:  # type: ignore[no-untyped-def]
+            self.inner = make_controller(dataclasses.replace(setup, planner="vtapp"))
+
+        def reset(self, obs) -> None:  # type: ignore[no-untyped-def]
+            self.inner.reset(obs)
+
+        def step(self, obs):  # type: ignore[no-untyped-def]
+            if obs.vx > 2.0:
+                raise ZeroDivisionError("a bug in the controller")
+            return self.inner.step(obs)
+
+    drive, node = _in_process_drive(listener, tmp_path, Exploding)
+    status, reason = drive_loop(drive, lambda: None)
+    assert status == 1 and "ZeroDivisionError: a bug in the controller" in reason
+    time.sleep(0.3)
+    assert car.drive.items[-1][1].drive.speed == 0.0
+    assert max(m.drive.speed for _, m in car.drive.items) > 2.0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["stopped"].startswith("exception")
+    node.destroy_node()

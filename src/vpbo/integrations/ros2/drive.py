@@ -141,7 +141,7 @@ class DriveNode:
         x, y, _ = to_cg(float(p.x), float(p.y), psi, 0.0, r, self._offset)
         jump = self.supervisor.on_pose(now, x, y)
         if jump is not None:
-            self.log.warn(f"hold: {jump}")
+            self.log.warning(f"hold: {jump}")
         self._pose = (now, _stamp(msg), x, y, psi)
         if self._twist is not None:
             vx, vy_point, r = self._twist
@@ -199,7 +199,7 @@ class DriveNode:
                 p0 = self.setup.reference.curve.position(0.0)
                 away = math.hypot(self._pose[2] - float(p0[0]), self._pose[3] - float(p0[1]))
                 if away > START_TOLERANCE:
-                    self.log.warn(f"the car is {away:.2f} m from the start of the reference line: the lap log "
+                    self.log.warning(f"the car is {away:.2f} m from the start of the reference line: the lap log "
                                   "counts laps from the start line (check the frame and the start)")
             self.controller.reset(self.observation(now))
             self._enter(mode, "driving")
@@ -220,14 +220,14 @@ class DriveNode:
         self.recorder.add_tick(self._pose[1], v, delta, out.solve_time, out.cost, out.fallback)
         self.solve_pub.publish(self.ros.Float64(data=float(out.solve_time)))
         self.fallback_pub.publish(self.ros.Int64(data=self.fallbacks))
-        if out.fallback and out.status != "ok":
-            self.log.warn(f"fallback {self.fallbacks}: {out.status}", throttle_duration_sec=1.0)
+        if out.fallback and (self.fallbacks == 1 or self.fallbacks % 20 == 0):
+            self.log.warning(f"fallback {self.fallbacks} (solver: {out.status}): the shifted previous plan")
 
     def _enter(self, mode: Mode, reason: str) -> None:
         if mode is self._mode and reason == self._reason_logged:
             return
         if mode is Mode.HOLD:
-            self.log.warn(f"hold: zero speed ({reason}); publish true on {self.settings.enable_topic} to go on")
+            self.log.warning(f"hold: zero speed ({reason}); publish true on {self.settings.enable_topic} to go on")
         elif mode is Mode.DISABLED:
             self.log.info("disabled: zero speed")
         self._mode, self._reason_logged = mode, reason

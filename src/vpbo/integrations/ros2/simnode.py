@@ -89,7 +89,7 @@ class SimNode:
         record = {"kind": kind, "t": self.sim.state.t, "wall": time.time(), "message": text}
         self.events.append(record)
         self.event_pub.publish(self.ros.String(data=json.dumps(record)))
-        (self.log.warn if kind != "watchdog_release" else self.log.info)(f"{kind}: {text}")
+        (self.log.warning if kind != "watchdog_release" else self.log.info)(f"{kind}: {text}")
 
     def _step(self) -> None:
         now = time.monotonic()
