@@ -170,14 +170,16 @@ def test_three_laps_through_dds_match_vpbo_race_and_the_lap_log_is_told(graph, t
     race_laps = [lap["lap_time"] for lap in json.loads((race_out / "summary.json").read_text())["laps"]]
     # drive: sim-node and drive as processes, 3 laps
     laps = listener.record(String, "/sim/lap")
-    sim = start(["sim-node", "--laps", "3", "--out", str(tmp_path / "sim.json")], domain, tmp_path / "sim.log",
-                tmp_path)
+    # at half real time on the simulated clock: headroom for a loaded machine (2 cores, shared)
+    sim = start(["sim-node", "--laps", "3", "--out", str(tmp_path / "sim.json"), "--ros-args", "-p",
+                 "real_time_factor:=0.5", "-p", "publish_clock:=true"], domain, tmp_path / "sim.log", tmp_path)
     procs.append(sim)
     drive = start(["drive", "--track", "four_corners", "--params", str(proposal), "--laps", "3", "--out",
                    str(tmp_path / "drive_out"), "--ros-args", "-p", "odom_topic:=/ego_racecar/odom",
-                   "-p", "start_enabled:=true", "-p", "speed_cap:=20.0"], domain, tmp_path / "drive.log", tmp_path)
+                   "-p", "start_enabled:=true", "-p", "speed_cap:=20.0", "-p", "use_sim_time:=true"],
+                  domain, tmp_path / "drive.log", tmp_path)
     procs.append(drive)
-    assert sim.popen.wait(150) == 0, sim.text()
+    assert sim.popen.wait(180) == 0, sim.text()
     assert drive.popen.wait(30) == 0, drive.text()
     sim_laps = [lap["lap_time"] for lap in json.loads((tmp_path / "sim.json").read_text())["laps"]]
     assert [json.loads(m.data)["lap_time"] for _, m in laps.items] == pytest.approx(sim_laps)

@@ -51,12 +51,13 @@ def require_ros() -> SimpleNamespace:
         raise ConfigError("ackermann_msgs is not installed: on a ROS 2 car apt install "
                           "ros-$ROS_DISTRO-ackermann-msgs; with the wheels, build it with ros/build_msgs.sh") from None
     from rcl_interfaces.msg import ParameterDescriptor
+    from rosgraph_msgs.msg import Clock
 
     return SimpleNamespace(
         rclpy=rclpy, SingleThreadedExecutor=SingleThreadedExecutor, QoSProfile=QoSProfile,
         sensor_qos=qos_profile_sensor_data, SignalHandlerOptions=SignalHandlerOptions,
         ParameterDescriptor=ParameterDescriptor, Odometry=Odometry, AckermannDriveStamped=AckermannDriveStamped,
-        Bool=Bool, String=String, Float64=Float64, Int64=Int64,
+        Bool=Bool, String=String, Float64=Float64, Int64=Int64, Clock=Clock,
     )
 
 

@@ -237,7 +237,8 @@ class DriveNode:
         record = lap_json(lap, self.setup.limits.lap_time)
         text = json.dumps(to_jsonable(record))
         self.lap_pub.publish(self.ros.String(data=text))
-        self.log.info(f"lap {lap.index + 1}: {lap.lap_time:.3f} s ({100 * record['vs_limit']:.2f} % over the limits "
+        over = (lap.lap_time - self.setup.limits.lap_time) / lap.lap_time
+        self.log.info(f"lap {lap.index + 1}: {lap.lap_time:.3f} s ({100 * over:.2f} % over the limits "
                       f"lap), mean vp {lap.mean_vp:.2f} m/s, max v {lap.max_speed:.2f} m/s, mean CT "
                       f"{1e3 * lap.mean_solve_time:.2f} ms, std ax {lap.std_ax:.2f} m/s2, fallbacks {lap.fallbacks}")
         if self.out is not None:

@@ -96,7 +96,11 @@ class SimNodeSettings:
                                   "race` for vpmpcc and vtapp) or on the centerline (centerline, as for mpcc), "
                                   "at its start, heading along it.")
     margin: float = _doc(0.3, "Clearance of the reference line of the start pose [m] (as drive's margin).")
-    rate: float = _doc(100.0, "Simulation and odometry rate [Hz].")
+    rate: float = _doc(100.0, "Simulation and odometry rate [Hz] (of the wall clock).")
+    real_time_factor: float = _doc(1.0, "Simulated seconds per wall-clock second; below 1 gives a loaded machine "
+                                        "headroom (with publish_clock, and use_sim_time true on the other nodes).")
+    publish_clock: bool = _doc(False, "Publish the simulated time on /clock (rosgraph_msgs/Clock) at every step, "
+                                      "for nodes with use_sim_time true.")
     odom_topic: str = _doc("/ego_racecar/odom", "nav_msgs/Odometry published here (the simulator bridge's name).")
     pose_point: str = _doc("rear_axle", "Point of the car the published pose gives: rear_axle or cg.")
     map_frame: str = _doc("map", "frame_id of the odometry.")
@@ -116,7 +120,7 @@ class SimNodeSettings:
                         "empty: none.")
 
     def __post_init__(self) -> None:
-        _check_positive(self, "rate", "drive_timeout")
+        _check_positive(self, "rate", "drive_timeout", "real_time_factor")
         _check_nonnegative(self, "margin", "latency", "odom_latency", "noise_pos", "noise_yaw", "noise_speed")
         if self.latency >= 1.0:
             raise ConfigError(f"parameter latency: must be below 1 s, got {self.latency}")

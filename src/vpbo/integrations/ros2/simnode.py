@@ -2,10 +2,11 @@
 
 A timer at ``rate`` steps the :class:`~vpbo.sim.Simulator` by the wall time since the previous
 step (at most three periods, so that a stalled machine slows the simulation down rather than
-jumping it), holding the latest ``ackermann_msgs/AckermannDriveStamped`` from the drive topic,
-and publishes ``nav_msgs/Odometry`` of the car (the pose of ``pose_point`` in the map frame, the
+jumping it) times ``real_time_factor``, holding the latest ``ackermann_msgs/AckermannDriveStamped``
+from the drive topic, and publishes ``nav_msgs/Odometry`` of the car (the pose of ``pose_point`` in the map frame, the
 body-frame twist at that point), with the simulator's measurement noise and, when asked, each
-message held back for ``odom_latency``. The car starts standing at the start of the reference
+message held back for ``odom_latency``; the stamps are the clock at the start plus the simulated
+time, which ``publish_clock`` also publishes on ``/clock``. The car starts standing at the start of the reference
 line, as in ``vpbo race``.
 
 Watchdog: when no command has arrived for ``drive_timeout``, the car brakes to a stop (speed 0,
@@ -75,6 +76,7 @@ class SimNode:
         self.odom_pub = node.create_publisher(ros.Odometry, settings.odom_topic, reliable)
         self.lap_pub = node.create_publisher(ros.String, settings.lap_topic, reliable)
         self.event_pub = node.create_publisher(ros.String, settings.event_topic, reliable)
+        self.clock_pub = node.create_publisher(ros.Clock, "/clock", reliable) if settings.publish_clock else None
         node.create_subscription(ros.AckermannDriveStamped, settings.drive_topic, self._on_drive, ros.sensor_qos)
         self.timer = node.create_timer(1.0 / settings.rate, self._step)
         st = simulator.state
@@ -98,6 +100,7 @@ class SimNode:
         if dt < 0.05 * period:
             return
         self._last_step = now
+        dt *= self.settings.real_time_factor
         cmd = self._command
         steer = cmd[2] if cmd is not None else 0.0
         fresh = cmd is not None and now - cmd[0] <= self.settings.drive_timeout
@@ -132,6 +135,10 @@ class SimNode:
                 self.log.info(f"lap {done.index + 1}: {done.lap_time:.3f} s")
                 if self.settings.laps and len(self.laps) >= self.settings.laps:
                     self.finished = f"{self.settings.laps} laps done"
+        if self.clock_pub is not None:
+            clock = self.ros.Clock()
+            clock.clock.sec, clock.clock.nanosec = divmod(self._epoch + int(1e9 * st.t), 1_000_000_000)
+            self.clock_pub.publish(clock)
         self._publish_odometry(now)
 
     def _publish_odometry(self, now: float) -> None:
