@@ -182,15 +182,15 @@ def test_three_laps_through_dds_match_vpbo_race_and_the_lap_log_is_told(graph, t
     assert sim.popen.wait(180) == 0, sim.text()
     assert drive.popen.wait(30) == 0, drive.text()
     sim_laps = [lap["lap_time"] for lap in json.loads((tmp_path / "sim.json").read_text())["laps"]]
-    assert [json.loads(m.data)["lap_time"] for _, m in laps.items] == pytest.approx(sim_laps)
+    assert [json.loads(m.data)["lap_time"] for _, m in laps.items] == pytest.approx(sim_laps), laps.items
     assert len(sim_laps) == 3
     for ros_lap, race_lap in zip(sim_laps, race_laps):
         assert ros_lap == pytest.approx(race_lap, rel=0.02), (sim_laps, race_laps)
     summary = json.loads((tmp_path / "drive_out" / "summary.json").read_text())
     # the drive node's own lap times (from the odometry stamps) agree with the simulator's
-    assert [lap["lap_time"] for lap in summary["laps"]] == pytest.approx(sim_laps, abs=0.03)
-    # ready before the first odometry: no tick paid for a compilation
-    assert summary["solve_time"]["max"] < 0.25
+    assert summary_laps(summary) == pytest.approx(sim_laps, abs=0.03), (summary_laps(summary), sim_laps)
+    # ready before the first odometry: no tick paid for a compilation (5-40 s; a tick takes milliseconds)
+    assert summary["solve_time"]["max"] < 2.0, summary["solve_time"]
     text = drive.text()
     assert text.index("planner ready") < text.index("released")
     # tell: the lap log scores as the run's evaluation
@@ -198,7 +198,8 @@ def test_three_laps_through_dds_match_vpbo_race_and_the_lap_log_is_told(graph, t
                           env=env, cwd=tmp_path, capture_output=True)
     assert told.returncode == 0, told.stderr.decode()
     record = json.loads((run / "evaluations.jsonl").read_text().splitlines()[-1])
-    assert record["status"] == "ok" and record["lap_times"] == pytest.approx(summary_laps(summary), abs=0.03)
+    assert record["status"] == "ok", record
+    assert record["lap_times"] == pytest.approx(summary_laps(summary), abs=0.03), (record, summary_laps(summary))
 
 
 def summary_laps(summary: dict[str, object]) -> list[float]:
