@@ -204,6 +204,7 @@ class OdometrySource:
         self.paused = False
         self.offset = (0.0, 0.0)
         self.published = 0
+        self.last_stamp = 0.0
         self.pub = listener.publisher(Odometry, topic)
         self.drive = listener.record(AckermannDriveStamped, "/drive")
         listener.node.create_subscription(AckermannDriveStamped, "/drive", self._on_drive, 10)
@@ -222,7 +223,9 @@ class OdometrySource:
             return
         st = self.sim.state
         msg = self.Odometry()
-        msg.header.stamp = self.listener.node.get_clock().now().to_msg()
+        now = self.listener.node.get_clock().now()
+        msg.header.stamp = now.to_msg()
+        self.last_stamp = now.nanoseconds * 1e-9
         msg.header.frame_id = "map"
         msg.pose.pose.position.x = st.x + self.offset[0]
         msg.pose.pose.position.y = st.y + self.offset[1]

@@ -53,8 +53,13 @@ def graph(tmp_path: Path):  # type: ignore[no-untyped-def]
     listener.close()
 
 
+def _stamp(msg: AckermannDriveStamped) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
 def _first_zero_after(rec: list[tuple[float, AckermannDriveStamped]], t: float) -> float:
-    zeros = [a for a, m in rec if a > t and m.drive.speed == 0.0]
+    """Seconds from the wall-clock time ``t`` to the stamp of the first zero-speed command issued after it."""
+    zeros = [_stamp(m) for _, m in rec if _stamp(m) > t and m.drive.speed == 0.0]
     assert zeros, "no zero-speed command"
     return zeros[0] - t
 
@@ -83,13 +88,13 @@ def test_not_enabled_then_capped_then_stale_odometry_holds_and_sigterm_stops(gra
     assert telemetry[1].items and telemetry[2].items[-1][1].data == 0
     # the odometry stops: zero speed within 0.1 s of the timeout, and held
     car.paused = True
-    t_stop = time.monotonic()
     time.sleep(0.8)
-    delay = _first_zero_after(car.drive.items, t_stop)
+    t_last = car.last_stamp  # the last odometry published (wall clock)
+    delay = _first_zero_after(car.drive.items, t_last)
     assert ODOM_TIMEOUT - 0.06 <= delay <= ODOM_TIMEOUT + 0.1, delay
     car.paused = False
     time.sleep(0.5)
-    assert all(m.drive.speed == 0.0 for _, m in car.drive.after(t_stop + delay)), "the hold did not hold"
+    assert all(m.drive.speed == 0.0 for _, m in car.drive.items if _stamp(m) >= t_last + delay), "no hold"
     assert "hold: zero speed (odometry" in drive.text()
     # enabled again: driving again
     t_again = time.monotonic()
@@ -114,12 +119,12 @@ def test_a_pose_jump_of_2_m_holds_and_sigint_stops(graph, tmp_path: Path) -> Non
     procs.append(drive)
     drive.wait_for("ready:", 120)
     wait_until(lambda: car.sim.state.vx > 1.5, 15, "the car to reach 1.5 m/s")
-    t_jump = time.monotonic()
     car.offset = (2.0, 0.0)
+    t_jump = time.time()  # the next odometry published carries the jump
     time.sleep(0.6)
     delay = _first_zero_after(car.drive.items, t_jump)
-    assert delay <= 0.05 + 0.1, delay  # the next tick at 20 Hz, and delivery
-    assert all(m.drive.speed == 0.0 for _, m in car.drive.after(t_jump + delay))
+    assert delay <= 0.01 + 0.05 + 0.05, delay  # the next odometry, the next tick at 20 Hz, and a margin
+    assert all(m.drive.speed == 0.0 for _, m in car.drive.items if _stamp(m) >= t_jump + delay)
     assert "pose jump of 2.0" in drive.text()
     t_int = time.monotonic()
     assert drive.stop(signal.SIGINT) == 0, drive.text()
@@ -139,12 +144,12 @@ def test_the_sim_node_brakes_when_the_drive_node_is_killed(graph, tmp_path: Path
                   domain, tmp_path / "drive.log", tmp_path)
     procs.append(drive)
     wait_until(lambda: bool(odom.items) and odom.items[-1][1].twist.twist.linear.x > 4.0, 150, "4 m/s")
-    t_kill = time.monotonic()
+    t_kill_wall = time.time()
     drive.popen.send_signal(signal.SIGKILL)
     drive.popen.wait(10)
     wait_until(lambda: any("watchdog" == json.loads(m.data)["kind"] for _, m in events.items), 3, "the watchdog")
-    t_trip = next(a for a, m in events.items if json.loads(m.data)["kind"] == "watchdog")
-    assert t_trip - t_kill <= 0.25 + 0.1
+    t_trip, trip = next((a, json.loads(m.data)) for a, m in events.items if json.loads(m.data)["kind"] == "watchdog")
+    assert trip["wall"] - t_kill_wall <= 0.25 + 0.1, trip  # braking commanded within the timeout (and a margin)
     time.sleep(0.6)
     v_trip = next(m.twist.twist.linear.x for a, m in odom.items if a >= t_trip)
     v_later = next(m.twist.twist.linear.x for a, m in odom.items if a >= t_trip + 0.5)
