@@ -4,7 +4,8 @@ Starts ``vpbo sim-node`` and ``vpbo drive`` as separate processes on a ROS domai
 (loopback only), races ``--laps`` laps of ``four_corners`` and prints JSON from the drive node's
 ``summary.json`` of that run: the time from an odometry message's arrival to the publication of
 the command computed from it (``latency``, p50/p99/mean/max [ms]), the part of it spent waiting
-for the control tick (``odom_age``), and, beside them, the planner's own tick (``planner_tick``,
+for the control tick (``odom_age``), the node's tick from its start to the publication
+(``node_tick``) and the publication itself (``publish``), and, beside them, the planner's own tick (``planner_tick``,
 the controller's step [ms]); the lap times of both nodes [s]. Needs ROS 2 (rclpy, nav_msgs and
 ackermann_msgs, see docs/car.md).
 
@@ -71,12 +72,14 @@ def main() -> None:
         "control_rate_hz": 20.0,
         "latency_ms": _ms(summary["latency"]),
         "odom_age_ms": _ms(summary["odom_age"]),
+        "node_tick_ms": _ms(summary["tick"]),
+        "publish_ms": _ms(summary["publish"]),
         "planner_tick_ms": _ms(summary["solve_time"]),
         "fallbacks": summary["fallbacks"],
         "lap_times_sim_s": [lap["lap_time"] for lap in sim_summary["laps"]],
         "lap_times_drive_s": [lap["lap_time"] for lap in summary["laps"]],
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
-                    "cpus": os.cpu_count()},
+                    "cpus": os.cpu_count(), "load_average_1min": round(os.getloadavg()[0], 2)},
     }, indent=2))
 
 

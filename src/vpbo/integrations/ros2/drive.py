@@ -104,6 +104,8 @@ class DriveNode:
         self.finished: str | None = None
         self.latency: list[float] = []
         self.odom_age: list[float] = []
+        self.tick_wall: list[float] = []
+        self.publish_wall: list[float] = []
         self.solve_times: list[float] = []
         self.fallbacks = 0
         self.ticks = 0
@@ -209,8 +211,11 @@ class DriveNode:
         out = self.controller.step(obs)
         v = limit_speed(out.command.v, scale=self.settings.speed_scale, cap=self.settings.speed_cap)
         delta = float(out.command.delta) if math.isfinite(out.command.delta) else self._hold_delta
+        before = time.monotonic()
         self._publish(v, delta)
         published = time.monotonic()
+        self.tick_wall.append(published - now)
+        self.publish_wall.append(published - before)
         self._hold_delta = delta
         self.steering.command(now, delta)
         self.ticks += 1
@@ -264,6 +269,7 @@ class DriveNode:
             "stopped": reason, "ticks": self.ticks, "fallbacks": self.fallbacks,
             "laps": [lap_json(lap, self.setup.limits.lap_time) for lap in self.recorder.laps],
             "latency": _percentiles(self.latency), "odom_age": _percentiles(self.odom_age),
+            "tick": _percentiles(self.tick_wall), "publish": _percentiles(self.publish_wall),
             "solve_time": _percentiles(self.solve_times),
             "limits_lap_time": self.setup.limits.lap_time, "settings": self.context.get("settings"),
             "run": {k: v for k, v in self.context.items() if k != "settings"},
