@@ -194,6 +194,12 @@ def run_sim_node(args: list[str], given: dict[str, Any] | None = None) -> int:
     try:
         s = _ros.declare_settings(ros, node, SimNodeSettings,
                                   lambda v: settings_from_values(SimNodeSettings, v, NODE_NAME))
+        if s.out:
+            from pathlib import Path
+
+            from vpbo.export import check_output_directory
+
+            check_output_directory(Path(s.out).parent)
         vehicle = VehicleParams.load(s.vehicle)
         track = load_track(s.track)
         setup = make_setup(track, "mpcc" if s.start == "centerline" else "vpmpcc", vehicle,
