@@ -178,6 +178,7 @@ class DriveNode:
         msg.drive.speed = float(v)
         msg.drive.steering_angle = float(delta)
         self.drive_pub.publish(msg)
+        self.steering.command(time.monotonic(), float(delta))
 
     def _tick(self) -> None:
         now = time.monotonic()
@@ -217,7 +218,6 @@ class DriveNode:
         self.tick_wall.append(published - now)
         self.publish_wall.append(published - before)
         self._hold_delta = delta
-        self.steering.command(now, delta)
         self.ticks += 1
         self.fallbacks += int(out.fallback)
         self.latency.append(published - arrival)
