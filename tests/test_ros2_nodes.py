@@ -149,7 +149,10 @@ def test_the_sim_node_brakes_when_the_drive_node_is_killed(graph, tmp_path: Path
     drive.popen.wait(10)
     wait_until(lambda: any("watchdog" == json.loads(m.data)["kind"] for _, m in events.items), 3, "the watchdog")
     t_trip, trip = next((a, json.loads(m.data)) for a, m in events.items if json.loads(m.data)["kind"] == "watchdog")
-    assert trip["wall"] - t_kill_wall <= 0.25 + 0.1, trip  # braking commanded within the timeout (and a margin)
+    # braking commanded within the timeout of the last command on the simulated clock, within a step or two
+    # (the simulated car cannot have driven on longer; a starved process slows the simulation down)
+    assert trip["wall"] > t_kill_wall and trip["since_command"] >= 0.25, trip
+    assert trip["since_command_sim"] <= 0.25 + 0.03, trip
     time.sleep(0.6)
     v_trip = next(m.twist.twist.linear.x for a, m in odom.items if a >= t_trip)
     v_later = next(m.twist.twist.linear.x for a, m in odom.items if a >= t_trip + 0.5)

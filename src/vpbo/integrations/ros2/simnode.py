@@ -9,9 +9,11 @@ message held back for ``odom_latency``; the stamps are the clock at the start pl
 time, which ``publish_clock`` also publishes on ``/clock``. The car starts standing at the start of the reference
 line, as in ``vpbo race``.
 
-Watchdog: when no command has arrived for ``drive_timeout``, the car brakes to a stop (speed 0,
-the steering held) until commands come again; each trip and release is logged and published on
-the event topic. Laps are counted on the centerline from the release (the first command with a
+Watchdog: when no command has arrived for ``drive_timeout`` (wall-clock), the car brakes to a stop
+(speed 0, the steering held) until commands come again; each trip and release is logged and
+published on the event topic (JSON: ``kind``, simulated time ``t``, ``wall``, ``message``, and for
+a trip ``since_command`` and ``since_command_sim``, the wall-clock and simulated time since the
+last command [s]). Laps are counted on the centerline from the release (the first command with a
 positive speed), in simulated time, as :func:`vpbo.race.run_race` counts them, and each is
 published on the lap topic. A footprint off the track or a spin stops the car where it is (the
 event is published); the node goes on publishing its odometry. With ``laps`` set the node exits
@@ -62,7 +64,7 @@ class SimNode:
         self.log = node.get_logger()
         self.counter = LapCounter(track)
         self._offset = pose_offset(settings.pose_point, simulator.vehicle)
-        self._command: tuple[float, float, float] | None = None  # arrival, speed, steering
+        self._command: tuple[float, float, float, float] | None = None  # arrival, speed, steering, sim time
         self._braking = True
         self._last_step: float | None = None
         self._epoch = node.get_clock().now().nanoseconds - int(1e9 * simulator.state.t)
@@ -85,10 +87,11 @@ class SimNode:
                       f"{settings.drive_timeout:g} s")
 
     def _on_drive(self, msg: Any) -> None:
-        self._command = (time.monotonic(), float(msg.drive.speed), float(msg.drive.steering_angle))
+        self._command = (time.monotonic(), float(msg.drive.speed), float(msg.drive.steering_angle),
+                         self.sim.state.t)
 
-    def _event(self, kind: str, text: str) -> None:
-        record = {"kind": kind, "t": self.sim.state.t, "wall": time.time(), "message": text}
+    def _event(self, kind: str, text: str, **extra: float) -> None:
+        record = {"kind": kind, "t": self.sim.state.t, "wall": time.time(), "message": text, **extra}
         self.events.append(record)
         self.event_pub.publish(self.ros.String(data=json.dumps(record)))
         (self.log.warning if kind != "watchdog_release" else self.log.info)(f"{kind}: {text}")
@@ -113,7 +116,8 @@ class SimNode:
             self.watchdog_trips += 1
             assert cmd is not None
             self._event("watchdog", f"no command for {now - cmd[0]:.3f} s (drive_timeout "
-                                    f"{self.settings.drive_timeout:g} s): braking")
+                                    f"{self.settings.drive_timeout:g} s): braking",
+                        since_command=now - cmd[0], since_command_sim=self.sim.state.t - cmd[3])
         command = Command(cmd[1] if fresh and cmd is not None else 0.0, steer)
         if self._frozen is None:
             res = self.sim.step(command, dt)
