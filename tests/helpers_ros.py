@@ -182,10 +182,12 @@ class OdometrySource:
     """A car for the driving node: vpbo's simulator stepped at 100 Hz on the listener's thread with the
     latest ``/drive`` command, its odometry (the CG, ``pose_point: cg``) published on ``topic``.
 
-    ``paused`` stops the odometry (the car goes on), ``offset`` shifts the published position [m].
+    ``paused`` stops the odometry (the car goes on), ``offset`` shifts the published position [m]. With
+    ``speed_topic`` the pose goes on ``topic`` with a zero twist and the twist on ``speed_topic``.
     """
 
-    def __init__(self, listener: Listener, topic: str = "/odom", track: str = "four_corners") -> None:
+    def __init__(self, listener: Listener, topic: str = "/odom", track: str = "four_corners",
+                 speed_topic: str | None = None) -> None:
         from ackermann_msgs.msg import AckermannDriveStamped
         from nav_msgs.msg import Odometry
 
@@ -206,6 +208,7 @@ class OdometrySource:
         self.published = 0
         self.last_stamp = 0.0
         self.pub = listener.publisher(Odometry, topic)
+        self.speed_pub = listener.publisher(Odometry, speed_topic) if speed_topic else None
         self.drive = listener.record(AckermannDriveStamped, "/drive")
         listener.node.create_subscription(AckermannDriveStamped, "/drive", self._on_drive, 10)
         self.listener = listener
@@ -230,7 +233,13 @@ class OdometrySource:
         msg.pose.pose.position.x = st.x + self.offset[0]
         msg.pose.pose.position.y = st.y + self.offset[1]
         msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(0.5 * st.psi), math.cos(0.5 * st.psi)
-        msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.angular.z = st.vx, st.vy, st.r
+        if self.speed_pub is None:
+            msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.angular.z = st.vx, st.vy, st.r
+        else:  # pose on one topic (twist left zero, as a particle filter's), the twist on another
+            speed = self.Odometry()
+            speed.header.stamp = msg.header.stamp
+            speed.twist.twist.linear.x, speed.twist.twist.linear.y, speed.twist.twist.angular.z = st.vx, st.vy, st.r
+            self.speed_pub.publish(speed)
         self.pub.publish(msg)
         self.published += 1
 

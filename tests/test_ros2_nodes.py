@@ -111,11 +111,11 @@ def test_not_enabled_then_capped_then_stale_odometry_holds_and_sigterm_stops(gra
     assert summary["stopped"] == "SIGTERM" and summary["fallbacks"] == 0 and summary["ticks"] > 10
 
 
-def test_a_pose_jump_of_2_m_holds_and_sigint_stops(graph, tmp_path: Path) -> None:
+def test_pose_and_speed_on_two_topics_then_a_pose_jump_of_2_m_holds_and_sigint_stops(graph, tmp_path: Path) -> None:
     domain, listener, procs = graph
-    car = OdometrySource(listener)
-    drive = start(["drive", "--ros-args", "--params-file", str(_drive_params(tmp_path)), "-p", "start_enabled:=true"],
-                  domain, tmp_path / "drive.log", tmp_path)
+    car = OdometrySource(listener, speed_topic="/vesc_odom")
+    drive = start(["drive", "--ros-args", "--params-file", str(_drive_params(tmp_path)), "-p", "start_enabled:=true",
+                   "-p", "speed_topic:=/vesc_odom"], domain, tmp_path / "drive.log", tmp_path)
     procs.append(drive)
     drive.wait_for("ready:", 120)
     wait_until(lambda: car.sim.state.vx > 1.5, 15, "the car to reach 1.5 m/s")
@@ -131,6 +131,10 @@ def test_a_pose_jump_of_2_m_holds_and_sigint_stops(graph, tmp_path: Path) -> Non
     time.sleep(0.3)
     assert car.drive.after(t_int)[-1][1].drive.speed == 0.0
     assert "stopped (SIGINT)" in drive.text()
+    # the speeds the node saw came from the speed topic (the pose topic's twist is zero)
+    from vpbo.tuning.laplog import read_lap_log
+
+    assert read_lap_log(tmp_path / "drive_out" / "laps.csv").speed.max() > 1.5
 
 
 def test_the_sim_node_brakes_when_the_drive_node_is_killed(graph, tmp_path: Path) -> None:
