@@ -1,10 +1,11 @@
 """The package layout: small modules, imports that only go down, facts stated once.
 
 The floors are those of ``docs/architecture.md``. Every ``import`` statement
-counts, including the ones inside functions, except the one-line façades
-``plot`` / ``_repr_html_`` / ``save_figure`` through which a result draws
-itself with :mod:`vpbo.viz`, and imports under ``if TYPE_CHECKING:``, which
-never run.
+counts, including the ones inside functions and the type-only ones under
+``if TYPE_CHECKING:`` (a module that names another's type depends on it as
+much as one that calls it), except the one-line façades ``plot`` /
+``_repr_html_`` / ``save_figure`` through which a result draws itself with
+:mod:`vpbo.viz`.
 """
 
 from __future__ import annotations
@@ -57,8 +58,6 @@ def _imports(path: Path, module: str, modules: dict[str, Path]) -> list[tuple[st
 
     def visit(node: ast.AST, func: str | None) -> None:
         for child in ast.iter_child_nodes(node):
-            if isinstance(child, ast.If) and "TYPE_CHECKING" in ast.unparse(child.test):
-                continue
             name = child.name if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef) else func
             if isinstance(child, ast.Import):
                 found.extend((a.name, func) for a in child.names if a.name.startswith("vpbo"))
@@ -142,6 +141,12 @@ def test_every_room_has_a_floor() -> None:
 
 def test_no_import_cycle() -> None:
     assert _cycles(_graph(skip_facades=True)) == []
+
+
+def test_type_only_imports_are_counted(tmp_path: Path) -> None:
+    path = tmp_path / "m.py"
+    path.write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from vpbo.tuning.result import X\n")
+    assert _imports(path, "vpbo.m", {"vpbo.tuning.result": path}) == [("vpbo.tuning.result", None)]
 
 
 def test_the_cycle_detector_finds_a_cycle() -> None:

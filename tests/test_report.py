@@ -23,9 +23,9 @@ from vpbo.race import RaceLog, make_setup
 from vpbo.track import load_track
 from vpbo.tuning.problem import TuningProblem
 from vpbo.tuning.result import REPORT_NAME
-from vpbo.tuning.robust import Candidate, Validation, write_validation
 from vpbo.tuning.settings import TuningSettings
 from vpbo.tuning.study import TuningStudy
+from vpbo.tuning.validation import Candidate, Validation, write_validation
 from vpbo.viz.report import race_report_from_dir, report_for_dir
 from vpbo.viz.report_tuning import tuning_report
 

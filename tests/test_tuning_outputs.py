@@ -19,9 +19,9 @@ from vpbo.track import load_track
 from vpbo.tuning.analysis import parameter_importance, run_arrays
 from vpbo.tuning.problem import TuningProblem
 from vpbo.tuning.result import BEST_NAME, REPORT_NAME, VALIDATION_NAME, validated_best
-from vpbo.tuning.robust import Candidate, Validation, keep_validated, write_validation
 from vpbo.tuning.settings import TuningSettings
 from vpbo.tuning.study import TuningStudy
+from vpbo.tuning.validation import Candidate, Validation, keep_validated, write_validation
 
 FAST = TuningSettings(optimizer=OptimizerConfig(n_initial=3, n_candidates=256, n_restarts_optimizer=0, n_refine=1,
                                                 seed=3))

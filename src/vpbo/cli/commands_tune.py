@@ -156,9 +156,9 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     from vpbo.race import make_setup
     from vpbo.track import load_track
     from vpbo.tuning.executors import dask_executor
-    from vpbo.tuning.robust import VALIDATION_NAME
     from vpbo.tuning.run import run_tuning
     from vpbo.tuning.settings import TuningSettings
+    from vpbo.tuning.validation import VALIDATION_NAME
     from vpbo.vehicle import VehicleParams
 
     progress = Progress(quiet)

@@ -3,7 +3,7 @@
 VPMPCC and MPCC are tuned with OFR on the track (one run each, resumable,
 in ``out/tune-<planner>/``); from each run the optimum is the lowest-``J``
 evaluation among the ``validate_top`` best that completes ``laps``
-consecutive laps (:func:`~vpbo.tuning.robust.validate_candidates`), written as
+consecutive laps (:func:`~vpbo.tuning.validation.validate_candidates`), written as
 ``validation.json`` and ``best.json`` (its params file) in the run's directory. Each
 optimum and VTAPP then race ``laps`` laps from a standing start with the
 planners' friction-aware limit on (the default) and, as a second table,

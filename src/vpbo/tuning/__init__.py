@@ -6,7 +6,7 @@ Modules: :mod:`~vpbo.tuning.settings` (the settings schema),
 (one evaluation in a worker), :mod:`~vpbo.tuning.log` (the evaluation log),
 :mod:`~vpbo.tuning.result` (the result of a run), :mod:`~vpbo.tuning.executors`
 (where evaluations run), :mod:`~vpbo.tuning.study` (the loop),
-:mod:`~vpbo.tuning.robust` (the long-race validation),
+:mod:`~vpbo.tuning.validation` (the long-race validation),
 :mod:`~vpbo.tuning.run` (:func:`run_tuning`, a whole run), :mod:`~vpbo.tuning.laplog`
 (the lap logs of a real car, scored as a race) and :mod:`~vpbo.tuning.car` (:class:`CarRun`,
 tuning on the car by ask and tell).
@@ -28,7 +28,11 @@ from vpbo.tuning.result import (
     params_file,
     validated_best,
 )
-from vpbo.tuning.robust import (
+from vpbo.tuning.run import run_tuning
+from vpbo.tuning.scoring import LapScore, RaceScore, score_race
+from vpbo.tuning.settings import FAIL_FACTOR, LapSettings, RaceSettings, SpaceSettings, TuningSettings
+from vpbo.tuning.study import TuningStudy
+from vpbo.tuning.validation import (
     VALIDATION_NAME,
     Candidate,
     Validation,
@@ -37,10 +41,6 @@ from vpbo.tuning.robust import (
     validate_candidates,
     write_validation,
 )
-from vpbo.tuning.run import run_tuning
-from vpbo.tuning.scoring import LapScore, RaceScore, score_race
-from vpbo.tuning.settings import FAIL_FACTOR, LapSettings, RaceSettings, SpaceSettings, TuningSettings
-from vpbo.tuning.study import TuningStudy
 
 __all__ = [
     'BEST_NAME', 'Candidate', 'CarRun', 'ClosedLoopEvaluator', 'EvaluationOutcome', 'EvaluationRecord', 'Evaluator',

@@ -1,6 +1,5 @@
 """The tuning problem: the paper's θ search space and the θ ↔ x mapping.
 
-:func:`paper_space` is the paper's nine-dimensional θ with its bounds;
 :class:`TuningProblem` resolves :class:`~vpbo.tuning.settings.TuningSettings`
 on a set-up (search space, fixed parameters, objective scaled to the track,
 closed-loop settings, and the further tracks of a multi-track run as
@@ -12,42 +11,22 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vpbo.bo import Dimension, Space
+from vpbo.bo import Space
 from vpbo.control import OCP_PLANNERS
 from vpbo.errors import ConfigError, ParamsError, show
 from vpbo.objective import ObjectiveConfig
 from vpbo.planner import Theta, horizon_from_fraction
-from vpbo.planner.theta import THETA_LOWER, THETA_NAMES, THETA_UPPER, check_theta_range
+from vpbo.planner.theta import THETA_NAMES, check_theta_range
 from vpbo.race import RaceConfig, RaceSetup, make_setup
 from vpbo.sim import SimConfig
 from vpbo.track import load_track
-
-if TYPE_CHECKING:
-    from vpbo.tuning.settings import LapSettings, TuningSettings
+from vpbo.tuning.settings import LapSettings, TuningSettings
+from vpbo.tuning.space import paper_space
 
 __all__ = ["TrackCase", "TuningProblem", "paper_space"]
-
-
-def paper_space() -> Space:
-    """The paper's nine-dimensional θ search space with its bounds.
-
-    The first dimension ``N_p`` is the continuous horizon multiplier in
-    ``[0.1, 1]`` (the planner uses ``floor(N_p * D_ref)`` stages).
-
-    Returns
-    -------
-    Space
-        Nine continuous dimensions named :data:`~vpbo.planner.theta.THETA_NAMES`,
-        bounded by :data:`~vpbo.planner.theta.THETA_LOWER` and
-        :data:`~vpbo.planner.theta.THETA_UPPER`.
-    """
-    return Space(
-        tuple(Dimension(n, lo, hi) for n, lo, hi in zip(THETA_NAMES, THETA_LOWER, THETA_UPPER, strict=True))
-    )
 
 
 @dataclass(frozen=True)

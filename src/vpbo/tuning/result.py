@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 import os
 import warnings
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -27,11 +27,9 @@ from vpbo.tuning.log import LOG_NAME, EvaluationRecord, TuningLogWarning, read_l
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from vpbo.tuning.robust import Validation
-
 __all__ = [
-    "BEST_NAME", "FIGURE_NAME", "REPORT_NAME", "SETTINGS_NAME", "SUMMARY_NAME", "TuningResult", "VALIDATION_NAME",
-    "best_index",
+    "BEST_NAME", "FIGURE_NAME", "REPORT_NAME", "SETTINGS_NAME", "SUMMARY_NAME", "Candidate", "TuningResult",
+    "VALIDATION_NAME", "Validation", "best_index",
     "params_file", "validated_best",
 ]
 
@@ -48,7 +46,7 @@ FIGURE_NAME = "convergence.png"
 """File of the convergence figure (:meth:`TuningResult.save_figure`)."""
 
 VALIDATION_NAME = "validation.json"
-"""File of the long-race validation (:func:`vpbo.tuning.robust.write_validation`)."""
+"""File of the long-race validation (:func:`vpbo.tuning.validation.write_validation`)."""
 
 REPORT_NAME = "report.html"
 """File of the run's HTML report (``vpbo report``, written by ``vpbo tune`` at the end)."""
@@ -61,6 +59,103 @@ def best_index(history: Sequence[EvaluationRecord]) -> int | None:
         if r.ok and (best is None or r.J < history[best].J):
             best = i
     return best
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One evaluation raced by the validation.
+
+    Attributes
+    ----------
+    iteration
+        The evaluation's iteration in the tuning log [-].
+    J
+        Its objective value [s].
+    laps_completed
+        Consecutive laps it completed [-].
+    failure
+        Why the race stopped early, or ``None``.
+    mean_lap_time
+        Mean lap time of the completed laps [s] (``nan`` if none).
+    """
+
+    iteration: int
+    J: float
+    laps_completed: int
+    failure: str | None
+    mean_lap_time: float
+
+
+@dataclass(frozen=True)
+class Validation:
+    """Outcome of :func:`validate_candidates`.
+
+    Attributes
+    ----------
+    record
+        The chosen evaluation: the first candidate that completed every lap,
+        else the lowest-``J`` evaluation.
+    laps
+        Laps each candidate raced [-].
+    candidates
+        Every candidate raced, lowest ``J`` first.
+    validated
+        Whether ``record`` completed all ``laps``.
+    kept
+        ``record`` is the validated choice of an earlier session of the run
+        (:func:`keep_validated`), kept because none of this session's
+        candidates completed the laps; ``laps`` are then that validation's.
+    """
+
+    record: EvaluationRecord
+    laps: int
+    candidates: tuple[Candidate, ...]
+    validated: bool
+    kept: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready mapping (the content of ``validation.json``)."""
+        return to_jsonable({
+            "chosen_iteration": self.record.iteration,
+            "chosen_J": self.record.J,
+            "theta": dict(self.record.theta),
+            "validated": self.validated,
+            "kept": self.kept,
+            "laps": self.laps,
+            "candidates": [c.__dict__ for c in self.candidates],
+        })
+
+    @classmethod
+    def from_dict(
+        cls, data: Mapping[str, Any], history: tuple[EvaluationRecord, ...], source: str = VALIDATION_NAME
+    ) -> Validation:
+        """Read the content of ``validation.json`` back, with the run's evaluations.
+
+        Parameters
+        ----------
+        data
+            The parsed file.
+        history
+            The run's evaluations, in which the chosen iteration is looked up.
+        source
+            Name of the file, for errors.
+
+        Raises
+        ------
+        LogError
+            A malformed file, or a chosen iteration that is not in ``history``.
+        """
+        try:
+            chosen = int(data["chosen_iteration"])
+            names = [f.name for f in fields(Candidate)]
+            candidates = tuple(Candidate(**{n: c[n] for n in names}) for c in data["candidates"])
+            laps, validated, kept = int(data["laps"]), bool(data["validated"]), bool(data.get("kept", False))
+        except (KeyError, TypeError, ValueError):
+            raise LogError(f"{source}: not a valid validation file") from None
+        record = next((r for r in history if r.iteration == chosen), None)
+        if record is None:
+            raise LogError(f"{source}: iteration {chosen} is not in the run's log")
+        return cls(record, laps, candidates, validated, kept)
 
 
 @dataclass(frozen=True)
@@ -85,7 +180,7 @@ class TuningResult:
         The study's directory, or ``None``.
     validation
         The long-race validation of the best evaluations
-        (:func:`~vpbo.tuning.robust.validate_candidates`), when
+        (:func:`~vpbo.tuning.validation.validate_candidates`), when
         :func:`~vpbo.tuning.run.run_tuning` ran it; else ``None``.
     """
 
@@ -269,7 +364,7 @@ def params_file(
         What was tuned, where, and with which objective.
     validated_laps
         Laps [-] the evaluation completed in the long-race validation
-        (:mod:`vpbo.tuning.robust`), or ``None`` when it was not validated.
+        (:mod:`vpbo.tuning.validation`), or ``None`` when it was not validated.
         ``info.validated`` is ``True`` exactly when it is given, and
         ``info.validated_laps`` holds it.
 

@@ -4,7 +4,7 @@
 runs a :class:`~vpbo.tuning.study.TuningStudy` on the chosen executor, writes
 the outputs (``summary.json``, and ``convergence.png`` drawn by
 :mod:`vpbo.viz.tuning`), and optionally races the best evaluations for a long
-race (:mod:`vpbo.tuning.robust`), writing ``validation.json`` and the
+race (:mod:`vpbo.tuning.validation`), writing ``validation.json`` and the
 validated ``best.json``.
 """
 
@@ -24,9 +24,9 @@ from vpbo.track import Track, load_track
 from vpbo.tuning.executors import process_pool
 from vpbo.tuning.log import EvaluationRecord
 from vpbo.tuning.result import FIGURE_NAME, SUMMARY_NAME, TuningResult
-from vpbo.tuning.robust import keep_validated, validate_candidates, write_validation
 from vpbo.tuning.settings import TuningSettings
 from vpbo.tuning.study import TuningStudy
+from vpbo.tuning.validation import keep_validated, validate_candidates, write_validation
 
 __all__ = ["run_tuning"]
 
@@ -96,7 +96,7 @@ def run_tuning(
         Laps of the long-race validation [-]: the ``validate_top`` best
         evaluations are raced this many laps each, lowest ``J`` first, and the
         first that completes them all becomes ``best.json``
-        (:func:`~vpbo.tuning.robust.validate_candidates`, ``validation.json``
+        (:func:`~vpbo.tuning.validation.validate_candidates`, ``validation.json``
         in ``out_dir``). 0: no validation.
     validate_top
         Largest number of evaluations the validation races [-].
@@ -116,7 +116,7 @@ def run_tuning(
     (:attr:`TuningStudy.validated_best <vpbo.tuning.study.TuningStudy.validated_best>`)
     keeps it: the loop does not replace it, and when this session's
     validation validates no candidate, that choice is kept
-    (:func:`~vpbo.tuning.robust.keep_validated`). Run as a script with
+    (:func:`~vpbo.tuning.validation.keep_validated`). Run as a script with
     ``workers > 1``, the call must sit under ``if __name__ == "__main__":``
     (the worker processes import the script).
 

@@ -23,7 +23,7 @@ from vpbo.errors import LogError, VpboError
 from vpbo.planner.theta import ParamsFile, default_params
 from vpbo.tuning.analysis import parameter_importance, run_arrays
 from vpbo.tuning.result import BEST_NAME, SETTINGS_NAME, VALIDATION_NAME, TuningResult
-from vpbo.tuning.robust import Validation, theta_of
+from vpbo.tuning.validation import Validation, theta_of
 from vpbo.viz.figure import new_figure
 from vpbo.viz.page import Report, figure_html, table_html
 from vpbo.viz.tuning import plot_convergence, plot_failures, plot_importance, plot_parallel, plot_slices

@@ -13,10 +13,10 @@ from vpbo.race import make_setup
 from vpbo.track import load_track
 from vpbo.tuning.problem import TuningProblem
 from vpbo.tuning.result import BEST_NAME
-from vpbo.tuning.robust import VALIDATION_NAME, theta_of, validate_candidates, write_validation
 from vpbo.tuning.run import run_tuning
 from vpbo.tuning.settings import LapSettings, TuningSettings
 from vpbo.tuning.study import TuningStudy
+from vpbo.tuning.validation import VALIDATION_NAME, theta_of, validate_candidates, write_validation
 
 FAST_OPT = OptimizerConfig(n_initial=3, n_candidates=256, n_restarts_optimizer=0, n_refine=1, seed=3)
 FAST = TuningSettings(optimizer=FAST_OPT)

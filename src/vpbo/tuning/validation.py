@@ -13,115 +13,21 @@ candidate raced in ``validation.json``.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, fields
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from vpbo._config import atomic_write_text, to_jsonable
-from vpbo.errors import LogError
+from vpbo._config import atomic_write_text
 from vpbo.planner import Theta
 from vpbo.race import LapResult, RaceSetup, make_controller, run_race
 from vpbo.sim import SimConfig
 from vpbo.tuning.log import EvaluationRecord
-from vpbo.tuning.result import BEST_NAME, VALIDATION_NAME, TuningResult, params_file
+from vpbo.tuning.result import BEST_NAME, VALIDATION_NAME, Candidate, TuningResult, Validation, params_file
 
-
-@dataclass(frozen=True)
-class Candidate:
-    """One evaluation raced by the validation.
-
-    Attributes
-    ----------
-    iteration
-        The evaluation's iteration in the tuning log [-].
-    J
-        Its objective value [s].
-    laps_completed
-        Consecutive laps it completed [-].
-    failure
-        Why the race stopped early, or ``None``.
-    mean_lap_time
-        Mean lap time of the completed laps [s] (``nan`` if none).
-    """
-
-    iteration: int
-    J: float
-    laps_completed: int
-    failure: str | None
-    mean_lap_time: float
-
-
-@dataclass(frozen=True)
-class Validation:
-    """Outcome of :func:`validate_candidates`.
-
-    Attributes
-    ----------
-    record
-        The chosen evaluation: the first candidate that completed every lap,
-        else the lowest-``J`` evaluation.
-    laps
-        Laps each candidate raced [-].
-    candidates
-        Every candidate raced, lowest ``J`` first.
-    validated
-        Whether ``record`` completed all ``laps``.
-    kept
-        ``record`` is the validated choice of an earlier session of the run
-        (:func:`keep_validated`), kept because none of this session's
-        candidates completed the laps; ``laps`` are then that validation's.
-    """
-
-    record: EvaluationRecord
-    laps: int
-    candidates: tuple[Candidate, ...]
-    validated: bool
-    kept: bool = False
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-ready mapping (the content of ``validation.json``)."""
-        return to_jsonable({
-            "chosen_iteration": self.record.iteration,
-            "chosen_J": self.record.J,
-            "theta": dict(self.record.theta),
-            "validated": self.validated,
-            "kept": self.kept,
-            "laps": self.laps,
-            "candidates": [c.__dict__ for c in self.candidates],
-        })
-
-    @classmethod
-    def from_dict(
-        cls, data: Mapping[str, Any], history: tuple[EvaluationRecord, ...], source: str = VALIDATION_NAME
-    ) -> Validation:
-        """Read the content of ``validation.json`` back, with the run's evaluations.
-
-        Parameters
-        ----------
-        data
-            The parsed file.
-        history
-            The run's evaluations, in which the chosen iteration is looked up.
-        source
-            Name of the file, for errors.
-
-        Raises
-        ------
-        LogError
-            A malformed file, or a chosen iteration that is not in ``history``.
-        """
-        try:
-            chosen = int(data["chosen_iteration"])
-            names = [f.name for f in fields(Candidate)]
-            candidates = tuple(Candidate(**{n: c[n] for n in names}) for c in data["candidates"])
-            laps, validated, kept = int(data["laps"]), bool(data["validated"]), bool(data.get("kept", False))
-        except (KeyError, TypeError, ValueError):
-            raise LogError(f"{source}: not a valid validation file") from None
-        record = next((r for r in history if r.iteration == chosen), None)
-        if record is None:
-            raise LogError(f"{source}: iteration {chosen} is not in the run's log")
-        return cls(record, laps, candidates, validated, kept)
+__all__ = [
+    "VALIDATION_NAME", "Candidate", "Validation", "keep_validated", "theta_of", "validate_candidates",
+    "write_validation",
+]
 
 
 def theta_of(record: EvaluationRecord) -> Theta:
