@@ -30,7 +30,7 @@ from pathlib import Path
 from vpbo.bo import OptimizerConfig
 from vpbo.race import make_setup
 from vpbo.track import load_track
-from vpbo.tuning import TuningSettings, run_tuning
+from vpbo.tuning import RunOptions, TuningSettings, run_tuning
 
 
 def _summary(result, wall: float) -> dict[str, object]:
@@ -63,7 +63,7 @@ def run(evaluations: int, workers: int, out: Path, seed: int) -> dict[str, objec
     setup_s = time.perf_counter() - t_setup
     settings = TuningSettings(optimizer=OptimizerConfig(seed=seed), start_from_default=True)
     t0 = time.perf_counter()
-    result = run_tuning(setup, settings, iterations=evaluations, out_dir=out, workers=workers)
+    result = run_tuning(setup, settings, RunOptions(iterations=evaluations, out_dir=out, workers=workers))
     wall = time.perf_counter() - t0
     out_json = _summary(result, wall)
     out_json["setup_s"] = setup_s

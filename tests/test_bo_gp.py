@@ -8,7 +8,7 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
 from vpbo.bo.config import OptimizerConfig
-from vpbo.bo.gp import JITTER, MaternLikelihood, Posterior, fit_surrogate, make_kernel, matern52, scaled_dist
+from vpbo.bo.gp import JITTER, MaternLikelihood, Posterior, fit_surrogate, matern52, scaled_dist
 
 
 def test_fast_likelihood_matches_sklearn() -> None:
@@ -106,17 +106,22 @@ def test_likelihood_prior_adds_gamma_log_density() -> None:
     np.testing.assert_allclose(g0[1:4] - g1[1:4], (shape - 1) - rate * np.exp(t), rtol=1e-12)
 
 
-def test_fit_surrogate_uses_the_sklearn_model() -> None:
+def test_fit_surrogate_predicts_as_sklearn_with_its_hyperparameters() -> None:
     rng = np.random.default_rng(2)
     U = rng.random((25, 2))
     y = np.sin(6 * U[:, 0]) + U[:, 1] ** 2
     cfg = OptimizerConfig(seed=0, constant_mean="sample")
     model = fit_surrogate(U, y, cfg, seed=123)
     assert model is not None
-    assert str(model.gpr.kernel) == str(make_kernel(cfg, 2))
-    m_ref = model.gpr.predict(U[:5])
-    mu, _ = model.posterior.mean_var(U[:5])
+    post = model.posterior
+    kernel = ConstantKernel(post.amplitude, "fixed") * Matern(post.length_scales, "fixed", nu=2.5) + WhiteKernel(
+        post.noise, "fixed")
+    ys = (y - y.mean()) / y.std()
+    ref = GaussianProcessRegressor(kernel, alpha=JITTER, optimizer=None).fit(U, ys)
+    m_ref, s_ref = ref.predict(U[:5], return_std=True)
+    mu, var = post.mean_var(U[:5])
     np.testing.assert_allclose(mu, m_ref, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(var + post.noise, s_ref**2, rtol=1e-6, atol=1e-10)  # sklearn's std adds the noise
     np.testing.assert_allclose(model.y_mean + model.y_std * model.y_fit, y, rtol=1e-12)
     assert fit_surrogate(U, np.full(25, 3.0), cfg, seed=0) is None
 

@@ -285,13 +285,13 @@ def test_resuming_a_run_without_recorded_additions_warns(runner: CliRunner, tmp_
     """A run whose settings.json names no additions (written through the API with the defaults) resumes with
     today's default additions and says so in one warning line."""
     from vpbo.race import make_setup as setup_for
-    from vpbo.tuning import TuningSettings, run_tuning
+    from vpbo.tuning import RunOptions, TuningSettings, run_tuning
     from vpbo.tuning.settings import LapSettings
 
     out = tmp_path / "run"
     settings = TuningSettings(laps=LapSettings(warmup=1, timed=1))
     assert settings.setup.additions is None
-    run_tuning(setup_for(load_track("four_corners")), settings, iterations=1, out_dir=out)
+    run_tuning(setup_for(load_track("four_corners")), settings, RunOptions(iterations=1, out_dir=out))
     res = runner.invoke(cli.cli, ["tune", "four_corners", "--iterations", "2", "--workers", "1",
                                    "--validate-laps", "0", "--out", str(out), "--resume", "--quiet"])
     assert res.exit_code == 0, res.output

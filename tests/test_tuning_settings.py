@@ -154,3 +154,34 @@ def test_race_settings_share_race_config_defaults(setup):
     assert RaceSettings(timeout_factor=2.0).race_config(3, 0.05, 10.0).lap_timeout == 20.0
     with pytest.raises(ConfigError, match="race: stall_time must be positive"):
         RaceSettings(stall_time=0.0)
+
+
+@pytest.mark.parametrize("d_ref", [420.0, 580.0])
+def test_default_horizon_grid_falls_back_to_stages_on_a_long_reference_line(d_ref):
+    """floor(0.1 * 420) = 42 > 40: the paper's fraction leaves no grid, so the grid runs 6, 8, ..., 40 stages."""
+    space = SpaceSettings()
+    assert space.horizon_grid(d_ref) == (6, 40, 2)
+    note = space.horizon_note(d_ref)
+    assert note is not None and f"= {math.floor(0.1 * d_ref)} stages" in note and "\n" not in note
+    assert space.horizon_grid(62.8) == (6, 40, 2) and space.horizon_note(62.8) is None  # the paper's track: its rule
+    assert space.horizon_grid(385.0) == (38, 40, 2) and space.horizon_note(385.0) is None  # two values: still the rule
+    with pytest.raises(ConfigError, match="has one value"):
+        SpaceSettings(horizon_min=42).horizon_grid(d_ref)  # a horizon min the user chose is kept
+
+
+def test_the_default_space_builds_on_a_long_generated_circuit():
+    """A 1:10 circuit longer than 400 m (not raced): the default problem builds, with one warning line."""
+    from vpbo.track.circuits import generate_circuit
+
+    track = next(t for t in (generate_circuit(seed) for seed in range(1, 30)) if t.length > 420.0)
+    setup = make_setup(track, "vpmpcc")
+    assert math.floor(0.1 * setup.reference_length) > 40
+    prob = TuningProblem.from_settings(setup, TuningSettings())
+    n_p = prob.space.dims[0]
+    assert (n_p.low, n_p.high, n_p.step) == (6, 40, 2)
+    assert prob.theta(prob.space.bounds[:, 0]).N_p == 6
+    from vpbo.tuning.study import TuningStudy
+
+    warned: list[str] = []
+    TuningStudy(setup, TuningSettings(), on_warning=warned.append)
+    assert len(warned) == 1 and "from 6 instead" in warned[0]

@@ -135,10 +135,10 @@ def test_several_in_flight_on_a_thread_pool(setup, tmp_path):
 
 
 def test_run_tuning_rejects_negative_iterations(setup):
-    from vpbo.tuning import run_tuning
+    from vpbo.tuning import RunOptions, run_tuning
 
     with pytest.raises(ConfigError, match="iterations"):
-        run_tuning(setup, FAST, iterations=-1)
+        run_tuning(setup, FAST, RunOptions(iterations=-1))
 
 
 def test_convergence_plot():

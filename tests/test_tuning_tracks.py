@@ -223,3 +223,17 @@ def test_evaluator_matches_two_scored_races(problem: TuningProblem) -> None:
     assert not main.failed and not oval.failed, (main.reason, oval.reason)
     assert not out.failed
     assert out.J == pytest.approx(max(main.J, case.scale * oval.J), rel=1e-9)
+
+
+def test_an_unknown_further_track_names_the_config_file(tmp_path: Path, setup) -> None:
+    path = tmp_path / "tune.yaml"
+    path.write_text("tracks: [no_such_track]\n")
+    with pytest.raises(ConfigError, match=r"tune\.yaml: tracks: 'no_such_track': "):
+        TuningProblem.from_settings(setup, TuningSettings.from_yaml(path))
+
+
+def test_an_invalid_space_corner_names_the_config_file(tmp_path: Path, setup) -> None:
+    path = tmp_path / "tune.yaml"
+    path.write_text("space: {dims: [{name: xi, low: 0.01, high: 1.5}]}\n")
+    with pytest.raises(ConfigError, match=r"tune\.yaml: space: its upper bounds give an invalid θ"):
+        TuningProblem.from_settings(setup, TuningSettings.from_yaml(path))

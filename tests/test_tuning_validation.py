@@ -13,7 +13,7 @@ from vpbo.race import make_setup
 from vpbo.track import load_track
 from vpbo.tuning.problem import TuningProblem
 from vpbo.tuning.result import BEST_NAME
-from vpbo.tuning.run import run_tuning
+from vpbo.tuning.run import RunOptions, TuningHooks, run_tuning
 from vpbo.tuning.settings import LapSettings, TuningSettings
 from vpbo.tuning.study import TuningStudy
 from vpbo.tuning.validation import VALIDATION_NAME, theta_of, validate_candidates, write_validation
@@ -60,8 +60,8 @@ def test_run_tuning_validates_and_writes_the_files(setup, tmp_path):
     settings = TuningSettings(optimizer=OptimizerConfig(n_initial=2, seed=1), laps=LapSettings(warmup=1, timed=1),
                               start_from_default=True)
     tuned = []
-    result = run_tuning(setup, settings, iterations=2, out_dir=tmp_path, validate_laps=2, validate_top=2,
-                        on_tuned=tuned.append)
+    result = run_tuning(setup, settings, RunOptions(iterations=2, out_dir=tmp_path, validate_laps=2, validate_top=2),
+                        hooks=TuningHooks(on_tuned=tuned.append))
     assert len(tuned) == 1 and tuned[0].validation is None
     assert result.validation is not None and result.validation.laps == 2
     for name in ("evaluations.jsonl", "best.json", "summary.json", "convergence.png", VALIDATION_NAME):

@@ -16,7 +16,7 @@ The pipeline in a notebook::
     log.plot(track=track)                              # RaceLog; log.summary() is Table II's row
     objective = vpbo.ObjectiveConfig.for_track(setup.limits.lap_time, setup.reference_length)
     vpbo.evaluate_lap(log.lap_observation(1), objective)   # OFR, eqs. 7-10
-    result = vpbo.run_tuning(setup, vpbo.TuningSettings(), iterations=20, out_dir="tune-out")
+    result = vpbo.run_tuning(setup, vpbo.TuningSettings(), vpbo.RunOptions(iterations=20, out_dir="tune-out"))
     result.plot()                                      # best J over the iterations
 
 Public API
@@ -78,6 +78,7 @@ if TYPE_CHECKING:
         EvaluationRecord,
         LapSettings,
         RaceSettings,
+        RunOptions,
         SpaceSettings,
         TuningResult,
         TuningSettings,
@@ -90,7 +91,8 @@ __version__ = "0.1.0"
 
 _LAZY: dict[str, str] = {
     **{name: "vpbo.tuning" for name in (
-        "EvaluationRecord", "LapSettings", "RaceSettings", "SpaceSettings", "TuningResult", "TuningSettings",
+        "EvaluationRecord", "LapSettings", "RaceSettings", "RunOptions", "SpaceSettings", "TuningResult",
+        "TuningSettings",
         "TuningStudy", "run_tuning", "score_race",
     )},
     **{name: "vpbo.bo" for name in ("BayesianOptimizer", "Dimension", "OptimizerConfig", "Space")},
@@ -101,11 +103,11 @@ __all__ = [
     "BayesianOptimizer", "Command", "ConfigError", "ControlOutput", "Controller", "Dimension",
     "EvaluationRecord", "LapObservation", "LapResult", "LapSettings", "LogError", "Observation",
     "ObjectiveConfig", "ObjectiveResult", "OptimizerConfig", "ParamsError", "ParamsFile", "PlannerSpec",
-    "RaceConfig", "RaceLog", "RaceSettings", "RaceSetup", "Raceline", "SetupOptions", "SimConfig", "Simulator",
-    "Space", "SpaceSettings", "Theta", "Track", "TrackError", "TuningResult", "TuningSettings", "TuningStudy",
-    "VehicleParams", "VpboError", "__version__", "build_planner", "builtin_track_names", "compute_raceline",
-    "default_params", "evaluate_lap", "load_track", "make_controller", "make_setup", "run_race", "run_tuning",
-    "score_race",
+    "RaceConfig", "RaceLog", "RaceSettings", "RaceSetup", "Raceline", "RunOptions", "SetupOptions", "SimConfig",
+    "Simulator", "Space", "SpaceSettings", "Theta", "Track", "TrackError", "TuningResult", "TuningSettings",
+    "TuningStudy", "VehicleParams", "VpboError", "__version__", "build_planner", "builtin_track_names",
+    "compute_raceline", "default_params", "evaluate_lap", "load_track", "make_controller", "make_setup", "run_race",
+    "run_tuning", "score_race",
 ]
 
 

@@ -29,6 +29,7 @@ from cache_cases import build_template, concurrent_cold_builds, run_tamper_case,
 from dask_cases import dask, run_dask_kill  # noqa: E402
 from harness import BAD, load_cases, run_corpus  # noqa: E402
 from process_cases import descendants, kill_main_series, make_study  # noqa: E402
+from test_fault_house_outputs import run_refused  # noqa: E402
 
 KILLS = 20
 COLD_TRIALS = 50
@@ -153,6 +154,19 @@ def main() -> None:
                   if r.outcome != "error" and not (r.outcome == "accepted" and "accept" in cases[r.name]))
         + "".join(f"\n- wrong message: {r.name}: {r.message}" for r in mismatched) + "\n")
 
+    print("files a command did not write ...", flush=True)
+    house = run_refused(work / "house")
+    refused = [r for r in house if r.outcome == "error" and "pass --force" in r.message]
+    sections.append(
+        "## Files a command did not write\n\n"
+        f"{len(house)} commands run over files that vpbo did not write (`race --out`, `--plot`, `--report`; "
+        "`raceline --csv` and the centerline CSV beside it, `--plot`; `tracks from-map --out`, `--plot`; "
+        "`tracks generate --out`; `tracks export` in both layouts; `report`, `report --out`; `lap-log --out`; "
+        "[`test_fault_house_outputs.py`](../tests/faults/test_fault_house_outputs.py)): "
+        f"{len(refused)} refused with one line naming the file and `--force`, "
+        f"{sum(r.outcome == 'overwrite' for r in house)} overwrites.\n"
+        + "".join(f"\n- {r.outcome}: {r.name}: {r.message}" for r in house if r not in refused) + "\n")
+
     print("cache tampering ...", flush=True)
     template = build_template(work / "tamper-template")
     rows = []
@@ -234,7 +248,8 @@ def main() -> None:
         "minutes.\n\n"
         "Targets: 0 lost, 0 duplicated, 0 corrupt and 0 orphan processes after 20 kills; every bad input a "
         "one-line error (or an accepted input documented here) with 0 tracebacks, 0 hangs and 0 overwrites; "
-        "every tampered cache entry refused or rebuilt; 0 failures in 50 concurrent cold builds.\n\n")
+        "every tampered cache entry refused or rebuilt; 0 failures in 50 concurrent cold builds; every command "
+        "refuses, in one line, to replace a file it did not write.\n\n")
     DOC.write_text(head + "\n".join(sections), encoding="utf-8")
     print(f"wrote {DOC} in {elapsed:.0f} s")
 

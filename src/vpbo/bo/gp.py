@@ -32,8 +32,8 @@ from sklearn.gaussian_process.kernels import ConstantKernel, Kernel, Matern, Whi
 from vpbo.bo.config import OptimizerConfig
 
 __all__ = [
-    "JITTER", "HyperFit", "MaternLikelihood", "Posterior", "Surrogate", "fit_surrogate", "make_kernel",
-    "matern52", "scaled_dist",
+    "JITTER", "HyperFit", "MaternLikelihood", "Posterior", "Surrogate", "clip_failures", "fit_surrogate",
+    "make_kernel", "matern52", "scaled_dist",
 ]
 
 JITTER = 1e-10
@@ -309,16 +309,38 @@ class Surrogate:
         (``constant_mean``).
     y_mean, y_std
         The standardisation: ``y = y_mean + y_std * y_fit``.
-    gpr
-        The fitted scikit-learn model (hyperparameters; its own predictions
-        use the plain standardisation, without the ``"gls"`` re-centring).
     """
 
     posterior: Posterior
     y_fit: np.ndarray  # (n,) standardised fitted values
     y_mean: float
     y_std: float
-    gpr: GaussianProcessRegressor
+
+
+def clip_failures(y: np.ndarray, failed: np.ndarray) -> np.ndarray:
+    """The values a GP is fitted to under ``"clip"`` failure handling.
+
+    Parameters
+    ----------
+    y
+        Values, shape ``(n,)``.
+    failed
+        Failure flags, shape ``(n,)``.
+
+    Returns
+    -------
+    numpy.ndarray
+        A copy of ``y``, shape ``(n,)``, with the failed values replaced by the
+        worst (largest) successful value when at least two evaluations
+        succeeded; unchanged otherwise. A large failure value then does not
+        flatten the model of the successful region.
+    """
+    out = np.array(y, dtype=float)
+    bad = np.asarray(failed, dtype=bool)
+    ok = ~bad
+    if bad.any() and ok.sum() >= 2:
+        out[bad] = out[ok].max()
+    return out
 
 
 def fit_surrogate(U: np.ndarray, y: np.ndarray, config: OptimizerConfig, seed: int) -> Surrogate | None:
@@ -368,7 +390,7 @@ def fit_surrogate(U: np.ndarray, y: np.ndarray, config: OptimizerConfig, seed: i
     post = Posterior.build(U, ys, amplitude, length_scales, noise, JITTER)
     if config.constant_mean == "gls":
         post, ys, y_mean = _gls_centred(post, ys, y_mean, y_std)
-    return Surrogate(post, ys, y_mean, y_std, gpr)
+    return Surrogate(post, ys, y_mean, y_std)
 
 
 def _gls_centred(

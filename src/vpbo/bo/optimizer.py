@@ -76,7 +76,7 @@ from threadpoolctl import threadpool_limits
 
 from vpbo.bo import proposal
 from vpbo.bo.config import OptimizerConfig
-from vpbo.bo.gp import Surrogate, fit_surrogate
+from vpbo.bo.gp import Surrogate, clip_failures, fit_surrogate
 from vpbo.bo.space import Space
 from vpbo.bo.trial import Trial
 from vpbo.errors import ConfigError, ParamsError, show
@@ -528,11 +528,9 @@ class BayesianOptimizer:
 
     def _fit_values(self) -> np.ndarray | None:
         """The values the GP is fitted to, or ``None`` when none has a value."""
-        y = self.y.copy()
         failed = self.failed
         ok = ~failed
-        if self.config.failure_handling == "clip" and failed.any() and ok.sum() >= 2:
-            y[failed] = y[ok].max()
+        y = clip_failures(self.y, failed) if self.config.failure_handling == "clip" else self.y.copy()
         missing = ~np.isfinite(y)
         if missing.any():
             ok_values = y[ok & ~missing]
@@ -572,7 +570,8 @@ class BayesianOptimizer:
         scores = proposal.score(post, cand, best, xi)
         pool = [cand]
         pool_scores = [scores]
-        refined = proposal.refine(self.space, post, cand, scores, best, xi, self.config.n_refine)
+        refined = proposal.refine(self.space, post, cand=cand, scores=scores, best=best, xi=xi,
+                                  k=self.config.n_refine)
         if refined.shape[0]:
             pool.append(refined)
             pool_scores.append(proposal.score(post, refined, best, xi))

@@ -111,7 +111,7 @@ def score(post: Posterior, U: np.ndarray, best: float, xi: float) -> np.ndarray:
 
 
 def refine(
-    space: Space, post: Posterior, cand: np.ndarray, scores: np.ndarray, best: float, xi: float, k: int
+    space: Space, post: Posterior, *, cand: np.ndarray, scores: np.ndarray, best: float, xi: float, k: int
 ) -> np.ndarray:
     """L-BFGS-B on log EI from the ``k`` best distinct candidates.
 

@@ -7,7 +7,9 @@ from pathlib import Path
 
 import click
 
-from vpbo.cli.options import recorded_additions, smooth_option
+from vpbo._outputs import check_outputs, record_outputs
+from vpbo.cli.options import smooth_option
+from vpbo.cli.outputs import force_option
 from vpbo.control import OCP_PLANNERS
 from vpbo.errors import ConfigError
 
@@ -37,6 +39,7 @@ def ask(run_dir: Path, track: str | None, planner: str | None, config_path: str 
     car's log with `vpbo tell RUN_DIR ID --lap-log FILE`.
     """
     from vpbo.tuning.car import CAR_NAME, CarRun
+    from vpbo.tuning.resume import named_additions
     from vpbo.tuning.settings import TuningSettings
 
     new = not (run_dir / CAR_NAME).exists()
@@ -46,7 +49,7 @@ def ask(run_dir: Path, track: str | None, planner: str | None, config_path: str 
         settings = (TuningSettings.from_yaml(config_path) if config_path
                     else dataclasses.replace(TuningSettings(), start_from_default=True))
         settings = settings.with_options(seed=seed)
-        settings, _ = recorded_additions(settings, None)  # a new run: the additions by name, as vpbo tune
+        settings, _ = named_additions(settings, None)  # a new run: the additions by name, as vpbo tune
         run = CarRun.create(run_dir, track, settings, planner or "vpmpcc", smooth)
     else:
         given = [name for name, v in (("--track", track), ("--planner", planner), ("--config", config_path),
@@ -101,18 +104,22 @@ def tell(run_dir: Path, proposal_id: str, lap_log: Path | None, failed: str | No
 @click.option("--topic", default=None, help="The nav_msgs/Odometry topic (default: the bag's only one).")
 @click.option("--release-speed", type=click.FloatRange(0.0, None, min_open=True), default=0.1, show_default=True,
               help="Speed [m/s] above which the car has left the start line; time counts from the message before.")
-def lap_log(bag: Path, out: Path, topic: str | None, release_speed: float) -> None:
+@force_option
+def lap_log(bag: Path, out: Path, topic: str | None, release_speed: float, force: bool) -> None:
     """Convert the car's odometry in a ROS bag BAG (rosbag2 sqlite3/MCAP, or ROS 1) into a lap log.
 
     Needs the rosbags package (pip install 'vpbo[ros]'). The recording must
-    start with the car standing at the start line.
+    start with the car standing at the start line. An existing --out that vpbo
+    did not write is replaced only with --force.
     """
     from vpbo.export import check_output_directory
     from vpbo.tuning.bag import lap_log_from_bag
 
     check_output_directory(out.parent)
+    check_outputs([out], force=force)
     log = lap_log_from_bag(bag, topic, release_speed)
     log.write(out)
+    record_outputs([out])
     click.echo(f"{len(log.time)} samples over {log.time[-1]:.2f} s -> {out}")
 
 

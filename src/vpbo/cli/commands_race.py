@@ -10,6 +10,7 @@ from typing import Any
 import click
 
 from vpbo._format import fmt
+from vpbo._outputs import check_outputs, record_outputs
 from vpbo.cli.options import (
     planner_variant_options,
     race_limit_options,
@@ -17,6 +18,7 @@ from vpbo.cli.options import (
     smooth_option,
     vehicle_option,
 )
+from vpbo.cli.outputs import force_option
 from vpbo.cli.progress import Progress, quiet_option
 from vpbo.control import PLANNER_NAMES
 
@@ -59,18 +61,20 @@ def _percent(share: float) -> str:
 @click.option("--no-compile", is_flag=True, help="Use the uncompiled CasADi functions.")
 @click.option("--report", "report", is_flag=True,
               help="Also write --out/report.html: the Table II row, the lap table and the figures in one page.")
+@force_option
 @quiet_option
 def race(params_path: str | None, track_name: str, planner: str | None, laps: int, out_dir: str,
          plot: bool, no_friction_limit: bool, as_printed: bool, vehicle_spec: str, lap_timeout: float | None,
          margin: float | None, smooth: float | None, previous_planner: bool,
          with_additions: tuple[str, ...], without: tuple[str, ...], latency: float | None, no_compile: bool,
-         report: bool, quiet: bool) -> None:
+         report: bool, force: bool, quiet: bool) -> None:
     """Race a planner for LAPS laps on the dynamic simulator.
 
     Writes summary.json and log.csv into --out (with --plot the figures, with
     --report report.html). Exit status: 0 when every lap was completed, 3
     when the race stopped early (off track, spin, stall, timeout; the outputs
-    are written all the same), 2 on a user error.
+    are written all the same), 2 on a user error. Files in --out that are
+    not the outputs of an earlier `vpbo race` are replaced only with --force.
     """
     from vpbo.export import check_output_directory
     from vpbo.planner.theta import ParamsFile, default_params
@@ -81,6 +85,15 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
 
     progress = Progress(quiet)
     check_output_directory(out_dir)
+    out = Path(out_dir)
+    outputs = [out / "summary.json", out / "log.csv"]
+    if plot:
+        from vpbo.viz.race import RACE_FIGURES
+
+        outputs += [out / n for n in RACE_FIGURES]
+    if report:
+        outputs.append(out / "report.html")
+    check_outputs(outputs, force=force)  # before the race: nothing is lost, no race is wasted
     vehicle = VehicleParams.load(vehicle_spec)
     params = ParamsFile.load(params_path) if params_path else None
     name = planner or (params.planner if params else "vpmpcc")
@@ -106,7 +119,6 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
         source = str(params_path) if params is not None else f"shipped ({chosen.track or 'generic'})"
     with progress.step(f"planner: {name}"):
         controller = make_controller(setup, theta, compile=not no_compile)
-    out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     bar = progress.bar(laps, f"{name} on {track.name}", "lap")
 
@@ -119,6 +131,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     bar.close()
     context = race_context(setup, track_name, source, theta, laps)
     summary_path, log_path = log.write(out, context)
+    record_outputs([summary_path, log_path])
     s = log.summary()
     for line in table_lines(s, setup, name, laps):
         click.echo(line)
@@ -130,6 +143,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
 
         with progress.step("figures"):
             paths = save_race_figures(log, track, setup.reference, out, limits=setup.limits)
+        record_outputs(paths)
         for path in paths:
             click.echo(f"figure: {path}")
     if report:
@@ -137,6 +151,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
 
         with progress.step("report"):
             path = race_report(log, context, track, setup.reference, setup.limits).save(out / "report.html")
+        record_outputs([path])
         click.echo(f"report: {path}")
     if s["laps_completed"] < laps:
         sys.exit(RACE_FAILED)

@@ -6,8 +6,10 @@ from pathlib import Path
 
 import click
 
+from vpbo._outputs import check_outputs, record_outputs
 from vpbo.cli.options import friction_scale_option, psi_option, smooth_option, vehicle_option
-from vpbo.export import check_output_directory, write_f1tenth_csvs
+from vpbo.cli.outputs import force_option
+from vpbo.export import centerline_path_beside, check_output_directory, write_f1tenth_csvs
 from vpbo.raceline import compute_raceline
 from vpbo.track import load_track
 from vpbo.vehicle import VehicleParams
@@ -44,6 +46,7 @@ from vpbo.vehicle import VehicleParams
 )
 @vehicle_option
 @smooth_option
+@force_option
 def raceline(
     track: str,
     plot_path: Path | None,
@@ -53,14 +56,24 @@ def raceline(
     kind: str,
     vehicle_spec: str,
     smooth: float | None,
+    force: bool,
 ) -> None:
-    """Compute the reference line of TRACK (a file or a built-in name) and its limit lap."""
+    """Compute the reference line of TRACK (a file or a built-in name) and its limit lap.
+
+    Existing files that are not earlier outputs of vpbo (the --csv file, the
+    centerline CSV beside it, the --plot figure) are replaced only with --force.
+    """
+    outputs = []
     if plot_path is not None:
         from vpbo.viz.figure import image_format
 
         image_format(plot_path)
+        check_output_directory(plot_path.parent)
+        outputs.append(plot_path)
     if csv_path is not None:
         check_output_directory(csv_path.parent)
+        outputs += [csv_path, centerline_path_beside(csv_path)]
+    check_outputs(outputs, force=force)
     t = load_track(track, smooth=smooth)
     vehicle = VehicleParams.load(vehicle_spec)
     line = compute_raceline(t, vehicle, kind=kind, friction_scale=friction_scale)
@@ -77,12 +90,14 @@ def raceline(
     click.echo(f"max speed:       {line.max_speed:.3f} m/s")
     if csv_path is not None:
         _, center_path = write_f1tenth_csvs(t, line, csv_path, psi_zero=psi_zero)
+        record_outputs([csv_path, center_path])
         click.echo(f"csv:             {csv_path}")
         click.echo(f"centerline csv:  {center_path}")
     if plot_path is not None:
         from vpbo.viz.track import save_raceline_figure
 
         save_raceline_figure(line, t, plot_path)
+        record_outputs([plot_path])
         click.echo(f"plot:            {plot_path}")
 
 

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import click
 import numpy as np
 
+from vpbo._outputs import check_outputs, record_outputs
 from vpbo.cli.options import friction_scale_option, psi_option, smooth_option, vehicle_option
+from vpbo.cli.outputs import force_option
 from vpbo.errors import TrackError
 from vpbo.export import check_output_directory, export_track, occupancy_grid, write_centerline_csv
 from vpbo.raceline import compute_raceline
@@ -86,23 +87,24 @@ def info(track: str, smooth: float | None) -> None:
     help="Output file (.yaml, or .csv for x,y,w_right,w_left); default random_<seed>.yaml.",
 )
 @click.option("--width", type=float, default=1.8, show_default=True, help="Total track width [m].")
-@click.option("--force", is_flag=True, help="Replace the output file if it exists.")
+@force_option
 def generate(seed: int, out: Path | None, width: float, force: bool) -> None:
-    """Generate a random closed track and write it to a file (an existing file only with --force)."""
+    """Generate a random closed track and write it to a file (an existing file that vpbo did not write only
+    with --force)."""
     track = generate_track(seed, width=width)
     path = out if out is not None else Path(f"{track.name}.yaml")
     suffix = path.suffix.lower()
     if suffix not in (".yaml", ".yml", ".csv"):
         raise TrackError(f"{path}: output must end in .yaml, .yml or .csv")
-    if os.path.lexists(path) and not force:
-        raise TrackError(f"{path}: exists; pass --force to replace it")
     check_output_directory(path.parent)
+    check_outputs([path], force=force)
     if suffix in (".yaml", ".yml"):
         track.to_yaml(path)
     elif suffix == ".csv":
         write_centerline_csv(track, path)
     else:
         raise TrackError(f"{path}: output must end in .yaml, .yml or .csv")
+    record_outputs([path])
     click.echo(f"{track.name}: {track.length:.2f} m -> {path}")
 
 
@@ -136,6 +138,7 @@ def generate(seed: int, out: Path | None, width: float, force: bool) -> None:
 @friction_scale_option
 @vehicle_option
 @smooth_option
+@force_option
 def export(
     track: str,
     directory: Path,
@@ -146,6 +149,7 @@ def export(
     friction_scale: float,
     vehicle_spec: str,
     smooth: float | None,
+    force: bool,
 ) -> None:
     """Write TRACK as an F1TENTH map folder DIRECTORY.
 
@@ -156,6 +160,7 @@ def export(
     f1tenth_racetracks layout. DIRECTORY is created if missing. With
     --format f1tenth_gym the files go into DIRECTORY/<name>/ and the map
     yaml has no 'mode' key, the layout the F1TENTH gym loads maps from.
+    Existing files that vpbo did not write are replaced only with --force.
     """
     t = load_track(track, smooth=smooth)
     occupancy_grid(t, resolution, margin)
@@ -163,7 +168,7 @@ def export(
     vehicle = VehicleParams.load(vehicle_spec)
     line = compute_raceline(t, vehicle, friction_scale=friction_scale)
     out = export_track(t, line, directory, resolution, margin, psi_zero=psi_zero,
-                       layout="f1tenth_gym" if layout == "f1tenth_gym" else "f1tenth_racetracks")
+                       layout="f1tenth_gym" if layout == "f1tenth_gym" else "f1tenth_racetracks", force=force)
     grid = out.occupancy
     ox, oy, _ = grid.origin
     click.echo(
@@ -211,15 +216,17 @@ def _point(value: str | None) -> tuple[float, float] | None:
                    "(0: none).")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write a figure of the track over the map (.png, .pdf or .svg).")
+@force_option
 def from_map(map_yaml: Path, out: Path | None, start: str | None, direction: str, name: str | None,
-             spacing: float, hole_area: float, open_radius: float, plot_path: Path | None) -> None:
+             spacing: float, hole_area: float, open_radius: float, plot_path: Path | None, force: bool) -> None:
     """Make a track from a ROS map_server occupancy map MAP_YAML (yaml + pgm/png).
 
     The free space is cleaned (speckle, small obstacles, gaps in walls; unknown
     cells count as walls), the one loop of free space around one infield is
     found, and its centerline (the points equidistant from both walls) is
     traced, smoothed and resampled; the widths come from the distance to each
-    wall. A map with no closed loop, or with several, is an error.
+    wall. A map with no closed loop, or with several, is an error. Existing
+    files (--out, --plot) that vpbo did not write are replaced only with --force.
     """
     from vpbo.track.frommap import track_from_map
     from vpbo.track.mapfile import read_map
@@ -236,6 +243,7 @@ def from_map(map_yaml: Path, out: Path | None, start: str | None, direction: str
 
         image_format(plot_path)
         check_output_directory(plot_path.parent)
+    check_outputs([path, *([plot_path] if plot_path is not None else [])], force=force)
     found = track_from_map(read_map(map_yaml), name=track_name, start=point, direction=direction, spacing=spacing,
                            hole_area=hole_area, open_radius=open_radius)
     t = found.track
@@ -243,6 +251,7 @@ def from_map(map_yaml: Path, out: Path | None, start: str | None, direction: str
         write_centerline_csv(t, path)
     else:
         t.to_yaml(path)
+    record_outputs([path])
     length, lo, hi, r_min = _summary(t)
     click.echo(f"{t.name}: {length:.2f} m, width {_width_text(lo, hi)} m, min radius {r_min:.2f} m -> {path}")
     if plot_path is not None:
@@ -252,6 +261,7 @@ def from_map(map_yaml: Path, out: Path | None, start: str | None, direction: str
         fig = new_figure((8.0, 6.4))
         plot_map_track(found, fig.add_subplot(1, 1, 1))
         save_figure(fig, plot_path)
+        record_outputs([plot_path])
         click.echo(f"  figure:     {plot_path}")
 
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import shlex
 import signal
 import sys
@@ -14,35 +12,13 @@ import click
 from click.core import ParameterSource
 
 from vpbo._format import fmt
-from vpbo.cli.options import (
-    planner_variant_options,
-    race_limit_options,
-    recorded_additions,
-    setup_additions,
-    smooth_option,
-)
+from vpbo.cli.options import planner_variant_options, race_limit_options, setup_additions, smooth_option
 from vpbo.cli.progress import Progress, quiet_option
 from vpbo.control import OCP_PLANNERS
-from vpbo.errors import LogError
 from vpbo.objective import KINDS
 
 COMMANDS: list[click.Command] = []
 """CLI commands (registered by :mod:`vpbo.cli`)."""
-
-
-def _stored_run(out: Path) -> dict[str, Any] | None:
-    from vpbo.tuning.result import SETTINGS_NAME
-
-    path = out / SETTINGS_NAME
-    if not path.exists():
-        return None
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        raise LogError(f"{path}: not a valid settings file") from None
-    if not isinstance(data, dict):
-        raise LogError(f"{path}: not a valid settings file")
-    return data
 
 
 def _lap(value: float | None) -> str:
@@ -156,7 +132,8 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     from vpbo.race import make_setup
     from vpbo.track import load_track
     from vpbo.tuning.executors import dask_executor
-    from vpbo.tuning.run import run_tuning
+    from vpbo.tuning.resume import StoredRun, named_additions
+    from vpbo.tuning.run import RunOptions, TuningHooks, run_tuning
     from vpbo.tuning.settings import TuningSettings
     from vpbo.tuning.validation import VALIDATION_NAME
     from vpbo.vehicle import VehicleParams
@@ -168,85 +145,20 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     kind = objective or (from_config.objective_kind if from_config else "ofr")
     out = Path(out_dir) if out_dir else Path(f"tune-{trk.name}-{planner or 'vpmpcc'}-{kind}")
     check_output_directory(out)  # before the set-up: a bad --out is reported at once
-    stored = _stored_run(out) if resume else None
-    if smooth is None and stored is not None and stored.get("track_smooth") is not None:
-        trk = load_track(track, smooth=stored["track_smooth"])  # the run's smoothing, recorded in settings.json
-    if from_config is not None:
-        settings = from_config
-    elif stored is not None and isinstance(stored.get("settings"), dict):
-        settings = TuningSettings.from_dict(stored["settings"], f"{out}/settings.json")
-    else:
-        settings = TuningSettings()
-    settings = settings.with_options(objective=objective, seed=seed, n_initial=initial)
-    if no_friction_limit:
-        settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, friction_aware=False))
-    if as_printed:
-        settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, as_printed=True))
-    additions = setup_additions(previous_planner, with_additions, without)
-    if additions is not None:
-        settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, additions=additions))
-    else:
-        settings, unnamed = recorded_additions(settings, stored)
-        if unnamed is not None:
-            progress.warn(f"{out}/{unnamed}")
-    if latency is not None:
-        settings = dataclasses.replace(
-            settings, setup=dataclasses.replace(settings.setup, latency=latency),
-            simulator=dataclasses.replace(settings.simulator, latency=latency))
-    if vehicle is not None:
-        settings = dataclasses.replace(settings, vehicle=vehicle)
-    if lap_timeout is not None:
-        settings = dataclasses.replace(settings, race=dataclasses.replace(settings.race, lap_timeout=lap_timeout))
-    if margin is not None:
-        settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, raceline_margin=margin))
-    stored_planner = stored.get("planner") if stored else None
-    name = planner or (stored_planner if stored_planner in OCP_PLANNERS else "vpmpcc")
+    stored = StoredRun.read(out) if resume else None
+    if smooth is None and stored is not None and stored.track_smooth is not None:
+        trk = load_track(track, smooth=stored.track_smooth)  # the run's smoothing, recorded in settings.json
+    base = from_config or (stored.tuning_settings() if stored is not None else None) or TuningSettings()
+    settings, unnamed = named_additions(base.with_options(
+        objective=objective, seed=seed, n_initial=initial, friction_aware=False if no_friction_limit else None,
+        as_printed=True if as_printed else None, additions=setup_additions(previous_planner, with_additions, without),
+        latency=latency, vehicle=vehicle, lap_timeout=lap_timeout, margin=margin,
+    ), stored)
+    if unnamed is not None:
+        progress.warn(unnamed)
+    name = planner or (stored.planner_name() if stored is not None else None) or "vpmpcc"
     again = continue_command(click.get_current_context(), out)
-
-    bars: list[Any] = []
-    studies: list[Any] = []
-
-    def start(study: Any) -> None:
-        studies.append(study)
-        bar = progress.bar(iterations, f"tune {name}", "eval", initial=min(study.n_evaluations, iterations))
-        bars.append(bar)
-        if study.best is not None:
-            bar.set_postfix_str(f"best J {study.best.J:.3f}, lap {_lap(study.best.lap_time)}", refresh=False)
-
-    def step(record: Any, study: Any) -> None:
-        bar = bars[0]
-        bar.update(1)
-        best = study.best
-        if best is None:
-            bar.set_postfix_str("no successful lap yet")
-        else:
-            bar.set_postfix_str(f"best J {best.J:.3f}, lap {_lap(best.lap_time)}")
-
-    def tuned(result: Any) -> None:
-        for bar in bars:
-            bar.close()
-        _print_summary(result, out)
-        held = studies[0].validated_best if studies else None
-        if held is not None:
-            click.echo(f"best.json              iteration {held[0].iteration}, validated over {held[1]} laps "
-                       "in an earlier session (kept until a validation chooses another)")
-
-    raced: dict[str, Any] = {}
-
-    def validation_lap(record: Any, lap: Any) -> None:
-        bar = raced.get("bar")
-        if bar is None or raced.get("key") != record.iteration or lap.index < raced.get("index", -1):
-            if bar is not None:
-                bar.close()
-            raced["n"] = raced.get("n", 0) + 1
-            bar = raced["bar"] = progress.bar(validate_laps, f"validate #{raced['n']}: iteration "
-                                              f"{record.iteration}", "lap")
-            raced["key"] = record.iteration
-        raced["index"] = lap.index
-        bar.update(1)
-        if not lap.completed:
-            bar.set_postfix_str(f"stopped: {lap.failure}")
-
+    bars = _Bars(progress, name, iterations, validate_laps, out)
     client = None
     executor = None
     in_flight = None
@@ -265,17 +177,15 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
             with progress.step(f"connecting to the Dask scheduler at {scheduler}"):
                 client, executor, threads = dask_executor(scheduler)
             in_flight = workers if workers is not None else threads
-        result = run_tuning(
-            setup, settings, iterations=iterations, out_dir=out, resume=resume, workers=workers or 1,
-            executor=executor, max_in_flight=in_flight, callback=step, on_start=start, on_warning=progress.warn,
-            on_tuned=tuned, validate_laps=validate_laps, validate_top=validate_top,
-            on_validation_lap=validation_lap,
-        )
+        options = RunOptions(planner=name, iterations=iterations, out_dir=out, resume=resume, workers=workers or 1,
+                             max_in_flight=in_flight, validate_laps=validate_laps, validate_top=validate_top)
+        hooks = TuningHooks(on_evaluation=bars.step, on_start=bars.start, on_warning=progress.warn,
+                            on_tuned=bars.tuned, on_validation_lap=bars.validation_lap)
+        result = run_tuning(setup, settings, options, executor=executor, hooks=hooks)
     except (KeyboardInterrupt, Terminated) as exc:
-        for bar in (*bars, *([raced["bar"]] if "bar" in raced else [])):
-            bar.close()
-        done = studies[0].n_evaluations if studies else 0
-        if studies:
+        bars.close()
+        done = bars.study.n_evaluations if bars.study is not None else 0
+        if bars.study is not None:
             _write_report(out, progress, interrupted=True)
         what = "terminated" if isinstance(exc, Terminated) else "interrupted"
         click.echo(f"vpbo: {what} after {done} evaluations; continue with: {again}", err=True)
@@ -284,11 +194,66 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
         signal.signal(signal.SIGTERM, previous)
         if client is not None:
             client.close()
-    if "bar" in raced:
-        raced["bar"].close()
+    bars.close()
     if result.validation is not None:
         _print_validation(result, out / VALIDATION_NAME)
     _write_report(out, progress)
+
+
+class _Bars:
+    """The progress bars and lines of ``vpbo tune``: the tuning bar, then one bar per validation race."""
+
+    def __init__(self, progress: Progress, planner: str, iterations: int, validate_laps: int, out: Path) -> None:
+        self.progress, self.planner, self.iterations = progress, planner, iterations
+        self.validate_laps, self.out = validate_laps, out
+        self.study: Any = None
+        self.bar: Any = None
+        self.race_bar: Any = None
+        self.raced = 0
+        self.key: int | None = None
+        self.index = -1
+
+    def start(self, study: Any) -> None:
+        self.study = study
+        self.bar = self.progress.bar(self.iterations, f"tune {self.planner}", "eval",
+                                     initial=min(study.n_evaluations, self.iterations))
+        if study.best is not None:
+            self.bar.set_postfix_str(f"best J {study.best.J:.3f}, lap {_lap(study.best.lap_time)}", refresh=False)
+
+    def step(self, record: Any, study: Any) -> None:
+        self.bar.update(1)
+        best = study.best
+        if best is None:
+            self.bar.set_postfix_str("no successful lap yet")
+        else:
+            self.bar.set_postfix_str(f"best J {best.J:.3f}, lap {_lap(best.lap_time)}")
+
+    def tuned(self, result: Any) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        _print_summary(result, self.out)
+        held = self.study.validated_best if self.study is not None else None
+        if held is not None:
+            click.echo(f"best.json              iteration {held[0].iteration}, validated over {held[1]} laps "
+                       "in an earlier session (kept until a validation chooses another)")
+
+    def validation_lap(self, record: Any, lap: Any) -> None:
+        if self.race_bar is None or self.key != record.iteration or lap.index < self.index:
+            if self.race_bar is not None:
+                self.race_bar.close()
+            self.raced += 1
+            self.race_bar = self.progress.bar(self.validate_laps, f"validate #{self.raced}: iteration "
+                                              f"{record.iteration}", "lap")
+            self.key = record.iteration
+        self.index = lap.index
+        self.race_bar.update(1)
+        if not lap.completed:
+            self.race_bar.set_postfix_str(f"stopped: {lap.failure}")
+
+    def close(self) -> None:
+        for bar in (self.bar, self.race_bar):
+            if bar is not None:
+                bar.close()
 
 
 def _write_report(out: Path, progress: Progress, interrupted: bool = False) -> None:
@@ -297,12 +262,14 @@ def _write_report(out: Path, progress: Progress, interrupted: bool = False) -> N
     The report is a view of the run's files, which are written by then: a
     failure to draw it is a warning, not an error of the run.
     """
+    from vpbo._outputs import record_outputs
     from vpbo.tuning.result import REPORT_NAME
     from vpbo.viz.report_tuning import tuning_report
 
     try:
         with progress.step("report"):
             path = tuning_report(out).save(out / REPORT_NAME)
+        record_outputs([path])  # vpbo report may replace it
     except Exception as exc:
         progress.warn(f"{out / REPORT_NAME} was not written ({type(exc).__name__}: {exc})")
         return

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import click
@@ -99,26 +98,3 @@ def setup_additions(
         return None
     chosen = (set(DEFAULT_ADDITIONS) | set(with_additions)) - set(without)
     return tuple(n for n in ADDITIONS if n in chosen)
-
-
-def recorded_additions(settings: Any, stored: dict[str, Any] | None) -> tuple[Any, str | None]:
-    """The settings of a run with the planner additions named, as they are written to ``settings.json``.
-
-    ``settings.setup.additions`` of ``None`` (the defaults) becomes the default names for a new run
-    (``stored`` None) and the names the run recorded for a resumed one, so that a later change of the
-    default additions cannot change the planner of a resumed run. A resumed run that recorded none
-    keeps ``None`` and gets a warning message, returned second (``None`` otherwise).
-    """
-    if settings.setup.additions is not None:
-        return settings, None
-    if stored is None:
-        names: tuple[str, ...] | None = settings.setup.chosen_additions
-    else:
-        recorded = stored.get("settings")
-        setup = recorded.get("setup") if isinstance(recorded, dict) else None
-        value = setup.get("additions") if isinstance(setup, dict) else None
-        names = tuple(str(n) for n in value) if isinstance(value, list) else None
-    if names is None:
-        return settings, ("settings.json names no planner additions; the run continues with today's "
-                          f"default ones ({', '.join(settings.setup.chosen_additions)})")
-    return dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, additions=names)), None

@@ -30,7 +30,7 @@ import numpy as np
 
 from vpbo.experiments.common import provenance, race, setup_for, write_csv, write_json
 from vpbo.objective import KINDS
-from vpbo.tuning import LapSettings, TuningResult, TuningSettings, run_tuning, theta_of
+from vpbo.tuning import LapSettings, RunOptions, TuningResult, TuningSettings, run_tuning, theta_of
 
 OBJECTIVES: tuple[str, ...] = ("baseline", *(k for k in KINDS if k != "baseline"))
 """The objectives of Table I, baseline first."""
@@ -125,8 +125,8 @@ def run_table1(
             if (d / "evaluations.jsonl").is_file():
                 done = len(TuningResult.load(d).history)
             if done < config.iterations:
-                run_tuning(setup, settings, iterations=config.iterations, out_dir=d, resume=done > 0,
-                           workers=config.workers)
+                run_tuning(setup, settings, RunOptions(iterations=config.iterations, out_dir=d, resume=done > 0,
+                                                       workers=config.workers))
             if progress is not None:
                 res = TuningResult.load(d)
                 best = res.best

@@ -27,7 +27,15 @@ import numpy as np
 from vpbo.control import OCP_PLANNERS, PLANNER_NAMES
 from vpbo.experiments.common import limits_row, provenance, race, setup_for, table2_row, write_csv, write_json
 from vpbo.race import RaceLog
-from vpbo.tuning import TuningResult, TuningSettings, run_tuning, theta_of, validate_candidates, write_validation
+from vpbo.tuning import (
+    RunOptions,
+    TuningResult,
+    TuningSettings,
+    run_tuning,
+    theta_of,
+    validate_candidates,
+    write_validation,
+)
 
 PAPER_TABLE2: dict[str, dict[str, Any]] = {
     "limits": {"mean_lap_time": 15.88, "mean_vp": 3.95, "max_speed": 9.16},
@@ -98,8 +106,8 @@ def run_table2(
         settings = TuningSettings().with_options(objective="ofr", seed=config.seed, n_initial=config.n_initial)
         done = len(TuningResult.load(d).history) if (d / "evaluations.jsonl").is_file() else 0
         if done < config.iterations:
-            run_tuning(setup, settings, iterations=config.iterations, out_dir=d, resume=done > 0,
-                       workers=config.workers)
+            run_tuning(setup, settings, RunOptions(iterations=config.iterations, out_dir=d, resume=done > 0,
+                                                   workers=config.workers))
         result = TuningResult.load(d)
         sel = validate_candidates(result, setup, config.validate_top, config.laps)
         write_validation(d, result, sel)

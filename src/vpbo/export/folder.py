@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
+from vpbo._outputs import check_outputs, record_outputs
 from vpbo.errors import show
 from vpbo.export.f1tenth import PsiZero, f1tenth_centerline_text, f1tenth_raceline_text
 from vpbo.export.files import ExportError, check_output_directory, write_files
@@ -72,6 +73,8 @@ def export_track(
     margin: float = 1.0,
     psi_zero: PsiZero = "east",
     layout: Literal["f1tenth_racetracks", "f1tenth_gym"] = "f1tenth_racetracks",
+    *,
+    force: bool = True,
 ) -> TrackExport:
     """Write a track folder in the ``f1tenth_racetracks`` layout.
 
@@ -95,6 +98,10 @@ def export_track(
         with ``mode: trinary`` (ROS ``map_server``). ``"f1tenth_gym"``: the
         files in ``directory/<name>/`` (``directory`` is the gym's maps
         folder), the YAML without ``mode``.
+    force
+        Replace existing files whoever wrote them; ``False``: only vpbo's own
+        earlier output (:func:`vpbo._outputs.check_outputs`), as ``vpbo
+        tracks export`` without ``--force``.
 
     Returns
     -------
@@ -131,6 +138,7 @@ def export_track(
         raceline_csv=folder / f"{stem}_raceline.csv",
         occupancy=grid,
     )
+    check_outputs([result.map_image, result.map_yaml, result.centerline_csv, result.raceline_csv], force=force)
     write_files(
         [
             (result.map_image, grid.png_bytes()),
@@ -139,4 +147,5 @@ def export_track(
             (result.raceline_csv, raceline_text.encode("utf-8")),
         ]
     )
+    record_outputs([result.map_image, result.map_yaml, result.centerline_csv, result.raceline_csv])
     return result

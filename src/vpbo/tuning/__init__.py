@@ -28,7 +28,8 @@ from vpbo.tuning.result import (
     params_file,
     validated_best,
 )
-from vpbo.tuning.run import run_tuning
+from vpbo.tuning.resume import StoredRun
+from vpbo.tuning.run import RunOptions, TuningHooks, run_tuning
 from vpbo.tuning.scoring import LapScore, RaceScore, score_race
 from vpbo.tuning.settings import FAIL_FACTOR, LapSettings, RaceSettings, SpaceSettings, TuningSettings
 from vpbo.tuning.study import TuningStudy
@@ -45,9 +46,9 @@ from vpbo.tuning.validation import (
 __all__ = [
     'BEST_NAME', 'Candidate', 'CarRun', 'ClosedLoopEvaluator', 'EvaluationOutcome', 'EvaluationRecord', 'Evaluator',
     'FAIL_FACTOR', 'FIGURE_NAME', 'LAP_LOG_COLUMNS', 'LOG_NAME', 'LapLog', 'LapScore', 'LapSettings', 'LogContents',
-    'Proposal', 'REPORT_NAME', 'RaceScore', 'RaceSettings', 'SETTINGS_NAME', 'SUMMARY_NAME', 'SpaceSettings',
-    'TuningLogWarning', 'TuningProblem', 'TuningResult', 'TuningSettings', 'TuningStudy', 'VALIDATION_NAME',
-    'Validation', 'keep_validated', 'package_versions', 'paper_space', 'params_file', 'process_pool', 'read_lap_log',
-    'read_log', 'run_tuning', 'score_lap_log', 'score_race', 'theta_of', 'validate_candidates', 'validated_best',
-    'worker_id', 'write_lap_log', 'write_validation',
+    'Proposal', 'REPORT_NAME', 'RaceScore', 'RaceSettings', 'RunOptions', 'SETTINGS_NAME', 'SUMMARY_NAME',
+    'SpaceSettings', 'StoredRun', 'TuningHooks', 'TuningLogWarning', 'TuningProblem', 'TuningResult', 'TuningSettings',
+    'TuningStudy', 'VALIDATION_NAME', 'Validation', 'keep_validated', 'package_versions', 'paper_space', 'params_file',
+    'process_pool', 'read_lap_log', 'read_log', 'run_tuning', 'score_lap_log', 'score_race', 'theta_of',
+    'validate_candidates', 'validated_best', 'worker_id', 'write_lap_log', 'write_validation',
 ]

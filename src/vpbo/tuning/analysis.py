@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vpbo.bo import OptimizerConfig
-from vpbo.bo.gp import fit_surrogate
+from vpbo.bo.gp import clip_failures, fit_surrogate
 from vpbo.tuning.log import EvaluationRecord
 
 __all__ = ["MAX_FIT", "Importance", "parameter_importance", "run_arrays"]
@@ -114,16 +114,14 @@ def parameter_importance(
         equal, leave nothing to fit.
     """
     X = np.asarray(X, dtype=float)
-    y = np.asarray(J, dtype=float).copy()
+    y = np.asarray(J, dtype=float)
     bad = np.asarray(failed, dtype=bool)
     if X.shape[0] > MAX_FIT:
         keep = np.sort(np.random.default_rng(seed).choice(X.shape[0], MAX_FIT, replace=False))
         X, y, bad = X[keep], y[keep], bad[keep]
     d = len(names)
     zero = Importance(tuple(names), np.zeros(d), np.full(d, np.inf), int(X.shape[0]))
-    ok = ~bad
-    if ok.sum() >= 2:
-        y[bad] = y[ok].max()
+    y = clip_failures(y, bad)
     lo, hi = (X.min(axis=0), X.max(axis=0)) if X.size else (np.zeros(d), np.zeros(d))
     varied = hi - lo > 1e-12 * np.maximum(1.0, np.abs(hi))
     if X.shape[0] < 3 or not varied.any():

@@ -44,7 +44,8 @@ from vpbo.track import load_track
 from vpbo.tuning.laplog import read_lap_log, score_lap_log
 from vpbo.tuning.log import LOG_NAME, EvaluationRecord
 from vpbo.tuning.problem import TuningProblem
-from vpbo.tuning.result import SETTINGS_NAME, TuningResult
+from vpbo.tuning.result import TuningResult
+from vpbo.tuning.resume import SETTINGS_NAME, StoredRun
 from vpbo.tuning.settings import TuningSettings
 from vpbo.tuning.study import TuningStudy
 
@@ -108,13 +109,18 @@ class CarRun:
     def __init__(self, out_dir: str | os.PathLike[str]) -> None:
         self.out_dir = Path(out_dir)
         car = _read_json(self.out_dir / CAR_NAME, "not a car run (start one with vpbo ask RUN_DIR --track TRACK)")
-        stored = _read_json(self.out_dir / SETTINGS_NAME, "the run's settings are missing")
+        stored = StoredRun.read(self.out_dir)
+        if stored is None:
+            raise LogError(f"{self.out_dir / SETTINGS_NAME}: the run's settings are missing")
+        settings = stored.tuning_settings()
         try:
             self.track_spec, self.smooth = str(car["track"]), car.get("smooth")
-            self.planner = str(stored["planner"])
-            self.settings = TuningSettings.from_dict(stored["settings"], str(self.out_dir / SETTINGS_NAME))
+            self.planner = str(stored.data["planner"])
         except (KeyError, TypeError):
             raise LogError(f"{self.out_dir}: {CAR_NAME} or {SETTINGS_NAME} lacks a field") from None
+        if settings is None:
+            raise LogError(f"{self.out_dir}: {SETTINGS_NAME} lacks a field")
+        self.settings = settings
         track = load_track(self.track_spec, smooth=self.smooth)
         self.setup = make_setup(track, self.planner, self.settings.vehicle, options=self.settings.setup)
         self.problem = TuningProblem.from_settings(self.setup, self.settings)

@@ -27,6 +27,9 @@ WATCH_PERIOD = 0.5
 class InlineExecutor(cf.Executor):
     """Runs each task in the calling thread at submission."""
 
+    workers: int = 1
+    """Tasks it runs at once [-]."""
+
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> cf.Future[Any]:
         """Call ``fn(*args, **kwargs)`` now; its result or exception is in the returned future."""
         fut: cf.Future[Any] = cf.Future()
@@ -107,7 +110,8 @@ class ProcessPool(cf.Executor):
     def __init__(self, workers: int) -> None:
         if workers < 1:
             raise VpboError(f"a process pool needs at least 1 worker, got {workers}")
-        self._max_workers = workers
+        self.workers = workers
+        """Number of worker processes [-] (the evaluations a study keeps in flight by default)."""
         self._lock = threading.Lock()
         self._pool = self._new_pool()
         self.restarts = 0
@@ -115,7 +119,7 @@ class ProcessPool(cf.Executor):
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
         pid = os.getpid()
-        return cf.ProcessPoolExecutor(max_workers=self._max_workers, mp_context=_context(),
+        return cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=_context(),
                                       initializer=_watch_parent, initargs=(pid, _start_time(pid)))
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> cf.Future[Any]:

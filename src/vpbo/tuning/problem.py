@@ -16,7 +16,7 @@ import numpy as np
 
 from vpbo.bo import Space
 from vpbo.control import OCP_PLANNERS
-from vpbo.errors import ConfigError, ParamsError, show
+from vpbo.errors import ConfigError, ParamsError, VpboError, show
 from vpbo.objective import ObjectiveConfig
 from vpbo.planner import Theta, horizon_from_fraction
 from vpbo.planner.theta import THETA_NAMES, check_theta_range
@@ -106,7 +106,11 @@ class TuningProblem:
                 f"only the planners {' and '.join(OCP_PLANNERS)} can be tuned, not {show(setup.planner)}"
             )
         d_ref = setup.reference_length
-        space = settings.space.space(setup.planner, d_ref)
+        where = f"{settings.source}: " if settings.source else ""
+        try:
+            space = settings.space.space(setup.planner, d_ref)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}{exc}") from None
         fixed = tuple(sorted(settings.space.fixed_for(setup.planner).items()))
         limit = setup.limits.lap_time
         objective = settings.objective_config(limit, d_ref)
@@ -114,7 +118,10 @@ class TuningProblem:
         laps = settings.laps.warmup + settings.laps.timed
         cases = []
         for name in settings.tracks:
-            other = make_setup(load_track(name), setup.planner, setup.vehicle, settings.setup, setup.spec)
+            try:
+                other = make_setup(load_track(name), setup.planner, setup.vehicle, settings.setup, setup.spec)
+            except VpboError as exc:
+                raise ConfigError(f"{where}tracks: {show(name)}: {exc}") from None
             other_limit = other.limits.lap_time
             cases.append(TrackCase(
                 other, settings.objective_config(other_limit, other.reference_length),
@@ -122,16 +129,16 @@ class TuningProblem:
             ))
         problem = cls(setup, space, fixed, objective, race, settings.laps, settings.simulator, settings.compile,
                       settings.plants, tuple(cases))
-        problem._check_corners()
+        problem._check_corners(where)
         return problem
 
-    def _check_corners(self) -> None:
+    def _check_corners(self, where: str = "") -> None:
         for corner, label in ((self.space.bounds[:, 0], "lower"), (self.space.bounds[:, 1], "upper")):
             try:
                 theta = self.theta(corner)
                 check_theta_range(theta, "θ")
             except ParamsError as exc:
-                raise ConfigError(f"space: its {label} bounds give an invalid θ ({exc})") from None
+                raise ConfigError(f"{where}space: its {label} bounds give an invalid θ ({exc})") from None
 
     def theta(self, x: np.ndarray | Sequence[float]) -> Theta:
         """The planner's θ at a point ``x`` of the space, shape ``(d,)``.

@@ -7,7 +7,6 @@ view only forward to it.
 
 from __future__ import annotations
 
-import json
 import os
 import warnings
 from collections.abc import Mapping, Sequence
@@ -23,6 +22,7 @@ from vpbo.errors import LogError, VpboError
 from vpbo.planner import Theta
 from vpbo.planner.theta import ParamsFile
 from vpbo.tuning.log import LOG_NAME, EvaluationRecord, TuningLogWarning, read_log
+from vpbo.tuning.resume import SETTINGS_NAME, StoredRun
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -32,9 +32,6 @@ __all__ = [
     "VALIDATION_NAME", "Validation", "best_index",
     "params_file", "validated_best",
 ]
-
-SETTINGS_NAME = "settings.json"
-"""File of a study's resolved settings (track, planner, settings, hash)."""
 
 BEST_NAME = "best.json"
 """File of the best successful θ, a :class:`~vpbo.planner.theta.ParamsFile`."""
@@ -288,16 +285,13 @@ class TuningResult:
             No readable ``settings.json``, or a corrupt log.
         """
         out = Path(directory)
-        path = out / SETTINGS_NAME
-        try:
-            stored = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise LogError(f"{path}: not found; {out} is not a tuning run's directory") from None
-        except (OSError, ValueError):
-            raise LogError(f"{path}: not a valid settings file") from None
-        if not isinstance(stored, dict) or not isinstance(stored.get("settings"), dict):
-            raise LogError(f"{path}: not a valid settings file")
-        objective = stored["settings"].get("objective") or {}
+        run = StoredRun.read(out)
+        if run is None:
+            raise LogError(f"{out / SETTINGS_NAME}: not found; {out} is not a tuning run's directory")
+        if run.settings is None:
+            raise LogError(f"{run.path}: not a valid settings file")
+        stored = run.data
+        objective = run.settings.get("objective") or {}
         contents = read_log(out / LOG_NAME)
         if contents.truncated_line is not None:
             warnings.warn(f"{out / LOG_NAME}: line {contents.truncated_line} is incomplete and was skipped",

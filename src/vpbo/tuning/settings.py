@@ -21,6 +21,7 @@ from vpbo.bo import OptimizerConfig
 from vpbo.errors import ConfigError, show
 from vpbo.objective import ObjectiveConfig
 from vpbo.race import RaceConfig, SetupOptions
+from vpbo.race.scenario import TIMEOUT_FACTOR
 from vpbo.sim import SimConfig
 from vpbo.tuning.space import SpaceSettings
 from vpbo.vehicle import VehicleParams
@@ -76,7 +77,7 @@ class RaceSettings:
         Longest allowed lap [s]; ``None`` means ``timeout_factor`` times the
         vehicle-limits lap time of the track.
     timeout_factor
-        See ``lap_timeout`` [-].
+        See ``lap_timeout`` [-]; default :data:`vpbo.race.scenario.TIMEOUT_FACTOR`, that of ``vpbo race``.
     stall_speed, stall_time
         A stall is a speed below ``stall_speed`` [m/s] for ``stall_time`` [s].
     log_substeps
@@ -84,7 +85,7 @@ class RaceSettings:
     """
 
     lap_timeout: float | None = None
-    timeout_factor: float = 3.0
+    timeout_factor: float = TIMEOUT_FACTOR
     stall_speed: float = _RACE_DEFAULTS.stall_speed
     stall_time: float = _RACE_DEFAULTS.stall_time
     log_substeps: int = _RACE_DEFAULTS.log_substeps
@@ -178,6 +179,11 @@ class TuningSettings:
         space), before the initial design.
     compile
         Use the compiled stage functions (False: uncompiled CasADi, slow).
+    source
+        The file the settings were read from, named by the errors found
+        only when they are resolved on a track (:meth:`TuningProblem.from_settings
+        <vpbo.tuning.problem.TuningProblem.from_settings>`); not a setting
+        (not compared, not in :meth:`to_dict`).
     """
 
     objective: tuple[tuple[str, Any], ...] = ()
@@ -192,6 +198,7 @@ class TuningSettings:
     start_from_default: bool = False
     compile: bool = True
     vehicle: VehicleParams = field(default_factory=VehicleParams)
+    source: str | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.vehicle, VehicleParams):
@@ -219,22 +226,51 @@ class TuningSettings:
         return str(dict(self.objective).get("kind", "ofr"))
 
     def with_options(
-        self, *, objective: str | None = None, seed: int | None = None, n_initial: int | None = None
+        self, *, objective: str | None = None, seed: int | None = None, n_initial: int | None = None,
+        friction_aware: bool | None = None, as_printed: bool | None = None,
+        additions: tuple[str, ...] | None = None, latency: float | None = None,
+        vehicle: VehicleParams | None = None, lap_timeout: float | None = None, margin: float | None = None,
     ) -> TuningSettings:
-        """A copy with the command-line overrides applied (``None`` keeps a value)."""
+        """A copy with the command-line overrides applied (``None`` keeps a value).
+
+        Parameters
+        ----------
+        objective
+            The objective's kind.
+        seed, n_initial
+            The optimizer's seed and initial design size [-].
+        friction_aware, as_printed, additions
+            The set-up's planner choices (:class:`~vpbo.race.scenario.SetupOptions`).
+        latency
+            Actuation delay [s]: the plant's and the one the planner plans for.
+        vehicle
+            The car.
+        lap_timeout
+            Longest allowed lap [s].
+        margin
+            The reference line's clearance from the boundaries [m] (``raceline_margin``).
+        """
         out = self
         if objective is not None:
             obj = dict(out.objective)
             obj["kind"] = objective
             out = replace(out, objective=tuple(obj.items()))
+        optimizer = {k: v for k, v in (("seed", seed), ("n_initial", n_initial)) if v is not None}
+        setup = {k: v for k, v in (("friction_aware", friction_aware), ("as_printed", as_printed),
+                                   ("additions", additions), ("latency", latency),
+                                   ("raceline_margin", margin)) if v is not None}
         changes: dict[str, Any] = {}
-        if seed is not None:
-            changes["seed"] = seed
-        if n_initial is not None:
-            changes["n_initial"] = n_initial
-        if changes:
-            out = replace(out, optimizer=replace(out.optimizer, **changes))
-        return out
+        if optimizer:
+            changes["optimizer"] = replace(out.optimizer, **optimizer)
+        if setup:
+            changes["setup"] = replace(out.setup, **setup)
+        if latency is not None:
+            changes["simulator"] = replace(out.simulator, latency=latency)
+        if vehicle is not None:
+            changes["vehicle"] = vehicle
+        if lap_timeout is not None:
+            changes["race"] = replace(out.race, lap_timeout=lap_timeout)
+        return replace(out, **changes) if changes else out
 
     def objective_config(self, limit_lap_time: float, reference_length: float) -> ObjectiveConfig:
         """The objective on a track with the given limits lap time [s] and ``D_ref`` [m].
@@ -328,7 +364,7 @@ class TuningSettings:
     @classmethod
     def from_yaml(cls, path: str | os.PathLike[str]) -> TuningSettings:
         """Read settings from a YAML file (strict; errors name the file and key)."""
-        return cls.from_dict(read_yaml(path), str(path))
+        return replace(cls.from_dict(read_yaml(path), str(path)), source=str(path))
 
 
 def _vehicle(data: Any, source: str) -> VehicleParams:

@@ -18,7 +18,11 @@ from vpbo.errors import ConfigError, show
 from vpbo.planner import THETA_NAMES
 from vpbo.planner.theta import HORIZON_RANGE, THETA_LOWER, THETA_UPPER
 
-__all__ = ["SpaceSettings", "paper_space"]
+__all__ = ["FALLBACK_HORIZON_MIN", "SpaceSettings", "paper_space"]
+
+FALLBACK_HORIZON_MIN: int = 6
+"""Shortest horizon [stages] of the default grid on a reference line too long for the paper's
+fraction (``floor(0.1 * D_ref)`` above ``horizon_max``): the paper's reported optimum, N_p = 6."""
 
 
 def paper_space() -> Space:
@@ -110,10 +114,44 @@ class SpaceSettings:
             return {"q_v": 0.0, "q_dvp": 1.0} if planner == "mpcc" else {}
         return dict(self.fixed)
 
+    def _searches_horizon_grid(self, planner: str) -> bool:
+        """Whether the space searches the horizon on the stage grid (not a ``dims`` override, not fixed)."""
+        return "N_p" not in {d.name for d in self.dims} and "N_p" not in self.fixed_for(planner)
+
     def horizon_grid(self, reference_length: float) -> tuple[int, int, int]:
-        """``(n_min, n_max, step)`` of the horizon grid [stages] for ``D_ref`` [m]."""
+        """``(n_min, n_max, step)`` of the horizon grid [stages] for ``D_ref`` [m].
+
+        Without ``horizon_min`` the grid starts at the paper's ``floor(0.1 * D_ref)``;
+        where that leaves no second value up to ``horizon_max`` (a reference
+        line longer than about 10 ``horizon_max`` metres), it starts at
+        :data:`FALLBACK_HORIZON_MIN` stages instead (:meth:`horizon_note` says so).
+
+        Raises
+        ------
+        ConfigError
+            The grid has one value.
+        """
+        return self._grid(reference_length)[0]
+
+    def horizon_note(self, reference_length: float, planner: str = "vpmpcc") -> str | None:
+        """The one-line warning of a horizon grid that cannot follow the paper's fraction, else ``None``."""
+        if not self._searches_horizon_grid(planner):
+            return None
+        return self._grid(reference_length)[1]
+
+    def _grid(self, reference_length: float) -> tuple[tuple[int, int, int], str | None]:
         step = self.horizon_step
-        lo = self.horizon_min if self.horizon_min is not None else max(2, math.floor(0.1 * reference_length))
+        note = None
+        if self.horizon_min is not None:
+            lo = self.horizon_min
+        else:
+            lo = max(2, math.floor(0.1 * reference_length))
+            fallback = min(FALLBACK_HORIZON_MIN, self.horizon_max - step)
+            if lo + step > self.horizon_max and fallback >= HORIZON_RANGE[0]:
+                note = (f"space: the paper's shortest horizon on this {reference_length:.0f} m reference line, "
+                        f"floor(0.1 * D_ref) = {lo} stages, leaves no grid up to horizon max {self.horizon_max}; "
+                        f"the horizon is searched in stages from {fallback} instead")
+                lo = fallback
         cap = min(self.horizon_max, max(math.floor(reference_length), lo + step))
         hi = lo + step * ((cap - lo) // step)
         if hi <= lo:
@@ -121,12 +159,13 @@ class SpaceSettings:
                 f"space: the horizon grid from {lo} with step {step} up to {self.horizon_max} has one value; "
                 "widen horizon max"
             )
-        return lo, hi, step
+        return (lo, hi, step), note
 
     def space(self, planner: str, reference_length: float) -> Space:
         """The search space for ``planner`` on a reference line of ``D_ref`` [m]."""
-        lo, hi, step = self.horizon_grid(reference_length)
-        space = paper_space().with_horizon(lo, hi, step)
+        space = paper_space()
+        if self._searches_horizon_grid(planner):
+            space = space.with_horizon(*self.horizon_grid(reference_length))
         for dim in self.dims:
             space = space.with_dimension(dim)
         fixed = self.fixed_for(planner)

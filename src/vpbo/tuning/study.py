@@ -62,16 +62,15 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import datetime as _dt
-import hashlib
 import json
 import os
 import time
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -87,13 +86,13 @@ from vpbo.tuning.problem import TuningProblem
 from vpbo.tuning.result import (
     BEST_NAME,
     FIGURE_NAME,
-    SETTINGS_NAME,
     SUMMARY_NAME,
     TuningResult,
     best_index,
     params_file,
     validated_best,
 )
+from vpbo.tuning.resume import SETTINGS_NAME, StoredRun, settings_digest
 from vpbo.tuning.settings import TuningSettings
 
 if TYPE_CHECKING:
@@ -105,43 +104,23 @@ WORKER_RETRIES = 1
 """Times an evaluation whose worker process died is evaluated again before it is recorded as failed [-]."""
 
 
-def _settings_digest(track: str, planner: str, settings: Mapping[str, Any], smooth: float | None = None) -> str:
-    extra = {} if smooth is None else {"track_smooth": smooth}
-    body = json.dumps({"track": track, "planner": planner, "settings": settings, **extra}, sort_keys=True)
-    return hashlib.sha256(body.encode()).hexdigest()[:16]
+@dataclass
+class _Flight:
+    """The evaluations of :meth:`TuningStudy.run` in flight.
 
+    Attributes
+    ----------
+    pending
+        Running evaluations: future → ``(asked, trial)``.
+    deaths
+        Worker deaths per evaluation (by ``asked``) [-].
+    retries
+        Evaluations whose worker died, to run again alone.
+    """
 
-def _first_difference(a: Any, b: Any, prefix: str = "") -> str | None:
-    if isinstance(a, Mapping) and isinstance(b, Mapping):
-        for key in sorted(set(a) | set(b)):
-            where = f"{prefix}.{key}" if prefix else str(key)
-            if key not in a or key not in b:
-                return where
-            diff = _first_difference(a[key], b[key], where)
-            if diff is not None:
-                return diff
-        return None
-    if isinstance(a, list) and isinstance(b, list):
-        if len(a) != len(b):
-            return prefix
-        for i, (u, v) in enumerate(zip(a, b)):
-            diff = _first_difference(u, v, f"{prefix}[{i}]")
-            if diff is not None:
-                return diff
-        return None
-    return None if a == b else prefix
-
-
-def _lookup(data: Any, path: str) -> Any:
-    cur = data
-    for part in path.replace("[", ".[").split("."):
-        if not part:
-            continue
-        try:
-            cur = cur[int(part[1:-1])] if part.startswith("[") else cur[part]
-        except (KeyError, IndexError, TypeError, ValueError):
-            return "<absent>"
-    return cur
+    pending: dict[cf.Future[EvaluationOutcome], tuple[int, Trial]] = field(default_factory=dict)
+    deaths: dict[int, int] = field(default_factory=dict)
+    retries: list[tuple[int, Trial]] = field(default_factory=list)
 
 
 class TuningStudy:
@@ -162,8 +141,9 @@ class TuningStudy:
         Evaluates a point (default :class:`ClosedLoopEvaluator`); must be
         picklable for process pools.
     on_warning
-        Receives warnings about the log (default: :func:`warnings.warn` with
-        :class:`TuningLogWarning`).
+        Receives warnings about the log and the search space (a horizon grid
+        that cannot follow the paper's fraction on a long track; default:
+        :func:`warnings.warn` with :class:`TuningLogWarning`).
 
     Attributes
     ----------
@@ -201,7 +181,11 @@ class TuningStudy:
                 "make_setup(track, planner, settings.vehicle, options=settings.setup)"
             )
         self.setup = setup
+        self._warn = on_warning or (lambda msg: warnings.warn(msg, TuningLogWarning, stacklevel=3))
         self.problem = TuningProblem.from_settings(setup, settings)
+        note = settings.space.horizon_note(setup.reference_length, setup.planner)
+        if note is not None:
+            self._warn(note)
         self.settings = settings
         self.track_name = setup.track.name
         self.planner = setup.planner
@@ -214,10 +198,9 @@ class TuningStudy:
             pts = (tuple(float(v) for v in x0),) + optimizer_config.initial_points
             optimizer_config = replace(optimizer_config, initial_points=pts)
         self.evaluator: Evaluator = evaluator if evaluator is not None else ClosedLoopEvaluator(self.problem)
-        self._warn = on_warning or (lambda msg: warnings.warn(msg, TuningLogWarning, stacklevel=3))
         if setup.track.smooth is not None:  # a smoothed track: recorded, so that a resume must smooth it too
             self._settings_map["track_smooth"] = setup.track.smooth
-        self.settings_hash = _settings_digest(self.track_name, self.planner, self._settings_map["settings"],
+        self.settings_hash = settings_digest(self.track_name, self.planner, self._settings_map["settings"],
                                               setup.track.smooth)
         self.out_dir = None if out_dir is None else Path(out_dir)
         self._history: list[EvaluationRecord] = []
@@ -273,7 +256,9 @@ class TuningStudy:
         # touch settings.json or the log before it is refused.
         self._writer = LogWriter(log)
         try:
-            self._check_settings(out / SETTINGS_NAME, log)
+            stored = StoredRun.read(out)
+            if stored is not None:
+                stored.check(to_jsonable(self._settings_map), log)
             contents = read_log(log)
             for r in contents.records:
                 self._check_record(r, log)
@@ -293,21 +278,6 @@ class TuningStudy:
         best = best_index(self._history)
         if best is not None:
             self._write_best(self._history[best])
-
-    def _check_settings(self, path: Path, log: Path) -> None:
-        if path.exists():
-            try:
-                stored = json.loads(path.read_text(encoding="utf-8"))
-            except (OSError, ValueError):
-                raise LogError(f"{path}: not a valid settings file") from None
-            keys = ("track", "planner", "settings", "track_smooth")
-            stored = {k: stored[k] for k in keys if k in stored}
-            diff = _first_difference(stored, to_jsonable(self._settings_map))
-            if diff is not None:
-                raise LogError(
-                    f"{log}: the run was started with {diff} = {json.dumps(_lookup(stored, diff))}, now "
-                    f"{json.dumps(_lookup(to_jsonable(self._settings_map), diff))}; resume with the original options"
-                )
 
     def _check_record(self, r: EvaluationRecord, log: Path) -> None:
         where = f"{log}: line {r.iteration}"
@@ -471,6 +441,50 @@ class TuningStudy:
                 "continue with --resume"
             ) from None
 
+    def _fill(self, ex: cf.Executor, flight: _Flight, limit: int, iterations: int) -> bool:
+        """Submit evaluations up to ``limit`` in flight and ``iterations`` in all; whether any is in flight.
+
+        An evaluation to retry after its worker died runs alone: it is submitted
+        once nothing else is in flight, and nothing new is asked meanwhile.
+        """
+        if flight.retries:
+            if not flight.pending:
+                asked, trial = flight.retries.pop(0)
+                flight.pending[self._submit(ex, trial.x)] = (asked, trial)
+            return bool(flight.pending)
+        while len(flight.pending) < limit and len(self._history) + len(flight.pending) < iterations:
+            (trial,) = self.optimizer.ask(1)
+            self._asked += 1
+            flight.pending[self._submit(ex, trial.x)] = (self._asked, trial)
+        return bool(flight.pending)
+
+    def _outcome(
+        self, fut: cf.Future[EvaluationOutcome], asked: int, trial: Trial, flight: _Flight
+    ) -> EvaluationOutcome | None:
+        """The outcome of a finished evaluation; ``None`` when its worker died and it is to be retried.
+
+        A broken process pool fails every evaluation in flight, not only the one
+        that killed it, so each is evaluated again alone (:data:`WORKER_RETRIES`
+        times): a second death is then certainly its own, and it is recorded as
+        failed.
+        """
+        try:
+            return fut.result()
+        except Exception as exc:
+            if not is_worker_death(exc):
+                raise
+            death = exc
+        flight.deaths[asked] = flight.deaths.get(asked, 0) + 1
+        if flight.deaths[asked] <= WORKER_RETRIES:
+            self._warn(f"a worker process died during evaluation {asked} ({death}); evaluating it again, alone")
+            flight.retries.append((asked, trial))
+            return None
+        self._warn(f"a worker process died again during evaluation {asked}, which ran "
+                   "alone; it is recorded as failed (reason: worker died)")
+        return EvaluationOutcome(
+            J=float(self.problem.objective.J_fail), failed=True, status="error",
+            reason=f"worker died: {type(death).__name__}: {death}"[:500], worker="dead")
+
     def run(
         self,
         iterations: int,
@@ -489,8 +503,8 @@ class TuningStudy:
             Where evaluations run; ``None`` runs them one by one in this
             process. The caller owns the executor.
         max_in_flight
-            Evaluations running at once (default: the executor's
-            ``_max_workers`` if it has one, else 1).
+            Evaluations running at once (default: the executor's ``workers``
+            attribute, as :class:`~vpbo.tuning.executors.ProcessPool` has, else 1).
         callback
             Called after every evaluation with its record and the study.
 
@@ -502,49 +516,20 @@ class TuningStudy:
         if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
             raise ConfigError(f"iterations must be an integer >= 0, got {show(iterations)}")
         ex: cf.Executor = executor if executor is not None else InlineExecutor()
-        limit = max_in_flight if max_in_flight is not None else int(getattr(ex, "_max_workers", 1) or 1)
+        limit = max_in_flight if max_in_flight is not None else int(getattr(ex, "workers", 1) or 1)
         if limit < 1:
             raise ConfigError(f"max_in_flight must be >= 1, got {limit}")
         t0 = time.perf_counter()
-        pending: dict[cf.Future[EvaluationOutcome], tuple[int, Trial]] = {}
-        deaths: dict[int, int] = {}
-        # Evaluations whose worker died. A broken process pool fails every evaluation in
-        # flight, not only the one that killed it, so each is evaluated again alone: a
-        # second death is then certainly its own.
-        retries: list[tuple[int, Trial]] = []
+        flight = _Flight()
         finished = False
         try:
-            while True:
-                if retries:
-                    if not pending:
-                        asked, trial = retries.pop(0)
-                        pending[self._submit(ex, trial.x)] = (asked, trial)
-                else:
-                    while len(pending) < limit and len(self._history) + len(pending) < iterations:
-                        (trial,) = self.optimizer.ask(1)
-                        self._asked += 1
-                        pending[self._submit(ex, trial.x)] = (self._asked, trial)
-                if not pending:
-                    break
-                done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
-                for fut in sorted(done, key=lambda f: pending[f][0]):
-                    asked, trial = pending.pop(fut)
-                    try:
-                        outcome = fut.result()
-                    except Exception as exc:
-                        if not is_worker_death(exc):
-                            raise
-                        deaths[asked] = deaths.get(asked, 0) + 1
-                        if deaths[asked] <= WORKER_RETRIES:
-                            self._warn(f"a worker process died during evaluation {asked} ({exc}); "
-                                       "evaluating it again, alone")
-                            retries.append((asked, trial))
-                            continue
-                        outcome = EvaluationOutcome(
-                            J=float(self.problem.objective.J_fail), failed=True, status="error",
-                            reason=f"worker died: {type(exc).__name__}: {exc}"[:500], worker="dead")
-                        self._warn(f"a worker process died again during evaluation {asked}, which ran "
-                                   "alone; it is recorded as failed (reason: worker died)")
+            while self._fill(ex, flight, limit, iterations):
+                done, _ = cf.wait(list(flight.pending), return_when=cf.FIRST_COMPLETED)
+                for fut in sorted(done, key=lambda f: flight.pending[f][0]):
+                    asked, trial = flight.pending.pop(fut)
+                    outcome = self._outcome(fut, asked, trial, flight)
+                    if outcome is None:
+                        continue
                     record = self._record(asked, trial.x, outcome)
                     self._accept(record, trial)
                     self._session_evals += 1
@@ -552,7 +537,7 @@ class TuningStudy:
                         callback(record, self)
             finished = True
         finally:
-            for fut in pending:
+            for fut in flight.pending:
                 fut.cancel()
             self.optimizer.forget_pending()
             self._session_wall += time.perf_counter() - t0
