@@ -3,10 +3,16 @@
 Every error raised for bad input (a track file, a parameter file, a
 configuration value, a missing compiler) derives from :class:`VpboError`.
 The command line turns these into one line on stderr and a non-zero exit.
+
+The errors of a bad value (:class:`TrackError`, :class:`ConfigError`,
+:class:`ParamsError`, :class:`LogError`) are also :class:`ValueError`, so
+``except ValueError`` catches them as it would the standard library's.
+:class:`CompileError`, a failure of the machine rather than of a value, is not.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 MAX_MESSAGE = 600
@@ -45,7 +51,7 @@ def _bounded_repr(value: Any, budget: int, depth: int = 0) -> str:
             return "..."
         if isinstance(value, dict):
             opening, closing = "{", "}"
-            items: Any = (f"{_bounded_repr(k, budget, depth + 1)}: {_bounded_repr(v, budget, depth + 1)}"
+            items: Iterator[str] = (f"{_bounded_repr(k, budget, depth + 1)}: {_bounded_repr(v, budget, depth + 1)}"
                           for k, v in value.items())
         else:
             opening, closing = ("[", "]") if isinstance(value, list) else ("(", ")")
@@ -75,15 +81,15 @@ class VpboError(Exception):
         super().__init__(*args)
 
 
-class TrackError(VpboError):
+class TrackError(VpboError, ValueError):
     """A track file or track geometry is invalid."""
 
 
-class ConfigError(VpboError):
+class ConfigError(VpboError, ValueError):
     """A configuration or vehicle file, or a setting, is invalid."""
 
 
-class ParamsError(VpboError):
+class ParamsError(VpboError, ValueError):
     """A planner parameter vector or params file is invalid."""
 
 
@@ -91,7 +97,7 @@ class CompileError(VpboError):
     """Generating or compiling a solver failed."""
 
 
-class LogError(VpboError):
+class LogError(VpboError, ValueError):
     """A tuning log is corrupt or inconsistent."""
 
 

@@ -1,8 +1,60 @@
-"""Strict loading of typed settings from YAML and JSON mappings.
+"""Strict loading of typed settings from YAML and JSON mappings, and their declared checks.
 
 Settings are frozen dataclasses. :func:`from_mapping` builds one from a plain
 mapping and rejects unknown keys, wrong types and non-finite numbers with a
 :class:`~vpbo.errors.ConfigError` that names the source and the key.
+
+Declared checks
+---------------
+The rules a settings class's fields must obey are declared once, beside the
+fields, and checked in one place, :func:`check_fields`, which the class's
+``__post_init__`` calls:
+
+- :class:`Range`: a real number (``bool`` refused), finite unless
+  ``finite=False``, within optional bounds, each open or closed
+  (``closed="both"``, ``"left"``, ``"right"`` or ``"neither"``);
+- :class:`Integer`: an integer (``bool`` refused) within optional closed
+  bounds;
+- :class:`OneOf`: one of a few values. A field annotated ``Literal[...]``
+  needs no rule: its choices are read from the annotation
+  (``typing.get_args``).
+
+A field annotated ``float``, ``int`` or ``bool`` without a rule is checked to
+be a finite number, an integer or ``True``/``False``; one annotated
+``X | None`` also accepts ``None``. A rule is declared either on the field,
+``name: float = checked(default, rule)``, or in a class-level table
+``field_rules: ClassVar[Mapping[str, Rule]]`` (handy for a group of fields
+sharing a rule); other fields are not checked. The first field that breaks
+its rule raises ``error`` (:class:`~vpbo.errors.ConfigError` by default) with
+one message naming the field and the rule:
+
+>>> import typing
+>>> from dataclasses import dataclass
+>>> from vpbo._config import Integer, Range, check_fields, checked
+>>> @dataclass(frozen=True)
+... class Gains:
+...     xi: float = checked(0.5, Range(0, 1, closed="right"))
+...     horizon: int = checked(20, Integer(1))
+...     scheme: typing.Literal["rti", "sqp"] = "rti"
+...     def __post_init__(self) -> None:
+...         check_fields(self, what="gain")
+>>> Gains(xi=1.0).xi
+1.0
+>>> Gains(xi=-0.1)
+Traceback (most recent call last):
+    ...
+vpbo.errors.ConfigError: gain xi: must be a number in (0, 1], got -0.1
+>>> Gains(horizon=True)
+Traceback (most recent call last):
+    ...
+vpbo.errors.ConfigError: gain horizon: must be an integer >= 1, got True
+>>> Gains(scheme="ipopt")
+Traceback (most recent call last):
+    ...
+vpbo.errors.ConfigError: gain scheme: must be one of rti, sqp, got 'ipopt'
+
+Checks that tie fields together (``low < high``) stay hand-written after the
+call to :func:`check_fields`.
 """
 
 from __future__ import annotations
@@ -15,14 +67,24 @@ import tempfile
 import typing
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import IO, Any, TypeVar
+from typing import IO, TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import yaml
 
-from vpbo.errors import ConfigError, show
+from vpbo._config.checks import RULE_KEY, Integer, OneOf, Range, Rule, check_fields, checked
+from vpbo.errors import ConfigError, VpboError, show
 
-T = TypeVar("T")
+__all__ = [
+    "MAX_INPUT_BYTES", "MAX_NESTING", "RULE_KEY", "Integer", "OneOf", "Range", "Rule", "StrictYamlLoader",
+    "atomic_write", "atomic_write_text", "check_fields", "check_yaml_events", "checked", "from_mapping",
+    "parse_json", "parse_yaml", "read_text", "read_yaml", "to_jsonable",
+]
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+T = TypeVar("T", bound="DataclassInstance")
 
 MAX_INPUT_BYTES = 16 * 1024 * 1024
 """Largest settings, track, vehicle or params file read [bytes] (16 MiB)."""
@@ -70,7 +132,7 @@ _BASE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 """libyaml's safe loader when PyYAML was built with it (about 8 times faster), else the Python one."""
 
 
-class StrictYamlLoader(_BASE_LOADER):  # type: ignore[misc, valid-type]
+class StrictYamlLoader(_BASE_LOADER):  # type: ignore[misc]
     """A safe YAML loader that refuses a key given twice in one mapping.
 
     :func:`parse_yaml` first checks the document's event stream for aliases
@@ -231,7 +293,7 @@ def _coerce(value: Any, annotation: Any, where: str, error: type[Exception]) -> 
         if value not in choices:
             raise error(f"{where}: must be one of {', '.join(map(str, choices))}, got {show(value)}")
         return value
-    if dataclasses.is_dataclass(annotation):
+    if isinstance(annotation, type) and dataclasses.is_dataclass(annotation):
         return from_mapping(annotation, value, where, error)
     return value
 
@@ -275,8 +337,10 @@ def from_mapping(
         values[name] = _coerce(value, hints[name], f"{source}: {name}", error)
     try:
         if base is not None:
-            return dataclasses.replace(base, **values)  # type: ignore[type-var]
+            return dataclasses.replace(base, **values)
         return cls(**values)
+    except VpboError:
+        raise
     except TypeError as exc:
         raise error(f"{source}: {exc}") from None
     except ValueError as exc:
