@@ -219,7 +219,7 @@ def test_sim_config_validation() -> None:
     cfg = from_mapping(SimConfig, {"latency": 0.02, "mu_scale": 0.8}, "sim.yaml")
     assert cfg.latency == 0.02 and cfg.mu_scale == 0.8
     assert SimConfig.from_dict({"latency": 0.02, "mu_scale": 0.8}, "sim.yaml") == cfg
-    with pytest.raises(ConfigError, match=r"^sim.yaml: dt: must be positive"):
+    with pytest.raises(ConfigError, match=r"^sim.yaml: dt: must be a number > 0, got -0.01$"):
         SimConfig.from_dict({"dt": -0.01}, "sim.yaml")
     with pytest.raises(ConfigError, match=r"^sim.yaml: seed: expected an integer"):
         SimConfig.from_dict({"seed": 1.5}, "sim.yaml")

@@ -11,17 +11,24 @@ from __future__ import annotations
 
 import math
 import os
+import typing
 from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
 
-from vpbo._config import from_mapping, read_yaml
+from vpbo._config import Range, check_fields, checked, from_mapping, read_yaml
 from vpbo.errors import ConfigError, show
 
 G = 9.81
 """Gravitational acceleration [m/s^2]."""
+
+TyreModel = Literal["pacejka", "linear"]
+SteerServo = Literal["lag", "bang_bang"]
+
+TYRE_MODELS: tuple[str, ...] = typing.get_args(TyreModel)
+"""Values of :attr:`VehicleParams.tyre_model`."""
 
 
 def _mf_peak_slip(b: float, c: float, e: float) -> float:
@@ -46,62 +53,67 @@ def _mf_peak_slip(b: float, c: float, e: float) -> float:
 class VehicleParams:
     """Physical parameters of a 1:10 scale F1TENTH car.
 
-    All values are SI: metres, kilograms, seconds, radians.
+    All values are SI: metres, kilograms, seconds, radians. Each has a
+    range, given in brackets below, wide enough for any road car and far
+    outside a 1:10 one; a value outside it, or not finite, is a
+    :class:`~vpbo.errors.ConfigError` naming the parameter and the range.
 
     Attributes
     ----------
     mass
-        Vehicle mass [kg].
+        Vehicle mass [kg], (0, 5000].
     l_f, l_r
-        Distance from the centre of gravity to the front / rear axle [m].
-        The wheelbase is ``l_f + l_r`` [m].
+        Distance from the centre of gravity to the front / rear axle [m],
+        (0, 5] each. The wheelbase is ``l_f + l_r`` [m].
     inertia_z
-        Yaw moment of inertia about the CG [kg m^2].
+        Yaw moment of inertia about the CG [kg m^2], (0, 20000].
     h_cg
-        Height of the centre of gravity above ground [m] (static load
-        transfer under longitudinal acceleration).
+        Height of the centre of gravity above ground [m], [0, 2] (static load
+        transfer under longitudinal acceleration); no axle may lift at the
+        drive or brake limit.
     length, width
-        Footprint of the car body [m], a rectangle centred on the CG, used by
-        the track-limit check.
+        Footprint of the car body [m], (0, 10] and (0, 5], a rectangle centred
+        on the CG, used by the track-limit check.
     mu
-        Tyre-road friction coefficient [-]; scales the Magic-Formula peak.
+        Tyre-road friction coefficient [-], (0, 3]; scales the Magic-Formula peak.
     b_f, c_f, e_f
-        Front-axle Magic-Formula stiffness [1/rad], shape [-] and curvature
-        [-] factors.
+        Front-axle Magic-Formula stiffness [1/rad], (0, 100], shape [-],
+        (0, 3], and curvature [-], [-10, 1], factors.
     b_r, c_r, e_r
-        Rear-axle Magic-Formula stiffness [1/rad], shape [-] and curvature
-        [-] factors.
+        Rear-axle Magic-Formula stiffness [1/rad], (0, 100], shape [-],
+        (0, 3], and curvature [-], [-10, 1], factors.
     d_f, d_r
-        Front / rear Magic-Formula peak factors relative to ``mu`` [-]: the
+        Front / rear Magic-Formula peak factors relative to ``mu`` [-], (0, 3]: the
         peak lateral force of an axle is ``mu * d * F_z``, its cornering
         stiffness ``b * c * mu * d * F_z`` [N/rad].
     steer_max
-        Steering-angle limit, symmetric [rad].
+        Steering-angle limit, symmetric [rad], (0, pi/2).
     steer_rate_max
-        Steering-rate limit of the servo [rad/s].
+        Steering-rate limit of the servo [rad/s], (0, 100].
     steer_time_constant
-        First-order lag of the steering servo [s].
+        First-order lag of the steering servo [s], [0, 10].
     accel_max
-        Drive acceleration limit at standstill [m/s^2].
+        Drive acceleration limit at standstill [m/s^2], (0, 100].
     accel_zero_speed
-        Speed at which the drive acceleration limit falls to zero [m/s]; the
-        limit falls linearly in between, ``accel_max * (1 - v / accel_zero_speed)``.
+        Speed at which the drive acceleration limit falls to zero [m/s],
+        (0, 300]; the limit falls linearly in between,
+        ``accel_max * (1 - v / accel_zero_speed)``.
     brake_max
-        Braking deceleration limit, positive [m/s^2].
+        Braking deceleration limit, positive [m/s^2], (0, 100].
     drag
-        Aerodynamic drag coefficient, force = drag * v^2 [kg/m].
+        Aerodynamic drag coefficient, force = drag * v^2 [kg/m], [0, 10].
     v_max
-        Top speed the car may be commanded [m/s].
+        Top speed the car may be commanded [m/s], (0, 150].
     speed_time_constant
         Time constant of the speed servo that turns a commanded speed into a
-        longitudinal acceleration request [s].
+        longitudinal acceleration request [s], (0, 10].
     brake_time_constant
-        Time constant of the speed servo when it brakes [s]; 0: the same as
-        ``speed_time_constant``.
+        Time constant of the speed servo when it brakes [s], [0, 10]; 0: the
+        same as ``speed_time_constant``.
     accel_switch_speed
-        0 (default): the drive limit falls linearly to zero at
+        [0, 300] [m/s]. 0 (default): the drive limit falls linearly to zero at
         ``accel_zero_speed``. Positive: the F1TENTH gym's (CommonRoad's)
-        limit, ``accel_max * min(1, accel_switch_speed / v)`` [m/s], and
+        limit, ``accel_max * min(1, accel_switch_speed / v)``, and
         ``accel_zero_speed`` is unused.
     tyre_model
         ``"pacejka"``: the Magic Formula of ``b``, ``c``, ``e``, ``d`` (with
@@ -110,7 +122,7 @@ class VehicleParams:
         ellipse; the ``b``, ``c``, ``e``, ``d`` factors are then unused.
     c_sf, c_sr
         Front / rear cornering stiffness per unit load of the linear tyres
-        [1/rad] (the gym's ``C_Sf``, ``C_Sr``): the axle's cornering stiffness
+        [1/rad], (0, 100] (the gym's ``C_Sf``, ``C_Sr``): the axle's cornering stiffness
         is ``mu * c_s * F_z`` [N/rad].
     steer_servo
         ``"lag"``: the steering follows its command with
@@ -120,76 +132,45 @@ class VehicleParams:
         gym's step) unless within 1e-4 rad of it, so the angle dithers by
         ``steer_rate_max * dt`` around the command.
     steer_delay
-        Dead time of the steering command alone [s], on top of the plant's
+        Dead time of the steering command alone [s], [0, 5], on top of the plant's
         latency (the gym's two-step steering buffer: 0.02 s).
     """
 
-    mass: float = 3.7
-    l_f: float = 0.16
-    l_r: float = 0.16
-    inertia_z: float = 0.055
-    h_cg: float = 0.074
-    length: float = 0.58
-    width: float = 0.31
-    mu: float = 0.9
-    b_f: float = 5.5
-    c_f: float = 1.5
-    e_f: float = 0.5
-    b_r: float = 8.0
-    c_r: float = 1.6
-    e_r: float = 0.4
-    d_f: float = 1.0
-    d_r: float = 1.0
-    steer_max: float = 0.4189
-    steer_rate_max: float = 3.2
-    steer_time_constant: float = 0.15
-    accel_max: float = 9.0
-    accel_zero_speed: float = 17.6
-    brake_max: float = 8.0
-    drag: float = 0.0136
-    v_max: float = 15.0
-    speed_time_constant: float = 0.1
-    brake_time_constant: float = 0.0
-    accel_switch_speed: float = 0.0
-    tyre_model: Literal["pacejka", "linear"] = "pacejka"
-    c_sf: float = 4.718
-    c_sr: float = 5.4562
-    steer_servo: Literal["lag", "bang_bang"] = "lag"
-    steer_delay: float = 0.0
+    mass: float = checked(3.7, Range(0.0, 5000.0, closed="right"))
+    l_f: float = checked(0.16, Range(0.0, 5.0, closed="right"))
+    l_r: float = checked(0.16, Range(0.0, 5.0, closed="right"))
+    inertia_z: float = checked(0.055, Range(0.0, 20000.0, closed="right"))
+    h_cg: float = checked(0.074, Range(0.0, 2.0))
+    length: float = checked(0.58, Range(0.0, 10.0, closed="right"))
+    width: float = checked(0.31, Range(0.0, 5.0, closed="right"))
+    mu: float = checked(0.9, Range(0.0, 3.0, closed="right"))
+    b_f: float = checked(5.5, Range(0.0, 100.0, closed="right"))
+    c_f: float = checked(1.5, Range(0.0, 3.0, closed="right"))
+    e_f: float = checked(0.5, Range(-10.0, 1.0))
+    b_r: float = checked(8.0, Range(0.0, 100.0, closed="right"))
+    c_r: float = checked(1.6, Range(0.0, 3.0, closed="right"))
+    e_r: float = checked(0.4, Range(-10.0, 1.0))
+    d_f: float = checked(1.0, Range(0.0, 3.0, closed="right"))
+    d_r: float = checked(1.0, Range(0.0, 3.0, closed="right"))
+    steer_max: float = checked(0.4189, Range(0.0, 0.5 * math.pi, closed="neither"))
+    steer_rate_max: float = checked(3.2, Range(0.0, 100.0, closed="right"))
+    steer_time_constant: float = checked(0.15, Range(0.0, 10.0))
+    accel_max: float = checked(9.0, Range(0.0, 100.0, closed="right"))
+    accel_zero_speed: float = checked(17.6, Range(0.0, 300.0, closed="right"))
+    brake_max: float = checked(8.0, Range(0.0, 100.0, closed="right"))
+    drag: float = checked(0.0136, Range(0.0, 10.0))
+    v_max: float = checked(15.0, Range(0.0, 150.0, closed="right"))
+    speed_time_constant: float = checked(0.1, Range(0.0, 10.0, closed="right"))
+    brake_time_constant: float = checked(0.0, Range(0.0, 10.0))
+    accel_switch_speed: float = checked(0.0, Range(0.0, 300.0))
+    tyre_model: TyreModel = "pacejka"
+    c_sf: float = checked(4.718, Range(0.0, 100.0, closed="right"))
+    c_sr: float = checked(5.4562, Range(0.0, 100.0, closed="right"))
+    steer_servo: SteerServo = "lag"
+    steer_delay: float = checked(0.0, Range(0.0, 5.0))
 
     def __post_init__(self) -> None:
-        if self.steer_servo not in ("lag", "bang_bang"):
-            raise ConfigError(
-                f"vehicle parameter steer_servo: must be one of lag, bang_bang, got {show(self.steer_servo)}"
-            )
-        if self.tyre_model not in TYRE_MODELS:
-            raise ConfigError(
-                f"vehicle parameter tyre_model: must be one of {', '.join(TYRE_MODELS)}, got {show(self.tyre_model)}"
-            )
-        for name in (
-            "mass", "l_f", "l_r", "inertia_z", "length", "width", "mu",
-            "b_f", "c_f", "b_r", "c_r", "d_f", "d_r", "steer_max", "steer_rate_max",
-            "accel_max", "accel_zero_speed", "brake_max", "v_max",
-            "speed_time_constant", "c_sf", "c_sr",
-        ):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value <= 0.0:
-                raise ConfigError(
-                    f"vehicle parameter {name}: must be positive and finite, got {value}"
-                )
-        for name in ("h_cg", "drag", "steer_time_constant", "brake_time_constant", "accel_switch_speed",
-                     "steer_delay"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0.0:
-                raise ConfigError(f"vehicle parameter {name}: must be >= 0 and finite, got {value}")
-        for name in ("e_f", "e_r"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value > 1.0:
-                raise ConfigError(f"vehicle parameter {name}: must be finite and <= 1, got {value}")
-        if self.steer_max >= 0.5 * math.pi:
-            raise ConfigError(
-                f"vehicle parameter steer_max: must be below pi/2 rad, got {self.steer_max}"
-            )
+        check_fields(self, what="vehicle parameter")
         grip = self.mu * G * (max(self.d_f, self.d_r) if self.tyre_model == "pacejka" else 1.0)
         if (
             self.h_cg * min(self.accel_max, grip) >= self.l_r * G
@@ -472,8 +453,6 @@ class VehicleParams:
 PRESET_NAMES: tuple[str, ...] = ("f1tenth", "f1tenth_gym")
 """Names of the built-in vehicle presets."""
 
-TYRE_MODELS: tuple[str, ...] = ("pacejka", "linear")
-"""Values of :attr:`VehicleParams.tyre_model`."""
 
 
 def kinematic_rhs_casadi(wheelbase: float) -> ca.Function:

@@ -54,7 +54,8 @@ Traceback (most recent call last):
 vpbo.errors.ConfigError: gain scheme: must be one of rti, sqp, got 'ipopt'
 
 Checks that tie fields together (``low < high``) stay hand-written after the
-call to :func:`check_fields`.
+call to :func:`check_fields`. :func:`check_value` applies one rule to one
+value (a function's argument, an entry of a file) with the same message.
 """
 
 from __future__ import annotations
@@ -72,12 +73,12 @@ from typing import IO, TYPE_CHECKING, Any, TypeVar
 import numpy as np
 import yaml
 
-from vpbo._config.checks import RULE_KEY, Integer, OneOf, Range, Rule, check_fields, checked
+from vpbo._config.checks import RULE_KEY, Integer, OneOf, Range, Rule, check_fields, check_value, checked
 from vpbo.errors import ConfigError, VpboError, show
 
 __all__ = [
     "MAX_INPUT_BYTES", "MAX_NESTING", "RULE_KEY", "Integer", "OneOf", "Range", "Rule", "StrictYamlLoader",
-    "atomic_write", "atomic_write_text", "check_fields", "check_yaml_events", "checked", "from_mapping",
+    "atomic_write", "atomic_write_text", "check_fields", "check_value", "check_yaml_events", "checked", "from_mapping",
     "parse_json", "parse_yaml", "read_text", "read_yaml", "to_jsonable",
 ]
 

@@ -219,3 +219,15 @@ def check_fields(obj: object, *, what: str = "", error: type[Exception] = Config
         label = f"{what} {name}" if what else name
         rest = " or None" if optional else ""
         raise error(f"{label}: must be {rule.describe()}{rest}, got {show(value)}")
+
+
+def check_value(value: object, rule: Rule, label: str, *, error: type[Exception] = ConfigError) -> None:
+    """Check one value against ``rule``, for a function's argument or a file's entry.
+
+    Raises
+    ------
+    error
+        ``"<label>: must be <rule>, got <value>"`` when ``value`` breaks ``rule``.
+    """
+    if not rule.holds(value):
+        raise error(f"{label}: must be {rule.describe()}, got {show(value)}")

@@ -3,24 +3,30 @@
 from __future__ import annotations
 
 import math
+import typing
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Literal
 
-from vpbo._config import from_mapping
-from vpbo.errors import ConfigError, show
+from vpbo._config import Integer, Range, check_fields, checked, from_mapping
+from vpbo.errors import ConfigError
 
 __all__ = ["CONSTANT_MEANS", "FAILURE_HANDLING", "LIARS", "PENDING_STRATEGIES", "OptimizerConfig"]
 
-FAILURE_HANDLING: tuple[str, ...] = ("clip", "raw")
+FailureHandling = Literal["clip", "raw"]
+PendingStrategy = Literal["constant_liar", "kriging_believer"]
+Liar = Literal["min", "mean", "max"]
+ConstantMean = Literal["gls", "sample"]
+
+FAILURE_HANDLING: tuple[str, ...] = typing.get_args(FailureHandling)
 """Allowed values of :attr:`OptimizerConfig.failure_handling`."""
 
-PENDING_STRATEGIES: tuple[str, ...] = ("constant_liar", "kriging_believer")
+PENDING_STRATEGIES: tuple[str, ...] = typing.get_args(PendingStrategy)
 """Allowed values of :attr:`OptimizerConfig.pending_strategy`."""
 
-LIARS: tuple[str, ...] = ("min", "mean", "max")
+LIARS: tuple[str, ...] = typing.get_args(Liar)
 """Allowed values of :attr:`OptimizerConfig.liar`."""
 
-CONSTANT_MEANS: tuple[str, ...] = ("gls", "sample")
+CONSTANT_MEANS: tuple[str, ...] = typing.get_args(ConstantMean)
 """Allowed values of :attr:`OptimizerConfig.constant_mean`."""
 
 
@@ -97,56 +103,25 @@ class OptimizerConfig:
     distinct fitted values exist, proposals continue the Sobol sequence.
     """
 
-    n_initial: int = 10
-    seed: int = 0
-    n_candidates: int = 2000
-    n_restarts_optimizer: int = 0
-    n_refine: int = 5
-    failure_handling: str = "clip"
-    pending_strategy: str = "kriging_believer"
-    liar: str = "min"
-    constant_mean: str = "gls"
-    xi: float = 0.0
+    n_initial: int = checked(10, Integer(0))
+    seed: int = checked(0, Integer(0))
+    n_candidates: int = checked(2000, Integer(1))
+    n_restarts_optimizer: int = checked(0, Integer(0))
+    n_refine: int = checked(5, Integer(0))
+    failure_handling: FailureHandling = "clip"
+    pending_strategy: PendingStrategy = "kriging_believer"
+    liar: Liar = "min"
+    constant_mean: ConstantMean = "gls"
+    xi: float = checked(0.0, Range(0))
     initial_points: tuple[tuple[float, ...], ...] = ()
     length_scale_bounds: tuple[float, float] = (1e-2, 1e2)
     noise_bounds: tuple[float, float] = (1e-6, 1e-1)
     amplitude_bounds: tuple[float, float] = (1e-2, 1e2)
-    blas_threads: int = 1
+    blas_threads: int = checked(1, Integer(0))
     length_scale_prior: tuple[float, float] | None = (3.0, 6.0)
 
     def __post_init__(self) -> None:
-        for name, minimum in (
-            ("n_initial", 0), ("n_candidates", 1), ("n_restarts_optimizer", 0), ("n_refine", 0),
-            ("blas_threads", 0),
-        ):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-                raise ConfigError(
-                    f"optimizer {name} must be an integer >= {minimum}, got {show(value)}"
-                )
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError(f"optimizer seed must be a non-negative integer, got {show(self.seed)}")
-        if self.failure_handling not in FAILURE_HANDLING:
-            raise ConfigError(
-                f"optimizer failure_handling must be one of {', '.join(FAILURE_HANDLING)}, "
-                f"got {self.failure_handling!r}"
-            )
-        if self.pending_strategy not in PENDING_STRATEGIES:
-            raise ConfigError(
-                f"optimizer pending_strategy must be one of {', '.join(PENDING_STRATEGIES)}, "
-                f"got {self.pending_strategy!r}"
-            )
-        if self.constant_mean not in CONSTANT_MEANS:
-            raise ConfigError(
-                f"optimizer constant_mean must be one of {', '.join(CONSTANT_MEANS)}, "
-                f"got {show(self.constant_mean)}"
-            )
-        if self.liar not in LIARS:
-            raise ConfigError(
-                f"optimizer liar must be one of {', '.join(LIARS)}, got {show(self.liar)}"
-            )
-        if not math.isfinite(self.xi) or self.xi < 0.0:
-            raise ConfigError(f"optimizer xi must be finite and >= 0, got {show(self.xi)}")
+        check_fields(self, what="optimizer")
         pts = tuple(tuple(float(v) for v in p) for p in self.initial_points)
         for p in pts:
             if not all(math.isfinite(v) for v in p):
@@ -155,13 +130,13 @@ class OptimizerConfig:
         for name in ("length_scale_bounds", "noise_bounds", "amplitude_bounds"):
             lo, hi = (float(v) for v in getattr(self, name))
             if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
-                raise ConfigError(f"optimizer {name} must satisfy 0 < low < high, got {(lo, hi)}")
+                raise ConfigError(f"optimizer {name}: must satisfy 0 < low < high, got {(lo, hi)}")
             object.__setattr__(self, name, (lo, hi))
         if self.length_scale_prior is not None:
             shape, rate = (float(v) for v in self.length_scale_prior)
             if not (math.isfinite(shape) and math.isfinite(rate) and shape >= 1.0 and rate > 0.0):
                 raise ConfigError(
-                    "optimizer length_scale_prior must be (shape >= 1, rate > 0), "
+                    "optimizer length_scale_prior: must be (shape >= 1, rate > 0), "
                     f"got {self.length_scale_prior!r}"
                 )
             object.__setattr__(self, "length_scale_prior", (shape, rate))

@@ -74,6 +74,7 @@ import numpy as np
 from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
+from vpbo._config import Integer, check_value
 from vpbo.bo import proposal
 from vpbo.bo.config import OptimizerConfig
 from vpbo.bo.gp import Surrogate, fit_surrogate
@@ -99,7 +100,7 @@ _STREAM_ACQ = 2
 
 
 def _is_id(value: Any) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+    return Integer().holds(value)
 
 
 class BayesianOptimizer:
@@ -338,8 +339,7 @@ class BayesianOptimizer:
             ``n`` trials with distinct points, none equal to an evaluated or
             pending point.
         """
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ValueError(f"ask needs n >= 1, got {show(n)}")
+        check_value(n, Integer(1), "ask n", error=ValueError)
         batch: list[np.ndarray] = []
         model: Surrogate | None = None
         model_ready = False

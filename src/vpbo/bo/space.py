@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from vpbo._config import from_mapping
+from vpbo._config import Integer, check_fields, checked, from_mapping
 from vpbo.errors import ConfigError, ParamsError, show
 
 __all__ = ["Dimension", "Space", "dimensions_from_list"]
@@ -47,17 +47,12 @@ class Dimension:
     high: float
     integer: bool = False
     log: bool = False
-    step: int = 1
+    step: int = checked(1, Integer(1))
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise ConfigError(f"dimension name must be a non-empty string, got {show(self.name)}")
-        for attr in ("low", "high"):
-            value = getattr(self, attr)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ConfigError(f"dimension {self.name}: {attr} must be a number, got {show(value)}")
-            if not math.isfinite(value):
-                raise ConfigError(f"dimension {self.name}: {attr} must be finite, got {show(value)}")
+        check_fields(self, what=f"dimension {self.name}")
         if not self.low < self.high:
             raise ConfigError(
                 f"dimension {self.name}: low ({self.low}) must be below high ({self.high})"
@@ -69,8 +64,6 @@ class Dimension:
                 raise ConfigError(f"dimension {self.name}: integer dimensions cannot be log")
             if float(self.low) != round(self.low) or float(self.high) != round(self.high):
                 raise ConfigError(f"dimension {self.name}: integer bounds must be integers")
-            if isinstance(self.step, bool) or not isinstance(self.step, int) or self.step < 1:
-                raise ConfigError(f"dimension {self.name}: step must be an integer >= 1")
             if round(self.high - self.low) % self.step != 0:
                 raise ConfigError(
                     f"dimension {self.name}: high - low ({self.high - self.low:g}) is not a "

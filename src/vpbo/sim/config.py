@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
-from vpbo._config import from_mapping
-from vpbo.errors import ConfigError, show
+from vpbo._config import Range, Rule, check_fields, from_mapping
+from vpbo.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -55,6 +55,14 @@ class SimConfig:
         dynamic.
     """
 
+    field_rules: ClassVar[Mapping[str, Rule]] = {
+        **{name: Range(0.0, closed="neither") for name in (
+            "dt", "mu_scale", "mass_scale", "inertia_scale", "stiffness_scale",
+            "spin_slip_angle", "spin_yaw_factor", "track_check_distance", "blend_speed_high")},
+        **{name: Range(0.0) for name in (
+            "latency", "noise_pos", "noise_yaw", "noise_speed", "spin_min_speed", "blend_speed_low")},
+    }
+
     dt: float = 0.01
     latency: float = 0.0
     mu_scale: float = 1.0
@@ -75,33 +83,7 @@ class SimConfig:
     blend_speed_high: float = 0.8
 
     def __post_init__(self) -> None:
-        positive = (
-            "dt", "mu_scale", "mass_scale", "inertia_scale", "stiffness_scale",
-            "spin_slip_angle", "spin_yaw_factor", "track_check_distance",
-            "blend_speed_high",
-        )
-        nonnegative = ("latency", "noise_pos", "noise_yaw", "noise_speed", "spin_min_speed",
-                       "blend_speed_low")
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name in ("seed",):
-                if isinstance(value, bool) or not isinstance(value, int):
-                    raise ConfigError(f"simulator setting seed: expected an integer, got {show(value)}")
-                continue
-            if f.name in ("load_transfer", "check_track"):
-                if not isinstance(value, bool):
-                    raise ConfigError(
-                        f"simulator setting {f.name}: expected true or false, got {show(value)}"
-                    )
-                continue
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ConfigError(f"simulator setting {f.name}: expected a number, got {show(value)}")
-            if not math.isfinite(value):
-                raise ConfigError(f"simulator setting {f.name}: must be finite, got {value}")
-            if f.name in positive and value <= 0.0:
-                raise ConfigError(f"simulator setting {f.name}: must be positive, got {value}")
-            if f.name in nonnegative and value < 0.0:
-                raise ConfigError(f"simulator setting {f.name}: must be >= 0, got {value}")
+        check_fields(self, what="simulator setting")
         if self.blend_speed_high <= self.blend_speed_low:
             raise ConfigError(
                 "simulator settings blend_speed_low/blend_speed_high: need low < high, got "
