@@ -156,7 +156,7 @@ def test_one_island_is_a_loop_and_small_obstacles_are_noise(tmp_path: Path) -> N
 @pytest.mark.parametrize("text, phrase", [
     ("image: m.png\nresolution: 0.05\n", "missing required key 'origin'"),
     ("image: m.png\nresolution: 0.05\norigin: [0, 0, 0]\ncolour: red\n", "unknown key 'colour'"),
-    ("image: m.png\nresolution: -1\norigin: [0, 0, 0]\n", "resolution must be > 0"),
+    ("image: m.png\nresolution: -1\norigin: [0, 0, 0]\n", "resolution: must be a number > 0, got -1"),
     ("image: m.png\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 2\n", "negate must be 0 or 1"),
     ("image: nothere.png\nresolution: 0.05\norigin: [0, 0, 0]\n", "not found"),
     ("image: m.png\nresolution: 0.05\norigin: [0, 0, 0]\nfree_thresh: 0.9\n", "free_thresh <= occupied_thresh"),

@@ -137,10 +137,10 @@ def test_bad_too_few_points(tmp_path: Path) -> None:
 
 def test_bad_width_not_positive(tmp_path: Path) -> None:
     p = yaml_track(tmp_path / "zero.yaml", circle_points(5, 16), wr=0)
-    load_error(p, "width_right must be > 0")
+    load_error(p, "width_right must be in (0, 1e+07] m, got 0.0 at point 0")
     q = tmp_path / "neg.csv"
     q.write_text("".join(f"{x},{y},1.0,-0.5\n" for x, y in circle_points(5, 16)))
-    load_error(q, "width_left must be > 0")
+    load_error(q, "width_left must be in (0, 1e+07] m, got -0.5 at point 0")
 
 
 def test_bad_self_intersecting_centerline(tmp_path: Path) -> None:

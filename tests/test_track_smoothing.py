@@ -4,6 +4,7 @@ the ``smooth`` key, ``--smooth``) and the warning when a spline bows between spa
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from pathlib import Path
 
@@ -111,10 +112,10 @@ def test_yaml_smooth_key_and_load_track_override(tmp_path: Path) -> None:
     np.testing.assert_allclose(again.centerline.xy, track.centerline.xy, atol=2e-6)
 
 
-@pytest.mark.parametrize("value, phrase", [("-0.1", "positive"), ("yes", "number"), (".nan", "positive")])
-def test_bad_smooth_key(tmp_path: Path, value: str, phrase: str) -> None:
+@pytest.mark.parametrize("value, shown", [("-0.1", "-0.1"), ("yes", "True"), ("fine", "'fine'"), (".nan", "nan")])
+def test_bad_smooth_key(tmp_path: Path, value: str, shown: str) -> None:
     p = yaml_track(tmp_path / "bad.yaml", circle_points(5.0, 40), extra=f"smooth: {value}\n")
-    with pytest.raises(TrackError, match=f"bad.yaml: smooth must be .*{phrase}"):
+    with pytest.raises(TrackError, match=re.escape(f"bad.yaml: smooth [m]: must be a number > 0, got {shown}")):
         load_track(p)
 
 

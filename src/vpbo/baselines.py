@@ -40,10 +40,13 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 
+from vpbo._config import Range, Rule, check_fields
 from vpbo.control import Command, ControlOutput, Observation
 from vpbo.errors import ParamsError
 from vpbo.raceline import Raceline
@@ -80,6 +83,13 @@ class VtappParams:
         length [m].
     """
 
+    field_rules: ClassVar[Mapping[str, Rule]] = {
+        **{name: Range(0.0, closed="neither") for name in (
+            "lookahead_min", "lookahead_max", "speed_scale", "search_step", "projection_window")},
+        **{name: Range(0.0) for name in (
+            "lookahead_base", "lookahead_gain", "speed_preview", "understeer_scale", "pose_preview")},
+    }
+
     lookahead_base: float = 0.3
     lookahead_gain: float = 0.15
     lookahead_min: float = 0.6
@@ -93,16 +103,7 @@ class VtappParams:
     projection_window: float = 3.0
 
     def __post_init__(self) -> None:
-        for name in ("lookahead_min", "lookahead_max", "speed_scale", "search_step",
-                     "projection_window"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value <= 0.0:
-                raise ParamsError(f"VTAPP parameter {name}: must be positive and finite, got {value}")
-        for name in ("lookahead_base", "lookahead_gain", "speed_preview", "understeer_scale",
-                     "pose_preview"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0.0:
-                raise ParamsError(f"VTAPP parameter {name}: must be >= 0 and finite, got {value}")
+        check_fields(self, what="VTAPP parameter", error=ParamsError)
         if self.lookahead_min > self.lookahead_max:
             raise ParamsError(
                 f"VTAPP parameters: lookahead_min ({self.lookahead_min} m) exceeds "

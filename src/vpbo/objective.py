@@ -35,11 +35,11 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from vpbo._config import from_mapping
+from vpbo._config import OneOf, Range, Rule, check_fields, check_value, from_mapping
 from vpbo.errors import ConfigError, show
 
 if TYPE_CHECKING:
@@ -56,6 +56,10 @@ __all__ = [
 ]
 
 KINDS: tuple[str, ...] = ("ofr", "ofr_relative", "baseline", "ablation1", "ablation2", "ablation3")
+
+_POSITIVE = Range(0.0, closed="neither")
+_LAMBDA_RULES = (Range(0.0), Range(0.0), _POSITIVE, Range(high=0.0, closed="neither"))
+"""lambda1, lambda2 >= 0, lambda3 > 0, lambda4 < 0 (a penalty weight)."""
 """Known objective kinds."""
 
 PAPER_T_LIMIT = 15.88
@@ -166,6 +170,12 @@ class ObjectiveConfig:
     its own.
     """
 
+    field_rules: ClassVar[Mapping[str, Rule]] = {
+        "kind": OneOf(KINDS),
+        **{name: _POSITIVE for name in ("t_lb", "d_tol", "d_ub", "D_ref")},
+        **{name: Range(0.0) for name in ("D_lb", "alpha")},
+    }
+
     kind: str = "ofr"
     lambdas: tuple[float, float, float, float] = (20.0, 10.0, 0.5, -100.0)
     t_lb: float = 17.6
@@ -177,36 +187,16 @@ class ObjectiveConfig:
     alpha: float = 10.0
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ConfigError(
-                f"objective kind must be one of {', '.join(KINDS)}, got {show(self.kind)}"
-            )
+        check_fields(self, what="objective")
         try:
             lambdas = tuple(float(v) for v in self.lambdas)
         except (TypeError, ValueError):
             raise ConfigError(f"objective lambdas must be four numbers, got {show(self.lambdas)}") from None
         if len(lambdas) != 4 or not all(math.isfinite(v) for v in lambdas):
             raise ConfigError(f"objective lambdas must be four finite numbers, got {show(self.lambdas)}")
-        l1, l2, l3, l4 = lambdas
-        if l1 < 0.0:
-            raise ConfigError(f"objective lambda1 must be >= 0, got {l1}")
-        if l2 < 0.0:
-            raise ConfigError(f"objective lambda2 must be >= 0, got {l2}")
-        if l3 <= 0.0:
-            raise ConfigError(f"objective lambda3 must be > 0, got {l3}")
-        if l4 >= 0.0:
-            raise ConfigError(f"objective lambda4 must be < 0 (a penalty weight), got {l4}")
+        for i, (value, rule) in enumerate(zip(lambdas, _LAMBDA_RULES, strict=True)):
+            check_value(value, rule, f"objective lambda{i + 1}")
         object.__setattr__(self, "lambdas", lambdas)
-        for name in ("t_lb", "d_tol", "d_ub", "D_ref"):
-            value = getattr(self, name)
-            if not _finite(value) or value <= 0.0:
-                raise ConfigError(f"objective {name} must be positive and finite, got {show(value)}")
-        for name in ("D_lb", "alpha"):
-            value = getattr(self, name)
-            if not _finite(value) or value < 0.0:
-                raise ConfigError(f"objective {name} must be >= 0 and finite, got {show(value)}")
-        if not _finite(self.J_fail):
-            raise ConfigError(f"objective J_fail must be finite, got {show(self.J_fail)}")
 
     @classmethod
     def paper(cls, kind: str = "ofr") -> ObjectiveConfig:
@@ -242,10 +232,8 @@ class ObjectiveConfig:
         seconds-valued weights with the limits lap time, the per-metre one
         with the reference length, the dimensionless ``lambda1`` unchanged.
         """
-        if not _finite(limit_lap_time) or limit_lap_time <= 0.0:
-            raise ConfigError(f"limit lap time must be positive, got {show(limit_lap_time)}")
-        if not _finite(reference_length) or reference_length <= 0.0:
-            raise ConfigError(f"reference length must be positive, got {show(reference_length)}")
+        check_value(limit_lap_time, _POSITIVE, "limit lap time [s]")
+        check_value(reference_length, _POSITIVE, "reference length [m]")
         kind = overrides.get("kind", "ofr")
         t_lb = PAPER_LIMIT_RATIO_T_LB * float(limit_lap_time)
         values: dict[str, Any] = {
@@ -354,14 +342,6 @@ class ObjectiveResult:
         from vpbo.viz.tuning import plot_objective_terms
 
         return plot_objective_terms(self, axes_for(ax, (6.0, 2.8), pyplot=True), title)
-
-
-def _finite(value: Any) -> bool:
-    return (
-        not isinstance(value, bool)
-        and isinstance(value, int | float | np.floating | np.integer)
-        and math.isfinite(float(value))
-    )
 
 
 def _steps(points: np.ndarray) -> np.ndarray:

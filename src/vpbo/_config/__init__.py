@@ -64,6 +64,7 @@ import dataclasses
 import json
 import math
 import os
+import re
 import tempfile
 import typing
 from collections.abc import Callable, Mapping
@@ -133,13 +134,19 @@ _BASE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 """libyaml's safe loader when PyYAML was built with it (about 8 times faster), else the Python one."""
 
 
+_EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
+"""A number with an exponent but no dot or no exponent sign (``1e3``, ``1E-5``, ``.5e2``, ``-2e+3``)."""
+
+
 class StrictYamlLoader(_BASE_LOADER):  # type: ignore[misc]
     """A safe YAML loader that refuses a key given twice in one mapping.
 
     :func:`parse_yaml` first checks the document's event stream for aliases
     and deep nesting (:func:`check_yaml_events`), then loads it with this
     loader; a key given twice is an error rather than the last one silently
-    winning.
+    winning. A plain scalar such as ``1e3`` or ``1E-5``, which YAML 1.1's
+    resolver leaves as text (its floats need a dot and a signed exponent),
+    is read as the number YAML 1.2 and JSON make of it.
     """
 
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:  # noqa: D102
@@ -155,6 +162,9 @@ class StrictYamlLoader(_BASE_LOADER):  # type: ignore[misc]
                         key_node.start_mark)
                 seen.add(key)
         return super().construct_mapping(node, deep)
+
+
+StrictYamlLoader.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+0123456789."))
 
 
 def check_yaml_events(text: str) -> None:

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
+from vpbo._config import Range, check_value
 from vpbo.errors import ConfigError, show
 
 if TYPE_CHECKING:
@@ -73,10 +74,7 @@ class OccupancyMap:
             raise ValueError(f"image must have shape (H, W) with H, W >= 1, got {img.shape}")
         img.flags.writeable = False
         object.__setattr__(self, "image", img)
-        res = float(self.resolution)
-        if not (math.isfinite(res) and res > 0.0):
-            raise ValueError(f"resolution must be positive and finite, got {self.resolution}")
-        object.__setattr__(self, "resolution", res)
+        object.__setattr__(self, "resolution", _check_positive(self.resolution, "resolution", "m/pixel"))
         origin = tuple(float(v) for v in self.origin)
         if len(origin) != 3 or not all(math.isfinite(v) for v in origin):
             raise ValueError(f"origin must be three finite numbers (x, y, yaw), got {self.origin}")
@@ -222,14 +220,8 @@ class OccupancyMap:
 
 
 def _check_positive(value: float, what: str, unit: str, allow_zero: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ConfigError(f"{what} must be a number [{unit}], got {show(value)}")
-    v = float(value)
-    ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
-    if not ok:
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ConfigError(f"{what} must be a finite number {bound} [{unit}], got {show(value)}")
-    return v
+    check_value(value, Range(0.0, closed="both" if allow_zero else "neither"), f"{what} [{unit}]")
+    return float(value)
 
 
 def _boundary_polygons(track: Track) -> tuple[np.ndarray, np.ndarray]:

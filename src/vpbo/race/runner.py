@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from vpbo._config import atomic_write_text, to_jsonable
+from vpbo._config import Integer, Range, atomic_write_text, check_fields, checked, to_jsonable
 from vpbo.control import Controller
 from vpbo.errors import LogError
 from vpbo.objective import LapObservation
@@ -45,39 +45,40 @@ _TRACK_WINDOW = 1.5
 class RaceConfig:
     """Settings of a closed-loop run.
 
+    A value outside its range raises :class:`~vpbo.errors.ConfigError`.
+
     Attributes
     ----------
     laps
-        Laps to drive [-].
+        Laps to drive [-], an integer >= 1.
     control_period
-        Time between controller calls [s].
+        Time between controller calls [s], > 0.
     log_substeps
-        Logged samples per control period [-] (logging at 40 Hz keeps the
-        spacing of trajectory points well under the drift threshold d_ub).
+        Logged samples per control period [-], an integer >= 1 (logging at
+        40 Hz keeps the spacing of trajectory points well under the drift
+        threshold d_ub).
     start_speed
-        Initial speed [m/s]; 0 is a standing start.
+        Initial speed [m/s], >= 0; 0 is a standing start.
     start_s
         Arc length of the start pose on the reference line [m].
     lap_timeout
-        Longest allowed lap [s].
+        Longest allowed lap [s], > 0.
     stall_speed, stall_time
-        A stall is a speed below ``stall_speed`` [m/s] for ``stall_time`` [s].
+        A stall is a speed below ``stall_speed`` [m/s], >= 0, for
+        ``stall_time`` [s], > 0.
     """
 
-    laps: int = 1
-    control_period: float = 0.05
-    log_substeps: int = 2
-    start_speed: float = 0.0
+    laps: int = checked(1, Integer(1))
+    control_period: float = checked(0.05, Range(0.0, closed="neither"))
+    log_substeps: int = checked(2, Integer(1))
+    start_speed: float = checked(0.0, Range(0.0))
     start_s: float = 0.0
-    lap_timeout: float = 60.0
-    stall_speed: float = 0.3
-    stall_time: float = 2.0
+    lap_timeout: float = checked(60.0, Range(0.0, closed="neither"))
+    stall_speed: float = checked(0.3, Range(0.0))
+    stall_time: float = checked(2.0, Range(0.0, closed="neither"))
 
     def __post_init__(self) -> None:
-        if self.laps < 1:
-            raise ValueError(f"laps must be >= 1, got {self.laps}")
-        if self.control_period <= 0 or self.log_substeps < 1:
-            raise ValueError("control_period must be > 0 and log_substeps >= 1")
+        check_fields(self, what="race")
 
 
 @dataclass(frozen=True)

@@ -91,14 +91,6 @@ class CarState:
         """The state vector ``[x, y, psi, vx, vy, r, delta]``, shape (7,)."""
         return np.array([self.x, self.y, self.psi, self.vx, self.vy, self.r, self.delta])
 
-    @classmethod
-    def from_array(cls, t: float, state: np.ndarray) -> CarState:
-        """Build from time [s] and a state vector of shape (7,)."""
-        v = np.asarray(state, dtype=float).reshape(-1)
-        if v.shape != (7,):
-            raise ConfigError(f"state vector must have 7 entries, got {v.size}")
-        return cls(float(t), *(float(a) for a in v))
-
 
 @dataclass(frozen=True)
 class SimEvent:

@@ -19,8 +19,8 @@ YAML format::
                                 # from the points is at most this [m] (noisy points)
 
 CSV format: one point per line ``x,y,w_right,w_left`` [m]; a header line
-(the first line that is not a number), ``#`` comments and blank lines are
-allowed.
+(a first line of names, none of them a number), ``#`` comments and blank
+lines are allowed.
 
 Built-in tracks live in the package data (``vpbo/data/tracks/<name>.yaml``).
 """
@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from vpbo._config import parse_yaml, read_text, read_yaml
+from vpbo._config import Range, check_value, parse_yaml, read_text, read_yaml
 from vpbo._format import fmt_trimmed
 from vpbo.errors import TrackError, show
 
@@ -90,6 +90,9 @@ def _number(value: Any, what: str, source: str) -> float:
     if not math.isfinite(v):
         raise TrackError(f"{source}: {what} is non-finite ({show(value)})")
     return v
+
+
+_POSITIVE = Range(0.0, closed="neither")
 
 
 NAME_MAX = 64
@@ -178,16 +181,10 @@ def parse_track_mapping(data: Any, source: str, default_name: str) -> TrackData:
             "a track must be a closed loop so that a lap can be driven"
         )
     spacing = data.get("spacing", 0.1)
-    if isinstance(spacing, bool) or not isinstance(spacing, int | float):
-        raise TrackError(f"{source}: spacing must be a number, got {show(spacing)}")
-    if not (math.isfinite(spacing) and spacing > 0):
-        raise TrackError(f"{source}: spacing must be positive and finite, got {show(spacing)}")
+    check_value(spacing, _POSITIVE, f"{source}: spacing [m]", error=TrackError)
     smooth = data.get("smooth")
     if smooth is not None:
-        if isinstance(smooth, bool) or not isinstance(smooth, int | float):
-            raise TrackError(f"{source}: smooth must be a number [m], got {show(smooth)}")
-        if not (math.isfinite(smooth) and smooth > 0):
-            raise TrackError(f"{source}: smooth must be positive and finite [m], got {show(smooth)}")
+        check_value(smooth, _POSITIVE, f"{source}: smooth [m]", error=TrackError)
         smooth = float(smooth)
     raw = data["centerline"]
     if not isinstance(raw, list):
@@ -242,11 +239,26 @@ def read_track_yaml(path: str | os.PathLike[str]) -> TrackData:
     return parse_track_mapping(data, str(p), p.stem)
 
 
+CSV_COLUMNS = ("x", "y", "w_right", "w_left")
+"""The columns of a CSV track file [m]."""
+
+
+def _csv_number(field: str) -> float | None:
+    """The number in one CSV cell, or ``None`` when it is not one."""
+    try:
+        return float(field)
+    except ValueError:
+        return None
+
+
 def read_track_csv(path: str | os.PathLike[str]) -> TrackData:
     """Read a CSV track file with columns ``x,y,w_right,w_left``.
 
-    One point per line, metres. A header line is allowed (the first line
-    that is not a number), as are ``#`` comments and blank lines. The track
+    One point per line, metres. A header line is allowed: the first line,
+    when none of its cells is a number (``x_m, y_m, w_tr_right_m,
+    w_tr_left_m``); ``#`` comments and blank lines too. A first line with
+    numbers in some cells is data, and a cell that is not a number is an
+    error naming its line and column. The track
     name is the file stem; the spacing is the default 0.1 m.
 
     Parameters
@@ -266,25 +278,28 @@ def read_track_csv(path: str | os.PathLike[str]) -> TrackData:
     p = Path(path)
     text = read_text(p, TrackError)
     rows: list[list[float]] = []
-    header_allowed = True
+    first = True
     for lineno, line in enumerate(text.splitlines(), start=1):
         content = line.split("#", 1)[0].strip()
         if not content:
             continue
         fields = [f.strip() for f in content.split(",")]
-        try:
-            values = [float(f) for f in fields]
-        except ValueError:
-            if header_allowed:
-                header_allowed = False
-                continue
-            raise TrackError(f"{p}: line {lineno}: not a number in {show(content)}") from None
-        header_allowed = False
-        if len(values) != 4:
+        numbers = [_csv_number(f) for f in fields]
+        if first and all(f and v is None for f, v in zip(fields, numbers, strict=True)):
+            first = False  # a header: a name, not a number, in every column
+            continue
+        first = False
+        if len(fields) != 4:
             raise TrackError(
                 f"{p}: line {lineno}: expected 4 comma-separated values x,y,w_right,w_left, "
-                f"got {len(values)}"
+                f"got {len(fields)}"
             )
+        bad = next((j for j, v in enumerate(numbers) if v is None), None)
+        if bad is not None:
+            raise TrackError(
+                f"{p}: line {lineno}, column {bad + 1} ({CSV_COLUMNS[bad]}): not a number: {show(fields[bad])}"
+            )
+        values = [v for v in numbers if v is not None]
         if not all(math.isfinite(v) for v in values):
             raise TrackError(f"{p}: line {lineno}: non-finite number in {show(content)}")
         rows.append(values)

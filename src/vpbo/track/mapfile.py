@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from vpbo._config import read_yaml
+from vpbo._config import Range, check_value, read_yaml
 from vpbo.errors import TrackError
 
 __all__ = ["MAP_KEYS", "MapFile", "read_map"]
@@ -115,27 +116,35 @@ class MapFile:
         return self.shape[0] - v / self.resolution - 0.5, u / self.resolution - 0.5
 
 
-def _number(data: dict[str, Any], key: str, where: str) -> float:
-    value = data[key]
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise TrackError(f"{where}: {key} must be a finite number, got {value!r}")
-    return float(value)
+def _number(data: dict[str, Any], key: str, where: str, rule: Range) -> float:
+    check_value(data[key], rule, f"{where}: {key}", error=TrackError)
+    return float(data[key])
 
 
 def _image_values(path: Path, where: str) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError
 
     try:
-        with Image.open(path) as img:
-            if img.width * img.height > MAX_MAP_PIXELS:
-                raise TrackError(f"{where}: image {path.name} has more than {MAX_MAP_PIXELS:,} pixels")
-            if img.mode in ("I;16", "I;16B", "I;16L", "I"):
-                raise TrackError(f"{where}: image {path.name} is not 8-bit (mode {img.mode})")
-            arr = np.asarray(img.convert("RGBA") if img.mode not in ("L", "P", "1") else img.convert("L"))
+        with warnings.catch_warnings():
+            # PIL warns above its own pixel limit; ours (MAX_MAP_PIXELS) applies below.
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as img:
+                if img.width * img.height > MAX_MAP_PIXELS:
+                    raise TrackError(f"{where}: image {path.name} has more than {MAX_MAP_PIXELS:,} pixels "
+                                     f"({img.width} x {img.height})")
+                if img.mode in ("I;16", "I;16B", "I;16L", "I"):
+                    raise TrackError(f"{where}: image {path.name} is not 8-bit (mode {img.mode})")
+                arr = np.asarray(img.convert("RGBA") if img.mode not in ("L", "P", "1") else img.convert("L"))
     except FileNotFoundError:
         raise TrackError(f"{where}: image file {path} not found") from None
-    except (UnidentifiedImageError, OSError) as exc:
-        raise TrackError(f"{where}: cannot read image {path.name} ({exc})") from None
+    except Image.DecompressionBombError:
+        raise TrackError(f"{where}: image {path.name} has more than {MAX_MAP_PIXELS:,} pixels "
+                         "(its header says so; not read)") from None
+    except (UnidentifiedImageError, OSError, ValueError, EOFError, SyntaxError) as exc:
+        # PIL reports a truncated or malformed header as OSError, ValueError ("Reached EOF while
+        # reading header"), EOFError or SyntaxError, depending on the format.
+        detail = " ".join(str(exc).split()) or type(exc).__name__
+        raise TrackError(f"{where}: cannot read image {path.name} ({detail})") from None
     if arr.ndim == 3:  # colour: the mean of the colour channels, as map_server does
         arr = arr[..., :3].astype(float).mean(axis=-1)
     return arr.astype(float)
@@ -173,9 +182,7 @@ def read_map(path: str | os.PathLike[str]) -> MapFile:
     data = {"negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196, "mode": "trinary", **data}
     if not isinstance(data["image"], str) or not data["image"]:
         raise TrackError(f"{where}: image must be a file name, got {data['image']!r}")
-    res = _number(data, "resolution", where)
-    if res <= 0:
-        raise TrackError(f"{where}: resolution must be > 0 [m/pixel], got {res!r}")
+    res = _number(data, "resolution", where, Range(0.0, closed="neither"))
     origin = data["origin"]
     if not (isinstance(origin, list) and len(origin) in (2, 3)
             and all(not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) for v in origin)):
@@ -184,7 +191,8 @@ def read_map(path: str | os.PathLike[str]) -> MapFile:
     negate = data["negate"]
     if negate not in (0, 1) or isinstance(negate, float):
         raise TrackError(f"{where}: negate must be 0 or 1, got {negate!r}")
-    occ_t, free_t = _number(data, "occupied_thresh", where), _number(data, "free_thresh", where)
+    occ_t = _number(data, "occupied_thresh", where, Range(0.0, 1.0))
+    free_t = _number(data, "free_thresh", where, Range(0.0, 1.0))
     if not 0.0 <= free_t <= occ_t <= 1.0:
         raise TrackError(f"{where}: need 0 <= free_thresh <= occupied_thresh <= 1, got {free_t!r} and {occ_t!r}")
     mode = data["mode"]

@@ -23,20 +23,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from vpbo._config import atomic_write_text
+from vpbo._config import Range, atomic_write_text, check_value
 from vpbo._format import fmt, html_table
 from vpbo.errors import TrackError, TrackWarning, show
 from vpbo.geometry.curve import ClosedCurve
 from vpbo.geometry.polyline import first_self_intersection
 from vpbo.geometry.smoothing import input_arc_lengths, smooth_loop, spline_bowing
-from vpbo.track.io import (
-    TrackData,
-    check_track_name,
-    parse_track_mapping,
-    read_track_csv,
-    read_track_yaml,
-    track_yaml_text,
-)
+from vpbo.track.io import TrackData, check_track_name, read_track_csv, read_track_yaml, track_yaml_text
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -45,6 +38,11 @@ _MIN_POINTS = 4
 
 MAX_NODES = 200_000
 """Most centerline points read, and most nodes of the resampled centerline [-] (20 km at 0.1 m)."""
+
+MAX_COORDINATE = 1e7
+"""Largest magnitude of a centerline coordinate or a width [m] (beyond any place on Earth in a projected frame)."""
+
+_POSITIVE = Range(0.0, closed="neither")
 
 
 @dataclass(frozen=True, eq=False)
@@ -290,8 +288,14 @@ class Track:
         wr = _width_array(w_right, k, "width_right", source)
         if not np.all(np.isfinite(pts)):
             raise TrackError(f"{source}: centerline has non-finite coordinates")
-        if not (isinstance(spacing, int | float) and math.isfinite(spacing) and spacing > 0):
-            raise TrackError(f"{source}: spacing must be a positive number, got {show(spacing)}")
+        far = np.abs(pts) > MAX_COORDINATE
+        if far.any():
+            i = int(np.argmax(far.any(axis=1)))
+            raise TrackError(
+                f"{source}: centerline point {i} ({show(pts[i, 0])}, {show(pts[i, 1])}) is beyond the "
+                f"{MAX_COORDINATE:g} m accepted for a coordinate"
+            )
+        check_value(spacing, _POSITIVE, f"{source}: spacing [m]", error=TrackError)
         if k > MAX_NODES:
             raise TrackError(f"{source}: centerline has {k} points, more than the {MAX_NODES} accepted")
         nodes = float(np.sum(np.linalg.norm(np.diff(pts, axis=0, append=pts[:1]), axis=1))) / spacing
@@ -442,16 +446,12 @@ class Track:
         return cls._from_data(read_track_yaml(path))
 
     @classmethod
-    def _from_mapping(cls, data: Any, source: str, default_name: str) -> Track:
-        return cls._from_data(parse_track_mapping(data, source, default_name))
-
-    @classmethod
     def from_csv(cls, path: str | os.PathLike[str]) -> Track:
         """Load a track from a CSV file with columns ``x,y,w_right,w_left``.
 
-        One point per line, metres. A header line is allowed (the first line
-        that is not a number), as are ``#`` comments and blank lines. The
-        track name is the file stem.
+        One point per line, metres; a header line of column names, ``#``
+        comments and blank lines are allowed (see
+        :func:`~vpbo.track.io.read_track_csv`). The track name is the file stem.
 
         Parameters
         ----------
@@ -576,17 +576,19 @@ def _width_array(value: ArrayLike, k: int, key: str, source: str) -> np.ndarray:
         )
     if not np.all(np.isfinite(w)):
         raise TrackError(f"{source}: {key} has non-finite values")
-    if np.any(w <= 0):
-        i = int(np.argmax(w <= 0))
-        raise TrackError(f"{source}: {key} must be > 0, got {show(w[i])} at point {i}")
+    bad = (w <= 0) | (w > MAX_COORDINATE)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise TrackError(
+            f"{source}: {key} must be in (0, {MAX_COORDINATE:g}] m, got {show(w[i])} at point {i}"
+        )
     return w.copy()
 
 
 def _check_smooth(value: float | None, source: str) -> float | None:
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value > 0):
-        raise TrackError(f"{source}: smooth must be a positive number of metres, got {value!r}")
+    check_value(value, _POSITIVE, f"{source}: smooth [m]", error=TrackError)
     return float(value)
 
 
