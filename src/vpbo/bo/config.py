@@ -88,6 +88,14 @@ class OptimizerConfig:
         avoids the large slow-downs of threaded BLAS on a busy machine; the
         thread count also changes round-off, so keep it fixed for runs that
         must reproduce each other.
+    probe_budget
+        Model-based proposals, right after the initial design, shared in turn
+        between the global search and local searches in the regions of the
+        ``probe_regions`` runner-up design points (``0``: every proposal is
+        global). See ``docs/optimizer.md``, "Probing the design's regions".
+    probe_regions
+        Number of runner-up design regions searched locally during the
+        first ``probe_budget`` proposals.
     length_scale_prior
         ``(shape, rate)`` of a Gamma prior on every length scale (unit-cube
         coordinates; mode ``(shape - 1) / rate``), making the fit a MAP
@@ -119,6 +127,8 @@ class OptimizerConfig:
     amplitude_bounds: tuple[float, float] = (1e-2, 1e2)
     blas_threads: int = checked(1, Integer(0))
     length_scale_prior: tuple[float, float] | None = (3.0, 6.0)
+    probe_budget: int = checked(15, Integer(0))
+    probe_regions: int = checked(2, Integer(0))
 
     def __post_init__(self) -> None:
         check_fields(self, what="optimizer")

@@ -566,6 +566,15 @@ class BayesianOptimizer:
         post, best = proposal.pending_posterior(model, Up, self.config.pending_strategy, self.config.liar)
         xi = self.config.xi / model.y_std
         rng = _rng(self.config.seed, _STREAM_ACQ, index)
+        n_design = len(self._initial) + self.config.n_initial
+        slot = proposal.probe_slot(index - n_design, self.config.probe_budget, self.config.probe_regions)
+        if slot:
+            cand, scores = proposal.probe(self.space, model, post, n_told=len(self._y), n_design=n_design,
+                                          region=slot, xi=xi, n=2 * self.config.n_candidates,
+                                          k=self.config.n_refine, rng=rng)
+            for i in np.argsort(-scores, kind="stable"):
+                if not self._is_taken(cand[i], taken):
+                    return self.space.from_unit(cand[i])
         cand = proposal.candidates(self.space, model, len(self._y), self.config.n_candidates, rng)
         scores = proposal.score(post, cand, best, xi)
         pool = [cand]

@@ -19,7 +19,10 @@ from vpbo.bo.acquisition import log_expected_improvement, log_expected_improveme
 from vpbo.bo.gp import Posterior, Surrogate
 from vpbo.bo.space import Space
 
-__all__ = ["candidates", "pending_posterior", "refine", "score"]
+__all__ = [
+    "candidates", "design_regions", "in_region", "pending_posterior", "probe", "probe_candidates", "probe_slot",
+    "refine", "score",
+]
 
 _LIARS = {"min": np.min, "mean": np.mean, "max": np.max}
 
@@ -92,6 +95,14 @@ def candidates(space: Space, model: Surrogate, n_told: int, n: int, rng: np.rand
     weights = 0.5 ** np.arange(n_centres)
     weights /= weights.sum()
     centres = X[order[rng.choice(n_centres, size=n, p=weights)]]
+    local = np.clip(centres + _steps(model, n, rng), 0.0, 1.0)
+    return space.snap_unit(np.vstack([glob, local]))
+
+
+def _steps(model: Surrogate, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` Gaussian steps (n, d): log-uniform scale between 0.01 and 0.5 of the length
+    scales (capped at 1), on a random subset of the coordinates."""
+    d = model.posterior.X.shape[1]
     ls = np.minimum(model.posterior.length_scales, 1.0)
     scale = np.exp(rng.uniform(math.log(0.01), math.log(0.5), size=(n, 1)))
     step = rng.standard_normal((n, d)) * scale * ls[None, :]
@@ -100,8 +111,162 @@ def candidates(space: Space, model: Surrogate, n_told: int, n: int, rng: np.rand
         none = ~mask.any(axis=1)
         mask[none, rng.integers(d, size=int(none.sum()))] = True
         step = step * mask
-    local = np.clip(centres + step, 0.0, 1.0)
-    return space.snap_unit(np.vstack([glob, local]))
+    return step
+
+
+def probe_slot(n_model: int, budget: int, regions: int) -> int:
+    """Which search the ``n_model``-th model-based proposal (0-based) serves.
+
+    Parameters
+    ----------
+    n_model
+        Index of the proposal after the initial design.
+    budget
+        Number of model-based proposals shared between the searches (``probe_budget``).
+    regions
+        Number of probed regions (``probe_regions``).
+
+    Returns
+    -------
+    ``0`` for the global expected-improvement search, ``r`` in ``1 .. regions`` for the
+    local search in the region of the ``r``-th runner-up design point. The first
+    ``budget`` proposals take the slots in turn (0, 1, ..., regions, 0, 1, ...); all
+    later ones are global.
+    """
+    if regions == 0 or n_model < 0 or n_model >= budget:
+        return 0
+    return n_model % (regions + 1)
+
+
+def _scaled_sq_dist(A: np.ndarray, B: np.ndarray, length_scales: np.ndarray) -> np.ndarray:
+    D = (A[:, None, :] - B[None, :, :]) / length_scales[None, None, :]
+    return (D * D).sum(axis=-1)
+
+
+def design_regions(U: np.ndarray, y: np.ndarray, length_scales: np.ndarray) -> np.ndarray:
+    """Representatives of the distinct regions of a design, best first.
+
+    A greedy clustering: the design points in order of value, each becoming a
+    representative unless it lies within one length scale (Euclidean distance of
+    ``U / length_scales`` below 1) of an earlier representative.
+
+    Parameters
+    ----------
+    U
+        Design points on the unit cube, shape ``(n, d)``.
+    y
+        Their values (lower is better), shape ``(n,)``.
+    length_scales
+        Length scales of the distance, shape ``(d,)``.
+
+    Returns
+    -------
+    Indices into ``U`` of the representatives, best first.
+    """
+    reps: list[int] = []
+    for i in np.argsort(y, kind="stable"):
+        if not reps or _scaled_sq_dist(U[i:i + 1], U[reps], length_scales).min() >= 1.0:
+            reps.append(int(i))
+    return np.array(reps, dtype=int)
+
+
+def probe_candidates(
+    space: Space, model: Surrogate, *, n_told: int, n_design: int, region: int, n: int, rng: np.random.Generator
+) -> tuple[np.ndarray, float] | None:
+    """Candidates of a local search in one region of the design, and its target.
+
+    The regions are the cells (nearest representative, in length-scale units) of the
+    :func:`design_regions` of the first ``n_design`` told points, with the fitted
+    length scales capped at 1. The search in region ``region`` (0 is that of the best
+    design point) perturbs its best told points as :func:`candidates` perturbs the
+    overall best, keeps the candidates that stay in the cell, and has the region's
+    best fitted value as its expected-improvement target.
+
+    Parameters
+    ----------
+    space, model
+        The search space and the fitted surrogate.
+    n_told, n_design
+        Number of told points and of design points among them (the first ones).
+    region
+        Index of the region, best design region first.
+    n
+        Number of perturbations.
+    rng
+        Random generator.
+
+    Returns
+    -------
+    ``(candidates (m, d), target)`` (standardised), or ``None`` when the design has
+    fewer distinct regions or no candidate stays in the cell.
+    """
+    ls = np.minimum(model.posterior.length_scales, 1.0)
+    X = model.posterior.X[:n_told]
+    y = model.y_fit
+    n_design = min(n_design, n_told)
+    reps = design_regions(X[:n_design], y[:n_design], ls)
+    if region >= len(reps):
+        return None
+    R = X[reps]
+    members = np.flatnonzero(np.argmin(_scaled_sq_dist(X, R, ls), axis=1) == region)
+    order = members[np.argsort(y[members], kind="stable")]
+    n_centres = min(5, len(order))
+    weights = 0.5 ** np.arange(n_centres)
+    weights /= weights.sum()
+    centres = X[order[rng.choice(n_centres, size=n, p=weights)]]
+    U = space.snap_unit(np.clip(centres + _steps(model, n, rng), 0.0, 1.0))
+    U = U[np.argmin(_scaled_sq_dist(U, R, ls), axis=1) == region]
+    if U.shape[0] == 0:
+        return None
+    return U, float(y[order[0]])
+
+
+def in_region(model: Surrogate, U: np.ndarray, *, n_told: int, n_design: int, region: int) -> np.ndarray:
+    """Whether points ``U`` (m, d) lie in region ``region`` of :func:`probe_candidates`: shape ``(m,)``."""
+    ls = np.minimum(model.posterior.length_scales, 1.0)
+    X = model.posterior.X[:n_told]
+    n_design = min(n_design, n_told)
+    R = X[:n_design][design_regions(X[:n_design], model.y_fit[:n_design], ls)]
+    return np.argmin(_scaled_sq_dist(U, R, ls), axis=1) == region
+
+
+def probe(
+    space: Space, model: Surrogate, post: Posterior, *, n_told: int, n_design: int, region: int, xi: float,
+    n: int, k: int, rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A local search's proposals in one design region, scored.
+
+    :func:`probe_candidates` scored by log expected improvement over the region's
+    best value and refined (:func:`refine`, from the ``k`` best); refined points that
+    leave the region are dropped.
+
+    Parameters
+    ----------
+    space, model, post
+        The search space, the fitted surrogate and the posterior scored (with the
+        pending points).
+    n_told, n_design, region, n, rng
+        As for :func:`probe_candidates`.
+    xi
+        Expected-improvement jitter (standardised).
+    k
+        Number of refinements.
+
+    Returns
+    -------
+    ``(points (m, d), log EI (m,))``, empty when the region does not exist.
+    """
+    found = probe_candidates(space, model, n_told=n_told, n_design=n_design, region=region, n=n, rng=rng)
+    if found is None:
+        return np.empty((0, space.ndim)), np.empty(0)
+    cand, target = found
+    scores = score(post, cand, target, xi)
+    refined = refine(space, post, cand=cand, scores=scores, best=target, xi=xi, k=k)
+    refined = refined[in_region(model, refined, n_told=n_told, n_design=n_design, region=region)]
+    if refined.shape[0]:
+        cand = np.vstack([cand, refined])
+        scores = np.concatenate([scores, score(post, refined, target, xi)])
+    return cand, scores
 
 
 def score(post: Posterior, U: np.ndarray, best: float, xi: float) -> np.ndarray:
