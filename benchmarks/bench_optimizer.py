@@ -9,6 +9,14 @@ Measured:
   four; the same with the constant liar (``h6_async4_constant_liar_median_regret``),
   and per mode the seeds whose regret stays above 0.1 (the -3.20 local minimum).
   Targets: async4 <= 2 x seq and <= 2e-3; at most one seed in ten above 0.1;
+* ``h9_seq_median_regret`` (with ``--with-9d``): Hartmann-6 embedded in a 9-D space shaped
+  like the planner's theta (:func:`h9_space`): its first coordinate an integer "horizon"
+  0..40 (x1 = N / 40), five continuous coordinates and three that the function ignores;
+  regret against the best value on that grid after ``--budget-9d`` evaluations (default
+  80), one at a time;
+* ``--probe-budget``/``--probe-regions`` set the probes of the design's regions (default:
+  :class:`OptimizerConfig`'s), so that the same code measures them on (default) and off
+  (``--probe-budget 0``); ``--modes`` selects the Hartmann-6 modes;
 * ``ask_s_at_200``: wall time of one ask at 200 observations in the paper's 9-D
   space, median over ten consecutive asks (each told before the next), for vpbo
   and, when Optuna is installed (a benchmark-only dependency: ``pip install optuna
@@ -131,6 +139,46 @@ def h6_regret(mode: str, config: OptimizerConfig, budget: int, q: int = 4) -> fl
     return opt.best[1] - HARTMANN6_MIN
 
 
+H9_ACTIVE = (0, 1, 3, 4, 6, 8)
+"""Coordinates of the 9-D space that carry Hartmann-6's x1..x6 (the rest are ignored)."""
+
+H9_HORIZON_STEPS = 40
+"""Grid of the integer first coordinate: x1 = N / 40 for N = 0..40."""
+
+
+def h9_space() -> Space:
+    """Nine dimensions like the planner's theta: an integer horizon first, then eight continuous."""
+    dims = [Dimension("N", 0, H9_HORIZON_STEPS, integer=True)]
+    dims += [Dimension(f"x{i + 1}", 0.0, 1.0) for i in range(1, 9)]
+    return Space(tuple(dims))
+
+
+def h9(x: np.ndarray) -> float:
+    """Hartmann-6 of the active coordinates of a 9-D point of :func:`h9_space`."""
+    u = np.asarray(x, dtype=float)[list(H9_ACTIVE)].copy()
+    u[0] /= H9_HORIZON_STEPS
+    return hartmann6(u)
+
+
+def h9_min() -> float:
+    """Hartmann-6's minimum with x1 on the grid N / 40 (the nearest grid value to 0.2017 is 0.2)."""
+    from scipy.optimize import minimize
+
+    x0 = np.array([0.150011, 0.476874, 0.275332, 0.311652, 0.6573])
+    res = minimize(lambda v: hartmann6(np.r_[8 / H9_HORIZON_STEPS, v]), x0, method="Nelder-Mead",
+                   options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 20000})
+    return float(res.fun)
+
+
+def h9_regret(config: OptimizerConfig, budget: int, f_min: float) -> float:
+    """Regret of one sequential run on :func:`h9` after ``budget`` evaluations."""
+    opt = BayesianOptimizer(h9_space(), config)
+    for _ in range(budget):
+        (t,) = opt.ask()
+        opt.tell(t, h9(t.x))
+    return opt.best[1] - f_min
+
+
 def _synthetic(U: np.ndarray) -> np.ndarray:
     return np.sum((U - 0.3) ** 2, axis=1) + 0.3 * np.sin(7.0 * U).sum(axis=1)
 
@@ -218,6 +266,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="2 seeds, 3 repeats")
     parser.add_argument("--only-h6", action="store_true", help="only the Hartmann-6 and ask-time figures")
+    parser.add_argument("--modes", default="seq,async4,batch4,async4_constant_liar",
+                        help="Hartmann-6 modes, comma-separated")
+    parser.add_argument("--probe-budget", type=int, default=None, help="OptimizerConfig.probe_budget")
+    parser.add_argument("--probe-regions", type=int, default=None, help="OptimizerConfig.probe_regions")
+    parser.add_argument("--with-9d", action="store_true", help="also Hartmann-6 embedded in 9-D")
+    parser.add_argument("--budget-9d", type=int, default=80)
+    parser.add_argument("--no-ask-times", action="store_true", help="skip the ask-time figures")
     args = parser.parse_args(argv)
     seeds = 2 if args.quick else args.seeds
     repeats = 3 if args.quick else args.repeats
@@ -229,8 +284,13 @@ def main(argv: list[str] | None = None) -> int:
             "cpus": os.cpu_count(),
             "load_avg_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
         },
-        "config": OptimizerConfig().to_dict(),
     }
+    probe: dict[str, int] = {}
+    if args.probe_budget is not None:
+        probe["probe_budget"] = args.probe_budget
+    if args.probe_regions is not None:
+        probe["probe_regions"] = args.probe_regions
+    out["config"] = OptimizerConfig(**probe).to_dict()
 
     space6 = unit_space(6)
 
@@ -238,18 +298,29 @@ def main(argv: list[str] | None = None) -> int:
         return hartmann6(x), False
 
     h6_runs: dict[str, list[float]] = {}
-    for mode, kw in (("seq", {}), ("async4", {}), ("batch4", {}),
-                     ("async4_constant_liar", {"pending_strategy": "constant_liar"})):
+    modes = {"seq": {}, "async4": {}, "batch4": {}, "async4_constant_liar": {"pending_strategy": "constant_liar"}}
+    for mode in filter(None, args.modes.split(",")):
+        kw = {**modes[mode], **probe}
         h6_runs[mode] = [h6_regret(mode.split("4")[0], OptimizerConfig(seed=s, **kw), args.budget)
                          for s in range(seeds)]
     for mode, regrets in h6_runs.items():
         out[f"h6_{mode}_median_regret"] = round(statistics.median(regrets), 7)
     out["h6_seeds_above_0.1"] = {mode: sum(r > 0.1 for r in regrets) for mode, regrets in h6_runs.items()}
     out["h6_regrets"] = {mode: [round(r, 6) for r in regrets] for mode, regrets in h6_runs.items()}
-    out["h6_async4_over_seq"] = round(out["h6_async4_median_regret"] / out["h6_seq_median_regret"], 2)
+    if "seq" in h6_runs and "async4" in h6_runs:
+        out["h6_async4_over_seq"] = round(out["h6_async4_median_regret"] / out["h6_seq_median_regret"], 2)
     out["h6_targets"] = {"async4_over_seq_max": 2.0, "async4_median_regret_max": 2e-3, "seeds_above_0.1_max": 1}
 
-    for n_obs in (100, 200):
+    if args.with_9d:
+        f_min = h9_min()
+        regrets9 = [h9_regret(OptimizerConfig(seed=s, **probe), args.budget_9d, f_min) for s in range(seeds)]
+        out["h9_min_on_grid"] = round(f_min, 6)
+        out["h9_budget"] = args.budget_9d
+        out["h9_seq_median_regret"] = round(statistics.median(regrets9), 7)
+        out["h9_seq_regrets"] = [round(r, 6) for r in regrets9]
+        out["h9_seeds_above_0.1"] = sum(r > 0.1 for r in regrets9)
+
+    for n_obs in () if args.no_ask_times else (100, 200):
         with threadpool_limits(limits=1, user_api="blas"):
             ours = ask_times_vpbo(n_obs, 10)
             theirs = ask_times_optuna(n_obs, 10)
@@ -257,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
             "vpbo": round(statistics.median(ours), 4),
             "optuna_gp": None if theirs is None else round(statistics.median(theirs), 4),
         }
-    if out["ask_s_at_200"]["optuna_gp"] is not None:
+    if not args.no_ask_times and out["ask_s_at_200"]["optuna_gp"] is not None:
         out["ask_s_at_200"]["vpbo_over_optuna"] = round(
             out["ask_s_at_200"]["vpbo"] / out["ask_s_at_200"]["optuna_gp"], 2)
 

@@ -568,7 +568,7 @@ class BayesianOptimizer:
         rng = _rng(self.config.seed, _STREAM_ACQ, index)
         n_design = len(self._initial) + self.config.n_initial
         slot = proposal.probe_slot(index - n_design, self.config.probe_budget, self.config.probe_regions)
-        if slot:
+        if slot and not pend:  # a probe needs the result of the one before it
             cand, scores = proposal.probe(self.space, model, post, n_told=len(self._y), n_design=n_design,
                                           region=slot, xi=xi, n=2 * self.config.n_candidates,
                                           k=self.config.n_refine, rng=rng)
