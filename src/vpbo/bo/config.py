@@ -92,7 +92,11 @@ class OptimizerConfig:
         Model-based proposals, right after the initial design, shared in turn
         between the global search and local searches in the regions of the
         ``probe_regions`` runner-up design points (``0``: every proposal is
-        global). See ``docs/optimizer.md``, "Probing the design's regions".
+        global). A proposal made while an evaluation is pending is always
+        global (a probe needs the result of the one before it). See
+        ``docs/optimizer.md``, "Probing the design's regions"; on Hartmann-6
+        the probes brought the seeds that end in the -3.20 local minimum,
+        one evaluation at a time, from 3 of 10 to 2.
     probe_regions
         Number of runner-up design regions searched locally during the
         first ``probe_budget`` proposals.

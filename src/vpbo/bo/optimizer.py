@@ -34,7 +34,10 @@ Expected improvement (EI) of the latent function, maximised in the numerically
 stable log form (:mod:`vpbo.bo.acquisition`): scored on scrambled Sobol
 candidates plus Gaussian perturbations around the best observations, then
 refined by L-BFGS-B (with the analytic gradient) from the best ``n_refine``
-candidates (:mod:`vpbo.bo.proposal`). Integer dimensions are searched on their
+candidates (:mod:`vpbo.bo.proposal`). The first ``probe_budget`` proposals
+after the design alternate with local searches in the regions of the
+runner-up design points, each over its region's best value, when no
+evaluation is pending (``docs/optimizer.md``). Integer dimensions are searched on their
 grid: refined points are rounded and their grid neighbours re-scored. A point
 already evaluated or pending is never proposed again; the next best distinct
 candidate is taken instead.
