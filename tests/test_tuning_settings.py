@@ -152,7 +152,7 @@ def test_race_settings_share_race_config_defaults(setup):
     built = RaceSettings(lap_timeout=25.0, stall_time=3.0).race_config(4, 0.05, 10.0)
     assert built == RaceConfig(laps=4, control_period=0.05, lap_timeout=25.0, stall_time=3.0)
     assert RaceSettings(timeout_factor=2.0).race_config(3, 0.05, 10.0).lap_timeout == 20.0
-    with pytest.raises(ConfigError, match="race: stall_time must be positive"):
+    with pytest.raises(ConfigError, match="race: stall_time: must be a number > 0"):
         RaceSettings(stall_time=0.0)
 
 

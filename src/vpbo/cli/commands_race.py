@@ -103,10 +103,10 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     if params is not None and name != "vtapp" and params.track and params.track != track.name:
         progress.warn(f"{params_path} was tuned on {params.track}, not on {track.name}: tuned θ sit at the edge "
                       "of the track and plant they were tuned on (tune on this track with `vpbo tune`)")
+    given: dict[str, Any] = {} if margin is None else {"raceline_margin": margin}
     options = SetupOptions(friction_aware=not no_friction_limit, as_printed=as_printed,
                            additions=setup_additions(previous_planner, with_additions, without),
-                           latency=latency or 0.0,
-                           **({} if margin is None else {"raceline_margin": margin}))
+                           latency=latency or 0.0, **given)
     with progress.step(f"set-up: reference line and vehicle limits of {track.name}"):
         setup = make_setup(track, name, vehicle, options=options)
     race_config = setup.race_config(laps, lap_timeout)
@@ -132,7 +132,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     context = race_context(setup, track_name, source, theta, laps)
     summary_path, log_path = log.write(out, context)
     record_outputs([summary_path, log_path])
-    s = log.summary()
+    s: dict[str, Any] = log.summary()
     for line in table_lines(s, setup, name, laps):
         click.echo(line)
     if log.event:
@@ -150,9 +150,9 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
         from vpbo.viz.report import race_report
 
         with progress.step("report"):
-            path = race_report(log, context, track, setup.reference, setup.limits).save(out / "report.html")
-        record_outputs([path])
-        click.echo(f"report: {path}")
+            page = race_report(log, context, track, setup.reference, setup.limits).save(out / "report.html")
+        record_outputs([page])
+        click.echo(f"report: {page}")
     if s["laps_completed"] < laps:
         sys.exit(RACE_FAILED)
 

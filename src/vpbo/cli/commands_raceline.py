@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import click
 
@@ -10,6 +11,7 @@ from vpbo._outputs import check_outputs, record_outputs
 from vpbo.cli.options import friction_scale_option, psi_option, smooth_option, vehicle_option
 from vpbo.cli.outputs import force_option
 from vpbo.export import centerline_path_beside, check_output_directory, write_f1tenth_csvs
+from vpbo.export.f1tenth import PsiZero
 from vpbo.raceline import compute_raceline
 from vpbo.track import load_track
 from vpbo.vehicle import VehicleParams
@@ -51,9 +53,9 @@ def raceline(
     track: str,
     plot_path: Path | None,
     csv_path: Path | None,
-    psi_zero: str,
+    psi_zero: PsiZero,
     friction_scale: float,
-    kind: str,
+    kind: Literal["mincurv", "centerline"],
     vehicle_spec: str,
     smooth: float | None,
     force: bool,

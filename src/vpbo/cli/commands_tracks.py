@@ -12,6 +12,7 @@ from vpbo.cli.options import friction_scale_option, psi_option, smooth_option, v
 from vpbo.cli.outputs import force_option
 from vpbo.errors import TrackError
 from vpbo.export import check_output_directory, export_track, occupancy_grid, write_centerline_csv
+from vpbo.export.f1tenth import PsiZero
 from vpbo.raceline import compute_raceline
 from vpbo.track import Track, builtin_track_names, generate_track, load_track
 from vpbo.track.frommap import HOLE_AREA, OPEN_RADIUS
@@ -145,7 +146,7 @@ def export(
     resolution: float,
     margin: float,
     layout: str,
-    psi_zero: str,
+    psi_zero: PsiZero,
     friction_scale: float,
     vehicle_spec: str,
     smooth: float | None,

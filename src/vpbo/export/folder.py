@@ -74,7 +74,7 @@ def export_track(
     psi_zero: PsiZero = "east",
     layout: Literal["f1tenth_racetracks", "f1tenth_gym"] = "f1tenth_racetracks",
     *,
-    force: bool = True,
+    force: bool | None = None,
 ) -> TrackExport:
     """Write a track folder in the ``f1tenth_racetracks`` layout.
 
@@ -99,9 +99,10 @@ def export_track(
         files in ``directory/<name>/`` (``directory`` is the gym's maps
         folder), the YAML without ``mode``.
     force
-        Replace existing files whoever wrote them; ``False``: only vpbo's own
-        earlier output (:func:`vpbo._outputs.check_outputs`), as ``vpbo
-        tracks export`` without ``--force``.
+        ``None``: replace existing files. ``True`` or ``False``: the rule of
+        the commands (:mod:`vpbo._outputs`, ``vpbo tracks export``): replace
+        only vpbo's own earlier output unless ``True`` (``--force``), and
+        record the files written as vpbo's.
 
     Returns
     -------
@@ -138,7 +139,9 @@ def export_track(
         raceline_csv=folder / f"{stem}_raceline.csv",
         occupancy=grid,
     )
-    check_outputs([result.map_image, result.map_yaml, result.centerline_csv, result.raceline_csv], force=force)
+    paths = [result.map_image, result.map_yaml, result.centerline_csv, result.raceline_csv]
+    if force is not None:
+        check_outputs(paths, force=force)
     write_files(
         [
             (result.map_image, grid.png_bytes()),
@@ -147,5 +150,6 @@ def export_track(
             (result.raceline_csv, raceline_text.encode("utf-8")),
         ]
     )
-    record_outputs([result.map_image, result.map_yaml, result.centerline_csv, result.raceline_csv])
+    if force is not None:
+        record_outputs(paths)
     return result

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -82,7 +83,7 @@ def lap_log_from_bag(bag: str | os.PathLike[str], topic: str | None = None,
             name = topic or odom[0]
             connections = [c for c in reader.connections if c.topic == name]
             for conn, _, raw in reader.messages(connections=connections):
-                msg = reader.deserialize(raw, conn.msgtype)
+                msg: Any = reader.deserialize(raw, conn.msgtype)
                 stamps.append(int(msg.header.stamp.sec) * 10**9 + int(msg.header.stamp.nanosec))
                 pos, q = msg.pose.pose.position, msg.pose.pose.orientation
                 rows.append((pos.x, pos.y, _yaw(q.x, q.y, q.z, q.w), msg.twist.twist.linear.x))

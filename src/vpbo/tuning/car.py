@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from vpbo._config import atomic_write_text
+from vpbo._config import Integer, atomic_write_text, check_value
 from vpbo.bo import Trial
 from vpbo.errors import ConfigError, LogError
 from vpbo.planner.theta import ParamsFile
@@ -217,8 +217,7 @@ class CarRun:
         -------
         list of Proposal
         """
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ConfigError(f"the number of proposals must be an integer >= 1, got {n!r}")
+        check_value(n, Integer(1), "the number of proposals")
         out: list[Proposal] = []
         study, data, _ = self._open()
         with study:

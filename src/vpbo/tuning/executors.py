@@ -183,8 +183,8 @@ def dask_executor(address: str) -> tuple[Any, cf.Executor, int]:
             "--scheduler needs Dask's distributed package: pip install 'vpbo[distributed]'"
         ) from None
     try:
-        client = Client(address, timeout="20s")
+        client = Client(address, timeout="20s")  # type: ignore[no-untyped-call]
     except (OSError, TimeoutError, ValueError) as exc:
         raise VpboError(f"cannot connect to the Dask scheduler at {address}: {exc}") from None
-    threads = sum(client.nthreads().values())
-    return client, client.get_executor(pure=False), max(1, threads)
+    threads = sum(client.nthreads().values())  # type: ignore[no-untyped-call]
+    return client, client.get_executor(pure=False), max(1, threads)  # type: ignore[no-untyped-call]

@@ -159,7 +159,8 @@ def write_lap_log(log: RaceLog, path: str | os.PathLike[str]) -> None:
     path
         Destination CSV file.
     """
-    LapLog(*(log.column(n) for n in ("t", "x", "y", "psi", "vx")), source=log.controller).write(path)
+    t, x, y, psi, vx = (log.column(n) for n in ("t", "x", "y", "psi", "vx"))
+    LapLog(t, x, y, psi, vx, source=log.controller).write(path)
 
 
 def _observations(problem: TuningProblem, lap_log: LapLog, n_laps: int) -> tuple[list[LapObservation], int, bool]:

@@ -112,7 +112,7 @@ class Validation:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready mapping (the content of ``validation.json``)."""
-        return to_jsonable({
+        out: dict[str, Any] = to_jsonable({
             "chosen_iteration": self.record.iteration,
             "chosen_J": self.record.J,
             "theta": dict(self.record.theta),
@@ -121,6 +121,7 @@ class Validation:
             "laps": self.laps,
             "candidates": [c.__dict__ for c in self.candidates],
         })
+        return out
 
     @classmethod
     def from_dict(
@@ -236,7 +237,7 @@ class TuningResult:
         eval_time = float(sum(r.wall_time for r in hist))
         compile_time = float(sum(r.compile_time for r in hist))
         walls = [r.wall_time for r in hist]
-        return to_jsonable({
+        out: dict[str, Any] = to_jsonable({
             "track": self.track,
             "planner": self.planner,
             "objective": self.objective,
@@ -261,6 +262,7 @@ class TuningResult:
                 "candidates": len(self.validation.candidates),
             },
         })
+        return out
 
     @classmethod
     def load(cls, directory: str | os.PathLike[str]) -> TuningResult:

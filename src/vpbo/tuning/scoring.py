@@ -64,7 +64,8 @@ class LapScore:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping (non-finite values become ``None``)."""
-        return to_jsonable(asdict(self))
+        out: dict[str, Any] = to_jsonable(asdict(self))
+        return out
 
 
 

@@ -10,13 +10,12 @@
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
-from vpbo._config import from_mapping, read_yaml, to_jsonable
+from vpbo._config import Integer, Range, Rule, check_fields, checked, from_mapping, read_yaml, to_jsonable
 from vpbo.bo import OptimizerConfig
 from vpbo.errors import ConfigError, show
 from vpbo.objective import ObjectiveConfig
@@ -43,17 +42,12 @@ class LapSettings:
         ``"max"``: ``J`` is the worst timed lap's value; ``"mean"``: the mean.
     """
 
-    warmup: int = 1
-    timed: int = 2
+    warmup: int = checked(1, Integer(0))
+    timed: int = checked(2, Integer(1))
     aggregate: Literal["max", "mean"] = "max"
 
     def __post_init__(self) -> None:
-        if isinstance(self.warmup, bool) or not isinstance(self.warmup, int) or self.warmup < 0:
-            raise ConfigError(f"laps: warmup must be an integer >= 0, got {show(self.warmup)}")
-        if isinstance(self.timed, bool) or not isinstance(self.timed, int) or self.timed < 1:
-            raise ConfigError(f"laps: timed must be an integer >= 1, got {show(self.timed)}")
-        if self.aggregate not in ("max", "mean"):
-            raise ConfigError(f"laps: aggregate must be 'max' or 'mean', got {show(self.aggregate)}")
+        check_fields(self, what="laps:")
 
 
 _RACE_DEFAULTS = RaceConfig()
@@ -88,17 +82,15 @@ class RaceSettings:
     timeout_factor: float = TIMEOUT_FACTOR
     stall_speed: float = _RACE_DEFAULTS.stall_speed
     stall_time: float = _RACE_DEFAULTS.stall_time
-    log_substeps: int = _RACE_DEFAULTS.log_substeps
+    log_substeps: int = checked(_RACE_DEFAULTS.log_substeps, Integer(1))
+
+    field_rules: ClassVar[Mapping[str, Rule]] = {
+        name: Range(0.0, closed="neither") for name in ("lap_timeout", "timeout_factor", "stall_speed", "stall_time")
+    }
+    """Positive durations, speeds and factors."""
 
     def __post_init__(self) -> None:
-        if self.lap_timeout is not None and not (math.isfinite(self.lap_timeout) and self.lap_timeout > 0):
-            raise ConfigError(f"race: lap_timeout must be positive, got {show(self.lap_timeout)}")
-        for name in ("timeout_factor", "stall_speed", "stall_time"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(f"race: {name} must be positive, got {show(value)}")
-        if isinstance(self.log_substeps, bool) or not isinstance(self.log_substeps, int) or self.log_substeps < 1:
-            raise ConfigError(f"race: log_substeps must be an integer >= 1, got {show(self.log_substeps)}")
+        check_fields(self, what="race:")
 
     def race_config(self, laps: int, control_period: float, limit_lap_time: float) -> RaceConfig:
         """The :class:`~vpbo.race.RaceConfig` of an evaluation.
@@ -201,6 +193,7 @@ class TuningSettings:
     source: str | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if not isinstance(self.vehicle, VehicleParams):
             raise ConfigError("vehicle: expected vehicle parameters")
         items = dict(self.objective)
@@ -255,8 +248,8 @@ class TuningSettings:
             obj = dict(out.objective)
             obj["kind"] = objective
             out = replace(out, objective=tuple(obj.items()))
-        optimizer = {k: v for k, v in (("seed", seed), ("n_initial", n_initial)) if v is not None}
-        setup = {k: v for k, v in (("friction_aware", friction_aware), ("as_printed", as_printed),
+        optimizer: dict[str, Any] = {k: v for k, v in (("seed", seed), ("n_initial", n_initial)) if v is not None}
+        setup: dict[str, Any] = {k: v for k, v in (("friction_aware", friction_aware), ("as_printed", as_printed),
                                    ("additions", additions), ("latency", latency),
                                    ("raceline_margin", margin)) if v is not None}
         changes: dict[str, Any] = {}
@@ -289,7 +282,7 @@ class TuningSettings:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain mapping (the YAML layout) accepted by :meth:`from_dict`."""
-        return to_jsonable({
+        out: dict[str, Any] = to_jsonable({
             "objective": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.objective},
             "optimizer": self.optimizer.to_dict(),
             "space": self.space.to_dict(),
@@ -303,6 +296,7 @@ class TuningSettings:
             "compile": self.compile,
             **({"vehicle": asdict(self.vehicle)} if self.vehicle != VehicleParams() else {}),
         })
+        return out
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "settings") -> TuningSettings:
@@ -336,7 +330,7 @@ class TuningSettings:
             kwargs["space"] = SpaceSettings.from_dict(data["space"], f"{source}: space")
         for key, cls_ in (("laps", LapSettings), ("race", RaceSettings), ("setup", SetupOptions)):
             if data.get(key) is not None:
-                kwargs[key] = _from_mapping_wrapped(cls_, data[key], f"{source}: {key}")
+                kwargs[key] = _from_mapping_wrapped(cls_, data[key], f"{source}: {key}", key)
         if data.get("simulator") is not None:
             kwargs["simulator"] = SimConfig.from_dict(data["simulator"], f"{source}: simulator")
         if data.get("tracks") is not None:
@@ -353,8 +347,6 @@ class TuningSettings:
             kwargs["vehicle"] = _vehicle(data["vehicle"], f"{source}: vehicle")
         for key in ("start_from_default", "compile"):
             if key in data:
-                if not isinstance(data[key], bool):
-                    raise ConfigError(f"{source}: {key}: expected true or false, got {show(data[key])}")
                 kwargs[key] = data[key]
         try:
             return cls(**kwargs)
@@ -384,9 +376,10 @@ def _vehicle(data: Any, source: str) -> VehicleParams:
     return VehicleParams.from_dict(values, source, base=VehicleParams.preset(preset))
 
 
-def _from_mapping_wrapped(cls: type[Any], data: Any, source: str) -> Any:
+def _from_mapping_wrapped(cls: type[Any], data: Any, source: str, key: str) -> Any:
+    """``from_mapping``, every error naming ``source`` once (a section's own ``"key: "`` prefix dropped)."""
     try:
         return from_mapping(cls, data, source)
     except ConfigError as exc:
         msg = str(exc)
-        raise ConfigError(msg if msg.startswith(source) else f"{source}: {msg}") from None
+        raise ConfigError(msg if msg.startswith(source) else f"{source}: {msg.removeprefix(key + ': ')}") from None

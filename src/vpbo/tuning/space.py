@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from vpbo._config import Integer, check_fields, check_value, checked
 from vpbo.bo import Dimension, Space, dimensions_from_list
 from vpbo.errors import ConfigError, show
 from vpbo.planner import THETA_NAMES
@@ -69,21 +70,14 @@ class SpaceSettings:
         and ``q_dvp = 1`` (its lower bound; MPCC's cost does not use it).
     """
 
-    horizon_min: int | None = None
-    horizon_max: int = 40
-    horizon_step: int = 2
+    horizon_min: int | None = checked(None, Integer(2))
+    horizon_max: int = checked(40, Integer(1))
+    horizon_step: int = checked(2, Integer(1))
     dims: tuple[Dimension, ...] = ()
     fixed: tuple[tuple[str, float], ...] | None = None
 
     def __post_init__(self) -> None:
-        for name in ("horizon_max", "horizon_step"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"space: {name} must be a positive integer, got {show(value)}")
-        if self.horizon_min is not None and (
-            isinstance(self.horizon_min, bool) or not isinstance(self.horizon_min, int) or self.horizon_min < 2
-        ):
-            raise ConfigError(f"space: horizon min must be an integer >= 2, got {show(self.horizon_min)}")
+        check_fields(self, what="space:")
         top = HORIZON_RANGE[1]
         if self.horizon_max > top or (self.horizon_min is not None and self.horizon_min > top):
             raise ConfigError(f"space: the horizon must stay within {HORIZON_RANGE[0]}-{top} stages, got "
@@ -205,8 +199,7 @@ class SpaceSettings:
             for key, attr in (("min", "horizon_min"), ("max", "horizon_max"), ("step", "horizon_step")):
                 if key in horizon and not (key == "min" and horizon[key] is None):
                     value = horizon[key]
-                    if isinstance(value, bool) or not isinstance(value, int):
-                        raise ConfigError(f"{source}: horizon: {key}: expected an integer, got {show(value)}")
+                    check_value(value, Integer(), f"{source}: horizon: {key}")
                     kwargs[attr] = value
         raw_dims = data.get("dims")
         if raw_dims is not None:
@@ -227,4 +220,6 @@ class SpaceSettings:
             return cls(**kwargs)
         except ConfigError as exc:
             message = str(exc).removeprefix("space: ")
+            for attr, key in (("horizon_min", "min"), ("horizon_max", "max"), ("horizon_step", "step")):
+                message = message.replace(f"{attr}:", f"horizon: {key}:")  # the YAML keys
             raise ConfigError(f"{source}: {message}") from None

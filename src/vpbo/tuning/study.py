@@ -70,13 +70,13 @@ from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vpbo._config import atomic_write_text, to_jsonable
+from vpbo._config import Integer, atomic_write_text, check_value, to_jsonable
 from vpbo.bo import BayesianOptimizer, Trial
-from vpbo.errors import ConfigError, LogError, ParamsError, VpboError, show
+from vpbo.errors import ConfigError, LogError, ParamsError, VpboError
 from vpbo.planner.theta import default_params
 from vpbo.race import RaceSetup
 from vpbo.tuning.evaluation import ClosedLoopEvaluator, EvaluationOutcome, Evaluator
@@ -189,7 +189,7 @@ class TuningStudy:
         self.settings = settings
         self.track_name = setup.track.name
         self.planner = setup.planner
-        self._settings_map = {
+        self._settings_map: dict[str, Any] = {
             "track": self.track_name, "planner": self.planner, "settings": settings.to_dict(),
         }
         optimizer_config = settings.optimizer
@@ -213,7 +213,7 @@ class TuningStudy:
             self._open_dir(resume)
         self.optimizer = BayesianOptimizer.from_observations(
             self.problem.space, optimizer_config,
-            [self._x_vector(r) for r in self._history], [r.J for r in self._history],
+            [self._x_vector(r).tolist() for r in self._history], [r.J for r in self._history],
             [r.failed for r in self._history],
         )
         self._asked = max((r.asked for r in self._history), default=0)
@@ -513,8 +513,7 @@ class TuningStudy:
         The run so far (also after an interruption, the exception re-raised);
         ``summary.json`` is written in both cases.
         """
-        if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
-            raise ConfigError(f"iterations must be an integer >= 0, got {show(iterations)}")
+        check_value(iterations, Integer(0), "iterations")
         ex: cf.Executor = executor if executor is not None else InlineExecutor()
         limit = max_in_flight if max_in_flight is not None else int(getattr(ex, "workers", 1) or 1)
         if limit < 1:

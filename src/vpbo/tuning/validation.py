@@ -78,7 +78,7 @@ def validate_candidates(
             lap_done = None if on_lap is None else (lambda lap, r=r: on_lap(r, lap))
             log = run_race(make_controller(setup, theta_of(r)), setup.make_simulator(plant), setup.track,
                            setup.reference, setup.race_config(laps), on_lap=lap_done)
-            s_plant = log.summary()
+            s_plant: dict[str, Any] = log.summary()
             s = s or s_plant
             if s_plant["laps_completed"] < laps:
                 s = s_plant

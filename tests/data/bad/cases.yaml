@@ -580,7 +580,7 @@
   - --validate-laps
   - '0'
 - name: tune --config config_horizon_min.yaml
-  expect: horizon min must be an integer >= 2
+  expect: 'horizon: min: must be an integer >= 2'
   argv:
   - tune
   - oval
@@ -606,7 +606,7 @@
   - --validate-laps
   - '0'
 - name: tune --config config_horizon_string.yaml
-  expect: expected an integer, got 'two'
+  expect: 'min: must be an integer, got ''two'''
   argv:
   - tune
   - oval
