@@ -22,7 +22,8 @@ from vpbo.control import OCP_PLANNERS
 from vpbo.errors import LogError, VpboError
 from vpbo.planner.theta import ParamsFile, default_params
 from vpbo.tuning.analysis import parameter_importance, run_arrays
-from vpbo.tuning.result import BEST_NAME, SETTINGS_NAME, VALIDATION_NAME, TuningResult
+from vpbo.tuning.result import BEST_NAME, VALIDATION_NAME, TuningResult
+from vpbo.tuning.resume import StoredRun
 from vpbo.tuning.validation import Validation, theta_of
 from vpbo.viz.figure import new_figure
 from vpbo.viz.page import Report, figure_html, table_html
@@ -115,7 +116,8 @@ def tuning_report(directory: str | os.PathLike[str]) -> Report:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         result = TuningResult.load(d)
-    stored = _read_json(d / SETTINGS_NAME)
+    run = StoredRun.read(d)  # TuningResult.load found it
+    stored = dict(run.data) if run is not None else {}
     s = result.summary()
     best_file = None
     if (d / BEST_NAME).is_file():
