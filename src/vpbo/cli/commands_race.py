@@ -94,6 +94,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     if report:
         outputs.append(out / "report.html")
     check_outputs(outputs, force=force)  # before the race: nothing is lost, no race is wasted
+    out.mkdir(parents=True, exist_ok=True)  # and a directory that cannot be made is reported at once
     vehicle = VehicleParams.load(vehicle_spec)
     params = ParamsFile.load(params_path) if params_path else None
     name = planner or (params.planner if params else "vpmpcc")
@@ -119,7 +120,6 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
         source = str(params_path) if params is not None else f"shipped ({chosen.track or 'generic'})"
     with progress.step(f"planner: {name}"):
         controller = make_controller(setup, theta, compile=not no_compile)
-    out.mkdir(parents=True, exist_ok=True)
     bar = progress.bar(laps, f"{name} on {track.name}", "lap")
 
     def on_lap(lap: object) -> None:
