@@ -60,6 +60,7 @@ value (a function's argument, an entry of a file) with the same message.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -67,7 +68,7 @@ import os
 import re
 import tempfile
 import typing
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, TypeVar
 
@@ -78,9 +79,9 @@ from vpbo._config.checks import RULE_KEY, Integer, OneOf, Range, Rule, check_fie
 from vpbo.errors import ConfigError, VpboError, show
 
 __all__ = [
-    "MAX_INPUT_BYTES", "MAX_NESTING", "RULE_KEY", "Integer", "OneOf", "Range", "Rule", "StrictYamlLoader",
-    "atomic_write", "atomic_write_text", "check_fields", "check_value", "check_yaml_events", "checked", "from_mapping",
-    "parse_json", "parse_yaml", "read_text", "read_yaml", "to_jsonable",
+    "Integer", "MAX_INPUT_BYTES", "MAX_NESTING", "OneOf", "RULE_KEY", "Range", "Rule", "StrictYamlLoader",
+    "atomic_write", "atomic_write_files", "atomic_write_text", "check_fields", "check_value", "check_yaml_events",
+    "checked", "from_mapping", "parse_json", "parse_yaml", "read_text", "read_yaml", "to_jsonable"
 ]
 
 if TYPE_CHECKING:
@@ -371,6 +372,84 @@ def to_jsonable(obj: Any) -> Any:
     return obj
 
 
+def atomic_write_files(
+    files: Sequence[tuple[str | os.PathLike[str], Callable[[IO[Any]], object]]],
+    *,
+    text: bool = False,
+    permissions: int | None = None,
+    suffix: str = "",
+) -> None:
+    """Write several files atomically as a group, the one way vpbo writes a file.
+
+    Each ``write`` fills a temporary file beside its destination, with a
+    unique name (``.<name>.<random><suffix>``), which is flushed and synced
+    to disk; only when every file is written are they renamed into place
+    (``os.replace``, atomic on POSIX), and their folders synced. A reader
+    sees each file either as it was or complete, never in part.
+
+    Parameters
+    ----------
+    files
+        ``(destination, write)`` pairs; each destination's folder must exist.
+        ``write`` is called with the open temporary file (text mode, UTF-8,
+        no newline translation, when ``text``; binary otherwise).
+    text
+        Open the temporary files in text mode.
+    permissions
+        Mode of the files; ``None``: that of a new file (0666 less the umask).
+    suffix
+        Suffix of the temporary files' names.
+
+    Raises
+    ------
+    OSError
+        As raised, with ``filename`` set to the destination being written;
+        the temporary files are removed, and the destinations not yet
+        renamed are left as they were.
+    """
+    targets = [(Path(p), write) for p, write in files]
+    if permissions is None:
+        umask = os.umask(0)
+        os.umask(umask)
+        permissions = 0o666 & ~umask
+    temps: list[str] = []
+    current = Path()
+    try:
+        for current, write in targets:
+            fd, tmp = tempfile.mkstemp(prefix=f".{current.name}.", suffix=suffix, dir=current.parent)
+            temps.append(tmp)
+            with os.fdopen(fd, "w", encoding="utf-8", newline="") if text else os.fdopen(fd, "wb") as fh:
+                write(fh)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.chmod(tmp, permissions)
+        for (current, _), tmp in zip(targets, temps, strict=True):
+            os.replace(tmp, current)
+    except BaseException as exc:
+        for tmp in temps:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        if isinstance(exc, OSError):
+            exc.filename, exc.filename2 = str(current), None  # the destination, not a temporary name
+        raise
+    for folder in dict.fromkeys(p.parent for p, _ in targets):
+        _sync_directory(folder)
+
+
+def _sync_directory(folder: Path) -> None:
+    """Sync a folder, so that the renames into it survive a crash (where the system allows it)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 def atomic_write(
     path: str | os.PathLike[str],
     write: Callable[[IO[Any]], object],
@@ -379,12 +458,12 @@ def atomic_write(
     permissions: int | None = None,
     suffix: str = "",
 ) -> None:
-    """Write a file atomically: ``write`` fills a temporary file beside it, which is synced and renamed.
+    """Write one file atomically with :func:`atomic_write_files`; parent directories are created.
 
     Parameters
     ----------
     path
-        Destination; parent directories are created.
+        Destination.
     write
         Called with the open temporary file (text mode, UTF-8, when
         ``text``; binary otherwise).
@@ -400,24 +479,7 @@ def atomic_write(
     """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") if text else os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        if permissions is None:
-            umask = os.umask(0)
-            os.umask(umask)
-            permissions = 0o666 & ~umask
-        os.chmod(tmp, permissions)
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    atomic_write_files([(p, write)], text=text, permissions=permissions, suffix=suffix)
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import os
-import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import IO, Any
 
+from vpbo._config import atomic_write_files
 from vpbo.errors import VpboError
 
 
@@ -54,11 +55,12 @@ def _missing_dirs(directory: Path) -> list[Path]:
 
 
 def write_files(files: Sequence[tuple[Path, bytes]]) -> None:
-    """Write several files atomically as a group.
+    """Write several files atomically as a group (:func:`vpbo._config.atomic_write_files`).
 
     Every file is first written to a temporary file beside it and synced;
-    only then are all renamed into place. On a failure before the renames,
-    the temporary files and any folder created here are removed.
+    only then are all renamed into place. Missing folders are created; on a
+    failure before the renames, the temporary files and any folder created
+    here are removed.
 
     Raises
     ------
@@ -70,40 +72,27 @@ def write_files(files: Sequence[tuple[Path, bytes]]) -> None:
         check_output_directory(p.parent)
         if p.is_dir():
             raise ExportError(f"{p}: is a directory")
-    umask = os.umask(0)
-    os.umask(umask)
     created: list[Path] = []
-    temps: list[str] = []
-    where = targets[0][0] if targets else Path()
+    where = Path()
     try:
         for p, _ in targets:
             where = p.parent
             missing = _missing_dirs(p.parent)
             p.parent.mkdir(parents=True, exist_ok=True)
             created.extend(missing)
-        for p, data in targets:
-            where = p
-            fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
-            temps.append(tmp)
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.chmod(tmp, 0o666 & ~umask)
-        for (p, _), tmp in zip(targets, temps, strict=True):
-            where = p
-            os.replace(tmp, p)
+        atomic_write_files([(p, _writer(data)) for p, data in targets])
     except BaseException as exc:
-        for tmp in temps:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
         for d in reversed(created):
             try:
                 d.rmdir()
             except OSError:
                 pass
         if isinstance(exc, OSError):
+            if exc.filename is not None:
+                where = Path(os.fsdecode(exc.filename))
             raise ExportError(f"{where}: cannot write ({exc.strerror or exc})") from None
         raise
+
+
+def _writer(data: bytes) -> Callable[[IO[Any]], object]:
+    return lambda fh: fh.write(data)

@@ -22,11 +22,11 @@ import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import IO, TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from vpbo._config import Integer, Range, atomic_write_text, check_fields, checked, to_jsonable
+from vpbo._config import Integer, Range, atomic_write_files, check_fields, checked, to_jsonable
 from vpbo.control import Controller
 from vpbo.errors import LogError
 from vpbo.objective import LapObservation
@@ -239,15 +239,15 @@ class RaceLog:
         summary: dict[str, object] = {"summary": self.summary(), "laps": [asdict(lap) for lap in self.laps]}
         if context is not None:
             summary["race"] = context
-        js = out / "summary.json"
-        atomic_write_text(js, json.dumps(to_jsonable(summary), indent=2) + "\n")
-        path = out / "log.csv"
-        tmp = out / ".log.csv.tmp"
-        with open(tmp, "w", newline="") as fh:
+        js, path = out / "summary.json", out / "log.csv"
+
+        def write_log(fh: IO[Any]) -> None:
             writer = csv.writer(fh)
             writer.writerow(LOG_FIELDS)
             writer.writerows(np.round(self.samples, 6).tolist())
-        os.replace(tmp, path)
+
+        summary_text = json.dumps(to_jsonable(summary), indent=2) + "\n"
+        atomic_write_files([(js, lambda fh: fh.write(summary_text)), (path, write_log)], text=True)
         return js, path
 
     @classmethod
