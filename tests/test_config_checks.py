@@ -225,3 +225,14 @@ def test_compile_error_is_not_a_value_error() -> None:
 def test_module_docstring_example_runs() -> None:
     result = doctest.testmod(vpbo._config, optionflags=doctest.ELLIPSIS)
     assert result.attempted >= 5 and result.failed == 0
+
+
+def test_race_config_raises_config_error_like_its_siblings() -> None:
+    from vpbo.race import RaceConfig
+
+    with pytest.raises(ConfigError, match=r"^race laps: must be an integer >= 1, got 0$"):
+        RaceConfig(laps=0)
+    with pytest.raises(ValueError, match=r"^race control_period: must be a number > 0, got -0.05$"):
+        RaceConfig(control_period=-0.05)
+    with pytest.raises(ConfigError, match=r"^race log_substeps: must be an integer >= 1, got 1.5$"):
+        RaceConfig(log_substeps=1.5)  # type: ignore[arg-type]

@@ -4,7 +4,9 @@
 
 The tests of ``tests/faults/`` run the same cases at a smaller size; this
 script runs 20 kills, 50 concurrent cold builds and every bad input, and
-writes the counts with the machine they were measured on.
+writes the counts with the machine they were measured on. It also runs the
+tests of the defects found with bad inputs, one file per area
+(``test_fault_<area>_inputs.py``), and counts them.
 """
 
 from __future__ import annotations
@@ -33,6 +35,29 @@ from process_cases import descendants, kill_main_series, make_study  # noqa: E40
 KILLS = 20
 COLD_TRIALS = 50
 CLI_KILLS = 5
+
+
+def defect_test_files() -> list[Path]:
+    """The files of defect tests: ``test_fault_<area>_inputs.py`` beside the corpus test."""
+    return sorted(p for p in HERE.glob("test_fault_*_inputs.py") if p.name != "test_fault_inputs.py")
+
+
+def run_defect_tests(work: Path, files: list[Path]) -> dict[str, Counter[str]]:
+    """Run ``files`` with pytest; file name -> counts of ``passed``, ``failed`` and ``skipped`` tests."""
+    import xml.etree.ElementTree as ET
+
+    counts: dict[str, Counter[str]] = {p.name: Counter() for p in files}
+    if not files:
+        return counts
+    report = work / "defects.xml"
+    subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--junitxml={report}",
+                    *map(str, files)], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    for case in ET.parse(report).iter("testcase"):
+        name = case.get("classname", "").rsplit(".", 1)[-1] + ".py"
+        outcome = ("failed" if case.find("failure") is not None or case.find("error") is not None
+                   else "skipped" if case.find("skipped") is not None else "passed")
+        counts.setdefault(name, Counter())[outcome] += 1
+    return counts
 
 
 def _cli_kills(work: Path, kills: int) -> tuple[int, int]:
@@ -152,6 +177,16 @@ def main() -> None:
         + "".join(f"\n- {r.outcome}: {r.name}: {r.message}" for r in results
                   if r.outcome != "error" and not (r.outcome == "accepted" and "accept" in cases[r.name]))
         + "".join(f"\n- wrong message: {r.name}: {r.message}" for r in mismatched) + "\n")
+
+    print("defect tests ...", flush=True)
+    defects = run_defect_tests(work, defect_test_files())
+    sections.append(
+        "## Defects found with bad inputs\n\n"
+        "Each defect found by trying bad inputs has a test in a file of its area, "
+        "`tests/faults/test_fault_<area>_inputs.py`:\n\n"
+        "| file | tests | passed | failed | skipped |\n|---|---:|---:|---:|---:|\n"
+        + "".join(f"| [`{name}`](../tests/faults/{name}) | {sum(c.values())} | {c['passed']} | {c['failed']} | "
+                  f"{c['skipped']} |\n" for name, c in defects.items()) + "\n")
 
     print("cache tampering ...", flush=True)
     template = build_template(work / "tamper-template")
