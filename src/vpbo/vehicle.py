@@ -13,7 +13,7 @@ import math
 import os
 import typing
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import casadi as ca
 import numpy as np
@@ -281,7 +281,7 @@ class VehicleParams:
         a = np.asarray(a_y, dtype=float)
         if self.linear_tyres:
             # Each axle's slip angle is its share of m a_y over mu c_s F_z: a_y / (mu c_s g).
-            return a / (self.mu * G) * (1.0 / self.c_sf - 1.0 / self.c_sr)
+            return cast("np.ndarray", a / (self.mu * G) * (1.0 / self.c_sf - 1.0 / self.c_sr))
         alphas = []
         for b, c, e, d in ((self.b_f, self.c_f, self.e_f, self.d_f), (self.b_r, self.c_r, self.e_r, self.d_r)):
             y = np.minimum(np.abs(a) / (self.mu * d * G), 0.99)
@@ -295,7 +295,7 @@ class VehicleParams:
                 hi = np.where(above, mid, hi)
                 lo = np.where(above, lo, mid)
             alphas.append(0.5 * (lo + hi))
-        return np.sign(a) * (alphas[0] - alphas[1])
+        return cast("np.ndarray", np.sign(a) * (alphas[0] - alphas[1]))
 
     def understeer_curve(self, points: int = 48, fraction: float = 0.97) -> tuple[tuple[float, float], ...]:
         """Tabulated :meth:`steady_state_steer_offset` for a planner's steering map.
@@ -331,8 +331,8 @@ class VehicleParams:
         """
         if self.accel_switch_speed > 0.0:
             speed = np.maximum(np.asarray(v, dtype=float), self.accel_switch_speed)
-            return self.accel_max * self.accel_switch_speed / speed
-        return self.accel_max * np.maximum(1.0 - np.asarray(v) / self.accel_zero_speed, 0.0)
+            return cast("np.ndarray | float", self.accel_max * self.accel_switch_speed / speed)
+        return cast("np.ndarray | float", self.accel_max * np.maximum(1.0 - np.asarray(v) / self.accel_zero_speed, 0.0))
 
     def with_overrides(self, **values: Any) -> VehicleParams:
         """Return a copy with the given fields replaced."""

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -182,7 +182,7 @@ class Space:
             else:
                 X[:, j] = d.low + A[:, j] * (d.high - d.low)
             X[:, j] = np.clip(X[:, j], d.low, d.high)
-        return X[0] if one else X
+        return cast("np.ndarray", X[0] if one else X)
 
     def snap_unit(self, U: np.ndarray) -> np.ndarray:
         """Round unit coordinates so that integer dimensions sit on their grid.
@@ -205,7 +205,7 @@ class Space:
                 d = self.dims[j]
                 n_steps = (d.high - d.low) / d.step
                 A[:, j] = np.round(A[:, j] * n_steps) / n_steps
-        return A
+        return cast("np.ndarray", A)
 
     def validate(self, x: np.ndarray | Sequence[Any]) -> np.ndarray:
         """Check one parameter vector.

@@ -11,7 +11,7 @@ import json
 import math
 import re
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -93,7 +93,7 @@ class OccupancyMap:
     @property
     def free(self) -> np.ndarray:
         """(H, W) bool, True where the pixel is free (on the track)."""
-        return self.image == FREE
+        return cast("np.ndarray", self.image == FREE)
 
     def pixel_to_world(self, rows: ArrayLike, cols: ArrayLike) -> np.ndarray:
         """World position of pixel centres.

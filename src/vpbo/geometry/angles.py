@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import overload
+from typing import cast, overload
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -34,4 +34,4 @@ def wrap_angle(a: float | ArrayLike) -> float | np.ndarray:
     """
     if isinstance(a, int | float):
         return math.pi - (math.pi - float(a)) % (2.0 * math.pi)
-    return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), 2.0 * math.pi)
+    return cast("float | np.ndarray", math.pi - np.mod(math.pi - np.asarray(a, dtype=float), 2.0 * math.pi))

@@ -16,7 +16,7 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -66,7 +66,7 @@ def _invert_arc(
         arc = c0 + half * np.sum(_GL_W[:, None] * np.linalg.norm(spline(tq, 1), axis=-1), axis=0)
         speed = np.linalg.norm(spline(p, 1), axis=-1)
         p = np.clip(p - (arc - targets) / np.maximum(speed, 1e-12), g0, g1)
-    return p
+    return cast("np.ndarray", p)
 
 
 @dataclass(frozen=True, eq=False)
@@ -197,7 +197,7 @@ class ClosedCurve:
             ``s mod length`` [m], same shape.
         """
         r = np.mod(np.asarray(s, dtype=float), self.length)
-        return np.where(r >= self.length, r - self.length, r)
+        return cast("np.ndarray", np.where(r >= self.length, r - self.length, r))
 
     def position(self, s: ArrayLike) -> np.ndarray:
         """Position at arc length ``s``.
@@ -212,7 +212,7 @@ class ClosedCurve:
         numpy.ndarray
             (..., 2) position [m].
         """
-        return self._spline(self.wrap(s))
+        return cast("np.ndarray", self._spline(self.wrap(s)))
 
     def interp(self, values: ArrayLike, s: ArrayLike) -> np.ndarray:
         """Periodic piecewise-linear interpolation of node values.
@@ -231,7 +231,7 @@ class ClosedCurve:
             and ``length`` towards the first node's value.
         """
         v = np.asarray(values, dtype=float)
-        return np.interp(self.wrap(s), np.append(self.s, self.length), np.append(v, v[0]))
+        return cast("np.ndarray", np.interp(self.wrap(s), np.append(self.s, self.length), np.append(v, v[0])))
 
     def _derivs(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         w = self.wrap(s)
@@ -251,7 +251,7 @@ class ClosedCurve:
             (..., 2) unit vector.
         """
         d1 = self._spline(self.wrap(s), 1)
-        return d1 / np.linalg.norm(d1, axis=-1, keepdims=True)
+        return cast("np.ndarray", d1 / np.linalg.norm(d1, axis=-1, keepdims=True))
 
     def normal(self, s: ArrayLike) -> np.ndarray:
         """Unit normal to the left of the direction of travel at ``s``.
@@ -283,7 +283,7 @@ class ClosedCurve:
             (...) angle [rad] in ``(-pi, pi]``, measured from the x axis.
         """
         d1 = self._spline(self.wrap(s), 1)
-        return np.arctan2(d1[..., 1], d1[..., 0])
+        return cast("np.ndarray", np.arctan2(d1[..., 1], d1[..., 0]))
 
     def curvature(self, s: ArrayLike) -> np.ndarray:
         """Signed curvature at ``s``.
@@ -300,7 +300,7 @@ class ClosedCurve:
         """
         d1, d2 = self._derivs(s)
         cross = d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]
-        return cross / np.linalg.norm(d1, axis=-1) ** 3
+        return cast("np.ndarray", cross / np.linalg.norm(d1, axis=-1) ** 3)
 
     def to_cartesian(self, s: ArrayLike, d: ArrayLike) -> np.ndarray:
         """Frenet coordinates to Cartesian: ``position(s) + d * normal(s)``.
@@ -318,7 +318,7 @@ class ClosedCurve:
             (..., 2) position [m].
         """
         s_arr, d_arr = np.broadcast_arrays(np.asarray(s, dtype=float), np.asarray(d, dtype=float))
-        return self.position(s_arr) + d_arr[..., None] * self.normal(s_arr)
+        return cast("np.ndarray", self.position(s_arr) + d_arr[..., None] * self.normal(s_arr))
 
     def unwrap(self, s_seq: ArrayLike) -> np.ndarray:
         """Turn a wrapped arc-length sequence into continuous progress.
@@ -358,7 +358,7 @@ class ClosedCurve:
 
     def _dist2(self, s: np.ndarray, p: np.ndarray) -> np.ndarray:
         diff = self._eval(s)[0] - p
-        return np.einsum("...i,...i->...", diff, diff)
+        return cast("np.ndarray", np.einsum("...i,...i->...", diff, diff))
 
     def _refine(self, p: np.ndarray, cand: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
         """Minimise the distance to ``p`` (N, 1, 2) within ``cand +- h`` (N, k).

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -45,9 +47,10 @@ def first_self_intersection(poly: np.ndarray) -> np.ndarray | None:
     def side(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
         pq = q - p
         pr = r - p
-        return (pq[:, 0] * pr[:, 1] - pq[:, 1] * pr[:, 0]) / np.maximum(
+        out: np.ndarray = (pq[:, 0] * pr[:, 1] - pq[:, 1] * pr[:, 0]) / np.maximum(
             np.linalg.norm(pq, axis=1), 1e-300
         )
+        return out
 
     o1, o2 = side(a[i], b[i], a[j]), side(a[i], b[i], b[j])
     o3, o4 = side(a[j], b[j], a[i]), side(a[j], b[j], b[i])
@@ -58,7 +61,7 @@ def first_self_intersection(poly: np.ndarray) -> np.ndarray | None:
     def on_segment(o: np.ndarray, p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
         pq = q - p
         t = np.einsum("ij,ij->i", r - p, pq) / np.maximum(np.einsum("ij,ij->i", pq, pq), 1e-300)
-        return (np.abs(o) <= tol) & (t >= -1e-9) & (t <= 1.0 + 1e-9)
+        return cast("np.ndarray", (np.abs(o) <= tol) & (t >= -1e-9) & (t <= 1.0 + 1e-9))
 
     touch = (
         on_segment(o1, a[i], b[i], a[j])
@@ -70,4 +73,4 @@ def first_self_intersection(poly: np.ndarray) -> np.ndarray | None:
     if not np.any(cross):
         return None
     k = int(np.argmax(cross))
-    return 0.5 * (mid[i[k]] + mid[j[k]])
+    return cast("np.ndarray", 0.5 * (mid[i[k]] + mid[j[k]]))

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -271,5 +272,5 @@ def input_arc_lengths(curve: ClosedCurve, pts: np.ndarray) -> np.ndarray:
     s = guess + ((s - guess + 0.5 * curve.length) % curve.length - 0.5 * curve.length)
     s[0] = 0.0
     if np.all(np.diff(s) > 0) and s[-1] < curve.length:
-        return s
-    return guess
+        return cast("np.ndarray", s)
+    return cast("np.ndarray", guess)

@@ -15,6 +15,7 @@ circuits, seeds 1-8 by default.
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 
@@ -107,7 +108,7 @@ def _widths(rng: np.random.Generator, xy: np.ndarray, curvature: np.ndarray) -> 
     w = ext_v[idx] + (ext_v[idx + 1] - ext_v[idx]) * 0.5 * (1.0 - np.cos(math.pi * t))
     # Keep each boundary clear of folding over: half width < 0.8 R.
     radius = 1.0 / np.maximum(np.abs(curvature), 1e-9)
-    return np.clip(np.minimum(w, 1.6 * radius), WIDTH_RANGE[0], WIDTH_RANGE[1])[:n]
+    return cast("np.ndarray", np.clip(np.minimum(w, 1.6 * radius), WIDTH_RANGE[0], WIDTH_RANGE[1])[:n])
 
 
 def generate_circuit(seed: int, *, max_attempts: int = 200) -> Track:

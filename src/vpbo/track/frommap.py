@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from scipy import ndimage
@@ -108,7 +108,7 @@ class MapTrack:
 def _disc(radius_px: float) -> np.ndarray:
     r = int(math.floor(radius_px))
     y, x = np.mgrid[-r:r + 1, -r:r + 1]
-    return x * x + y * y <= radius_px * radius_px + 1e-9
+    return cast("np.ndarray", x * x + y * y <= radius_px * radius_px + 1e-9)
 
 
 def _fill_small_islands(free: np.ndarray, max_pixels: float) -> np.ndarray:
@@ -121,7 +121,7 @@ def _fill_small_islands(free: np.ndarray, max_pixels: float) -> np.ndarray:
     small = sizes <= max_pixels
     small[0] = False
     small[border] = False
-    return free | small[labels]
+    return cast("np.ndarray", free | small[labels])
 
 
 def _parse_direction(direction: str) -> float:
@@ -134,7 +134,7 @@ def _closed_lines(field: np.ndarray) -> list[np.ndarray]:
     import contourpy
 
     gen = contourpy.contour_generator(z=field, line_type=contourpy.LineType.Separate)
-    lines = gen.lines(0.0)
+    lines = cast("list[np.ndarray]", gen.lines(0.0))  # LineType.Separate: one (k, 2) array per line
     return [ln for ln in lines if len(ln) > 8 and np.allclose(ln[0], ln[-1])]
 
 

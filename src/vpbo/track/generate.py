@@ -131,8 +131,8 @@ def centerline_from_segments(
                 ds_list.append(np.full(n, length / n) if n else np.zeros(0))
                 k_list.append(np.zeros(n))
             else:
-                k, ds = _turn_profile(p, step)
-                ds_list.append(np.full(len(k), ds))
+                k, ds_turn = _turn_profile(p, step)
+                ds_list.append(np.full(len(k), ds_turn))
                 k_list.append(k)
         ds = np.concatenate(ds_list)
         k = np.concatenate(k_list)

@@ -116,4 +116,4 @@ class TrackIndex:
         sn = math.sin(psi)
         tx, ty = self.tx[i], self.ty[i]
         ext = self.half_l * abs(tx * sn - ty * c) + self.half_w * abs(tx * c + ty * sn)
-        return d + ext <= self.wl_min[i] and d - ext >= -self.wr_min[i]
+        return bool(d + ext <= self.wl_min[i] and d - ext >= -self.wr_min[i])

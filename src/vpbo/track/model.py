@@ -18,7 +18,7 @@ import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -180,7 +180,7 @@ class Track:
             (...) bool, ``-w_right(s) + margin <= d <= w_left(s) - margin``.
         """
         s, d = self.project(points, s_hint=s_hint)
-        return (d <= self.width_left(s) - margin) & (d >= -self.width_right(s) + margin)
+        return cast("np.ndarray", (d <= self.width_left(s) - margin) & (d >= -self.width_right(s) + margin))
 
     def footprint_inside(
         self,
