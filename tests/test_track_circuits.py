@@ -133,5 +133,5 @@ def test_file_named_like_a_circuit_with_suffix(tmp_path: Path, monkeypatch: pyte
 @pytest.mark.parametrize("attempts", [0, -1])
 def test_generate_circuit_needs_an_attempt(attempts: int) -> None:
     """max_attempts < 1 is a TrackError naming the value."""
-    with pytest.raises(TrackError, match=f"max_attempts must be >= 1, got {attempts}"):
+    with pytest.raises(TrackError, match=f"^generate: max_attempts: must be an integer >= 1, got {attempts}$"):
         generate_circuit(1, max_attempts=attempts)

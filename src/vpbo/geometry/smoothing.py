@@ -30,6 +30,7 @@ from scipy import sparse
 from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
+from vpbo._config import Range, check_value
 from vpbo.geometry.curve import ClosedCurve
 
 __all__ = ["BOW_TOLERANCE", "Bowing", "SmoothFit", "smooth_loop", "smooth_loop_wavelength", "spline_bowing"]
@@ -40,6 +41,8 @@ before :func:`spline_bowing` reports it."""
 
 _SPARSE_RATIO = 2.0
 """A gap between points is sparse when it is at least this many times longer than both neighbouring gaps [-]."""
+
+_POSITIVE = Range(0.0, closed="neither")
 
 
 @dataclass(frozen=True)
@@ -129,8 +132,7 @@ def smooth_loop_wavelength(xy: ArrayLike, wavelength: float) -> SmoothFit:
     shrinks by about ``lam h / R^3`` (0.3 mm for R = 1.3 m at a 1 m wavelength).
     """
     pts, h = _check_points(xy)
-    if not (math.isfinite(wavelength) and wavelength > 0):
-        raise ValueError(f"wavelength must be a positive number of metres, got {wavelength!r}")
+    check_value(wavelength, _POSITIVE, "wavelength [m]", error=ValueError)
     lam = (wavelength / (2.0 * math.pi)) ** 4 / float(np.mean(h))
     c = splu(sparse.identity(len(pts), format="csc") + lam * _penalty(h)).solve(pts)
     dist = _distances(pts, c)
@@ -168,9 +170,8 @@ def smooth_loop(xy: ArrayLike, tolerance: float) -> SmoothFit:
     polygon through ``c`` is at most ``tolerance`` (bisection in ``log lam``,
     60 steps); the curve fitted through ``c`` is then an interpolating spline.
     """
+    check_value(tolerance, _POSITIVE, "tolerance [m]", error=ValueError)
     tol = float(tolerance)
-    if not (math.isfinite(tol) and tol > 0):
-        raise ValueError(f"tolerance must be a positive number of metres, got {tolerance!r}")
     pts, h = _check_points(xy)
     penalty = _penalty(h)
     eye = sparse.identity(len(pts), format="csc")

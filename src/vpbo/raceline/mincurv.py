@@ -66,7 +66,8 @@ import numpy as np
 from scipy.linalg import circulant
 from scipy.ndimage import maximum_filter1d
 
-from vpbo.errors import ConfigError, TrackError, show
+from vpbo._config import Integer, Range, check_value
+from vpbo.errors import TrackError, show
 from vpbo.geometry.curve import ClosedCurve
 from vpbo.vehicle import VehicleParams
 
@@ -305,16 +306,11 @@ def min_curvature_line(
     Should the bounds still be overshot after the last re-solve, the
     offsets are clipped to the bounds and the line rebuilt from them.
     """
-    if not (math.isfinite(margin) and margin >= 0.0):
-        raise ConfigError(f"margin must be >= 0 and finite, got {margin}")
-    if not (math.isfinite(vehicle_width) and vehicle_width >= 0.0):
-        raise ConfigError(f"vehicle_width must be >= 0 and finite, got {vehicle_width}")
-    if int(iterations) < 1:
-        raise ConfigError(f"iterations must be at least 1, got {iterations}")
-    if not (math.isfinite(qp_spacing) and qp_spacing > 0.0):
-        raise ConfigError(f"qp_spacing must be positive, got {qp_spacing}")
-    if not (math.isfinite(regularization) and regularization >= 0.0):
-        raise ConfigError(f"regularization must be >= 0 and finite, got {regularization}")
+    check_value(margin, Range(0.0), "margin [m]")
+    check_value(vehicle_width, Range(0.0), "vehicle_width [m]")
+    check_value(iterations, Integer(1), "iterations")
+    check_value(qp_spacing, Range(0.0, closed="neither"), "qp_spacing [m]")
+    check_value(regularization, Range(0.0), "regularization")
     center = track.centerline
     clear = 0.5 * vehicle_width + margin
     lb_fine = -np.asarray(track.w_right, dtype=float) + clear

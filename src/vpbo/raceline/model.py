@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from vpbo._config import Range, check_value
 from vpbo._format import fmt, html_table
 from vpbo.errors import ConfigError, show
 from vpbo.geometry.curve import ClosedCurve
@@ -280,10 +281,8 @@ def compute_raceline(
     """
     if kind not in ("mincurv", "centerline"):
         raise ConfigError(f"unknown raceline kind {show(kind)} (allowed: centerline, mincurv)")
-    if not (math.isfinite(spacing) and spacing > 0.0):
-        raise ConfigError(f"spacing must be positive, got {spacing}")
-    if not (math.isfinite(friction_scale) and 0.0 < friction_scale <= 1.0):
-        raise ConfigError(f"friction_scale must be in (0, 1], got {friction_scale}")
+    check_value(spacing, Range(0.0, closed="neither"), "spacing [m]")
+    check_value(friction_scale, Range(0.0, 1.0, closed="right"), "friction_scale")
     center = track.centerline
     if kind == "mincurv":
         line, _ = min_curvature_line(

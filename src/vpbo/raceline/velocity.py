@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from vpbo._config import Range, check_value
 from vpbo.errors import ConfigError
 from vpbo.vehicle import VehicleParams
 
@@ -156,9 +157,9 @@ def velocity_profile(
     else:
         if length is not None:
             raise ConfigError("length applies to closed paths only")
+        if v_start is not None:
+            check_value(v_start, Range(0.0), "v_start [m/s]")
         v0 = 0.0 if v_start is None else float(v_start)
-        if not (math.isfinite(v0) and v0 >= 0.0):
-            raise ConfigError(f"v_start must be >= 0 and finite, got {v_start}")
 
     a_lat = friction_scale * vehicle.a_lat_max
     c_drag = vehicle.drag / vehicle.mass

@@ -19,6 +19,7 @@ from typing import cast
 
 import numpy as np
 
+from vpbo._config import Integer, check_value
 from vpbo.errors import TrackError
 from vpbo.track.generate import Straight, Turn, centerline_from_segments
 from vpbo.track.model import Track
@@ -132,8 +133,7 @@ def generate_circuit(seed: int, *, max_attempts: int = 200) -> Track:
     TrackError
         No valid layout within ``max_attempts`` draws.
     """
-    if max_attempts < 1:
-        raise TrackError(f"generate: max_attempts must be >= 1, got {max_attempts}")
+    check_value(max_attempts, Integer(1), "generate: max_attempts", error=TrackError)
     rng = np.random.default_rng(seed)
     for _ in range(max_attempts):
         try:

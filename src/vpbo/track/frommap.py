@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 from scipy import ndimage
 
+from vpbo._config import Range, check_value
 from vpbo.errors import TrackError
 from vpbo.geometry.smoothing import smooth_loop_wavelength
 from vpbo.track.mapfile import MapFile
@@ -182,8 +183,8 @@ def track_from_map(
     sign = _parse_direction(direction)
     res = grid.resolution
     where = grid.source
-    if not (math.isfinite(hole_area) and hole_area >= 0 and math.isfinite(open_radius) and open_radius >= 0):
-        raise TrackError(f"{where}: hole_area and open_radius must be finite and >= 0")
+    check_value(hole_area, Range(0.0), f"{where}: hole_area [m^2]", error=TrackError)
+    check_value(open_radius, Range(0.0), f"{where}: open_radius [m]", error=TrackError)
     # 1. free space, padded by a non-free ring so that the image border is outside
     free = np.pad(grid.free, 1, constant_values=False)
     max_hole = hole_area / res**2

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from vpbo._config import Integer, Range, check_value
 from vpbo.errors import TrackError
 from vpbo.geometry.curve import ClosedCurve
 from vpbo.track.model import Track
@@ -218,13 +219,10 @@ def generate_track(
     TrackError
         Invalid arguments, or no valid track within ``max_attempts`` draws.
     """
-    if n_control < 4:
-        raise TrackError(f"generate: n_control must be >= 4, got {n_control}")
+    check_value(n_control, Integer(4), "generate: n_control", error=TrackError)
     for name, value in (("mean_radius", mean_radius), ("width", width), ("min_radius", min_radius)):
-        if not (math.isfinite(value) and value > 0):
-            raise TrackError(f"generate: {name} must be positive, got {value}")
-    if max_attempts < 1:
-        raise TrackError(f"generate: max_attempts must be >= 1, got {max_attempts}")
+        check_value(value, Range(0.0, closed="neither"), f"generate: {name} [m]", error=TrackError)
+    check_value(max_attempts, Integer(1), "generate: max_attempts", error=TrackError)
     rng = np.random.default_rng(seed)
     half = 0.5 * width
     r_allowed = max(min_radius, half / 0.9)
