@@ -236,3 +236,10 @@ def test_race_config_raises_config_error_like_its_siblings() -> None:
         RaceConfig(control_period=-0.05)
     with pytest.raises(ConfigError, match=r"^race log_substeps: must be an integer >= 1, got 1.5$"):
         RaceConfig(log_substeps=1.5)  # type: ignore[arg-type]
+
+
+def test_an_int_beyond_the_float_range_is_an_infinite_number() -> None:
+    huge = 10**400
+    assert not Range().holds(huge)
+    assert Range(0, finite=False).holds(huge) and not Range(0, finite=False).holds(-huge)
+    assert Integer(1).holds(huge)

@@ -75,13 +75,25 @@ from typing import IO, TYPE_CHECKING, Any, TypeVar
 import numpy as np
 import yaml
 
-from vpbo._config.checks import RULE_KEY, Integer, OneOf, Range, Rule, check_fields, check_value, checked
+from vpbo._config.checks import (
+    RULE_KEY,
+    Integer,
+    OneOf,
+    Range,
+    Rule,
+    check_fields,
+    check_value,
+    checked,
+    is_integer,
+    is_real,
+)
 from vpbo.errors import ConfigError, VpboError, show
 
 __all__ = [
     "Integer", "MAX_INPUT_BYTES", "MAX_NESTING", "OneOf", "RULE_KEY", "Range", "Rule", "StrictYamlLoader",
     "atomic_write", "atomic_write_files", "atomic_write_text", "check_fields", "check_value", "check_yaml_events",
-    "checked", "from_mapping", "parse_json", "parse_yaml", "read_text", "read_yaml", "to_jsonable"
+    "checked", "from_mapping", "is_integer", "is_real", "parse_json", "parse_yaml", "read_text", "read_yaml",
+    "to_jsonable",
 ]
 
 if TYPE_CHECKING:
@@ -258,7 +270,7 @@ def read_yaml(path: str | os.PathLike[str], error: type[Exception] = ConfigError
 def _coerce(value: Any, annotation: Any, where: str, error: type[Exception]) -> Any:
     origin = typing.get_origin(annotation)
     if annotation is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if not is_real(value):
             raise error(f"{where}: expected a number, got {show(value)}")
         try:
             number = float(value)
@@ -268,7 +280,7 @@ def _coerce(value: Any, annotation: Any, where: str, error: type[Exception]) -> 
             raise error(f"{where}: must be finite, got {show(value)}")
         return number
     if annotation is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if not is_integer(value):
             raise error(f"{where}: expected an integer, got {show(value)}")
         return int(value)
     if annotation is bool:

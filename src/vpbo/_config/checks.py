@@ -28,8 +28,14 @@ RULE_KEY = "vpbo_rule"
 _CLOSED = ("both", "left", "right", "neither")
 
 
-def _real(value: object) -> typing.TypeGuard[numbers.Real]:
+def is_real(value: object) -> typing.TypeGuard[numbers.Real]:
+    """Whether ``value`` is a real number: a Python or numpy integer or float, not a ``bool``."""
     return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def is_integer(value: object) -> typing.TypeGuard[numbers.Integral]:
+    """Whether ``value`` is an integer: a Python or numpy integer, not a ``bool``."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
 
 
 def _num(x: float) -> str:
@@ -64,9 +70,12 @@ class Range:
 
     def holds(self, value: object) -> bool:
         """Whether ``value`` obeys the rule."""
-        if not _real(value):
+        if not is_real(value):
             return False
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:  # an int beyond the float range
+            v = math.inf if is_integer(value) and int(value) > 0 else -math.inf
         if math.isnan(v) or (self.finite and math.isinf(v)):
             return False
         left = self.closed in ("both", "left")
@@ -101,7 +110,7 @@ class Integer:
 
     def holds(self, value: object) -> bool:
         """Whether ``value`` obeys the rule."""
-        if not isinstance(value, numbers.Integral) or isinstance(value, bool | np.bool_):
+        if not is_integer(value):
             return False
         v = int(value)
         return (self.low is None or v >= self.low) and (self.high is None or v <= self.high)

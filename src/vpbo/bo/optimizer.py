@@ -74,7 +74,7 @@ import numpy as np
 from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
-from vpbo._config import Integer, check_value
+from vpbo._config import Integer, Range, check_value
 from vpbo.bo import proposal
 from vpbo.bo.config import OptimizerConfig
 from vpbo.bo.gp import Surrogate, fit_surrogate
@@ -239,14 +239,8 @@ class BayesianOptimizer:
                 raise ValueError("a successful evaluation needs its value y (a failure may omit it: failed=True)")
             yv = math.nan
         else:
-            if isinstance(y, bool):
-                raise ValueError(f"objective value must be a number, got {show(y)}")
-            try:
-                yv = float(y)
-            except (TypeError, ValueError):
-                raise ValueError(f"objective value must be a number, got {show(y)}") from None
-            if not math.isfinite(yv):
-                raise ValueError(f"objective value must be finite, got {show(y)}")
+            check_value(y, Range(), "objective value", error=ValueError)
+            yv = float(y)
         self._X.append(xv.copy())
         self._y.append(yv)
         self._failed.append(bool(failed))

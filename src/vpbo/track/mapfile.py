@@ -185,7 +185,7 @@ def read_map(path: str | os.PathLike[str]) -> MapFile:
     res = _number(data, "resolution", where, Range(0.0, closed="neither"))
     origin = data["origin"]
     if not (isinstance(origin, list) and len(origin) in (2, 3)
-            and all(not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) for v in origin)):
+            and all(Range().holds(v) for v in origin)):
         raise TrackError(f"{where}: origin must be [x, y, yaw] (numbers), got {origin!r}")
     pose = (float(origin[0]), float(origin[1]), float(origin[2]) if len(origin) == 3 else 0.0)
     negate = data["negate"]
