@@ -5,19 +5,28 @@ with velocity prediction (VPMPCC) built in CasADi and generated to C, a
 dynamic single-track simulator, the racing objective OFR and a Gaussian
 process Bayesian optimizer that tunes the planner in closed loop.
 
-The pipeline in a notebook::
+The pipeline in a notebook (``examples/quickstart.ipynb`` goes further):
 
-    import vpbo
-    track = vpbo.load_track("four_corners")            # Track; track.plot()
-    setup = vpbo.make_setup(track, "vpmpcc")           # reference line, RVP, vehicle limits
-    setup.reference.plot(track=track)                  # the line coloured by speed
-    planner = vpbo.make_controller(setup, vpbo.default_params("vpmpcc").theta)
-    log = vpbo.run_race(planner, setup.make_simulator(), track, setup.reference, vpbo.RaceConfig(laps=2))
-    log.plot(track=track)                              # RaceLog; log.summary() is Table II's row
-    objective = vpbo.ObjectiveConfig.for_track(setup.limits.lap_time, setup.reference_length)
-    vpbo.evaluate_lap(log.lap_observation(1), objective)   # OFR, eqs. 7-10
-    result = vpbo.run_tuning(setup, vpbo.TuningSettings(), iterations=20, out_dir="tune-out")
-    result.plot()                                      # best J over the iterations
+>>> import vpbo
+>>> track = vpbo.load_track("four_corners")              # Track; track.plot() draws it
+>>> setup = vpbo.make_setup(track, "vpmpcc")             # reference line, RVP, vehicle limits
+>>> round(setup.limits.lap_time, 2)                      # the "vehicle limits" row [s]
+7.85
+>>> planner = vpbo.make_controller(setup, vpbo.default_params("vpmpcc").theta)
+>>> log = vpbo.run_race(planner, setup.make_simulator(), track, setup.reference,
+...                     vpbo.RaceConfig(laps=2))
+>>> [lap.completed for lap in log.laps]                  # log.plot(track=track) draws the race
+[True, True]
+>>> 8.0 < log.laps[1].lap_time < 9.0                     # a flying lap [s]
+True
+>>> objective = vpbo.ObjectiveConfig.for_track(setup.limits.lap_time, setup.reference_length)
+>>> result = vpbo.evaluate_lap(log.lap_observation(1), objective)   # OFR, eqs. 7-10
+>>> result.failed
+False
+
+Tuning writes its files into a directory: ``vpbo.run_tuning(setup, vpbo.TuningSettings(),
+iterations=20, out_dir="tune-out")`` returns a :class:`TuningResult` (``result.plot()`` draws
+the best J over the iterations).
 
 Public API
 ----------
@@ -86,7 +95,7 @@ if TYPE_CHECKING:
         score_race,
     )
 
-__version__ = "0.1.0"
+__version__ = "0.3.0"
 
 _LAZY: dict[str, str] = {
     **{name: "vpbo.tuning" for name in (

@@ -2,14 +2,17 @@
 
 The optimizer minimises a black-box function over a box of named parameters
 (:class:`Space`). It is used by the tuning loop, but works alone
-(``docs/optimizer.md``)::
+(``docs/optimizer.md``). Minimising a quadratic bowl with its minimum at (2, 3):
 
-    space = Space((Dimension("x1", -5.0, 10.0), Dimension("x2", 0.0, 15.0)))
-    opt = BayesianOptimizer(space, OptimizerConfig(seed=1))
-    for _ in range(60):
-        (trial,) = opt.ask()
-        opt.tell(trial, f(trial.x))
-    x_best, y_best = opt.best
+>>> from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space
+>>> space = Space((Dimension("x1", -5.0, 10.0), Dimension("x2", 0.0, 15.0)))
+>>> opt = BayesianOptimizer(space, OptimizerConfig(seed=1))
+>>> for _ in range(25):
+...     (trial,) = opt.ask()
+...     opt.tell(trial, (trial.x[0] - 2.0) ** 2 + (trial.x[1] - 3.0) ** 2)
+>>> x_best, y_best = opt.best
+>>> bool(y_best < 0.1)
+True
 
 Model
 -----

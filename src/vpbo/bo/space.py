@@ -2,9 +2,13 @@
 
 A :class:`Space` is a box of :class:`Dimension` objects (continuous, log-scaled or integer
 on a grid); :func:`dimensions_from_list` parses them strictly from plain mappings. Build a
-space explicitly, for example::
+space explicitly, for example:
 
-    space = Space(tuple(Dimension(n, lo, hi) for n, lo, hi in zip(names, lower, upper)))
+>>> from vpbo.bo import Dimension, Space
+>>> names, lower, upper = ("q_v", "gamma"), (1.0, 1.0), (50.0, 10.0)
+>>> space = Space(tuple(Dimension(n, lo, hi) for n, lo, hi in zip(names, lower, upper)))
+>>> space.names
+('q_v', 'gamma')
 """
 
 from __future__ import annotations
