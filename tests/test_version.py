@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import tomllib
 from pathlib import Path
 
 import vpbo
@@ -13,11 +12,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_version_matches_pyproject_and_changelog() -> None:
     """``vpbo.__version__``, ``pyproject.toml`` and the newest CHANGELOG entry name one version."""
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    pyproject = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    declared = re.search(r'^version = "([^"]+)"', pyproject, flags=re.MULTILINE)
+    assert declared is not None, "pyproject.toml declares no version"
     changelog = (ROOT / "CHANGELOG.md").read_text(encoding="utf-8")
     newest = re.search(r"^## \[(\d+\.\d+\.\d+)\]", changelog, flags=re.MULTILINE)
     assert newest is not None, "CHANGELOG.md has no '## [x.y.z]' entry"
-    assert project["version"] == vpbo.__version__ == newest.group(1)
+    assert declared.group(1) == vpbo.__version__ == newest.group(1)
 
 
 def test_changelog_sections_in_order() -> None:
