@@ -7,6 +7,7 @@ process Bayesian optimizer that tunes the planner in closed loop.
 
 The pipeline in a notebook (``examples/quickstart.ipynb`` goes further):
 
+<<<<<<< HEAD
 >>> import vpbo
 >>> track = vpbo.load_track("four_corners")              # Track; track.plot() draws it
 >>> setup = vpbo.make_setup(track, "vpmpcc")             # reference line, RVP, vehicle limits
@@ -27,6 +28,19 @@ False
 Tuning writes its files into a directory: ``vpbo.run_tuning(setup, vpbo.TuningSettings(),
 iterations=20, out_dir="tune-out")`` returns a :class:`TuningResult` (``result.plot()`` draws
 the best J over the iterations).
+=======
+    import vpbo
+    track = vpbo.load_track("four_corners")            # Track; track.plot()
+    setup = vpbo.make_setup(track, "vpmpcc")           # reference line, RVP, vehicle limits
+    setup.reference.plot(track=track)                  # the line coloured by speed
+    planner = vpbo.make_controller(setup, vpbo.default_params("vpmpcc").theta)
+    log = vpbo.run_race(planner, setup.make_simulator(), track, setup.reference, vpbo.RaceConfig(laps=2))
+    log.plot(track=track)                              # RaceLog; log.summary() is Table II's row
+    objective = vpbo.ObjectiveConfig.for_track(setup.limits.lap_time, setup.reference_length)
+    vpbo.evaluate_lap(log.lap_observation(1), objective)   # OFR, eqs. 7-10
+    result = vpbo.run_tuning(setup, vpbo.TuningSettings(), vpbo.RunOptions(iterations=20, out_dir="tune-out"))
+    result.plot()                                      # best J over the iterations
+>>>>>>> house-tuning
 
 Public API
 ----------
@@ -87,6 +101,7 @@ if TYPE_CHECKING:
         EvaluationRecord,
         LapSettings,
         RaceSettings,
+        RunOptions,
         SpaceSettings,
         TuningResult,
         TuningSettings,
@@ -99,7 +114,8 @@ __version__ = "0.3.0"
 
 _LAZY: dict[str, str] = {
     **{name: "vpbo.tuning" for name in (
-        "EvaluationRecord", "LapSettings", "RaceSettings", "SpaceSettings", "TuningResult", "TuningSettings",
+        "EvaluationRecord", "LapSettings", "RaceSettings", "RunOptions", "SpaceSettings", "TuningResult",
+        "TuningSettings",
         "TuningStudy", "run_tuning", "score_race",
     )},
     **{name: "vpbo.bo" for name in ("BayesianOptimizer", "Dimension", "OptimizerConfig", "Space")},
@@ -110,11 +126,11 @@ __all__ = [
     "BayesianOptimizer", "Command", "ConfigError", "ControlOutput", "Controller", "Dimension",
     "EvaluationRecord", "LapObservation", "LapResult", "LapSettings", "LogError", "Observation",
     "ObjectiveConfig", "ObjectiveResult", "OptimizerConfig", "ParamsError", "ParamsFile", "PlannerSpec",
-    "RaceConfig", "RaceLog", "RaceSettings", "RaceSetup", "Raceline", "SetupOptions", "SimConfig", "Simulator",
-    "Space", "SpaceSettings", "Theta", "Track", "TrackError", "TuningResult", "TuningSettings", "TuningStudy",
-    "VehicleParams", "VpboError", "__version__", "build_planner", "builtin_track_names", "compute_raceline",
-    "default_params", "evaluate_lap", "load_track", "make_controller", "make_setup", "run_race", "run_tuning",
-    "score_race",
+    "RaceConfig", "RaceLog", "RaceSettings", "RaceSetup", "Raceline", "RunOptions", "SetupOptions", "SimConfig",
+    "Simulator", "Space", "SpaceSettings", "Theta", "Track", "TrackError", "TuningResult", "TuningSettings",
+    "TuningStudy", "VehicleParams", "VpboError", "__version__", "build_planner", "builtin_track_names",
+    "compute_raceline", "default_params", "evaluate_lap", "load_track", "make_controller", "make_setup", "run_race",
+    "run_tuning", "score_race",
 ]
 
 
