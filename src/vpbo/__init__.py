@@ -7,7 +7,6 @@ process Bayesian optimizer that tunes the planner in closed loop.
 
 The pipeline in a notebook (``examples/quickstart.ipynb`` goes further):
 
-<<<<<<< HEAD
 >>> import vpbo
 >>> track = vpbo.load_track("four_corners")              # Track; track.plot() draws it
 >>> setup = vpbo.make_setup(track, "vpmpcc")             # reference line, RVP, vehicle limits
@@ -26,21 +25,8 @@ True
 False
 
 Tuning writes its files into a directory: ``vpbo.run_tuning(setup, vpbo.TuningSettings(),
-iterations=20, out_dir="tune-out")`` returns a :class:`TuningResult` (``result.plot()`` draws
+vpbo.RunOptions(iterations=20, out_dir="tune-out"))`` returns a :class:`TuningResult` (``result.plot()`` draws
 the best J over the iterations).
-=======
-    import vpbo
-    track = vpbo.load_track("four_corners")            # Track; track.plot()
-    setup = vpbo.make_setup(track, "vpmpcc")           # reference line, RVP, vehicle limits
-    setup.reference.plot(track=track)                  # the line coloured by speed
-    planner = vpbo.make_controller(setup, vpbo.default_params("vpmpcc").theta)
-    log = vpbo.run_race(planner, setup.make_simulator(), track, setup.reference, vpbo.RaceConfig(laps=2))
-    log.plot(track=track)                              # RaceLog; log.summary() is Table II's row
-    objective = vpbo.ObjectiveConfig.for_track(setup.limits.lap_time, setup.reference_length)
-    vpbo.evaluate_lap(log.lap_observation(1), objective)   # OFR, eqs. 7-10
-    result = vpbo.run_tuning(setup, vpbo.TuningSettings(), vpbo.RunOptions(iterations=20, out_dir="tune-out"))
-    result.plot()                                      # best J over the iterations
->>>>>>> house-tuning
 
 Public API
 ----------

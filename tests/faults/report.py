@@ -179,7 +179,6 @@ def main() -> None:
                   if r.outcome != "error" and not (r.outcome == "accepted" and "accept" in cases[r.name]))
         + "".join(f"\n- wrong message: {r.name}: {r.message}" for r in mismatched) + "\n")
 
-<<<<<<< HEAD
     print("defect tests ...", flush=True)
     defects = run_defect_tests(work, defect_test_files())
     sections.append(
@@ -189,7 +188,7 @@ def main() -> None:
         "| file | tests | passed | failed | skipped |\n|---|---:|---:|---:|---:|\n"
         + "".join(f"| [`{name}`](../tests/faults/{name}) | {sum(c.values())} | {c['passed']} | {c['failed']} | "
                   f"{c['skipped']} |\n" for name, c in defects.items()) + "\n")
-=======
+
     print("files a command did not write ...", flush=True)
     house = run_refused(work / "house")
     refused = [r for r in house if r.outcome == "error" and "pass --force" in r.message]
@@ -202,7 +201,6 @@ def main() -> None:
         f"{len(refused)} refused with one line naming the file and `--force`, "
         f"{sum(r.outcome == 'overwrite' for r in house)} overwrites.\n"
         + "".join(f"\n- {r.outcome}: {r.name}: {r.message}" for r in house if r not in refused) + "\n")
->>>>>>> house-tuning
 
     print("cache tampering ...", flush=True)
     template = build_template(work / "tamper-template")
