@@ -37,7 +37,7 @@ def drive(params: Path, log_path: Path, settings: TuningSettings) -> list[str]:
     setup = make_setup(load_track("four_corners"), "vpmpcc", options=settings.setup)
     problem = TuningProblem.from_settings(setup, settings)
     funcs = load_stage_functions(setup.spec.formulation, setup.spec.friction_aware, compile=problem.compile,
-                                 model=setup.spec.model)
+                                 model=setup.spec.model, regularization=setup.spec.regularization)
     planner = make_controller(setup, ParamsFile.load(params).theta, funcs=funcs)
     log = run_race(planner, setup.make_simulator(problem.simulator), setup.track, setup.reference, problem.race)
     write_lap_log(log, log_path)

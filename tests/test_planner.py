@@ -15,7 +15,7 @@ from vpbo.control import Observation
 from vpbo.errors import ParamsError
 from vpbo.planner import PlannerSpec, Theta, build_planner, codegen
 from vpbo.planner.hpipm import HpipmSettings
-from vpbo.planner.ocp import GLOBAL_PARAMS, build_stage_functions
+from vpbo.planner.ocp import GLOBAL, STAGE, build_stage_functions
 from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
 from vpbo.raceline import compute_raceline
 from vpbo.track import Track, load_track
@@ -28,9 +28,9 @@ def _q(lay, **over: float) -> np.ndarray:
     values = dict(q_v=0.3, gamma=6, q_con=3.9, q_lag=1, q_dv=19, q_ddelta=28, q_dvp=15.7, t_s=0.1,
                   wheelbase=0.32, v_max=15, e_con_max=0.5, e_lag_max=0.5, a_y_max=7.0, slack_lin=100,
                   slack_quad=1000, dsteer_max=0.32, dv_up=0.9, dv_down=0.8, reg=1e-6, slip_gain=0.0,
-                  bound_lin=0.0, reg_step=0.0)
+                  bound_lin=0.0)
     values.update(over)
-    return np.array([values[n] for n in GLOBAL_PARAMS])
+    return GLOBAL.pack(values)
 
 
 def _circle_problem(lay, n: int, v0: float = 4.0):
@@ -48,9 +48,11 @@ def _circle_problem(lay, n: int, v0: float = 4.0):
     if lay.vp:
         U[2] = v0
     P = np.zeros((lay.np_stage, n + 1))
-    P[0], P[1], P[2], P[3], P[4] = X[0], X[1], np.cos(ang), np.sin(ang), s
-    P[5], P[6], P[7], P[8], P[9] = 6.0, -0.3, 0.3, 1.0, 1.0
-    P[10], P[11], P[12], P[13] = -1e3, 1e3, 1e3, 1e3  # track boundary, grip limits: inactive
+    P[STAGE.ref_x], P[STAGE.ref_y], P[STAGE.tan_x], P[STAGE.tan_y] = X[0], X[1], np.cos(ang), np.sin(ang)
+    P[STAGE.ref_s], P[STAGE.v_rvp], P[STAGE.corr_lo], P[STAGE.corr_hi] = s, 6.0, -0.3, 0.3
+    P[STAGE.du_scale], P[STAGE.dsteer_scale] = 1.0, 1.0
+    # track boundary, grip limits: inactive
+    P[STAGE.bound_lo], P[STAGE.bound_hi], P[STAGE.ay_lim], P[STAGE.dv_lo] = -1e3, 1e3, 1e3, 1e3
     return X[:, 0].copy(), X, U, P
 
 
@@ -237,8 +239,8 @@ def _perturbed_problems(lay, n: int, count: int):
         X = X + rng.normal(scale=0.02, size=X.shape)
         U = U + rng.normal(scale=0.02, size=U.shape)
         U[lay.n_in:] = np.abs(U[lay.n_in:])
-        P[5] = rng.uniform(4.0, 9.0, size=n + 1)
-        P[6], P[7] = -rng.uniform(0.1, 0.4, n + 1), rng.uniform(0.1, 0.4, n + 1)
+        P[STAGE.v_rvp] = rng.uniform(4.0, 9.0, size=n + 1)
+        P[STAGE.corr_lo], P[STAGE.corr_hi] = -rng.uniform(0.1, 0.4, n + 1), rng.uniform(0.1, 0.4, n + 1)
         yield X[:, 0].copy(), X, U, P
 
 
@@ -343,8 +345,8 @@ def test_qp_interface_is_validated() -> None:
 
 
 @pytest.mark.codegen
-@pytest.mark.parametrize("row", [0, 6], ids=["reference point", "corridor bound"])
-def test_direct_qp_non_finite_data_is_a_failure(row: int) -> None:
+@pytest.mark.parametrize("row", ["ref_x", "corr_lo"], ids=["reference point", "corridor bound"])
+def test_direct_qp_non_finite_data_is_a_failure(row: str) -> None:
     """NaN in a reference or a bound fails the solve with NaN measures.
 
     Neither is hidden by ``fmax``, and a NaN bound does not pass for a
@@ -353,7 +355,7 @@ def test_direct_qp_non_finite_data_is_a_failure(row: int) -> None:
     funcs = codegen.load_stage_functions("vpmpcc", True)
     lay, n = funcs.layout, 10
     x0, X, U, P = _circle_problem(lay, n)
-    P[row, 4] = np.nan
+    P[STAGE.index(row), 4] = np.nan
     qp = QpSolver(funcs, n, _bounds(lay), max_iter=5)
     out = qp.backend.solve(x0, X, U, P, _q(lay), max_iter=5)
     assert np.isnan(out.step) and np.isnan(out.cost) and out.qps == 1

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from vpbo.control import Command
+from vpbo.errors import ParamsError
 from vpbo.planner import PlannerSpec, codegen, dynamics
-from vpbo.planner.ocp import GLOBAL_PARAMS, StageLayout, build_stage_functions
+from vpbo.planner.ocp import GLOBAL, StageLayout, build_stage_functions
 from vpbo.race import SetupOptions, make_setup
 from vpbo.sim import SimConfig, Simulator
 from vpbo.track import load_track
@@ -25,12 +26,12 @@ def _predict(x, v_cmd: float, d_cmd: float, t: float, car: VehicleParams = CAR) 
 
 
 def test_layout_of_the_dynamic_model() -> None:
-    """VPMPCC: [p_x, p_y, φ, s, v⁻, δ⁻, v_p⁻, v_x, v_y, r, δ] (11 states), 6 inputs, 22 + 25 global parameters."""
+    """VPMPCC: [p_x, p_y, φ, s, v⁻, δ⁻, v_p⁻, v_x, v_y, r, δ] (11 states), 6 inputs, 21 + 25 global parameters."""
     lay = StageLayout("vpmpcc", True, "dynamic")
-    assert (lay.nx, lay.nu, lay.nq) == (11, 6, len(GLOBAL_PARAMS) + 25)
+    assert (lay.nx, lay.nu, lay.nq) == (11, 6, len(GLOBAL) + 25)
     assert StageLayout("mpcc", True, "dynamic").nx == 10
     assert StageLayout("vpmpcc", True).nx == 7
-    with pytest.raises(ValueError, match="model must be one of kinematic, dynamic"):
+    with pytest.raises(ParamsError, match="model must be one of kinematic, dynamic"):
         StageLayout("vpmpcc", True, "bicycle")
 
 
@@ -103,7 +104,7 @@ def test_generated_dynamic_code_matches_casadi() -> None:
     assert funcs.compiled and funcs.layout.model == "dynamic"
     stage, _, lay = build_stage_functions("vpmpcc", True, "dynamic")
     rng = np.random.default_rng(1)
-    q = np.concatenate([np.abs(rng.normal(size=len(GLOBAL_PARAMS))) + 0.1,
+    q = np.concatenate([np.abs(rng.normal(size=len(GLOBAL))) + 0.1,
                         dynamics.dynamic_params(CAR)])
     for _ in range(3):
         x = rng.normal(size=lay.nx) * 0.3

@@ -187,7 +187,7 @@ def test_three_outstanding_proposals(runner: CliRunner, oval, tmp_path: Path) ->
 def _drive(setup, problem, params: Path, log_path: Path) -> list[str]:
     theta = ParamsFile.load(params).theta
     funcs = load_stage_functions(setup.spec.formulation, setup.spec.friction_aware, compile=problem.compile,
-                                 model=setup.spec.model)
+                                 model=setup.spec.model, regularization=setup.spec.regularization)
     log = run_race(make_controller(setup, theta, funcs=funcs), setup.make_simulator(problem.simulator), setup.track,
                    setup.reference, problem.race)
     write_lap_log(log, log_path)

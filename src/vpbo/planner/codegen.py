@@ -275,7 +275,7 @@ def _layout_defines(layout: StageLayout) -> str:
 
 def generate(
     formulation: str, friction_aware: bool, compiler: str, direct_qp: bool | None = None,
-    model: str = "kinematic",
+    model: str = "kinematic", regularization: str = "step",
 ) -> GeneratedCode:
     """Generate the C code of the stage functions (step 1 of 3).
 
@@ -291,8 +291,10 @@ def generate(
         without HPIPM).
     model
         The prediction model (:data:`~vpbo.planner.ocp.MODELS`).
+    regularization
+        Where the regularisation acts (:data:`~vpbo.planner.ocp.REGULARIZATIONS`).
     """
-    stage, terminal, layout = build_stage_functions(formulation, friction_aware, model)
+    stage, terminal, layout = build_stage_functions(formulation, friction_aware, model, regularization)
     paths = hpipm_paths() if direct_qp is not False else None
     if direct_qp is None:
         direct_qp = paths is not None
@@ -411,6 +413,7 @@ def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
             "formulation": code.layout.formulation,
             "friction_aware": code.layout.friction_aware,
             "model": code.layout.model,
+            "regularization": code.layout.regularization,
             "direct_qp": code.direct_qp,
             "casadi": ca.__version__,
             "compiler": _compiler_id(code.compiler),
@@ -461,7 +464,7 @@ def _read_marker(marker: Path) -> dict[str, object] | None:
 
 def load_stage_functions(
     formulation: str, friction_aware: bool, *, compile: bool = True, root: Path | None = None,
-    model: str = "kinematic",
+    model: str = "kinematic", regularization: str = "step",
 ) -> StageFunctions:
     """Generate, build (or fetch from the cache) and load the stage functions.
 
@@ -477,6 +480,8 @@ def load_stage_functions(
         Cache directory (default :func:`cache_dir`).
     model
         The prediction model (:data:`~vpbo.planner.ocp.MODELS`).
+    regularization
+        Where the regularisation acts (:data:`~vpbo.planner.ocp.REGULARIZATIONS`).
     """
     compiler = find_compiler() if compile else None
     if compiler is None:
@@ -486,9 +491,9 @@ def load_stage_functions(
                 CompilerMissingWarning,
                 stacklevel=2,
             )
-        stage, terminal, layout = build_stage_functions(formulation, friction_aware, model)
+        stage, terminal, layout = build_stage_functions(formulation, friction_aware, model, regularization)
         return StageFunctions(stage, terminal, layout, compiled=False)
-    code = generate(formulation, friction_aware, compiler, model=model)
+    code = generate(formulation, friction_aware, compiler, model=model, regularization=regularization)
     if code.direct_qp:
         root = _secure_root(cache_dir() if root is None else root)
         marker = root / f"{FAILED_PREFIX}{code.key}.txt"
@@ -516,7 +521,8 @@ def load_stage_functions(
                 DirectQpWarning,
                 stacklevel=2,
             )
-            code = generate(formulation, friction_aware, compiler, direct_qp=False, model=model)
+            code = generate(formulation, friction_aware, compiler, direct_qp=False, model=model,
+                            regularization=regularization)
     return _build_and_load(code, root)
 
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from vpbo.planner.params import ParamTable
 from vpbo.vehicle import G, VehicleParams
 
 DYNAMIC_PARAMS: tuple[str, ...] = (
@@ -46,6 +47,9 @@ tyres' cornering coefficients μ C_S [1/rad], the steering lag [s] and rate limi
 speed servo's time constants when driving and braking [s], the drive limit at rest [m/s^2],
 its fall-off speed [m/s] and the gym's switch speed [m/s] (0: linear fall-off), the brake
 limit [m/s^2] and the drag coefficient over the mass [1/m]."""
+
+DYNAMIC: ParamTable = ParamTable(DYNAMIC_PARAMS)
+"""Positions of :data:`DYNAMIC_PARAMS` in the model's parameter vector ``d``."""
 
 N_STATES: int = 7
 """States of the model, ``[p_x, p_y, φ, v_x, v_y, r, δ]``."""
@@ -64,16 +68,20 @@ MIN_STEER_LAG: float = 0.03
 def dynamic_params(vehicle: VehicleParams) -> tuple[float, ...]:
     """The values of :data:`DYNAMIC_PARAMS` for ``vehicle``."""
     d_f, d_r = vehicle.grip_factors
-    return (
-        vehicle.mass, vehicle.inertia_z, vehicle.l_f, vehicle.l_r, vehicle.h_cg,
-        vehicle.mu * d_f, vehicle.mu * d_r,
-        vehicle.b_f, vehicle.c_f, vehicle.e_f, vehicle.b_r, vehicle.c_r, vehicle.e_r,
-        1.0 if vehicle.linear_tyres else 0.0, vehicle.mu * vehicle.c_sf, vehicle.mu * vehicle.c_sr,
-        max(vehicle.steer_time_constant, MIN_STEER_LAG), vehicle.steer_rate_max,
-        vehicle.speed_time_constant, vehicle.brake_tau,
-        vehicle.accel_max, vehicle.accel_zero_speed, vehicle.accel_switch_speed,
-        vehicle.brake_max, vehicle.drag / vehicle.mass,
-    )
+    values = {
+        "mass": vehicle.mass, "inertia_z": vehicle.inertia_z, "l_f": vehicle.l_f, "l_r": vehicle.l_r,
+        "h_cg": vehicle.h_cg, "mu_f": vehicle.mu * d_f, "mu_r": vehicle.mu * d_r,
+        "b_f": vehicle.b_f, "c_f": vehicle.c_f, "e_f": vehicle.e_f,
+        "b_r": vehicle.b_r, "c_r": vehicle.c_r, "e_r": vehicle.e_r,
+        "linear": 1.0 if vehicle.linear_tyres else 0.0,
+        "cs_f": vehicle.mu * vehicle.c_sf, "cs_r": vehicle.mu * vehicle.c_sr,
+        "tau_steer": max(vehicle.steer_time_constant, MIN_STEER_LAG), "rate_steer": vehicle.steer_rate_max,
+        "tau_speed": vehicle.speed_time_constant, "tau_brake": vehicle.brake_tau,
+        "accel_max": vehicle.accel_max, "accel_v0": vehicle.accel_zero_speed,
+        "accel_switch": vehicle.accel_switch_speed,
+        "brake_max": vehicle.brake_max, "drag": vehicle.drag / vehicle.mass,
+    }
+    return tuple(float(v) for v in DYNAMIC.pack(values))
 
 
 def _pacejka(z: ca.SX, c: ca.SX, e: ca.SX) -> ca.SX:
@@ -82,8 +90,12 @@ def _pacejka(z: ca.SX, c: ca.SX, e: ca.SX) -> ca.SX:
 
 def rhs(x: ca.SX, v_cmd: ca.SX, d_cmd: ca.SX, d: ca.SX) -> ca.SX:
     """Time derivative of the model's state ``x`` (7,) under the commands, vehicle ``d`` (25,)."""
-    (m, iz, lf, lr, h, muf, mur, bf, cf, ef, br, cr, er, linear, csf, csr,
-     tau_s, rate, tau_v, tau_b, a0, v0, vs, brake, kd) = ca.vertsplit(d)
+    c = DYNAMIC.split(d)
+    m, iz, lf, lr, h = c["mass"], c["inertia_z"], c["l_f"], c["l_r"], c["h_cg"]
+    muf, mur, linear, csf, csr = c["mu_f"], c["mu_r"], c["linear"], c["cs_f"], c["cs_r"]
+    bf, cf, ef, br, cr, er = c["b_f"], c["c_f"], c["e_f"], c["b_r"], c["c_r"], c["e_r"]
+    tau_s, rate, tau_v, tau_b = c["tau_steer"], c["rate_steer"], c["tau_speed"], c["tau_brake"]
+    a0, v0, vs, brake, kd = c["accel_max"], c["accel_v0"], c["accel_switch"], c["brake_max"], c["drag"]
     phi, vx, vy, r, delta = x[2], x[3], x[4], x[5], x[6]
     wb = lf + lr
     dd = rate * ca.tanh((d_cmd - delta) / (tau_s * rate))
@@ -125,7 +137,7 @@ def predictor() -> ca.Function:
     predicting the measured state over the commands in flight (the dead time and latency)."""
     x = ca.SX.sym("x", N_STATES)
     v_cmd, d_cmd, t = ca.SX.sym("v_cmd"), ca.SX.sym("d_cmd"), ca.SX.sym("t")
-    d = ca.SX.sym("d", len(DYNAMIC_PARAMS))
+    d = ca.SX.sym("d", len(DYNAMIC))
     return ca.Function("vpbo_predict", [x, v_cmd, d_cmd, d, t], [step(x, v_cmd, d_cmd, d, t)])
 
 

@@ -30,7 +30,15 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from vpbo.errors import ParamsError
 from vpbo.planner import dynamics
+from vpbo.planner.params import ParamTable
+
+REGULARIZATIONS: tuple[str, ...] = ("step", "absolute")
+"""What the regularisation of weight ``reg`` acts on: ``"step"``, the QP's step (``2 reg`` added to
+the Hessian only, so the cost and its gradient, and the plan's optimum, stay as they are);
+``"absolute"``, the absolute states and inputs (``reg (‖x‖² + ‖u‖²)`` added to every stage's cost,
+which grows with the unwrapped arc length and heading over a race; planner version 0.1)."""
 
 MODELS: tuple[str, ...] = ("kinematic", "dynamic")
 """Prediction models: the kinematic bicycle of eq. (1) or the dynamic single-track model of
@@ -55,17 +63,23 @@ GLOBAL_PARAMS: tuple[str, ...] = (
     "q_v", "gamma", "q_con", "q_lag", "q_dv", "q_ddelta", "q_dvp",
     "t_s", "wheelbase", "v_max", "e_con_max", "e_lag_max", "a_y_max",
     "slack_lin", "slack_quad", "dsteer_max", "dv_up", "dv_down", "reg",
-    "slip_gain", "bound_lin", "reg_step",
+    "slip_gain", "bound_lin",
 )
 """Global parameters: the weights of θ (``q_v`` already divided by its
 normalisation), T_s [s], L [m], v_max [m/s], error normalisations [m],
 lateral-acceleration limit [m/s^2], slack penalties, the largest steering
 change per stage [rad], the largest speed increase and decrease per stage
-[m/s], the weight of a regularisation of the absolute states and inputs
-(``reg``, the first release's), the rear-axle slip gain [rad/(m/s^2)] of
-the prediction model, the exact-penalty weight of the track-boundary
-slack, the weight of the regularisation of the QP step (added to the
-Hessian only)."""
+[m/s], the weight of the Hessian regularisation (``reg``, of the QP step or
+of the absolute states and inputs, see :data:`REGULARIZATIONS`), the
+rear-axle slip gain [rad/(m/s^2)] of the prediction model and the
+exact-penalty weight of the track-boundary slack."""
+
+STAGE: ParamTable = ParamTable(STAGE_PARAMS)
+"""Positions of :data:`STAGE_PARAMS` in the per-stage parameter vector ``p``."""
+
+GLOBAL: ParamTable = ParamTable(GLOBAL_PARAMS)
+"""Positions of :data:`GLOBAL_PARAMS` in the global parameter vector ``q``; with the dynamic model
+the vehicle's :data:`~vpbo.planner.dynamics.DYNAMIC_PARAMS` follow them, from ``len(GLOBAL)`` on."""
 
 
 @dataclass(frozen=True)
@@ -82,6 +96,9 @@ class StageLayout:
         ``"kinematic"`` or ``"dynamic"`` (:data:`MODELS`): the dynamic model appends
         ``[v_x, v_y, r, δ]`` to the state and :data:`vpbo.planner.dynamics.DYNAMIC_PARAMS`
         to the global parameters.
+    regularization
+        ``"step"`` or ``"absolute"`` (:data:`REGULARIZATIONS`): where the regularisation
+        ``reg`` enters.
     nx, nu, ng
         Numbers of states, inputs and path-constraint rows per stage.
     n_out, n_out_terminal
@@ -91,10 +108,14 @@ class StageLayout:
     formulation: str
     friction_aware: bool
     model: str = "kinematic"
+    regularization: str = "step"
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
-            raise ValueError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
+            raise ParamsError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
+        if self.regularization not in REGULARIZATIONS:
+            raise ParamsError(f"regularization must be one of {', '.join(REGULARIZATIONS)}, "
+                              f"got {self.regularization!r}")
 
     @property
     def dynamic(self) -> bool:
@@ -137,13 +158,13 @@ class StageLayout:
     @property
     def np_stage(self) -> int:
         """Number of per-stage parameters, ``len(STAGE_PARAMS)`` (14)."""
-        return len(STAGE_PARAMS)
+        return len(STAGE)
 
     @property
     def nq(self) -> int:
-        """Number of global parameters: ``len(GLOBAL_PARAMS)`` (22), and with the dynamic model
-        the vehicle's :data:`~vpbo.planner.dynamics.DYNAMIC_PARAMS` after them (47)."""
-        return len(GLOBAL_PARAMS) + (len(dynamics.DYNAMIC_PARAMS) if self.dynamic else 0)
+        """Number of global parameters: ``len(GLOBAL_PARAMS)`` (21), and with the dynamic model
+        the vehicle's :data:`~vpbo.planner.dynamics.DYNAMIC_PARAMS` after them (46)."""
+        return len(GLOBAL) + (len(dynamics.DYNAMIC) if self.dynamic else 0)
 
     def blocks(self) -> dict[str, tuple[int, int]]:
         """Shape of each packed block of ``stage``, in packing order (column-major)."""
@@ -182,18 +203,19 @@ class StageLayout:
 
 def _errors(x: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX]:
     """Contouring and lag errors of eq. (2), the reference linearised at ``ref_s``."""
-    ref = p[0:2]
-    tan = p[2:4]
+    ref = p[STAGE.span("ref_x", "ref_y")]
+    tan = p[STAGE.span("tan_x", "tan_y")]
     nrm = ca.vertcat(-tan[1], tan[0])
     dp = x[0:2] - ref
     e_con = ca.dot(nrm, dp)
-    e_lag = ca.dot(tan, dp) - (x[3] - p[4])
+    e_lag = ca.dot(tan, dp) - (x[3] - p[STAGE.ref_s])
     return e_con, e_lag
 
 
 def _state_cost(x: ca.SX, p: ca.SX, q: ca.SX) -> ca.SX:
     e_con, e_lag = _errors(x, p)
-    return q[2] * (e_con / q[10]) ** 2 + q[3] * (e_lag / q[11]) ** 2
+    return (q[GLOBAL.q_con] * (e_con / q[GLOBAL.e_con_max]) ** 2
+            + q[GLOBAL.q_lag] * (e_lag / q[GLOBAL.e_lag_max]) ** 2)
 
 
 def _stage(
@@ -202,9 +224,12 @@ def _stage(
     """One stage of the OCP: ``(x_next, cost, h, lower, upper)``, the path constraints
     ``lower <= h <= upper``."""
     n_in = lay.n_in
-    (q_v, gamma, _qc, _ql, q_dv, q_dd, q_dvp, t_s, wheelbase, v_max, _ecm, _elm,
-     a_y_max, slack_lin, slack_quad, dsteer_max, dv_up, dv_down, reg,
-     slip_gain, bound_lin, _reg_step) = ca.vertsplit(q[:len(GLOBAL_PARAMS)])
+    g = GLOBAL.split(q)
+    q_v, gamma, t_s, wheelbase, v_max = g["q_v"], g["gamma"], g["t_s"], g["wheelbase"], g["v_max"]
+    q_dv, q_dd, q_dvp = g["q_dv"], g["q_ddelta"], g["q_dvp"]
+    slack_lin, slack_quad, bound_lin, reg = g["slack_lin"], g["slack_quad"], g["bound_lin"], g["reg"]
+    dsteer_max, dv_up, dv_down = g["dsteer_max"], g["dv_up"], g["dv_down"]
+    a_y_max, slip_gain = g["a_y_max"], g["slip_gain"]
     v, delta = u[0], u[1]
     # MPCC ties progress to the speed: the commanded one, or with the dynamic model the car's own,
     # which lags the command through the speed servo.
@@ -212,7 +237,7 @@ def _stage(
     sig_c, sig_f, sig_b = u[n_in], u[n_in + 1], u[n_in + 2]
     if lay.dynamic:
         # The car's own dynamics: x[4 + n_in:] = [v_x, v_y, r, δ], the commands v, δ.
-        d = q[len(GLOBAL_PARAMS):]
+        d = q[len(GLOBAL):]
         body = ca.vertcat(x[0:3], x[4 + n_in:])
         nxt = dynamics.step(body, v, delta, d, t_s)
         a_y = body[3] * body[5]
@@ -230,35 +255,40 @@ def _stage(
             u[0:n_in],
         )
     du = u[0:n_in] - x[4:4 + n_in]
-    w_du = ca.vertcat(q_dv, q_dd * p[9], q_dvp) if lay.vp else ca.vertcat(q_dv, q_dd * p[9])
+    dsteer_scale = p[STAGE.dsteer_scale]
+    w_du = ca.vertcat(q_dv, q_dd * dsteer_scale, q_dvp) if lay.vp else ca.vertcat(q_dv, q_dd * dsteer_scale)
     cost = (
         _state_cost(x, p, q)
         - gamma * vp / v_max * t_s
-        + p[8] * ca.sum1(w_du * du**2)
+        + p[STAGE.du_scale] * ca.sum1(w_du * du**2)
         + slack_lin * (sig_c + sig_f) + slack_quad * (sig_c**2 + sig_f**2 + sig_b**2)
         + bound_lin * sig_b
-        + reg * (ca.sumsqr(x) + ca.sumsqr(u))
     )
+    if lay.regularization == "absolute":
+        cost = cost + reg * (ca.sumsqr(x) + ca.sumsqr(u))
     if lay.vp:
-        cost = cost + q_v * (v - p[5]) ** 2
+        cost = cost + q_v * (v - p[STAGE.v_rvp]) ** 2
     e_con, _ = _errors(x, p)
     rows = [e_con + sig_c, e_con - sig_c, delta - x[5], v - x[4], e_con + sig_b, e_con - sig_b]
-    lo = [p[6], -ca.inf, -dsteer_max, -ca.fmin(dv_down, p[13]), p[10], -ca.inf]
-    hi = [ca.inf, p[7], dsteer_max, dv_up, ca.inf, p[11]]
+    lo = [p[STAGE.corr_lo], -ca.inf, -dsteer_max, -ca.fmin(dv_down, p[STAGE.dv_lo]), p[STAGE.bound_lo], -ca.inf]
+    hi = [ca.inf, p[STAGE.corr_hi], dsteer_max, dv_up, ca.inf, p[STAGE.bound_hi]]
     if lay.friction_aware:
-        a_lim = ca.fmin(a_y_max, p[12])
+        a_lim = ca.fmin(a_y_max, p[STAGE.ay_lim])
         rows += [a_y - sig_f, a_y + sig_f]
         lo += [-ca.inf, -a_lim]
         hi += [a_lim, ca.inf]
     return x_next, cost, ca.vertcat(*rows), ca.vertcat(*lo), ca.vertcat(*hi)
 
 
-def _terminal_cost(x: ca.SX, p: ca.SX, q: ca.SX) -> ca.SX:
-    return _state_cost(x, p, q) + q[GLOBAL_PARAMS.index("reg")] * ca.sumsqr(x)
+def _terminal_cost(lay: StageLayout, x: ca.SX, p: ca.SX, q: ca.SX) -> ca.SX:
+    cost = _state_cost(x, p, q)
+    if lay.regularization == "absolute":
+        cost = cost + q[GLOBAL.reg] * ca.sumsqr(x)
+    return cost
 
 
 def build_stage_functions(
-    formulation: str, friction_aware: bool, model: str = "kinematic"
+    formulation: str, friction_aware: bool, model: str = "kinematic", regularization: str = "step"
 ) -> tuple[ca.Function, ca.Function, StageLayout]:
     """Build the stage and terminal functions of the OCP.
 
@@ -270,6 +300,8 @@ def build_stage_functions(
         Include the soft lateral-acceleration limit.
     model
         The prediction model, one of :data:`MODELS`.
+    regularization
+        Where the regularisation acts, one of :data:`REGULARIZATIONS`.
 
     Returns
     -------
@@ -280,7 +312,7 @@ def build_stage_functions(
     layout
         Sizes and packing of the outputs.
     """
-    lay = StageLayout(formulation, friction_aware, model)
+    lay = StageLayout(formulation, friction_aware, model, regularization)
     nx, nu = lay.nx, lay.nu
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
@@ -292,8 +324,10 @@ def build_stage_functions(
     grad_u = ca.gradient(cost, u)
     # The step regularisation acts on the QP's Hessian only: it damps increments and
     # leaves the cost and its gradient, and so the plan's optimum, unchanged.
-    reg_step = q[GLOBAL_PARAMS.index("reg_step")]
-    hess = ca.hessian(cost, ca.vertcat(x, u))[0] + 2.0 * reg_step * ca.SX.eye(nx + nu)
+    step = lay.regularization == "step"
+    hess = ca.hessian(cost, ca.vertcat(x, u))[0]
+    if step:
+        hess = hess + 2.0 * q[GLOBAL.reg] * ca.SX.eye(nx + nu)
     packed = {
         "f": x_next, "A": ca.jacobian(x_next, x), "B": ca.jacobian(x_next, u),
         "l": cost, "gx": grad_x, "gu": grad_u,
@@ -304,15 +338,18 @@ def build_stage_functions(
     out = ca.vertcat(*[ca.vec(ca.densify(packed[k])) for k in lay.blocks()])
     stage = ca.Function("vpbo_stage", [x, u, p, q], [out], ["x", "u", "p", "q"], ["out"])
 
-    cost_n = _terminal_cost(x, p, q)
-    hess_n = ca.hessian(cost_n, x)[0] + 2.0 * reg_step * ca.SX.eye(nx)
+    cost_n = _terminal_cost(lay, x, p, q)
+    hess_n = ca.hessian(cost_n, x)[0]
+    if step:
+        hess_n = hess_n + 2.0 * q[GLOBAL.reg] * ca.SX.eye(nx)
     out_n = ca.vertcat(cost_n, ca.gradient(cost_n, x), ca.vec(ca.densify(hess_n)))
     terminal = ca.Function("vpbo_terminal", [x, p, q], [out_n], ["x", "p", "q"], ["out"])
     return stage, terminal, lay
 
 
 def build_nlp(
-    formulation: str, friction_aware: bool, horizon: int, model: str = "kinematic"
+    formulation: str, friction_aware: bool, horizon: int, model: str = "kinematic",
+    regularization: str = "step",
 ) -> tuple[dict[str, ca.SX], StageLayout]:
     """The same OCP as one NLP in stage order, for general NLP solvers.
 
@@ -326,7 +363,7 @@ def build_nlp(
     A dict with keys ``x``, ``p``, ``f``, ``g``, ``lbg``, ``ubg`` and ``x0_sym`` (the ``x0``
     symbol, the first ``nx`` entries of ``p``), and the layout.
     """
-    lay = StageLayout(formulation, friction_aware, model)
+    lay = StageLayout(formulation, friction_aware, model, regularization)
     nx, nu = lay.nx, lay.nu
     P = ca.SX.sym("P", lay.np_stage, horizon + 1)
     q = ca.SX.sym("q", lay.nq)
@@ -346,7 +383,7 @@ def build_nlp(
         lbg += [ca.SX.zeros(nx), lo]
         ubg += [ca.SX.zeros(nx), hi]
     w.append(xs[horizon])
-    f += _terminal_cost(xs[horizon], P[:, horizon], q)
+    f += _terminal_cost(lay, xs[horizon], P[:, horizon], q)
     nlp = {
         "x": ca.vertcat(*w), "p": ca.vertcat(x0, ca.vec(P), q), "f": f,
         "g": ca.vertcat(*g), "lbg": ca.vertcat(*lbg), "ubg": ca.vertcat(*ubg), "x0_sym": x0,

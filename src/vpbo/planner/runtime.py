@@ -29,7 +29,7 @@ from vpbo.geometry import ClosedCurve
 from vpbo.geometry.angles import wrap_angle
 from vpbo.planner import dynamics
 from vpbo.planner.codegen import StageFunctions, load_stage_functions
-from vpbo.planner.ocp import GLOBAL_PARAMS
+from vpbo.planner.ocp import GLOBAL, STAGE
 from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
 from vpbo.planner.spec import PlannerSpec
 from vpbo.planner.theta import Theta
@@ -83,10 +83,13 @@ def local_projection(curve: ClosedCurve, point: np.ndarray, s_guess: float, wind
 
 
 _REG = 1e-6
-"""Weight of the Hessian regularisation (of the QP step, or of the absolute states in the first release)."""
+"""Weight of the regularisation (of the QP step, or of the absolute states, :attr:`PlannerSpec.regularization`)."""
 
 _FAR = 1e3
 """Bound [m] that leaves a constraint row inactive."""
+
+_REF = STAGE.span("ref_x", "ref_y")
+_TAN = STAGE.span("tan_x", "tan_y")
 
 _MIN_LATERAL_SHARE = 0.3
 """Share of the lateral grip a stage keeps however hard the previous plan accelerated there [-]."""
@@ -133,7 +136,7 @@ class MpccPlanner:
     ) -> None:
         if funcs.layout.formulation != spec.formulation or (
             funcs.layout.friction_aware != spec.friction_aware
-        ) or funcs.layout.model != spec.model:
+        ) or funcs.layout.model != spec.model or funcs.layout.regularization != spec.regularization:
             raise ValueError("stage functions do not match the planner spec")
         self.reference = reference
         self.spec = spec
@@ -171,7 +174,7 @@ class MpccPlanner:
             bounds = (self._lbu, self._ubu)
             if spec.scheme == "ipopt":
                 self._solver = IpoptSolver(spec.formulation, spec.friction_aware, theta.N_p, bounds,
-                                           model=spec.model)
+                                           model=spec.model, regularization=spec.regularization)
             else:
                 max_iter = 1 if spec.scheme == "rti" else spec.sqp_max_iter
                 self._solver = QpSolver(self.funcs, theta.N_p, bounds, max_iter, spec.sqp_tol,
@@ -188,11 +191,10 @@ class MpccPlanner:
             "slack_lin": spec.slack_linear, "slack_quad": spec.slack_quadratic,
             "dsteer_max": spec.steer_rate_max * spec.t_s,
             "dv_up": spec.accel_max * spec.t_s, "dv_down": spec.brake_max * spec.t_s,
-            "reg": _REG if spec.regularization == "absolute" else 0.0,
-            "reg_step": _REG if spec.regularization == "step" else 0.0,
+            "reg": _REG,
             "slip_gain": spec.slip_gain, "bound_lin": spec.boundary_weight,
         }
-        self._q = np.array([values[name] for name in GLOBAL_PARAMS] + list(spec.vehicle_dynamics))
+        self._q = np.concatenate([GLOBAL.pack(values), np.asarray(spec.vehicle_dynamics, dtype=float)])
 
     def reset(self, obs: Observation | None) -> None:
         """Forget the warm start, the arc-length history and the counters."""
@@ -331,28 +333,28 @@ class MpccPlanner:
         spec, ref, theta = self.spec, self.reference, self.theta
         curve = ref.curve
         P = np.empty((self._lay.np_stage, s_bar.size))
-        P[0:2] = curve.position(s_bar).T
-        P[2:4] = curve.tangent(s_bar).T
-        P[4] = s_bar
-        P[5] = ref.speed(s_bar)
+        P[_REF] = curve.position(s_bar).T
+        P[_TAN] = curve.tangent(s_bar).T
+        P[STAGE.ref_s] = s_bar
+        P[STAGE.v_rvp] = ref.speed(s_bar)
         d_left, d_right = ref.corridor(s_bar)
         half = 0.5 * spec.car_width
         room_l = np.maximum(np.asarray(d_left) - half, 0.02)
         room_r = np.maximum(np.asarray(d_right) - half, 0.02)
         factor = theta.xi if spec.corridor_mode == "scale" else 1.0 - theta.xi
-        P[6] = -factor * room_r
-        P[7] = factor * room_l
-        P[8] = 1.0
+        P[STAGE.corr_lo] = -factor * room_r
+        P[STAGE.corr_hi] = factor * room_l
+        P[STAGE.du_scale] = 1.0
         if not spec.penalize_first_change:
-            P[8, 0] = 0.0
-        P[9] = self._steer_gain_sq(U)
+            P[STAGE.du_scale, 0] = 0.0
+        P[STAGE.dsteer_scale] = self._steer_gain_sq(U)
         if spec.boundary_weight > 0.0:
             clear = half + spec.boundary_margin
-            P[10] = -np.maximum(np.asarray(d_right) - clear, 0.0)
-            P[11] = np.maximum(np.asarray(d_left) - clear, 0.0)
+            P[STAGE.bound_lo] = -np.maximum(np.asarray(d_right) - clear, 0.0)
+            P[STAGE.bound_hi] = np.maximum(np.asarray(d_left) - clear, 0.0)
         else:
-            P[10], P[11] = -_FAR, _FAR
-        P[12], P[13] = self._grip_limits(U, v_start)
+            P[STAGE.bound_lo], P[STAGE.bound_hi] = -_FAR, _FAR
+        P[STAGE.ay_lim], P[STAGE.dv_lo] = self._grip_limits(U, v_start)
         return P
 
     def _grip_limits(self, U: np.ndarray, v_start: float) -> tuple[np.ndarray, np.ndarray]:
@@ -520,5 +522,6 @@ def build_planner(
     if spec is None:
         spec = PlannerSpec.for_vehicle(VehicleParams())
     if funcs is None:
-        funcs = load_stage_functions(spec.formulation, spec.friction_aware, compile=compile, model=spec.model)
+        funcs = load_stage_functions(spec.formulation, spec.friction_aware, compile=compile, model=spec.model,
+                                     regularization=spec.regularization)
     return MpccPlanner(reference, theta, spec, funcs)

@@ -153,6 +153,8 @@ class IpoptSolver:
         IPOPT tolerance.
     model
         The prediction model (:data:`~vpbo.planner.ocp.MODELS`).
+    regularization
+        Where the regularisation acts (:data:`~vpbo.planner.ocp.REGULARIZATIONS`).
     """
 
     def __init__(
@@ -163,8 +165,9 @@ class IpoptSolver:
         bounds_u: tuple[np.ndarray, np.ndarray],
         tol: float = 1e-8,
         model: str = "kinematic",
+        regularization: str = "step",
     ) -> None:
-        nlp, lay = build_nlp(formulation, friction_aware, horizon, model)
+        nlp, lay = build_nlp(formulation, friction_aware, horizon, model, regularization)
         self.layout = lay
         self.horizon = N = horizon
         self._g_bounds = ca.Function("g_bounds", [nlp["p"]], [nlp["lbg"], nlp["ubg"]])

@@ -129,7 +129,7 @@ class ClosedLoopEvaluator:
         theta = prob.theta(x)
         t_load = time.perf_counter()
         funcs = load_stage_functions(setup.spec.formulation, setup.spec.friction_aware, compile=prob.compile,
-                                     model=setup.spec.model)
+                                     model=setup.spec.model, regularization=setup.spec.regularization)
         t_build = time.perf_counter()
         planner = make_controller(setup, theta, funcs=funcs)
         t_race = time.perf_counter()
