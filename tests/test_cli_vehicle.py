@@ -65,7 +65,7 @@ def test_lap_timeout_stops_the_race(tmp_path) -> None:
 
 def test_default_lap_timeout_scales_with_the_limits_lap() -> None:
     from vpbo.race import make_setup
-    from vpbo.race.scenario import TIMEOUT_FACTOR
+    from vpbo.race.setup import TIMEOUT_FACTOR
     from vpbo.track import load_track
 
     setup = make_setup(load_track("oval"), "vtapp")

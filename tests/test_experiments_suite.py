@@ -20,7 +20,7 @@ def test_small_suite_writes_rows_and_markdown(tmp_path: Path) -> None:
     summary = json.loads((out / "suite.json").read_text())
     rows = summary["rows"]
     tracks = ["four_corners", "oval", "circuit_4"]
-    methods = ["vpmpcc", "vpmpcc, first release", "vtapp"]
+    methods = ["vpmpcc", "vpmpcc 0.1", "vtapp"]
     assert len(rows) == 9
     assert sorted((r["track"], r["method"]) for r in rows) == sorted((t, m) for t in tracks for m in methods)
     assert all(r["laps_attempted"] == 2 for r in rows)

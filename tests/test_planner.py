@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import stat
 import warnings
@@ -13,7 +14,7 @@ import pytest
 
 from vpbo.control import Observation
 from vpbo.errors import ParamsError
-from vpbo.planner import PlannerSpec, Theta, build_planner, codegen
+from vpbo.planner import PlannerSpec, Theta, build_planner, codegen, kinematic
 from vpbo.planner.hpipm import HpipmSettings
 from vpbo.planner.ocp import GLOBAL, STAGE, build_stage_functions
 from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
@@ -167,7 +168,7 @@ def test_new_theta_never_rebuilds_same_horizon(oval_setup) -> None:
 
 def test_failed_solves_fall_back_then_brake(oval_setup, monkeypatch: pytest.MonkeyPatch) -> None:
     _, ref = oval_setup
-    spec = PlannerSpec(max_failures=3)
+    spec = PlannerSpec().replace(max_failures=3)
     planner = build_planner(ref, Theta(N_p=12), spec, compile=False)
     p = ref.curve.position(0.0)
     obs = Observation(t=0.0, x=float(p[0]), y=float(p[1]), psi=float(ref.curve.heading(0.0)), vx=4.0)
@@ -181,6 +182,29 @@ def test_failed_solves_fall_back_then_brake(oval_setup, monkeypatch: pytest.Monk
     assert all(np.isfinite(o.command.v) and np.isfinite(o.command.delta) for o in outs)
     assert outs[-1].command.v == pytest.approx(spec.brake_speed_factor * 4.0)
     assert planner.stats.failures == 4 and planner.stats.max_consecutive_failures == 4
+
+
+@pytest.mark.parametrize("bad", ["U", "X"])
+def test_reported_success_with_a_non_finite_plan_falls_back(oval_setup, monkeypatch: pytest.MonkeyPatch,
+                                                            bad: str) -> None:
+    """A solver that says "ok" but returns NaN controls (or states) is a failed solve: the planner
+    applies the shifted previous plan (a finite command), counts the failure and names the cause."""
+    _, ref = oval_setup
+    planner = build_planner(ref, Theta(N_p=12), PlannerSpec(), compile=False)
+    p = ref.curve.position(0.0)
+    obs = Observation(t=0.0, x=float(p[0]), y=float(p[1]), psi=float(ref.curve.heading(0.0)), vx=4.0)
+    planner.reset(obs)
+    good = planner.step(obs)
+    assert not good.fallback
+    X, U = np.zeros((7, 13)), np.zeros((5, 12))
+    (U if bad == "U" else X)[0, 0] = np.nan
+    lying = SolveResult(X, U, 1.0, True, "ok", 1, 0.0)
+    monkeypatch.setattr(planner._solver, "solve", lambda *a: lying)
+    out = planner.step(obs)
+    assert out.fallback and out.status.startswith("non-finite solution")
+    assert np.isfinite(out.command.v) and np.isfinite(out.command.delta)
+    assert out.command.v == pytest.approx(good.command.v, abs=1.0)  # the shifted previous plan, not a brake
+    assert planner.stats.failures == 1
 
 
 def test_theta_validation() -> None:
@@ -212,7 +236,7 @@ def test_closed_loop_oval_two_laps_clean(oval_setup) -> None:
 
 def test_seam_continuity_of_track_is_irrelevant_for_s(oval_setup) -> None:
     """The planner's arc length stays unwrapped across the start/finish seam."""
-    from vpbo.planner.runtime import local_projection
+    from vpbo.planner.mpcc import local_projection
 
     _, ref = oval_setup
     L = ref.length
@@ -338,7 +362,7 @@ def test_direct_loop_build_failure_warns_and_falls_back(monkeypatch: pytest.Monk
 
 def test_qp_interface_is_validated() -> None:
     with pytest.raises(ParamsError, match="qp_interface"):
-        PlannerSpec(qp_interface="osqp")  # type: ignore[arg-type]
+        PlannerSpec().replace(qp_interface="osqp")
     funcs = codegen.load_stage_functions("mpcc", True, compile=False)
     with pytest.raises(ValueError, match="interface"):
         QpSolver(funcs, 8, _bounds(funcs.layout), interface="osqp")
@@ -392,3 +416,41 @@ def test_default_spec_is_the_default_car() -> None:
     assert PlannerSpec().a_y_max == pytest.approx(0.85 * 0.9 * 9.81, rel=1e-3)
     grippier = dataclasses.replace(VehicleParams(), mu=1.0)
     assert PlannerSpec.for_vehicle(grippier).a_y_max == pytest.approx(0.85 * 9.81, rel=1e-3)
+
+
+# --------------------------------------------------------------------------- eq. (1)
+
+
+def test_kinematic_euler_step_by_hand() -> None:
+    """Eq. (1) over 0.1 s from heading north at 2 m/s, δ = 0.1 rad, L = 0.32 m: x stays, y += 0.2 m,
+    φ += 0.2 tan(0.1) / 0.32; a rear-axle slip gain k turns the velocity by −k a_y."""
+    trig = kinematic.Trig(math.cos, math.sin, math.tan)
+    x, y, phi, a_y = kinematic.euler_step(1.0, 2.0, math.pi / 2, 2.0, 0.1, 0.1, 0.32, 0.0, trig)
+    assert (x, y) == pytest.approx((1.0, 2.2), abs=1e-15)
+    assert phi == pytest.approx(math.pi / 2 + 0.2 * math.tan(0.1) / 0.32, abs=1e-15)
+    assert a_y == pytest.approx(4.0 * math.tan(0.1) / 0.32, rel=1e-15)
+    k = 0.01
+    xs, ys, _, _ = kinematic.euler_step(1.0, 2.0, math.pi / 2, 2.0, 0.1, 0.1, 0.32, k, trig)
+    assert (xs, ys) == pytest.approx((1.0 + 0.2 * math.sin(k * a_y), 2.0 + 0.2 * math.cos(k * a_y)), abs=1e-15)
+
+
+def test_ocp_stage_dynamics_are_the_kinematic_step() -> None:
+    """The OCP's Euler step (CasADi) equals kinematic.euler_step evaluated with math, to 1e-12."""
+    stage, _, lay = build_stage_functions("vpmpcc", True)
+    rng = np.random.default_rng(5)
+    start, rows, _ = lay.offsets()["f"]
+    for _ in range(5):
+        x = rng.normal(size=lay.nx)
+        u = np.abs(rng.normal(size=lay.nu))
+        q = _q(lay, slip_gain=0.009)
+        out = np.asarray(stage(x, u, np.zeros(lay.np_stage), q)).ravel()[start:start + rows]
+        px, py, phi, _ = kinematic.euler_step(x[0], x[1], x[2], u[0], u[1], 0.1, 0.32, 0.009,
+                                              kinematic.Trig(math.cos, math.sin, math.tan))
+        assert out[:3] == pytest.approx([px, py, phi], abs=1e-12)
+
+
+@pytest.mark.parametrize("xi", [-0.1, 0.0, 1.5, float("nan")])
+def test_xi_out_of_range_names_its_rule(xi: float) -> None:
+    """ξ's rule is (0, 1]; a negative ξ is not told it must be ">= 0"."""
+    with pytest.raises(ParamsError, match=r"^xi must be in \(0, 1\], got"):
+        Theta(xi=xi)

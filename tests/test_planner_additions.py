@@ -13,9 +13,9 @@ from vpbo import cli
 from vpbo.cli.options import setup_additions
 from vpbo.errors import ConfigError, ParamsError
 from vpbo.planner import PlannerSpec
-from vpbo.planner.spec import ADDITIONS, DEFAULT_ADDITIONS
+from vpbo.planner.spec import ADDITIONS, DEFAULT_ADDITIONS, version_additions
 from vpbo.race import RaceConfig, SetupOptions, make_setup
-from vpbo.race.scenario import TIMEOUT_FACTOR
+from vpbo.race.setup import TIMEOUT_FACTOR
 from vpbo.track import load_track
 from vpbo.vehicle import VehicleParams
 
@@ -23,7 +23,7 @@ CAR = VehicleParams()
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 FIRST_RELEASE_PARAMS = EXAMPLES / "params" / "four_corners_vpmpcc_first_release.json"
-"""The first release's shipped four_corners θ, tuned with its planner (the shipped θ now is tuned with this one's)."""
+"""Version 0.1's shipped four_corners θ, tuned with that planner (the shipped θ now is tuned with 0.3's)."""
 
 
 @pytest.fixture(scope="module")
@@ -55,8 +55,9 @@ def test_rear_slip_gain_formula() -> None:
 # --------------------------------------------------------------------------- spec
 
 
-def test_no_additions_is_the_first_release() -> None:
-    """additions=() switches every addition off: the first release's values of each field."""
+def test_no_additions_is_planner_version_0_1() -> None:
+    """additions=() switches every addition off: planner version 0.1's values of each field."""
+    assert version_additions("0.1") == ()
     spec = PlannerSpec.for_vehicle(CAR, additions=())
     assert spec.grip == "lateral"
     assert spec.slip_gain == 0.0
@@ -167,7 +168,8 @@ def test_setup_options_additions_order_and_default() -> None:
     "additions, expected",
     [
         (None, "friction limit on"),
-        ((), "friction limit on, first release"),
+        ((), "friction limit on, version 0.1"),
+        (DEFAULT_ADDITIONS[:4], "friction limit on, version 0.2"),
         ((*DEFAULT_ADDITIONS, "grip"), "friction limit on, with grip"),
         (tuple(a for a in DEFAULT_ADDITIONS if a != "slip"), "friction limit on, without slip"),
         (("grip", *DEFAULT_ADDITIONS[1:]), "friction limit on, with grip, without slip"),
@@ -210,11 +212,15 @@ def test_race_config_timeout_long_track() -> None:
 
 
 def test_setup_additions_options() -> None:
-    """--previous-planner → (), no option → None, --with grip --without slip → defaults + grip − slip."""
-    assert setup_additions(True, ("grip",), ()) == ()
-    assert setup_additions(False, (), ()) is None
+    """--planner-version 0.1 → (), with --with grip → (grip,); no option → None; --with grip --without slip
+    → defaults + grip − slip; --planner-version 0.2 → the kinematic additions."""
+    assert setup_additions("0.1", (), ()) == ()
+    assert setup_additions("0.1", ("grip",), ()) == ("grip",)
+    assert setup_additions("0.2", (), ()) == ("slip", "boundary", "step_regularization", "plant_delay")
+    assert setup_additions("0.3", (), ()) == DEFAULT_ADDITIONS
+    assert setup_additions(None, (), ()) is None
     expected = tuple(n for n in ADDITIONS if (n in DEFAULT_ADDITIONS or n == "grip") and n != "slip")
-    assert setup_additions(False, ("grip",), ("slip",)) == expected
+    assert setup_additions(None, ("grip",), ("slip",)) == expected
     assert expected == ("boundary", "step_regularization", "plant_delay", "grip", "dynamics")
 
 
@@ -229,13 +235,13 @@ def test_cli_unknown_addition(runner: CliRunner, tmp_path: Path) -> None:
 
 
 @pytest.mark.codegen
-def test_cli_previous_planner(runner: CliRunner, tmp_path: Path) -> None:
-    """vpbo race --previous-planner races one lap and its table row says "first release"."""
-    res = runner.invoke(cli.cli, ["race", "--laps", "1", "--previous-planner", "--no-plot", "--out", str(tmp_path),
-                                  "--params", str(FIRST_RELEASE_PARAMS)])
+def test_cli_planner_version(runner: CliRunner, tmp_path: Path) -> None:
+    """vpbo race --planner-version 0.1 races one lap and its table row names the version."""
+    res = runner.invoke(cli.cli, ["race", "--laps", "1", "--planner-version", "0.1", "--no-plot", "--out",
+                                  str(tmp_path), "--params", str(FIRST_RELEASE_PARAMS)])
     assert res.exit_code == 0, res.output
     row = next(line for line in res.output.splitlines() if line.startswith("vpmpcc ("))
-    assert "(friction limit on, first release)" in row
+    assert "(friction limit on, version 0.1)" in row
     assert "1/1" in row
     assert (tmp_path / "summary.json").is_file()
 
@@ -254,11 +260,11 @@ def _lap_median_cost(log, lap: int) -> float:
 @pytest.mark.slow
 @pytest.mark.codegen
 def test_plan_cost_is_flat_with_step_regularization(four_corners) -> None:
-    """The step regularisation keeps the plan cost flat over laps; the first release's absolute one
+    """The step regularisation keeps the plan cost flat over laps; version 0.1's absolute one
     grows with the unwrapped arc length and heading (measured: 35.6 → 35.9 vs 41.8 → 97.6 over 25 laps)."""
     from vpbo.planner.theta import ParamsFile
 
-    theta = ParamsFile.load(FIRST_RELEASE_PARAMS).theta  # the first release's shipped θ completes laps with both
+    theta = ParamsFile.load(FIRST_RELEASE_PARAMS).theta  # version 0.1's shipped θ completes laps with both
     default = make_setup(four_corners).race(theta, 6)
     first = make_setup(four_corners, options=SetupOptions(additions=())).race(theta, 6)
     assert default.completed_laps == 6 and first.completed_laps == 6

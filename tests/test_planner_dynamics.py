@@ -95,7 +95,7 @@ def test_for_vehicle_fills_the_dynamic_model() -> None:
     assert values["mass"] == CAR.mass and values["tau_steer"] == CAR.steer_time_constant
     assert values["mu_f"] == CAR.mu and values["linear"] == 0.0
     with pytest.raises(Exception, match="the dynamic model needs 25 finite vehicle_dynamics values"):
-        PlannerSpec(model="dynamic")
+        PlannerSpec().replace(model="dynamic")
 
 
 @pytest.mark.codegen

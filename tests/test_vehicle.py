@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from vpbo.errors import ConfigError
-from vpbo.vehicle import G, VehicleParams, kinematic_rhs, kinematic_rhs_casadi
+from vpbo.vehicle import G, VehicleParams
 
 
 def test_preset_is_the_default_and_matches_the_literature_blend() -> None:
@@ -104,25 +103,6 @@ def test_direct_construction_validates() -> None:
         VehicleParams(mass=0.0)
     with pytest.raises(ConfigError, match="steer_time_constant"):
         VehicleParams(steer_time_constant=-0.1)
-
-
-def test_kinematic_casadi_matches_numpy() -> None:
-    rng = np.random.default_rng(3)
-    zeta = rng.normal(size=(50, 4)) * [5.0, 5.0, 3.0, 10.0]
-    u = np.column_stack(
-        [rng.uniform(-15, 15, 50), rng.uniform(-0.42, 0.42, 50), rng.uniform(-15, 15, 50)]
-    )
-    f = kinematic_rhs_casadi(0.32)
-    ref = kinematic_rhs(zeta, u, 0.32)
-    assert ref.shape == (50, 4)
-    for i in range(50):
-        got = np.asarray(f(zeta[i], u[i])).reshape(4)
-        assert np.allclose(got, ref[i], rtol=1e-12, atol=1e-12)
-
-
-def test_kinematic_rhs_by_hand() -> None:
-    out = kinematic_rhs(np.array([1.0, 2.0, math.pi / 2, 0.0]), np.array([2.0, 0.1, 1.5]), 0.32)
-    assert np.allclose(out, [0.0, 2.0, 2.0 * math.tan(0.1) / 0.32, 1.5], atol=1e-15)
 
 
 def test_steady_state_steer_offset_is_linear_near_zero_and_inverts_the_tyres() -> None:

@@ -1,4 +1,4 @@
-"""Vehicle parameters and the kinematic bicycle model of the paper's eq. (1).
+"""Vehicle parameters: the F1TENTH presets, the vehicle YAML, tyre curves and understeer.
 
 :class:`VehicleParams` holds everything the planner, the reference-line
 velocity profile and the dynamic simulator need to know about the car. The
@@ -14,7 +14,6 @@ import os
 from dataclasses import dataclass, replace
 from typing import Any, Literal
 
-import casadi as ca
 import numpy as np
 
 from vpbo._config import from_mapping, read_yaml
@@ -474,50 +473,3 @@ PRESET_NAMES: tuple[str, ...] = ("f1tenth", "f1tenth_gym")
 
 TYRE_MODELS: tuple[str, ...] = ("pacejka", "linear")
 """Values of :attr:`VehicleParams.tyre_model`."""
-
-
-def kinematic_rhs_casadi(wheelbase: float) -> ca.Function:
-    """The kinematic model of the paper's eq. (1) as a CasADi function.
-
-    State ``zeta = [x, y, phi, s]`` (rear-axle position [m], yaw [rad], arc
-    length [m]), input ``u = [v, delta, v_p]`` (speed [m/s], steering [rad],
-    projected speed [m/s]).
-
-    Returns
-    -------
-    casadi.Function ``f(zeta (4,), u (3,)) -> zeta_dot (4,)``.
-    """
-    z = ca.SX.sym("zeta", 4)
-    u = ca.SX.sym("u", 3)
-    rhs = ca.vertcat(
-        ca.cos(z[2]) * u[0],
-        ca.sin(z[2]) * u[0],
-        u[0] * ca.tan(u[1]) / wheelbase,
-        u[2],
-    )
-    return ca.Function("kinematic_rhs", [z, u], [rhs], ["zeta", "u"], ["zeta_dot"])
-
-
-def kinematic_rhs(zeta: np.ndarray, u: np.ndarray, wheelbase: float) -> np.ndarray:
-    """NumPy evaluation of eq. (1), vectorized over leading axes.
-
-    Parameters
-    ----------
-    zeta
-        States, shape ``(..., 4)``.
-    u
-        Inputs, shape ``(..., 3)``.
-    wheelbase
-        L [m].
-
-    Returns
-    -------
-    State derivatives, shape ``(..., 4)``.
-    """
-    zeta = np.asarray(zeta, dtype=float)
-    u = np.asarray(u, dtype=float)
-    phi = zeta[..., 2]
-    v, delta, vp = u[..., 0], u[..., 1], u[..., 2]
-    return np.stack(
-        [np.cos(phi) * v, np.sin(phi) * v, v * np.tan(delta) / wheelbase, vp], axis=-1
-    )

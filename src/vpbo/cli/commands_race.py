@@ -62,7 +62,7 @@ def _percent(share: float) -> str:
 @quiet_option
 def race(params_path: str | None, track_name: str, planner: str | None, laps: int, out_dir: str,
          plot: bool, no_friction_limit: bool, as_printed: bool, vehicle_spec: str, lap_timeout: float | None,
-         margin: float | None, smooth: float | None, previous_planner: bool,
+         margin: float | None, smooth: float | None, planner_version: str | None,
          with_additions: tuple[str, ...], without: tuple[str, ...], latency: float | None, no_compile: bool,
          report: bool, quiet: bool) -> None:
     """Race a planner for LAPS laps on the dynamic simulator.
@@ -91,7 +91,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
         progress.warn(f"{params_path} was tuned on {params.track}, not on {track.name}: tuned θ sit at the edge "
                       "of the track and plant they were tuned on (tune on this track with `vpbo tune`)")
     options = SetupOptions(friction_aware=not no_friction_limit, as_printed=as_printed,
-                           additions=setup_additions(previous_planner, with_additions, without),
+                           additions=setup_additions(planner_version, with_additions, without),
                            latency=latency or 0.0,
                            **({} if margin is None else {"raceline_margin": margin}))
     with progress.step(f"set-up: reference line and vehicle limits of {track.name}"):

@@ -137,7 +137,7 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
          scheduler: str | None, seed: int | None, out_dir: str | None, resume: bool, config_path: str | None,
          initial: int | None, no_friction_limit: bool, as_printed: bool, validate_laps: int,
          validate_top: int, vehicle_spec: str | None, lap_timeout: float | None, margin: float | None,
-         smooth: float | None, previous_planner: bool, with_additions: tuple[str, ...],
+         smooth: float | None, planner_version: str | None, with_additions: tuple[str, ...],
          without: tuple[str, ...], latency: float | None, quiet: bool) -> None:
     """Tune the planner's θ on TRACK (a built-in name or a track file).
 
@@ -182,7 +182,7 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
         settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, friction_aware=False))
     if as_printed:
         settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, as_printed=True))
-    additions = setup_additions(previous_planner, with_additions, without)
+    additions = setup_additions(planner_version, with_additions, without)
     if additions is not None:
         settings = dataclasses.replace(settings, setup=dataclasses.replace(settings.setup, additions=additions))
     else:

@@ -61,12 +61,13 @@ smooth_option = click.option(
 
 
 def planner_variant_options(func: Any) -> Any:
-    """``--previous-planner``, ``--with ADDITION``, ``--without ADDITION`` (repeatable) and ``--latency SECONDS``.
+    """``--planner-version VERSION``, ``--with ADDITION``, ``--without ADDITION`` (repeatable) and
+    ``--latency SECONDS``.
 
-    Parameters ``previous_planner``, ``with_additions``, ``without`` and ``latency``;
+    Parameters ``planner_version``, ``with_additions``, ``without`` and ``latency``;
     :func:`setup_additions` turns the first three into :attr:`vpbo.race.SetupOptions.additions`.
     """
-    from vpbo.planner.spec import ADDITIONS
+    from vpbo.planner.spec import ADDITIONS, PLANNER_VERSION, PLANNER_VERSIONS
 
     func = click.option(
         "--latency", type=click.FloatRange(0.0, 1.0, max_open=True), default=None,
@@ -74,30 +75,31 @@ def planner_variant_options(func: Any) -> Any:
     )(func)
     func = click.option(
         "--without", multiple=True, default=(), type=click.Choice(list(ADDITIONS)),
-        help="Leave out one of the planner's default additions (repeatable; the ablations).",
+        help="Leave out one of the planner version's additions (repeatable; the ablations).",
     )(func)
     func = click.option(
         "--with", "with_additions", multiple=True, default=(), type=click.Choice(list(ADDITIONS)),
-        help="Add one of the planner's optional additions (repeatable).",
+        help="Add one of the planner's optional additions to the planner version (repeatable).",
     )(func)
     return click.option(
-        "--previous-planner", is_flag=True,
-        help="The first release's friction-aware planner: none of the additions.",
+        "--planner-version", type=click.Choice(list(PLANNER_VERSIONS)), default=None,
+        help=f"The planner of a vpbo version: 0.1 the kinematic model without additions, 0.2 the kinematic "
+             f"model with them, 0.3 the dynamic model (default {PLANNER_VERSION}).",
     )(func)
 
 
 def setup_additions(
-    previous_planner: bool, with_additions: tuple[str, ...], without: tuple[str, ...]
+    planner_version: str | None, with_additions: tuple[str, ...], without: tuple[str, ...]
 ) -> tuple[str, ...] | None:
-    """:attr:`vpbo.race.SetupOptions.additions` for the options: ``()`` for ``--previous-planner``,
-    the default additions with ``--with`` added and ``--without`` removed, ``None`` (the defaults) for neither."""
-    from vpbo.planner.spec import ADDITIONS, DEFAULT_ADDITIONS
+    """:attr:`vpbo.race.SetupOptions.additions` for the options: the additions of ``planner_version``
+    (default: the default version's) with ``--with`` added and ``--without`` removed; ``None`` (the
+    defaults) when no option is given."""
+    from vpbo.planner.spec import ADDITIONS, PLANNER_VERSION, version_additions
 
-    if previous_planner:
-        return ()
-    if not with_additions and not without:
+    if planner_version is None and not with_additions and not without:
         return None
-    chosen = (set(DEFAULT_ADDITIONS) | set(with_additions)) - set(without)
+    base = version_additions(PLANNER_VERSION if planner_version is None else planner_version)
+    chosen = (set(base) | set(with_additions)) - set(without)
     return tuple(n for n in ADDITIONS if n in chosen)
 
 

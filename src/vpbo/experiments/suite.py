@@ -1,14 +1,14 @@
 """The circuit suite: planners and planner variants raced on the built-in tracks and the generated circuits.
 
 A planner is judged on tracks it was not tuned on. This experiment races
-each method (a planner, its θ and the planner additions it leaves out, see
+each method (a planner, its θ and the planner additions it uses, see
 :data:`vpbo.planner.spec.ADDITIONS`) ``laps`` laps from a standing start on
 every track: the built-in tracks and the development suite of generated
 circuits (:func:`vpbo.track.suite_track_names`), and writes one Table II
 row per (method, track) against that track's vehicle limits. With the
 default methods it is the ablation table: the planner, then the planner
-with each addition left out in turn, the first release's planner, the
-paper-literal planner and VTAPP.
+with each addition left out in turn, planner version 0.1 (no additions)
+with each addition alone, the paper-literal planner and VTAPP.
 
 Run it with ``python -m vpbo.experiments.suite --out DIR`` (``--methods
 planners``: the four planners of :func:`planner_methods` instead of the
@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from vpbo.experiments.common import limits_row, provenance, table2_row, write_csv, write_json
-from vpbo.planner.spec import ADDITIONS, DEFAULT_ADDITIONS, KINEMATIC_ADDITIONS
+from vpbo.planner.spec import ADDITIONS, DEFAULT_ADDITIONS, version_additions
 from vpbo.planner.theta import ParamsFile, default_params
 from vpbo.race import SetupOptions, make_setup
 from vpbo.track import builtin_track_names, load_track, suite_track_names
@@ -57,25 +57,25 @@ class Method:
 
 
 def planner_methods(params: str | None = None) -> tuple[Method, ...]:
-    """VPMPCC with this release's planner, with the kinematic prediction model of the previous release
-    (``without dynamics``) and with the first release's planner, MPCC and VTAPP, shipped θ."""
+    """VPMPCC (planner version 0.3, the dynamic model), VPMPCC with planner versions 0.2 (the kinematic
+    model with the additions) and 0.1 (the kinematic model without them), MPCC and VTAPP, shipped θ."""
     return (Method("vpmpcc", params=params),
-            Method("vpmpcc, kinematic", params=params, additions=KINEMATIC_ADDITIONS),
-            Method("vpmpcc, first release", params=params, additions=()),
+            Method("vpmpcc 0.2, kinematic", params=params, additions=version_additions("0.2")),
+            Method("vpmpcc 0.1", params=params, additions=version_additions("0.1")),
             Method("mpcc", planner="mpcc"), Method("vtapp", planner="vtapp"))
 
 
 def ablation_methods(params: str | None = None) -> tuple[Method, ...]:
-    """The planner; each default addition left out in turn; each optional one added; the first release's
-    planner (no additions), each default addition alone on it; the paper's planner; VTAPP."""
+    """The planner; each default addition left out in turn; each optional one added; planner version 0.1
+    (no additions), each default addition alone on it; the paper's planner; VTAPP."""
     optional = [n for n in ADDITIONS if n not in DEFAULT_ADDITIONS]
     return (
         Method("vpmpcc", params=params),
         *(Method(f"vpmpcc without {n}", params=params, additions=tuple(a for a in DEFAULT_ADDITIONS if a != n))
           for n in DEFAULT_ADDITIONS),
         *(Method(f"vpmpcc with {n}", params=params, additions=(*DEFAULT_ADDITIONS, n)) for n in optional),
-        Method("vpmpcc, first release", params=params, additions=()),
-        *(Method(f"first release + {n}", params=params, additions=(n,)) for n in DEFAULT_ADDITIONS),
+        Method("vpmpcc 0.1", params=params, additions=version_additions("0.1")),
+        *(Method(f"vpmpcc 0.1 + {n}", params=params, additions=(n,)) for n in DEFAULT_ADDITIONS),
         Method("vpmpcc, as printed", params=params, as_printed=True),
         Method("vtapp", planner="vtapp"),
     )

@@ -252,6 +252,11 @@ class StageFunctions:
     direct_qp: bool = False
 
 
+def _casadi_version() -> str:
+    """CasADi's version (part of the cache key); its type stubs do not declare ``__version__``."""
+    return str(ca.__version__)  # type: ignore[attr-defined]
+
+
 def _compiler_id(compiler: str) -> str:
     try:
         out = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=20)
@@ -312,7 +317,7 @@ def generate(
         source += "\n" + _layout_defines(layout) + QP_SOURCE.read_text()
     digest = hashlib.sha256()
     flags = " ".join([*CFLAGS, *link_flags])
-    for part in (source, ca.__version__, _compiler_id(compiler), flags, sys.platform):
+    for part in (source, _casadi_version(), _compiler_id(compiler), flags, sys.platform):
         digest.update(part.encode())
         digest.update(b"\0")
     return GeneratedCode(
@@ -415,7 +420,7 @@ def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
             "model": code.layout.model,
             "regularization": code.layout.regularization,
             "direct_qp": code.direct_qp,
-            "casadi": ca.__version__,
+            "casadi": _casadi_version(),
             "compiler": _compiler_id(code.compiler),
             "cflags": list(CFLAGS),
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -501,8 +506,8 @@ def load_stage_functions(
         version = _vpbo_version()
         attempts = 0
         if record is not None and record.get("vpbo") == version:
-            attempts = int(record.get("attempts", FAILED_ATTEMPTS)) if isinstance(
-                record.get("attempts"), int) else FAILED_ATTEMPTS
+            recorded = record.get("attempts")
+            attempts = recorded if isinstance(recorded, int) else FAILED_ATTEMPTS
         try:
             if record is not None and attempts >= FAILED_ATTEMPTS:
                 raise CompileError(str(record.get("reason", "recorded failure"))[:500])

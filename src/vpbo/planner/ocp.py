@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from vpbo.errors import ParamsError
-from vpbo.planner import dynamics
+from vpbo.planner import dynamics, kinematic
 from vpbo.planner.params import ParamTable
 
 REGULARIZATIONS: tuple[str, ...] = ("step", "absolute")
@@ -80,6 +80,9 @@ STAGE: ParamTable = ParamTable(STAGE_PARAMS)
 GLOBAL: ParamTable = ParamTable(GLOBAL_PARAMS)
 """Positions of :data:`GLOBAL_PARAMS` in the global parameter vector ``q``; with the dynamic model
 the vehicle's :data:`~vpbo.planner.dynamics.DYNAMIC_PARAMS` follow them, from ``len(GLOBAL)`` on."""
+
+
+_CASADI = kinematic.Trig(ca.cos, ca.sin, ca.tan)
 
 
 @dataclass(frozen=True)
@@ -243,17 +246,10 @@ def _stage(
         a_y = body[3] * body[5]
         x_next = ca.vertcat(nxt[0:3], x[3] + t_s * vp, u[0:n_in], nxt[3:])
     else:
-        a_y = v**2 * ca.tan(delta) / wheelbase
-        # Rear-axle slip: the axle's velocity turns away from its heading by the linear
-        # steady-state slip angle at the planned lateral acceleration (0 without it).
-        course = x[2] - slip_gain * a_y
-        x_next = ca.vertcat(
-            x[0] + t_s * v * ca.cos(course),
-            x[1] + t_s * v * ca.sin(course),
-            x[2] + t_s * v * ca.tan(delta) / wheelbase,
-            x[3] + t_s * vp,
-            u[0:n_in],
-        )
+        # Eq. (1), with the rear-axle slip: the axle's velocity turns away from its heading by the
+        # linear steady-state slip angle at the planned lateral acceleration (0 without it).
+        px, py, phi, a_y = kinematic.euler_step(x[0], x[1], x[2], v, delta, t_s, wheelbase, slip_gain, _CASADI)
+        x_next = ca.vertcat(px, py, phi, x[3] + t_s * vp, u[0:n_in])
     du = u[0:n_in] - x[4:4 + n_in]
     dsteer_scale = p[STAGE.dsteer_scale]
     w_du = ca.vertcat(q_dv, q_dd * dsteer_scale, q_dvp) if lay.vp else ca.vertcat(q_dv, q_dd * dsteer_scale)
@@ -269,9 +265,10 @@ def _stage(
     if lay.vp:
         cost = cost + q_v * (v - p[STAGE.v_rvp]) ** 2
     e_con, _ = _errors(x, p)
-    rows = [e_con + sig_c, e_con - sig_c, delta - x[5], v - x[4], e_con + sig_b, e_con - sig_b]
-    lo = [p[STAGE.corr_lo], -ca.inf, -dsteer_max, -ca.fmin(dv_down, p[STAGE.dv_lo]), p[STAGE.bound_lo], -ca.inf]
-    hi = [ca.inf, p[STAGE.corr_hi], dsteer_max, dv_up, ca.inf, p[STAGE.bound_hi]]
+    rows: list[ca.SX] = [e_con + sig_c, e_con - sig_c, delta - x[5], v - x[4], e_con + sig_b, e_con - sig_b]
+    lo: list[ca.SX | float] = [p[STAGE.corr_lo], -ca.inf, -dsteer_max, -ca.fmin(dv_down, p[STAGE.dv_lo]),
+                               p[STAGE.bound_lo], -ca.inf]
+    hi: list[ca.SX | float] = [ca.inf, p[STAGE.corr_hi], dsteer_max, dv_up, ca.inf, p[STAGE.bound_hi]]
     if lay.friction_aware:
         a_lim = ca.fmin(a_y_max, p[STAGE.ay_lim])
         rows += [a_y - sig_f, a_y + sig_f]
@@ -374,7 +371,7 @@ def build_nlp(
     g: list[ca.SX] = []
     lbg: list[ca.SX] = []
     ubg: list[ca.SX] = []
-    f = 0
+    f = ca.SX(0.0)
     for k in range(horizon):
         x_next, cost, h, lo, hi = _stage(lay, xs[k], us[k], P[:, k], q)
         w += [xs[k], us[k]]

@@ -6,10 +6,12 @@ solved through CasADi's HPIPM interface; a second function evaluates the
 model cost, the step and the constraint violation. It solves the same QP as
 the compiled loop of :class:`vpbo.planner.hpipm.DirectQp` and is the backend
 when CasADi ships no HPIPM headers, when that loop does not build, or when
-``PlannerSpec(qp_interface="casadi")`` asks for it.
+``PlannerSpec().replace(qp_interface="casadi")`` asks for it.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -72,7 +74,8 @@ class CasadiQp:
 
         def block_ids(name: str, k: int) -> np.ndarray:
             _, r, c = off[name]
-            return stage_vec(name, k).reshape(r, c, order="F") + 1
+            ids: np.ndarray = stage_vec(name, k).reshape(r, c, order="F") + 1
+            return ids
 
         # Global H and A with entries = 1 + index into the source vector.
         H = np.zeros((nv, nv))
@@ -111,7 +114,7 @@ class CasadiQp:
         a_sp, a_idx = _id_matrix_to_sparsity(A)
         E = ca.DM(ca.Sparsity.triplet(na, nv, sel_rows, sel_cols), 1.0)
 
-        opts = {
+        opts: dict[str, Any] = {
             "N": N, "nx": [nx] * (N + 1), "nu": [nu] * N + [0], "ng": [ng] * N + [0],
             "error_on_fail": False, "inf": 1e8,
             "hpipm": {"mode": hp.mode, "iter_max": hp.iter_max, "res_g_max": hp.tol_stat,
@@ -179,9 +182,9 @@ class CasadiQp:
         args = [ca.DM()] * self._qp_nargs
         for slot, value in zip(self._qp_slots, (H, g, A, lba, uba, lbx, ubx, w_bar)):
             args[slot] = value
-        w = self._qp.call(args)[self._qp_x]
-        cost, step, viol = self._evaluate(w, w_bar, H, A, grad, l0, lba, uba, lbx, ubx)
-        w = np.asarray(w).ravel()
+        w_dm = self._qp.call(args)[self._qp_x]
+        cost, step, viol = self._evaluate(w_dm, w_bar, H, A, grad, l0, lba, uba, lbx, ubx)
+        w = np.asarray(w_dm).ravel()
         Xn = w[self._x_sel].reshape(nx, N + 1, order="F")
         Un = w[self._u_sel].reshape(nu, N, order="F")
         return Xn, Un, float(cost), float(step), float(viol)

@@ -87,7 +87,7 @@ class Theta:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ParamsError(f"{name} must be a number, got {show(value)}")
-            if not math.isfinite(value) or value < 0.0:
+            if name != "xi" and (not math.isfinite(value) or value < 0.0):
                 raise ParamsError(f"{name} must be finite and >= 0, got {value}")
         if not 0.0 < self.xi <= 1.0:
             raise ParamsError(f"xi must be in (0, 1], got {self.xi}")
@@ -95,10 +95,6 @@ class Theta:
     def to_dict(self) -> dict[str, float]:
         """θ by name (``N_p`` as an int)."""
         return {name: getattr(self, name) for name in THETA_NAMES}
-
-    def as_vector(self) -> tuple[float, ...]:
-        """θ as a tuple in the paper's order (N_p in stages)."""
-        return tuple(float(getattr(self, n)) for n in THETA_NAMES)
 
     @classmethod
     def from_dict(cls, data: dict[str, object], source: str = "params") -> Theta:
@@ -117,15 +113,6 @@ class Theta:
             return cls(**values)  # type: ignore[arg-type]
         except ParamsError as exc:
             raise ParamsError(f"{source}: {exc}") from None
-
-    @classmethod
-    def from_vector(cls, values: tuple[float, ...] | list[float]) -> Theta:
-        """θ from nine numbers in the paper's order, ``values[0]`` the horizon in stages."""
-        if len(values) != 9:
-            raise ParamsError(f"θ needs 9 values, got {len(values)}")
-        data: dict[str, object] = dict(zip(THETA_NAMES, (float(v) for v in values)))
-        data["N_p"] = int(round(float(values[0])))
-        return cls.from_dict(data)
 
 
 def horizon_from_fraction(theta1: float, reference_length: float) -> int:

@@ -62,7 +62,7 @@ def run_tuning(
     Parameters
     ----------
     setup_or_track
-        A :class:`~vpbo.race.scenario.RaceSetup`, a :class:`~vpbo.track.Track`, or a
+        A :class:`~vpbo.race.setup.RaceSetup`, a :class:`~vpbo.track.Track`, or a
         track name or file (the standard set-up of ``planner`` is built).
     settings
         The run's settings.

@@ -321,7 +321,7 @@ class TuningSettings:
     setup
         The standard set-up's choices (reference-line margin, RVP friction,
         the planner's friction-aware limit, ...), see
-        :class:`~vpbo.race.scenario.SetupOptions`; a study's set-up must have them.
+        :class:`~vpbo.race.setup.SetupOptions`; a study's set-up must have them.
     vehicle
         The car of the plant and of the planner's settings (a preset name, a
         vehicle file, or a mapping of overrides with an optional ``preset``

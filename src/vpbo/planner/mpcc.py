@@ -10,9 +10,10 @@ Per control tick the planner
    at the guess's arc lengths,
 4. solves (one RTI QP by default) and applies the first input.
 
-A failed or non-finite solve never raises: the planner applies the shifted
-previous plan, counts the fallback, and after ``max_failures`` consecutive
-failures commands a braking speed.
+A failed solve never raises, and a plan that is not finite is never applied,
+whatever the solver reports: the planner applies the shifted previous plan,
+counts the fallback, and after ``max_failures`` consecutive failures commands
+a braking speed.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import numpy as np
 from vpbo.control import Command, ControlOutput, Observation
 from vpbo.geometry import ClosedCurve
 from vpbo.geometry.angles import wrap_angle
-from vpbo.planner import dynamics
+from vpbo.planner import dynamics, kinematic
 from vpbo.planner.codegen import StageFunctions, load_stage_functions
 from vpbo.planner.ocp import GLOBAL, STAGE
 from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
@@ -88,6 +89,8 @@ _REG = 1e-6
 _FAR = 1e3
 """Bound [m] that leaves a constraint row inactive."""
 
+_MATH = kinematic.Trig(math.cos, math.sin, math.tan)
+
 _REF = STAGE.span("ref_x", "ref_y")
 _TAN = STAGE.span("tan_x", "tan_y")
 
@@ -134,29 +137,31 @@ class MpccPlanner:
     def __init__(
         self, reference: Raceline, theta: Theta, spec: PlannerSpec, funcs: StageFunctions
     ) -> None:
-        if funcs.layout.formulation != spec.formulation or (
-            funcs.layout.friction_aware != spec.friction_aware
-        ) or funcs.layout.model != spec.model or funcs.layout.regularization != spec.regularization:
+        if funcs.layout.formulation != spec.shape.formulation or (
+            funcs.layout.friction_aware != spec.shape.friction_aware
+        ) or funcs.layout.model != spec.shape.model or funcs.layout.regularization != spec.shape.regularization:
             raise ValueError("stage functions do not match the planner spec")
         self.reference = reference
         self.spec = spec
         self.funcs = funcs
-        self.name = spec.formulation
+        self.name = spec.shape.formulation
         lay = funcs.layout
         self._lay = lay
         inf = np.inf
         zeros, infs = [0.0] * lay.n_slack, [inf] * lay.n_slack
         if lay.vp:
-            self._lbu = np.array([0.0, -spec.steer_max, 0.0, *zeros])
-            self._ubu = np.array([spec.v_max, spec.steer_max, spec.v_max, *infs])
+            self._lbu = np.array([0.0, -spec.car.steer_max, 0.0, *zeros])
+            self._ubu = np.array([spec.car.v_max, spec.car.steer_max, spec.car.v_max, *infs])
         else:
-            self._lbu = np.array([0.0, -spec.steer_max, *zeros])
-            self._ubu = np.array([spec.v_max, spec.steer_max, *infs])
-        self._understeer_table = ([a for a, _ in spec.understeer_curve], [o for _, o in spec.understeer_curve])
+            self._lbu = np.array([0.0, -spec.car.steer_max, *zeros])
+            self._ubu = np.array([spec.car.v_max, spec.car.steer_max, *infs])
+        curve = spec.steering.understeer_curve
+        self._understeer_table = ([a for a, _ in curve], [o for _, o in curve])
         a_arr, o_arr = (np.array(col, dtype=float) for col in self._understeer_table)
         self._understeer_slopes = (a_arr, np.diff(o_arr) / np.diff(a_arr))
         self._predict = dynamics.predictor() if lay.dynamic else None
         self._solver: QpSolver | IpoptSolver | None = None
+        self._plan: tuple[np.ndarray, np.ndarray] | None = None
         self.theta = theta
         self.set_theta(theta)
         self.reset(None)
@@ -172,33 +177,33 @@ class MpccPlanner:
         spec = self.spec
         if self._solver is None or theta.N_p != self._solver.horizon:
             bounds = (self._lbu, self._ubu)
-            if spec.scheme == "ipopt":
-                self._solver = IpoptSolver(spec.formulation, spec.friction_aware, theta.N_p, bounds,
-                                           model=spec.model, regularization=spec.regularization)
+            if spec.solver.scheme == "ipopt":
+                self._solver = IpoptSolver(spec.shape.formulation, spec.shape.friction_aware, theta.N_p, bounds,
+                                           model=spec.shape.model, regularization=spec.shape.regularization)
             else:
-                max_iter = 1 if spec.scheme == "rti" else spec.sqp_max_iter
-                self._solver = QpSolver(self.funcs, theta.N_p, bounds, max_iter, spec.sqp_tol,
-                                        interface=spec.qp_interface)
+                max_iter = 1 if spec.solver.scheme == "rti" else spec.solver.sqp_max_iter
+                self._solver = QpSolver(self.funcs, theta.N_p, bounds, max_iter, spec.solver.sqp_tol,
+                                        interface=spec.solver.qp_interface)
             self._plan = None
         self.theta = theta
-        q_norm = spec.v_delta_max if spec.vp_normalization == "printed" else spec.v_delta_max**2
+        q_norm = spec.cost.v_delta_max if spec.cost.vp_normalization == "printed" else spec.cost.v_delta_max**2
         values = {
             "q_v": theta.q_v / q_norm if self._lay.vp else 0.0,
             "gamma": theta.gamma, "q_con": theta.q_con, "q_lag": theta.q_lag,
             "q_dv": theta.q_dv, "q_ddelta": theta.q_ddelta, "q_dvp": theta.q_dvp,
-            "t_s": spec.t_s, "wheelbase": spec.wheelbase, "v_max": spec.v_max,
-            "e_con_max": spec.e_con_max, "e_lag_max": spec.e_lag_max, "a_y_max": spec.a_y_max,
-            "slack_lin": spec.slack_linear, "slack_quad": spec.slack_quadratic,
-            "dsteer_max": spec.steer_rate_max * spec.t_s,
-            "dv_up": spec.accel_max * spec.t_s, "dv_down": spec.brake_max * spec.t_s,
+            "t_s": spec.prediction.t_s, "wheelbase": spec.car.wheelbase, "v_max": spec.car.v_max,
+            "e_con_max": spec.cost.e_con_max, "e_lag_max": spec.cost.e_lag_max, "a_y_max": spec.car.a_y_max,
+            "slack_lin": spec.cost.slack_linear, "slack_quad": spec.cost.slack_quadratic,
+            "dsteer_max": spec.car.steer_rate_max * spec.prediction.t_s,
+            "dv_up": spec.car.accel_max * spec.prediction.t_s, "dv_down": spec.car.brake_max * spec.prediction.t_s,
             "reg": _REG,
-            "slip_gain": spec.slip_gain, "bound_lin": spec.boundary_weight,
+            "slip_gain": spec.prediction.slip_gain, "bound_lin": spec.cost.boundary_weight,
         }
-        self._q = np.concatenate([GLOBAL.pack(values), np.asarray(spec.vehicle_dynamics, dtype=float)])
+        self._q = np.concatenate([GLOBAL.pack(values), np.asarray(spec.prediction.vehicle_dynamics, dtype=float)])
 
     def reset(self, obs: Observation | None) -> None:
         """Forget the warm start, the arc-length history and the counters."""
-        self._plan: tuple[np.ndarray, np.ndarray] | None = None
+        self._plan = None
         self._s: float | None = None
         self._phi: float | None = None
         self._u_last: np.ndarray | None = None
@@ -219,35 +224,34 @@ class MpccPlanner:
     def _locate(self, obs: Observation) -> np.ndarray:
         """Initial state x0 (nx,) from an observation; updates s and φ history."""
         spec, curve = self.spec, self.reference.curve
+        pred = spec.prediction
         c, sn = math.cos(obs.psi), math.sin(obs.psi)
-        px, py, psi = obs.x - spec.rear_to_cg * c, obs.y - spec.rear_to_cg * sn, obs.psi
+        px, py, psi = obs.x - spec.car.rear_to_cg * c, obs.y - spec.car.rear_to_cg * sn, obs.psi
         v = max(obs.vx, 0.0)
         body = np.array([px, py, psi, obs.vx, obs.vy, obs.yaw_rate, obs.delta])
         if self._predict is not None:
-            if spec.delay_compensation > 0.0 and self._u_last is not None:
+            if spec.prediction.delay_compensation > 0.0 and self._u_last is not None:
                 # the dynamic model over the commands in flight: pose, velocities and steering alike
                 body = np.asarray(self._predict(body, float(self._u_last[0]), float(self._u_last[1]),
-                                                spec.vehicle_dynamics, spec.delay_compensation)).ravel()
+                                                pred.vehicle_dynamics, pred.delay_compensation)).ravel()
             px, py, psi = float(body[0]), float(body[1]), float(body[2])
-        elif spec.delay_compensation > 0.0 and self._u_last is not None:
-            n_sub = max(1, int(math.ceil(spec.delay_compensation / 0.01)))
-            h = spec.delay_compensation / n_sub
+        elif spec.prediction.delay_compensation > 0.0 and self._u_last is not None:
+            n_sub = max(1, int(math.ceil(spec.prediction.delay_compensation / 0.01)))
+            h = spec.prediction.delay_compensation / n_sub
             delta = self._kinematic_steer(v, obs.delta)
             target = float(self._u_last[1])
-            alpha = h / max(spec.steer_time_constant, h)
+            alpha = h / max(spec.prediction.steer_time_constant, h)
+            slip_gain, wheelbase = spec.prediction.slip_gain, spec.car.wheelbase
             for _ in range(n_sub):
                 delta += alpha * (target - delta)
-                course = psi - spec.slip_gain * v * v * math.tan(delta) / spec.wheelbase
-                px += h * v * math.cos(course)
-                py += h * v * math.sin(course)
-                psi += h * v * math.tan(delta) / spec.wheelbase
+                px, py, psi, _ = kinematic.euler_step(px, py, psi, v, delta, h, wheelbase, slip_gain, _MATH)
         p = np.array([px, py])
         length = curve.length
         if self._s is None:
             s_w, _ = curve.project(p)
             s = float(s_w)
         else:
-            s = local_projection(curve, p, self._s + max(obs.vx, 0.0) * spec.control_period)
+            s = local_projection(curve, p, self._s + max(obs.vx, 0.0) * spec.prediction.control_period)
             if not abs(s - self._s) < 0.25 * length:
                 s_w, _ = curve.project(p)
                 s = self._s + (float(s_w) - float(curve.wrap(self._s)) + 0.5 * length) % length - 0.5 * length
@@ -257,7 +261,7 @@ class MpccPlanner:
             v0 = max(obs.vx, 0.0)
             self._u_last = np.array([v0, obs.delta, v0][: self._lay.n_in])
         u_prev = self._u_last.copy()
-        if spec.speed_from_measurement:
+        if spec.prediction.speed_from_measurement:
             u_prev[0] = max(obs.vx, 0.0)
         if self._lay.dynamic:
             return np.concatenate([[p[0], p[1], phi, s], u_prev, body[3:]])
@@ -277,18 +281,18 @@ class MpccPlanner:
                 U[0, k] = v
                 if lay.vp:
                     U[2, k] = v
-                s += spec.t_s * v
+                s += spec.prediction.t_s * v
         sk = X[3]
         X[0:2] = ref.curve.position(sk).T
         heading = np.unwrap(ref.curve.heading(sk))
         X[2] = heading + 2 * np.pi * np.round((x0[2] - heading[0]) / (2 * np.pi))
         kappa = ref.curve.curvature(sk)
-        U[1] = np.clip(np.arctan(spec.wheelbase * kappa[:N]), -spec.steer_max, spec.steer_max)
+        U[1] = np.clip(np.arctan(spec.car.wheelbase * kappa[:N]), -spec.car.steer_max, spec.car.steer_max)
         X[4:4 + lay.n_in, 1:] = U[: lay.n_in]
         if lay.dynamic:
             base = 4 + lay.n_in
             X[base, 1:] = U[0]
-            X[base + 2, :N] = U[0] * np.tan(U[1]) / spec.wheelbase
+            X[base + 2, :N] = U[0] * np.tan(U[1]) / spec.car.wheelbase
             X[base + 2, N] = X[base + 2, N - 1]
             X[base + 3, 1:] = U[1]
         X[:, 0] = x0
@@ -297,7 +301,7 @@ class MpccPlanner:
     def _shifted(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The plan moved forward by one control period (fractional stages)."""
         N = U.shape[1]
-        sigma = self.spec.control_period / self.spec.t_s
+        sigma = self.spec.prediction.control_period / self.spec.prediction.t_s
         k = np.arange(N + 1) + sigma
         idx = np.minimum(np.floor(k).astype(int), N - 1)
         frac = (k - idx)[None, :]
@@ -313,17 +317,17 @@ class MpccPlanner:
         spec = self.spec
         n = U.shape[1]
         out = np.ones(n + 1)
-        if not spec.command_change_penalty:
+        if not spec.steering.command_change_penalty:
             return out
         v, delta = U[0], U[1]
-        k = v * v / spec.wheelbase
+        k = v * v / spec.car.wheelbase
         t = np.tan(delta)
-        if spec.understeer_curve:
+        if spec.steering.understeer_curve:
             a_tab, slope_tab = self._understeer_slopes
             i = np.clip(np.searchsorted(a_tab, np.abs(k * t), side="right") - 1, 0, len(slope_tab) - 1)
             slope = np.where(np.abs(k * t) >= a_tab[-1], 0.0, slope_tab[i])
         else:
-            slope = np.full(n, spec.understeer_gradient)
+            slope = np.full(n, spec.steering.understeer_gradient)
         gain = 1.0 + slope * k * (1.0 + t * t)
         out[:n] = gain * gain
         out[n] = out[n - 1]
@@ -338,18 +342,18 @@ class MpccPlanner:
         P[STAGE.ref_s] = s_bar
         P[STAGE.v_rvp] = ref.speed(s_bar)
         d_left, d_right = ref.corridor(s_bar)
-        half = 0.5 * spec.car_width
+        half = 0.5 * spec.car.car_width
         room_l = np.maximum(np.asarray(d_left) - half, 0.02)
         room_r = np.maximum(np.asarray(d_right) - half, 0.02)
-        factor = theta.xi if spec.corridor_mode == "scale" else 1.0 - theta.xi
+        factor = theta.xi if spec.cost.corridor_mode == "scale" else 1.0 - theta.xi
         P[STAGE.corr_lo] = -factor * room_r
         P[STAGE.corr_hi] = factor * room_l
         P[STAGE.du_scale] = 1.0
-        if not spec.penalize_first_change:
+        if not spec.cost.penalize_first_change:
             P[STAGE.du_scale, 0] = 0.0
         P[STAGE.dsteer_scale] = self._steer_gain_sq(U)
-        if spec.boundary_weight > 0.0:
-            clear = half + spec.boundary_margin
+        if spec.cost.boundary_weight > 0.0:
+            clear = half + spec.cost.boundary_margin
             P[STAGE.bound_lo] = -np.maximum(np.asarray(d_right) - clear, 0.0)
             P[STAGE.bound_hi] = np.maximum(np.asarray(d_left) - clear, 0.0)
         else:
@@ -369,25 +373,25 @@ class MpccPlanner:
         """
         spec = self.spec
         n = U.shape[1]
-        if spec.grip != "ellipse":
+        if spec.car.grip != "ellipse":
             return np.full(n + 1, _FAR), np.full(n + 1, _FAR)
         v = U[0]
         v_prev = np.concatenate([[v_start], v[:-1]])
-        a_x = (v - v_prev) / spec.t_s
-        a_y = v * v * np.tan(U[1]) / spec.wheelbase
-        use_x = np.minimum((a_x / spec.a_x_max) ** 2, 1.0 - _MIN_LATERAL_SHARE**2)
-        load = np.minimum(1.0 + np.minimum(a_x, 0.0) * spec.load_transfer_front,
-                          1.0 - np.maximum(a_x, 0.0) * spec.load_transfer_rear)
-        ay_lim = spec.a_y_max * np.sqrt(1.0 - use_x) * np.clip(load, _MIN_LATERAL_SHARE, 1.0)
-        use_y = np.minimum((a_y / spec.a_y_max) ** 2, 1.0 - _MIN_BRAKE_SHARE**2)
-        dv_lo = spec.t_s * spec.a_x_max * np.sqrt(1.0 - use_y)
+        a_x = (v - v_prev) / spec.prediction.t_s
+        a_y = v * v * np.tan(U[1]) / spec.car.wheelbase
+        use_x = np.minimum((a_x / spec.car.a_x_max) ** 2, 1.0 - _MIN_LATERAL_SHARE**2)
+        load = np.minimum(1.0 + np.minimum(a_x, 0.0) * spec.prediction.load_transfer_front,
+                          1.0 - np.maximum(a_x, 0.0) * spec.prediction.load_transfer_rear)
+        ay_lim = spec.car.a_y_max * np.sqrt(1.0 - use_x) * np.clip(load, _MIN_LATERAL_SHARE, 1.0)
+        use_y = np.minimum((a_y / spec.car.a_y_max) ** 2, 1.0 - _MIN_BRAKE_SHARE**2)
+        dv_lo = spec.prediction.t_s * spec.car.a_x_max * np.sqrt(1.0 - use_y)
         return np.append(ay_lim, ay_lim[-1]), np.append(dv_lo, dv_lo[-1])
 
     def _understeer(self, a_y: float) -> float:
         """Steady-state steering beyond the kinematic angle at ``a_y`` [m/s^2], in rad."""
         spec = self.spec
-        if not spec.understeer_curve:
-            return spec.understeer_gradient * a_y
+        if not spec.steering.understeer_curve:
+            return spec.steering.understeer_gradient * a_y
         a_tab, o_tab = self._understeer_table
         x = abs(a_y)
         i = bisect.bisect_right(a_tab, x) - 1
@@ -399,28 +403,28 @@ class MpccPlanner:
     def _steer_command(self, v: float, delta: float, a_x: float = 0.0) -> float:
         """Kinematic steering plus the steady-state understeer correction [rad].
 
-        With ``spec.load_aware_steering`` the correction is scaled by the car's understeer
+        With ``spec.steering.load_aware_steering`` the correction is scaled by the car's understeer
         gradient at the longitudinal acceleration ``a_x`` [m/s^2] over its value at rest:
         braking loads the front axle and unloads the rear, so the car needs less steering
         beyond the kinematic angle (it can oversteer), and accelerating needs more.
         """
         spec = self.spec
-        a_y = v * v * math.tan(delta) / spec.wheelbase
+        a_y = v * v * math.tan(delta) / spec.car.wheelbase
         offset = self._understeer(a_y)
-        if spec.load_aware_steering and spec.understeer_gradient > 0.0:
-            k_f = spec.understeer_gradient + spec.slip_gain_rear
-            rho_f = max(1.0 - a_x * spec.load_transfer_rear, 0.2)
-            rho_r = max(1.0 + a_x * spec.load_transfer_front, 0.2)
-            factor = (k_f / rho_f - spec.slip_gain_rear / rho_r) / spec.understeer_gradient
+        if spec.steering.load_aware_steering and spec.steering.understeer_gradient > 0.0:
+            k_f = spec.steering.understeer_gradient + spec.steering.slip_gain_rear
+            rho_f = max(1.0 - a_x * spec.prediction.load_transfer_rear, 0.2)
+            rho_r = max(1.0 + a_x * spec.prediction.load_transfer_front, 0.2)
+            factor = (k_f / rho_f - spec.steering.slip_gain_rear / rho_r) / spec.steering.understeer_gradient
             offset *= min(max(factor, 0.0), 2.0)
-        return float(np.clip(delta + offset, -spec.steer_max, spec.steer_max))
+        return float(np.clip(delta + offset, -spec.car.steer_max, spec.car.steer_max))
 
     def _kinematic_steer(self, v: float, delta: float) -> float:
         """The kinematic angle whose :meth:`_steer_command` is the road-wheel angle ``delta`` [rad]."""
         spec = self.spec
-        k = v * v / spec.wheelbase
-        if not spec.understeer_curve:
-            return delta / (1.0 + spec.understeer_gradient * k)
+        k = v * v / spec.car.wheelbase
+        if not spec.steering.understeer_curve:
+            return delta / (1.0 + spec.steering.understeer_gradient * k)
         # kin + offset(k tan kin) rises with kin: bisection between 0 and delta.
         lo, hi = (0.0, delta) if delta >= 0.0 else (delta, 0.0)
         for _ in range(30):
@@ -444,7 +448,7 @@ class MpccPlanner:
             X, U = self._shifted(*self._plan)
             X[2] += 2 * np.pi * np.round((x0[2] - X[2, 0]) / (2 * np.pi))
         X[:, 0] = x0
-        s_ref = _foot_points(self.reference.curve, X[0:2], X[3]) if self.spec.reference_at_position else X[3]
+        s_ref = _foot_points(self.reference.curve, X[0:2], X[3]) if self.spec.cost.reference_at_position else X[3]
         P = self._stage_params(s_ref, U, float(x0[4]))
         assert self._solver is not None
         return self._solver.solve(x0, X, U, P, self._q), x0
@@ -458,13 +462,16 @@ class MpccPlanner:
             result, x0 = self.plan(obs)
             ok = result.success
             status = result.status
+            if ok and not (np.isfinite(result.X).all() and np.isfinite(result.U).all()):
+                # a solver that reports success with a non-finite plan: never apply it
+                ok, status = False, f"non-finite solution (reported {result.status!r})"
         except (RuntimeError, ValueError, FloatingPointError) as exc:
             result, ok, status = None, False, f"solver error: {exc}"
         if ok and result is not None:
             self._streak = 0
             self._plan = (result.X, result.U)
             u = result.U[:, 0]
-            a_x = (float(u[0]) - float(x0[4])) / spec.t_s
+            a_x = (float(u[0]) - float(x0[4])) / spec.prediction.t_s
             command = Command(float(u[0]), self._steer_command(float(u[0]), float(u[1]), a_x))
             self._u_last = np.asarray(u[:n_in], dtype=float)
             cost, fallback = result.cost, False
@@ -483,9 +490,9 @@ class MpccPlanner:
                 u = np.array([max(obs.vx, 0.0), obs.delta, max(obs.vx, 0.0)][:n_in] + [0.0] * self._lay.n_slack)
                 X = np.zeros((self._lay.nx, 1))
             v_cmd, delta = float(u[0]), float(u[1])
-            if self._streak >= spec.max_failures:
+            if self._streak >= spec.failure.max_failures:
                 self._brakes += 1
-                v_cmd = spec.brake_speed_factor * max(obs.vx, 0.0)
+                v_cmd = spec.failure.brake_speed_factor * max(obs.vx, 0.0)
             command = Command(v_cmd, self._steer_command(v_cmd, delta))
             self._u_last = np.array([v_cmd, delta, v_cmd][:n_in])
         plan_xy = tuple((float(a), float(b)) for a, b in zip(X[0], X[1]))
@@ -522,6 +529,7 @@ def build_planner(
     if spec is None:
         spec = PlannerSpec.for_vehicle(VehicleParams())
     if funcs is None:
-        funcs = load_stage_functions(spec.formulation, spec.friction_aware, compile=compile, model=spec.model,
-                                     regularization=spec.regularization)
+        shape = spec.shape
+        funcs = load_stage_functions(shape.formulation, shape.friction_aware, compile=compile, model=shape.model,
+                                     regularization=shape.regularization)
     return MpccPlanner(reference, theta, spec, funcs)

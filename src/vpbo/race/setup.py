@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from vpbo.control import PLANNER_NAMES, Controller
 from vpbo.errors import ConfigError, ParamsError
 from vpbo.planner import PlannerSpec, StageFunctions, Theta, build_planner
-from vpbo.planner.spec import ADDITIONS, DEFAULT_ADDITIONS
+from vpbo.planner.spec import ADDITIONS, AS_PRINTED_SETUP, DEFAULT_ADDITIONS, LATERAL_LIMIT, PLANNER_VERSIONS
 from vpbo.race.runner import RaceConfig, RaceLog, run_race
 from vpbo.raceline import Raceline, compute_raceline
 from vpbo.sim import SimConfig, Simulator
@@ -38,7 +38,8 @@ class SetupOptions:
         Clearance from the boundaries kept by the reference line, beyond half
         the car width [m].
     lateral_limit
-        The planner's friction-aware limit a_y,max as a fraction of μ g [-].
+        The planner's friction-aware limit a_y,max as a fraction of μ g [-]
+        (default :data:`vpbo.planner.spec.LATERAL_LIMIT`).
     friction_aware
         Use the planner's soft lateral-acceleration limit.
     limits_margin
@@ -50,17 +51,20 @@ class SetupOptions:
         (:meth:`~vpbo.vehicle.VehicleParams.understeer_curve`) instead of the
         linear understeer gradient.
     as_printed
-        The planner exactly as the paper prints eq. (6): no friction limit and
-        none of the planner's additions (stage bounds on the changes of speed
-        and steering, plan from the measured speed, pose prediction, the
-        steering correction and its weighting of the steering-change
-        penalty). Implies ``friction_aware=False`` and
-        ``nonlinear_understeer=False``, which it sets.
+        The planner exactly as the paper prints eq. (6): none of the planner's
+        additions (``additions`` is ignored), no stage bounds on the changes of
+        speed and steering, no pose prediction, no steering correction and no
+        weighting of the steering-change penalty, the previous speed input the
+        last command. It also sets ``friction_aware`` and
+        ``nonlinear_understeer`` to False, whatever they were given as
+        (:data:`vpbo.planner.spec.AS_PRINTED_SETUP`): the paper's formulation
+        has no friction limit.
     additions
-        The planner's additions of this release to use, names from
+        The planner's additions to use, names from
         :data:`vpbo.planner.spec.ADDITIONS`; ``None``: the default ones
-        (:data:`~vpbo.planner.spec.DEFAULT_ADDITIONS`); ``()``: the first
-        release's friction-aware planner.
+        (:data:`~vpbo.planner.spec.DEFAULT_ADDITIONS`, planner version 0.3);
+        those of another version are
+        :func:`vpbo.planner.spec.version_additions` of it (``()``: version 0.1).
     latency
         The plant's actuation delay [s] the planner plans for (its pose is
         predicted over it); race on a plant with the same
@@ -69,7 +73,7 @@ class SetupOptions:
 
     rvp_friction: float = 0.9
     raceline_margin: float = 0.3
-    lateral_limit: float = 0.85
+    lateral_limit: float = LATERAL_LIMIT
     friction_aware: bool = True
     limits_margin: float = 0.1
     nonlinear_understeer: bool = True
@@ -100,8 +104,8 @@ class SetupOptions:
         if isinstance(self.latency, bool) or not isinstance(self.latency, int | float) or not 0.0 <= self.latency < 1.0:
             raise ConfigError(f"setup: latency must be in [0, 1) s, got {self.latency!r}")
         if self.as_printed:
-            object.__setattr__(self, "friction_aware", False)
-            object.__setattr__(self, "nonlinear_understeer", False)
+            for name, value in AS_PRINTED_SETUP.items():
+                object.__setattr__(self, name, value)
 
     @property
     def chosen_additions(self) -> tuple[str, ...]:
@@ -194,14 +198,16 @@ class RaceSetup:
     @property
     def planner_label(self) -> str:
         """The planner's set-up: ``"as printed"``, else ``"friction limit on"`` / ``"off"``, followed by
-        ``", first release"`` without any of this release's additions, or ``", with …"`` / ``", without …"``
-        naming the additions that differ from the default ones."""
+        ``", version V"`` when the additions are those of an earlier planner version
+        (:data:`~vpbo.planner.spec.PLANNER_VERSIONS`), or ``", with …"`` / ``", without …"`` naming the
+        additions that differ from the default ones."""
         if self.options.as_printed:
             return "as printed"
-        label = f"friction limit {'on' if self.spec.friction_aware else 'off'}"
+        label = f"friction limit {'on' if self.spec.shape.friction_aware else 'off'}"
         chosen = self.options.chosen_additions
-        if not chosen:
-            return label + ", first release"
+        version = next((v for v, a in PLANNER_VERSIONS.items() if a == chosen and a != DEFAULT_ADDITIONS), None)
+        if version is not None:
+            return label + f", version {version}"
         extra = [n for n in chosen if n not in DEFAULT_ADDITIONS]
         missing = [n for n in DEFAULT_ADDITIONS if n not in chosen]
         return label + (f", with {', '.join(extra)}" if extra else "") + (
@@ -217,7 +223,7 @@ class RaceSetup:
                     f"{ref.friction_scale:g} μg"),
             ("vehicle limits", f"lap {fmt(lim.lap_time, 3, 's')}, {fmt(lim.length, 2, 'm')}, "
                                f"mean {fmt(lim.mean_speed, 2, 'm/s')}"),
-            ("planner", f"{self.spec.formulation}, {self.planner_label}" if self.planner != "vtapp" else "vtapp"),
+            ("planner", f"{self.spec.shape.formulation}, {self.planner_label}" if self.planner != "vtapp" else "vtapp"),
         ]
         return html_table(f"RaceSetup: {self.planner} on {self.track.name}", rows)
 
