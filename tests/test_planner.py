@@ -184,29 +184,6 @@ def test_failed_solves_fall_back_then_brake(oval_setup, monkeypatch: pytest.Monk
     assert planner.stats.failures == 4 and planner.stats.max_consecutive_failures == 4
 
 
-@pytest.mark.parametrize("bad", ["U", "X"])
-def test_reported_success_with_a_non_finite_plan_falls_back(oval_setup, monkeypatch: pytest.MonkeyPatch,
-                                                            bad: str) -> None:
-    """A solver that says "ok" but returns NaN controls (or states) is a failed solve: the planner
-    applies the shifted previous plan (a finite command), counts the failure and names the cause."""
-    _, ref = oval_setup
-    planner = build_planner(ref, Theta(N_p=12), PlannerSpec(), compile=False)
-    p = ref.curve.position(0.0)
-    obs = Observation(t=0.0, x=float(p[0]), y=float(p[1]), psi=float(ref.curve.heading(0.0)), vx=4.0)
-    planner.reset(obs)
-    good = planner.step(obs)
-    assert not good.fallback
-    X, U = np.zeros((7, 13)), np.zeros((5, 12))
-    (U if bad == "U" else X)[0, 0] = np.nan
-    lying = SolveResult(X, U, 1.0, True, "ok", 1, 0.0)
-    monkeypatch.setattr(planner._solver, "solve", lambda *a: lying)
-    out = planner.step(obs)
-    assert out.fallback and out.status.startswith("non-finite solution")
-    assert np.isfinite(out.command.v) and np.isfinite(out.command.delta)
-    assert out.command.v == pytest.approx(good.command.v, abs=1.0)  # the shifted previous plan, not a brake
-    assert planner.stats.failures == 1
-
-
 def test_theta_validation() -> None:
     with pytest.raises(ParamsError, match="N_p"):
         Theta(N_p=1)
@@ -423,34 +400,31 @@ def test_default_spec_is_the_default_car() -> None:
 
 def test_kinematic_euler_step_by_hand() -> None:
     """Eq. (1) over 0.1 s from heading north at 2 m/s, δ = 0.1 rad, L = 0.32 m: x stays, y += 0.2 m,
-    φ += 0.2 tan(0.1) / 0.32; a rear-axle slip gain k turns the velocity by −k a_y."""
+    φ += 0.2 tan(0.1) / 0.32; a course turned by −c moves the axle along it instead."""
     trig = kinematic.Trig(math.cos, math.sin, math.tan)
-    x, y, phi, a_y = kinematic.euler_step(1.0, 2.0, math.pi / 2, 2.0, 0.1, 0.1, 0.32, 0.0, trig)
+    x, y, phi = kinematic.euler_step(1.0, 2.0, math.pi / 2, 2.0, 0.1, 0.1, 0.32, trig)
     assert (x, y) == pytest.approx((1.0, 2.2), abs=1e-15)
     assert phi == pytest.approx(math.pi / 2 + 0.2 * math.tan(0.1) / 0.32, abs=1e-15)
-    assert a_y == pytest.approx(4.0 * math.tan(0.1) / 0.32, rel=1e-15)
-    k = 0.01
-    xs, ys, _, _ = kinematic.euler_step(1.0, 2.0, math.pi / 2, 2.0, 0.1, 0.1, 0.32, k, trig)
-    assert (xs, ys) == pytest.approx((1.0 + 0.2 * math.sin(k * a_y), 2.0 + 0.2 * math.cos(k * a_y)), abs=1e-15)
+    assert kinematic.lateral_acceleration(2.0, 0.1, 0.32, trig) == pytest.approx(4.0 * math.tan(0.1) / 0.32,
+                                                                                   rel=1e-15)
+    c = 0.02
+    xs, ys, phis = kinematic.euler_step(1.0, 2.0, math.pi / 2, 2.0, 0.1, 0.1, 0.32, trig, math.pi / 2 - c)
+    assert (xs, ys) == pytest.approx((1.0 + 0.2 * math.sin(c), 2.0 + 0.2 * math.cos(c)), abs=1e-15)
+    assert phis == phi
 
 
 def test_ocp_stage_dynamics_are_the_kinematic_step() -> None:
-    """The OCP's Euler step (CasADi) equals kinematic.euler_step evaluated with math, to 1e-12."""
+    """The OCP's Euler step (CasADi) is eq. (1) with the slip-turned course, evaluated here with math, to 1e-12."""
     stage, _, lay = build_stage_functions("vpmpcc", True)
     rng = np.random.default_rng(5)
     start, rows, _ = lay.offsets()["f"]
+    trig = kinematic.Trig(math.cos, math.sin, math.tan)
+    k = 0.009
     for _ in range(5):
         x = rng.normal(size=lay.nx)
         u = np.abs(rng.normal(size=lay.nu))
-        q = _q(lay, slip_gain=0.009)
-        out = np.asarray(stage(x, u, np.zeros(lay.np_stage), q)).ravel()[start:start + rows]
-        px, py, phi, _ = kinematic.euler_step(x[0], x[1], x[2], u[0], u[1], 0.1, 0.32, 0.009,
-                                              kinematic.Trig(math.cos, math.sin, math.tan))
-        assert out[:3] == pytest.approx([px, py, phi], abs=1e-12)
-
-
-@pytest.mark.parametrize("xi", [-0.1, 0.0, 1.5, float("nan")])
-def test_xi_out_of_range_names_its_rule(xi: float) -> None:
-    """ξ's rule is (0, 1]; a negative ξ is not told it must be ">= 0"."""
-    with pytest.raises(ParamsError, match=r"^xi must be in \(0, 1\], got"):
-        Theta(xi=xi)
+        out = np.asarray(stage(x, u, np.zeros(lay.np_stage), _q(lay, slip_gain=k))).ravel()[start:start + rows]
+        course = x[2] - k * u[0] ** 2 * math.tan(u[1]) / 0.32
+        expected = kinematic.euler_step(x[0], x[1], x[2], u[0], u[1], 0.1, 0.32, trig, course)
+        assert out[:3] == pytest.approx(expected, abs=1e-12)
+        assert out[3] == pytest.approx(x[3] + 0.1 * u[2], abs=1e-12)

@@ -31,7 +31,7 @@ def test_layout_of_the_dynamic_model() -> None:
     assert (lay.nx, lay.nu, lay.nq) == (11, 6, len(GLOBAL) + 25)
     assert StageLayout("mpcc", True, "dynamic").nx == 10
     assert StageLayout("vpmpcc", True).nx == 7
-    with pytest.raises(ParamsError, match="model must be one of kinematic, dynamic"):
+    with pytest.raises(ParamsError, match="model: must be one of kinematic, dynamic"):
         StageLayout("vpmpcc", True, "bicycle")
 
 

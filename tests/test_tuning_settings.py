@@ -99,7 +99,7 @@ def test_settings_round_trip_and_yaml(tmp_path):
         ("laps: {warm_up: 1}\n", "'warm_up'"),
         ("race: {timeout: 3}\n", "'timeout'"),
         ("simulator: {friction: 1}\n", "'friction'"),
-        ("setup: {rvp_friction: 1.5}\n", "rvp_friction must be a fraction in (0, 1]"),
+        ("setup: {rvp_friction: 1.5}\n", "rvp_friction: must be a number in (0, 1]"),
         ("setup: {friction_limit: false}\n", "'friction_limit'"),
         ("setup: {friction_aware: 0}\n", "friction_aware"),
     ],

@@ -26,9 +26,9 @@ class Trig(NamedTuple):
 
 
 def euler_step(
-    x: Any, y: Any, phi: Any, v: Any, delta: Any, h: Any, wheelbase: Any, slip_gain: Any, trig: Trig
-) -> tuple[Any, Any, Any, Any]:
-    """One Euler step of eq. (1) of length ``h`` [s], with the rear-axle slip of gain ``slip_gain``.
+    x: Any, y: Any, phi: Any, v: Any, delta: Any, h: Any, wheelbase: Any, trig: Trig, course: Any = None
+) -> tuple[Any, Any, Any]:
+    """One Euler step of eq. (1) of length ``h`` [s].
 
     Parameters
     ----------
@@ -40,27 +40,31 @@ def euler_step(
         Step [s].
     wheelbase
         L [m].
-    slip_gain
-        k [rad/(m/s^2)]; 0 gives eq. (1) itself.
     trig
         The functions to evaluate with.
+    course
+        Direction of the rear axle's velocity [rad]; ``None``: the heading ``phi`` (eq. (1) itself).
+        With the ``slip`` addition it is ``phi − k a_y`` (:func:`lateral_acceleration`), which the
+        OCP and the pose prediction each compute in their own order of operations.
 
     Returns
     -------
-    The position and yaw after the step, and the lateral acceleration ``v² tan δ / L`` [m/s^2].
+    The position and yaw after the step.
 
     Examples
     --------
     >>> import math
-    >>> x, y, phi, a_y = euler_step(0.0, 0.0, 0.0, 2.0, 0.0, 0.1, 0.32, 0.0, Trig(math.cos, math.sin, math.tan))
-    >>> (x, y, phi, a_y)
-    (0.2, 0.0, 0.0, 0.0)
+    >>> euler_step(0.0, 0.0, 0.0, 2.0, 0.0, 0.1, 0.32, Trig(math.cos, math.sin, math.tan))
+    (0.2, 0.0, 0.0)
     """
-    a_y = v**2 * trig.tan(delta) / wheelbase
-    course = phi - slip_gain * a_y
+    c = phi if course is None else course
     return (
-        x + h * v * trig.cos(course),
-        y + h * v * trig.sin(course),
+        x + h * v * trig.cos(c),
+        y + h * v * trig.sin(c),
         phi + h * v * trig.tan(delta) / wheelbase,
-        a_y,
     )
+
+
+def lateral_acceleration(v: Any, delta: Any, wheelbase: Any, trig: Trig) -> Any:
+    """The kinematic lateral acceleration ``v² tan δ / L`` [m/s^2] of eq. (1)."""
+    return v**2 * trig.tan(delta) / wheelbase

@@ -144,7 +144,7 @@ class MpccPlanner:
         self.reference = reference
         self.spec = spec
         self.funcs = funcs
-        self.name = spec.shape.formulation
+        self.name: str = spec.shape.formulation
         lay = funcs.layout
         self._lay = lay
         inf = np.inf
@@ -244,7 +244,8 @@ class MpccPlanner:
             slip_gain, wheelbase = spec.prediction.slip_gain, spec.car.wheelbase
             for _ in range(n_sub):
                 delta += alpha * (target - delta)
-                px, py, psi, _ = kinematic.euler_step(px, py, psi, v, delta, h, wheelbase, slip_gain, _MATH)
+                course = psi - slip_gain * v * v * math.tan(delta) / wheelbase
+                px, py, psi = kinematic.euler_step(px, py, psi, v, delta, h, wheelbase, _MATH, course)
         p = np.array([px, py])
         length = curve.length
         if self._s is None:

@@ -26,21 +26,30 @@ linearised at the previous plan's arc length; global parameters ``q``
 
 from __future__ import annotations
 
+import typing
 from dataclasses import dataclass
+from typing import Literal
 
 import casadi as ca
 
+from vpbo._config import OneOf, check_value
 from vpbo.errors import ParamsError
 from vpbo.planner import dynamics, kinematic
 from vpbo.planner.params import ParamTable
 
-REGULARIZATIONS: tuple[str, ...] = ("step", "absolute")
+Regularization = Literal["step", "absolute"]
+"""Where the regularisation acts (:data:`REGULARIZATIONS`)."""
+
+REGULARIZATIONS: tuple[str, ...] = typing.get_args(Regularization)
 """What the regularisation of weight ``reg`` acts on: ``"step"``, the QP's step (``2 reg`` added to
 the Hessian only, so the cost and its gradient, and the plan's optimum, stay as they are);
 ``"absolute"``, the absolute states and inputs (``reg (‖x‖² + ‖u‖²)`` added to every stage's cost,
 which grows with the unwrapped arc length and heading over a race; planner version 0.1)."""
 
-MODELS: tuple[str, ...] = ("kinematic", "dynamic")
+Model = Literal["kinematic", "dynamic"]
+"""The prediction models (:data:`MODELS`)."""
+
+MODELS: tuple[str, ...] = typing.get_args(Model)
 """Prediction models: the kinematic bicycle of eq. (1) or the dynamic single-track model of
 :mod:`vpbo.planner.dynamics` (the ``dynamics`` addition)."""
 
@@ -114,11 +123,9 @@ class StageLayout:
     regularization: str = "step"
 
     def __post_init__(self) -> None:
-        if self.model not in MODELS:
-            raise ParamsError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
-        if self.regularization not in REGULARIZATIONS:
-            raise ParamsError(f"regularization must be one of {', '.join(REGULARIZATIONS)}, "
-                              f"got {self.regularization!r}")
+        # the same rules, and the same messages, as PlannerSpec's Shape
+        check_value(self.model, OneOf(MODELS), "model", error=ParamsError)
+        check_value(self.regularization, OneOf(REGULARIZATIONS), "regularization", error=ParamsError)
 
     @property
     def dynamic(self) -> bool:
@@ -248,7 +255,9 @@ def _stage(
     else:
         # Eq. (1), with the rear-axle slip: the axle's velocity turns away from its heading by the
         # linear steady-state slip angle at the planned lateral acceleration (0 without it).
-        px, py, phi, a_y = kinematic.euler_step(x[0], x[1], x[2], v, delta, t_s, wheelbase, slip_gain, _CASADI)
+        a_y = kinematic.lateral_acceleration(v, delta, wheelbase, _CASADI)
+        course = x[2] - slip_gain * a_y
+        px, py, phi = kinematic.euler_step(x[0], x[1], x[2], v, delta, t_s, wheelbase, _CASADI, course)
         x_next = ca.vertcat(px, py, phi, x[3] + t_s * vp, u[0:n_in])
     du = u[0:n_in] - x[4:4 + n_in]
     dsteer_scale = p[STAGE.dsteer_scale]

@@ -16,13 +16,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
-from vpbo.control import OCP_PLANNERS, Formulation
+from vpbo._config import Integer, Range, Rule, check_fields, checked
+from vpbo.control import Formulation
 from vpbo.errors import ParamsError
 from vpbo.planner.dynamics import DYNAMIC_PARAMS, dynamic_params
-from vpbo.planner.ocp import MODELS, REGULARIZATIONS
+from vpbo.planner.ocp import Model, Regularization
 from vpbo.vehicle import G, VehicleParams
 
 LATERAL_LIMIT: float = 0.85
@@ -98,7 +101,10 @@ PLANNER_VERSIONS: dict[str, tuple[str, ...]] = {
 PLANNER_VERSION: str = "0.3"
 """The default planner version, a key of :data:`PLANNER_VERSIONS`."""
 
-QP_INTERFACES: tuple[str, ...] = ("direct", "casadi")
+QpInterface = Literal["direct", "casadi"]
+"""How the QP solver reaches HPIPM (:data:`QP_INTERFACES`)."""
+
+QP_INTERFACES: tuple[str, ...] = typing.get_args(QpInterface)
 """How the QP solver reaches HPIPM: the loop compiled into the planner library, or CasADi's ``conic`` interface."""
 
 AS_PRINTED_SETUP: dict[str, bool] = {"friction_aware": False, "nonlinear_understeer": False}
@@ -115,16 +121,8 @@ def version_additions(version: str) -> tuple[str, ...]:
                           f"{', '.join(PLANNER_VERSIONS)})") from None
 
 
-def _choice(section: str, name: str, value: object, choices: tuple[str, ...]) -> None:
-    if value not in choices:
-        raise ParamsError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
-
-
-def _positive(obj: object, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        if not value > 0.0:
-            raise ParamsError(f"{name} must be positive, got {value}")
+_POSITIVE = Range(0.0, closed="neither")
+_POSITIVE_OR_INF = Range(0.0, closed="neither", finite=False)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -137,18 +135,16 @@ class Shape:
     friction_aware: bool = True
     """Add the soft per-stage lateral-acceleration limit ``|a_y| <= a_y_max``; off reproduces the
     paper's formulation exactly as printed."""
-    model: Literal["kinematic", "dynamic"] = "kinematic"
+    model: Model = "kinematic"
     """The prediction model: ``"kinematic"`` (eq. 1) or ``"dynamic"`` (the single-track model of
     :mod:`vpbo.planner.dynamics`)."""
-    regularization: Literal["step", "absolute"] = "step"
+    regularization: Regularization = "step"
     """``"step"``: a small regularisation of the QP's step (added to its Hessian only, so the cost
     does not grow with the unwrapped arc length and heading over a race); ``"absolute"``: of the
     absolute states and inputs (planner version 0.1)."""
 
     def __post_init__(self) -> None:
-        _choice("shape", "formulation", self.formulation, OCP_PLANNERS)
-        _choice("shape", "model", self.model, MODELS)
-        _choice("shape", "regularization", self.regularization, REGULARIZATIONS)
+        check_fields(self, error=ParamsError)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -184,10 +180,14 @@ class CarLimits:
     (:attr:`Prediction.load_transfer_front`/``_rear``), so braking into a corner leaves the
     unloaded rear axle less lateral grip."""
 
+    field_rules: ClassVar[Mapping[str, Rule]] = {
+        **dict.fromkeys(("wheelbase", "car_width", "v_max", "steer_max", "a_y_max", "a_x_max"), _POSITIVE),
+        **dict.fromkeys(("steer_rate_max", "accel_max", "brake_max"), _POSITIVE_OR_INF),
+    }
+    """The rules of the fields that need more than a finite number or a choice."""
+
     def __post_init__(self) -> None:
-        _choice("car", "grip", self.grip, ("lateral", "ellipse"))
-        _positive(self, "a_y_max", "wheelbase", "car_width", "v_max", "steer_max", "steer_rate_max",
-                  "accel_max", "brake_max")
+        check_fields(self, error=ParamsError)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -220,8 +220,12 @@ class Prediction:
     """The vehicle's :data:`~vpbo.planner.dynamics.DYNAMIC_PARAMS` for the dynamic model (empty for
     the kinematic one)."""
 
+    field_rules: ClassVar[Mapping[str, Rule]] = {"t_s": _POSITIVE, "control_period": _POSITIVE,
+                                                 "delay_compensation": Range(0.0)}
+    """The rules of the fields that need more than a finite number."""
+
     def __post_init__(self) -> None:
-        _positive(self, "t_s", "control_period")
+        check_fields(self, error=ParamsError)
         object.__setattr__(self, "vehicle_dynamics", tuple(float(v) for v in self.vehicle_dynamics))
 
 
@@ -253,6 +257,7 @@ class SteeringCorrection:
     scaling (the front's is the gradient plus it)."""
 
     def __post_init__(self) -> None:
+        check_fields(self, error=ParamsError)
         curve = tuple((float(a), float(o)) for a, o in self.understeer_curve)
         if curve and (curve[0][0] != 0.0 or any(b[0] <= a[0] for a, b in zip(curve, curve[1:]))
                       or not all(math.isfinite(o) for _, o in curve)):
@@ -295,10 +300,11 @@ class CostSettings:
     plan's predicted *position* on the reference line; off: at the plan's progress variable ``s``,
     which lags behind the car when the lag weight is small."""
 
+    field_rules: ClassVar[Mapping[str, Rule]] = dict.fromkeys(("v_delta_max", "e_con_max", "e_lag_max"), _POSITIVE)
+    """The rules of the fields that need more than a finite number or a choice."""
+
     def __post_init__(self) -> None:
-        _choice("cost", "vp_normalization", self.vp_normalization, ("printed", "squared"))
-        _choice("cost", "corridor_mode", self.corridor_mode, ("scale", "shrink"))
-        _positive(self, "v_delta_max", "e_con_max", "e_lag_max")
+        check_fields(self, error=ParamsError)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -308,28 +314,30 @@ class SolverScheme:
     scheme: Literal["rti", "sqp", "ipopt"] = "rti"
     """``"rti"``: one Gauss-Newton QP per tick (real-time iteration); ``"sqp"``: QPs until
     convergence; ``"ipopt"``: the NLP solved by IPOPT without code generation (reference, slow)."""
-    sqp_max_iter: int = 30
+    sqp_max_iter: int = checked(30, Integer(1))
     """Iteration cap of the ``"sqp"`` scheme."""
-    sqp_tol: float = 1e-6
+    sqp_tol: float = checked(1e-6, _POSITIVE)
     """Step tolerance [-] of the ``"sqp"`` scheme."""
-    qp_interface: Literal["direct", "casadi"] = "direct"
+    qp_interface: QpInterface = "direct"
     """How ``"rti"`` and ``"sqp"`` reach HPIPM: ``"direct"``, the QP loop compiled into the planner
     library (falls back to ``"casadi"`` when the library has none); ``"casadi"``, CasADi's ``conic``
     interface (same QP and HPIPM settings, about twice the time per QP)."""
 
     def __post_init__(self) -> None:
-        _choice("solver", "scheme", self.scheme, ("rti", "sqp", "ipopt"))
-        _choice("solver", "qp_interface", self.qp_interface, QP_INTERFACES)
+        check_fields(self, error=ParamsError)
 
 
 @dataclass(frozen=True, kw_only=True)
 class FailurePolicy:
     """What the planner does when solves fail: it applies the shifted previous plan, then brakes."""
 
-    max_failures: int = 5
+    max_failures: int = checked(5, Integer(1))
     """Consecutive failed solves after which the planner brakes."""
-    brake_speed_factor: float = 0.5
+    brake_speed_factor: float = checked(0.5, Range(0.0, 1.0))
     """Fraction of the current speed commanded while braking [-]."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, error=ParamsError)
 
 
 SECTIONS: dict[str, type] = {

@@ -25,7 +25,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from vpbo._config import atomic_write_text, parse_json, read_text
+from vpbo._config import Integer, Range, atomic_write_text, check_fields, checked, parse_json, read_text
 from vpbo.control import OCP_PLANNERS
 from vpbo.errors import ParamsError, show
 from vpbo.vehicle import VehicleParams
@@ -44,6 +44,9 @@ THETA_UPPER: tuple[float, ...] = (1.0, 50.0, 10.0, 10.0, 10.0, 20.0, 50.0, 20.0,
 
 HORIZON_RANGE: tuple[int, int] = (2, 120)
 """Allowed horizon N_p [stages]."""
+
+_WEIGHT = Range(0.0)
+"""The rule of θ's weights: finite and >= 0 (the paper's bounds are :func:`check_theta_range`'s)."""
 
 
 @dataclass(frozen=True)
@@ -67,30 +70,18 @@ class Theta:
         line the plan may use (see :attr:`PlannerSpec.corridor_mode`).
     """
 
-    N_p: int = 20
-    q_v: float = 3.0
-    gamma: float = 6.0
-    q_con: float = 3.9
-    q_lag: float = 1.0
-    q_dv: float = 19.0
-    q_ddelta: float = 28.0
-    q_dvp: float = 15.7
-    xi: float = 0.3
+    N_p: int = checked(20, Integer(*HORIZON_RANGE))
+    q_v: float = checked(3.0, _WEIGHT)
+    gamma: float = checked(6.0, _WEIGHT)
+    q_con: float = checked(3.9, _WEIGHT)
+    q_lag: float = checked(1.0, _WEIGHT)
+    q_dv: float = checked(19.0, _WEIGHT)
+    q_ddelta: float = checked(28.0, _WEIGHT)
+    q_dvp: float = checked(15.7, _WEIGHT)
+    xi: float = checked(0.3, Range(0.0, 1.0, closed="right"))
 
     def __post_init__(self) -> None:
-        if isinstance(self.N_p, bool) or not isinstance(self.N_p, int):
-            raise ParamsError(f"N_p must be an integer number of stages, got {show(self.N_p)}")
-        if not HORIZON_RANGE[0] <= self.N_p <= HORIZON_RANGE[1]:
-            raise ParamsError(f"N_p must be between {HORIZON_RANGE[0]} and {HORIZON_RANGE[1]} stages, "
-                              f"got {self.N_p}")
-        for name in THETA_NAMES[1:]:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ParamsError(f"{name} must be a number, got {show(value)}")
-            if name != "xi" and (not math.isfinite(value) or value < 0.0):
-                raise ParamsError(f"{name} must be finite and >= 0, got {value}")
-        if not 0.0 < self.xi <= 1.0:
-            raise ParamsError(f"xi must be in (0, 1], got {self.xi}")
+        check_fields(self, error=ParamsError)
 
     def to_dict(self) -> dict[str, float]:
         """θ by name (``N_p`` as an int)."""

@@ -9,8 +9,11 @@ spec. :func:`make_controller` builds the controller for a θ.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import ClassVar, Literal
 
+from vpbo._config import Range, Rule, check_fields
 from vpbo.control import PLANNER_NAMES, Controller
 from vpbo.errors import ConfigError, ParamsError
 from vpbo.planner import PlannerSpec, StageFunctions, Theta, build_planner
@@ -23,6 +26,9 @@ from vpbo.vehicle import VehicleParams
 
 TIMEOUT_FACTOR: float = 3.0
 """By default a lap times out after this many vehicle-limits lap times [-]."""
+
+_FRACTION = Range(0.0, 1.0, closed="right")
+_CLEARANCE = Range(0.0, 5.0, closed="left")
 
 
 @dataclass(frozen=True)
@@ -81,18 +87,16 @@ class SetupOptions:
     additions: tuple[str, ...] | None = None
     latency: float = 0.0
 
+    field_rules: ClassVar[Mapping[str, Rule]] = {
+        "rvp_friction": _FRACTION, "lateral_limit": _FRACTION,
+        "raceline_margin": _CLEARANCE, "limits_margin": _CLEARANCE,
+        "latency": Range(0.0, 1.0, closed="left"),
+    }
+    """The rules of the fields (checked by :func:`vpbo._config.check_fields`; the booleans are checked
+    to be true or false)."""
+
     def __post_init__(self) -> None:
-        for name in ("rvp_friction", "lateral_limit"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 < value <= 1.0:
-                raise ConfigError(f"setup: {name} must be a fraction in (0, 1], got {value!r}")
-        for name in ("raceline_margin", "limits_margin"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 <= value < 5.0:
-                raise ConfigError(f"setup: {name} must be a clearance in [0, 5) m, got {value!r}")
-        for name in ("friction_aware", "nonlinear_understeer", "as_printed"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"setup: {name} must be true or false, got {getattr(self, name)!r}")
+        check_fields(self, what="setup:")
         if self.additions is not None:
             chosen = tuple(self.additions)
             bad = sorted(n for n in chosen if n not in ADDITIONS)
@@ -101,8 +105,6 @@ class SetupOptions:
                     f"setup: additions: unknown planner addition {bad[0]!r} (choose from {', '.join(ADDITIONS)})"
                 )
             object.__setattr__(self, "additions", tuple(n for n in ADDITIONS if n in chosen))
-        if isinstance(self.latency, bool) or not isinstance(self.latency, int | float) or not 0.0 <= self.latency < 1.0:
-            raise ConfigError(f"setup: latency must be in [0, 1) s, got {self.latency!r}")
         if self.as_printed:
             for name, value in AS_PRINTED_SETUP.items():
                 object.__setattr__(self, name, value)
@@ -240,7 +242,7 @@ def make_setup(
         raise ParamsError(f"unknown planner {planner!r} (choose from {', '.join(PLANNER_NAMES)})")
     vehicle = VehicleParams() if vehicle is None else vehicle
     limits = compute_raceline(track, vehicle, friction_scale=1.0, margin=options.limits_margin)
-    kind = "centerline" if planner == "mpcc" else "mincurv"
+    kind: Literal["mincurv", "centerline"] = "centerline" if planner == "mpcc" else "mincurv"
     reference = compute_raceline(track, vehicle, kind=kind, friction_scale=options.rvp_friction,
                                  margin=options.raceline_margin)
     if spec is None:
