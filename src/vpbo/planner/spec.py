@@ -19,6 +19,7 @@ import math
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, ClassVar, Literal
 
 from vpbo._config import Integer, Range, Rule, check_fields, checked
@@ -78,11 +79,11 @@ race and its pose prediction matched to the car's latency. ``slip`` stays in the
 its own slip and ignores it. The other three cost lap time or completed laps and are off unless
 asked for."""
 
-PLANNER_VERSIONS: dict[str, tuple[str, ...]] = {
+PLANNER_VERSIONS: Mapping[str, tuple[str, ...]] = MappingProxyType({
     "0.1": (),
     "0.2": KINEMATIC_ADDITIONS,
     "0.3": DEFAULT_ADDITIONS,
-}
+})
 """The planners vpbo has shipped, by version, as the additions each uses
 (``vpbo race --planner-version``, :func:`version_additions`):
 
@@ -107,7 +108,7 @@ QpInterface = Literal["direct", "casadi"]
 QP_INTERFACES: tuple[str, ...] = typing.get_args(QpInterface)
 """How the QP solver reaches HPIPM: the loop compiled into the planner library, or CasADi's ``conic`` interface."""
 
-AS_PRINTED_SETUP: dict[str, bool] = {"friction_aware": False, "nonlinear_understeer": False}
+AS_PRINTED_SETUP: Mapping[str, bool] = MappingProxyType({"friction_aware": False, "nonlinear_understeer": False})
 """What the paper's eq. (6) as printed implies for the other set-up choices: no friction limit and
 no steering correction, linear or not (:attr:`vpbo.race.SetupOptions.as_printed` sets them)."""
 
@@ -340,13 +341,14 @@ class FailurePolicy:
         check_fields(self, error=ParamsError)
 
 
-SECTIONS: dict[str, type] = {
+SECTIONS: Mapping[str, type] = MappingProxyType({
     "shape": Shape, "car": CarLimits, "prediction": Prediction, "steering": SteeringCorrection,
     "cost": CostSettings, "solver": SolverScheme, "failure": FailurePolicy,
-}
+})
 """The sections of :class:`PlannerSpec`, by attribute name."""
 
-_SECTION_OF: dict[str, str] = {f.name: name for name, cls in SECTIONS.items() for f in dataclasses.fields(cls)}
+_SECTION_OF: Mapping[str, str] = MappingProxyType(
+    {f.name: name for name, cls in SECTIONS.items() for f in dataclasses.fields(cls)})
 
 
 @dataclass(frozen=True, kw_only=True)
