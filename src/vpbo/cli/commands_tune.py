@@ -113,7 +113,7 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
          scheduler: str | None, seed: int | None, out_dir: str | None, resume: bool, config_path: str | None,
          initial: int | None, no_friction_limit: bool, as_printed: bool, validate_laps: int,
          validate_top: int, vehicle_spec: str | None, lap_timeout: float | None, margin: float | None,
-         smooth: float | None, previous_planner: bool, with_additions: tuple[str, ...],
+         smooth: float | None, planner_version: str | None, with_additions: tuple[str, ...],
          without: tuple[str, ...], latency: float | None, quiet: bool) -> None:
     """Tune the planner's θ on TRACK (a built-in name or a track file).
 
@@ -151,7 +151,7 @@ def tune(track: str, iterations: int, objective: str | None, planner: str | None
     base = from_config or (stored.tuning_settings() if stored is not None else None) or TuningSettings()
     settings, unnamed = named_additions(base.with_options(
         objective=objective, seed=seed, n_initial=initial, friction_aware=False if no_friction_limit else None,
-        as_printed=True if as_printed else None, additions=setup_additions(previous_planner, with_additions, without),
+        as_printed=True if as_printed else None, additions=setup_additions(planner_version, with_additions, without),
         latency=latency, vehicle=vehicle, lap_timeout=lap_timeout, margin=margin,
     ), stored)
     if unnamed is not None:

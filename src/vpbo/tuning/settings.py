@@ -20,7 +20,7 @@ from vpbo.bo import OptimizerConfig
 from vpbo.errors import ConfigError, show
 from vpbo.objective import ObjectiveConfig
 from vpbo.race import RaceConfig, SetupOptions
-from vpbo.race.scenario import TIMEOUT_FACTOR
+from vpbo.race.setup import TIMEOUT_FACTOR
 from vpbo.sim import SimConfig
 from vpbo.tuning.space import SpaceSettings
 from vpbo.vehicle import VehicleParams
@@ -71,7 +71,7 @@ class RaceSettings:
         Longest allowed lap [s]; ``None`` means ``timeout_factor`` times the
         vehicle-limits lap time of the track.
     timeout_factor
-        See ``lap_timeout`` [-]; default :data:`vpbo.race.scenario.TIMEOUT_FACTOR`, that of ``vpbo race``.
+        See ``lap_timeout`` [-]; default :data:`vpbo.race.setup.TIMEOUT_FACTOR`, that of ``vpbo race``.
     stall_speed, stall_time
         A stall is a speed below ``stall_speed`` [m/s] for ``stall_time`` [s].
     log_substeps
@@ -160,7 +160,7 @@ class TuningSettings:
     setup
         The standard set-up's choices (reference-line margin, RVP friction,
         the planner's friction-aware limit, ...), see
-        :class:`~vpbo.race.scenario.SetupOptions`; a study's set-up must have them.
+        :class:`~vpbo.race.setup.SetupOptions`; a study's set-up must have them.
     vehicle
         The car of the plant and of the planner's settings (a preset name, a
         vehicle file, or a mapping of overrides with an optional ``preset``
@@ -233,7 +233,7 @@ class TuningSettings:
         seed, n_initial
             The optimizer's seed and initial design size [-].
         friction_aware, as_printed, additions
-            The set-up's planner choices (:class:`~vpbo.race.scenario.SetupOptions`).
+            The set-up's planner choices (:class:`~vpbo.race.setup.SetupOptions`).
         latency
             Actuation delay [s]: the plant's and the one the planner plans for.
         vehicle
