@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import stat
 import warnings
@@ -13,9 +14,9 @@ import pytest
 
 from vpbo.control import Observation
 from vpbo.errors import ParamsError
-from vpbo.planner import PlannerSpec, Theta, build_planner, codegen
+from vpbo.planner import PlannerSpec, Theta, build_planner, codegen, kinematic
 from vpbo.planner.hpipm import HpipmSettings
-from vpbo.planner.ocp import GLOBAL_PARAMS, build_stage_functions
+from vpbo.planner.ocp import GLOBAL, STAGE, build_stage_functions
 from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
 from vpbo.raceline import compute_raceline
 from vpbo.track import Track, load_track
@@ -28,9 +29,9 @@ def _q(lay, **over: float) -> np.ndarray:
     values = dict(q_v=0.3, gamma=6, q_con=3.9, q_lag=1, q_dv=19, q_ddelta=28, q_dvp=15.7, t_s=0.1,
                   wheelbase=0.32, v_max=15, e_con_max=0.5, e_lag_max=0.5, a_y_max=7.0, slack_lin=100,
                   slack_quad=1000, dsteer_max=0.32, dv_up=0.9, dv_down=0.8, reg=1e-6, slip_gain=0.0,
-                  bound_lin=0.0, reg_step=0.0)
+                  bound_lin=0.0)
     values.update(over)
-    return np.array([values[n] for n in GLOBAL_PARAMS])
+    return GLOBAL.pack(values)
 
 
 def _circle_problem(lay, n: int, v0: float = 4.0):
@@ -48,9 +49,11 @@ def _circle_problem(lay, n: int, v0: float = 4.0):
     if lay.vp:
         U[2] = v0
     P = np.zeros((lay.np_stage, n + 1))
-    P[0], P[1], P[2], P[3], P[4] = X[0], X[1], np.cos(ang), np.sin(ang), s
-    P[5], P[6], P[7], P[8], P[9] = 6.0, -0.3, 0.3, 1.0, 1.0
-    P[10], P[11], P[12], P[13] = -1e3, 1e3, 1e3, 1e3  # track boundary, grip limits: inactive
+    P[STAGE.ref_x], P[STAGE.ref_y], P[STAGE.tan_x], P[STAGE.tan_y] = X[0], X[1], np.cos(ang), np.sin(ang)
+    P[STAGE.ref_s], P[STAGE.v_rvp], P[STAGE.corr_lo], P[STAGE.corr_hi] = s, 6.0, -0.3, 0.3
+    P[STAGE.du_scale], P[STAGE.dsteer_scale] = 1.0, 1.0
+    # track boundary, grip limits: inactive
+    P[STAGE.bound_lo], P[STAGE.bound_hi], P[STAGE.ay_lim], P[STAGE.dv_lo] = -1e3, 1e3, 1e3, 1e3
     return X[:, 0].copy(), X, U, P
 
 
@@ -165,7 +168,7 @@ def test_new_theta_never_rebuilds_same_horizon(oval_setup) -> None:
 
 def test_failed_solves_fall_back_then_brake(oval_setup, monkeypatch: pytest.MonkeyPatch) -> None:
     _, ref = oval_setup
-    spec = PlannerSpec(max_failures=3)
+    spec = PlannerSpec().replace(max_failures=3)
     planner = build_planner(ref, Theta(N_p=12), spec, compile=False)
     p = ref.curve.position(0.0)
     obs = Observation(t=0.0, x=float(p[0]), y=float(p[1]), psi=float(ref.curve.heading(0.0)), vx=4.0)
@@ -210,7 +213,7 @@ def test_closed_loop_oval_two_laps_clean(oval_setup) -> None:
 
 def test_seam_continuity_of_track_is_irrelevant_for_s(oval_setup) -> None:
     """The planner's arc length stays unwrapped across the start/finish seam."""
-    from vpbo.planner.runtime import local_projection
+    from vpbo.planner.mpcc import local_projection
 
     _, ref = oval_setup
     L = ref.length
@@ -237,8 +240,8 @@ def _perturbed_problems(lay, n: int, count: int):
         X = X + rng.normal(scale=0.02, size=X.shape)
         U = U + rng.normal(scale=0.02, size=U.shape)
         U[lay.n_in:] = np.abs(U[lay.n_in:])
-        P[5] = rng.uniform(4.0, 9.0, size=n + 1)
-        P[6], P[7] = -rng.uniform(0.1, 0.4, n + 1), rng.uniform(0.1, 0.4, n + 1)
+        P[STAGE.v_rvp] = rng.uniform(4.0, 9.0, size=n + 1)
+        P[STAGE.corr_lo], P[STAGE.corr_hi] = -rng.uniform(0.1, 0.4, n + 1), rng.uniform(0.1, 0.4, n + 1)
         yield X[:, 0].copy(), X, U, P
 
 
@@ -336,15 +339,15 @@ def test_direct_loop_build_failure_warns_and_falls_back(monkeypatch: pytest.Monk
 
 def test_qp_interface_is_validated() -> None:
     with pytest.raises(ParamsError, match="qp_interface"):
-        PlannerSpec(qp_interface="osqp")  # type: ignore[arg-type]
+        PlannerSpec().replace(qp_interface="osqp")
     funcs = codegen.load_stage_functions("mpcc", True, compile=False)
     with pytest.raises(ValueError, match="interface"):
         QpSolver(funcs, 8, _bounds(funcs.layout), interface="osqp")
 
 
 @pytest.mark.codegen
-@pytest.mark.parametrize("row", [0, 6], ids=["reference point", "corridor bound"])
-def test_direct_qp_non_finite_data_is_a_failure(row: int) -> None:
+@pytest.mark.parametrize("row", ["ref_x", "corr_lo"], ids=["reference point", "corridor bound"])
+def test_direct_qp_non_finite_data_is_a_failure(row: str) -> None:
     """NaN in a reference or a bound fails the solve with NaN measures.
 
     Neither is hidden by ``fmax``, and a NaN bound does not pass for a
@@ -353,7 +356,7 @@ def test_direct_qp_non_finite_data_is_a_failure(row: int) -> None:
     funcs = codegen.load_stage_functions("vpmpcc", True)
     lay, n = funcs.layout, 10
     x0, X, U, P = _circle_problem(lay, n)
-    P[row, 4] = np.nan
+    P[STAGE.index(row), 4] = np.nan
     qp = QpSolver(funcs, n, _bounds(lay), max_iter=5)
     out = qp.backend.solve(x0, X, U, P, _q(lay), max_iter=5)
     assert np.isnan(out.step) and np.isnan(out.cost) and out.qps == 1
@@ -390,3 +393,38 @@ def test_default_spec_is_the_default_car() -> None:
     assert PlannerSpec().a_y_max == pytest.approx(0.85 * 0.9 * 9.81, rel=1e-3)
     grippier = dataclasses.replace(VehicleParams(), mu=1.0)
     assert PlannerSpec.for_vehicle(grippier).a_y_max == pytest.approx(0.85 * 9.81, rel=1e-3)
+
+
+# --------------------------------------------------------------------------- eq. (1)
+
+
+def test_kinematic_euler_step_by_hand() -> None:
+    """Eq. (1) over 0.1 s from heading north at 2 m/s, δ = 0.1 rad, L = 0.32 m: x stays, y += 0.2 m,
+    φ += 0.2 tan(0.1) / 0.32; a course turned by −c moves the axle along it instead."""
+    trig = kinematic.Trig(math.cos, math.sin, math.tan)
+    x, y, phi = kinematic.euler_step(1.0, 2.0, math.pi / 2, 2.0, 0.1, 0.1, 0.32, trig)
+    assert (x, y) == pytest.approx((1.0, 2.2), abs=1e-15)
+    assert phi == pytest.approx(math.pi / 2 + 0.2 * math.tan(0.1) / 0.32, abs=1e-15)
+    assert kinematic.lateral_acceleration(2.0, 0.1, 0.32, trig) == pytest.approx(4.0 * math.tan(0.1) / 0.32,
+                                                                                   rel=1e-15)
+    c = 0.02
+    xs, ys, phis = kinematic.euler_step(1.0, 2.0, math.pi / 2, 2.0, 0.1, 0.1, 0.32, trig, math.pi / 2 - c)
+    assert (xs, ys) == pytest.approx((1.0 + 0.2 * math.sin(c), 2.0 + 0.2 * math.cos(c)), abs=1e-15)
+    assert phis == phi
+
+
+def test_ocp_stage_dynamics_are_the_kinematic_step() -> None:
+    """The OCP's Euler step (CasADi) is eq. (1) with the slip-turned course, evaluated here with math, to 1e-12."""
+    stage, _, lay = build_stage_functions("vpmpcc", True)
+    rng = np.random.default_rng(5)
+    start, rows, _ = lay.offsets()["f"]
+    trig = kinematic.Trig(math.cos, math.sin, math.tan)
+    k = 0.009
+    for _ in range(5):
+        x = rng.normal(size=lay.nx)
+        u = np.abs(rng.normal(size=lay.nu))
+        out = np.asarray(stage(x, u, np.zeros(lay.np_stage), _q(lay, slip_gain=k))).ravel()[start:start + rows]
+        course = x[2] - k * u[0] ** 2 * math.tan(u[1]) / 0.32
+        expected = kinematic.euler_step(x[0], x[1], x[2], u[0], u[1], 0.1, 0.32, trig, course)
+        assert out[:3] == pytest.approx(expected, abs=1e-12)
+        assert out[3] == pytest.approx(x[3] + 0.1 * u[2], abs=1e-12)

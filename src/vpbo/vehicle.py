@@ -1,4 +1,4 @@
-"""Vehicle parameters and the kinematic bicycle model of the paper's eq. (1).
+"""Vehicle parameters: the F1TENTH presets, the vehicle YAML, tyre curves and understeer.
 
 :class:`VehicleParams` holds everything the planner, the reference-line
 velocity profile and the dynamic simulator need to know about the car. The
@@ -13,9 +13,8 @@ import math
 import os
 import typing
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
-import casadi as ca
 import numpy as np
 
 from vpbo._config import Range, check_fields, checked, from_mapping, read_yaml
@@ -281,7 +280,7 @@ class VehicleParams:
         a = np.asarray(a_y, dtype=float)
         if self.linear_tyres:
             # Each axle's slip angle is its share of m a_y over mu c_s F_z: a_y / (mu c_s g).
-            return a / (self.mu * G) * (1.0 / self.c_sf - 1.0 / self.c_sr)
+            return cast("np.ndarray", a / (self.mu * G) * (1.0 / self.c_sf - 1.0 / self.c_sr))
         alphas = []
         for b, c, e, d in ((self.b_f, self.c_f, self.e_f, self.d_f), (self.b_r, self.c_r, self.e_r, self.d_r)):
             y = np.minimum(np.abs(a) / (self.mu * d * G), 0.99)
@@ -295,7 +294,7 @@ class VehicleParams:
                 hi = np.where(above, mid, hi)
                 lo = np.where(above, lo, mid)
             alphas.append(0.5 * (lo + hi))
-        return np.sign(a) * (alphas[0] - alphas[1])
+        return cast("np.ndarray", np.sign(a) * (alphas[0] - alphas[1]))
 
     def understeer_curve(self, points: int = 48, fraction: float = 0.97) -> tuple[tuple[float, float], ...]:
         """Tabulated :meth:`steady_state_steer_offset` for a planner's steering map.
@@ -331,8 +330,8 @@ class VehicleParams:
         """
         if self.accel_switch_speed > 0.0:
             speed = np.maximum(np.asarray(v, dtype=float), self.accel_switch_speed)
-            return self.accel_max * self.accel_switch_speed / speed
-        return self.accel_max * np.maximum(1.0 - np.asarray(v) / self.accel_zero_speed, 0.0)
+            return cast("np.ndarray | float", self.accel_max * self.accel_switch_speed / speed)
+        return cast("np.ndarray | float", self.accel_max * np.maximum(1.0 - np.asarray(v) / self.accel_zero_speed, 0.0))
 
     def with_overrides(self, **values: Any) -> VehicleParams:
         """Return a copy with the given fields replaced."""
@@ -452,51 +451,3 @@ class VehicleParams:
 
 PRESET_NAMES: tuple[str, ...] = ("f1tenth", "f1tenth_gym")
 """Names of the built-in vehicle presets."""
-
-
-
-def kinematic_rhs_casadi(wheelbase: float) -> ca.Function:
-    """The kinematic model of the paper's eq. (1) as a CasADi function.
-
-    State ``zeta = [x, y, phi, s]`` (rear-axle position [m], yaw [rad], arc
-    length [m]), input ``u = [v, delta, v_p]`` (speed [m/s], steering [rad],
-    projected speed [m/s]).
-
-    Returns
-    -------
-    casadi.Function ``f(zeta (4,), u (3,)) -> zeta_dot (4,)``.
-    """
-    z = ca.SX.sym("zeta", 4)
-    u = ca.SX.sym("u", 3)
-    rhs = ca.vertcat(
-        ca.cos(z[2]) * u[0],
-        ca.sin(z[2]) * u[0],
-        u[0] * ca.tan(u[1]) / wheelbase,
-        u[2],
-    )
-    return ca.Function("kinematic_rhs", [z, u], [rhs], ["zeta", "u"], ["zeta_dot"])
-
-
-def kinematic_rhs(zeta: np.ndarray, u: np.ndarray, wheelbase: float) -> np.ndarray:
-    """NumPy evaluation of eq. (1), vectorized over leading axes.
-
-    Parameters
-    ----------
-    zeta
-        States, shape ``(..., 4)``.
-    u
-        Inputs, shape ``(..., 3)``.
-    wheelbase
-        L [m].
-
-    Returns
-    -------
-    State derivatives, shape ``(..., 4)``.
-    """
-    zeta = np.asarray(zeta, dtype=float)
-    u = np.asarray(u, dtype=float)
-    phi = zeta[..., 2]
-    v, delta, vp = u[..., 0], u[..., 1], u[..., 2]
-    return np.stack(
-        [np.cos(phi) * v, np.sin(phi) * v, v * np.tan(delta) / wheelbase, vp], axis=-1
-    )

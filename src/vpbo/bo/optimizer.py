@@ -2,14 +2,17 @@
 
 The optimizer minimises a black-box function over a box of named parameters
 (:class:`Space`). It is used by the tuning loop, but works alone
-(``docs/optimizer.md``)::
+(``docs/optimizer.md``). Minimising a quadratic bowl with its minimum at (2, 3):
 
-    space = Space((Dimension("x1", -5.0, 10.0), Dimension("x2", 0.0, 15.0)))
-    opt = BayesianOptimizer(space, OptimizerConfig(seed=1))
-    for _ in range(60):
-        (trial,) = opt.ask()
-        opt.tell(trial, f(trial.x))
-    x_best, y_best = opt.best
+>>> from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space
+>>> space = Space((Dimension("x1", -5.0, 10.0), Dimension("x2", 0.0, 15.0)))
+>>> opt = BayesianOptimizer(space, OptimizerConfig(seed=1))
+>>> for _ in range(25):
+...     (trial,) = opt.ask()
+...     opt.tell(trial, (trial.x[0] - 2.0) ** 2 + (trial.x[1] - 3.0) ** 2)
+>>> x_best, y_best = opt.best
+>>> bool(y_best < 0.1)
+True
 
 Model
 -----
@@ -77,7 +80,7 @@ import numpy as np
 from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
-from vpbo._config import Integer, check_value
+from vpbo._config import Integer, Range, check_value
 from vpbo.bo import proposal
 from vpbo.bo.config import OptimizerConfig
 from vpbo.bo.gp import Surrogate, clip_failures, fit_surrogate
@@ -242,14 +245,8 @@ class BayesianOptimizer:
                 raise ValueError("a successful evaluation needs its value y (a failure may omit it: failed=True)")
             yv = math.nan
         else:
-            if isinstance(y, bool):
-                raise ValueError(f"objective value must be a number, got {show(y)}")
-            try:
-                yv = float(y)
-            except (TypeError, ValueError):
-                raise ValueError(f"objective value must be a number, got {show(y)}") from None
-            if not math.isfinite(yv):
-                raise ValueError(f"objective value must be finite, got {show(y)}")
+            check_value(y, Range(), "objective value", error=ValueError)
+            yv = float(y)
         self._X.append(xv.copy())
         self._y.append(yv)
         self._failed.append(bool(failed))

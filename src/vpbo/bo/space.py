@@ -2,9 +2,13 @@
 
 A :class:`Space` is a box of :class:`Dimension` objects (continuous, log-scaled or integer
 on a grid); :func:`dimensions_from_list` parses them strictly from plain mappings. Build a
-space explicitly, for example::
+space explicitly, for example:
 
-    space = Space(tuple(Dimension(n, lo, hi) for n, lo, hi in zip(names, lower, upper)))
+>>> from vpbo.bo import Dimension, Space
+>>> names, lower, upper = ("q_v", "gamma"), (1.0, 1.0), (50.0, 10.0)
+>>> space = Space(tuple(Dimension(n, lo, hi) for n, lo, hi in zip(names, lower, upper)))
+>>> space.names
+('q_v', 'gamma')
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -182,7 +186,7 @@ class Space:
             else:
                 X[:, j] = d.low + A[:, j] * (d.high - d.low)
             X[:, j] = np.clip(X[:, j], d.low, d.high)
-        return X[0] if one else X
+        return cast("np.ndarray", X[0] if one else X)
 
     def snap_unit(self, U: np.ndarray) -> np.ndarray:
         """Round unit coordinates so that integer dimensions sit on their grid.
@@ -205,7 +209,7 @@ class Space:
                 d = self.dims[j]
                 n_steps = (d.high - d.low) / d.step
                 A[:, j] = np.round(A[:, j] * n_steps) / n_steps
-        return A
+        return cast("np.ndarray", A)
 
     def validate(self, x: np.ndarray | Sequence[Any]) -> np.ndarray:
         """Check one parameter vector.

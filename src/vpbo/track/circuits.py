@@ -15,9 +15,11 @@ circuits, seeds 1-8 by default.
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 
+from vpbo._config import Integer, check_value
 from vpbo.errors import TrackError
 from vpbo.track.generate import Straight, Turn, centerline_from_segments
 from vpbo.track.model import Track
@@ -107,7 +109,7 @@ def _widths(rng: np.random.Generator, xy: np.ndarray, curvature: np.ndarray) -> 
     w = ext_v[idx] + (ext_v[idx + 1] - ext_v[idx]) * 0.5 * (1.0 - np.cos(math.pi * t))
     # Keep each boundary clear of folding over: half width < 0.8 R.
     radius = 1.0 / np.maximum(np.abs(curvature), 1e-9)
-    return np.clip(np.minimum(w, 1.6 * radius), WIDTH_RANGE[0], WIDTH_RANGE[1])[:n]
+    return cast("np.ndarray", np.clip(np.minimum(w, 1.6 * radius), WIDTH_RANGE[0], WIDTH_RANGE[1])[:n])
 
 
 def generate_circuit(seed: int, *, max_attempts: int = 200) -> Track:
@@ -131,8 +133,7 @@ def generate_circuit(seed: int, *, max_attempts: int = 200) -> Track:
     TrackError
         No valid layout within ``max_attempts`` draws.
     """
-    if max_attempts < 1:
-        raise TrackError(f"generate: max_attempts must be >= 1, got {max_attempts}")
+    check_value(max_attempts, Integer(1), "generate: max_attempts", error=TrackError)
     rng = np.random.default_rng(seed)
     for _ in range(max_attempts):
         try:
