@@ -52,8 +52,8 @@ def test_probe_asks_lie_in_their_region_and_differ_from_the_global_ask() -> None
         (trial,) = opt.ask()
         u = UNIT6.to_unit(trial.x[None, :])
         if region > 0:
-            assert in_region(model, u, n_told=opt.n_observations, n_design=10, region=region)[0]
-            assert not in_region(model, u, n_told=opt.n_observations, n_design=10, region=0)[0]
+            assert in_region(model, u, n_told=opt.n_observations, n_design=10, region=region, regions=2)[0]
+            assert not in_region(model, u, n_told=opt.n_observations, n_design=10, region=0, regions=2)[0]
         (other,) = plain.ask()
         if n_model == 0:
             assert np.array_equal(trial.x, other.x)  # the first proposal is global in both

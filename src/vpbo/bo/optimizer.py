@@ -569,9 +569,10 @@ class BayesianOptimizer:
         n_design = len(self._initial) + self.config.n_initial
         slot = proposal.probe_slot(index - n_design, self.config.probe_budget, self.config.probe_regions)
         if slot and not pend:  # a probe needs the result of the one before it
+            cfg = self.config
             cand, scores = proposal.probe(self.space, model, post, n_told=len(self._y), n_design=n_design,
-                                          region=slot, xi=xi, n=2 * self.config.n_candidates,
-                                          k=self.config.n_refine, rng=rng)
+                                          region=slot, regions=cfg.probe_regions, xi=xi, n=2 * cfg.n_candidates,
+                                          k=cfg.n_refine, rng=rng)
             for i in np.argsort(-scores, kind="stable"):
                 if not self._is_taken(cand[i], taken):
                     return self.space.from_unit(cand[i])

@@ -171,13 +171,14 @@ def design_regions(U: np.ndarray, y: np.ndarray, length_scales: np.ndarray) -> n
 
 
 def probe_candidates(
-    space: Space, model: Surrogate, *, n_told: int, n_design: int, region: int, n: int, rng: np.random.Generator
+    space: Space, model: Surrogate, *, n_told: int, n_design: int, region: int, regions: int, n: int,
+    rng: np.random.Generator,
 ) -> tuple[np.ndarray, float] | None:
     """Candidates of a local search in one region of the design, and its target.
 
     The regions are the cells (nearest representative, in length-scale units) of the
-    :func:`design_regions` of the first ``n_design`` told points, with the fitted
-    length scales capped at 1. The search in region ``region`` (0 is that of the best
+    best ``regions + 1`` :func:`design_regions` of the first ``n_design`` told points,
+    with the fitted length scales capped at 1. The search in region ``region`` (0 is that of the best
     design point) perturbs its best told points as :func:`candidates` perturbs the
     overall best, keeps the candidates that stay in the cell, and has the region's
     best fitted value as its expected-improvement target.
@@ -190,6 +191,8 @@ def probe_candidates(
         Number of told points and of design points among them (the first ones).
     region
         Index of the region, best design region first.
+    regions
+        Number of runner-up regions (``probe_regions``).
     n
         Number of perturbations.
     rng
@@ -204,7 +207,7 @@ def probe_candidates(
     X = model.posterior.X[:n_told]
     y = model.y_fit
     n_design = min(n_design, n_told)
-    reps = design_regions(X[:n_design], y[:n_design], ls)
+    reps = design_regions(X[:n_design], y[:n_design], ls)[: regions + 1]
     if region >= len(reps):
         return None
     R = X[reps]
@@ -221,18 +224,20 @@ def probe_candidates(
     return U, float(y[order[0]])
 
 
-def in_region(model: Surrogate, U: np.ndarray, *, n_told: int, n_design: int, region: int) -> np.ndarray:
+def in_region(
+    model: Surrogate, U: np.ndarray, *, n_told: int, n_design: int, region: int, regions: int
+) -> np.ndarray:
     """Whether points ``U`` (m, d) lie in region ``region`` of :func:`probe_candidates`: shape ``(m,)``."""
     ls = np.minimum(model.posterior.length_scales, 1.0)
     X = model.posterior.X[:n_told]
     n_design = min(n_design, n_told)
-    R = X[:n_design][design_regions(X[:n_design], model.y_fit[:n_design], ls)]
+    R = X[:n_design][design_regions(X[:n_design], model.y_fit[:n_design], ls)[: regions + 1]]
     return np.argmin(_scaled_sq_dist(U, R, ls), axis=1) == region
 
 
 def probe(
-    space: Space, model: Surrogate, post: Posterior, *, n_told: int, n_design: int, region: int, xi: float,
-    n: int, k: int, rng: np.random.Generator,
+    space: Space, model: Surrogate, post: Posterior, *, n_told: int, n_design: int, region: int, regions: int,
+    xi: float, n: int, k: int, rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray]:
     """A local search's proposals in one design region, scored.
 
@@ -245,7 +250,7 @@ def probe(
     space, model, post
         The search space, the fitted surrogate and the posterior scored (with the
         pending points).
-    n_told, n_design, region, n, rng
+    n_told, n_design, region, regions, n, rng
         As for :func:`probe_candidates`.
     xi
         Expected-improvement jitter (standardised).
@@ -256,13 +261,14 @@ def probe(
     -------
     ``(points (m, d), log EI (m,))``, empty when the region does not exist.
     """
-    found = probe_candidates(space, model, n_told=n_told, n_design=n_design, region=region, n=n, rng=rng)
+    found = probe_candidates(space, model, n_told=n_told, n_design=n_design, region=region, regions=regions, n=n,
+                             rng=rng)
     if found is None:
         return np.empty((0, space.ndim)), np.empty(0)
     cand, target = found
     scores = score(post, cand, target, xi)
     refined = refine(space, post, cand=cand, scores=scores, best=target, xi=xi, k=k)
-    refined = refined[in_region(model, refined, n_told=n_told, n_design=n_design, region=region)]
+    refined = refined[in_region(model, refined, n_told=n_told, n_design=n_design, region=region, regions=regions)]
     if refined.shape[0]:
         cand = np.vstack([cand, refined])
         scores = np.concatenate([scores, score(post, refined, target, xi)])
