@@ -91,12 +91,13 @@ class OptimizerConfig:
     probe_budget
         Model-based proposals, right after the initial design, shared in turn
         between the global search and local searches in the regions of the
-        ``probe_regions`` runner-up design points (``0``: every proposal is
-        global). A proposal made while an evaluation is pending is always
-        global (a probe needs the result of the one before it). See
-        ``docs/optimizer.md``, "Probing the design's regions"; on Hartmann-6
-        the probes brought the seeds that end in the -3.20 local minimum,
-        one evaluation at a time, from 3 of 10 to 2.
+        ``probe_regions`` runner-up design points (``0``, the default: every
+        proposal is global; 15 is the setting measured). A proposal made
+        while an evaluation is pending is always global (a probe needs the
+        result of the one before it). See ``docs/optimizer.md``, "Probing the
+        design's regions": on Hartmann-6 the probes changed which seeds end
+        in the -3.20 local minimum more than how many, and are off by
+        default.
     probe_regions
         Number of runner-up design regions searched locally during the
         first ``probe_budget`` proposals.
@@ -131,7 +132,7 @@ class OptimizerConfig:
     amplitude_bounds: tuple[float, float] = (1e-2, 1e2)
     blas_threads: int = checked(1, Integer(0))
     length_scale_prior: tuple[float, float] | None = (3.0, 6.0)
-    probe_budget: int = checked(15, Integer(0))
+    probe_budget: int = checked(0, Integer(0))
     probe_regions: int = checked(2, Integer(0))
 
     def __post_init__(self) -> None:
