@@ -15,8 +15,9 @@ Measured:
   regret against the best value on that grid after ``--budget-9d`` evaluations (default
   80), one at a time;
 * ``--probe-budget``/``--probe-regions`` set the probes of the design's regions (default:
-  :class:`OptimizerConfig`'s), so that the same code measures them on (default) and off
-  (``--probe-budget 0``); ``--modes`` selects the Hartmann-6 modes;
+  :class:`OptimizerConfig`'s, off), so that the same code measures them off and on
+  (``--probe-budget 15``); ``--modes`` selects the Hartmann-6 modes and ``--seed0`` the
+  first seed;
 * ``ask_s_at_200``: wall time of one ask at 200 observations in the paper's 9-D
   space, median over ten consecutive asks (each told before the next), for vpbo
   and, when Optuna is installed (a benchmark-only dependency: ``pip install optuna
@@ -262,6 +263,7 @@ def overhead(n_obs: int, repeats: int) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--seed0", type=int, default=0, help="first seed of the Hartmann-6 and 9-D runs")
     parser.add_argument("--budget", type=int, default=60)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="2 seeds, 3 repeats")
@@ -302,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     for mode in filter(None, args.modes.split(",")):
         kw = {**modes[mode], **probe}
         h6_runs[mode] = [h6_regret(mode.split("4")[0], OptimizerConfig(seed=s, **kw), args.budget)
-                         for s in range(seeds)]
+                         for s in range(args.seed0, args.seed0 + seeds)]
     for mode, regrets in h6_runs.items():
         out[f"h6_{mode}_median_regret"] = round(statistics.median(regrets), 7)
     out["h6_seeds_above_0.1"] = {mode: sum(r > 0.1 for r in regrets) for mode, regrets in h6_runs.items()}
@@ -313,7 +315,8 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.with_9d:
         f_min = h9_min()
-        regrets9 = [h9_regret(OptimizerConfig(seed=s, **probe), args.budget_9d, f_min) for s in range(seeds)]
+        regrets9 = [h9_regret(OptimizerConfig(seed=s, **probe), args.budget_9d, f_min)
+                    for s in range(args.seed0, args.seed0 + seeds)]
         out["h9_min_on_grid"] = round(f_min, 6)
         out["h9_budget"] = args.budget_9d
         out["h9_seq_median_regret"] = round(statistics.median(regrets9), 7)
