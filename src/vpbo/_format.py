@@ -14,7 +14,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-Row = tuple[str, Any]
+Row = tuple[Any, ...]
 """A ``(label, value)`` row of a summary table."""
 
 

@@ -292,9 +292,9 @@ class Vtapp:
         curve = self.reference.curve
         cos_psi, sin_psi = math.cos(obs.psi), math.sin(obs.psi)
         rear = np.array([obs.x - self.vehicle.l_r * cos_psi, obs.y - self.vehicle.l_r * sin_psi])
-        s_rear, d_rear = curve.project(rear, s_hint=np.array(s_hint),
-                                       window=p.projection_window)
-        s_rear, d_rear = float(s_rear), float(d_rear)
+        s_found, d_found = curve.project(rear, s_hint=np.array(s_hint),
+                                         window=p.projection_window)
+        s_rear, d_rear = float(s_found), float(d_found)
         ld = p.lookahead(speed)
         span = ld + abs(d_rear) + p.search_step
         n = max(2, int(math.ceil(span / p.search_step)) + 1)

@@ -348,7 +348,7 @@ def _steps(points: np.ndarray) -> np.ndarray:
     P = np.asarray(points, dtype=float)
     if P.shape[0] < 2:
         return np.zeros(0)
-    return np.linalg.norm(np.diff(P, axis=0), axis=1)
+    return np.asarray(np.linalg.norm(np.diff(P, axis=0), axis=1), dtype=float)
 
 
 def trajectory_length(points: np.ndarray) -> float:

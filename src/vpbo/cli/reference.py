@@ -57,7 +57,7 @@ def _cell(text: str) -> str:
     return " ".join(text.split()).replace("|", "\\|")
 
 
-def _range_text(kind: str, t: click.types._NumberRangeBase) -> str:
+def _range_text(kind: str, t: click.IntRange | click.FloatRange) -> str:
     lo, hi = t.min, t.max
     lo_op = "<" if t.min_open else "≤"
     hi_op = "<" if t.max_open else "≤"

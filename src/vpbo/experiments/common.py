@@ -63,7 +63,7 @@ def table2_row(log: RaceLog, limits: dict[str, float], laps: int) -> dict[str, A
     """
     s = log.summary()
     t = s["mean_lap_time"]
-    return to_jsonable({
+    row: dict[str, Any] = to_jsonable({
         "controller": s["controller"],
         "mean_lap_time": t,
         "lap_time_gap": (t - limits["lap_time"]) / t if np.isfinite(t) else float("nan"),
@@ -81,6 +81,7 @@ def table2_row(log: RaceLog, limits: dict[str, float], laps: int) -> dict[str, A
         "failure": s["failure"],
         "fallbacks": s["fallbacks"],
     })
+    return row
 
 
 def provenance() -> dict[str, Any]:

@@ -179,7 +179,7 @@ def summarize_table1(out: str | Path, config: Table1Config = Table1Config()) -> 
     best_laps = [r.best.lap_time for r in results.values() if r.best is not None and r.best.lap_time is not None]
     best_lap = min(best_laps) if best_laps else float("nan")
     targets = {tolerance_key(t): (1.0 + t) * best_lap for t in config.target_tolerances}
-    runs = []
+    runs: list[dict[str, Any]] = []
     for (o, s), res in results.items():
         best = res.best
         runs.append({
@@ -240,7 +240,7 @@ def ratio_of(base: dict[str, Any], stats: dict[str, Any], sign: float) -> float 
     b, v = base["median"], stats["median"]
     if b is None or v is None or not np.isfinite(b) or not np.isfinite(v) or b == 0:
         return None
-    return sign * (b - v) / b
+    return float(sign * (b - v) / b)
 
 
 def _ratios(base: dict[str, Any], stats: dict[str, Any]) -> dict[str, Any]:
@@ -315,7 +315,7 @@ def _figures(out: Path, results: dict[tuple[str, int], TuningResult], config: Ta
     if slip:
         fig = Figure(figsize=(6.0, 4.0))
         ax = fig.add_subplot()
-        bins = np.linspace(0.0, max(max(v) for v in slip.values() if v) + 1e-6, 40)
+        bins = np.linspace(0.0, max(max(v) for v in slip.values() if v) + 1e-6, 40).tolist()
         for o, vals in slip.items():
             ax.hist(vals, bins=bins, alpha=0.5, density=True, label=o)
         ax.set_yscale("log")

@@ -82,7 +82,7 @@ def run_transfer(
     for track in config.tracks or builtin_track_names():
         setups = {ctl: setup_for(track, ctl) for ctl in {m[1] for m in methods}}
         for cond, changes in config.conditions:
-            sim = replace(SimConfig(), **dict(changes))
+            sim = replace(SimConfig(), **dict[str, Any](changes))
             limits = plant_limits(setups["vpmpcc"] if "vpmpcc" in setups else next(iter(setups.values())), sim)
             for label, ctl, theta in methods:
                 log = race(setups[ctl], theta, config.laps, sim)

@@ -186,9 +186,9 @@ class RaceLog:
 
     def lap_samples(self, index: int) -> np.ndarray:
         """Samples of lap ``index``, shape (T_lap, len(LOG_FIELDS))."""
-        return self.samples[self.column("lap") == index]
+        return np.asarray(self.samples[self.column("lap") == index])
 
-    def summary(self) -> dict[str, object]:
+    def summary(self) -> dict[str, Any]:
         """Run metrics over completed laps (the paper's Table II row), as plain types."""
         done = [lap for lap in self.laps if lap.completed]
         solve = self.column("solve_time")
@@ -270,9 +270,10 @@ class RaceLog:
         try:
             data = json.loads(js.read_text(encoding="utf-8"))
             s = data["summary"]
-            laps = tuple(LapResult(**{k: (float("nan") if v is None and k != "failure" else v)
-                                          for k, v in lap.items()})
-                         for lap in data["laps"])
+            fields: list[dict[str, Any]] = [  # JSON values, checked by LapResult's fields
+                {k: (float("nan") if v is None and k != "failure" else v) for k, v in lap.items()}
+                for lap in data["laps"]]
+            laps = tuple(LapResult(**lap) for lap in fields)
             with open(path, newline="", encoding="utf-8") as fh:
                 rows = list(csv.reader(fh))
         except FileNotFoundError as exc:
@@ -347,9 +348,10 @@ class RaceLog:
         if self.event:
             title += f"; stopped: {self.event}"
         shown = self.laps[:_HTML_LAPS]
-        rows = [(lap.index, "ok" if lap.completed else (lap.failure or "unfinished"), fmt(lap.lap_time, 3),
-                 fmt(lap.mean_vp, 2), fmt(lap.max_speed, 2), fmt(lap.max_abs_d, 3),
-                 fmt(1e3 * lap.mean_solve_time, 2), lap.fallbacks) for lap in shown]
+        rows: list[tuple[object, ...]] = [
+            (lap.index, "ok" if lap.completed else (lap.failure or "unfinished"), fmt(lap.lap_time, 3),
+             fmt(lap.mean_vp, 2), fmt(lap.max_speed, 2), fmt(lap.max_abs_d, 3),
+             fmt(1e3 * lap.mean_solve_time, 2), lap.fallbacks) for lap in shown]
         if len(self.laps) > len(shown):
             rows.append(("...", f"{len(self.laps) - len(shown)} more laps", "", "", "", "", "", ""))
         header = ("lap", "status", "lap time [s]", "mean v_p [m/s]", "max v [m/s]", "max |d| [m]",

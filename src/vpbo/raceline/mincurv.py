@@ -111,7 +111,7 @@ def _second_derivative_operator(n: int, h: float) -> np.ndarray:
     tri = np.zeros(n)
     tri[[0, 1, -1]] = (4.0, 1.0, 1.0)
     col = np.real(np.fft.ifft(np.fft.fft(stencil) / np.fft.fft(tri))) * (6.0 / h**2)
-    return circulant(col)
+    return np.asarray(circulant(col), dtype=float)
 
 
 def _box_qp_solver(n: int) -> ca.Function:
@@ -196,7 +196,7 @@ def _mincurv_step(ref: ClosedCurve, corridor: _Corridor, regularization: float) 
             f"track {show(corridor.track.name)}: the minimum-curvature QP failed "
             f"({solver.stats().get('return_status', 'unknown status')})"
         )
-    return r + np.clip(alpha, lb, ub)[:, None] * nrm
+    return np.asarray(r + np.clip(alpha, lb, ub)[:, None] * nrm, dtype=float)
 
 
 def _offsets_at_nodes(center: ClosedCurve, line: ClosedCurve) -> np.ndarray:
@@ -224,7 +224,7 @@ def _offsets_at_nodes(center: ClosedCurve, line: ClosedCurve) -> np.ndarray:
     s_proj, d_proj = s_proj[order], d_proj[order]
     s_ext = np.concatenate([s_proj[-1:] - center.length, s_proj, s_proj[:1] + center.length])
     d_ext = np.concatenate([d_proj[-1:], d_proj, d_proj[:1]])
-    return np.interp(center.s, s_ext, d_ext)
+    return np.asarray(np.interp(center.s, s_ext, d_ext), dtype=float)
 
 
 def min_curvature_offsets(

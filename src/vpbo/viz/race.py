@@ -7,6 +7,7 @@ axes come from :func:`vpbo.viz.figure.axes_for`.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -218,7 +219,7 @@ def plot_solve_times(log: RaceLog, ax: Axes | None = None, budget: float = 0.05)
     if t.size:
         lo = min(float(t.min()), limit) * 0.8
         hi = max(float(t.max()), limit) * 1.25
-        ax.hist(t, bins=np.geomspace(lo, hi, 60), color="tab:blue", alpha=0.8)
+        ax.hist(t, bins=np.geomspace(lo, hi, 60).tolist(), color="tab:blue", alpha=0.8)
         mean, p99 = float(t.mean()), float(np.percentile(t, 99))
         ax.axvline(mean, color="black", lw=1.2, label=f"mean {mean:.2f} ms")
         ax.axvline(p99, color="tab:orange", lw=1.2, ls="--", label=f"p99 {p99:.2f} ms")
@@ -256,9 +257,10 @@ def race_figures(
     log: RaceLog, track: Track | None, reference: Raceline | None, limits: Raceline | None = None,
 ) -> list[tuple[str, Figure]]:
     """The race's figures, ``(file name, figure)``: trajectory, speed, solve times and, for planners, cost."""
-    jobs = [("trajectory.png", lambda ax: plot_trajectory(log, track, ax, reference=reference)),
-            ("speed.png", lambda ax: plot_speed_over_s(log, reference, ax, track=track, limits=limits)),
-            ("solve_time.png", lambda ax: plot_solve_times(log, ax))]
+    jobs: list[tuple[str, Callable[[Axes], object]]] = [
+        ("trajectory.png", lambda ax: plot_trajectory(log, track, ax, reference=reference)),
+        ("speed.png", lambda ax: plot_speed_over_s(log, reference, ax, track=track, limits=limits)),
+        ("solve_time.png", lambda ax: plot_solve_times(log, ax))]
     if np.isfinite(log.column("cost")).any():
         jobs.append(("cost.png", lambda ax: plot_cost(log, ax)))
     out = []

@@ -44,7 +44,7 @@ def _table2(s: Mapping[str, Any], limits: Mapping[str, Any] | None, name: str, l
     if limits:
         rows.append(("vehicle limits (full grip)", limits["lap_time"], "-", limits["mean_vp"], "-",
                      limits["max_speed"], "-", "-", "-", "-"))
-        if lap_time is not None and np.isfinite(lap_time):
+        if lap_time is not None and vp is not None and np.isfinite(lap_time):
             vs = f"{100.0 * (lap_time - limits['lap_time']) / lap_time:.2f} %"
             of = f"{100.0 * vp / limits['mean_vp']:.2f} %"
 

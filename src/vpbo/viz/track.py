@@ -145,7 +145,7 @@ def plot_raceline(
     pts = _closed(np.column_stack([raceline.x, raceline.y]))
     segments = np.stack([pts[:-1], pts[1:]], axis=1)
     speed = 0.5 * (raceline.v + np.roll(raceline.v, -1))
-    lines = LineCollection(segments, cmap="viridis", linewidths=2.2)
+    lines = LineCollection(list(segments), cmap="viridis", linewidths=2.2)
     lines.set_array(speed)
     ax.add_collection(lines)
     ax.plot(raceline.x[:1], raceline.y[:1], marker="o", color="crimson", linestyle="none",
