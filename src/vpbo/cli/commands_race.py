@@ -94,7 +94,6 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     if report:
         outputs.append(out / "report.html")
     check_outputs(outputs, force=force)  # before the race: nothing is lost, no race is wasted
-    out.mkdir(parents=True, exist_ok=True)  # and a directory that cannot be made is reported at once
     vehicle = VehicleParams.load(vehicle_spec)
     params = ParamsFile.load(params_path) if params_path else None
     name = planner or (params.planner if params else "vpmpcc")
@@ -104,6 +103,7 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     if params is not None and name != "vtapp" and params.track and params.track != track.name:
         progress.warn(f"{params_path} was tuned on {params.track}, not on {track.name}: tuned θ sit at the edge "
                       "of the track and plant they were tuned on (tune on this track with `vpbo tune`)")
+    out.mkdir(parents=True, exist_ok=True)  # the inputs read: a directory that cannot be made is reported at once
     given: dict[str, Any] = {} if margin is None else {"raceline_margin": margin}
     options = SetupOptions(friction_aware=not no_friction_limit, as_printed=as_printed,
                            additions=setup_additions(planner_version, with_additions, without),
