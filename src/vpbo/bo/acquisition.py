@@ -23,7 +23,7 @@ _LOG_PI_2_HALF = 0.5 * math.log(math.pi / 2.0)
 def _log1mexp(a: np.ndarray) -> np.ndarray:
     """``log(1 - exp(a))`` for ``a < 0``, accurate over the whole range."""
     a = np.minimum(a, -1e-300)
-    return np.where(a > -math.log(2.0), np.log(-np.expm1(a)), np.log1p(-np.exp(a)))
+    return np.asarray(np.where(a > -math.log(2.0), np.log(-np.expm1(a)), np.log1p(-np.exp(a))), dtype=float)
 
 
 def _log_h(z: np.ndarray) -> np.ndarray:
@@ -48,7 +48,7 @@ def _log_h(z: np.ndarray) -> np.ndarray:
 
 def _dlog_h(z: np.ndarray, log_h: np.ndarray) -> np.ndarray:
     """Derivative of ``log h(z)``: ``Phi(z) / h(z)``."""
-    return np.exp(log_ndtr(z) - log_h)
+    return np.asarray(np.exp(log_ndtr(z) - log_h), dtype=float)
 
 
 def log_expected_improvement(
@@ -76,7 +76,7 @@ def log_expected_improvement(
     mean = np.asarray(mean, dtype=float)
     std = np.maximum(np.asarray(std, dtype=float), 1e-300)
     z = (best - xi - mean) / std
-    return np.log(std) + _log_h(z)
+    return np.asarray(np.log(std) + _log_h(z), dtype=float)
 
 
 def log_expected_improvement_grad(

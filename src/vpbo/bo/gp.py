@@ -68,7 +68,7 @@ def scaled_dist(A: np.ndarray, B: np.ndarray, length_scales: np.ndarray) -> np.n
     As = A / length_scales
     Bs = B / length_scales
     r2 = (As * As).sum(1)[:, None] + (Bs * Bs).sum(1)[None, :] - 2.0 * As @ Bs.T
-    return np.sqrt(np.maximum(r2, 0.0))
+    return np.asarray(np.sqrt(np.maximum(r2, 0.0)), dtype=float)
 
 
 def make_kernel(config: OptimizerConfig, d: int) -> Kernel:

@@ -74,7 +74,7 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from scipy.stats import qmc
@@ -231,15 +231,18 @@ class BayesianOptimizer:
             A parameter vector that is not a valid point of the space.
         """
         tid: int | None = None
-        if isinstance(trial, Trial) or _is_id(trial):
-            tid = int(trial.id) if isinstance(trial, Trial) else int(trial)
+        if isinstance(trial, Trial):
+            tid = int(trial.id)
+        elif _is_id(trial):
+            tid = int(cast(int, trial))
+        if tid is not None:
             if tid not in self._pending:
                 raise ValueError(f"trial {tid} is not pending (told already, forgotten or never asked)")
             xv = self._pending[tid]
             if isinstance(trial, Trial) and not np.array_equal(trial.x, xv):
                 raise ValueError(f"trial {tid} is not this optimizer's: its point differs from the pending one")
         else:
-            xv = self.space.validate(trial)
+            xv = self.space.validate(cast("np.ndarray | Sequence[float]", trial))
         if y is None:
             if not failed:
                 raise ValueError("a successful evaluation needs its value y (a failure may omit it: failed=True)")
@@ -418,8 +421,9 @@ class BayesianOptimizer:
                 tid = p.get("id")
                 if not _is_id(tid) or tid in opt._pending:
                     raise ConfigError(f"optimizer state: pending trial id {show(tid)} is not a new integer")
-                opt._pending[int(tid)] = space.validate(p.get("x"))
-                opt._next_id = max(opt._next_id, int(tid) + 1)
+                given = int(cast(int, tid))
+                opt._pending[given] = space.validate(cast("np.ndarray | Sequence[float]", p.get("x")))
+                opt._next_id = max(opt._next_id, given + 1)
             else:
                 opt.add_pending(p)
         next_id = state.get("next_id", opt._next_id)
@@ -475,7 +479,9 @@ class BayesianOptimizer:
 
     def _blas_limit(self) -> contextlib.AbstractContextManager[Any]:
         if self.config.blas_threads > 0:
-            return threadpool_limits(limits=self.config.blas_threads, user_api="blas")
+            limiter: contextlib.AbstractContextManager[Any] = threadpool_limits(
+                limits=self.config.blas_threads, user_api="blas")
+            return limiter
         return contextlib.nullcontext()
 
     def _taken_unit(self, batch: list[np.ndarray]) -> np.ndarray:
@@ -494,7 +500,7 @@ class BayesianOptimizer:
         m = max(0, math.ceil(math.log2(max(count, 1))))
         seed = _rng(self.config.seed, _STREAM_DESIGN)
         engine = qmc.Sobol(self.space.ndim, scramble=True, seed=seed)
-        return engine.random_base2(m)[:count]
+        return np.asarray(engine.random_base2(m)[:count], dtype=float)
 
     def _design_point(self, index: int, taken: np.ndarray) -> np.ndarray | None:
         """The ``index``-th point of the initial design, or ``None`` past it."""

@@ -10,6 +10,7 @@ seed, so that they hold no state of their own.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from scipy.optimize import minimize
@@ -24,7 +25,8 @@ __all__ = [
     "refine", "score",
 ]
 
-_LIARS = {"min": np.min, "mean": np.mean, "max": np.max}
+_LIARS: dict[str, Callable[[np.ndarray], float]] = {
+    "min": lambda y: float(np.min(y)), "mean": lambda y: float(np.mean(y)), "max": lambda y: float(np.max(y))}
 
 
 def pending_posterior(
@@ -111,7 +113,7 @@ def _steps(model: Surrogate, n: int, rng: np.random.Generator) -> np.ndarray:
         none = ~mask.any(axis=1)
         mask[none, rng.integers(d, size=int(none.sum()))] = True
         step = step * mask
-    return step
+    return np.asarray(step, dtype=float)
 
 
 def probe_slot(n_model: int, budget: int, regions: int) -> int:
@@ -140,7 +142,7 @@ def probe_slot(n_model: int, budget: int, regions: int) -> int:
 
 def _scaled_sq_dist(A: np.ndarray, B: np.ndarray, length_scales: np.ndarray) -> np.ndarray:
     D = (A[:, None, :] - B[None, :, :]) / length_scales[None, None, :]
-    return (D * D).sum(axis=-1)
+    return np.asarray((D * D).sum(axis=-1), dtype=float)
 
 
 def design_regions(U: np.ndarray, y: np.ndarray, length_scales: np.ndarray) -> np.ndarray:
@@ -232,7 +234,7 @@ def in_region(
     X = model.posterior.X[:n_told]
     n_design = min(n_design, n_told)
     R = X[:n_design][design_regions(X[:n_design], model.y_fit[:n_design], ls)[: regions + 1]]
-    return np.argmin(_scaled_sq_dist(U, R, ls), axis=1) == region
+    return np.asarray(np.argmin(_scaled_sq_dist(U, R, ls), axis=1) == region)
 
 
 def probe(
