@@ -2,14 +2,17 @@
 
 The optimizer minimises a black-box function over a box of named parameters
 (:class:`Space`). It is used by the tuning loop, but works alone
-(``docs/optimizer.md``)::
+(``docs/optimizer.md``). Minimising a quadratic bowl with its minimum at (2, 3):
 
-    space = Space((Dimension("x1", -5.0, 10.0), Dimension("x2", 0.0, 15.0)))
-    opt = BayesianOptimizer(space, OptimizerConfig(seed=1))
-    for _ in range(60):
-        (trial,) = opt.ask()
-        opt.tell(trial, f(trial.x))
-    x_best, y_best = opt.best
+>>> from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space
+>>> space = Space((Dimension("x1", -5.0, 10.0), Dimension("x2", 0.0, 15.0)))
+>>> opt = BayesianOptimizer(space, OptimizerConfig(seed=1))
+>>> for _ in range(25):
+...     (trial,) = opt.ask()
+...     opt.tell(trial, (trial.x[0] - 2.0) ** 2 + (trial.x[1] - 3.0) ** 2)
+>>> x_best, y_best = opt.best
+>>> bool(y_best < 0.1)
+True
 
 Model
 -----
@@ -34,7 +37,10 @@ Expected improvement (EI) of the latent function, maximised in the numerically
 stable log form (:mod:`vpbo.bo.acquisition`): scored on scrambled Sobol
 candidates plus Gaussian perturbations around the best observations, then
 refined by L-BFGS-B (with the analytic gradient) from the best ``n_refine``
-candidates (:mod:`vpbo.bo.proposal`). Integer dimensions are searched on their
+candidates (:mod:`vpbo.bo.proposal`). The first ``probe_budget`` proposals
+after the design alternate with local searches in the regions of the
+runner-up design points, each over its region's best value, when no
+evaluation is pending (``docs/optimizer.md``). Integer dimensions are searched on their
 grid: refined points are rounded and their grid neighbours re-scored. A point
 already evaluated or pending is never proposed again; the next best distinct
 candidate is taken instead.
@@ -68,15 +74,16 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
+from vpbo._config import Integer, Range, check_value
 from vpbo.bo import proposal
 from vpbo.bo.config import OptimizerConfig
-from vpbo.bo.gp import Surrogate, fit_surrogate
+from vpbo.bo.gp import Surrogate, clip_failures, fit_surrogate
 from vpbo.bo.space import Space
 from vpbo.bo.trial import Trial
 from vpbo.errors import ConfigError, ParamsError, show
@@ -99,7 +106,7 @@ _STREAM_ACQ = 2
 
 
 def _is_id(value: Any) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+    return Integer().holds(value)
 
 
 class BayesianOptimizer:
@@ -224,28 +231,25 @@ class BayesianOptimizer:
             A parameter vector that is not a valid point of the space.
         """
         tid: int | None = None
-        if isinstance(trial, Trial) or _is_id(trial):
-            tid = int(trial.id) if isinstance(trial, Trial) else int(trial)
+        if isinstance(trial, Trial):
+            tid = int(trial.id)
+        elif _is_id(trial):
+            tid = int(cast(int, trial))
+        if tid is not None:
             if tid not in self._pending:
                 raise ValueError(f"trial {tid} is not pending (told already, forgotten or never asked)")
             xv = self._pending[tid]
             if isinstance(trial, Trial) and not np.array_equal(trial.x, xv):
                 raise ValueError(f"trial {tid} is not this optimizer's: its point differs from the pending one")
         else:
-            xv = self.space.validate(trial)
+            xv = self.space.validate(cast("np.ndarray | Sequence[float]", trial))
         if y is None:
             if not failed:
                 raise ValueError("a successful evaluation needs its value y (a failure may omit it: failed=True)")
             yv = math.nan
         else:
-            if isinstance(y, bool):
-                raise ValueError(f"objective value must be a number, got {show(y)}")
-            try:
-                yv = float(y)
-            except (TypeError, ValueError):
-                raise ValueError(f"objective value must be a number, got {show(y)}") from None
-            if not math.isfinite(yv):
-                raise ValueError(f"objective value must be finite, got {show(y)}")
+            check_value(y, Range(), "objective value", error=ValueError)
+            yv = float(y)
         self._X.append(xv.copy())
         self._y.append(yv)
         self._failed.append(bool(failed))
@@ -338,8 +342,7 @@ class BayesianOptimizer:
             ``n`` trials with distinct points, none equal to an evaluated or
             pending point.
         """
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ValueError(f"ask needs n >= 1, got {show(n)}")
+        check_value(n, Integer(1), "ask n", error=ValueError)
         batch: list[np.ndarray] = []
         model: Surrogate | None = None
         model_ready = False
@@ -418,8 +421,9 @@ class BayesianOptimizer:
                 tid = p.get("id")
                 if not _is_id(tid) or tid in opt._pending:
                     raise ConfigError(f"optimizer state: pending trial id {show(tid)} is not a new integer")
-                opt._pending[int(tid)] = space.validate(p.get("x"))
-                opt._next_id = max(opt._next_id, int(tid) + 1)
+                given = int(cast(int, tid))
+                opt._pending[given] = space.validate(cast("np.ndarray | Sequence[float]", p.get("x")))
+                opt._next_id = max(opt._next_id, given + 1)
             else:
                 opt.add_pending(p)
         next_id = state.get("next_id", opt._next_id)
@@ -475,7 +479,9 @@ class BayesianOptimizer:
 
     def _blas_limit(self) -> contextlib.AbstractContextManager[Any]:
         if self.config.blas_threads > 0:
-            return threadpool_limits(limits=self.config.blas_threads, user_api="blas")
+            limiter: contextlib.AbstractContextManager[Any] = threadpool_limits(
+                limits=self.config.blas_threads, user_api="blas")
+            return limiter
         return contextlib.nullcontext()
 
     def _taken_unit(self, batch: list[np.ndarray]) -> np.ndarray:
@@ -494,7 +500,7 @@ class BayesianOptimizer:
         m = max(0, math.ceil(math.log2(max(count, 1))))
         seed = _rng(self.config.seed, _STREAM_DESIGN)
         engine = qmc.Sobol(self.space.ndim, scramble=True, seed=seed)
-        return engine.random_base2(m)[:count]
+        return np.asarray(engine.random_base2(m)[:count], dtype=float)
 
     def _design_point(self, index: int, taken: np.ndarray) -> np.ndarray | None:
         """The ``index``-th point of the initial design, or ``None`` past it."""
@@ -528,11 +534,9 @@ class BayesianOptimizer:
 
     def _fit_values(self) -> np.ndarray | None:
         """The values the GP is fitted to, or ``None`` when none has a value."""
-        y = self.y.copy()
         failed = self.failed
         ok = ~failed
-        if self.config.failure_handling == "clip" and failed.any() and ok.sum() >= 2:
-            y[failed] = y[ok].max()
+        y = clip_failures(self.y, failed) if self.config.failure_handling == "clip" else self.y.copy()
         missing = ~np.isfinite(y)
         if missing.any():
             ok_values = y[ok & ~missing]
@@ -568,11 +572,22 @@ class BayesianOptimizer:
         post, best = proposal.pending_posterior(model, Up, self.config.pending_strategy, self.config.liar)
         xi = self.config.xi / model.y_std
         rng = _rng(self.config.seed, _STREAM_ACQ, index)
+        n_design = len(self._initial) + self.config.n_initial
+        slot = proposal.probe_slot(index - n_design, self.config.probe_budget, self.config.probe_regions)
+        if slot and not pend:  # a probe needs the result of the one before it
+            cfg = self.config
+            cand, scores = proposal.probe(self.space, model, post, n_told=len(self._y), n_design=n_design,
+                                          region=slot, regions=cfg.probe_regions, xi=xi, n=2 * cfg.n_candidates,
+                                          k=cfg.n_refine, rng=rng)
+            for i in np.argsort(-scores, kind="stable"):
+                if not self._is_taken(cand[i], taken):
+                    return self.space.from_unit(cand[i])
         cand = proposal.candidates(self.space, model, len(self._y), self.config.n_candidates, rng)
         scores = proposal.score(post, cand, best, xi)
         pool = [cand]
         pool_scores = [scores]
-        refined = proposal.refine(self.space, post, cand, scores, best, xi, self.config.n_refine)
+        refined = proposal.refine(self.space, post, cand=cand, scores=scores, best=best, xi=xi,
+                                  k=self.config.n_refine)
         if refined.shape[0]:
             pool.append(refined)
             pool_scores.append(proposal.score(post, refined, best, xi))

@@ -41,11 +41,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from scipy import ndimage
 
+from vpbo._config import Range, check_value
 from vpbo.errors import TrackError
 from vpbo.geometry.smoothing import smooth_loop_wavelength
 from vpbo.track.mapfile import MapFile
@@ -108,7 +109,7 @@ class MapTrack:
 def _disc(radius_px: float) -> np.ndarray:
     r = int(math.floor(radius_px))
     y, x = np.mgrid[-r:r + 1, -r:r + 1]
-    return x * x + y * y <= radius_px * radius_px + 1e-9
+    return cast("np.ndarray", x * x + y * y <= radius_px * radius_px + 1e-9)
 
 
 def _fill_small_islands(free: np.ndarray, max_pixels: float) -> np.ndarray:
@@ -121,7 +122,7 @@ def _fill_small_islands(free: np.ndarray, max_pixels: float) -> np.ndarray:
     small = sizes <= max_pixels
     small[0] = False
     small[border] = False
-    return free | small[labels]
+    return cast("np.ndarray", free | small[labels])
 
 
 def _parse_direction(direction: str) -> float:
@@ -134,7 +135,7 @@ def _closed_lines(field: np.ndarray) -> list[np.ndarray]:
     import contourpy
 
     gen = contourpy.contour_generator(z=field, line_type=contourpy.LineType.Separate)
-    lines = gen.lines(0.0)
+    lines = cast("list[np.ndarray]", gen.lines(0.0))  # LineType.Separate: one (k, 2) array per line
     return [ln for ln in lines if len(ln) > 8 and np.allclose(ln[0], ln[-1])]
 
 
@@ -182,8 +183,8 @@ def track_from_map(
     sign = _parse_direction(direction)
     res = grid.resolution
     where = grid.source
-    if not (math.isfinite(hole_area) and hole_area >= 0 and math.isfinite(open_radius) and open_radius >= 0):
-        raise TrackError(f"{where}: hole_area and open_radius must be finite and >= 0")
+    check_value(hole_area, Range(0.0), f"{where}: hole_area [m^2]", error=TrackError)
+    check_value(open_radius, Range(0.0), f"{where}: open_radius [m]", error=TrackError)
     # 1. free space, padded by a non-free ring so that the image border is outside
     free = np.pad(grid.free, 1, constant_values=False)
     max_hole = hole_area / res**2
