@@ -22,7 +22,7 @@ FLOORS: dict[str, int] = {
     "raceline": 2,
     "sim": 3, "control": 3, "baselines": 3, "planner": 3,
     "race": 4, "objective": 4,
-    "bo": 5, "tuning": 5,
+    "bo": 5, "tuning": 5, "ident": 5,
     "export": 6, "viz": 6,
     "cli": 7, "experiments": 7, "integrations": 7, "__init__": 7,
 }

@@ -56,6 +56,7 @@ def cli() -> None:
 def _register() -> None:
     from vpbo.cli import (
         commands_car,
+        commands_identify,
         commands_race,
         commands_raceline,
         commands_report,
@@ -63,7 +64,8 @@ def _register() -> None:
         commands_tune,
     )
 
-    for module in (commands_tracks, commands_raceline, commands_race, commands_tune, commands_car, commands_report):
+    for module in (commands_tracks, commands_raceline, commands_race, commands_tune, commands_car, commands_identify,
+                   commands_report):
         for command in module.COMMANDS:
             cli.add_command(command)
 

@@ -1,0 +1,270 @@
+"""The fit: multiple shooting of vpbo's plant on logged segments, by robust least squares.
+
+Every fit segment (:mod:`vpbo.ident.segments`) is predicted open loop from its own initial state,
+which is fitted with the car's parameters; the residuals are the measured pose and speed less
+the predicted ones, in units of the measurement noise (:class:`FitSettings`); each segment's
+initial state is free, so an error early in a segment does not carry into the next. The loss is robust
+(``soft_l1`` by default) against localization jumps. Standard errors come from the Jacobian at
+the optimum (:func:`covariance`).
+
+The stages (:func:`identify`): the segment states alone on the base car; the longitudinal
+parameters (speed servo, drive and brake limits, drag, latency); the steering servo, the tyres
+and the yaw inertia and CG position; then everything determined, together. Before the tyre
+stage each axle's slip range is compared with the peak of its curve
+(:func:`vpbo.ident.excitation.tyre_plan`); after each stage a parameter whose standard error
+exceeds :attr:`FitSettings.max_rel_se` of its value (or :attr:`FitSettings.max_abs_se_delay` for
+a delay) is reset to the base car and reported as not determined, with the reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.sparse import lil_matrix
+
+from vpbo.errors import LogError
+from vpbo.ident.model import PARAMS, Car, simulate_segments, substep_for
+from vpbo.ident.segments import LogData
+
+__all__ = ["FitSettings", "ParamEstimate", "StageFit", "fit_stage", "initial_states"]
+
+_STATE_SCALE = np.array([0.05, 0.05, 0.02, 0.1, 0.05, 0.1, 0.02])
+
+DELAYS = ("latency", "steer_delay", "steer_time_constant")
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """Settings of the identification.
+
+    Attributes
+    ----------
+    dt
+        Grid step of the resampled measurements [s].
+    segment
+        Length of a fit segment [s].
+    window
+        Length of a held-out validation window [s]: an initial-state estimate over
+        ``estimate`` then an open-loop prediction over the rest.
+    estimate
+        Part of a validation window over which the initial state is fitted [s].
+    holdout_every
+        Every this-many-th chunk of two segments is held out for validation [-].
+    min_speed
+        Segments slower than this on average are dropped [m/s].
+    sigma_pos, sigma_yaw, sigma_speed
+        Measurement noise assumed [m, rad, m/s]: the residuals' units.
+    loss, f_scale
+        The robust loss of :func:`scipy.optimize.least_squares` and its scale [noise units].
+    max_nfev
+        Most residual evaluations per stage [-].
+    max_rel_se
+        A parameter whose standard error exceeds this fraction of its value is not determined [-].
+    max_abs_se_delay
+        The same for delays and the servo lag, as an absolute bound [s].
+    """
+
+    dt: float = 0.02
+    segment: float = 1.0
+    window: float = 1.3
+    estimate: float = 0.3
+    holdout_every: int = 5
+    min_speed: float = 0.8
+    sigma_pos: float = 0.02
+    sigma_yaw: float = 0.0175
+    sigma_speed: float = 0.1
+    loss: str = "soft_l1"
+    f_scale: float = 3.0
+    max_nfev: int = 25
+    max_rel_se: float = 0.1
+    max_abs_se_delay: float = 0.01
+
+    @property
+    def segment_steps(self) -> int:
+        """Grid steps per fit segment."""
+        return max(2, round(self.segment / self.dt))
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """Noise of ``[x, y, yaw, speed]``, shape (4,)."""
+        return np.array([self.sigma_pos, self.sigma_pos, self.sigma_yaw, self.sigma_speed])
+
+
+@dataclass(frozen=True)
+class ParamEstimate:
+    """One parameter of the identified car.
+
+    Attributes
+    ----------
+    name
+        The parameter (:data:`vpbo.ident.model.PARAMS`).
+    value
+        The identified value, or the base value when not determined.
+    se
+        Its standard error (``nan`` when not determined).
+    base
+        The base car's value.
+    determined
+        Whether the data determine it.
+    reason
+        Why it is not determined (``""`` when it is).
+    """
+
+    name: str
+    value: float
+    se: float
+    base: float
+    determined: bool
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class StageFit:
+    """The outcome of one stage.
+
+    Attributes
+    ----------
+    car
+        The car after the stage.
+    states
+        The fitted initial states of every log's segments, each shape (S, 7).
+    se
+        Standard error of each fitted parameter, by name.
+    cost
+        Final cost of the least squares [-].
+    nfev
+        Residual evaluations [-].
+    """
+
+    car: Car
+    states: tuple[np.ndarray, ...] = field(repr=False)
+    se: dict[str, float]
+    cost: float
+    nfev: int
+
+
+def initial_states(data: LogData, steps: int, wheelbase: float, steer_max: float) -> np.ndarray:
+    """First guesses of the segment states from the measurements, shape (S, 7).
+
+    Position, yaw and speed are the measured ones, the yaw rate a central difference over 0.1 s,
+    the lateral velocity zero and the steering angle the kinematic one, ``atan(L r / v)``.
+    """
+    g = data.grid
+    k = np.asarray(data.fit_starts, dtype=int)
+    w = max(1, round(0.05 / g.dt))
+    lo, hi = np.clip(k - w, 0, g.t.size - 1), np.clip(k + w, 0, g.t.size - 1)
+    r = (g.meas[hi, 2] - g.meas[lo, 2]) / ((hi - lo) * g.dt)
+    v = np.maximum(g.meas[k, 3], 0.1)
+    delta = np.clip(np.arctan(wheelbase * r / v), -steer_max, steer_max)
+    return np.column_stack([g.meas[k, 0], g.meas[k, 1], g.meas[k, 2], g.meas[k, 3], np.zeros(k.size), r, delta])
+
+
+def _segment_meas(data: LogData, steps: int) -> np.ndarray:
+    idx = data.fit_starts[:, None] + np.arange(steps + 1)[None, :]
+    return data.grid.meas[idx]
+
+
+def fit_stage(car: Car, names: tuple[str, ...], data: list[LogData], states: list[np.ndarray],
+              settings: FitSettings, max_nfev: int | None = None, robust: bool = True) -> StageFit:
+    """Fit the parameters ``names`` and every segment state from ``car`` and ``states``.
+
+    Raises
+    ------
+    LogError
+        No segment to fit.
+    """
+    steps = settings.segment_steps
+    sizes = [s.shape[0] for s in states]
+    if sum(sizes) == 0:
+        raise LogError("no log segment to fit: the car must drive faster than "
+                       f"{settings.min_speed:g} m/s for at least {2 * settings.segment:g} s")
+    substeps = max(substep_for(car, settings.dt), 2)
+    sigma = settings.sigma
+    meas = [_segment_meas(d, steps) for d in data]
+    n_p = len(names)
+    p0 = np.array([car.value(n) for n in names])
+    lower = np.array([PARAMS[n].lower for n in names])
+    upper = np.array([PARAMS[n].upper for n in names])
+    p0 = np.clip(p0, lower, upper)
+    pieces = np.concatenate([s.ravel() for s in states]) if states else np.zeros(0)
+    z0 = np.concatenate([p0, pieces])
+    steer = car.vehicle.steer_max
+    s_lo = np.tile([-np.inf] * 6 + [-steer], sum(sizes))
+    s_hi = np.tile([np.inf] * 6 + [steer], sum(sizes))
+    z0[n_p:] = np.clip(z0[n_p:], s_lo + 1e-9, s_hi - 1e-9)
+    lb = np.concatenate([lower, s_lo])
+    ub = np.concatenate([upper, s_hi])
+    p_scale = np.array([max(abs(v), 0.05 * (PARAMS[n].upper - PARAMS[n].lower), 1e-3) * 0.1
+                        for n, v in zip(names, p0, strict=True)])
+    x_scale = np.concatenate([p_scale, np.tile(_STATE_SCALE, sum(sizes))])
+
+    def split(z: np.ndarray) -> tuple[Car, list[np.ndarray]]:
+        out, pos = [], n_p
+        for n in sizes:
+            out.append(z[pos:pos + 7 * n].reshape(n, 7))
+            pos += 7 * n
+        return car.with_values(names, z[:n_p]), out
+
+    def residuals(z: np.ndarray) -> np.ndarray:
+        c, xs = split(z)
+        parts = []
+        for d, x0, m in zip(data, xs, meas, strict=True):
+            if x0.shape[0] == 0:
+                continue
+            t0 = d.grid.t[d.fit_starts]
+            pred = simulate_segments(c, d.commands, t0, x0, steps, settings.dt, substeps)
+            parts.append(((pred[:, :, :4] - m) / sigma).ravel())
+        return np.concatenate(parts)
+
+    # Sparsity: a segment's rows depend on the parameters and its own state; a jump on two states.
+    rows = []
+    col = n_p
+    row = 0
+    for n in sizes:
+        per = (steps + 1) * 4
+        for s in range(n):
+            rows.append((row, per, [col + 7 * s]))
+            row += per
+        col += 7 * n
+    sparsity = lil_matrix((row, z0.size), dtype=np.int8)
+    for r0, nr, cols in rows:
+        sparsity[r0:r0 + nr, :n_p] = 1
+        for c0 in cols:
+            sparsity[r0:r0 + nr, c0:c0 + 7] = 1
+    res = least_squares(residuals, z0, bounds=(lb, ub), x_scale=x_scale, loss=settings.loss if robust else "linear",
+                        f_scale=settings.f_scale, jac_sparsity=sparsity, max_nfev=max_nfev or settings.max_nfev,
+                        method="trf", tr_solver="lsmr")
+    fitted, xs = split(res.x)
+    se = covariance(res.jac, res.fun, n_p, res.active_mask[:n_p]) if n_p else np.zeros(0)
+    return StageFit(fitted, tuple(xs), dict(zip(names, se.tolist(), strict=True)), float(res.cost), int(res.nfev))
+
+
+def covariance(jac: object, fun: np.ndarray, n_p: int, active: np.ndarray) -> np.ndarray:
+    """Standard errors of the first ``n_p`` unknowns from the Jacobian at the optimum.
+
+    ``cov = s^2 (J^T J)^-1`` with ``s`` the robust (median absolute deviation) scale of the
+    residuals; the Schur complement eliminates the segment states. A parameter at a bound, or
+    one the residuals do not depend on, gets ``inf``.
+    """
+    j = jac.toarray() if hasattr(jac, "toarray") else np.asarray(jac)
+    h = j.T @ j
+    s = 1.4826 * float(np.median(np.abs(fun - np.median(fun))))
+    s2 = s * s
+    a = h[:n_p, :n_p]
+    b = h[:n_p, n_p:]
+    c = h[n_p:, n_p:]
+    try:
+        reduced = a - b @ np.linalg.solve(c + 1e-12 * np.eye(c.shape[0]), b.T) if c.size else a
+    except np.linalg.LinAlgError:
+        reduced = a
+    se = np.full(n_p, np.inf)
+    diag = np.diag(reduced)
+    ok = diag > 1e-12 * max(float(np.max(np.abs(diag))), 1e-300)
+    if ok.any():
+        sub = reduced[np.ix_(ok, ok)]
+        cov = np.linalg.pinv(sub) * s2
+        se[ok] = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    se[np.asarray(active) != 0] = np.inf
+    return se

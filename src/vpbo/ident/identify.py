@@ -1,0 +1,170 @@
+"""``identify``: the car from its driving logs, in stages, with what the data do not determine.
+
+See :mod:`vpbo.ident.fit` for the fit and :mod:`vpbo.ident.excitation` for the tests of what the
+logs excite. The result, :class:`Identification`, holds the identified car, one
+:class:`~vpbo.ident.fit.ParamEstimate` per parameter, and the prepared logs (for the validation
+and the report).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vpbo.errors import LogError
+from vpbo.ident import excitation as ex
+from vpbo.ident.fit import DELAYS, FitSettings, ParamEstimate, StageFit, fit_stage, initial_states
+from vpbo.ident.logs import DriveLog
+from vpbo.ident.model import PARAMS, Car
+from vpbo.ident.segments import LogData, prepare
+from vpbo.vehicle import VehicleParams
+
+__all__ = ["Identification", "identify"]
+
+BODY = ("inertia_z",)
+"""Body parameters fitted with the lateral ones (the CG position and the mass are measured with scales)."""
+
+
+@dataclass(frozen=True)
+class Identification:
+    """An identified car.
+
+    Attributes
+    ----------
+    car
+        The identified car (parameters not determined are the base car's).
+    base
+        The base car.
+    estimates
+        Every parameter considered, in :data:`~vpbo.ident.model.PARAMS` order.
+    settings
+        The fit's settings.
+    data
+        The prepared logs.
+    states
+        The fitted segment states of each log, each shape (S, 7).
+    stages
+        ``(stage name, residual evaluations, cost)`` in order.
+    """
+
+    car: Car
+    base: Car
+    estimates: tuple[ParamEstimate, ...]
+    settings: FitSettings
+    data: tuple[LogData, ...] = field(repr=False)
+    states: tuple[np.ndarray, ...] = field(repr=False)
+    stages: tuple[tuple[str, int, float], ...] = ()
+
+    @property
+    def vehicle(self) -> VehicleParams:
+        """The identified vehicle, ``mu`` normalised to the larger axle's grip."""
+        return self.car.normalized()
+
+    def estimate(self, name: str) -> ParamEstimate:
+        """The estimate of parameter ``name``."""
+        for e in self.estimates:
+            if e.name == name:
+                return e
+        raise KeyError(name)
+
+
+def _screen(stage: StageFit, names: Sequence[str], settings: FitSettings) -> dict[str, str]:
+    out = {}
+    for n in names:
+        se, v = stage.se.get(n, math.inf), stage.car.value(n)
+        if n in DELAYS:
+            if not se <= settings.max_abs_se_delay:
+                out[n] = f"standard error {se:.3g} s exceeds {settings.max_abs_se_delay:g} s"
+        elif not se <= settings.max_rel_se * max(abs(v), 1e-9):
+            out[n] = (f"standard error {se:.3g} exceeds {100 * settings.max_rel_se:g} % of the value {v:.4g}"
+                      if math.isfinite(se) else "the logs do not constrain it (at a bound, or no effect)")
+    return out
+
+
+def identify(logs: Sequence[DriveLog], base: VehicleParams, *, base_latency: float = 0.0, tyres: str | None = None,
+             settings: FitSettings = FitSettings(),  # noqa: B008
+             progress: Callable[[str], None] | None = None) -> Identification:
+    """Identify the car that drove ``logs``.
+
+    Parameters
+    ----------
+    logs
+        Checked drive logs (:func:`vpbo.ident.logs.load_log`).
+    base
+        The car for the starting point and for every parameter the logs do not determine.
+    base_latency
+        The base car's command latency [s].
+    tyres
+        ``"pacejka"`` or ``"linear"``: the tyre model fitted; ``None``: the base car's.
+    settings
+        The fit's settings.
+    progress
+        Called with one line per stage.
+
+    Raises
+    ------
+    LogError
+        Logs without a segment fast enough to fit.
+    """
+    say = progress or (lambda _: None)
+    start = Car.from_base(base, base_latency, tyres)
+    steps = settings.segment_steps
+    data = [prepare(log, dt=settings.dt, segment_steps=steps,
+                    window_steps=round(settings.window / settings.dt), holdout_every=settings.holdout_every,
+                    min_speed=settings.min_speed, v_max=start.vehicle.v_max, steer_max=start.vehicle.steer_max)
+            for log in logs]
+    if sum(d.fit_starts.size for d in data) < 3:
+        raise LogError(f"{', '.join(log.source for log in logs)}: too little driving to fit: fewer than 3 segments "
+                       f"of {settings.segment:g} s faster than {settings.min_speed:g} m/s")
+    states = [initial_states(d, steps, start.vehicle.wheelbase, start.vehicle.steer_max) for d in data]
+    stages: list[tuple[str, int, float]] = []
+    reasons: dict[str, str] = {}
+
+    def run(name: str, car: Car, names: Sequence[str], st: Sequence[np.ndarray], nfev: int | None = None,
+            robust: bool = False) -> StageFit:
+        fit = fit_stage(car, tuple(names), data, list(st), settings, nfev, robust)
+        stages.append((name, fit.nfev, fit.cost))
+        say(f"{name}: {len(names)} parameters, {fit.nfev} evaluations, cost {fit.cost:.4g}")
+        return fit
+
+    fit = run("segment states", start, (), states, 8)
+    excite = ex.excitation(fit.car, data, fit.states, steps, settings.dt)
+    long_names, why = ex.longitudinal_plan(fit.car, excite)
+    reasons.update(why)
+    fit = run("longitudinal", fit.car, long_names, fit.states, 12)
+    excite = ex.excitation(fit.car, data, fit.states, steps, settings.dt)
+    steer_names, why = ex.steering_plan(fit.car, excite)
+    reasons.update(why)
+    tyre_names, why = ex.tyre_plan(fit.car, excite)
+    reasons.update(why)
+    lateral = [*steer_names, *BODY, *tyre_names]
+    fit = run("steering, body and tyres", fit.car, lateral, fit.states, 15)
+    # Re-test the excitation on the fitted car (a fitted lag can make the rate limit bind), then fit all together.
+    excite = ex.excitation(fit.car, data, fit.states, steps, settings.dt)
+    names: list[str] = []
+    for plan in (ex.longitudinal_plan, ex.steering_plan, ex.tyre_plan):
+        got, why = plan(fit.car, excite)
+        names += got
+        for n in got:
+            reasons.pop(n, None)
+        reasons.update(why)
+    names = [n for n in PARAMS if n in set(names) | set(BODY)]
+    reset = start.with_values(tuple(reasons), np.array([start.value(n) for n in reasons])) if reasons else start
+    car = reset.with_values(tuple(names), np.array([fit.car.value(n) for n in names]))
+    fit = run("all together", car, names, fit.states, robust=True)
+    dropped = _screen(fit, names, settings)
+    if dropped:
+        reasons.update(dropped)
+        names = [n for n in names if n not in dropped]
+        car = fit.car.with_values(tuple(dropped), np.array([start.value(n) for n in dropped]))
+        fit = run("without the undetermined", car, names, fit.states, settings.max_nfev // 2, robust=True)
+    relevant = [n for n in PARAMS if n in set(names) | set(reasons)]
+    estimates = tuple(
+        ParamEstimate(n, fit.car.value(n), fit.se[n] if n in names else float("nan"), start.value(n),
+                      n in names, "" if n in names else reasons[n])
+        for n in relevant
+    )
+    return Identification(fit.car, start, estimates, settings, tuple(data), fit.states, tuple(stages))
