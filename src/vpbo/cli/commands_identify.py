@@ -69,6 +69,8 @@ def identify(logs: tuple[Path, ...], out: Path | None, base_spec: str, base_late
     for e in ident.estimates:
         if e.determined:
             click.echo(f"  {e.name:<22} {e.value:10.5g} +- {e.se:.3g}")
+        elif e.fitted:
+            click.echo(f"  {e.name:<22} {e.value:10.5g} +- {e.se:.3g}  {e.reason}")
         else:
             click.echo(f"  {e.name:<22} {e.value:10.5g}  base: {e.reason}")
     v, b = validation["identified"], validation["base"]

@@ -8,8 +8,9 @@ commands that drove them:
   time constants only where the servo was not saturated, the drop of the drive limit with speed
   only where it bound over a range of speeds;
 * a Magic-Formula axle gets all four factors when its slip passed the peak of its curve, ``B``
-  and the peak ``mu d`` when it reached half the peak slip, and ``B`` alone (the cornering
-  stiffness) below that (:func:`tyre_plan`).
+  and the peak ``mu d`` when it reached half the peak slip, ``B`` alone (the cornering
+  stiffness) from a tenth of it, and nothing below (:func:`tyre_plan`); linear tyres get their
+  stiffness from a slip of 0.01 rad on.
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ __all__ = ["MIN_BINDING", "Excitation", "excitation", "peak_slip", "tyre_plan"]
 
 MIN_BINDING = 0.3
 """Time a limit must bind, or a servo work unsaturated, to be determined [s]."""
+
+MIN_STEER_GAP = 0.02
+"""The steering servo is determined from moments when the command is this far from the angle [rad]."""
 
 
 class Excitation:
@@ -55,8 +59,9 @@ def excitation(car: Car, data: list[LogData], states: tuple[np.ndarray, ...] | l
         if x0.shape[0] == 0:
             continue
         t0 = d.grid.t[d.fit_starts]
-        pred = simulate_segments(car, d.commands, t0, x0, steps, dt, substeps)[:, :-1, :]
-        times = (t0[:, None] + dt * np.arange(steps)[None, :]).ravel()
+        skip = min(steps - 1, round(0.1 / dt))  # the initial state's transient
+        pred = simulate_segments(car, d.commands, t0, x0, steps, dt, substeps)[:, skip:-1, :]
+        times = (t0[:, None] + dt * np.arange(skip, steps)[None, :]).ravel()
         xs.append(pred.reshape(-1, 7))
         vs.append(d.commands.mean(times, dt, car.latency, 0))
         ds.append(d.commands.mean(times, dt, car.latency + car.vehicle.steer_delay, 1))
@@ -89,13 +94,23 @@ def tyre_plan(car: Car, ex: Excitation) -> tuple[list[str], dict[str, str]]:
         The parameters to fit; for each one left out, why.
     """
     if car.vehicle.linear_tyres:
-        return ["mu_c_sf", "mu_c_sr"], {}
+        names, reasons = [], {}
+        for axle, name in ((0, "mu_c_sf"), (1, "mu_c_sr")):
+            reached = slip_reached(car, ex, axle)
+            if reached >= 0.01:
+                names.append(name)
+            else:
+                reasons[name] = f"the slip reached {reached:.4f} rad only: the axle hardly cornered"
+        return names, reasons
     names: list[str] = []
     reasons: dict[str, str] = {}
     for axle, tag, word in ((0, "f", "front"), (1, "r", "rear")):
         reached, peak = slip_reached(car, ex, axle), peak_slip(car, axle)
         where = f"the {word} slip reached {reached:.3f} rad, the curve's peak is near {peak:.3f} rad"
-        if reached >= peak:
+        if reached < 0.1 * peak:
+            for p in (f"b_{tag}", f"c_{tag}", f"e_{tag}", f"mu_d_{tag}"):
+                reasons[p] = f"{where}: the {word} axle hardly cornered"
+        elif reached >= peak:
             names += [f"b_{tag}", f"c_{tag}", f"e_{tag}", f"mu_d_{tag}"]
         elif reached >= 0.5 * peak:
             names += [f"b_{tag}", f"mu_d_{tag}"]
@@ -151,6 +166,11 @@ def steering_plan(car: Car, ex: Excitation) -> tuple[list[str], dict[str, str]]:
     vp = car.vehicle
     fast = ex.states[:, 3] > 1.0
     gap = ex.d_cmd - ex.states[:, 6]
+    moving = fast & (np.abs(gap) > MIN_STEER_GAP)
+    if ex.seconds(moving) < 0.1:
+        why = f"the steering command hardly changed while driving (by more than {MIN_STEER_GAP} rad for " \
+              f"{ex.seconds(moving):.2f} s)"
+        return [], {n: why for n in ("steer_time_constant", "steer_delay", "steer_rate_max")}
     names = ["steer_time_constant", "steer_delay"]
     reasons: dict[str, str] = {}
     tau = max(vp.steer_time_constant, 0.01)

@@ -3,7 +3,8 @@
 Every fit segment (:mod:`vpbo.ident.segments`) is predicted open loop from its own initial state,
 which is fitted with the car's parameters; the residuals are the measured pose and speed less
 the predicted ones, in units of the measurement noise (:class:`FitSettings`); each segment's
-initial state is free, so an error early in a segment does not carry into the next. The loss is robust
+initial state is free (with weak priors on its fast lateral states), so an error early in a
+segment does not carry into the next. The loss is robust
 (``soft_l1`` by default) against localization jumps. Standard errors come from the Jacobian at
 the optimum (:func:`covariance`).
 
@@ -11,9 +12,9 @@ The stages (:func:`identify`): the segment states alone on the base car; the lon
 parameters (speed servo, drive and brake limits, drag, latency); the steering servo, the tyres
 and the yaw inertia and CG position; then everything determined, together. Before the tyre
 stage each axle's slip range is compared with the peak of its curve
-(:func:`vpbo.ident.excitation.tyre_plan`); after each stage a parameter whose standard error
-exceeds :attr:`FitSettings.max_rel_se` of its value (or :attr:`FitSettings.max_abs_se_delay` for
-a delay) is reset to the base car and reported as not determined, with the reason.
+(:func:`vpbo.ident.excitation.tyre_plan`). After the joint stage a parameter whose standard
+error is too large (:class:`FitSettings`) is reset to the base car and reported as not
+determined, with the reason, and the rest is fitted again.
 """
 
 from __future__ import annotations
@@ -31,6 +32,10 @@ from vpbo.ident.segments import LogData
 __all__ = ["FitSettings", "ParamEstimate", "StageFit", "fit_stage", "initial_states"]
 
 _STATE_SCALE = np.array([0.05, 0.05, 0.02, 0.1, 0.05, 0.1, 0.02])
+_PRIOR = np.array([0.2, 0.3, 0.1])
+"""Standard deviations of the weak priors on a segment's initial ``vy`` [m/s] (around 0), ``r`` [rad/s]
+(around the measured yaw's slope) and ``delta`` [rad] (around the recent steering command): the fast
+lateral modes decay within a tenth of a second and the pose alone hardly constrains them."""
 
 DELAYS = ("latency", "steer_delay", "steer_time_constant")
 
@@ -60,10 +65,17 @@ class FitSettings:
         The robust loss of :func:`scipy.optimize.least_squares` and its scale [noise units].
     max_nfev
         Most residual evaluations per stage [-].
-    max_rel_se
-        A parameter whose standard error exceeds this fraction of its value is not determined [-].
-    max_abs_se_delay
-        The same for delays and the servo lag, as an absolute bound [s].
+    jac_scale
+        Scale the unknowns by the Jacobian's column norms (``x_scale="jac"``) rather than by their
+        typical sizes.
+    determined_rel_se
+        A parameter is determined when its standard error is at most this fraction of its value
+        (of 0.02 s at least for the delays and the servo lag) [-] ...
+    weak_rel_se
+        ... weakly determined (fitted, and reported as such) up to this fraction ...
+    weak_se_delay
+        ... and for the delays and the servo lag, up to this standard error [s]; beyond, a
+        parameter is not determined and takes the base car's value.
     """
 
     dt: float = 0.02
@@ -78,8 +90,10 @@ class FitSettings:
     loss: str = "soft_l1"
     f_scale: float = 3.0
     max_nfev: int = 25
-    max_rel_se: float = 0.1
-    max_abs_se_delay: float = 0.01
+    jac_scale: bool = False
+    determined_rel_se: float = 0.05
+    weak_rel_se: float = 0.25
+    weak_se_delay: float = 0.02
 
     @property
     def segment_steps(self) -> int:
@@ -103,11 +117,12 @@ class ParamEstimate:
     value
         The identified value, or the base value when not determined.
     se
-        Its standard error (``nan`` when not determined).
+        Its standard error (``nan`` when it was not fitted).
     base
         The base car's value.
-    determined
-        Whether the data determine it.
+    status
+        ``"determined"`` (standard error within :attr:`FitSettings.determined_rel_se`),
+        ``"weak"`` (fitted, a larger standard error) or ``"base"`` (not determined: the base value).
     reason
         Why it is not determined (``""`` when it is).
     """
@@ -116,8 +131,18 @@ class ParamEstimate:
     value: float
     se: float
     base: float
-    determined: bool
+    status: str
     reason: str = ""
+
+    @property
+    def determined(self) -> bool:
+        """Whether the data determine it (``status == "determined"``)."""
+        return self.status == "determined"
+
+    @property
+    def fitted(self) -> bool:
+        """Whether its value comes from the data (determined or weakly determined)."""
+        return self.status != "base"
 
 
 @dataclass(frozen=True)
@@ -148,16 +173,15 @@ class StageFit:
 def initial_states(data: LogData, steps: int, wheelbase: float, steer_max: float) -> np.ndarray:
     """First guesses of the segment states from the measurements, shape (S, 7).
 
-    Position, yaw and speed are the measured ones, the yaw rate a central difference over 0.1 s,
-    the lateral velocity zero and the steering angle the kinematic one, ``atan(L r / v)``.
+    Position, yaw and speed are the measured ones, the yaw rate a central difference over 0.2 s,
+    the lateral velocity zero and the steering angle the mean steering command of the 0.2 s before.
     """
     g = data.grid
     k = np.asarray(data.fit_starts, dtype=int)
-    w = max(1, round(0.05 / g.dt))
+    w = max(1, round(0.1 / g.dt))
     lo, hi = np.clip(k - w, 0, g.t.size - 1), np.clip(k + w, 0, g.t.size - 1)
     r = (g.meas[hi, 2] - g.meas[lo, 2]) / ((hi - lo) * g.dt)
-    v = np.maximum(g.meas[k, 3], 0.1)
-    delta = np.clip(np.arctan(wheelbase * r / v), -steer_max, steer_max)
+    delta = np.clip(data.commands.mean(g.t[k] - 0.2, 0.2, 0.0, 1), -steer_max, steer_max)
     return np.column_stack([g.meas[k, 0], g.meas[k, 1], g.meas[k, 2], g.meas[k, 3], np.zeros(k.size), r, delta])
 
 
@@ -183,6 +207,7 @@ def fit_stage(car: Car, names: tuple[str, ...], data: list[LogData], states: lis
     substeps = max(substep_for(car, settings.dt), 2)
     sigma = settings.sigma
     meas = [_segment_meas(d, steps) for d in data]
+    priors = [initial_states(d, steps, car.vehicle.wheelbase, car.vehicle.steer_max)[:, 4:] for d in data]
     n_p = len(names)
     p0 = np.array([car.value(n) for n in names])
     lower = np.array([PARAMS[n].lower for n in names])
@@ -210,32 +235,43 @@ def fit_stage(car: Car, names: tuple[str, ...], data: list[LogData], states: lis
     def residuals(z: np.ndarray) -> np.ndarray:
         c, xs = split(z)
         parts = []
-        for d, x0, m in zip(data, xs, meas, strict=True):
+        for d, x0, m, prior in zip(data, xs, meas, priors, strict=True):
             if x0.shape[0] == 0:
                 continue
             t0 = d.grid.t[d.fit_starts]
             pred = simulate_segments(c, d.commands, t0, x0, steps, settings.dt, substeps)
             parts.append(((pred[:, :, :4] - m) / sigma).ravel())
+            parts.append(((x0[:, 4:] - prior) / _PRIOR).ravel())
         return np.concatenate(parts)
 
-    # Sparsity: a segment's rows depend on the parameters and its own state; a jump on two states.
+    # Sparsity: a segment's rows depend on the parameters and its own state, its priors on its state alone.
     rows = []
     col = n_p
     row = 0
     for n in sizes:
         per = (steps + 1) * 4
         for s in range(n):
-            rows.append((row, per, [col + 7 * s]))
+            rows.append((row, per, col + 7 * s, True))
             row += per
+        for s in range(n):
+            rows.append((row, 3, col + 7 * s, False))  # the priors: the state alone
+            row += 3
         col += 7 * n
     sparsity = lil_matrix((row, z0.size), dtype=np.int8)
-    for r0, nr, cols in rows:
-        sparsity[r0:r0 + nr, :n_p] = 1
-        for c0 in cols:
-            sparsity[r0:r0 + nr, c0:c0 + 7] = 1
-    res = least_squares(residuals, z0, bounds=(lb, ub), x_scale=x_scale, loss=settings.loss if robust else "linear",
-                        f_scale=settings.f_scale, jac_sparsity=sparsity, max_nfev=max_nfev or settings.max_nfev,
-                        method="trf", tr_solver="lsmr")
+    for r0, nr, c0, with_params in rows:
+        if with_params:
+            sparsity[r0:r0 + nr, :n_p] = 1
+        sparsity[r0:r0 + nr, c0:c0 + 7] = 1
+    # A delay's derivative is a secant over one sub-step: a prediction is piecewise linear in a delay between
+    # sub-step multiples (see vpbo.ident.model), and the slope inside one piece misleads the step and the error.
+    h = settings.dt / substeps
+    diff_step = np.full(z0.size, np.finfo(float).eps ** 0.5)
+    diff_step[:n_p] = [h if n in ("latency", "steer_delay") else diff_step[0] for n in names]
+    res = least_squares(residuals, z0, bounds=(lb, ub), diff_step=diff_step,
+                        x_scale="jac" if settings.jac_scale else x_scale,
+                        loss=settings.loss if robust else "linear", f_scale=settings.f_scale, jac_sparsity=sparsity,
+                        max_nfev=max_nfev or settings.max_nfev,
+                        method="trf", tr_solver="lsmr", tr_options={"atol": 1e-12, "btol": 1e-12})
     fitted, xs = split(res.x)
     se = covariance(res.jac, res.fun, n_p, res.active_mask[:n_p]) if n_p else np.zeros(0)
     return StageFit(fitted, tuple(xs), dict(zip(names, se.tolist(), strict=True)), float(res.cost), int(res.nfev))

@@ -18,11 +18,14 @@ from vpbo.errors import LogError
 from vpbo.ident import excitation as ex
 from vpbo.ident.fit import DELAYS, FitSettings, ParamEstimate, StageFit, fit_stage, initial_states
 from vpbo.ident.logs import DriveLog
-from vpbo.ident.model import PARAMS, Car
+from vpbo.ident.model import PARAMS, Car, substep_for
 from vpbo.ident.segments import LogData, prepare
 from vpbo.vehicle import VehicleParams
 
 __all__ = ["Identification", "identify"]
+
+TYRE_FACTORS = frozenset({"b_f", "c_f", "e_f", "mu_d_f", "b_r", "c_r", "e_r", "mu_d_r"})
+"""The Magic-Formula factors, fitted as one curve per axle."""
 
 BODY = ("inertia_z",)
 """Body parameters fitted with the lateral ones (the CG position and the mass are measured with scales)."""
@@ -71,17 +74,56 @@ class Identification:
         raise KeyError(name)
 
 
-def _screen(stage: StageFit, names: Sequence[str], settings: FitSettings) -> dict[str, str]:
-    out = {}
+def _screen(stage: StageFit, names: Sequence[str], settings: FitSettings) -> tuple[dict[str, str], dict[str, str]]:
+    """The parameters not determined (to reset to the base car) and the weakly determined, with the reasons."""
+    drop, weak = {}, {}
     for n in names:
         se, v = stage.se.get(n, math.inf), stage.car.value(n)
-        if n in DELAYS:
-            if not se <= settings.max_abs_se_delay:
-                out[n] = f"standard error {se:.3g} s exceeds {settings.max_abs_se_delay:g} s"
-        elif not se <= settings.max_rel_se * max(abs(v), 1e-9):
-            out[n] = (f"standard error {se:.3g} exceeds {100 * settings.max_rel_se:g} % of the value {v:.4g}"
-                      if math.isfinite(se) else "the logs do not constrain it (at a bound, or no effect)")
-    return out
+        if not math.isfinite(se):
+            # No effect at the fitted value (a braking limit beyond the grip, say): the logs bound it on one side.
+            weak[n] = f"it has no effect at {v:.4g}: the logs bound it on one side only"
+            continue
+        scale = max(abs(v), 0.02) if n in DELAYS else max(abs(v), 1e-9)
+        rel = se / scale
+        if rel <= settings.determined_rel_se:
+            continue
+        text = f"standard error {se:.3g} {PARAMS[n].unit}, {100 * rel:.0f} % of {scale:.4g}"
+        if n in TYRE_FACTORS:
+            text += ": it trades off against the curve's other factors"
+        if (n in DELAYS and se <= settings.weak_se_delay) or (n not in DELAYS and rel <= settings.weak_rel_se):
+            weak[n] = f"weakly determined, {text}"
+        else:
+            drop[n] = text
+    return drop, weak
+
+
+def _body_plan(tyre_names: Sequence[str]) -> tuple[list[str], dict[str, str]]:
+    """The yaw inertia is fitted with the tyres, when some axle's curve is."""
+    if any(n in TYRE_FACTORS or n.startswith("mu_c_s") for n in tyre_names):
+        return list(BODY), {}
+    return [], {n: "no axle cornered enough to fit its tyres" for n in BODY}
+
+
+def _restart_delays(run: Callable[..., StageFit], stage: str, fit: StageFit, names: Sequence[str], name: str,
+                    dt: float) -> StageFit:
+    """The stage again from the two sub-step multiples around the fitted delay; the best of the three.
+
+    A delay shifts the commands by a fraction of a sub-step through the mean over the sub-step, so a prediction
+    is piecewise linear in it between multiples of the sub-step, and a fit can stop short of a multiple.
+    """
+    h = dt / max(substep_for(fit.car, dt), 2)
+    offset = fit.car.latency if name == "steer_delay" else 0.0
+    total = fit.car.value(name) + offset
+    best = fit
+    for k in {math.floor(total / h + 1e-9), math.ceil(total / h - 1e-9)}:
+        value = k * h - offset
+        if value < 0.0 or abs(k * h - total) < 0.05 * h:
+            continue
+        again = run(f"{stage}, from {name} {value:.3f} s", fit.car.with_values((name,), np.array([value])), names,
+                    fit.states, 12)
+        if again.cost < best.cost:
+            best = again
+    return best
 
 
 def identify(logs: Sequence[DriveLog], base: VehicleParams, *, base_latency: float = 0.0, tyres: str | None = None,
@@ -135,13 +177,18 @@ def identify(logs: Sequence[DriveLog], base: VehicleParams, *, base_latency: flo
     long_names, why = ex.longitudinal_plan(fit.car, excite)
     reasons.update(why)
     fit = run("longitudinal", fit.car, long_names, fit.states, 12)
+    fit = _restart_delays(run, "longitudinal", fit, long_names, "latency", settings.dt)
     excite = ex.excitation(fit.car, data, fit.states, steps, settings.dt)
     steer_names, why = ex.steering_plan(fit.car, excite)
     reasons.update(why)
     tyre_names, why = ex.tyre_plan(fit.car, excite)
     reasons.update(why)
-    lateral = [*steer_names, *BODY, *tyre_names]
+    body, why = _body_plan(tyre_names)
+    reasons.update(why)
+    lateral = [*steer_names, *body, *tyre_names]
     fit = run("steering, body and tyres", fit.car, lateral, fit.states, 15)
+    if "steer_delay" in lateral:
+        fit = _restart_delays(run, "steering, body and tyres", fit, lateral, "steer_delay", settings.dt)
     # Re-test the excitation on the fitted car (a fitted lag can make the rate limit bind), then fit all together.
     excite = ex.excitation(fit.car, data, fit.states, steps, settings.dt)
     names: list[str] = []
@@ -151,20 +198,28 @@ def identify(logs: Sequence[DriveLog], base: VehicleParams, *, base_latency: flo
         for n in got:
             reasons.pop(n, None)
         reasons.update(why)
-    names = [n for n in PARAMS if n in set(names) | set(BODY)]
+    body, why = _body_plan(names)
+    for n in body:
+        reasons.pop(n, None)
+    reasons.update(why)
+    names = [n for n in PARAMS if n in set(names) | set(body)]
     reset = start.with_values(tuple(reasons), np.array([start.value(n) for n in reasons])) if reasons else start
     car = reset.with_values(tuple(names), np.array([fit.car.value(n) for n in names]))
     fit = run("all together", car, names, fit.states, robust=True)
-    dropped = _screen(fit, names, settings)
+    dropped, weak = _screen(fit, names, settings)
     if dropped:
         reasons.update(dropped)
         names = [n for n in names if n not in dropped]
         car = fit.car.with_values(tuple(dropped), np.array([start.value(n) for n in dropped]))
         fit = run("without the undetermined", car, names, fit.states, settings.max_nfev // 2, robust=True)
+        dropped, weak = _screen(fit, names, settings)
+        weak.update({n: f"weakly determined, {why}" for n, why in dropped.items()})  # kept after the refit
+    reasons.update(weak)
     relevant = [n for n in PARAMS if n in set(names) | set(reasons)]
     estimates = tuple(
         ParamEstimate(n, fit.car.value(n), fit.se[n] if n in names else float("nan"), start.value(n),
-                      n in names, "" if n in names else reasons[n])
+                      ("weak" if n in weak else "determined") if n in names else "base",
+                      reasons.get(n, "") if n not in names or n in weak else "")
         for n in relevant
     )
     return Identification(fit.car, start, estimates, settings, tuple(data), fit.states, tuple(stages))

@@ -96,8 +96,11 @@ class Car:
 
     @classmethod
     def from_base(cls, base: VehicleParams, latency: float = 0.0, tyres: str | None = None) -> Car:
-        """The starting car of a fit: ``base`` with a lag servo, and ``tyres`` (``"pacejka"``/``"linear"``) if given."""
-        vehicle = replace(base, steer_servo="lag", brake_time_constant=base.brake_tau)
+        """The starting car of a fit: ``base`` with a lag servo, and ``tyres`` (``"pacejka"``/``"linear"``) if given.
+
+        A ``brake_time_constant`` of 0 stays 0 (the braking servo is the speed servo) unless it is fitted.
+        """
+        vehicle = replace(base, steer_servo="lag")
         if tyres is not None and tyres != vehicle.tyre_model:
             vehicle = replace(vehicle, tyre_model=tyres)  # type: ignore[arg-type]
         return cls(vehicle, float(latency))
@@ -115,6 +118,8 @@ class Car:
             return v.mu * v.c_sf
         if name == "mu_c_sr":
             return v.mu * v.c_sr
+        if name == "brake_time_constant":
+            return v.brake_tau  # 0 in a vehicle file: the same as the speed servo's
         if name not in PARAMS:
             raise ConfigError(f"unknown identification parameter {name!r}")
         return float(getattr(v, name))

@@ -37,6 +37,8 @@ def vehicle_yaml(ident: Identification) -> str:
         unit = PARAMS[e.name].unit
         if e.determined:
             lines.append(f"#   {e.name} = {_fmt(e.value)} +- {_fmt(e.se)} {unit}")
+        elif e.fitted:
+            lines.append(f"#   {e.name} = {_fmt(e.value)} +- {_fmt(e.se)} {unit} ({e.reason})")
         else:
             lines.append(f"#   {e.name} = {_fmt(e.value)} {unit} (base; {e.reason})")
     if not vp.linear_tyres:
@@ -68,7 +70,8 @@ def write_outputs(ident: Identification, out: str | os.PathLike[str],
         "tyre_model": ident.vehicle.tyre_model,
         "parameters": [
             {"name": e.name, "label": PARAMS[e.name].label, "unit": PARAMS[e.name].unit, "value": e.value,
-             "standard_error": _finite(e.se), "base": e.base, "determined": e.determined, "reason": e.reason}
+             "standard_error": _finite(e.se), "base": e.base, "status": e.status, "determined": e.determined,
+             "reason": e.reason}
             for e in ident.estimates
         ],
         "stages": [{"stage": s, "evaluations": n, "cost": c} for s, n, c in ident.stages],

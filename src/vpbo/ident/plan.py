@@ -51,7 +51,9 @@ class Maneuver:
 
 
 MANEUVERS: tuple[Maneuver, ...] = (
-    Maneuver("speed steps on a straight", ((1.0, 0.0, 0.0), (1.5, 2.0, 0.0), (1.2, 4.0, 0.0), (1.0, 3.0, 0.0))),
+    Maneuver("speed steps on a straight",
+             ((0.5, 0.0, 0.0), (1.2, 1.5, 0.0), (0.8, 2.1, 0.0), (0.8, 2.7, 0.0), (0.8, 3.3, 0.0), (0.8, 2.7, 0.0),
+              (0.8, 2.1, 0.0), (0.6, 3.0, 0.0))),
     Maneuver("full acceleration, then full braking, on a straight",
              ((2.5, "max", 0.0), (1.8, 0.0, 0.0), (0.7, 1.5, 0.0))),
     Maneuver("steady circles at rising speed, left",
@@ -123,20 +125,23 @@ def plan_text(vehicle: VehicleParams) -> str:
 
 
 def drive_in_simulator(vehicle: VehicleParams, commands: np.ndarray, *, latency: float = 0.0,
-                       log_period: float = 0.025, noise: tuple[float, float, float] = (0.02, 0.0175, 0.1),
+                       log_period: float = 0.02, noise: tuple[float, float, float] = (0.02, 0.0175, 0.1),
                        seed: int = 0) -> DriveLog:
     """Drive a command sequence open loop on vpbo's simulator (no track) and log it.
+
+    The simulator is stepped every 0.01 s (its sub-step, so that the latency acts exactly), each
+    command from its time on.
 
     Parameters
     ----------
     vehicle
         The simulated car.
     commands
-        Shape (K, 3): time [s], speed [m/s], steering [rad] (:func:`plan_commands`), evenly spaced.
+        Shape (K, 3): time [s], speed [m/s], steering [rad] (:func:`plan_commands`), increasing times from 0.
     latency
         The plant's command latency [s].
     log_period
-        Measurement period [s], a divisor of the command period.
+        Measurement period [s], a multiple of 0.01 s.
     noise
         Standard deviations of the measurement noise on position [m], yaw [rad] and speed [m/s].
     seed
@@ -147,15 +152,20 @@ def drive_in_simulator(vehicle: VehicleParams, commands: np.ndarray, *, latency:
     DriveLog
         The measured pose and forward speed every ``log_period`` (with noise) and the commands.
     """
-    config = SimConfig(latency=latency, spin_slip_angle=1.5, spin_yaw_factor=1e3, check_track=False)
+    step = 0.01
+    config = SimConfig(dt=step, latency=latency, spin_slip_angle=1.5, spin_yaw_factor=1e3, check_track=False)
     sim = Simulator(vehicle, None, config)
-    period = float(commands[1, 0] - commands[0, 0]) if len(commands) > 1 else 0.05
-    sub = max(1, round(period / log_period))
+    every = max(1, round(log_period / step))
+    end = float(commands[-1, 0]) + (float(commands[-1, 0] - commands[-2, 0]) if len(commands) > 1 else 0.05)
+    n = round(end / step)
     rows = [sim.state.as_array()]
     times = [0.0]
-    for _, v, d in commands:
-        for _ in range(sub):
-            st = sim.step(Command(v=float(v), delta=float(d)), period / sub).state
+    k = 0
+    for i in range(n):
+        while k + 1 < len(commands) and commands[k + 1, 0] <= i * step + 1e-9:
+            k += 1
+        st = sim.step(Command(v=float(commands[k, 1]), delta=float(commands[k, 2])), step).state
+        if (i + 1) % every == 0:
             rows.append(st.as_array())
             times.append(st.t)
     s = np.array(rows)

@@ -123,8 +123,8 @@ def identify_report(ident: Identification, validation: dict[str, Validation], ya
     rows = []
     for e in ident.estimates:
         p = PARAMS[e.name]
-        rows.append([e.name, p.label, p.unit, e.value, e.se if e.determined else None, e.base,
-                     "yes" if e.determined else f"no: {e.reason}"])
+        rows.append([e.name, p.label, p.unit, e.value, e.se if e.fitted else None, e.base,
+                     "yes" if e.determined else (e.reason if e.fitted else f"no: {e.reason}")])
     table = table_html(["parameter", "what", "unit", "value", "standard error", "base", "determined"], rows)
     vrows = [[name, v.windows, v.horizon, v.mean_rms, v.mean_final] for name, v in validation.items()]
     vtable = table_html(["car", "windows", "horizon [s]", "mean RMS position error [m]",
