@@ -150,3 +150,48 @@ def test_validation_prefers_the_true_car() -> None:
     res = identify([log], VehicleParams())
     good, bad = validate(Car(truth), res.data, res.settings), validate(res.base, res.data, res.settings)
     assert good.windows >= 1 and good.mean_rms < bad.mean_rms
+
+
+def test_bag_of_odometry_and_drive_commands(tmp_path: Path) -> None:
+    pytest.importorskip("rosbags")
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from vpbo.ident.logs import _ACKERMANN_DRIVE, _ACKERMANN_STAMPED, DRIVE
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    types = get_types_from_msg(_ACKERMANN_DRIVE, "ackermann_msgs/msg/AckermannDrive")
+    types.update(get_types_from_msg(_ACKERMANN_STAMPED, DRIVE))
+    ts.register(types)
+    T = ts.types
+    t0 = 1_700_000_000 * 10**9
+    with Writer(tmp_path / "bag", version=8) as writer:
+        odom = writer.add_connection("/pf/pose/odom", "nav_msgs/msg/Odometry", typestore=ts)
+        drive = writer.add_connection("/drive", DRIVE, typestore=ts)
+        for k in range(200):  # odometry at 50 Hz: x = 2 t, yaw 0.3 rad, speed 2 m/s
+            ns = t0 + k * 20_000_000
+            stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+            pose = T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=0.04 * k, y=0.0, z=0.0),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(0.15), w=math.cos(0.15)))
+            twist = T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](x=2.0, y=0.0, z=0.0),
+                                                 angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0))
+            msg = T["nav_msgs/msg/Odometry"](
+                header=T["std_msgs/msg/Header"](stamp=stamp, frame_id="map"), child_frame_id="base_link",
+                pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+                twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)))
+            writer.write(odom, ns, ts.serialize_cdr(msg, "nav_msgs/msg/Odometry"))
+            if k % 2 == 0:  # commands at 25 Hz with a zero header stamp: timed by the recording
+                cmd = T[DRIVE](header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0),
+                                                               frame_id=""),
+                               drive=T["ackermann_msgs/msg/AckermannDrive"](
+                                   steering_angle=0.01 * k, steering_angle_velocity=0.0, speed=2.5,
+                                   acceleration=0.0, jerk=0.0))
+                writer.write(drive, ns + 5_000_000, ts.serialize_cdr(cmd, DRIVE))
+    log = load_log(tmp_path / "bag")
+    assert log.duration == pytest.approx(3.98) and log.t[0] == 0.0
+    np.testing.assert_allclose(log.yaw, 0.3, atol=1e-12)
+    np.testing.assert_allclose(log.x, 2.0 * log.t, atol=1e-12)
+    assert log.cmd_t[0] == pytest.approx(0.005) and log.cmd_t.size == 100
+    np.testing.assert_allclose(log.cmd_delta, 0.02 * np.arange(100), atol=1e-6)  # float32 in the message
+    assert np.all(log.cmd_v == 2.5)

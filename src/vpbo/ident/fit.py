@@ -122,7 +122,8 @@ class ParamEstimate:
         The base car's value.
     status
         ``"determined"`` (standard error within :attr:`FitSettings.determined_rel_se`),
-        ``"weak"`` (fitted, a larger standard error) or ``"base"`` (not determined: the base value).
+        ``"weak"`` (fitted, a larger standard error; a tyre factor the slip range reached always
+        stays fitted with its curve) or ``"base"`` (not determined: the base value).
     reason
         Why it is not determined (``""`` when it is).
     """

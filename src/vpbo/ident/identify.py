@@ -89,8 +89,10 @@ def _screen(stage: StageFit, names: Sequence[str], settings: FitSettings) -> tup
             continue
         text = f"standard error {se:.3g} {PARAMS[n].unit}, {100 * rel:.0f} % of {scale:.4g}"
         if n in TYRE_FACTORS:
-            text += ": it trades off against the curve's other factors"
-        if (n in DELAYS and se <= settings.weak_se_delay) or (n not in DELAYS and rel <= settings.weak_rel_se):
+            # The slip range reached this factor (vpbo.ident.excitation.tyre_plan): it stays in the fitted curve,
+            # as fixing it at the base value would bend the curve and bias what trades off against it.
+            weak[n] = f"fitted with its curve, alone {text}: it trades off against the curve's other factors"
+        elif (n in DELAYS and se <= settings.weak_se_delay) or (n not in DELAYS and rel <= settings.weak_rel_se):
             weak[n] = f"weakly determined, {text}"
         else:
             drop[n] = text
@@ -187,8 +189,6 @@ def identify(logs: Sequence[DriveLog], base: VehicleParams, *, base_latency: flo
     reasons.update(why)
     lateral = [*steer_names, *body, *tyre_names]
     fit = run("steering, body and tyres", fit.car, lateral, fit.states, 15)
-    if "steer_delay" in lateral:
-        fit = _restart_delays(run, "steering, body and tyres", fit, lateral, "steer_delay", settings.dt)
     # Re-test the excitation on the fitted car (a fitted lag can make the rate limit bind), then fit all together.
     excite = ex.excitation(fit.car, data, fit.states, steps, settings.dt)
     names: list[str] = []

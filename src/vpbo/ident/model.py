@@ -99,10 +99,16 @@ class Car:
         """The starting car of a fit: ``base`` with a lag servo, and ``tyres`` (``"pacejka"``/``"linear"``) if given.
 
         A ``brake_time_constant`` of 0 stays 0 (the braking servo is the speed servo) unless it is fitted.
+        Linear tyres fitted from a Magic-Formula base start from its slope at zero slip, ``c_s = B C d``.
         """
         vehicle = replace(base, steer_servo="lag")
         if tyres is not None and tyres != vehicle.tyre_model:
-            vehicle = replace(vehicle, tyre_model=tyres)  # type: ignore[arg-type]
+            if tyres == "linear":
+                # The base's Magic-Formula slope at zero slip, per unit load: B C d (mu stays apart).
+                vehicle = replace(vehicle, tyre_model="linear", c_sf=vehicle.b_f * vehicle.c_f * vehicle.d_f,
+                                  c_sr=vehicle.b_r * vehicle.c_r * vehicle.d_r)
+            else:
+                vehicle = replace(vehicle, tyre_model=tyres)  # type: ignore[arg-type]
         return cls(vehicle, float(latency))
 
     def value(self, name: str) -> float:
