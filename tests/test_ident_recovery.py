@@ -91,3 +91,22 @@ def test_gym_cornering_stiffness_and_steering_within_10_percent() -> None:
     dead = res.car.latency + vp.steer_delay
     assert dead == pytest.approx(0.02, abs=0.002 + 0.1 * 0.02)
     assert vp.steer_time_constant <= 0.01
+
+
+@pytest.mark.slow
+def test_gym_loop_example(tmp_path) -> None:
+    # Drive the gym (its own car) through the maneuver set, identify it from that log only, tune briefly on the
+    # identified car in vpbo's simulator, race the chosen θ in the gym.
+    pytest.importorskip("f1tenth_gym")
+    import runpy
+    from pathlib import Path
+
+    from vpbo.planner.theta import ParamsFile
+
+    example = Path(__file__).resolve().parent.parent / "examples" / "identify_gym.py"
+    out = runpy.run_path(str(example), run_name="not_main")["main"](str(tmp_path), "oval", 3, 2)
+    car = VehicleParams.load(tmp_path / "car.yaml")
+    assert car.tyre_model == "linear" and (tmp_path / "identify.html").is_file()
+    assert ParamsFile.load(tmp_path / "tune" / "best.json").planner == "vpmpcc"
+    race = out["gym"]
+    assert race.lap_times or race.event  # the race in the gym ran, and says how it ended

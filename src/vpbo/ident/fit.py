@@ -8,9 +8,11 @@ segment does not carry into the next. The loss is robust
 (``soft_l1`` by default) against localization jumps. Standard errors come from the Jacobian at
 the optimum (:func:`covariance`).
 
-The stages (:func:`identify`): the segment states alone on the base car; the longitudinal
-parameters (speed servo, drive and brake limits, drag, latency); the steering servo, the tyres
-and the yaw inertia and CG position; then everything determined, together. Before the tyre
+The stages (:func:`vpbo.ident.identify.identify`): the segment states alone on the base car; the
+longitudinal parameters (speed servo, drive and brake limits, drag, latency) from the speed
+measurements alone; the steering servo, the tyres and the yaw inertia; then everything
+determined together, the latency held at what the speed channel sees (the steering's own dead
+time beyond it is ``steer_delay``). Before the tyre
 stage each axle's slip range is compared with the peak of its curve
 (:func:`vpbo.ident.excitation.tyre_plan`). After the joint stage a parameter whose standard
 error is too large (:class:`FitSettings`) is reset to the base car and reported as not
@@ -192,8 +194,12 @@ def _segment_meas(data: LogData, steps: int) -> np.ndarray:
 
 
 def fit_stage(car: Car, names: tuple[str, ...], data: list[LogData], states: list[np.ndarray],
-              settings: FitSettings, max_nfev: int | None = None, robust: bool = True) -> StageFit:
+              settings: FitSettings, max_nfev: int | None = None, robust: bool = True,
+              speed_only: bool = False) -> StageFit:
     """Fit the parameters ``names`` and every segment state from ``car`` and ``states``.
+
+    ``speed_only`` fits the speed measurements alone (the longitudinal stage: a car whose cornering
+    is still far off would otherwise bend the longitudinal parameters to its pose errors).
 
     Raises
     ------
@@ -206,7 +212,7 @@ def fit_stage(car: Car, names: tuple[str, ...], data: list[LogData], states: lis
         raise LogError("no log segment to fit: the car must drive faster than "
                        f"{settings.min_speed:g} m/s for at least {2 * settings.segment:g} s")
     substeps = max(substep_for(car, settings.dt), 2)
-    sigma = settings.sigma
+    weight = (np.array([0.0, 0.0, 0.0, 1.0]) if speed_only else np.ones(4)) / settings.sigma
     meas = [_segment_meas(d, steps) for d in data]
     priors = [initial_states(d, steps, car.vehicle.wheelbase, car.vehicle.steer_max)[:, 4:] for d in data]
     n_p = len(names)
@@ -241,7 +247,7 @@ def fit_stage(car: Car, names: tuple[str, ...], data: list[LogData], states: lis
                 continue
             t0 = d.grid.t[d.fit_starts]
             pred = simulate_segments(c, d.commands, t0, x0, steps, settings.dt, substeps)
-            parts.append(((pred[:, :, :4] - m) / sigma).ravel())
+            parts.append(((pred[:, :, :4] - m) * weight).ravel())
             parts.append(((x0[:, 4:] - prior) / _PRIOR).ravel())
         return np.concatenate(parts)
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -122,7 +122,7 @@ def _restart_delays(run: Callable[..., StageFit], stage: str, fit: StageFit, nam
         if value < 0.0 or abs(k * h - total) < 0.05 * h:
             continue
         again = run(f"{stage}, from {name} {value:.3f} s", fit.car.with_values((name,), np.array([value])), names,
-                    fit.states, 12)
+                    fit.states, 12, speed_only=stage.startswith("longitudinal"))
         if again.cost < best.cost:
             best = again
     return best
@@ -168,8 +168,8 @@ def identify(logs: Sequence[DriveLog], base: VehicleParams, *, base_latency: flo
     reasons: dict[str, str] = {}
 
     def run(name: str, car: Car, names: Sequence[str], st: Sequence[np.ndarray], nfev: int | None = None,
-            robust: bool = False) -> StageFit:
-        fit = fit_stage(car, tuple(names), data, list(st), settings, nfev, robust)
+            robust: bool = False, speed_only: bool = False) -> StageFit:
+        fit = fit_stage(car, tuple(names), data, list(st), settings, nfev, robust, speed_only)
         stages.append((name, fit.nfev, fit.cost))
         say(f"{name}: {len(names)} parameters, {fit.nfev} evaluations, cost {fit.cost:.4g}")
         return fit
@@ -178,8 +178,10 @@ def identify(logs: Sequence[DriveLog], base: VehicleParams, *, base_latency: flo
     excite = ex.excitation(fit.car, data, fit.states, steps, settings.dt)
     long_names, why = ex.longitudinal_plan(fit.car, excite)
     reasons.update(why)
-    fit = run("longitudinal", fit.car, long_names, fit.states, 12)
-    fit = _restart_delays(run, "longitudinal", fit, long_names, "latency", settings.dt)
+    fit = run("longitudinal (speed alone)", fit.car, long_names, fit.states, 12, speed_only=True)
+    fit = _restart_delays(run, "longitudinal (speed alone)", fit, long_names, "latency", settings.dt)
+    # The latency is what the speed channel sees; what the steering sees beyond it is the steering dead time.
+    latency_se = fit.se["latency"]
     excite = ex.excitation(fit.car, data, fit.states, steps, settings.dt)
     steer_names, why = ex.steering_plan(fit.car, excite)
     reasons.update(why)
@@ -188,7 +190,8 @@ def identify(logs: Sequence[DriveLog], base: VehicleParams, *, base_latency: flo
     body, why = _body_plan(tyre_names)
     reasons.update(why)
     lateral = [*steer_names, *body, *tyre_names]
-    fit = run("steering, body and tyres", fit.car, lateral, fit.states, 15)
+    if lateral:
+        fit = run("steering, body and tyres", fit.car, lateral, fit.states, 15)
     # Re-test the excitation on the fitted car (a fitted lag can make the rate limit bind), then fit all together.
     excite = ex.excitation(fit.car, data, fit.states, steps, settings.dt)
     names: list[str] = []
@@ -205,13 +208,19 @@ def identify(logs: Sequence[DriveLog], base: VehicleParams, *, base_latency: flo
     names = [n for n in PARAMS if n in set(names) | set(body)]
     reset = start.with_values(tuple(reasons), np.array([start.value(n) for n in reasons])) if reasons else start
     car = reset.with_values(tuple(names), np.array([fit.car.value(n) for n in names]))
-    fit = run("all together", car, names, fit.states, robust=True)
+
+    def joint(name: str, car: Car, names: list[str], st: Sequence[np.ndarray], nfev: int | None = None) -> StageFit:
+        free = [n for n in names if n != "latency"]
+        out = run(name, car, free, st, nfev, robust=True)
+        return replace(out, se={**out.se, "latency": latency_se}) if "latency" in names else out
+
+    fit = joint("all together", car, names, fit.states)
     dropped, weak = _screen(fit, names, settings)
     if dropped:
         reasons.update(dropped)
         names = [n for n in names if n not in dropped]
         car = fit.car.with_values(tuple(dropped), np.array([start.value(n) for n in dropped]))
-        fit = run("without the undetermined", car, names, fit.states, settings.max_nfev // 2, robust=True)
+        fit = joint("without the undetermined", car, names, fit.states, settings.max_nfev // 2)
         dropped, weak = _screen(fit, names, settings)
         weak.update({n: f"weakly determined, {why}" for n, why in dropped.items()})  # kept after the refit
     reasons.update(weak)

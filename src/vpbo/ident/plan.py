@@ -33,6 +33,9 @@ __all__ = ["MANEUVERS", "Maneuver", "drive_in_simulator", "plan_commands", "plan
 CONTROL_PERIOD = 0.05
 """Period of the command sequence [s] (20 Hz, as vpbo's controllers)."""
 
+OVERDRIVE = 1.4
+"""How far beyond the car's grip the steering asks [-] (:func:`plan_commands`)."""
+
 
 @dataclass(frozen=True)
 class Maneuver:
@@ -65,10 +68,10 @@ MANEUVERS: tuple[Maneuver, ...] = (
     Maneuver("steering steps at speed, both ways",
              ((1.0, 5.0, 0.0), (0.6, 5.0, "0.25max"), (0.6, 5.0, "-0.25max"), (0.6, 5.0, "0.35max"),
               (0.6, 5.0, "-0.35max"), (0.8, 5.0, 0.0), (0.5, 7.0, 0.0), (0.5, 7.0, "0.2max"),
-              (0.5, 7.0, "-0.2max"), (0.6, 7.0, 0.0), (0.6, 2.0, "1max"), (0.6, 2.0, "-1max"),
-              (0.8, 2.0, "1max"), (1.0, 0.0, 0.0))),
+              (0.5, 7.0, "-0.2max"), (0.6, 7.0, 0.0), (1.0, 3.0, 0.0), (0.6, 3.0, "0.7max"), (0.6, 3.0, "-0.7max"),
+              (0.8, 3.0, "0.7max"), (1.0, 0.0, 0.0))),
 )
-"""The maneuver set, in driving order (about 47 s)."""
+"""The maneuver set, in driving order (about 41 s)."""
 
 
 def _value(spec: float | str, limit: float) -> float:
@@ -78,19 +81,33 @@ def _value(spec: float | str, limit: float) -> float:
     return float(spec)
 
 
+def _step(vehicle: VehicleParams, v: float | str, d: float | str, overdrive: float) -> tuple[float, float]:
+    speed = vehicle.v_max if v == "max" else _value(v, vehicle.v_max)
+    steer = _value(d, vehicle.steer_max)
+    if speed > 0.0:
+        cap = float(np.arctan(overdrive * vehicle.a_lat_max * vehicle.wheelbase / speed**2))
+        steer = float(np.clip(steer, -cap, cap))
+    return speed, steer
+
+
 def plan_commands(vehicle: VehicleParams, maneuvers: tuple[Maneuver, ...] = MANEUVERS,
-                  period: float = CONTROL_PERIOD) -> np.ndarray:
+                  period: float = CONTROL_PERIOD, overdrive: float = OVERDRIVE) -> np.ndarray:
     """The command sequence of the maneuver set for a car.
 
     Parameters
     ----------
     vehicle
-        The car as far as it is known (its top speed ``v_max`` is "max", ``steer_max`` the
-        steering limit).
+        The car as far as it is known: its top speed ``v_max`` is "max", ``steer_max`` the
+        steering limit, and :attr:`~vpbo.vehicle.VehicleParams.a_lat_max` its grip.
     maneuvers
         The maneuvers.
     period
         Command period [s].
+    overdrive
+        No steering command asks for more than ``overdrive * a_lat_max`` of kinematic lateral
+        acceleration ``v^2 tan(delta) / L`` at its speed [-]: enough to pass the grip limit of a
+        car near the one given, without the steady circles at full lock and high speed that
+        tyres which never saturate (the F1TENTH gym's) would drive at several g.
 
     Returns
     -------
@@ -102,8 +119,7 @@ def plan_commands(vehicle: VehicleParams, maneuvers: tuple[Maneuver, ...] = MANE
     for m in maneuvers:
         for duration, v, d in m.steps:
             n = round(duration / period)
-            speed = vehicle.v_max if v == "max" else _value(v, vehicle.v_max)
-            steer = _value(d, vehicle.steer_max)
+            speed, steer = _step(vehicle, v, d, overdrive)
             for _ in range(n):
                 rows.append((t, speed, steer))
                 t += period
@@ -118,8 +134,11 @@ def plan_text(vehicle: VehicleParams) -> str:
     for i, m in enumerate(MANEUVERS, start=1):
         lines.append(f"{i}. {m.name}:")
         for duration, v, d in m.steps:
-            speed = f"{vehicle.v_max:g} m/s (full)" if v == "max" else f"{_value(v, vehicle.v_max):g} m/s"
-            lines.append(f"   {duration:4.1f} s  speed {speed}, steering {_value(d, vehicle.steer_max):+.3f} rad")
+            speed, steer = _step(vehicle, v, d, OVERDRIVE)
+            text = f"{speed:g} m/s (full)" if v == "max" else f"{speed:g} m/s"
+            lines.append(f"   {duration:4.1f} s  speed {text}, steering {steer:+.3f} rad")
+    lines.append(f"(steering capped where v^2 tan(delta) / L would exceed {OVERDRIVE:g} x the car's grip "
+                 f"{vehicle.a_lat_max:.2f} m/s^2)")
     lines.append("Record odometry (pose, speed) and the drive commands, then run vpbo identify LOG --out car.yaml.")
     return "\n".join(lines)
 
