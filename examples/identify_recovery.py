@@ -30,6 +30,9 @@ TRUTH = BASE.with_overrides(mu=BASE.mu * 1.15, b_f=BASE.b_f * 0.85, c_f=BASE.c_f
                             b_r=BASE.b_r * 1.2, c_r=BASE.c_r * 0.9, e_r=BASE.e_r * 1.25,
                             steer_time_constant=BASE.steer_time_constant * 1.2)
 TRUTH_LATENCY = 0.03
+GYM_OVERDRIVE = 0.6
+"""The gym's plan asks for at most 0.6 of the base car's grip: its single-track model (small-angle slips, the
+drive acceleration along the velocity) parts from vpbo's beyond that, and its tyres never saturate."""
 
 
 def _table(res: Identification, truth: Car | None) -> None:
@@ -70,7 +73,7 @@ def gym() -> None:
     from vpbo.integrations.gym_drive import drive_in_gym, make_open_env
 
     env = make_open_env()
-    log = drive_in_gym(env, plan_commands(BASE), seed=2)
+    log = drive_in_gym(env, plan_commands(BASE, overdrive=GYM_OVERDRIVE), seed=2)
     env.close()
     started = time.time()
     res = identify([log], BASE, tyres="linear")

@@ -293,7 +293,9 @@ def covariance(jac: object, fun: np.ndarray, n_p: int, active: np.ndarray) -> np
     """
     j = jac.toarray() if hasattr(jac, "toarray") else np.asarray(jac)
     h = j.T @ j
-    s = 1.4826 * float(np.median(np.abs(fun - np.median(fun))))
+    used = fun[fun != 0.0]  # residuals of weight 0 (the poses of a speed-only stage) carry no scale
+    used = used if used.size else fun
+    s = 1.4826 * float(np.median(np.abs(used - np.median(used))))
     s2 = s * s
     a = h[:n_p, :n_p]
     b = h[:n_p, n_p:]
