@@ -93,8 +93,9 @@ def tyre_plan(car: Car, ex: Excitation) -> tuple[list[str], dict[str, str]]:
     names, reasons
         The parameters to fit; for each one left out, why.
     """
+    names: list[str] = []
+    reasons: dict[str, str] = {}
     if car.vehicle.linear_tyres:
-        names, reasons = [], {}
         for axle, name in ((0, "mu_c_sf"), (1, "mu_c_sr")):
             reached = slip_reached(car, ex, axle)
             if reached >= 0.01:
@@ -102,8 +103,6 @@ def tyre_plan(car: Car, ex: Excitation) -> tuple[list[str], dict[str, str]]:
             else:
                 reasons[name] = f"the slip reached {reached:.4f} rad only: the axle hardly cornered"
         return names, reasons
-    names: list[str] = []
-    reasons: dict[str, str] = {}
     for axle, tag, word in ((0, "f", "front"), (1, "r", "rear")):
         reached, peak = slip_reached(car, ex, axle), peak_slip(car, axle)
         where = f"the {word} slip reached {reached:.3f} rad, the curve's peak is near {peak:.3f} rad"

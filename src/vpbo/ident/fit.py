@@ -190,7 +190,8 @@ def initial_states(data: LogData, steps: int, wheelbase: float, steer_max: float
 
 def _segment_meas(data: LogData, steps: int) -> np.ndarray:
     idx = data.fit_starts[:, None] + np.arange(steps + 1)[None, :]
-    return data.grid.meas[idx]
+    out: np.ndarray = data.grid.meas[idx]
+    return out
 
 
 def fit_stage(car: Car, names: tuple[str, ...], data: list[LogData], states: list[np.ndarray],

@@ -20,6 +20,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -252,7 +253,7 @@ def read_bag_log(bag: str | os.PathLike[str], odom_topic: str | None = None,
                 chosen.append(want or topics[0])
             conns = [c for c in reader.connections if c.topic in chosen]
             for conn, stamp, raw in reader.messages(connections=conns):
-                msg = reader.deserialize(raw, conn.msgtype)
+                msg: Any = reader.deserialize(raw, conn.msgtype)
                 ns = _stamp(msg, int(stamp))
                 if conn.topic == chosen[0]:
                     pos, q = msg.pose.pose.position, msg.pose.pose.orientation

@@ -151,7 +151,7 @@ class Car:
                 updates["l_r"] = v.wheelbase - value
             else:
                 updates[name] = value
-        return Car(replace(v, **updates), latency)
+        return Car(replace(v, **updates), latency)  # type: ignore[arg-type]
 
     def normalized(self) -> VehicleParams:
         """The vehicle with ``mu`` the larger axle grip and ``d_f``, ``d_r`` at most 1 (the same car)."""
@@ -188,7 +188,8 @@ class CommandSignal:
         """Mean of the command ``channel`` (0 speed, 1 steering) over ``[s - delay, s + h - delay]`` for each ``s``."""
         a = np.asarray(start, dtype=float) - delay
         cum = self._cum[channel]
-        return (np.interp(a + h, self._knots, cum) - np.interp(a, self._knots, cum)) / h
+        out: np.ndarray = (np.interp(a + h, self._knots, cum) - np.interp(a, self._knots, cum)) / h
+        return out
 
 
 def substep_for(car: Car, dt: float, config: SimConfig = SimConfig()) -> int:  # noqa: B008
@@ -284,7 +285,9 @@ def lateral_force(car: Car, alpha: np.ndarray, axle: int) -> np.ndarray:
     vp = car.vehicle
     a = np.asarray(alpha, dtype=float)
     if vp.linear_tyres:
-        return vp.mu * (vp.c_sf if axle == 0 else vp.c_sr) * a
+        out: np.ndarray = vp.mu * (vp.c_sf if axle == 0 else vp.c_sr) * a
+        return out
     b, c, e, d = ((vp.b_f, vp.c_f, vp.e_f, vp.d_f) if axle == 0 else (vp.b_r, vp.c_r, vp.e_r, vp.d_r))
     z = b * a
-    return vp.mu * d * np.sin(c * np.arctan(z - e * (z - np.arctan(z))))
+    curve: np.ndarray = vp.mu * d * np.sin(c * np.arctan(z - e * (z - np.arctan(z))))
+    return curve
