@@ -43,7 +43,7 @@ def main(out: str, track_name: str = "oval", iterations: int = 12, laps: int = 3
     folder.mkdir(parents=True, exist_ok=True)
     # 1. Drive the maneuver set in the gym (its own car) and log it.
     env = make_open_env()
-    log = drive_in_gym(env, plan_commands(VehicleParams()), seed=0)
+    log = drive_in_gym(env, plan_commands(VehicleParams(), overdrive=0.6), seed=0)  # the gym's tyres never saturate
     env.close()
     drive = log.write_csv(folder / "drive.csv")
     print(f"drove the maneuver set in the gym: {log.duration:.1f} s -> {drive}")
@@ -65,8 +65,8 @@ def main(out: str, track_name: str = "oval", iterations: int = 12, laps: int = 3
     gymnasium = _require_gym()
     maps = folder / "maps"
     export_track(track, compute_raceline(track, car), maps, layout="f1tenth_gym")
-    config = gym_config(load_gym_track(maps / track.name), car)
-    del config["params"]  # the gym's own car, not the identified one
+    config = gym_config(load_gym_track(maps / track.name), VehicleParams.f1tenth_gym())
+    del config["params"]  # the gym's own default car: neither the identified one nor vpbo's preset of it
     env = gymnasium.make("f1tenth_gym:f1tenth-v0", config=config)
     curve = setup.reference.curve
     p0 = curve.position(0.0)

@@ -40,10 +40,13 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 
+from vpbo._config import Range, Rule, check_fields
 from vpbo.control import Command, ControlOutput, Observation
 from vpbo.errors import ParamsError
 from vpbo.raceline import Raceline
@@ -80,6 +83,13 @@ class VtappParams:
         length [m].
     """
 
+    field_rules: ClassVar[Mapping[str, Rule]] = {
+        **{name: Range(0.0, closed="neither") for name in (
+            "lookahead_min", "lookahead_max", "speed_scale", "search_step", "projection_window")},
+        **{name: Range(0.0) for name in (
+            "lookahead_base", "lookahead_gain", "speed_preview", "understeer_scale", "pose_preview")},
+    }
+
     lookahead_base: float = 0.3
     lookahead_gain: float = 0.15
     lookahead_min: float = 0.6
@@ -93,16 +103,7 @@ class VtappParams:
     projection_window: float = 3.0
 
     def __post_init__(self) -> None:
-        for name in ("lookahead_min", "lookahead_max", "speed_scale", "search_step",
-                     "projection_window"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value <= 0.0:
-                raise ParamsError(f"VTAPP parameter {name}: must be positive and finite, got {value}")
-        for name in ("lookahead_base", "lookahead_gain", "speed_preview", "understeer_scale",
-                     "pose_preview"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0.0:
-                raise ParamsError(f"VTAPP parameter {name}: must be >= 0 and finite, got {value}")
+        check_fields(self, what="VTAPP parameter", error=ParamsError)
         if self.lookahead_min > self.lookahead_max:
             raise ParamsError(
                 f"VTAPP parameters: lookahead_min ({self.lookahead_min} m) exceeds "
@@ -291,9 +292,9 @@ class Vtapp:
         curve = self.reference.curve
         cos_psi, sin_psi = math.cos(obs.psi), math.sin(obs.psi)
         rear = np.array([obs.x - self.vehicle.l_r * cos_psi, obs.y - self.vehicle.l_r * sin_psi])
-        s_rear, d_rear = curve.project(rear, s_hint=np.array(s_hint),
-                                       window=p.projection_window)
-        s_rear, d_rear = float(s_rear), float(d_rear)
+        s_found, d_found = curve.project(rear, s_hint=np.array(s_hint),
+                                         window=p.projection_window)
+        s_rear, d_rear = float(s_found), float(d_found)
         ld = p.lookahead(speed)
         span = ld + abs(d_rear) + p.search_step
         n = max(2, int(math.ceil(span / p.search_step)) + 1)

@@ -2,14 +2,17 @@
 
 The optimizer minimises a black-box function over a box of named parameters
 (:class:`Space`). It is used by the tuning loop, but works alone
-(``docs/optimizer.md``)::
+(``docs/optimizer.md``). Minimising a quadratic bowl with its minimum at (2, 3):
 
-    space = Space((Dimension("x1", -5.0, 10.0), Dimension("x2", 0.0, 15.0)))
-    opt = BayesianOptimizer(space, OptimizerConfig(seed=1))
-    for _ in range(60):
-        (trial,) = opt.ask()
-        opt.tell(trial, f(trial.x))
-    x_best, y_best = opt.best
+>>> from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space
+>>> space = Space((Dimension("x1", -5.0, 10.0), Dimension("x2", 0.0, 15.0)))
+>>> opt = BayesianOptimizer(space, OptimizerConfig(seed=1))
+>>> for _ in range(25):
+...     (trial,) = opt.ask()
+...     opt.tell(trial, (trial.x[0] - 2.0) ** 2 + (trial.x[1] - 3.0) ** 2)
+>>> x_best, y_best = opt.best
+>>> bool(y_best < 0.1)
+True
 
 Model
 -----
@@ -74,9 +77,10 @@ import numpy as np
 from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
+from vpbo._config import Integer, Range, check_value
 from vpbo.bo import proposal
 from vpbo.bo.config import OptimizerConfig
-from vpbo.bo.gp import Surrogate, fit_surrogate
+from vpbo.bo.gp import Surrogate, clip_failures, fit_surrogate
 from vpbo.bo.space import Space
 from vpbo.bo.trial import Trial
 from vpbo.errors import ConfigError, ParamsError, show
@@ -99,7 +103,7 @@ _STREAM_ACQ = 2
 
 
 def _is_id(value: Any) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+    return Integer().holds(value)
 
 
 class BayesianOptimizer:
@@ -238,14 +242,8 @@ class BayesianOptimizer:
                 raise ValueError("a successful evaluation needs its value y (a failure may omit it: failed=True)")
             yv = math.nan
         else:
-            if isinstance(y, bool):
-                raise ValueError(f"objective value must be a number, got {show(y)}")
-            try:
-                yv = float(y)
-            except (TypeError, ValueError):
-                raise ValueError(f"objective value must be a number, got {show(y)}") from None
-            if not math.isfinite(yv):
-                raise ValueError(f"objective value must be finite, got {show(y)}")
+            check_value(y, Range(), "objective value", error=ValueError)
+            yv = float(y)
         self._X.append(xv.copy())
         self._y.append(yv)
         self._failed.append(bool(failed))
@@ -338,8 +336,7 @@ class BayesianOptimizer:
             ``n`` trials with distinct points, none equal to an evaluated or
             pending point.
         """
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ValueError(f"ask needs n >= 1, got {show(n)}")
+        check_value(n, Integer(1), "ask n", error=ValueError)
         batch: list[np.ndarray] = []
         model: Surrogate | None = None
         model_ready = False
@@ -528,11 +525,9 @@ class BayesianOptimizer:
 
     def _fit_values(self) -> np.ndarray | None:
         """The values the GP is fitted to, or ``None`` when none has a value."""
-        y = self.y.copy()
         failed = self.failed
         ok = ~failed
-        if self.config.failure_handling == "clip" and failed.any() and ok.sum() >= 2:
-            y[failed] = y[ok].max()
+        y = clip_failures(self.y, failed) if self.config.failure_handling == "clip" else self.y.copy()
         missing = ~np.isfinite(y)
         if missing.any():
             ok_values = y[ok & ~missing]
@@ -572,7 +567,8 @@ class BayesianOptimizer:
         scores = proposal.score(post, cand, best, xi)
         pool = [cand]
         pool_scores = [scores]
-        refined = proposal.refine(self.space, post, cand, scores, best, xi, self.config.n_refine)
+        refined = proposal.refine(self.space, post, cand=cand, scores=scores, best=best, xi=xi,
+                                  k=self.config.n_refine)
         if refined.shape[0]:
             pool.append(refined)
             pool_scores.append(proposal.score(post, refined, best, xi))

@@ -2,9 +2,13 @@
 
 A :class:`Space` is a box of :class:`Dimension` objects (continuous, log-scaled or integer
 on a grid); :func:`dimensions_from_list` parses them strictly from plain mappings. Build a
-space explicitly, for example::
+space explicitly, for example:
 
-    space = Space(tuple(Dimension(n, lo, hi) for n, lo, hi in zip(names, lower, upper)))
+>>> from vpbo.bo import Dimension, Space
+>>> names, lower, upper = ("q_v", "gamma"), (1.0, 1.0), (50.0, 10.0)
+>>> space = Space(tuple(Dimension(n, lo, hi) for n, lo, hi in zip(names, lower, upper)))
+>>> space.names
+('q_v', 'gamma')
 """
 
 from __future__ import annotations
@@ -12,11 +16,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
-from vpbo._config import from_mapping
+from vpbo._config import Integer, check_fields, checked, from_mapping
 from vpbo.errors import ConfigError, ParamsError, show
 
 __all__ = ["Dimension", "Space", "dimensions_from_list"]
@@ -47,17 +51,12 @@ class Dimension:
     high: float
     integer: bool = False
     log: bool = False
-    step: int = 1
+    step: int = checked(1, Integer(1))
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise ConfigError(f"dimension name must be a non-empty string, got {show(self.name)}")
-        for attr in ("low", "high"):
-            value = getattr(self, attr)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ConfigError(f"dimension {self.name}: {attr} must be a number, got {show(value)}")
-            if not math.isfinite(value):
-                raise ConfigError(f"dimension {self.name}: {attr} must be finite, got {show(value)}")
+        check_fields(self, what=f"dimension {self.name}")
         if not self.low < self.high:
             raise ConfigError(
                 f"dimension {self.name}: low ({self.low}) must be below high ({self.high})"
@@ -69,8 +68,6 @@ class Dimension:
                 raise ConfigError(f"dimension {self.name}: integer dimensions cannot be log")
             if float(self.low) != round(self.low) or float(self.high) != round(self.high):
                 raise ConfigError(f"dimension {self.name}: integer bounds must be integers")
-            if isinstance(self.step, bool) or not isinstance(self.step, int) or self.step < 1:
-                raise ConfigError(f"dimension {self.name}: step must be an integer >= 1")
             if round(self.high - self.low) % self.step != 0:
                 raise ConfigError(
                     f"dimension {self.name}: high - low ({self.high - self.low:g}) is not a "
@@ -189,7 +186,7 @@ class Space:
             else:
                 X[:, j] = d.low + A[:, j] * (d.high - d.low)
             X[:, j] = np.clip(X[:, j], d.low, d.high)
-        return X[0] if one else X
+        return cast("np.ndarray", X[0] if one else X)
 
     def snap_unit(self, U: np.ndarray) -> np.ndarray:
         """Round unit coordinates so that integer dimensions sit on their grid.
@@ -212,7 +209,7 @@ class Space:
                 d = self.dims[j]
                 n_steps = (d.high - d.low) / d.step
                 A[:, j] = np.round(A[:, j] * n_steps) / n_steps
-        return A
+        return cast("np.ndarray", A)
 
     def validate(self, x: np.ndarray | Sequence[Any]) -> np.ndarray:
         """Check one parameter vector.

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from vpbo._outputs import check_outputs, record_outputs
+from vpbo.cli.outputs import force_option
 from vpbo.errors import ConfigError
 
 COMMANDS: list[click.Command] = []
@@ -30,15 +32,18 @@ COMMANDS: list[click.Command] = []
               help="Also write the report page (HTML) here.")
 @click.option("--plan", "plan", is_flag=True, default=False,
               help="Print the maneuver set that identifies the car from under a minute of driving, and exit.")
+@force_option
 def identify(logs: tuple[Path, ...], out: Path | None, base_spec: str, base_latency: float, tyres: str | None,
-             odom_topic: str | None, drive_topic: str | None, report_path: Path | None, plan: bool) -> None:
+             odom_topic: str | None, drive_topic: str | None, report_path: Path | None, plan: bool,
+             force: bool) -> None:
     """Fit the car from its driving logs LOG... and write it as a vehicle YAML.
 
     A LOG is a CSV file with the columns time,x,y,yaw,speed,v_cmd,delta_cmd
     (docs/formats.md), the log.csv (or output directory) of vpbo race, or a ROS
     bag of nav_msgs/Odometry and ackermann_msgs/AckermannDriveStamped. The fit
     uses vpbo's own plant model on short segments of the logs; parameters the
-    logs do not determine stay at --base, and the output says why.
+    logs do not determine stay at --base, and the output says why. A file
+    vpbo did not write is replaced only with --force.
     """
     from vpbo.vehicle import VehicleParams
 
@@ -55,10 +60,13 @@ def identify(logs: tuple[Path, ...], out: Path | None, base_spec: str, base_late
     from vpbo.export import check_output_directory
     from vpbo.ident.identify import identify as run_identify
     from vpbo.ident.logs import load_log
-    from vpbo.ident.output import write_outputs
+    from vpbo.ident.output import sidecar_path, write_outputs
     from vpbo.ident.validate import validate
 
     check_output_directory(out.parent)
+    if report_path is not None:
+        check_output_directory(report_path.parent)
+    check_outputs([out, sidecar_path(out), *([report_path] if report_path is not None else [])], force=force)
     loaded = [load_log(p, odom_topic, drive_topic) for p in logs]
     total = sum(log.duration for log in loaded)
     click.echo(f"{len(loaded)} log(s), {total:.1f} s of driving; fitting on base {base_spec}")
@@ -66,6 +74,7 @@ def identify(logs: tuple[Path, ...], out: Path | None, base_spec: str, base_late
     validation = {"identified": validate(ident.car, ident.data, ident.settings),
                   "base": validate(ident.base, ident.data, ident.settings)}
     yaml_path, side = write_outputs(ident, out, validation)
+    record_outputs([yaml_path, side])
     for e in ident.estimates:
         if e.determined:
             click.echo(f"  {e.name:<22} {e.value:10.5g} +- {e.se:.3g}")
@@ -83,8 +92,9 @@ def identify(logs: tuple[Path, ...], out: Path | None, base_spec: str, base_late
     if report_path is not None:
         from vpbo.viz.report_identify import save_identify_report
 
-        check_output_directory(report_path.parent)
-        click.echo(f"-> {save_identify_report(ident, validation, str(yaml_path), report_path)}")
+        page = save_identify_report(ident, validation, str(yaml_path), report_path)
+        record_outputs([page])
+        click.echo(f"-> {page}")
 
 
 COMMANDS.append(identify)

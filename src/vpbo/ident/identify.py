@@ -74,11 +74,15 @@ class Identification:
         raise KeyError(name)
 
 
-def _screen(stage: StageFit, names: Sequence[str], settings: FitSettings) -> tuple[dict[str, str], dict[str, str]]:
+def _screen(stage: StageFit, names: Sequence[str], settings: FitSettings,
+            start: Car) -> tuple[dict[str, str], dict[str, str]]:
     """The parameters not determined (to reset to the base car) and the weakly determined, with the reasons."""
     drop, weak = {}, {}
     for n in names:
         se, v = stage.se.get(n, math.inf), stage.car.value(n)
+        if not math.isfinite(se) and abs(v - start.value(n)) <= 1e-6 * max(abs(start.value(n)), 1e-3):
+            drop[n] = "the logs do not constrain it (no effect at the base value)"
+            continue
         if not math.isfinite(se):
             # No effect at the fitted value (a braking limit beyond the grip, say): the logs bound it on one side.
             weak[n] = f"it has no effect at {v:.4g}: the logs bound it on one side only"
@@ -215,13 +219,13 @@ def identify(logs: Sequence[DriveLog], base: VehicleParams, *, base_latency: flo
         return replace(out, se={**out.se, "latency": latency_se}) if "latency" in names else out
 
     fit = joint("all together", car, names, fit.states)
-    dropped, weak = _screen(fit, names, settings)
+    dropped, weak = _screen(fit, names, settings, start)
     if dropped:
         reasons.update(dropped)
         names = [n for n in names if n not in dropped]
         car = fit.car.with_values(tuple(dropped), np.array([start.value(n) for n in dropped]))
         fit = joint("without the undetermined", car, names, fit.states, settings.max_nfev // 2)
-        dropped, weak = _screen(fit, names, settings)
+        dropped, weak = _screen(fit, names, settings, start)
         weak.update({n: f"weakly determined, {why}" for n, why in dropped.items()})  # kept after the refit
     reasons.update(weak)
     relevant = [n for n in PARAMS if n in set(names) | set(reasons)]

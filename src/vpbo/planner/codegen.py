@@ -252,6 +252,11 @@ class StageFunctions:
     direct_qp: bool = False
 
 
+def _casadi_version() -> str:
+    """CasADi's version (part of the cache key); its type stubs do not declare ``__version__``."""
+    return str(ca.__version__)  # type: ignore[attr-defined]
+
+
 def _compiler_id(compiler: str) -> str:
     try:
         out = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=20)
@@ -275,7 +280,7 @@ def _layout_defines(layout: StageLayout) -> str:
 
 def generate(
     formulation: str, friction_aware: bool, compiler: str, direct_qp: bool | None = None,
-    model: str = "kinematic",
+    model: str = "kinematic", regularization: str = "step",
 ) -> GeneratedCode:
     """Generate the C code of the stage functions (step 1 of 3).
 
@@ -291,8 +296,10 @@ def generate(
         without HPIPM).
     model
         The prediction model (:data:`~vpbo.planner.ocp.MODELS`).
+    regularization
+        Where the regularisation acts (:data:`~vpbo.planner.ocp.REGULARIZATIONS`).
     """
-    stage, terminal, layout = build_stage_functions(formulation, friction_aware, model)
+    stage, terminal, layout = build_stage_functions(formulation, friction_aware, model, regularization)
     paths = hpipm_paths() if direct_qp is not False else None
     if direct_qp is None:
         direct_qp = paths is not None
@@ -310,7 +317,7 @@ def generate(
         source += "\n" + _layout_defines(layout) + QP_SOURCE.read_text()
     digest = hashlib.sha256()
     flags = " ".join([*CFLAGS, *link_flags])
-    for part in (source, ca.__version__, _compiler_id(compiler), flags, sys.platform):
+    for part in (source, _casadi_version(), _compiler_id(compiler), flags, sys.platform):
         digest.update(part.encode())
         digest.update(b"\0")
     return GeneratedCode(
@@ -411,8 +418,9 @@ def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
             "formulation": code.layout.formulation,
             "friction_aware": code.layout.friction_aware,
             "model": code.layout.model,
+            "regularization": code.layout.regularization,
             "direct_qp": code.direct_qp,
-            "casadi": ca.__version__,
+            "casadi": _casadi_version(),
             "compiler": _compiler_id(code.compiler),
             "cflags": list(CFLAGS),
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -461,7 +469,7 @@ def _read_marker(marker: Path) -> dict[str, object] | None:
 
 def load_stage_functions(
     formulation: str, friction_aware: bool, *, compile: bool = True, root: Path | None = None,
-    model: str = "kinematic",
+    model: str = "kinematic", regularization: str = "step",
 ) -> StageFunctions:
     """Generate, build (or fetch from the cache) and load the stage functions.
 
@@ -477,6 +485,8 @@ def load_stage_functions(
         Cache directory (default :func:`cache_dir`).
     model
         The prediction model (:data:`~vpbo.planner.ocp.MODELS`).
+    regularization
+        Where the regularisation acts (:data:`~vpbo.planner.ocp.REGULARIZATIONS`).
     """
     compiler = find_compiler() if compile else None
     if compiler is None:
@@ -486,9 +496,9 @@ def load_stage_functions(
                 CompilerMissingWarning,
                 stacklevel=2,
             )
-        stage, terminal, layout = build_stage_functions(formulation, friction_aware, model)
+        stage, terminal, layout = build_stage_functions(formulation, friction_aware, model, regularization)
         return StageFunctions(stage, terminal, layout, compiled=False)
-    code = generate(formulation, friction_aware, compiler, model=model)
+    code = generate(formulation, friction_aware, compiler, model=model, regularization=regularization)
     if code.direct_qp:
         root = _secure_root(cache_dir() if root is None else root)
         marker = root / f"{FAILED_PREFIX}{code.key}.txt"
@@ -496,8 +506,8 @@ def load_stage_functions(
         version = _vpbo_version()
         attempts = 0
         if record is not None and record.get("vpbo") == version:
-            attempts = int(record.get("attempts", FAILED_ATTEMPTS)) if isinstance(
-                record.get("attempts"), int) else FAILED_ATTEMPTS
+            recorded = record.get("attempts")
+            attempts = recorded if isinstance(recorded, int) else FAILED_ATTEMPTS
         try:
             if record is not None and attempts >= FAILED_ATTEMPTS:
                 raise CompileError(str(record.get("reason", "recorded failure"))[:500])
@@ -516,7 +526,8 @@ def load_stage_functions(
                 DirectQpWarning,
                 stacklevel=2,
             )
-            code = generate(formulation, friction_aware, compiler, direct_qp=False, model=model)
+            code = generate(formulation, friction_aware, compiler, direct_qp=False, model=model,
+                            regularization=regularization)
     return _build_and_load(code, root)
 
 

@@ -22,11 +22,11 @@ import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import IO, TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from vpbo._config import atomic_write_text, to_jsonable
+from vpbo._config import Integer, Range, atomic_write_files, check_fields, checked, to_jsonable
 from vpbo.control import Controller
 from vpbo.errors import LogError
 from vpbo.objective import LapObservation
@@ -45,39 +45,40 @@ _TRACK_WINDOW = 1.5
 class RaceConfig:
     """Settings of a closed-loop run.
 
+    A value outside its range raises :class:`~vpbo.errors.ConfigError`.
+
     Attributes
     ----------
     laps
-        Laps to drive [-].
+        Laps to drive [-], an integer >= 1.
     control_period
-        Time between controller calls [s].
+        Time between controller calls [s], > 0.
     log_substeps
-        Logged samples per control period [-] (logging at 40 Hz keeps the
-        spacing of trajectory points well under the drift threshold d_ub).
+        Logged samples per control period [-], an integer >= 1 (logging at
+        40 Hz keeps the spacing of trajectory points well under the drift
+        threshold d_ub).
     start_speed
-        Initial speed [m/s]; 0 is a standing start.
+        Initial speed [m/s], >= 0; 0 is a standing start.
     start_s
         Arc length of the start pose on the reference line [m].
     lap_timeout
-        Longest allowed lap [s].
+        Longest allowed lap [s], > 0.
     stall_speed, stall_time
-        A stall is a speed below ``stall_speed`` [m/s] for ``stall_time`` [s].
+        A stall is a speed below ``stall_speed`` [m/s], >= 0, for
+        ``stall_time`` [s], > 0.
     """
 
-    laps: int = 1
-    control_period: float = 0.05
-    log_substeps: int = 2
-    start_speed: float = 0.0
+    laps: int = checked(1, Integer(1))
+    control_period: float = checked(0.05, Range(0.0, closed="neither"))
+    log_substeps: int = checked(2, Integer(1))
+    start_speed: float = checked(0.0, Range(0.0))
     start_s: float = 0.0
-    lap_timeout: float = 60.0
-    stall_speed: float = 0.3
-    stall_time: float = 2.0
+    lap_timeout: float = checked(60.0, Range(0.0, closed="neither"))
+    stall_speed: float = checked(0.3, Range(0.0))
+    stall_time: float = checked(2.0, Range(0.0, closed="neither"))
 
     def __post_init__(self) -> None:
-        if self.laps < 1:
-            raise ValueError(f"laps must be >= 1, got {self.laps}")
-        if self.control_period <= 0 or self.log_substeps < 1:
-            raise ValueError("control_period must be > 0 and log_substeps >= 1")
+        check_fields(self, what="race")
 
 
 @dataclass(frozen=True)
@@ -185,9 +186,9 @@ class RaceLog:
 
     def lap_samples(self, index: int) -> np.ndarray:
         """Samples of lap ``index``, shape (T_lap, len(LOG_FIELDS))."""
-        return self.samples[self.column("lap") == index]
+        return np.asarray(self.samples[self.column("lap") == index])
 
-    def summary(self) -> dict[str, object]:
+    def summary(self) -> dict[str, Any]:
         """Run metrics over completed laps (the paper's Table II row), as plain types."""
         done = [lap for lap in self.laps if lap.completed]
         solve = self.column("solve_time")
@@ -238,15 +239,15 @@ class RaceLog:
         summary: dict[str, object] = {"summary": self.summary(), "laps": [asdict(lap) for lap in self.laps]}
         if context is not None:
             summary["race"] = context
-        js = out / "summary.json"
-        atomic_write_text(js, json.dumps(to_jsonable(summary), indent=2) + "\n")
-        path = out / "log.csv"
-        tmp = out / ".log.csv.tmp"
-        with open(tmp, "w", newline="") as fh:
+        js, path = out / "summary.json", out / "log.csv"
+
+        def write_log(fh: IO[Any]) -> None:
             writer = csv.writer(fh)
             writer.writerow(LOG_FIELDS)
             writer.writerows(np.round(self.samples, 6).tolist())
-        os.replace(tmp, path)
+
+        summary_text = json.dumps(to_jsonable(summary), indent=2) + "\n"
+        atomic_write_files([(js, lambda fh: fh.write(summary_text)), (path, write_log)], text=True)
         return js, path
 
     @classmethod
@@ -269,9 +270,10 @@ class RaceLog:
         try:
             data = json.loads(js.read_text(encoding="utf-8"))
             s = data["summary"]
-            laps = tuple(LapResult(**{k: (float("nan") if v is None and k != "failure" else v)
-                                          for k, v in lap.items()})
-                         for lap in data["laps"])
+            fields: list[dict[str, Any]] = [  # JSON values, checked by LapResult's fields
+                {k: (float("nan") if v is None and k != "failure" else v) for k, v in lap.items()}
+                for lap in data["laps"]]
+            laps = tuple(LapResult(**lap) for lap in fields)
             with open(path, newline="", encoding="utf-8") as fh:
                 rows = list(csv.reader(fh))
         except FileNotFoundError as exc:
@@ -346,9 +348,10 @@ class RaceLog:
         if self.event:
             title += f"; stopped: {self.event}"
         shown = self.laps[:_HTML_LAPS]
-        rows = [(lap.index, "ok" if lap.completed else (lap.failure or "unfinished"), fmt(lap.lap_time, 3),
-                 fmt(lap.mean_vp, 2), fmt(lap.max_speed, 2), fmt(lap.max_abs_d, 3),
-                 fmt(1e3 * lap.mean_solve_time, 2), lap.fallbacks) for lap in shown]
+        rows: list[tuple[object, ...]] = [
+            (lap.index, "ok" if lap.completed else (lap.failure or "unfinished"), fmt(lap.lap_time, 3),
+             fmt(lap.mean_vp, 2), fmt(lap.max_speed, 2), fmt(lap.max_abs_d, 3),
+             fmt(1e3 * lap.mean_solve_time, 2), lap.fallbacks) for lap in shown]
         if len(self.laps) > len(shown):
             rows.append(("...", f"{len(self.laps) - len(shown)} more laps", "", "", "", "", "", ""))
         header = ("lap", "status", "lap time [s]", "mean v_p [m/s]", "max v [m/s]", "max |d| [m]",

@@ -66,7 +66,8 @@ import numpy as np
 from scipy.linalg import circulant
 from scipy.ndimage import maximum_filter1d
 
-from vpbo.errors import ConfigError, TrackError, show
+from vpbo._config import Integer, Range, check_value
+from vpbo.errors import TrackError, show
 from vpbo.geometry.curve import ClosedCurve
 from vpbo.vehicle import VehicleParams
 
@@ -110,7 +111,7 @@ def _second_derivative_operator(n: int, h: float) -> np.ndarray:
     tri = np.zeros(n)
     tri[[0, 1, -1]] = (4.0, 1.0, 1.0)
     col = np.real(np.fft.ifft(np.fft.fft(stencil) / np.fft.fft(tri))) * (6.0 / h**2)
-    return circulant(col)
+    return np.asarray(circulant(col), dtype=float)
 
 
 def _box_qp_solver(n: int) -> ca.Function:
@@ -195,7 +196,7 @@ def _mincurv_step(ref: ClosedCurve, corridor: _Corridor, regularization: float) 
             f"track {show(corridor.track.name)}: the minimum-curvature QP failed "
             f"({solver.stats().get('return_status', 'unknown status')})"
         )
-    return r + np.clip(alpha, lb, ub)[:, None] * nrm
+    return np.asarray(r + np.clip(alpha, lb, ub)[:, None] * nrm, dtype=float)
 
 
 def _offsets_at_nodes(center: ClosedCurve, line: ClosedCurve) -> np.ndarray:
@@ -223,7 +224,7 @@ def _offsets_at_nodes(center: ClosedCurve, line: ClosedCurve) -> np.ndarray:
     s_proj, d_proj = s_proj[order], d_proj[order]
     s_ext = np.concatenate([s_proj[-1:] - center.length, s_proj, s_proj[:1] + center.length])
     d_ext = np.concatenate([d_proj[-1:], d_proj, d_proj[:1]])
-    return np.interp(center.s, s_ext, d_ext)
+    return np.asarray(np.interp(center.s, s_ext, d_ext), dtype=float)
 
 
 def min_curvature_offsets(
@@ -305,16 +306,11 @@ def min_curvature_line(
     Should the bounds still be overshot after the last re-solve, the
     offsets are clipped to the bounds and the line rebuilt from them.
     """
-    if not (math.isfinite(margin) and margin >= 0.0):
-        raise ConfigError(f"margin must be >= 0 and finite, got {margin}")
-    if not (math.isfinite(vehicle_width) and vehicle_width >= 0.0):
-        raise ConfigError(f"vehicle_width must be >= 0 and finite, got {vehicle_width}")
-    if int(iterations) < 1:
-        raise ConfigError(f"iterations must be at least 1, got {iterations}")
-    if not (math.isfinite(qp_spacing) and qp_spacing > 0.0):
-        raise ConfigError(f"qp_spacing must be positive, got {qp_spacing}")
-    if not (math.isfinite(regularization) and regularization >= 0.0):
-        raise ConfigError(f"regularization must be >= 0 and finite, got {regularization}")
+    check_value(margin, Range(0.0), "margin [m]")
+    check_value(vehicle_width, Range(0.0), "vehicle_width [m]")
+    check_value(iterations, Integer(1), "iterations")
+    check_value(qp_spacing, Range(0.0, closed="neither"), "qp_spacing [m]")
+    check_value(regularization, Range(0.0), "regularization")
     center = track.centerline
     clear = 0.5 * vehicle_width + margin
     lb_fine = -np.asarray(track.w_right, dtype=float) + clear

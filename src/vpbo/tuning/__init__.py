@@ -6,7 +6,7 @@ Modules: :mod:`~vpbo.tuning.settings` (the settings schema),
 (one evaluation in a worker), :mod:`~vpbo.tuning.log` (the evaluation log),
 :mod:`~vpbo.tuning.result` (the result of a run), :mod:`~vpbo.tuning.executors`
 (where evaluations run), :mod:`~vpbo.tuning.study` (the loop),
-:mod:`~vpbo.tuning.robust` (the long-race validation),
+:mod:`~vpbo.tuning.validation` (the long-race validation),
 :mod:`~vpbo.tuning.run` (:func:`run_tuning`, a whole run), :mod:`~vpbo.tuning.laplog`
 (the lap logs of a real car, scored as a race) and :mod:`~vpbo.tuning.car` (:class:`CarRun`,
 tuning on the car by ask and tell).
@@ -28,7 +28,12 @@ from vpbo.tuning.result import (
     params_file,
     validated_best,
 )
-from vpbo.tuning.robust import (
+from vpbo.tuning.resume import StoredRun
+from vpbo.tuning.run import RunOptions, TuningHooks, run_tuning
+from vpbo.tuning.scoring import LapScore, RaceScore, score_race
+from vpbo.tuning.settings import FAIL_FACTOR, LapSettings, RaceSettings, SpaceSettings, TuningSettings
+from vpbo.tuning.study import TuningStudy
+from vpbo.tuning.validation import (
     VALIDATION_NAME,
     Candidate,
     Validation,
@@ -37,17 +42,13 @@ from vpbo.tuning.robust import (
     validate_candidates,
     write_validation,
 )
-from vpbo.tuning.run import run_tuning
-from vpbo.tuning.scoring import LapScore, RaceScore, score_race
-from vpbo.tuning.settings import FAIL_FACTOR, LapSettings, RaceSettings, SpaceSettings, TuningSettings
-from vpbo.tuning.study import TuningStudy
 
 __all__ = [
     'BEST_NAME', 'Candidate', 'CarRun', 'ClosedLoopEvaluator', 'EvaluationOutcome', 'EvaluationRecord', 'Evaluator',
     'FAIL_FACTOR', 'FIGURE_NAME', 'LAP_LOG_COLUMNS', 'LOG_NAME', 'LapLog', 'LapScore', 'LapSettings', 'LogContents',
-    'Proposal', 'REPORT_NAME', 'RaceScore', 'RaceSettings', 'SETTINGS_NAME', 'SUMMARY_NAME', 'SpaceSettings',
-    'TuningLogWarning', 'TuningProblem', 'TuningResult', 'TuningSettings', 'TuningStudy', 'VALIDATION_NAME',
-    'Validation', 'keep_validated', 'package_versions', 'paper_space', 'params_file', 'process_pool', 'read_lap_log',
-    'read_log', 'run_tuning', 'score_lap_log', 'score_race', 'theta_of', 'validate_candidates', 'validated_best',
-    'worker_id', 'write_lap_log', 'write_validation',
+    'Proposal', 'REPORT_NAME', 'RaceScore', 'RaceSettings', 'RunOptions', 'SETTINGS_NAME', 'SUMMARY_NAME',
+    'SpaceSettings', 'StoredRun', 'TuningHooks', 'TuningLogWarning', 'TuningProblem', 'TuningResult', 'TuningSettings',
+    'TuningStudy', 'VALIDATION_NAME', 'Validation', 'keep_validated', 'package_versions', 'paper_space', 'params_file',
+    'process_pool', 'read_lap_log', 'read_log', 'run_tuning', 'score_lap_log', 'score_race', 'theta_of',
+    'validate_candidates', 'validated_best', 'worker_id', 'write_lap_log', 'write_validation',
 ]
