@@ -188,6 +188,18 @@ def initial_states(data: LogData, steps: int, wheelbase: float, steer_max: float
     return np.column_stack([g.meas[k, 0], g.meas[k, 1], g.meas[k, 2], g.meas[k, 3], np.zeros(k.size), r, delta])
 
 
+MIN_DYNAMIC_INDEX = 0.3
+"""Smallest yaw inertia fitted, as a dynamic index ``I_z / (m l_f l_r)`` [-] (cars sit near 0.5-1.2; the F1TENTH
+gym's car at 0.46): below it, a fit of pose and speed alone can trade the inertia against the tyres."""
+
+
+def _lower(car: Car, name: str) -> float:
+    vp = car.vehicle
+    if name == "inertia_z":
+        return max(PARAMS[name].lower, MIN_DYNAMIC_INDEX * vp.mass * vp.l_f * vp.l_r)
+    return PARAMS[name].lower
+
+
 def _segment_meas(data: LogData, steps: int) -> np.ndarray:
     idx = data.fit_starts[:, None] + np.arange(steps + 1)[None, :]
     out: np.ndarray = data.grid.meas[idx]
@@ -218,7 +230,7 @@ def fit_stage(car: Car, names: tuple[str, ...], data: list[LogData], states: lis
     priors = [initial_states(d, steps, car.vehicle.wheelbase, car.vehicle.steer_max)[:, 4:] for d in data]
     n_p = len(names)
     p0 = np.array([car.value(n) for n in names])
-    lower = np.array([PARAMS[n].lower for n in names])
+    lower = np.array([_lower(car, n) for n in names])
     upper = np.array([PARAMS[n].upper for n in names])
     p0 = np.clip(p0, lower, upper)
     pieces = np.concatenate([s.ravel() for s in states]) if states else np.zeros(0)
