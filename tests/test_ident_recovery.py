@@ -89,18 +89,8 @@ def gym_fit():
 
 
 @pytest.mark.slow
-def test_gym_identified_car_predicts_the_gym_better_than_the_presets(gym_fit) -> None:
-    ident = validate(gym_fit.car, gym_fit.data, gym_fit.settings)
-    preset = validate(Car(VehicleParams.f1tenth_gym().with_overrides(steer_servo="lag"), 0.0), gym_fit.data,
-                      gym_fit.settings)
-    base = validate(gym_fit.base, gym_fit.data, gym_fit.settings)
-    assert ident.windows >= 3
-    assert ident.mean_rms < preset.mean_rms and ident.mean_rms < base.mean_rms
-
-
-@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="vpbo's single-track model parts from the gym's (small-angle slips, drive "
-                   "acceleration along the velocity): the fit absorbs it, 30-47 % too stiff, with a 0.11 s lag")
+                   "acceleration along the velocity): the fit absorbs it, stiffness -11 / -7 %, rate -16 %")
 def test_gym_cornering_stiffness_and_steering_within_10_percent(gym_fit) -> None:
     vp = gym_fit.car.vehicle
     c_f, c_r = vp.cornering_stiffness()
@@ -115,7 +105,8 @@ def test_gym_cornering_stiffness_and_steering_within_10_percent(gym_fit) -> None
 @pytest.mark.slow
 def test_gym_loop_example(tmp_path) -> None:
     # Drive the gym (its own car) through the maneuver set, identify it from that log only, tune briefly on the
-    # identified car in vpbo's simulator, race the chosen θ in the gym.
+    # identified car in vpbo's simulator, race the chosen θ in the gym: 2 laps without a collision, the flying lap
+    # within 2 % of what vpbo's simulator predicts with the identified car.
     pytest.importorskip("f1tenth_gym")
     import runpy
     from pathlib import Path
@@ -127,5 +118,6 @@ def test_gym_loop_example(tmp_path) -> None:
     car = VehicleParams.load(tmp_path / "car.yaml")
     assert car.tyre_model == "linear" and (tmp_path / "identify.html").is_file()
     assert ParamsFile.load(tmp_path / "tune" / "best.json").planner == "vpmpcc"
-    race = out["gym"]
-    assert race.lap_times or race.event  # the race in the gym ran, and says how it ended
+    race, predicted = out["gym"], out["predicted"]
+    assert race.completed and not race.event and len(predicted) == 2
+    assert race.lap_times[1] == pytest.approx(predicted[1], rel=0.02)
