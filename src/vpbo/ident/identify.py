@@ -226,12 +226,12 @@ def identify(logs: Sequence[DriveLog], base: VehicleParams, *, base_latency: flo
         car = fit.car.with_values(tuple(dropped), np.array([start.value(n) for n in dropped]))
         fit = joint("without the undetermined", car, names, fit.states, settings.max_nfev // 2)
         dropped, weak = _screen(fit, names, settings, start)
-        for n, why in dropped.items():  # after the refit: at the base value, base; else kept, and weak
+        for n, text in dropped.items():  # after the refit: at the base value, base; else kept, and weak
             if abs(fit.car.value(n) - start.value(n)) <= 1e-6 * max(abs(start.value(n)), 1e-3):
                 names.remove(n)
-                reasons[n] = why
+                reasons[n] = text
             else:
-                weak[n] = f"weakly determined, {why}"
+                weak[n] = f"weakly determined, {text}"
     reasons.update(weak)
     relevant = [n for n in PARAMS if n in set(names) | set(reasons)]
     estimates = tuple(
