@@ -57,6 +57,7 @@ def cli() -> None:
 def _register() -> None:
     from vpbo.cli import (
         commands_car,
+        commands_identify,
         commands_race,
         commands_raceline,
         commands_report,
@@ -65,8 +66,8 @@ def _register() -> None:
         commands_tune,
     )
 
-    for module in (commands_tracks, commands_raceline, commands_race, commands_tune, commands_car, commands_report,
-                   commands_ros):
+    for module in (commands_tracks, commands_raceline, commands_race, commands_tune, commands_car, commands_identify,
+                   commands_report, commands_ros):
         for command in module.COMMANDS:
             cli.add_command(command)
 
