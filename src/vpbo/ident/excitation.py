@@ -46,13 +46,16 @@ class Excitation:
         self.states, self.v_cmd, self.d_cmd, self.dt = states, v_cmd, d_cmd, dt
 
     def seconds(self, mask: np.ndarray) -> float:
-        """Time [s] the samples of ``mask`` cover."""
+        """Time [s] the samples of ``mask`` (booleans over the log's samples, shape (T,)) cover."""
         return float(np.count_nonzero(mask)) * self.dt
 
 
 def excitation(car: Car, data: list[LogData], states: tuple[np.ndarray, ...] | list[np.ndarray],
                steps: int, dt: float) -> Excitation:
-    """The predicted states of the fit segments under ``car`` and the commands that act on them."""
+    """The predicted states of the fit segments under ``car`` and the commands that act on them.
+
+    ``states`` holds each log's segment initial states, shape (S, 7) per log.
+    """
     xs, vs, ds = [], [], []
     substeps = max(substep_for(car, dt), 2)
     for d, x0 in zip(data, states, strict=True):

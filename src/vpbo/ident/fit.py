@@ -211,6 +211,9 @@ def fit_stage(car: Car, names: tuple[str, ...], data: list[LogData], states: lis
               speed_only: bool = False) -> StageFit:
     """Fit the parameters ``names`` and every segment state from ``car`` and ``states``.
 
+    ``states`` holds each log's segment initial states ``[x, y, psi, vx, vy, r, delta]``,
+    shape (S, 7) per log.
+
     ``speed_only`` fits the speed measurements alone (the longitudinal stage: a car whose cornering
     is still far off would otherwise bend the longitudinal parameters to its pose errors).
 

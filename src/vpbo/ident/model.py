@@ -131,7 +131,7 @@ class Car:
         return float(getattr(v, name))
 
     def with_values(self, names: tuple[str, ...], values: np.ndarray) -> Car:
-        """A copy with the parameters ``names`` set to ``values``."""
+        """A copy with the parameters ``names`` set to ``values`` (shape (len(names),))."""
         v = self.vehicle
         updates: dict[str, float] = {}
         latency = self.latency
@@ -185,7 +185,10 @@ class CommandSignal:
             self._cum.append(np.concatenate([[0.0], np.cumsum(held * np.diff(knots))]))
 
     def mean(self, start: np.ndarray, h: float, delay: float, channel: int) -> np.ndarray:
-        """Mean of the command ``channel`` (0 speed, 1 steering) over ``[s - delay, s + h - delay]`` for each ``s``."""
+        """Mean of the command ``channel`` (0 speed, 1 steering) over ``[s - delay, s + h - delay]``.
+
+        One value for each ``s`` of ``start`` [s], shape (S,); the result has shape (S,).
+        """
         a = np.asarray(start, dtype=float) - delay
         cum = self._cum[channel]
         out: np.ndarray = (np.interp(a + h, self._knots, cum) - np.interp(a, self._knots, cum)) / h
