@@ -127,7 +127,8 @@ def test_a_larger_obstacle_is_noise_with_a_larger_hole_area(runner: CliRunner, t
     res = runner.invoke(cli.cli, ["tracks", "from-map", str(path), "--out", str(out)])
     assert "several loops" in _one_line(res) and "--hole-area" in _one_line(res)
     res = runner.invoke(cli.cli, ["tracks", "from-map", str(path), "--out", str(out), "--hole-area", "0.3"])
-    assert "folds over" in _one_line(res)  # one loop now; a rectangle's corners are too sharp for its widths
+    assert res.exit_code == 0, res.output  # one loop now; a rectangle's corners are too sharp for its widths:
+    assert res.output.count("would fold over") == 1  # clipped, with one warning line
 
 
 def _one_line(res) -> str:

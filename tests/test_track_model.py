@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from helpers_track import circle_points, load_error, yaml_track
+from vpbo.errors import TrackError, TrackWarning
 from vpbo.track import Straight, Track, Turn, centerline_from_segments, load_track
+from vpbo.track.widths import check_boundaries
 
 
 @pytest.fixture(scope="module")
@@ -150,18 +152,30 @@ def test_bad_self_intersecting_centerline(tmp_path: Path) -> None:
     load_error(p, "centerline is self-intersecting")
 
 
-def test_bad_self_intersecting_boundary(tmp_path: Path) -> None:
-    # A dog-bone: two loops joined by a waist whose straights are 1.0 m apart,
-    # so with 0.9 m to the left of each they overlap; no corner is too tight.
+def test_legs_closer_than_their_widths_meet_in_the_middle(tmp_path: Path) -> None:
+    # A dog-bone: two loops joined by a waist whose straights are 1.0 m apart, so with 0.9 m to the left
+    # of each they would overlap; no corner is too tight. The walls meet between them: each left width
+    # becomes 0.9 x half the distance across, 0.45 m (a boundary that crossed itself is refused, below).
     a = math.radians(60.0)
     segs = [Straight(4.0), Turn(-a, 2.0, 0.0), Turn(math.pi + 2 * a, 3.0, 0.0), Turn(-a, 2.0, 0.0)]
     pts = centerline_from_segments(segs * 2, spacing=0.5)
     p = yaml_track(tmp_path / "dogbone.yaml", pts, wl=0.9, wr=0.9)
-    load_error(p, "left boundary is self-intersecting")
+    with pytest.warns(TrackWarning, match="left boundary would fold over") as record:
+        t = load_track(p)
+    assert len(record) == 1
+    x, y = t.centerline.xy.T
+    waist = (x > 0.5) & (x < 3.5) & (np.abs(y - 0.5) < 0.6)  # the straights along y = 0 and y = 1
+    np.testing.assert_allclose(t.w_left[waist], 0.45, atol=0.01)
+    np.testing.assert_allclose(t.w_right, 0.9)
+    with pytest.raises(TrackError, match="left boundary is self-intersecting"):
+        check_boundaries(t.centerline, np.full(len(t.w_left), 0.9), t.w_right, "dogbone")
 
 
-def test_bad_boundary_folds_over(tmp_path: Path) -> None:
-    # CCW circle of radius 2 m: the left side is inside; 2.2 m does not fit.
+def test_a_boundary_that_folds_over_is_clipped_or_refused(tmp_path: Path) -> None:
+    # CCW circle of radius 2 m: the left side is inside; 2.2 m does not fit: clipped to 0.9 x 2 m.
     p = yaml_track(tmp_path / "fold.yaml", circle_points(2.0, 40), wl=2.2, wr=0.5)
-    msg = load_error(p, "left boundary folds over")
-    assert "width 2.200 m >= corner radius 1.99" in msg
+    with pytest.warns(TrackWarning, match=r"width clipped from 2\.200 m to 1\.79"):
+        t = load_track(p)
+    np.testing.assert_allclose(t.w_left, 1.8, atol=0.01)
+    with pytest.raises(TrackError, match=r"left boundary folds over .* width 2\.200 m >= corner radius 1\.99"):
+        check_boundaries(t.centerline, np.full(len(t.w_left), 2.2), t.w_right, "fold")

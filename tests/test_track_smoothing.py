@@ -69,13 +69,14 @@ def vehicle() -> VehicleParams:
 @pytest.mark.parametrize("name", builtin_track_names())
 def test_noisy_builtin_folds_without_smoothing_and_loads_within_2_percent_with_it(name: str, vehicle) -> None:
     # Every built-in track resampled at 0.5 m with 5 cm Gaussian noise per coordinate (seeded). The
-    # interpolating spline turns the noise into curvature spikes (a boundary "folds over", and the error
-    # says how to smooth); smoothing with tolerance 0.05 m loads it, and the limit lap is within 2 %
-    # (measured: -0.5, -0.2, -0.5 % for four_corners, oval, technical).
+    # interpolating spline turns the noise into curvature spikes (a boundary would fold over: its width
+    # is clipped there, and the one warning says how to smooth); smoothing with tolerance 0.05 m loads it
+    # cleanly, and the limit lap is within 2 % (measured: -0.5, -0.2, -0.5 % for four_corners, oval, technical).
     clean = load_track(name)
     xy, wl, wr = noisy_samples(clean, 0.5, 0.05, seed=0)
-    with pytest.raises(TrackError, match=r"folds over.*smooth: 0\.05.*--smooth"):
+    with pytest.warns(TrackWarning, match=r"would fold over.*--smooth 0\.05") as record:
         Track.from_arrays(name, xy, wl, wr)
+    assert len(record) == 1
     with warnings.catch_warnings():
         warnings.simplefilter("error", TrackWarning)
         smoothed = Track.from_arrays(name, xy, wl, wr, smooth=0.05)
@@ -99,7 +100,7 @@ def test_yaml_smooth_key_and_load_track_override(tmp_path: Path) -> None:
     clean = load_track("technical")
     xy, _, _ = noisy_samples(clean, 0.5, 0.05, seed=1)
     plain = yaml_track(tmp_path / "plain.yaml", xy, wl=0.85, wr=0.85)
-    with pytest.raises(TrackError, match="folds over"):
+    with pytest.warns(TrackWarning, match="would fold over"):
         load_track(plain)
     assert load_track(plain, smooth=0.05).length == pytest.approx(clean.length, rel=0.01)
     keyed = yaml_track(tmp_path / "keyed.yaml", xy, extra="smooth: 0.05\n", wl=0.85, wr=0.85)
@@ -118,7 +119,7 @@ def test_bad_smooth_key(tmp_path: Path, value: str, phrase: str) -> None:
         load_track(p)
 
 
-def test_cli_smooth_option_and_fold_error(tmp_path: Path) -> None:
+def test_cli_smooth_option_and_fold_warning(tmp_path: Path) -> None:
     clean = load_track("four_corners")
     xy, wl, wr = noisy_samples(clean, 0.5, 0.05, seed=0)
     csv = tmp_path / "noisy.csv"
@@ -127,11 +128,12 @@ def test_cli_smooth_option_and_fold_error(tmp_path: Path) -> None:
     cli._register()
     runner = CliRunner()
     bad = runner.invoke(cli.cli, ["tracks", "info", str(csv)])
-    assert bad.exit_code == 2
-    lines = [ln for ln in bad.output.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "folds over" in lines[0] and "--smooth" in lines[0]
+    assert bad.exit_code == 0, bad.output  # loads, its widths clipped in the noise's spikes
+    lines = [ln for ln in bad.output.splitlines() if "warning" in ln]
+    assert len(lines) == 1 and "would fold over" in lines[0] and "--smooth" in lines[0]
     good = runner.invoke(cli.cli, ["tracks", "info", str(csv), "--smooth", "0.05"])
     assert good.exit_code == 0, good.output
+    assert "warning" not in good.output
     assert "length:" in good.output
 
 

@@ -197,7 +197,8 @@ def _point(value: str | None) -> tuple[float, float] | None:
               help="Track file to write (.yaml, .yml, or .csv for x,y,w_right,w_left); default <name>.yaml.")
 @click.option("--start", default=None, metavar="X,Y",
               help="A point [m] on the track: its free region is the track, and the centerline starts nearest "
-                   "to it (default: the largest free region, started nearest to (0, 0)).")
+                   "to it (default: the free region around one infield that does not reach the map's border, "
+                   "started nearest to (0, 0)).")
 @click.option("--direction", type=click.Choice(["ccw", "cw"]), default="ccw", show_default=True,
               help="Direction of travel: counter-clockwise (infield on the left) or clockwise.")
 @click.option("--name", default=None, help="Track name (default: the map file's stem without _map).")
@@ -209,17 +210,25 @@ def _point(value: str | None) -> tuple[float, float] | None:
 @click.option("--open-radius", type=click.FloatRange(0.0, None), default=OPEN_RADIUS, show_default=True,
               help="Radius [m] of the opening that removes free speckle and cuts gaps narrower than twice it "
                    "(0: none).")
+@click.option("--smooth", type=click.FloatRange(0.0, None, min_open=True), default=None, metavar="TOL",
+              help="Also fit the centerline with a periodic smoothing spline whose RMS distance from the traced "
+                   "points is at most TOL [m] (e.g. 0.05).")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write a figure of the track over the map (.png, .pdf or .svg).")
 def from_map(map_yaml: Path, out: Path | None, start: str | None, direction: str, name: str | None,
-             spacing: float, hole_area: float, open_radius: float, plot_path: Path | None) -> None:
+             spacing: float, hole_area: float, open_radius: float, smooth: float | None,
+             plot_path: Path | None) -> None:
     """Make a track from a ROS map_server occupancy map MAP_YAML (yaml + pgm/png).
 
     The free space is cleaned (speckle, small obstacles, gaps in walls; unknown
     cells count as walls), the one loop of free space around one infield is
     found, and its centerline (the points equidistant from both walls) is
     traced, smoothed and resampled; the widths come from the distance to each
-    wall. A map with no closed loop, or with several, is an error.
+    wall. A map with no closed loop, or with several, is an error. Without
+    --start the track is the free region around one infield that does not
+    reach the map's border (not the free space outside the walls of a map
+    drawn on free paper). Where a wall would fold over in a tight corner the
+    width is clipped to what the corner allows, with one warning line.
     """
     from vpbo.track.frommap import track_from_map
     from vpbo.track.mapfile import read_map
@@ -237,7 +246,7 @@ def from_map(map_yaml: Path, out: Path | None, start: str | None, direction: str
         image_format(plot_path)
         check_output_directory(plot_path.parent)
     found = track_from_map(read_map(map_yaml), name=track_name, start=point, direction=direction, spacing=spacing,
-                           hole_area=hole_area, open_radius=open_radius)
+                           hole_area=hole_area, open_radius=open_radius, smooth=smooth)
     t = found.track
     if path.suffix.lower() == ".csv":
         write_centerline_csv(t, path)

@@ -10,7 +10,9 @@ map of the venue, or a map written by ``vpbo tracks export``) into a
    with a disc of radius ``open_radius`` removes free speckle in walls and
    cuts passages narrower than twice that radius (a gap in a wall that lets
    the free space leak out). The track is the connected free region of the
-   opened free space that holds ``start`` (default: the largest), given back
+   opened free space that holds ``start`` (default: of the largest regions, the
+   largest that surrounds one island and does not reach the image's border: not
+   the free space outside the walls of a map drawn on free paper), given back
    the free pixels within ``open_radius`` of it that the opening took (the
    opening would widen every speckle dent in a wall to the disc's size), with
    its small islands filled again.
@@ -65,6 +67,9 @@ OPEN_RADIUS = 0.1
 WIDTH_WINDOW = 0.3
 """Length of the running median of the widths along the centerline [m]: a dent in a wall shorter
 than half of it (a speckle pixel on the wall) does not narrow the track."""
+
+CANDIDATES = 5
+"""How many of the largest free regions are looked at for the track when no start is given [-]."""
 
 SMOOTH_WAVELENGTH = 1.5
 """Cut-off wavelength of the centerline's smoothing [m] (at least 30 pixels)."""
@@ -138,6 +143,36 @@ def _closed_lines(field: np.ndarray) -> list[np.ndarray]:
     return [ln for ln in lines if len(ln) > 8 and np.allclose(ln[0], ln[-1])]
 
 
+def _islands(region: np.ndarray) -> tuple[np.ndarray, int, list[int]]:
+    """The labelled complement of ``region``, its label count, and the labels not touching the border."""
+    rest, n_rest = ndimage.label(~region)
+    border = set(np.unique(np.concatenate([rest[0], rest[-1], rest[:, 0], rest[:, -1]])).tolist()) - {0}
+    return rest, n_rest, [k for k in range(1, n_rest + 1) if k not in border]
+
+
+def _track_label(labels: np.ndarray, n: int, max_hole: float) -> int:
+    """The free region that holds the track: of the :data:`CANDIDATES` largest, the largest that
+    surrounds exactly one island and stays off the image's border, else the largest that surrounds
+    one island, else the largest (islands of up to ``max_hole`` pixels are noise).
+
+    A map drawn as walls on free paper (the ``f1tenth_racetracks`` maps) has three free regions: the
+    outside, larger than the track, which reaches the border, the track between the walls, and the
+    infield, which surrounds nothing.
+    """
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)[1:]
+    order = [int(k) + 1 for k in np.argsort(-sizes, kind="stable")[:CANDIDATES]]
+    inner = np.zeros(labels.shape, dtype=bool)
+    inner[2:-2, 2:-2] = True  # off the padding ring and the image's own border pixels
+    loops = []
+    for label in order:
+        region = labels == label
+        if len(_islands(_fill_small_islands(region, max_hole))[2]) == 1:
+            if not np.any(region & ~inner):
+                return label
+            loops.append(label)
+    return loops[0] if loops else order[0]
+
+
 def track_from_map(
     grid: MapFile,
     *,
@@ -147,6 +182,7 @@ def track_from_map(
     spacing: float = 0.1,
     hole_area: float = HOLE_AREA,
     open_radius: float = OPEN_RADIUS,
+    smooth: float | None = None,
 ) -> MapTrack:
     """Find the track in an occupancy map (the steps in the module docstring).
 
@@ -158,8 +194,9 @@ def track_from_map(
         Name of the track.
     start
         ``(x, y)`` [m]: the free region that holds this point is the track, and the centerline
-        starts at its point nearest to it. Default: the largest free region, started nearest
-        to the world origin (where SLAM usually starts mapping).
+        starts at its point nearest to it. Default: the free region that surrounds one
+        infield and stays off the image's border (:func:`_track_label`), started nearest to
+        the world origin (where SLAM usually starts mapping).
     direction
         ``"ccw"`` (counter-clockwise, the infield on the left) or ``"cw"``.
     spacing
@@ -168,6 +205,9 @@ def track_from_map(
         Largest island of non-free pixels inside the free space removed as noise [m²], >= 0.
     open_radius
         Radius of the opening of the free space [m], >= 0 (0: none).
+    smooth
+        Also fit the centerline with this smoothing tolerance [m] (``smooth`` of
+        :meth:`Track.from_arrays`), after the smoothing of step 3; ``None``: that smoothing alone.
 
     Returns
     -------
@@ -203,7 +243,7 @@ def track_from_map(
         if label == 0:
             raise TrackError(f"{where}: the start ({start[0]:g}, {start[1]:g}) is not in the free space of the map")
     else:
-        label = int(np.argmax(np.bincount(labels.ravel())[1:])) + 1
+        label = _track_label(labels, n, max_hole)
     region = labels == label
     if disc is not None:  # give back what the opening took from the region's own edges (not what it cut off)
         grown, _ = ndimage.label(ndimage.binary_dilation(region, structure=disc) & free)
@@ -211,9 +251,8 @@ def track_from_map(
         region = np.isin(grown, keep[keep > 0])
     region = _fill_small_islands(region, max_hole)
     # 2. outside and islands
-    rest, n_rest = ndimage.label(~region)
-    border = set(np.unique(np.concatenate([rest[0], rest[-1], rest[:, 0], rest[:, -1]])).tolist()) - {0}
-    islands = [k for k in range(1, n_rest + 1) if k not in border]
+    rest, n_rest, islands = _islands(region)
+    border = set(range(1, n_rest + 1)) - set(islands)
     area = float(region.sum()) * res**2
     if not islands:
         raise TrackError(f"{where}: no closed loop in the free space ({area:.1f} m² of free space surrounds no "
@@ -257,5 +296,5 @@ def track_from_map(
     if np.any(np.minimum(w_left, w_right) <= 0):
         raise TrackError(f"{where}: the track is narrower than a pixel somewhere; check the map's walls")
     track = Track.from_arrays(name, xy, w_left, w_right, spacing=spacing, source=where,
-                              description=f"from the occupancy map {where}")
+                              description=f"from the occupancy map {where}", smooth=smooth)
     return MapTrack(track, grid, region[1:-1, 1:-1])

@@ -4,7 +4,9 @@ A :class:`Track` couples a :class:`~vpbo.geometry.ClosedCurve` centerline
 with the distance from it to the left and right boundary. Tracks load
 strictly from YAML or from the common ``x,y,w_right,w_left`` CSV format, are
 validated (closed, no self-intersection of the centerline or of either
-boundary, no boundary folding over in a corner) and offer the Frenet
+boundary; where a boundary would fold over in a corner the width there is
+clipped to what the corner allows, with a warning, :mod:`vpbo.track.widths`)
+and offer the Frenet
 projection and the track-limit tests the simulator and the planner use.
 
 File formats and built-in tracks: :mod:`vpbo.track.io`; loading by name
@@ -37,6 +39,7 @@ from vpbo.track.io import (
     read_track_yaml,
     track_yaml_text,
 )
+from vpbo.track.widths import check_boundaries, clip_message, clip_widths
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -280,7 +283,9 @@ class Track:
             When the spline departs more than
             :data:`~vpbo.geometry.smoothing.BOW_TOLERANCE` from the straight
             line over a gap between sparse points (between the smoothed
-            points when smoothing).
+            points when smoothing); when a boundary would fold over in a
+            corner and its width there is clipped
+            (:func:`vpbo.track.widths.clip_widths`, one line for the track).
         """
         pts = np.asarray(xy, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 2:
@@ -336,6 +341,9 @@ class Track:
         s_ext = np.append(s_in, curve.length)
         wl_nodes = np.interp(curve.s, s_ext, np.append(wl, wl[0]))
         wr_nodes = np.interp(curve.s, s_ext, np.append(wr, wr[0]))
+        wl_nodes, wr_nodes, clip = clip_widths(curve, wl_nodes, wr_nodes)
+        if clip is not None:
+            warnings.warn(clip_message(source, clip), TrackWarning, stacklevel=2)
         track = cls(
             name=name,
             centerline=curve,
@@ -349,30 +357,7 @@ class Track:
         return track
 
     def _validate_boundaries(self) -> None:
-        c = self.centerline
-        n_dense = 4 * len(c.s)
-        s = np.arange(n_dense) * (c.length / n_dense)
-        kappa = c.curvature(s)
-        for side, w, sign in (
-            ("left", self.width_left(s), 1.0),
-            ("right", self.width_right(s), -1.0),
-        ):
-            fold = sign * kappa * w >= 1.0
-            if np.any(fold):
-                i = int(np.argmax(sign * kappa * w))
-                raise TrackError(
-                    f"{self.source}: {side} boundary folds over in a corner at s = {s[i]:.2f} m: "
-                    f"width {w[i]:.3f} m >= corner radius {1.0 / abs(kappa[i]):.3f} m; if the centerline "
-                    "points are noisy (surveyed or mapped), load it smoothed: 'smooth: 0.05' in the track "
-                    "file or --smooth 0.05 (the RMS distance [m] the points may keep from the centerline)"
-                )
-        for side, b in zip(("left", "right"), self.boundaries(), strict=True):
-            where = first_self_intersection(np.vstack([b, b[:1]]))
-            if where is not None:
-                raise TrackError(
-                    f"{self.source}: {side} boundary is self-intersecting near "
-                    f"({where[0]:.2f}, {where[1]:.2f}); the widths are too large for the layout"
-                )
+        check_boundaries(self.centerline, self.w_left, self.w_right, self.source)
 
     @classmethod
     def _from_data(cls, data: TrackData) -> Track:
