@@ -54,17 +54,35 @@ def test_linear_cornering_stiffness_and_understeer_gradient_by_hand() -> None:
 
 
 def test_linear_tyre_force_in_the_plant() -> None:
-    """At vy = r = 0, speed held: F_yf = mu C_Sf F_zf delta, F_yr = 0, so vy' and r' follow by hand."""
+    """At vy = r = 0, speed held: F_yf = mu C_Sf F_zf delta, F_yr = 0, so vy' and r' follow by hand (the gym's
+    single-track model: small-angle slips, the lateral forces across the velocity, no cos(delta))."""
     delta, vx = 0.02, 5.0
     state = np.array([0.0, 0.0, 0.0, vx, 0.0, 0.0, delta])
     d = dynamic_rhs(state, np.array([vx, delta]), GYM)
     fz_f = GYM.mass * G * GYM.l_r / GYM.wheelbase
     fyf = 1.0489 * 4.718 * fz_f * delta
-    assert d[4] == pytest.approx(fyf * math.cos(delta) / GYM.mass, rel=1e-9)
-    assert d[5] == pytest.approx(GYM.l_f * fyf * math.cos(delta) / GYM.inertia_z, rel=1e-9)
+    assert d[4] == pytest.approx(fyf / GYM.mass, rel=1e-9)
+    assert d[5] == pytest.approx(GYM.l_f * fyf / GYM.inertia_z, rel=1e-9)
     # Unsaturated: ten times the slip, ten times the force (the Magic Formula would saturate).
     d10 = dynamic_rhs(np.array([0.0, 0.0, 0.0, vx, 0.0, 0.0, 0.2]), np.array([vx, 0.2]), GYM)
-    assert d10[4] / math.cos(0.2) == pytest.approx(10 * d[4] / math.cos(delta), rel=1e-9)
+    assert d10[4] == pytest.approx(10 * d[4], rel=1e-9)
+
+
+def test_braking_shifts_the_load_and_exerts_no_yaw_moment() -> None:
+    """Braking at a = -a_max from 10 m/s with delta = 0.02: F_zf = m (g l_r + a_max h) / L, F_zr = m (g l_f - a_max
+    h) / L (the gym's ACCL h in each axle's force), the brake acts along the velocity at the CG, so r' =
+    l_f F_yf / I_z and vx' = -a_max (the gym's dynamics; a front brake force turned with the wheel would add
+    a moment l_f F_xf sin(delta))."""
+    delta, v = 0.02, 10.0
+    d = dynamic_rhs(np.array([0.0, 0.0, 0.0, v, 0.0, 0.0, delta]), np.array([0.0, delta]), GYM)
+    fz_f = GYM.mass * (G * GYM.l_r + 9.51 * GYM.h_cg) / GYM.wheelbase
+    fyf = 1.0489 * 4.718 * fz_f * delta
+    assert d[3] == pytest.approx(-9.51, rel=1e-9)
+    assert d[5] == pytest.approx(GYM.l_f * fyf / GYM.inertia_z, rel=1e-9)
+    # Under this braking the rear keeps 55 % of its load: the car oversteers (l_f C_f > l_r C_r).
+    fz_r = GYM.mass * (G * GYM.l_f - 9.51 * GYM.h_cg) / GYM.wheelbase
+    assert fz_r / (GYM.mass * G * GYM.l_f / GYM.wheelbase) == pytest.approx(0.548, abs=0.001)
+    assert GYM.l_f * 4.718 * fz_f > GYM.l_r * 5.4562 * fz_r
 
 
 def test_gym_drive_limit_and_speed_servo() -> None:

@@ -31,10 +31,17 @@ velocity [m/s], yaw rate [rad/s] and the actual steering angle [rad].
   atan(B a))))`` per axle with slip angles ``a_f = delta - atan2(vy + l_f r,
   vx)`` and ``a_r = -atan2(vy - l_r r, vx)``. The factor ``sqrt(1 - k^2)``
   keeps every axle inside its friction ellipse,
-  ``sqrt(F_x^2 + F_y^2) <= mu d F_z``. With ``tyre_model = "linear"`` (the
-  F1TENTH gym's tyres) ``F_y = mu c_s F_z a`` instead, unsaturated and
-  without the ellipse, ``d = 1``; the normal loads shift under
-  acceleration as in the gym (``F_zf = m (g l_r - a h) / L``).
+  ``sqrt(F_x^2 + F_y^2) <= mu d F_z``. With ``tyre_model = "linear"`` the
+  body follows the F1TENTH gym's single-track model (CommonRoad's, in the
+  speed ``V`` and the slip angle ``beta`` of the CG): ``V' = a`` (the drive
+  and brake act along the velocity at the CG and exert no yaw moment),
+  ``F_yf = mu c_sf F_zf (delta - beta - l_f r / V)``, ``F_yr = mu c_sr F_zr
+  (l_r r / V - beta)`` (unsaturated, small-angle slips),
+  ``beta' = (F_yf + F_yr) / (m V) - r``, ``I_z r' = l_f F_yf - l_r F_yr``,
+  with the loads shifted as in the gym (``F_zf = m (g l_r - a h) / L``);
+  the speed servo and the drive limit act on ``V``. Under braking harder
+  than about 1.6 m/s^2 this car oversteers (its rear keeps 55 % of its load
+  at ``-a_max``): above its critical speed it spins, in the gym as here.
 * Drive limit: :meth:`~vpbo.vehicle.VehicleParams.drive_accel_limit`
   (linear fall-off, or the gym's ``a_max v_switch / v``); the speed servo
   brakes with ``brake_time_constant`` when it is set.
@@ -163,9 +170,10 @@ def build_rhs(
             dd = rate
         elif dd < -rate:
             dd = -rate
-        a = (vc - vx) * (inv_tau_v if vc >= vx else inv_tau_b)
+        v_now = sqrt(vx * vx + vy * vy) if linear else vx  # the gym's servo and limit act on the speed V
+        a = (vc - v_now) * (inv_tau_v if vc >= v_now else inv_tau_b)
         if v_switch > 0.0:
-            lim = a0_vs / vx if vx > v_switch else a0
+            lim = a0_vs / v_now if v_now > v_switch else a0
         else:
             lim = a0 - a0_v0 * vx
         if lim > a0:
@@ -208,15 +216,26 @@ def build_rhs(
         else:
             u = (sqrt(sp2) - blend_low) * inv_band
             w = u * u * (3.0 - 2.0 * u)
-        if w != 0.0:
-            if linear:
-                fyf = csf * fzf * (delta - atan2(vy + lf * r, vx))
-                fyr = -csr * fzr * atan2(vy - lr * r, vx)
-            else:
-                z = bf * (delta - atan2(vy + lf * r, vx))
-                fyf = muf * fzf * sqrt(1.0 - kf * kf) * sin(cf * atan(z - ef * (z - atan(z))))
-                z = -br * atan2(vy - lr * r, vx)
-                fyr = mur * fzr * sqrt(1.0 - kr * kr) * sin(cr * atan(z - er * (z - atan(z))))
+        if w != 0.0 and linear:
+            # The gym's single-track model (CommonRoad's, in V and beta): the drive and brake act along
+            # the velocity at the CG, the linear tyre forces with small-angle slips; no yaw moment from
+            # the longitudinal force.
+            sp = sqrt(sp2)
+            beta = atan2(vy, vx)
+            fyf = csf * fzf * (delta - beta - lf * r / sp)
+            fyr = csr * fzr * (lr * r / sp - beta)
+            spd = a - kd * sp2
+            betad = (fyf + fyr) * inv_m / sp - r
+            vxd = spd * cos(beta) - vy * betad
+            vyd = spd * sin(beta) + vx * betad
+            rd = (lf * fyf - lr * fyr) * inv_iz
+            if w == 1.0:
+                return xd, yd, r, vxd, vyd, rd, dd
+        elif w != 0.0:
+            z = bf * (delta - atan2(vy + lf * r, vx))
+            fyf = muf * fzf * sqrt(1.0 - kf * kf) * sin(cf * atan(z - ef * (z - atan(z))))
+            z = -br * atan2(vy - lr * r, vx)
+            fyr = mur * fzr * sqrt(1.0 - kr * kr) * sin(cr * atan(z - er * (z - atan(z))))
             cd = cos(delta)
             sd = sin(delta)
             ffx = fxf * cd - fyf * sd
