@@ -31,7 +31,8 @@ def main(track_name: str = "oval", planner: str = "vtapp", laps: int = 5, margin
     with tempfile.TemporaryDirectory() as maps:
         export_track(track, compute_raceline(track, car), maps, layout="f1tenth_gym")
         env = make_env(load_gym_track(Path(maps) / track.name), car)
-        race = race_in_gym(make_controller(setup, theta), env, track, laps, lap_timeout=timeout)
+        race = race_in_gym(make_controller(setup, theta), env, track, laps, reference=setup.reference,
+                           lap_timeout=timeout)
     print("\n".join(race.table(setup.limits.lap_time)))
     own = setup.race(theta, laps)
     times = [lap.lap_time for lap in own.laps if lap.completed]

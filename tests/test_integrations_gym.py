@@ -176,7 +176,8 @@ def test_vtapp_laps_in_the_gym_match_vpbo_simulator(gym_env) -> None:
 
     env, track = gym_env
     setup = make_setup(track, "vtapp", GYM_CAR)
-    race = race_in_gym(make_controller(setup), env, track, 2, lap_timeout=setup.race_config(2).lap_timeout)
+    race = race_in_gym(make_controller(setup), env, track, 2, reference=setup.reference,
+                       lap_timeout=setup.race_config(2).lap_timeout)
     assert race.completed and not race.event, race.table()
     own = setup.race(None, 2)
     assert len(own.laps) == 2 and all(lap.completed for lap in own.laps)
@@ -193,6 +194,109 @@ def test_vpmpcc_with_the_shipped_gym_theta_races_in_the_gym(gym_env) -> None:
     env, track = gym_env
     setup = make_setup(track, "vpmpcc", GYM_CAR, options=SetupOptions(raceline_margin=0.45))
     theta = default_params("vpmpcc", track.name, GYM_CAR).theta
-    race = race_in_gym(make_controller(setup, theta), env, track, 2, lap_timeout=setup.race_config(2).lap_timeout)
+    race = race_in_gym(make_controller(setup, theta), env, track, 2, reference=setup.reference,
+                       lap_timeout=setup.race_config(2).lap_timeout)
     assert race.completed and not race.event, race.table()
     assert all(0.9 * setup.limits.lap_time < t < 2.0 * setup.limits.lap_time for t in race.lap_times)
+
+
+# ------------------------------------------------- community maps, start pose, collisions
+def _community_folder(folder: Path, clockwise: bool) -> Path:
+    """A track folder laid out as in f1tenth_racetracks: walls drawn on free paper (a ring of radii 1.5 and
+    2.5 m between 10 cm walls, origin at (-5, -5)), the yaml without 'mode', and a centerline CSV with its
+    '# x_m, y_m, w_tr_right_m, w_tr_left_m' header, going clockwise or counter-clockwise from (2, 0)."""
+    from PIL import Image
+
+    from vpbo.export import FREE, OCCUPIED
+
+    yy, xx = np.mgrid[0:200, 0:200]
+    r = np.hypot(xx - 99.5, yy - 99.5) * 0.05
+    img = np.full((200, 200), FREE, dtype=np.uint8)
+    img[((r > 1.4) & (r <= 1.5)) | ((r >= 2.5) & (r < 2.6))] = OCCUPIED
+    out = folder / "Ring"
+    out.mkdir()
+    Image.fromarray(img).save(out / "Ring_map.png")
+    (out / "Ring_map.yaml").write_text("image: Ring_map.png\nresolution: 0.05\norigin: [-5.0, -5.0, 0.000000]\n"
+                                       "negate: 0\noccupied_thresh: 0.45\nfree_thresh: 0.196\n", encoding="utf-8")
+    th = np.linspace(0.0, 2.0 * np.pi, 60, endpoint=False) * (-1.0 if clockwise else 1.0)
+    (out / "Ring_centerline.csv").write_text("# x_m, y_m, w_tr_right_m, w_tr_left_m\n" + "".join(
+        f"{2 * np.cos(a):.6f}, {2 * np.sin(a):.6f}, 0.45, 0.45\n" for a in th), encoding="utf-8")
+    return out
+
+
+@pytest.mark.parametrize("clockwise", [False, True])
+def test_vpbo_track_from_a_community_map_folder(tmp_path, clockwise: bool) -> None:
+    """The track is the ring between the walls (not the free paper outside), in the CSV's direction."""
+    from vpbo.integrations.f1tenth_gym import track_from_gym_map
+
+    track = track_from_gym_map(_community_folder(tmp_path, clockwise))
+    assert track.name == "Ring"
+    assert track.length == pytest.approx(2 * np.pi * 2.0, rel=0.01)
+    x, y = track.centerline.xy.T
+    assert (np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0) == clockwise
+    assert np.linalg.norm(track.centerline.xy[0] - [2.0, 0.0]) < 0.1  # started nearest the CSV's first point
+
+
+def test_footprint_contact_on_a_gym_map() -> None:
+    """A 0.58 x 0.31 m car beside a wall: 5 cm clear, then over it (the cells of a gym Track's occupancy map)."""
+    from types import SimpleNamespace
+
+    from vpbo.integrations.f1tenth_gym import footprint_contact
+
+    occupancy = np.full((100, 100), 255.0, dtype=np.float32)
+    occupancy[60:, :] = 0.0  # a wall from y = 3.0 m up (row 0 at the origin's y)
+    gym_track = SimpleNamespace(spec=SimpleNamespace(resolution=0.05, origin=(0.0, 0.0, 0.0)), occupancy_map=occupancy)
+    touches, clearance = footprint_contact(gym_track, 2.5, 3.0 - 0.155 - 0.05, 0.0, 0.58, 0.31)
+    assert not touches and clearance == pytest.approx(0.05, abs=0.026)  # within a cell
+    assert footprint_contact(gym_track, 2.5, 3.0 - 0.155 + 0.02, 0.0, 0.58, 0.31) == (True, 0.0)
+    # turned across the wall, the long side reaches it: 0.29 m from the centre
+    assert footprint_contact(gym_track, 2.5, 3.0 - 0.2, np.pi / 2, 0.58, 0.31)[0]
+    assert footprint_contact(gym_track, 9.9, 1.0, 0.0, 0.58, 0.31) == (True, 0.0)  # off the map
+
+
+def test_race_in_gym_needs_a_reference_or_a_start() -> None:
+    from types import SimpleNamespace
+
+    from vpbo.integrations.f1tenth_gym import race_in_gym
+
+    env = SimpleNamespace(unwrapped=SimpleNamespace(timestep=0.01))
+    with pytest.raises(ConfigError, match="reference line"):
+        race_in_gym(None, env, load_track("oval"), 1)  # type: ignore[arg-type]
+
+
+def test_community_folder_loads_in_the_gym_and_vtapp_starts_on_the_reference_line(tmp_path) -> None:
+    """The gym reads the folder with its own loaders; the race starts where run_race starts: on the reference
+    line at its heading (0.22 m and 0.3 rad from the centerline's origin on four_corners, per the docs)."""
+    pytest.importorskip("f1tenth_gym")
+    from vpbo.integrations.f1tenth_gym import load_gym_track, make_env, race_in_gym, track_from_gym_map
+    from vpbo.race import make_controller, make_setup
+
+    folder = _community_folder(tmp_path, clockwise=False)
+    gym_track = load_gym_track(folder)
+    assert gym_track.spec.resolution == 0.05 and gym_track.centerline is not None
+    track = track_from_gym_map(folder)
+    setup = make_setup(track, "vtapp", GYM_CAR)
+    env = make_env(gym_track, GYM_CAR)
+    seen = []
+    controller = make_controller(setup)
+    original = controller.reset
+    controller.reset = lambda obs: (seen.append(obs), original(obs))[1]  # type: ignore[method-assign]
+    race = race_in_gym(controller, env, track, 1, reference=setup.reference, lap_timeout=30.0)
+    p = setup.reference.curve.position(0.0)
+    assert (seen[0].x, seen[0].y) == pytest.approx((float(p[0]), float(p[1])), abs=1e-6)
+    assert seen[0].psi == pytest.approx(float(setup.reference.curve.heading(0.0)), abs=1e-6)
+    assert race.completed or race.contact is not None, race.table()
+
+
+@pytest.mark.slow
+def test_the_preset_matches_the_gym_open_loop_over_the_circuits_speed_range() -> None:
+    """From 2 to 15 m/s, a steady turn, braking 5 m/s and accelerating 3 m/s in it, and a slalom: after 1 s
+    the preset's CG is within 10 cm of the gym car's (measured: 5.4 cm at worst, braking in a turn from
+    14 m/s, where both cars spin; every other case within 1.4 cm)."""
+    pytest.importorskip("f1tenth_gym")
+    from vpbo.experiments.gym_match import TOLERANCE, run
+
+    result = run(speeds=(2.0, 8.0, 11.0, 14.0, 15.0))
+    assert result["within"] == result["cases"], result["worst"]
+    assert TOLERANCE == 0.10
+    assert max(r["v0"] for r in result["results"]) >= 14.0

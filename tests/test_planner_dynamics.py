@@ -127,3 +127,18 @@ def test_dynamic_planner_holds_a_circuit_the_kinematic_one_leaves() -> None:
     kinematic = make_setup(track, "vpmpcc", options=SetupOptions(additions=(
         "slip", "boundary", "step_regularization", "plant_delay")))
     assert kinematic.race(theta, 1).summary()["laps_completed"] == 0
+
+
+def test_gym_car_under_braking_predicts_the_plant() -> None:
+    """The f1tenth_gym car braking hard in a turn at 12 m/s: the model's v_x', v_y', r' are the plant's (the
+    gym's single-track body: the brake along the velocity, no yaw moment from it) within 1 % (the model's
+    slip angles are atan2, the plant's small-angle; both servos ask for -a_max)."""
+    from vpbo.sim.dynamics import dynamic_rhs
+
+    gym = VehicleParams.preset("f1tenth_gym")
+    ca_state = [0.0, 0.0, 0.0, 12.0, -0.3, 0.6, 0.03]
+    sym = dynamics.ca.SX.sym("x", 7)
+    f = dynamics.ca.Function("f", [sym], [dynamics.rhs(sym, 0.0, 0.03, dynamics.dynamic_params(gym))])
+    model = np.asarray(f(np.asarray(ca_state))).ravel()
+    plant = dynamic_rhs(np.array(ca_state), np.array([0.0, 0.03]), gym)
+    np.testing.assert_allclose(model[3:6], plant[3:6], rtol=0.01)

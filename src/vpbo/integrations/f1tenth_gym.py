@@ -22,7 +22,9 @@ available. The pieces, each usable alone:
   steering angle [rad].
 * :func:`action_from_command`: a vpbo :class:`~vpbo.control.Command` as the
   gym's action, shape ``(1, 2)``, ``[[steering angle, speed]]``.
-* :func:`race_in_gym`: the closed loop. The controller runs every
+* :func:`race_in_gym`: the closed loop, from the start pose of
+  :func:`vpbo.race.run_race` (the reference line's origin, at its heading).
+  The controller runs every
   :data:`CONTROL_PERIOD` (20 Hz, as in :func:`vpbo.race.run_race`) and its
   command is held for the gym steps in between. The gym's steering servo
   moves at its full rate towards the command and overshoots by up to one
@@ -30,17 +32,23 @@ available. The pieces, each usable alone:
   fixed phase of the hold is biased to one side: the adapter reads the
   mean of the last two steps. Laps are counted here, by the car's progress
   along the vpbo track (the gym ends its episode after two laps), and the
-  race stops at the first collision or at ``lap_timeout``.
+  race stops at the first collision or at ``lap_timeout``. At a collision
+  :func:`footprint_contact` says whether the car's footprint touched the
+  map's occupied cells: the gym's collision is its lidar's time to
+  collision, which can fire near a wall without contact.
 * :class:`GymRace`: its result, with :meth:`GymRace.table` the lap-time
   table of ``vpbo race``.
 
 Tracks go into the gym with ``vpbo tracks export TRACK MAPS --format
 f1tenth_gym`` (:func:`vpbo.export.export_track` with ``layout="f1tenth_gym"``);
-:func:`load_gym_track` reads such a folder with the gym's own loaders.
+:func:`load_gym_track` reads such a folder, or a track folder of
+``f1tenth_racetracks`` (the maps the gym's users race), with the gym's own
+loaders, and :func:`track_from_gym_map` makes the vpbo track from the same map.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -50,8 +58,9 @@ from typing import Any
 import numpy as np
 
 from vpbo.control import Command, Controller, Observation
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, TrackError
 from vpbo.geometry.angles import wrap_angle
+from vpbo.raceline import Raceline
 from vpbo.track import Track
 from vpbo.vehicle import VehicleParams
 
@@ -141,13 +150,28 @@ def gym_config(map_name: Any, vehicle: VehicleParams) -> dict[str, Any]:
     }
 
 
-def load_gym_track(folder: str | os.PathLike[str]) -> Any:
-    """A gym ``Track`` from a folder written by ``vpbo tracks export --format f1tenth_gym``.
+def _map_yaml(folder: Path) -> Path:
+    found = sorted(folder.glob("*_map.yaml"))
+    if len(found) != 1:
+        raise ConfigError(f"{folder}: expected one <name>_map.yaml, found {len(found)}")
+    return found[0]
 
-    The gym finds maps by name only in its own maps folder; this reads
-    ``<folder>/<name>_map.yaml`` (``<name>`` the folder's name) with the gym's
-    own loaders (``Track.load_spec``, its image handling, ``Raceline``), the
-    same steps as ``Track.from_track_name``.
+
+def load_gym_track(folder: str | os.PathLike[str]) -> Any:
+    """A gym ``Track`` from a map folder, read with the gym's own loaders.
+
+    Parameters
+    ----------
+    folder
+        A folder holding one ``<name>_map.yaml`` and its image: a folder written by ``vpbo tracks
+        export --format f1tenth_gym``, or a track folder of ``f1tenth_racetracks`` (the maps the
+        gym's users race; ``Spielberg`` is the gym's example map). Its ``<name>_centerline.csv``
+        and ``<name>_raceline.csv`` are read when present (the raceline defaults to the
+        centerline, as in the gym).
+
+    The steps are those of the gym's ``Track.from_track_name``, which finds maps by name only in
+    its own maps folder: ``Track.load_spec``, the image flipped and thresholded at 128,
+    ``Raceline.from_centerline_file`` and ``Raceline.from_raceline_file``.
     """
     _require_gym()
     from f1tenth_gym.envs.track import Raceline
@@ -156,17 +180,104 @@ def load_gym_track(folder: str | os.PathLike[str]) -> Any:
     from PIL.Image import Transpose
 
     path = Path(folder)
-    name = path.name
-    spec = GymTrack.load_spec(track=name, filespec=str(path / f"{name}_map.yaml"))
+    yaml_path = _map_yaml(path)
+    name = yaml_path.name[: -len("_map.yaml")]
+    spec = GymTrack.load_spec(track=name, filespec=str(yaml_path))
     image = Image.open(path / str(spec.image)).transpose(Transpose.FLIP_TOP_BOTTOM)
-    occupancy = np.array(image).astype(np.float32)
+    occupancy = np.array(image.convert("L")).astype(np.float32)
     occupancy[occupancy <= 128] = 0.0
     occupancy[occupancy > 128] = 255.0
-    centerline = Raceline.from_centerline_file(path / f"{name}_centerline.csv")
-    raceline = Raceline.from_raceline_file(path / f"{name}_raceline.csv")
+    center_csv, race_csv = path / f"{name}_centerline.csv", path / f"{name}_raceline.csv"
+    centerline = Raceline.from_centerline_file(center_csv) if center_csv.is_file() else None
+    raceline = Raceline.from_raceline_file(race_csv) if race_csv.is_file() else centerline
     image_path = Path(str(spec.image))
     return GymTrack(spec=spec, occupancy_map=occupancy, filepath=str((path / image_path.stem).absolute()),
                     ext=image_path.suffix, centerline=centerline, raceline=raceline)
+
+
+def track_from_gym_map(folder: str | os.PathLike[str], *, smooth: float | None = None) -> Track:
+    """The vpbo track of the map the gym races in ``folder`` (:func:`load_gym_track`), made from that map.
+
+    :func:`vpbo.track.frommap.track_from_map` on the folder's ``<name>_map.yaml``: the region around
+    one infield, the centerline equidistant from the walls. When the folder has a
+    ``<name>_centerline.csv``, the track starts nearest to its first point and runs in its direction;
+    else it starts nearest to the origin, counter-clockwise.
+
+    Parameters
+    ----------
+    folder
+        The map folder.
+    smooth
+        Smoothing tolerance of the centerline [m] (``--smooth`` of ``vpbo tracks from-map``).
+    """
+    from vpbo.track.frommap import track_from_map
+    from vpbo.track.io import read_track_csv
+    from vpbo.track.mapfile import read_map
+
+    path = Path(folder)
+    yaml_path = _map_yaml(path)
+    name = yaml_path.name[: -len("_map.yaml")]
+    direction, start = "ccw", None
+    csv = path / f"{name}_centerline.csv"
+    if csv.is_file():
+        xy = read_track_csv(csv).xy
+        x, y = xy.T
+        direction = "ccw" if float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)) > 0 else "cw"
+        start = (float(xy[0, 0]), float(xy[0, 1]))
+    grid = read_map(yaml_path)
+    try:
+        found = track_from_map(grid, name=name, start=start, direction=direction, smooth=smooth)
+    except TrackError:
+        if start is None:
+            raise
+        found = track_from_map(grid, name=name, direction=direction, smooth=smooth)  # the CSV's start is off the map
+    return found.track
+
+
+def footprint_contact(gym_track: Any, x: float, y: float, psi: float, length: float, width: float
+                      ) -> tuple[bool, float]:
+    """Whether a car's footprint touches the occupied cells of the gym's map, and its clearance.
+
+    Parameters
+    ----------
+    gym_track
+        The gym's ``Track`` (``env.unwrapped.track``): its ``occupancy_map`` (0 occupied, 255 free,
+        row 0 at the origin's ``y``), ``spec.resolution`` and ``spec.origin``.
+    x, y, psi
+        The footprint's centre (the gym's pose, the CG) [m] and heading [rad].
+    length, width
+        The footprint [m].
+
+    Returns
+    -------
+    touches : bool
+        An occupied cell (or the outside of the map) under the footprint, sampled every half cell.
+    clearance : float
+        Distance from the footprint's sampled points to the nearest occupied cell's edge [m], 0 when
+        it touches.
+    """
+    from scipy import ndimage
+
+    res = float(gym_track.spec.resolution)
+    ox, oy = float(gym_track.spec.origin[0]), float(gym_track.spec.origin[1])
+    occ = np.asarray(gym_track.occupancy_map) < 128
+    step = 0.5 * res
+    u = np.arange(-0.5 * length, 0.5 * length + 1e-9, step)
+    v = np.arange(-0.5 * width, 0.5 * width + 1e-9, step)
+    uu, vv = (a.ravel() for a in np.meshgrid(u, v))
+    c, s = math.cos(psi), math.sin(psi)
+    cols = np.floor((x + c * uu - s * vv - ox) / res).astype(int)
+    rows = np.floor((y + s * uu + c * vv - oy) / res).astype(int)
+    inside = (rows >= 0) & (rows < occ.shape[0]) & (cols >= 0) & (cols < occ.shape[1])
+    if not np.all(inside) or np.any(occ[rows, cols]):
+        return True, 0.0
+    r0, r1 = max(int(rows.min()) - 40, 0), min(int(rows.max()) + 41, occ.shape[0])
+    c0, c1 = max(int(cols.min()) - 40, 0), min(int(cols.max()) + 41, occ.shape[1])
+    window = occ[r0:r1, c0:c1]
+    if not np.any(window):
+        return False, 40.0 * res
+    dist = ndimage.distance_transform_edt(~window) * res
+    return False, max(float(np.min(dist[rows - r0, cols - c0])) - 0.5 * res, 0.0)
 
 
 def observation_from_gym(features: Mapping[str, Any], t: float, previous_psi: float | None = None,
@@ -217,6 +328,13 @@ class GymRace:
         The controller's computation time per tick [s].
     max_speed
         Highest ``linear_vel_x`` seen [m/s].
+    contact
+        For a race stopped by a gym collision: whether the car's footprint touched the map's occupied
+        cells there (:func:`footprint_contact`); ``None`` otherwise. The gym flags a collision from its
+        lidar's time to collision (``ttc_thresh`` 0.005 s), which can fire near a wall without contact
+        (f1tenth_gym issue #91).
+    clearance
+        The footprint's distance from the nearest occupied cell at that collision [m] (0 on contact).
     """
 
     controller: str
@@ -225,6 +343,8 @@ class GymRace:
     event: str = ""
     solve_times: tuple[float, ...] = field(default=(), repr=False)
     max_speed: float = 0.0
+    contact: bool | None = None
+    clearance: float | None = None
 
     @property
     def completed(self) -> bool:
@@ -258,6 +378,7 @@ def race_in_gym(
     track: Track,
     laps: int,
     *,
+    reference: Raceline | None = None,
     start: tuple[float, float, float] | None = None,
     lap_timeout: float = 60.0,
     control_period: float = CONTROL_PERIOD,
@@ -272,26 +393,38 @@ def race_in_gym(
     env
         A gym environment made with :func:`gym_config` (one agent, ``features`` observation).
     track
-        The vpbo track the map was exported from: the start pose and the lap counting.
+        The vpbo track of the gym's map (exported to it, or made from it with
+        :func:`track_from_gym_map`): the lap counting.
     laps
         Laps to race [-].
+    reference
+        The controller's reference line (``setup.reference``): the car starts at its origin, at its
+        heading, where :func:`vpbo.race.run_race` starts it, so that a race here and one in vpbo's
+        simulator start from the same pose.
     start
-        Start pose ``(x, y, yaw)`` of the CG [m, m, rad]; default: the origin of the track's
-        centerline, heading along it (where :meth:`vpbo.sim.Simulator.reset_on_track` starts).
+        Start pose ``(x, y, yaw)`` of the CG [m, m, rad] instead (one of ``reference`` and ``start``
+        is needed).
     lap_timeout
         Longest allowed lap [s].
     control_period
         Controller period [s], a multiple of the gym's timestep.
     on_lap
         Called with the lap number and its time after each lap.
+
+    Raises
+    ------
+    ConfigError
+        Neither ``reference`` nor ``start``, or a control period that is not a multiple of the gym's step.
     """
     dt = float(env.unwrapped.timestep)
     hold = round(control_period / dt)
     if hold < 1 or abs(hold * dt - control_period) > 1e-9:
         raise ConfigError(f"control period {control_period} s is not a multiple of the gym's step {dt} s")
     if start is None:
-        p = np.asarray(track.centerline.position(0.0), dtype=float).reshape(2)
-        start = (float(p[0]), float(p[1]), float(np.asarray(track.centerline.heading(0.0)).reshape(())))
+        if reference is None:
+            raise ConfigError("race_in_gym needs the reference line (reference=setup.reference) or a start pose")
+        p = np.asarray(reference.curve.position(0.0), dtype=float).reshape(2)
+        start = (float(p[0]), float(p[1]), float(np.asarray(reference.curve.heading(0.0)).reshape(())))
     obs, _ = env.reset(options={"poses": np.array([start], dtype=float)})
     agent = obs["agent_0"]
     t = 0.0
@@ -305,6 +438,8 @@ def race_in_gym(
     solve_times: list[float] = []
     max_speed = 0.0
     event = ""
+    contact: bool | None = None
+    clearance: float | None = None
     while len(lap_times) < laps and not event:
         out = controller.step(observation)
         solve_times.append(out.solve_time)
@@ -326,14 +461,21 @@ def race_in_gym(
                 if on_lap is not None:
                     on_lap(len(lap_times), lap_times[-1])
             if int(agent["collision"]):
-                event = f"collision at t={t:.2f} s (lap {len(lap_times) + 1})"
+                params = env.unwrapped.params
+                contact, clearance = footprint_contact(
+                    env.unwrapped.track, float(agent["pose_x"]), float(agent["pose_y"]),
+                    float(agent["pose_theta"]), float(params["length"]), float(params["width"]))
+                seen = "the footprint touches the map's walls" if contact else (
+                    f"no contact: the footprint is {clearance:.3f} m from the nearest wall")
+                event = f"collision at t={t:.2f} s (lap {len(lap_times) + 1}; {seen})"
                 break
             if t - lap_start > lap_timeout:
                 event = f"timeout: lap {len(lap_times) + 1} longer than {lap_timeout:g} s"
                 break
         observation = observation_from_gym(agent, t, observation.psi, delta=float(np.mean(deltas[-2:])))
     return GymRace(controller=getattr(controller, "name", type(controller).__name__), lap_times=tuple(lap_times),
-                   laps_requested=laps, event=event, solve_times=tuple(solve_times), max_speed=max_speed)
+                   laps_requested=laps, event=event, solve_times=tuple(solve_times), max_speed=max_speed,
+                   contact=contact, clearance=clearance)
 
 
 def make_env(map_name: Any, vehicle: VehicleParams) -> Any:

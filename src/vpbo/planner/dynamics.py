@@ -18,7 +18,8 @@ smooth form that a Gauss-Newton QP can linearise:
   (the linear fall-off with speed, or the F1TENTH gym's ``a_max v_switch / v``);
 * each axle's longitudinal force in proportion to its load, the load shifted by
   ``m a h_cg / L``, and its lateral force from its slip angle through the
-  Pacejka curve inside the friction ellipse (or the gym's linear tyres);
+  Pacejka curve inside the friction ellipse (or the gym's linear tyres, with the gym's body:
+  the drive and brake along the velocity at the CG, no yaw moment from them);
 * slip angles taken at a longitudinal speed of at least :data:`SLIP_SPEED_FLOOR`,
   which keeps the fourth-order Runge-Kutta step stable at the lowest speeds
   (standing starts) where the simulator blends into the kinematic model.
@@ -108,14 +109,21 @@ def rhs(x: ca.SX, v_cmd: ca.SX, d_cmd: ca.SX, d: ca.SX) -> ca.SX:
     cd, sd = ca.cos(delta), ca.sin(delta)
     ffx = fxf * cd - fyf * sd
     ffy = fxf * sd + fyf * cd
+    # linear tyres: the gym's single-track model, the drive and brake m a along the velocity at the CG
+    # (no yaw moment), the lateral forces across it
+    beta = ca.atan2(vy, vx_slip)
+    cb, sb = ca.cos(beta), ca.sin(beta)
+    fx_body = (1.0 - linear) * (ffx + fxr) + linear * (m * a * cb - (fyf + fyr) * sb)
+    fy_body = (1.0 - linear) * (ffy + fyr) + linear * (m * a * sb + (fyf + fyr) * cb)
+    moment = (1.0 - linear) * (lf * ffy - lr * fyr) + linear * (lf * fyf - lr * fyr)
     vy_rear = vy - lr * r
     return ca.vertcat(
         vx * ca.cos(phi) - vy_rear * ca.sin(phi),
         vx * ca.sin(phi) + vy_rear * ca.cos(phi),
         r,
-        (ffx + fxr) / m - kd * vx * ca.fabs(vx) + vy * r,
-        (ffy + fyr) / m - vx * r,
-        (lf * ffy - lr * fyr) / iz,
+        fx_body / m - kd * vx * ca.fabs(vx) + vy * r,
+        fy_body / m - vx * r,
+        moment / iz,
         dd,
     )
 
