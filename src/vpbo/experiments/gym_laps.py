@@ -76,6 +76,7 @@ def race_both(name: str, planner: str, laps: int, margin: float, car: VehiclePar
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The command line: race each track and planner, one JSON line each; exit status 0."""
     parser = argparse.ArgumentParser(description="VPMPCC and VTAPP in the F1TENTH gym and in vpbo's simulator (JSON).")
     parser.add_argument("tracks", nargs="+", help="built-in names or map folders")
     parser.add_argument("--planners", default="vpmpcc,vtapp")

@@ -157,6 +157,7 @@ def _blank_env(vehicle: VehicleParams) -> Any:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The command line: run the comparison, print (and with ``--out`` write) its JSON; exit status 0."""
     parser = argparse.ArgumentParser(description="The f1tenth_gym preset against the gym, open loop (JSON).")
     parser.add_argument("--speeds", default=",".join(f"{v:g}" for v in SPEEDS), help="start speeds [m/s]")
     parser.add_argument("--vehicle", default="f1tenth_gym", help="preset name or vehicle YAML")
