@@ -10,6 +10,7 @@ touch an occupied cell? (The gym's collision is its lidar's time to
 collision.)
 
     python -m vpbo.experiments.gym_laps TRACK... [--planners vpmpcc,vtapp] [--laps 10] [--margin 0.3]
+        [--rvp-friction 0.9]
 
 TRACK is a built-in name or a map folder; prints one JSON record per race.
 """
@@ -48,12 +49,17 @@ def _gym_env(name: str, car: VehicleParams, folder: Path) -> tuple[Track, Any]:
     return track, make_env(load_gym_track(folder / track.name), car)
 
 
-def race_both(name: str, planner: str, laps: int, margin: float, car: VehicleParams | None = None) -> dict[str, Any]:
-    """``laps`` laps of ``planner`` on ``name`` in the gym and in vpbo's simulator; one JSON-ready record."""
+def race_both(name: str, planner: str, laps: int, margin: float, car: VehicleParams | None = None,
+              rvp_friction: float = SetupOptions.rvp_friction) -> dict[str, Any]:
+    """``laps`` laps of ``planner`` on ``name`` in the gym and in vpbo's simulator; one JSON-ready record.
+
+    ``margin`` is the reference line's clearance [m], ``rvp_friction`` the share of mu g its velocity
+    profile uses [-] (:class:`~vpbo.race.SetupOptions`)."""
     car = VehicleParams.preset("f1tenth_gym") if car is None else car
     with tempfile.TemporaryDirectory() as tmp:
         track, env = _gym_env(name, car, Path(tmp))
-        setup = make_setup(track, planner, car, options=SetupOptions(raceline_margin=margin))
+        setup = make_setup(track, planner, car,
+                           options=SetupOptions(raceline_margin=margin, rvp_friction=rvp_friction))
         theta = None if planner == "vtapp" else default_params(planner, track.name, car).theta
         timeout = setup.race_config(laps).lap_timeout
         gym = race_in_gym(make_controller(setup, theta), env, track, laps, reference=setup.reference,
@@ -65,7 +71,8 @@ def race_both(name: str, planner: str, laps: int, margin: float, car: VehiclePar
     own_flying = own_times[1:] or own_times
     own_mean = float(np.mean(own_flying)) if own_flying else float("nan")
     return {
-        "track": track.name, "planner": planner, "laps": laps, "margin": margin, "limits_lap_s": limits,
+        "track": track.name, "planner": planner, "laps": laps, "margin": margin, "rvp_friction": rvp_friction,
+        "limits_lap_s": limits,
         "gym": {"lap_times": list(gym.lap_times), "event": gym.event, "contact": gym.contact,
                 "clearance_m": gym.clearance, "max_speed": gym.max_speed, "mean_flying_s": gym_mean,
                 "share_of_limits": limits / gym_mean if gym.lap_times else None},
@@ -82,10 +89,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--planners", default="vpmpcc,vtapp")
     parser.add_argument("--laps", type=int, default=10)
     parser.add_argument("--margin", type=float, default=0.3, help="the reference line's clearance [m]")
+    parser.add_argument("--rvp-friction", type=float, default=SetupOptions.rvp_friction,
+                        help="share of mu g the reference velocity profile uses")
     args = parser.parse_args(argv)
     for name in args.tracks:
         for planner in args.planners.split(","):
-            print(json.dumps(race_both(name, planner, args.laps, args.margin)), flush=True)
+            print(json.dumps(race_both(name, planner, args.laps, args.margin, rvp_friction=args.rvp_friction)),
+                  flush=True)
     return 0
 
 
