@@ -142,7 +142,7 @@ def gym_env(tmp_path_factory):
 
 def test_gym_conventions_against_vpbo_simulator(gym_env) -> None:
     """Same manoeuvre in the gym and in vpbo's simulator with the preset: the CG, the wrapped yaw,
-    the body-frame velocities and the servo agree (tolerances: the two integrate the same car differently)."""
+    the body-frame velocities and the servo agree (the same body; tolerances: the standing start)."""
     from vpbo.integrations.f1tenth_gym import action_from_command as act
     from vpbo.sim import SimConfig, Simulator
 
@@ -161,11 +161,13 @@ def test_gym_conventions_against_vpbo_simulator(gym_env) -> None:
         sim.step(cmd, 0.05)
     s = sim.state
     assert 0.0 <= float(obs["agent_0"]["pose_theta"]) < 2 * math.pi
-    assert o.psi == pytest.approx(s.psi, abs=0.03)
-    assert (o.x, o.y) == pytest.approx((s.x, s.y), abs=0.05)
-    assert o.vx == pytest.approx(s.vx, rel=0.03)
-    assert o.vy < 0.0 and s.vy < 0.0 and o.vy == pytest.approx(s.vy, rel=0.25)  # the CG slides outward
-    assert o.yaw_rate == pytest.approx(s.r, rel=0.06)
+    # measured: 1.5 cm, 0.0005 rad, vx 0.07 %, vy 0.7 %, yaw rate 0.1 % (the start, below 0.8 m/s, where the
+    # gym switches to its kinematic model at 0.5 m/s and vpbo blends between 0.3 and 0.8 m/s)
+    assert o.psi == pytest.approx(s.psi, abs=0.005)
+    assert (o.x, o.y) == pytest.approx((s.x, s.y), abs=0.03)
+    assert o.vx == pytest.approx(s.vx, rel=0.005)
+    assert o.vy < 0.0 and s.vy < 0.0 and o.vy == pytest.approx(s.vy, rel=0.02)  # the CG slides outward
+    assert o.yaw_rate == pytest.approx(s.r, rel=0.01)
     assert o.delta == pytest.approx(s.delta, abs=1e-6)  # the same servo: the same grid of angles
 
 
