@@ -302,3 +302,16 @@ def test_the_preset_matches_the_gym_open_loop_over_the_circuits_speed_range() ->
     assert result["within"] == result["cases"], result["worst"]
     assert TOLERANCE == 0.10
     assert max(r["v0"] for r in result["results"]) >= 14.0
+
+
+@pytest.mark.slow
+def test_gym_laps_record_of_vtapp_on_the_oval() -> None:
+    """The closed-loop experiment's record: VTAPP, 2 laps of the oval in both plants from the same start (measured
+    on 10 laps: 7.102 s in the gym, 7.103 s in vpbo's simulator)."""
+    pytest.importorskip("f1tenth_gym")
+    from vpbo.experiments.gym_laps import race_both
+
+    record = race_both("oval", "vtapp", 2, 0.3)
+    assert len(record["gym"]["lap_times"]) == 2 and record["gym"]["event"] == "" and record["gym"]["contact"] is None
+    assert len(record["vpbo"]["lap_times"]) == 2
+    assert abs(record["gym_vs_vpbo"]) < 0.02
