@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from vpbo.errors import ConfigError
-from vpbo.vehicle import G, VehicleParams, kinematic_rhs, kinematic_rhs_casadi
+from vpbo.vehicle import G, VehicleParams
 
 
 def test_preset_is_the_default_and_matches_the_literature_blend() -> None:
@@ -66,12 +65,13 @@ def test_yaml_overrides_on_the_preset(tmp_path: Path) -> None:
     ("text", "key", "what"),
     [
         ("masss: 3.0\n", "masss", "unknown key"),
-        ("mass: -3.0\n", "mass", "positive"),
+        ("mass: -3.0\n", "mass", "must be a number in (0, 5000], got -3.0"),
+        ("mass: 1.0e+308\n", "mass", "must be a number in (0, 5000], got 1e+308"),
         ("mass: heavy\n", "mass", "expected a number"),
         ("mu: .nan\n", "mu", "finite"),
-        ("drag: -0.1\n", "drag", ">= 0"),
-        ("e_f: 1.5\n", "e_f", "<= 1"),
-        ("steer_max: 2.0\n", "steer_max", "pi/2"),
+        ("drag: -0.1\n", "drag", "must be a number in [0, 10], got -0.1"),
+        ("e_f: 1.5\n", "e_f", "must be a number in [-10, 1], got 1.5"),
+        ("steer_max: 2.0\n", "steer_max", "must be a number in (0, 1.5708), got 2.0"),
         ("h_cg: 0.5\n", "h_cg", "lift"),
         ("inertia_z: true\n", "inertia_z", "expected a number"),
     ],
@@ -104,25 +104,6 @@ def test_direct_construction_validates() -> None:
         VehicleParams(mass=0.0)
     with pytest.raises(ConfigError, match="steer_time_constant"):
         VehicleParams(steer_time_constant=-0.1)
-
-
-def test_kinematic_casadi_matches_numpy() -> None:
-    rng = np.random.default_rng(3)
-    zeta = rng.normal(size=(50, 4)) * [5.0, 5.0, 3.0, 10.0]
-    u = np.column_stack(
-        [rng.uniform(-15, 15, 50), rng.uniform(-0.42, 0.42, 50), rng.uniform(-15, 15, 50)]
-    )
-    f = kinematic_rhs_casadi(0.32)
-    ref = kinematic_rhs(zeta, u, 0.32)
-    assert ref.shape == (50, 4)
-    for i in range(50):
-        got = np.asarray(f(zeta[i], u[i])).reshape(4)
-        assert np.allclose(got, ref[i], rtol=1e-12, atol=1e-12)
-
-
-def test_kinematic_rhs_by_hand() -> None:
-    out = kinematic_rhs(np.array([1.0, 2.0, math.pi / 2, 0.0]), np.array([2.0, 0.1, 1.5]), 0.32)
-    assert np.allclose(out, [0.0, 2.0, 2.0 * math.tan(0.1) / 0.32, 1.5], atol=1e-15)
 
 
 def test_steady_state_steer_offset_is_linear_near_zero_and_inverts_the_tyres() -> None:

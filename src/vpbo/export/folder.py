@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
+from vpbo._outputs import check_outputs, record_outputs
 from vpbo.errors import show
 from vpbo.export.f1tenth import PsiZero, f1tenth_centerline_text, f1tenth_raceline_text
 from vpbo.export.files import ExportError, check_output_directory, write_files
@@ -72,6 +73,8 @@ def export_track(
     margin: float = 1.0,
     psi_zero: PsiZero = "east",
     layout: Literal["f1tenth_racetracks", "f1tenth_gym"] = "f1tenth_racetracks",
+    *,
+    force: bool | None = None,
 ) -> TrackExport:
     """Write a track folder in the ``f1tenth_racetracks`` layout.
 
@@ -95,6 +98,11 @@ def export_track(
         with ``mode: trinary`` (ROS ``map_server``). ``"f1tenth_gym"``: the
         files in ``directory/<name>/`` (``directory`` is the gym's maps
         folder), the YAML without ``mode``.
+    force
+        ``None``: replace existing files. ``True`` or ``False``: the rule of
+        the commands (:mod:`vpbo._outputs`, ``vpbo tracks export``): replace
+        only vpbo's own earlier output unless ``True`` (``--force``), and
+        record the files written as vpbo's.
 
     Returns
     -------
@@ -131,6 +139,9 @@ def export_track(
         raceline_csv=folder / f"{stem}_raceline.csv",
         occupancy=grid,
     )
+    paths = [result.map_image, result.map_yaml, result.centerline_csv, result.raceline_csv]
+    if force is not None:
+        check_outputs(paths, force=force)
     write_files(
         [
             (result.map_image, grid.png_bytes()),
@@ -139,4 +150,6 @@ def export_track(
             (result.raceline_csv, raceline_text.encode("utf-8")),
         ]
     )
+    if force is not None:
+        record_outputs(paths)
     return result

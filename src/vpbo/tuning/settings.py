@@ -10,21 +10,19 @@
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
-from vpbo._config import from_mapping, read_yaml, to_jsonable
-from vpbo.bo import Dimension, OptimizerConfig, Space, dimensions_from_list
+from vpbo._config import Integer, Range, Rule, check_fields, checked, from_mapping, read_yaml, to_jsonable
+from vpbo.bo import OptimizerConfig
 from vpbo.errors import ConfigError, show
 from vpbo.objective import ObjectiveConfig
-from vpbo.planner import THETA_NAMES
-from vpbo.planner.theta import HORIZON_RANGE
 from vpbo.race import RaceConfig, SetupOptions
+from vpbo.race.setup import TIMEOUT_FACTOR
 from vpbo.sim import SimConfig
-from vpbo.tuning.problem import paper_space
+from vpbo.tuning.space import SpaceSettings
 from vpbo.vehicle import VehicleParams
 
 __all__ = ["FAIL_FACTOR", "LapSettings", "RaceSettings", "SpaceSettings", "TuningSettings"]
@@ -44,17 +42,12 @@ class LapSettings:
         ``"max"``: ``J`` is the worst timed lap's value; ``"mean"``: the mean.
     """
 
-    warmup: int = 1
-    timed: int = 2
+    warmup: int = checked(1, Integer(0))
+    timed: int = checked(2, Integer(1))
     aggregate: Literal["max", "mean"] = "max"
 
     def __post_init__(self) -> None:
-        if isinstance(self.warmup, bool) or not isinstance(self.warmup, int) or self.warmup < 0:
-            raise ConfigError(f"laps: warmup must be an integer >= 0, got {show(self.warmup)}")
-        if isinstance(self.timed, bool) or not isinstance(self.timed, int) or self.timed < 1:
-            raise ConfigError(f"laps: timed must be an integer >= 1, got {show(self.timed)}")
-        if self.aggregate not in ("max", "mean"):
-            raise ConfigError(f"laps: aggregate must be 'max' or 'mean', got {show(self.aggregate)}")
+        check_fields(self, what="laps:")
 
 
 _RACE_DEFAULTS = RaceConfig()
@@ -78,7 +71,7 @@ class RaceSettings:
         Longest allowed lap [s]; ``None`` means ``timeout_factor`` times the
         vehicle-limits lap time of the track.
     timeout_factor
-        See ``lap_timeout`` [-].
+        See ``lap_timeout`` [-]; default :data:`vpbo.race.setup.TIMEOUT_FACTOR`, that of ``vpbo race``.
     stall_speed, stall_time
         A stall is a speed below ``stall_speed`` [m/s] for ``stall_time`` [s].
     log_substeps
@@ -86,20 +79,18 @@ class RaceSettings:
     """
 
     lap_timeout: float | None = None
-    timeout_factor: float = 3.0
+    timeout_factor: float = TIMEOUT_FACTOR
     stall_speed: float = _RACE_DEFAULTS.stall_speed
     stall_time: float = _RACE_DEFAULTS.stall_time
-    log_substeps: int = _RACE_DEFAULTS.log_substeps
+    log_substeps: int = checked(_RACE_DEFAULTS.log_substeps, Integer(1))
+
+    field_rules: ClassVar[Mapping[str, Rule]] = {
+        name: Range(0.0, closed="neither") for name in ("lap_timeout", "timeout_factor", "stall_speed", "stall_time")
+    }
+    """Positive durations, speeds and factors."""
 
     def __post_init__(self) -> None:
-        if self.lap_timeout is not None and not (math.isfinite(self.lap_timeout) and self.lap_timeout > 0):
-            raise ConfigError(f"race: lap_timeout must be positive, got {show(self.lap_timeout)}")
-        for name in ("timeout_factor", "stall_speed", "stall_time"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(f"race: {name} must be positive, got {show(value)}")
-        if isinstance(self.log_substeps, bool) or not isinstance(self.log_substeps, int) or self.log_substeps < 1:
-            raise ConfigError(f"race: log_substeps must be an integer >= 1, got {show(self.log_substeps)}")
+        check_fields(self, what="race:")
 
     def race_config(self, laps: int, control_period: float, limit_lap_time: float) -> RaceConfig:
         """The :class:`~vpbo.race.RaceConfig` of an evaluation.
@@ -122,158 +113,6 @@ class RaceSettings:
         timeout = self.lap_timeout if self.lap_timeout is not None else self.timeout_factor * limit_lap_time
         shared = {name: getattr(self, name) for name in _RACE_SHARED}
         return RaceConfig(laps=laps, control_period=control_period, lap_timeout=timeout, **shared)
-
-
-@dataclass(frozen=True)
-class SpaceSettings:
-    """The search space: the paper's θ with the horizon on an integer grid.
-
-    Attributes
-    ----------
-    horizon_min
-        Smallest horizon [stages]; ``None`` means ``floor(0.1 * D_ref)``, the
-        paper's lower bound of θ₁.
-    horizon_max
-        Largest horizon [stages]; the grid ends at the largest value not above
-        it (and not above ``floor(D_ref)``, the paper's upper bound). Long
-        horizons cost solve time; the paper's optimum is 6 stages.
-    horizon_step
-        Grid spacing [stages].
-    dims
-        Dimensions replacing the default of the same name (bounds, ``log``);
-        a continuous ``N_p`` dimension is read as the paper's fraction θ₁
-        (``N_p = floor(θ₁ · D_ref)``).
-    fixed
-        Parameters held at a value and not searched, ``(name, value)`` pairs.
-        ``None`` means the planner's default: nothing for VPMPCC; for MPCC,
-        which has no velocity-prediction term and no v_p input, ``q_v = 0``
-        and ``q_dvp = 1`` (its lower bound; MPCC's cost does not use it).
-    """
-
-    horizon_min: int | None = None
-    horizon_max: int = 40
-    horizon_step: int = 2
-    dims: tuple[Dimension, ...] = ()
-    fixed: tuple[tuple[str, float], ...] | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("horizon_max", "horizon_step"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"space: {name} must be a positive integer, got {show(value)}")
-        if self.horizon_min is not None and (
-            isinstance(self.horizon_min, bool) or not isinstance(self.horizon_min, int) or self.horizon_min < 2
-        ):
-            raise ConfigError(f"space: horizon min must be an integer >= 2, got {show(self.horizon_min)}")
-        top = HORIZON_RANGE[1]
-        if self.horizon_max > top or (self.horizon_min is not None and self.horizon_min > top):
-            raise ConfigError(f"space: the horizon must stay within {HORIZON_RANGE[0]}-{top} stages, got "
-                              f"min {show(self.horizon_min)}, max {show(self.horizon_max)}")
-        dims = tuple(self.dims)
-        names = [d.name for d in dims]
-        for n in names:
-            if n not in THETA_NAMES:
-                raise ConfigError(f"space: unknown parameter {show(n)} in dims (have {', '.join(THETA_NAMES)})")
-            if names.count(n) > 1:
-                raise ConfigError(f"space: parameter {show(n)} appears twice in dims")
-        object.__setattr__(self, "dims", dims)
-        if self.fixed is not None:
-            fixed = tuple((str(k), float(v)) for k, v in self.fixed)
-            keys = [k for k, _ in fixed]
-            for k in keys:
-                if k not in THETA_NAMES:
-                    raise ConfigError(f"space: unknown fixed parameter {show(k)} (have {', '.join(THETA_NAMES)})")
-                if keys.count(k) > 1:
-                    raise ConfigError(f"space: fixed parameter {show(k)} given twice")
-                if k in names:
-                    raise ConfigError(f"space: parameter {show(k)} is both fixed and in dims")
-            object.__setattr__(self, "fixed", tuple(sorted(fixed)))
-
-    def fixed_for(self, planner: str) -> dict[str, float]:
-        """The fixed parameters for ``planner`` (``"vpmpcc"`` or ``"mpcc"``)."""
-        if self.fixed is None:
-            return {"q_v": 0.0, "q_dvp": 1.0} if planner == "mpcc" else {}
-        return dict(self.fixed)
-
-    def horizon_grid(self, reference_length: float) -> tuple[int, int, int]:
-        """``(n_min, n_max, step)`` of the horizon grid [stages] for ``D_ref`` [m]."""
-        step = self.horizon_step
-        lo = self.horizon_min if self.horizon_min is not None else max(2, math.floor(0.1 * reference_length))
-        cap = min(self.horizon_max, max(math.floor(reference_length), lo + step))
-        hi = lo + step * ((cap - lo) // step)
-        if hi <= lo:
-            raise ConfigError(
-                f"space: the horizon grid from {lo} with step {step} up to {self.horizon_max} has one value; "
-                "widen horizon max"
-            )
-        return lo, hi, step
-
-    def space(self, planner: str, reference_length: float) -> Space:
-        """The search space for ``planner`` on a reference line of ``D_ref`` [m]."""
-        lo, hi, step = self.horizon_grid(reference_length)
-        space = paper_space().with_horizon(lo, hi, step)
-        for dim in self.dims:
-            space = space.with_dimension(dim)
-        fixed = self.fixed_for(planner)
-        kept = tuple(d for d in space.dims if d.name not in fixed)
-        if not kept:
-            raise ConfigError("space: every parameter is fixed; nothing to tune")
-        return Space(kept)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain mapping accepted by :meth:`from_dict`."""
-        out: dict[str, Any] = {
-            "horizon": {"min": self.horizon_min, "max": self.horizon_max, "step": self.horizon_step},
-            "dims": [asdict(d) for d in self.dims],
-        }
-        if self.fixed is not None:
-            out["fixed"] = dict(self.fixed)
-        return out
-
-    @classmethod
-    def from_dict(cls, data: Any, source: str = "space") -> SpaceSettings:
-        """Strictly build from ``{horizon: {min, max, step}, dims: [...], fixed: {name: value}}``."""
-        if data is None:
-            return cls()
-        if not isinstance(data, Mapping):
-            raise ConfigError(f"{source}: expected a mapping")
-        unknown = sorted(set(map(str, data)) - {"horizon", "dims", "fixed"})
-        if unknown:
-            raise ConfigError(f"{source}: unknown key {show(unknown[0])} (allowed: dims, fixed, horizon)")
-        kwargs: dict[str, Any] = {}
-        horizon = data.get("horizon")
-        if horizon is not None:
-            if not isinstance(horizon, Mapping):
-                raise ConfigError(f"{source}: horizon: expected a mapping with min, max, step")
-            bad = sorted(set(map(str, horizon)) - {"min", "max", "step"})
-            if bad:
-                raise ConfigError(f"{source}: horizon: unknown key {show(bad[0])} (allowed: max, min, step)")
-            for key, attr in (("min", "horizon_min"), ("max", "horizon_max"), ("step", "horizon_step")):
-                if key in horizon and not (key == "min" and horizon[key] is None):
-                    value = horizon[key]
-                    if isinstance(value, bool) or not isinstance(value, int):
-                        raise ConfigError(f"{source}: horizon: {key}: expected an integer, got {show(value)}")
-                    kwargs[attr] = value
-        raw_dims = data.get("dims")
-        if raw_dims is not None:
-            if not isinstance(raw_dims, list | tuple):
-                raise ConfigError(f"{source}: dims: expected a list of dimensions")
-            kwargs["dims"] = dimensions_from_list(raw_dims, source)
-        fixed = data.get("fixed")
-        if fixed is not None:
-            if not isinstance(fixed, Mapping):
-                raise ConfigError(f"{source}: fixed: expected a mapping of parameter to value")
-            pairs = []
-            for k, v in fixed.items():
-                if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
-                    raise ConfigError(f"{source}: fixed: {k}: expected a finite number, got {show(v)}")
-                pairs.append((str(k), float(v)))
-            kwargs["fixed"] = tuple(pairs)
-        try:
-            return cls(**kwargs)
-        except ConfigError as exc:
-            message = str(exc).removeprefix("space: ")
-            raise ConfigError(f"{source}: {message}") from None
 
 
 _OBJECTIVE_FIELDS = tuple(f.name for f in fields(ObjectiveConfig))
@@ -321,7 +160,7 @@ class TuningSettings:
     setup
         The standard set-up's choices (reference-line margin, RVP friction,
         the planner's friction-aware limit, ...), see
-        :class:`~vpbo.race.scenario.SetupOptions`; a study's set-up must have them.
+        :class:`~vpbo.race.setup.SetupOptions`; a study's set-up must have them.
     vehicle
         The car of the plant and of the planner's settings (a preset name, a
         vehicle file, or a mapping of overrides with an optional ``preset``
@@ -332,6 +171,11 @@ class TuningSettings:
         space), before the initial design.
     compile
         Use the compiled stage functions (False: uncompiled CasADi, slow).
+    source
+        The file the settings were read from, named by the errors found
+        only when they are resolved on a track (:meth:`TuningProblem.from_settings
+        <vpbo.tuning.problem.TuningProblem.from_settings>`); not a setting
+        (not compared, not in :meth:`to_dict`).
     """
 
     objective: tuple[tuple[str, Any], ...] = ()
@@ -346,8 +190,10 @@ class TuningSettings:
     start_from_default: bool = False
     compile: bool = True
     vehicle: VehicleParams = field(default_factory=VehicleParams)
+    source: str | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if not isinstance(self.vehicle, VehicleParams):
             raise ConfigError("vehicle: expected vehicle parameters")
         items = dict(self.objective)
@@ -373,22 +219,51 @@ class TuningSettings:
         return str(dict(self.objective).get("kind", "ofr"))
 
     def with_options(
-        self, *, objective: str | None = None, seed: int | None = None, n_initial: int | None = None
+        self, *, objective: str | None = None, seed: int | None = None, n_initial: int | None = None,
+        friction_aware: bool | None = None, as_printed: bool | None = None,
+        additions: tuple[str, ...] | None = None, latency: float | None = None,
+        vehicle: VehicleParams | None = None, lap_timeout: float | None = None, margin: float | None = None,
     ) -> TuningSettings:
-        """A copy with the command-line overrides applied (``None`` keeps a value)."""
+        """A copy with the command-line overrides applied (``None`` keeps a value).
+
+        Parameters
+        ----------
+        objective
+            The objective's kind.
+        seed, n_initial
+            The optimizer's seed and initial design size [-].
+        friction_aware, as_printed, additions
+            The set-up's planner choices (:class:`~vpbo.race.setup.SetupOptions`).
+        latency
+            Actuation delay [s]: the plant's and the one the planner plans for.
+        vehicle
+            The car.
+        lap_timeout
+            Longest allowed lap [s].
+        margin
+            The reference line's clearance from the boundaries [m] (``raceline_margin``).
+        """
         out = self
         if objective is not None:
             obj = dict(out.objective)
             obj["kind"] = objective
             out = replace(out, objective=tuple(obj.items()))
+        optimizer: dict[str, Any] = {k: v for k, v in (("seed", seed), ("n_initial", n_initial)) if v is not None}
+        setup: dict[str, Any] = {k: v for k, v in (("friction_aware", friction_aware), ("as_printed", as_printed),
+                                   ("additions", additions), ("latency", latency),
+                                   ("raceline_margin", margin)) if v is not None}
         changes: dict[str, Any] = {}
-        if seed is not None:
-            changes["seed"] = seed
-        if n_initial is not None:
-            changes["n_initial"] = n_initial
-        if changes:
-            out = replace(out, optimizer=replace(out.optimizer, **changes))
-        return out
+        if optimizer:
+            changes["optimizer"] = replace(out.optimizer, **optimizer)
+        if setup:
+            changes["setup"] = replace(out.setup, **setup)
+        if latency is not None:
+            changes["simulator"] = replace(out.simulator, latency=latency)
+        if vehicle is not None:
+            changes["vehicle"] = vehicle
+        if lap_timeout is not None:
+            changes["race"] = replace(out.race, lap_timeout=lap_timeout)
+        return replace(out, **changes) if changes else out
 
     def objective_config(self, limit_lap_time: float, reference_length: float) -> ObjectiveConfig:
         """The objective on a track with the given limits lap time [s] and ``D_ref`` [m].
@@ -407,7 +282,7 @@ class TuningSettings:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain mapping (the YAML layout) accepted by :meth:`from_dict`."""
-        return to_jsonable({
+        out: dict[str, Any] = to_jsonable({
             "objective": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.objective},
             "optimizer": self.optimizer.to_dict(),
             "space": self.space.to_dict(),
@@ -421,6 +296,7 @@ class TuningSettings:
             "compile": self.compile,
             **({"vehicle": asdict(self.vehicle)} if self.vehicle != VehicleParams() else {}),
         })
+        return out
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "settings") -> TuningSettings:
@@ -454,7 +330,7 @@ class TuningSettings:
             kwargs["space"] = SpaceSettings.from_dict(data["space"], f"{source}: space")
         for key, cls_ in (("laps", LapSettings), ("race", RaceSettings), ("setup", SetupOptions)):
             if data.get(key) is not None:
-                kwargs[key] = _from_mapping_wrapped(cls_, data[key], f"{source}: {key}")
+                kwargs[key] = _from_mapping_wrapped(cls_, data[key], f"{source}: {key}", key)
         if data.get("simulator") is not None:
             kwargs["simulator"] = SimConfig.from_dict(data["simulator"], f"{source}: simulator")
         if data.get("tracks") is not None:
@@ -471,8 +347,6 @@ class TuningSettings:
             kwargs["vehicle"] = _vehicle(data["vehicle"], f"{source}: vehicle")
         for key in ("start_from_default", "compile"):
             if key in data:
-                if not isinstance(data[key], bool):
-                    raise ConfigError(f"{source}: {key}: expected true or false, got {show(data[key])}")
                 kwargs[key] = data[key]
         try:
             return cls(**kwargs)
@@ -482,7 +356,7 @@ class TuningSettings:
     @classmethod
     def from_yaml(cls, path: str | os.PathLike[str]) -> TuningSettings:
         """Read settings from a YAML file (strict; errors name the file and key)."""
-        return cls.from_dict(read_yaml(path), str(path))
+        return replace(cls.from_dict(read_yaml(path), str(path)), source=str(path))
 
 
 def _vehicle(data: Any, source: str) -> VehicleParams:
@@ -502,9 +376,10 @@ def _vehicle(data: Any, source: str) -> VehicleParams:
     return VehicleParams.from_dict(values, source, base=VehicleParams.preset(preset))
 
 
-def _from_mapping_wrapped(cls: type[Any], data: Any, source: str) -> Any:
+def _from_mapping_wrapped(cls: type[Any], data: Any, source: str, key: str) -> Any:
+    """``from_mapping``, every error naming ``source`` once (a section's own ``"key: "`` prefix dropped)."""
     try:
         return from_mapping(cls, data, source)
     except ConfigError as exc:
         msg = str(exc)
-        raise ConfigError(msg if msg.startswith(source) else f"{source}: {msg}") from None
+        raise ConfigError(msg if msg.startswith(source) else f"{source}: {msg.removeprefix(key + ': ')}") from None

@@ -1,28 +1,105 @@
-"""Strict loading of typed settings from YAML and JSON mappings.
+"""Strict loading of typed settings from YAML and JSON mappings, and their declared checks.
 
 Settings are frozen dataclasses. :func:`from_mapping` builds one from a plain
 mapping and rejects unknown keys, wrong types and non-finite numbers with a
 :class:`~vpbo.errors.ConfigError` that names the source and the key.
+
+Declared checks
+---------------
+The rules a settings class's fields must obey are declared once, beside the
+fields, and checked in one place, :func:`check_fields`, which the class's
+``__post_init__`` calls:
+
+- :class:`Range`: a real number (``bool`` refused), finite unless
+  ``finite=False``, within optional bounds, each open or closed
+  (``closed="both"``, ``"left"``, ``"right"`` or ``"neither"``);
+- :class:`Integer`: an integer (``bool`` refused) within optional closed
+  bounds;
+- :class:`OneOf`: one of a few values. A field annotated ``Literal[...]``
+  needs no rule: its choices are read from the annotation
+  (``typing.get_args``).
+
+A field annotated ``float``, ``int`` or ``bool`` without a rule is checked to
+be a finite number, an integer or ``True``/``False``; one annotated
+``X | None`` also accepts ``None``. A rule is declared either on the field,
+``name: float = checked(default, rule)``, or in a class-level table
+``field_rules: ClassVar[Mapping[str, Rule]]`` (handy for a group of fields
+sharing a rule); other fields are not checked. The first field that breaks
+its rule raises ``error`` (:class:`~vpbo.errors.ConfigError` by default) with
+one message naming the field and the rule:
+
+>>> import typing
+>>> from dataclasses import dataclass
+>>> from vpbo._config import Integer, Range, check_fields, checked
+>>> @dataclass(frozen=True)
+... class Gains:
+...     xi: float = checked(0.5, Range(0, 1, closed="right"))
+...     horizon: int = checked(20, Integer(1))
+...     scheme: typing.Literal["rti", "sqp"] = "rti"
+...     def __post_init__(self) -> None:
+...         check_fields(self, what="gain")
+>>> Gains(xi=1.0).xi
+1.0
+>>> Gains(xi=-0.1)
+Traceback (most recent call last):
+    ...
+vpbo.errors.ConfigError: gain xi: must be a number in (0, 1], got -0.1
+>>> Gains(horizon=True)
+Traceback (most recent call last):
+    ...
+vpbo.errors.ConfigError: gain horizon: must be an integer >= 1, got True
+>>> Gains(scheme="ipopt")
+Traceback (most recent call last):
+    ...
+vpbo.errors.ConfigError: gain scheme: must be one of rti, sqp, got 'ipopt'
+
+Checks that tie fields together (``low < high``) stay hand-written after the
+call to :func:`check_fields`. :func:`check_value` applies one rule to one
+value (a function's argument, an entry of a file) with the same message.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
 import os
+import re
 import tempfile
 import typing
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import IO, Any, TypeVar
+from typing import IO, TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import yaml
 
-from vpbo.errors import ConfigError, show
+from vpbo._config.checks import (
+    RULE_KEY,
+    Integer,
+    OneOf,
+    Range,
+    Rule,
+    check_fields,
+    check_value,
+    checked,
+    is_integer,
+    is_real,
+)
+from vpbo.errors import ConfigError, VpboError, show
 
-T = TypeVar("T")
+__all__ = [
+    "Integer", "MAX_INPUT_BYTES", "MAX_NESTING", "OneOf", "RULE_KEY", "Range", "Rule", "StrictYamlLoader",
+    "atomic_write", "atomic_write_files", "atomic_write_text", "check_fields", "check_value", "check_yaml_events",
+    "checked", "from_mapping", "is_integer", "is_real", "parse_json", "parse_yaml", "read_text", "read_yaml",
+    "to_jsonable",
+]
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+T = TypeVar("T", bound="DataclassInstance")
 
 MAX_INPUT_BYTES = 16 * 1024 * 1024
 """Largest settings, track, vehicle or params file read [bytes] (16 MiB)."""
@@ -70,13 +147,19 @@ _BASE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 """libyaml's safe loader when PyYAML was built with it (about 8 times faster), else the Python one."""
 
 
-class StrictYamlLoader(_BASE_LOADER):  # type: ignore[misc, valid-type]
+_EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
+"""A number with an exponent but no dot or no exponent sign (``1e3``, ``1E-5``, ``.5e2``, ``-2e+3``)."""
+
+
+class StrictYamlLoader(_BASE_LOADER):  # type: ignore[misc]
     """A safe YAML loader that refuses a key given twice in one mapping.
 
     :func:`parse_yaml` first checks the document's event stream for aliases
     and deep nesting (:func:`check_yaml_events`), then loads it with this
     loader; a key given twice is an error rather than the last one silently
-    winning.
+    winning. A plain scalar such as ``1e3`` or ``1E-5``, which YAML 1.1's
+    resolver leaves as text (its floats need a dot and a signed exponent),
+    is read as the number YAML 1.2 and JSON make of it.
     """
 
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:  # noqa: D102
@@ -92,6 +175,9 @@ class StrictYamlLoader(_BASE_LOADER):  # type: ignore[misc, valid-type]
                         key_node.start_mark)
                 seen.add(key)
         return super().construct_mapping(node, deep)
+
+
+StrictYamlLoader.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+0123456789."))
 
 
 def check_yaml_events(text: str) -> None:
@@ -184,7 +270,7 @@ def read_yaml(path: str | os.PathLike[str], error: type[Exception] = ConfigError
 def _coerce(value: Any, annotation: Any, where: str, error: type[Exception]) -> Any:
     origin = typing.get_origin(annotation)
     if annotation is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if not is_real(value):
             raise error(f"{where}: expected a number, got {show(value)}")
         try:
             number = float(value)
@@ -194,7 +280,7 @@ def _coerce(value: Any, annotation: Any, where: str, error: type[Exception]) -> 
             raise error(f"{where}: must be finite, got {show(value)}")
         return number
     if annotation is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if not is_integer(value):
             raise error(f"{where}: expected an integer, got {show(value)}")
         return int(value)
     if annotation is bool:
@@ -231,7 +317,7 @@ def _coerce(value: Any, annotation: Any, where: str, error: type[Exception]) -> 
         if value not in choices:
             raise error(f"{where}: must be one of {', '.join(map(str, choices))}, got {show(value)}")
         return value
-    if dataclasses.is_dataclass(annotation):
+    if isinstance(annotation, type) and dataclasses.is_dataclass(annotation):
         return from_mapping(annotation, value, where, error)
     return value
 
@@ -275,8 +361,10 @@ def from_mapping(
         values[name] = _coerce(value, hints[name], f"{source}: {name}", error)
     try:
         if base is not None:
-            return dataclasses.replace(base, **values)  # type: ignore[type-var]
+            return dataclasses.replace(base, **values)
         return cls(**values)
+    except VpboError:
+        raise
     except TypeError as exc:
         raise error(f"{source}: {exc}") from None
     except ValueError as exc:
@@ -296,6 +384,84 @@ def to_jsonable(obj: Any) -> Any:
     return obj
 
 
+def atomic_write_files(
+    files: Sequence[tuple[str | os.PathLike[str], Callable[[IO[Any]], object]]],
+    *,
+    text: bool = False,
+    permissions: int | None = None,
+    suffix: str = "",
+) -> None:
+    """Write several files atomically as a group, the one way vpbo writes a file.
+
+    Each ``write`` fills a temporary file beside its destination, with a
+    unique name (``.<name>.<random><suffix>``), which is flushed and synced
+    to disk; only when every file is written are they renamed into place
+    (``os.replace``, atomic on POSIX), and their folders synced. A reader
+    sees each file either as it was or complete, never in part.
+
+    Parameters
+    ----------
+    files
+        ``(destination, write)`` pairs; each destination's folder must exist.
+        ``write`` is called with the open temporary file (text mode, UTF-8,
+        no newline translation, when ``text``; binary otherwise).
+    text
+        Open the temporary files in text mode.
+    permissions
+        Mode of the files; ``None``: that of a new file (0666 less the umask).
+    suffix
+        Suffix of the temporary files' names.
+
+    Raises
+    ------
+    OSError
+        As raised, with ``filename`` set to the destination being written;
+        the temporary files are removed, and the destinations not yet
+        renamed are left as they were.
+    """
+    targets = [(Path(p), write) for p, write in files]
+    if permissions is None:
+        umask = os.umask(0)
+        os.umask(umask)
+        permissions = 0o666 & ~umask
+    temps: list[str] = []
+    current = Path()
+    try:
+        for current, write in targets:
+            fd, tmp = tempfile.mkstemp(prefix=f".{current.name}.", suffix=suffix, dir=current.parent)
+            temps.append(tmp)
+            with os.fdopen(fd, "w", encoding="utf-8", newline="") if text else os.fdopen(fd, "wb") as fh:
+                write(fh)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.chmod(tmp, permissions)
+        for (current, _), tmp in zip(targets, temps, strict=True):
+            os.replace(tmp, current)
+    except BaseException as exc:
+        for tmp in temps:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        if isinstance(exc, OSError):
+            exc.filename, exc.filename2 = str(current), None  # the destination, not a temporary name
+        raise
+    for folder in dict.fromkeys(p.parent for p, _ in targets):
+        _sync_directory(folder)
+
+
+def _sync_directory(folder: Path) -> None:
+    """Sync a folder, so that the renames into it survive a crash (where the system allows it)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 def atomic_write(
     path: str | os.PathLike[str],
     write: Callable[[IO[Any]], object],
@@ -304,12 +470,12 @@ def atomic_write(
     permissions: int | None = None,
     suffix: str = "",
 ) -> None:
-    """Write a file atomically: ``write`` fills a temporary file beside it, which is synced and renamed.
+    """Write one file atomically with :func:`atomic_write_files`; parent directories are created.
 
     Parameters
     ----------
     path
-        Destination; parent directories are created.
+        Destination.
     write
         Called with the open temporary file (text mode, UTF-8, when
         ``text``; binary otherwise).
@@ -325,24 +491,7 @@ def atomic_write(
     """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") if text else os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        if permissions is None:
-            umask = os.umask(0)
-            os.umask(umask)
-            permissions = 0o666 & ~umask
-        os.chmod(tmp, permissions)
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    atomic_write_files([(p, write)], text=text, permissions=permissions, suffix=suffix)
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
