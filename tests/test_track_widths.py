@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 from helpers_maps import write_map
 from vpbo import cli
-from vpbo.errors import TrackWarning
+from vpbo.errors import TrackError, TrackWarning
 from vpbo.export import FREE, OCCUPIED
 from vpbo.track import Straight, Track, Turn, centerline_from_segments, load_track
 from vpbo.track.frommap import track_from_map
@@ -145,3 +145,14 @@ def test_all_23_community_tracks_load_from_centerline_and_from_map() -> None:
             from_map = track_from_map(read_map(next(folder.glob("*_map.yaml"))), name="m").track
         assert from_map.length == pytest.approx(from_csv.length, rel=0.015), folder.name
         assert float(np.min(from_map.w_left + from_map.w_right)) > 1.0, folder.name
+
+
+def test_a_width_larger_than_the_whole_layout_is_refused_not_clipped() -> None:
+    # A circle of radius 5 m spans a bounding box of 10 m x 10 m (diagonal 14.14 m): a 100 m width on
+    # its outside would enclose the layout; it is a wrong number, refused rather than clipped inside.
+    a = np.linspace(0.0, 2 * math.pi, 200, endpoint=False)
+    pts = np.column_stack([5.0 * np.cos(a), 5.0 * np.sin(a)])
+    with pytest.raises(TrackError, match=r"right width 100\.000 m is larger than the whole layout \(14\.1\d\d m"):
+        Track.from_arrays("circle", pts, 1.0, 100.0)
+    t = Track.from_arrays("circle", pts, 1.0, 14.0)  # outside a convex loop, 14 m folds nowhere
+    assert float(t.w_right.max()) == pytest.approx(14.0)

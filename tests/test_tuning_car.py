@@ -133,7 +133,7 @@ def test_failed_without_log_and_with_a_partial_log(runner: CliRunner, oval, tmp_
 
 
 BAD_LOGS = {
-    "wrong columns": ("t,x,y,yaw,speed\n" + "0.1,0,0,0,1\n" * 20, "missing column 'time'"),
+    "wrong columns": ("t,x,y,yaw,speed\n" + "0.1,0,0,0,1\n" * 20, "missing column time"),
     "too short": ("time,x,y,yaw,speed\n" + "".join(f"{0.1 * i},{0.1 * i},0,0,1\n" for i in range(1, 6)),
                   "too short: 5 rows"),
     "no completed lap": ("time,x,y,yaw,speed\n" + "".join(f"{0.1 * i},{0.1 * i},0,0,1\n" for i in range(1, 40)),

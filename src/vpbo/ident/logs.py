@@ -15,7 +15,6 @@ the simulator) and the commands sent to the car, each with its own time stamps. 
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 from dataclasses import dataclass, field
@@ -25,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from vpbo._config import read_text
+from vpbo._config.tables import read_number_table
 from vpbo.errors import ConfigError, LogError
 from vpbo.tuning.bag import ODOMETRY
 
@@ -162,31 +162,7 @@ def read_csv_log(path: str | os.PathLike[str]) -> DriveLog:
     p = Path(path)
     where = f"log {p}"
     text = read_text(p, error=LogError)
-    reader = csv.reader(text.splitlines())
-    header = next(reader, None)
-    if header is None:
-        raise LogError(f"{where}: empty file; expected a header line {','.join(CSV_COLUMNS)}")
-    names = [RACE_COLUMNS.get(h.strip(), h.strip()) for h in header]
-    missing = [c for c in CSV_COLUMNS if c not in names]
-    if missing:
-        raise LogError(f"{where}: missing column {', '.join(missing)} (a drive log names "
-                       f"{', '.join(CSV_COLUMNS)})")
-    index = [names.index(c) for c in CSV_COLUMNS]
-    rows: list[list[float]] = []
-    for lineno, row in enumerate(reader, start=2):
-        if not row or not any(v.strip() for v in row):
-            continue
-        try:
-            values = [float(row[i]) for i in index]
-        except (IndexError, ValueError):
-            raise LogError(f"{where}: line {lineno}: expected numbers in the columns {', '.join(CSV_COLUMNS)}, "
-                           f"got {','.join(row)[:80]!r}") from None
-        if not all(math.isfinite(v) for v in values):
-            raise LogError(f"{where}: line {lineno}: non-finite value")
-        rows.append(values)
-    if len(rows) < 2:
-        raise LogError(f"{where}: too short: {len(rows)} rows")
-    a = np.array(rows)
+    a = read_number_table(text, where, CSV_COLUMNS, rename=lambda h: RACE_COLUMNS.get(h, h))
     keep = np.concatenate([[True], np.diff(a[:, 0]) > 0])  # a race log repeats no time, but be safe
     if not keep.all():
         raise LogError(f"{where}: line {int(np.flatnonzero(~keep)[0]) + 2}: time does not increase")

@@ -32,7 +32,7 @@ from vpbo.geometry.curve import ClosedCurve
 from vpbo.geometry.polyline import first_self_intersection
 from vpbo.geometry.smoothing import input_arc_lengths, smooth_loop, spline_bowing
 from vpbo.track.io import TrackData, check_track_name, read_track_csv, read_track_yaml, track_yaml_text
-from vpbo.track.widths import check_boundaries, clip_message, clip_widths
+from vpbo.track.widths import check_boundaries, check_width_scale, clip_message, clip_widths
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -345,6 +345,7 @@ class Track:
         s_ext = np.append(s_in, curve.length)
         wl_nodes = np.interp(curve.s, s_ext, np.append(wl, wl[0]))
         wr_nodes = np.interp(curve.s, s_ext, np.append(wr, wr[0]))
+        check_width_scale(curve, wl_nodes, wr_nodes, source)
         wl_nodes, wr_nodes, clip = clip_widths(curve, wl_nodes, wr_nodes)
         if clip is not None:
             warnings.warn(clip_message(source, clip), TrackWarning, stacklevel=2)

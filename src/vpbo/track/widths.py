@@ -22,7 +22,7 @@ from vpbo.errors import TrackError
 from vpbo.geometry.curve import ClosedCurve
 from vpbo.geometry.polyline import first_self_intersection
 
-__all__ = ["CORNER_FRACTION", "WidthClip", "check_boundaries", "clip_message", "clip_widths"]
+__all__ = ["CORNER_FRACTION", "WidthClip", "check_boundaries", "check_width_scale", "clip_message", "clip_widths"]
 
 CORNER_FRACTION = 0.9
 """A clipped width as a fraction of what its corner allows [-]: the clipped boundary keeps a tenth of
@@ -180,6 +180,38 @@ def clip_message(source: str, clip: WidthClip) -> str:
             f"({clip.x:.2f}, {clip.y:.2f}): width clipped from {clip.width:.3f} m to {clip.clipped:.3f} m "
             f"(the corner allows {clip.allowed:.3f} m){more}; if the centerline points are "
             "noisy (surveyed or mapped), load it smoothed (--smooth 0.05)")
+
+
+def check_width_scale(curve: ClosedCurve, w_left: np.ndarray, w_right: np.ndarray, source: str) -> None:
+    """Refuse a width larger than the whole layout: a wrong file, not a tight corner to clip.
+
+    A boundary farther from the centerline than the diagonal of the centerline's bounding box
+    would enclose the whole layout on that side; clipping it in the corners (:func:`clip_widths`)
+    would hide a wrong number (a width in centimetres, a swapped column).
+
+    Parameters
+    ----------
+    curve
+        The centerline.
+    w_left, w_right
+        (M,) widths at the nodes [m].
+    source
+        The track's source, for the message.
+
+    Raises
+    ------
+    TrackError
+        A width larger than the diagonal of the centerline's bounding box.
+    """
+    xy = np.asarray(curve.xy)
+    extent = float(np.hypot(*(xy.max(axis=0) - xy.min(axis=0))))
+    for side, w in (("left", w_left), ("right", w_right)):
+        widest = float(np.max(w))
+        if widest > extent:
+            raise TrackError(
+                f"{source}: {side} width {widest:.3f} m is larger than the whole layout "
+                f"({extent:.3f} m across): the boundary folds over; the widths are too large for the layout"
+            )
 
 
 def check_boundaries(curve: ClosedCurve, w_left: np.ndarray, w_right: np.ndarray, source: str) -> None:

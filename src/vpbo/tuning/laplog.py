@@ -29,7 +29,6 @@ format (full precision), which scores to the same value as the race itself.
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 from dataclasses import dataclass
@@ -38,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from vpbo._config import atomic_write_text
+from vpbo._config.tables import read_number_table
 from vpbo.errors import LogError
 from vpbo.objective import LapObservation
 from vpbo.race import RaceLog
@@ -114,31 +114,7 @@ def read_lap_log(path: str | os.PathLike[str]) -> LapLog:
         raise LogError(f"{where}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise LogError(f"{where}: cannot read ({exc})") from None
-    reader = csv.reader(text.splitlines())
-    header = next(reader, None)
-    if header is None:
-        raise LogError(f"{where}: empty file; expected a header line {','.join(LAP_LOG_COLUMNS)}")
-    names = [h.strip() for h in header]
-    missing = [c for c in LAP_LOG_COLUMNS if c not in names]
-    if missing:
-        raise LogError(f"{where}: missing column {missing[0]!r} (the header must name {', '.join(LAP_LOG_COLUMNS)}; "
-                       f"it names {', '.join(names) if any(names) else 'nothing'})")
-    index = [names.index(c) for c in LAP_LOG_COLUMNS]
-    rows: list[list[float]] = []
-    for lineno, row in enumerate(reader, start=2):
-        if not row or not any(v.strip() for v in row):
-            continue
-        try:
-            values = [float(row[i]) for i in index]
-        except (IndexError, ValueError):
-            raise LogError(f"{where}: line {lineno}: expected numbers in the columns "
-                           f"{', '.join(LAP_LOG_COLUMNS)}, got {','.join(row)!r}") from None
-        if not all(math.isfinite(v) for v in values):
-            raise LogError(f"{where}: line {lineno}: non-finite value in {','.join(row)!r}")
-        rows.append(values)
-    if len(rows) < MIN_ROWS:
-        raise LogError(f"{where}: too short: {len(rows)} rows, at least {MIN_ROWS} needed")
-    arr = np.array(rows)
+    arr = read_number_table(text, where, LAP_LOG_COLUMNS, min_rows=MIN_ROWS)
     t = arr[:, 0]
     if t[0] < 0:
         raise LogError(f"{where}: time starts at {t[0]:g} s; it must be seconds since the car was released (>= 0)")
