@@ -7,7 +7,11 @@ QP solved through CasADi's HPIPM interface instead, then re-solves a sample
 of the same OCPs with plain IPOPT (no code generation) from the same warm
 starts, and races the same lap with the fully converged SQP scheme to
 compare lap times; when the default planner uses the dynamic prediction model, it also
-races the same lap with the kinematic one, side by side. Prints one JSON object.
+races the same lap with the kinematic one, side by side. ``profile_ms`` is the
+planner's profile of a tick over both laps (:attr:`vpbo.planner.mpcc.MpccPlanner.profile`):
+mean ms per tick of the projection, the warm start, the references, the stage
+functions with their Jacobians, the QP set-up, HPIPM, the read-out of the
+solution, the rest of the solver call and the logging. Prints one JSON object.
 
 Usage: python benchmarks/bench_planner.py [--horizons 20 30 45 60] [--ipopt-samples 40]
 """
@@ -72,6 +76,7 @@ def main() -> None:
             cfg = RaceConfig(laps=2, lap_timeout=40)
             log = run_race(planner, setup.make_simulator(), track, setup.reference, cfg)
             ct = _tick_ms(log)
+            profile = planner.profile
             cas_setup = make_setup(track, "vpmpcc", spec=setup.spec.replace(qp_interface="casadi"))
             cas = make_controller(cas_setup, theta, funcs=funcs)
             ct_cas = _tick_ms(run_race(cas, cas_setup.make_simulator(), track, cas_setup.reference, cfg))
@@ -101,6 +106,7 @@ def main() -> None:
                 "tick_ms": {"mean": float(ct.mean()), "p50": float(np.median(ct)),
                             "p99": float(np.percentile(ct, 99)), "max": float(ct.max())},
                 "qp_interface": solver.interface,
+                "profile_ms": {**profile, "sum": float(sum(profile.values()))},
                 "kinematic_tick_ms": {"mean": float(ct_kin.mean()), "p99": float(np.percentile(ct_kin, 99))},
                 "over_kinematic_tick": float(ct.mean() / ct_kin.mean()),
                 "qp_only_ms_median": float(np.median(t_rti) * 1e3),

@@ -233,6 +233,27 @@ class ClosedCurve:
         v = np.asarray(values, dtype=float)
         return cast("np.ndarray", np.interp(self.wrap(s), np.append(self.s, self.length), np.append(v, v[0])))
 
+    def frame(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Position and unit tangent at ``s`` in one evaluation of the cubic pieces.
+
+        The batched form of :meth:`position` and :meth:`tangent` for a control loop
+        that needs both at many arc lengths at once (equal to them to rounding).
+
+        Parameters
+        ----------
+        s
+            Arc length [m], shape (...).
+
+        Returns
+        -------
+        position : numpy.ndarray
+            (..., 2) position [m].
+        tangent : numpy.ndarray
+            (..., 2) unit vector in the direction of travel.
+        """
+        pos, d1, _ = self._eval(np.asarray(s, dtype=float))
+        return pos, d1 / np.linalg.norm(d1, axis=-1, keepdims=True)
+
     def _derivs(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         w = self.wrap(s)
         return self._spline(w, 1), self._spline(w, 2)

@@ -13,6 +13,7 @@ CasADi-interface path in :class:`vpbo.planner.solver.QpSolver`.
 from __future__ import annotations
 
 import ctypes
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -75,6 +76,10 @@ class QpLoopResult:
         2 minimum step, 3 NaN, 4 inconsistent equalities; -1 not reported).
     ipm_iterations
         Interior-point iterations over all QPs (-1 where the backend does not report them).
+    times
+        Wall time [s] of the compiled parts over all QPs: the stage functions with their
+        Jacobians, the QP set-up (offsets, bounds, loading into HPIPM), HPIPM's solve, and
+        reading and measuring the solution; NaN where the backend does not time them.
     """
 
     X: np.ndarray
@@ -85,6 +90,7 @@ class QpLoopResult:
     qps: int
     status: int
     ipm_iterations: int
+    times: tuple[float, float, float, float] = (math.nan, math.nan, math.nan, math.nan)
 
 
 class QpBackend(Protocol):
@@ -170,7 +176,7 @@ class DirectQp:
         self._U = np.empty((N, layout.nu))
         self._P = np.empty((N + 1, layout.np_stage))
         self._q = np.empty(layout.nq)
-        self._info = np.empty(6)
+        self._info = np.empty(10)
         self._ptrs = tuple(a.ctypes.data for a in (self._x0, self._X, self._U, self._P, self._q))
         self._info_ptr = self._info.ctypes.data
 
@@ -203,7 +209,8 @@ class DirectQp:
         self._solve(self._handle, *self._ptrs, int(max_iter), float(tol), self._info_ptr)
         info = self._info
         return QpLoopResult(self._X.T.copy(), self._U.T.copy(), float(info[0]), float(info[1]),
-                            float(info[2]), int(info[3]), int(info[4]), int(info[5]))
+                            float(info[2]), int(info[3]), int(info[4]), int(info[5]),
+                            (float(info[6]), float(info[7]), float(info[8]), float(info[9])))
 
     def __del__(self) -> None:
         handle = getattr(self, "_handle", None)

@@ -100,6 +100,10 @@ _MIN_LATERAL_SHARE = 0.3
 _MIN_BRAKE_SHARE = 0.5
 """Share of the braking grip a stage keeps however hard the previous plan turned there [-]."""
 
+PROFILE_PARTS: tuple[str, ...] = ("projection", "warm_start", "references", "stage_functions", "qp_setup",
+                                   "hpipm", "qp_readout", "solver_python", "logging")
+"""The parts of a tick that :attr:`MpccPlanner.profile` times, in their order within the tick."""
+
 
 def _foot_points(curve: ClosedCurve, xy: np.ndarray, s_guess: np.ndarray, iterations: int = 1) -> np.ndarray:
     """Unwrapped arc lengths (K,) of the foot points of the positions ``xy`` (2, K) near ``s_guess`` (K,) [m].
@@ -161,6 +165,10 @@ class MpccPlanner:
         self._understeer_slopes = (a_arr, np.diff(o_arr) / np.diff(a_arr))
         self._predict = dynamics.predictor() if lay.dynamic else None
         self._solver: QpSolver | IpoptSolver | None = None
+        self._shift_cache: dict[int, tuple[np.ndarray, ...]] = {}
+        self._p_cache: dict[int, np.ndarray] = {}
+        tables = (np.asarray(t, dtype=float) for t in (reference.v, reference.d_left, reference.d_right))
+        self._ref_tables = (np.append(reference.curve.s, reference.curve.length), *(np.append(a, a[0]) for a in tables))
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
         self.theta = theta
         self.set_theta(theta)
@@ -212,6 +220,8 @@ class MpccPlanner:
         self._streak = 0
         self._max_streak = 0
         self._brakes = 0
+        self._prof = np.zeros(len(PROFILE_PARTS))
+        self._prof_ticks = 0
         if obs is not None:
             self._locate(obs)
 
@@ -219,6 +229,16 @@ class MpccPlanner:
     def stats(self) -> PlannerStats:
         """Counters since the last :meth:`reset`."""
         return PlannerStats(self._ticks, self._failures, self._max_streak, self._brakes)
+
+    @property
+    def profile(self) -> dict[str, float]:
+        """Mean wall time per tick of each part of :data:`PROFILE_PARTS` since the last :meth:`reset` [ms].
+
+        ``time.perf_counter`` around the Python parts, the compiled loop's clock around its own
+        (NaN with a backend that does not time them); ``solver_python`` is the rest of the solve.
+        """
+        n = max(self._prof_ticks, 1)
+        return {name: float(t) * 1e3 / n for name, t in zip(PROFILE_PARTS, self._prof)}
 
     # ---------------------------------------------------------------- geometry
     def _locate(self, obs: Observation) -> np.ndarray:
@@ -299,94 +319,124 @@ class MpccPlanner:
         X[:, 0] = x0
         return X, U
 
+    def _shift_weights(self, N: int) -> tuple[np.ndarray, ...]:
+        """Indices and weights of :meth:`_shifted` for horizon ``N`` (computed once per horizon)."""
+        cached = self._shift_cache.get(N)
+        if cached is None:
+            k = np.arange(N + 1) + self.spec.prediction.control_period / self.spec.prediction.t_s
+            idx = np.minimum(np.floor(k).astype(int), N - 1)
+            frac = k - idx
+            ku = np.minimum(idx[:N], N - 1)
+            cached = (idx, idx + 1, 1 - frac, frac, ku, ku + 1, 1 - frac[:N], frac[:N])
+            self._shift_cache[N] = cached
+        return cached
+
     def _shifted(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The plan moved forward by one control period (fractional stages)."""
-        N = U.shape[1]
-        sigma = self.spec.prediction.control_period / self.spec.prediction.t_s
-        k = np.arange(N + 1) + sigma
-        idx = np.minimum(np.floor(k).astype(int), N - 1)
-        frac = (k - idx)[None, :]
+        idx, idx1, w0, w1, ku, ku1, wu0, wu1 = self._shift_weights(U.shape[1])
         X_ext = np.concatenate([X, X[:, -1:] + (X[:, -1:] - X[:, -2:-1])], axis=1)
-        Xs = X_ext[:, idx] * (1 - frac) + X_ext[:, idx + 1] * frac
+        Xs = X_ext[:, idx] * w0 + X_ext[:, idx1] * w1
         U_ext = np.concatenate([U, U[:, -1:]], axis=1)
-        ku = np.minimum(idx[:N], N - 1)
-        Us = U_ext[:, ku] * (1 - frac[:, :N]) + U_ext[:, ku + 1] * frac[:, :N]
+        Us = U_ext[:, ku] * wu0 + U_ext[:, ku1] * wu1
         return Xs, Us
 
-    def _steer_gain_sq(self, U: np.ndarray) -> np.ndarray:
-        """Squared gain d(command)/d(planned steering) at each stage of a plan (N+1,) [-]."""
+    def _steer_gain_sq(self, U: np.ndarray, out: np.ndarray) -> None:
+        """Squared gain d(command)/d(planned steering) at each stage of a plan, into ``out`` (N+1,) [-]."""
         spec = self.spec
-        n = U.shape[1]
-        out = np.ones(n + 1)
         if not spec.steering.command_change_penalty:
-            return out
-        v, delta = U[0], U[1]
-        k = v * v / spec.car.wheelbase
-        t = np.tan(delta)
+            out[:] = 1.0
+            return
+        n = U.shape[1]
+        k = U[0] * U[0] / spec.car.wheelbase
+        t = np.tan(U[1])
         if spec.steering.understeer_curve:
             a_tab, slope_tab = self._understeer_slopes
-            i = np.clip(np.searchsorted(a_tab, np.abs(k * t), side="right") - 1, 0, len(slope_tab) - 1)
-            slope = np.where(np.abs(k * t) >= a_tab[-1], 0.0, slope_tab[i])
+            a_y = np.abs(k * t)
+            i = np.clip(np.searchsorted(a_tab, a_y, side="right") - 1, 0, len(slope_tab) - 1)
+            slope = np.where(a_y >= a_tab[-1], 0.0, slope_tab[i])
         else:
-            slope = np.full(n, spec.steering.understeer_gradient)
+            slope = spec.steering.understeer_gradient
         gain = 1.0 + slope * k * (1.0 + t * t)
-        out[:n] = gain * gain
+        np.multiply(gain, gain, out=out[:n])
         out[n] = out[n - 1]
-        return out
 
-    def _stage_params(self, s_bar: np.ndarray, U: np.ndarray, v_start: float) -> np.ndarray:
-        spec, ref, theta = self.spec, self.reference, self.theta
-        curve = ref.curve
-        P = np.empty((self._lay.np_stage, s_bar.size))
-        P[_REF] = curve.position(s_bar).T
-        P[_TAN] = curve.tangent(s_bar).T
-        P[STAGE.ref_s] = s_bar
-        P[STAGE.v_rvp] = ref.speed(s_bar)
-        d_left, d_right = ref.corridor(s_bar)
-        half = 0.5 * spec.car.car_width
-        room_l = np.maximum(np.asarray(d_left) - half, 0.02)
-        room_r = np.maximum(np.asarray(d_right) - half, 0.02)
-        factor = theta.xi if spec.cost.corridor_mode == "scale" else 1.0 - theta.xi
-        P[STAGE.corr_lo] = -factor * room_r
-        P[STAGE.corr_hi] = factor * room_l
-        P[STAGE.du_scale] = 1.0
-        if not spec.cost.penalize_first_change:
-            P[STAGE.du_scale, 0] = 0.0
-        P[STAGE.dsteer_scale] = self._steer_gain_sq(U)
-        if spec.cost.boundary_weight > 0.0:
-            clear = half + spec.cost.boundary_margin
-            P[STAGE.bound_lo] = -np.maximum(np.asarray(d_right) - clear, 0.0)
-            P[STAGE.bound_hi] = np.maximum(np.asarray(d_left) - clear, 0.0)
-        else:
-            P[STAGE.bound_lo], P[STAGE.bound_hi] = -_FAR, _FAR
-        P[STAGE.ay_lim], P[STAGE.dv_lo] = self._grip_limits(U, v_start)
+    def _stage_template(self, n: int) -> np.ndarray:
+        """The per-stage parameters (np, n) that do not change from tick to tick (the rest NaN)."""
+        P = self._p_cache.get(n)
+        if P is None:
+            spec = self.spec
+            P = np.full((self._lay.np_stage, n), np.nan)
+            P[STAGE.du_scale] = 1.0
+            if not spec.cost.penalize_first_change:
+                P[STAGE.du_scale, 0] = 0.0
+            if spec.cost.boundary_weight <= 0.0:
+                P[STAGE.bound_lo], P[STAGE.bound_hi] = -_FAR, _FAR
+            if spec.car.grip != "ellipse":
+                P[STAGE.ay_lim], P[STAGE.dv_lo] = _FAR, _FAR
+            if not spec.steering.command_change_penalty:
+                P[STAGE.dsteer_scale] = 1.0
+            P.flags.writeable = False
+            self._p_cache[n] = P
         return P
 
-    def _grip_limits(self, U: np.ndarray, v_start: float) -> tuple[np.ndarray, np.ndarray]:
-        """Per-stage lateral-acceleration limit [m/s^2] and largest speed decrease [m/s], (N+1,) each.
+    def _stage_params(self, s_bar: np.ndarray, U: np.ndarray, v_start: float) -> np.ndarray:
+        """Per-stage parameters (np, N+1) at the arc lengths ``s_bar`` (N+1,) [m] of the guess.
+
+        One batched evaluation of the reference line (position and tangent) and one periodic
+        linear interpolation per node table (RVP speed, corridor widths) for all stages.
+        """
+        spec, theta = self.spec, self.theta
+        P = self._stage_template(s_bar.size).copy()
+        pos, tan = self.reference.curve.frame(s_bar)
+        P[_REF] = pos.T
+        P[_TAN] = tan.T
+        P[STAGE.ref_s] = s_bar
+        nodes, v_tab, left_tab, right_tab = self._ref_tables
+        w = self.reference.curve.wrap(s_bar)
+        P[STAGE.v_rvp] = np.interp(w, nodes, v_tab)
+        d_left = np.interp(w, nodes, left_tab)
+        d_right = np.interp(w, nodes, right_tab)
+        half = 0.5 * spec.car.car_width
+        factor = theta.xi if spec.cost.corridor_mode == "scale" else 1.0 - theta.xi
+        P[STAGE.corr_lo] = -factor * np.maximum(d_right - half, 0.02)
+        P[STAGE.corr_hi] = factor * np.maximum(d_left - half, 0.02)
+        if spec.steering.command_change_penalty:
+            self._steer_gain_sq(U, P[STAGE.dsteer_scale])
+        if spec.cost.boundary_weight > 0.0:
+            clear = half + spec.cost.boundary_margin
+            P[STAGE.bound_lo] = -np.maximum(d_right - clear, 0.0)
+            P[STAGE.bound_hi] = np.maximum(d_left - clear, 0.0)
+        if spec.car.grip == "ellipse":
+            self._grip_limits(U, v_start, P[STAGE.ay_lim], P[STAGE.dv_lo])
+        return P
+
+    def _grip_limits(self, U: np.ndarray, v_start: float, ay_lim: np.ndarray, dv_lo: np.ndarray) -> None:
+        """Per-stage lateral-acceleration limit [m/s^2] and largest speed decrease [m/s], into (N+1,) each.
 
         Sequential convexification of the friction ellipse: each stage's lateral limit is what the
         ellipse leaves beside the previous plan's longitudinal acceleration there, each axle's grip
         scaled by its load under that acceleration (braking unloads the rear axle), and its braking
         limit what the ellipse leaves beside the previous plan's lateral acceleration (never below
-        :data:`_MIN_BRAKE_SHARE` of the braking grip). Without the ``"ellipse"`` grip model: no limits.
+        :data:`_MIN_BRAKE_SHARE` of the braking grip); the last stage repeats the one before.
+        Only for the ``"ellipse"`` grip model (without it the limits are :data:`_FAR`).
         ``v_start`` is the speed before stage 0 [m/s] (the previous-speed state of x0).
         """
         spec = self.spec
+        car, pred = spec.car, spec.prediction
         n = U.shape[1]
-        if spec.car.grip != "ellipse":
-            return np.full(n + 1, _FAR), np.full(n + 1, _FAR)
         v = U[0]
-        v_prev = np.concatenate([[v_start], v[:-1]])
-        a_x = (v - v_prev) / spec.prediction.t_s
-        a_y = v * v * np.tan(U[1]) / spec.car.wheelbase
-        use_x = np.minimum((a_x / spec.car.a_x_max) ** 2, 1.0 - _MIN_LATERAL_SHARE**2)
-        load = np.minimum(1.0 + np.minimum(a_x, 0.0) * spec.prediction.load_transfer_front,
-                          1.0 - np.maximum(a_x, 0.0) * spec.prediction.load_transfer_rear)
-        ay_lim = spec.car.a_y_max * np.sqrt(1.0 - use_x) * np.clip(load, _MIN_LATERAL_SHARE, 1.0)
-        use_y = np.minimum((a_y / spec.car.a_y_max) ** 2, 1.0 - _MIN_BRAKE_SHARE**2)
-        dv_lo = spec.prediction.t_s * spec.car.a_x_max * np.sqrt(1.0 - use_y)
-        return np.append(ay_lim, ay_lim[-1]), np.append(dv_lo, dv_lo[-1])
+        a_x = np.empty(n)
+        a_x[0] = v[0] - v_start
+        np.subtract(v[1:], v[:-1], out=a_x[1:])
+        a_x /= pred.t_s
+        a_y = v * v * np.tan(U[1]) / car.wheelbase
+        use_x = np.minimum((a_x / car.a_x_max) ** 2, 1.0 - _MIN_LATERAL_SHARE**2)
+        load = np.minimum(1.0 + np.minimum(a_x, 0.0) * pred.load_transfer_front,
+                          1.0 - np.maximum(a_x, 0.0) * pred.load_transfer_rear)
+        ay_lim[:n] = car.a_y_max * np.sqrt(1.0 - use_x) * np.clip(load, _MIN_LATERAL_SHARE, 1.0)
+        use_y = np.minimum((a_y / car.a_y_max) ** 2, 1.0 - _MIN_BRAKE_SHARE**2)
+        dv_lo[:n] = pred.t_s * car.a_x_max * np.sqrt(1.0 - use_y)
+        ay_lim[n], dv_lo[n] = ay_lim[n - 1], dv_lo[n - 1]
 
     def _understeer(self, a_y: float) -> float:
         """Steady-state steering beyond the kinematic angle at ``a_y`` [m/s^2], in rad."""
@@ -442,17 +492,27 @@ class MpccPlanner:
 
         Returns the solve result and the initial state x0 (nx,).
         """
+        clock = time.perf_counter
+        t0 = clock()
         x0 = self._locate(obs)
+        t1 = clock()
         if self._plan is None or self._plan[1].shape[1] != self.horizon:
             X, U = self._cold_guess(x0)
         else:
             X, U = self._shifted(*self._plan)
             X[2] += 2 * np.pi * np.round((x0[2] - X[2, 0]) / (2 * np.pi))
         X[:, 0] = x0
+        t2 = clock()
         s_ref = _foot_points(self.reference.curve, X[0:2], X[3]) if self.spec.cost.reference_at_position else X[3]
         P = self._stage_params(s_ref, U, float(x0[4]))
         assert self._solver is not None
-        return self._solver.solve(x0, X, U, P, self._q), x0
+        t3 = clock()
+        result = self._solver.solve(x0, X, U, P, self._q)
+        t4 = clock()
+        compiled = result.times
+        self._prof[:] += (t1 - t0, t2 - t1, t3 - t2, *compiled, (t4 - t3) - sum(c for c in compiled if c == c), 0.0)
+        self._prof_ticks += 1
+        return result, x0
 
     def step(self, obs: Observation) -> ControlOutput:
         """Return the command for ``obs`` (never raises on a failed solve)."""
@@ -468,6 +528,7 @@ class MpccPlanner:
                 ok, status = False, f"non-finite solution (reported {result.status!r})"
         except (RuntimeError, ValueError, FloatingPointError) as exc:
             result, ok, status = None, False, f"solver error: {exc}"
+        t_solved = time.perf_counter()
         if ok and result is not None:
             self._streak = 0
             self._plan = (result.X, result.U)
@@ -496,12 +557,14 @@ class MpccPlanner:
                 v_cmd = spec.failure.brake_speed_factor * max(obs.vx, 0.0)
             command = Command(v_cmd, self._steer_command(v_cmd, delta))
             self._u_last = np.array([v_cmd, delta, v_cmd][:n_in])
-        plan_xy = tuple((float(a), float(b)) for a, b in zip(X[0], X[1]))
-        return ControlOutput(
+        plan_xy = tuple(map(tuple, X[0:2].T.tolist()))
+        out = ControlOutput(
             command=command, solve_time=time.perf_counter() - t0, cost=float(cost),
             status=status, fallback=fallback, s=float(self._s if self._s is not None else np.nan),
             plan_xy=plan_xy,
         )
+        self._prof[8] += time.perf_counter() - t_solved
+        return out
 
 
 def build_planner(

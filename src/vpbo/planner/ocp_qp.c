@@ -23,6 +23,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "hpipm_d_ocp_qp.h"
 #include "hpipm_d_ocp_qp_dim.h"
@@ -50,6 +51,13 @@ typedef struct {
     casadi_int *iw;
     casadi_real *w;
 } vpbo_qp_mem;
+
+/* A monotonic clock [s] (for the profile of a solve in info[6..9]). */
+static double vpbo_now(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double) t.tv_sec + 1e-9 * (double) t.tv_nsec;
+}
 
 static double vpbo_clip(double v) {
     return v > VPBO_INF ? VPBO_INF : (v < -VPBO_INF ? -VPBO_INF : v);
@@ -193,8 +201,9 @@ fail:
  * infinite), in which case HPIPM must not be called.
  */
 static int vpbo_qp_load(vpbo_qp_mem *m, const double *x0, const double *X, const double *U,
-                        const double *P, const double *q) {
+                        const double *P, const double *q, double *t_eval) {
     const int N = m->N;
+    double t0 = vpbo_now();
     double r[VPBO_NU], qv[VPBO_NX];
     int finite = 1;
     for (int i = 0; i < VPBO_NX; ++i) finite &= isfinite(x0[i]) != 0;
@@ -211,6 +220,7 @@ static int vpbo_qp_load(vpbo_qp_mem *m, const double *x0, const double *X, const
             vpbo_terminal(arg, res, m->iw, m->w, 0);
         }
     }
+    *t_eval += vpbo_now() - t0;
     for (int k = 0; k < N; ++k) {
         const double *xk = X + k * VPBO_NX, *uk = U + k * VPBO_NU;
         double *o = m->out + k * VPBO_NOUT;
@@ -344,7 +354,9 @@ static void vpbo_qp_measure(vpbo_qp_mem *m, const double *x0, const double *X, c
  * QP's solution (x_0 is reset to x0 before each). Stops early when the
  * step's max-norm is below tol. info receives: model cost, step, constraint
  * violation, QPs solved, HPIPM status of the last QP, HPIPM iterations in
- * total. Returns 0, or 1 when the QP data or its solution is not finite: the
+ * total, and the wall time [s] spent in the stage functions (with their
+ * Jacobians), in loading the QP into HPIPM, in HPIPM's solve, and in
+ * reading and measuring the solution. Returns 0, or 1 when the QP data or its solution is not finite: the
  * measures are then NaN and (X, U) keep the last finite iterate.
  */
 CASADI_SYMBOL_EXPORT int vpbo_qp_solve(vpbo_qp_mem *m, const double *x0, double *X, double *U,
@@ -353,17 +365,24 @@ CASADI_SYMBOL_EXPORT int vpbo_qp_solve(vpbo_qp_mem *m, const double *x0, double 
     const int N = m->N;
     double cost = NAN, step = NAN, viol = NAN;
     int iters = 0, status = 0, ipm_total = 0, bad = 0;
+    double t_eval = 0.0, t_load = 0.0, t_ipm = 0.0, t_sol = 0.0, t0, t1;
     for (int it = 0; it < max_iter; ++it) {
-        int ipm_iter = 0;
+        int ipm_iter = 0, failed;
         for (int i = 0; i < VPBO_NX; ++i) X[i] = x0[i];
         iters += 1;
-        if (vpbo_qp_load(m, x0, X, U, P, q)) {
+        t0 = vpbo_now();
+        failed = vpbo_qp_load(m, x0, X, U, P, q, &t_eval);
+        t1 = vpbo_now();
+        t_load += t1 - t0;
+        if (failed) {
             status = 3;
             bad = 1;
             cost = step = viol = NAN;
             break;
         }
         d_ocp_qp_ipm_solve(&m->qp, &m->sol, &m->arg, &m->ws);
+        t0 = vpbo_now();
+        t_ipm += t0 - t1;
         d_ocp_qp_ipm_get_status(&m->ws, &status);
         d_ocp_qp_ipm_get_iter(&m->ws, &ipm_iter);
         ipm_total += ipm_iter;
@@ -372,6 +391,7 @@ CASADI_SYMBOL_EXPORT int vpbo_qp_solve(vpbo_qp_mem *m, const double *x0, double 
             if (k < N) d_ocp_qp_sol_get_u(k, &m->sol, m->Un + k * VPBO_NU);
         }
         vpbo_qp_measure(m, x0, X, U, &cost, &step, &viol);
+        t_sol += vpbo_now() - t0;
         if (status == 3 || !isfinite(step)) {
             /* NaN in HPIPM's iterates: the workspace keeps them, so start it afresh. */
             d_ocp_qp_ipm_ws_create(&m->dim, &m->arg, &m->ws, m->mem[4]);
@@ -389,5 +409,9 @@ CASADI_SYMBOL_EXPORT int vpbo_qp_solve(vpbo_qp_mem *m, const double *x0, double 
     info[3] = iters;
     info[4] = status;
     info[5] = ipm_total;
+    info[6] = t_eval;
+    info[7] = t_load - t_eval;
+    info[8] = t_ipm;
+    info[9] = t_sol;
     return bad;
 }

@@ -13,6 +13,7 @@ Both share :meth:`solve`: ``x0 (nx,)``, a guess ``X (nx, N+1)``,
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass
@@ -47,6 +48,9 @@ class SolveResult:
         QP or NLP iterations used.
     solve_time
         Wall time [s].
+    times
+        Wall time [s] of the compiled parts (see :attr:`~vpbo.planner.hpipm.QpLoopResult.times`):
+        stage functions, QP set-up, HPIPM, solution read-out; NaN where not timed.
     """
 
     X: np.ndarray
@@ -56,6 +60,7 @@ class SolveResult:
     status: str
     iterations: int
     solve_time: float
+    times: tuple[float, float, float, float] = (math.nan, math.nan, math.nan, math.nan)
 
 
 class QpSolver:
@@ -137,7 +142,7 @@ class QpSolver:
             status = "non-finite solution"
         else:
             status = f"constraint violation {viol:.2e}"
-        return SolveResult(X, U, cost, success, status, iters, time.perf_counter() - t0)
+        return SolveResult(X, U, cost, success, status, iters, time.perf_counter() - t0, out.times)
 
 
 class IpoptSolver:
