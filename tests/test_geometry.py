@@ -125,6 +125,16 @@ def test_project_prefers_true_nearest_branch(four_corners: ClosedCurve) -> None:
     assert d1 == pytest.approx(d0, abs=1e-6)
 
 
+def test_frame_is_position_and_tangent(four_corners: ClosedCurve) -> None:
+    """One batched evaluation gives the spline's position and unit tangent, on any lap."""
+    s = np.linspace(-1.5 * four_corners.length, 2.5 * four_corners.length, 97)
+    pos, tan = four_corners.frame(s)
+    assert pos.shape == tan.shape == (97, 2)
+    np.testing.assert_allclose(pos, four_corners.position(s), rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(tan, four_corners.tangent(s), rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(tan, axis=1), 1.0, atol=1e-14)
+
+
 def test_unwrap_several_laps(circle: ClosedCurve) -> None:
     progress = np.linspace(0.3, 3.7 * circle.length, 500)
     np.testing.assert_allclose(circle.unwrap(circle.wrap(progress)), progress, atol=1e-9)

@@ -14,7 +14,7 @@ import pytest
 
 from vpbo.control import Observation
 from vpbo.errors import ParamsError
-from vpbo.planner import PlannerSpec, Theta, build_planner, codegen, kinematic
+from vpbo.planner import PlannerSpec, Theta, build_planner, codegen, kinematic, mpcc
 from vpbo.planner.hpipm import HpipmSettings
 from vpbo.planner.ocp import GLOBAL, STAGE, build_stage_functions
 from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
@@ -209,6 +209,35 @@ def test_closed_loop_oval_two_laps_clean(oval_setup) -> None:
     s = log.summary()
     assert s["fallbacks"] == 0
     assert s["mean_lap_time"] > setup.limits.lap_time
+    # the profile's parts are disjoint pieces of the tick: together no longer than the mean tick
+    prof = planner.profile
+    assert list(prof) == list(mpcc.PROFILE_PARTS)
+    assert all(np.isfinite(v) and v >= 0.0 for v in prof.values()), prof
+    assert prof["hpipm"] > 0.0 and prof["stage_functions"] > 0.0
+    ticks = log.samples[:, 12]
+    mean_tick_ms = float(np.nanmean(ticks)) * 1e3
+    assert sum(v for k, v in prof.items() if k != "logging") <= 1.02 * mean_tick_ms + 0.01
+
+
+def test_stage_params_are_the_references_at_the_guess(oval_setup) -> None:
+    """The batched per-stage references equal the reference line's own queries, stage by stage."""
+    _, ref = oval_setup
+    spec = PlannerSpec()
+    planner = build_planner(ref, Theta(N_p=12, xi=0.3), spec, compile=False)
+    s = np.linspace(-3.0, ref.curve.length + 5.0, 13)
+    U = np.zeros((planner._lay.nu, 12))
+    U[0], U[1] = 5.0, 0.1
+    P = planner._stage_params(s, U, 5.0)
+    np.testing.assert_allclose(P[STAGE.span("ref_x", "ref_y")], ref.curve.position(s).T, atol=1e-12)
+    np.testing.assert_allclose(P[STAGE.span("tan_x", "tan_y")], ref.curve.tangent(s).T, atol=1e-12)
+    np.testing.assert_array_equal(P[STAGE.ref_s], s)
+    np.testing.assert_array_equal(P[STAGE.v_rvp], ref.speed(s))
+    d_left, d_right = ref.corridor(s)
+    half = 0.5 * spec.car.car_width
+    factor = 0.3 if spec.cost.corridor_mode == "scale" else 0.7
+    np.testing.assert_allclose(P[STAGE.corr_hi], factor * np.maximum(d_left - half, 0.02), rtol=1e-15)
+    np.testing.assert_allclose(P[STAGE.corr_lo], -factor * np.maximum(d_right - half, 0.02), rtol=1e-15)
+    assert np.isfinite(P).all()
 
 
 def test_seam_continuity_of_track_is_irrelevant_for_s(oval_setup) -> None:
