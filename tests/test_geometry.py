@@ -126,13 +126,15 @@ def test_project_prefers_true_nearest_branch(four_corners: ClosedCurve) -> None:
 
 
 def test_frame_is_position_and_tangent(four_corners: ClosedCurve) -> None:
-    """One batched evaluation gives the spline's position and unit tangent, on any lap."""
+    """One batched evaluation gives the spline's own position and unit tangent, bit for bit, on any lap."""
     s = np.linspace(-1.5 * four_corners.length, 2.5 * four_corners.length, 97)
     pos, tan = four_corners.frame(s)
     assert pos.shape == tan.shape == (97, 2)
-    np.testing.assert_allclose(pos, four_corners.position(s), rtol=0.0, atol=1e-12)
-    np.testing.assert_allclose(tan, four_corners.tangent(s), rtol=0.0, atol=1e-12)
-    np.testing.assert_allclose(np.linalg.norm(tan, axis=1), 1.0, atol=1e-14)
+    assert np.linalg.norm(tan, axis=1) == pytest.approx(1.0, abs=1e-14)
+    s = np.concatenate([s, four_corners.s, four_corners.s + four_corners.length])
+    pos, tan = four_corners.frame(s)
+    np.testing.assert_array_equal(pos, four_corners.position(s))
+    np.testing.assert_array_equal(tan, four_corners.tangent(s))
 
 
 def test_unwrap_several_laps(circle: ClosedCurve) -> None:

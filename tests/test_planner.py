@@ -228,8 +228,8 @@ def test_stage_params_are_the_references_at_the_guess(oval_setup) -> None:
     U = np.zeros((planner._lay.nu, 12))
     U[0], U[1] = 5.0, 0.1
     P = planner._stage_params(s, U, 5.0)
-    np.testing.assert_allclose(P[STAGE.span("ref_x", "ref_y")], ref.curve.position(s).T, atol=1e-12)
-    np.testing.assert_allclose(P[STAGE.span("tan_x", "tan_y")], ref.curve.tangent(s).T, atol=1e-12)
+    np.testing.assert_array_equal(P[STAGE.span("ref_x", "ref_y")], ref.curve.position(s).T)
+    np.testing.assert_array_equal(P[STAGE.span("tan_x", "tan_y")], ref.curve.tangent(s).T)
     np.testing.assert_array_equal(P[STAGE.ref_s], s)
     np.testing.assert_array_equal(P[STAGE.v_rvp], ref.speed(s))
     d_left, d_right = ref.corridor(s)

@@ -236,8 +236,9 @@ class ClosedCurve:
     def frame(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Position and unit tangent at ``s`` in one evaluation of the cubic pieces.
 
-        The batched form of :meth:`position` and :meth:`tangent` for a control loop
-        that needs both at many arc lengths at once (equal to them to rounding).
+        The batched form of :meth:`position` and :meth:`tangent` for a control loop that needs
+        both at many arc lengths at once; the polynomials are summed in the order the spline's
+        own evaluation sums them, so the results are the same to the last bit.
 
         Parameters
         ----------
@@ -251,7 +252,15 @@ class ClosedCurve:
         tangent : numpy.ndarray
             (..., 2) unit vector in the direction of travel.
         """
-        pos, d1, _ = self._eval(np.asarray(s, dtype=float))
+        w = self.wrap(s)
+        knots = self._spline.x
+        idx = np.clip(np.searchsorted(knots, w, side="right") - 1, 0, len(knots) - 2)
+        t = (w - knots[idx])[..., None]
+        cc = self._coef[idx]
+        c0, c1, c2, c3 = cc[..., 0, :], cc[..., 1, :], cc[..., 2, :], cc[..., 3, :]
+        t2 = t * t
+        pos = c3 + c2 * t + c1 * t2 + c0 * (t2 * t)
+        d1 = c2 + c1 * t * 2.0 + c0 * t2 * 3.0
         return pos, d1 / np.linalg.norm(d1, axis=-1, keepdims=True)
 
     def _derivs(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
