@@ -233,6 +233,36 @@ class ClosedCurve:
         v = np.asarray(values, dtype=float)
         return cast("np.ndarray", np.interp(self.wrap(s), np.append(self.s, self.length), np.append(v, v[0])))
 
+    def frame(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Position and unit tangent at ``s`` in one evaluation of the cubic pieces.
+
+        The batched form of :meth:`position` and :meth:`tangent` for a control loop that needs
+        both at many arc lengths at once; the polynomials are summed in the order the spline's
+        own evaluation sums them, so the results are the same to the last bit.
+
+        Parameters
+        ----------
+        s
+            Arc length [m], shape (...).
+
+        Returns
+        -------
+        position : numpy.ndarray
+            (..., 2) position [m].
+        tangent : numpy.ndarray
+            (..., 2) unit vector in the direction of travel.
+        """
+        w = self.wrap(s)
+        knots = self._spline.x
+        idx = np.clip(np.searchsorted(knots, w, side="right") - 1, 0, len(knots) - 2)
+        t = (w - knots[idx])[..., None]
+        cc = self._coef[idx]
+        c0, c1, c2, c3 = cc[..., 0, :], cc[..., 1, :], cc[..., 2, :], cc[..., 3, :]
+        t2 = t * t
+        pos = c3 + c2 * t + c1 * t2 + c0 * (t2 * t)
+        d1 = c2 + c1 * t * 2.0 + c0 * t2 * 3.0
+        return pos, d1 / np.linalg.norm(d1, axis=-1, keepdims=True)
+
     def _derivs(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         w = self.wrap(s)
         return self._spline(w, 1), self._spline(w, 2)
