@@ -349,13 +349,12 @@ class MpccPlanner:
         n = U.shape[1]
         k = U[0] * U[0] / spec.car.wheelbase
         t = np.tan(U[1])
+        slope: np.ndarray | float = spec.steering.understeer_gradient
         if spec.steering.understeer_curve:
             a_tab, slope_tab = self._understeer_slopes
             a_y = np.abs(k * t)
             i = np.clip(np.searchsorted(a_tab, a_y, side="right") - 1, 0, len(slope_tab) - 1)
             slope = np.where(a_y >= a_tab[-1], 0.0, slope_tab[i])
-        else:
-            slope = spec.steering.understeer_gradient
         gain = 1.0 + slope * k * (1.0 + t * t)
         np.multiply(gain, gain, out=out[:n])
         out[n] = out[n - 1]
