@@ -25,8 +25,8 @@ import numpy as np
 
 from vpbo._config import read_text
 from vpbo._config.tables import read_number_table
-from vpbo.errors import ConfigError, LogError
-from vpbo.tuning.bag import ODOMETRY
+from vpbo.errors import LogError
+from vpbo.tuning.bag import ODOMETRY, bag_path, odometry_sample, one_topic
 
 __all__ = ["CSV_COLUMNS", "DRIVE", "MIN_DURATION", "DriveLog", "Grid", "load_log", "read_bag_log",
            "read_csv_log"]
@@ -200,16 +200,10 @@ def read_bag_log(bag: str | os.PathLike[str], odom_topic: str | None = None,
     LogError
         An unreadable bag, a missing topic, or several without the topic named.
     """
-    try:
-        from rosbags.highlevel import AnyReader
-        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-    except ImportError:
-        raise ConfigError("reading ROS bags needs the rosbags package: pip install 'vpbo[ros]'") from None
-    p = Path(bag)
-    where = f"bag {p}"
-    if not p.exists():
-        raise LogError(f"{where}: no such file or directory")
-    path = p.parent if p.is_file() and p.suffix in (".db3", ".mcap") and (p.parent / "metadata.yaml").exists() else p
+    path, where = bag_path(bag)
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
     store = get_typestore(Stores.ROS2_HUMBLE)
     types = get_types_from_msg(_ACKERMANN_DRIVE, "ackermann_msgs/msg/AckermannDrive")
     types.update(get_types_from_msg(_ACKERMANN_STAMPED, DRIVE))
@@ -218,23 +212,14 @@ def read_bag_log(bag: str | os.PathLike[str], odom_topic: str | None = None,
     drive: list[tuple[int, float, float]] = []
     try:
         with AnyReader([path], default_typestore=store) as reader:
-            chosen = []
-            for kind, want in ((ODOMETRY, odom_topic), (DRIVE, drive_topic)):
-                topics = sorted({c.topic for c in reader.connections if c.msgtype == kind})
-                if want is not None and want not in topics:
-                    raise LogError(f"{where}: no {kind} topic {want!r} ({', '.join(topics) or 'none'})")
-                if want is None and len(topics) != 1:
-                    raise LogError(f"{where}: {len(topics)} {kind} topics ({', '.join(topics) or 'none'}); "
-                                   "name one with --odom-topic / --drive-topic")
-                chosen.append(want or topics[0])
+            chosen = [one_topic(reader.connections, ODOMETRY, odom_topic, where, "--odom-topic"),
+                      one_topic(reader.connections, DRIVE, drive_topic, where, "--drive-topic")]
             conns = [c for c in reader.connections if c.topic in chosen]
             for conn, stamp, raw in reader.messages(connections=conns):
                 msg: Any = reader.deserialize(raw, conn.msgtype)
                 ns = _stamp(msg, int(stamp))
                 if conn.topic == chosen[0]:
-                    pos, q = msg.pose.pose.position, msg.pose.pose.orientation
-                    yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-                    odom.append((ns, pos.x, pos.y, yaw, msg.twist.twist.linear.x))
+                    odom.append((ns, *odometry_sample(msg)))
                 else:
                     drive.append((ns, float(msg.drive.speed), float(msg.drive.steering_angle)))
     except LogError:

@@ -21,7 +21,7 @@ import numpy as np
 from vpbo.errors import ConfigError, LogError
 from vpbo.tuning.laplog import LAP_LOG_COLUMNS, MIN_ROWS, LapLog
 
-__all__ = ["ODOMETRY", "RELEASE_SPEED", "lap_log_from_bag"]
+__all__ = ["ODOMETRY", "RELEASE_SPEED", "bag_path", "lap_log_from_bag", "odometry_sample", "one_topic"]
 
 ODOMETRY = "nav_msgs/msg/Odometry"
 """The message type read."""
@@ -32,6 +32,51 @@ RELEASE_SPEED = 0.1
 
 def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
     return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def bag_path(bag: str | os.PathLike[str]) -> tuple[Path, str]:
+    """The path the bag reader opens for ``bag`` (a rosbag2 folder for its ``.db3`` / ``.mcap`` file) and its name.
+
+    Raises
+    ------
+    ConfigError
+        The ``rosbags`` package is not installed.
+    LogError
+        No such file or directory.
+    """
+    try:
+        import rosbags.highlevel  # noqa: F401
+    except ImportError:
+        raise ConfigError("reading ROS bags needs the rosbags package: pip install 'vpbo[ros]'") from None
+    p = Path(bag)
+    where = f"bag {p}"
+    if not p.exists():
+        raise LogError(f"{where}: no such file or directory")
+    folder = p.is_file() and p.suffix in (".db3", ".mcap") and (p.parent / "metadata.yaml").exists()
+    return (p.parent if folder else p), where
+
+
+def one_topic(connections: Any, kind: str, want: str | None, where: str, option: str) -> str:
+    """The topic of message type ``kind`` to read: ``want`` if the bag has it, else the bag's only one.
+
+    Raises
+    ------
+    LogError
+        ``want`` is not in the bag, or ``want`` is ``None`` and the bag has none or several.
+    """
+    topics = sorted({c.topic for c in connections if c.msgtype == kind})
+    if want is not None and want not in topics:
+        raise LogError(f"{where}: no {kind} topic {want!r} ({kind} topics: {', '.join(topics) or 'none'})")
+    if want is None and len(topics) != 1:
+        raise LogError(f"{where}: {len(topics)} {kind} topics ({', '.join(topics) or 'none'}); "
+                       f"choose one with {option}")
+    return want or topics[0]
+
+
+def odometry_sample(msg: Any) -> tuple[float, float, float, float]:
+    """Position [m], yaw [rad] and forward speed [m/s] of a ``nav_msgs/msg/Odometry`` message."""
+    pos, q = msg.pose.pose.position, msg.pose.pose.orientation
+    return float(pos.x), float(pos.y), _yaw(q.x, q.y, q.z, q.w), float(msg.twist.twist.linear.x)
 
 
 def lap_log_from_bag(bag: str | os.PathLike[str], topic: str | None = None,
@@ -60,33 +105,20 @@ def lap_log_from_bag(bag: str | os.PathLike[str], topic: str | None = None,
         An unreadable bag, no (or several, without ``topic``) odometry topics, a car that never
         moves, or too few messages.
     """
-    try:
-        from rosbags.highlevel import AnyReader
-        from rosbags.typesys import Stores, get_typestore
-    except ImportError:
-        raise ConfigError("reading ROS bags needs the rosbags package: pip install 'vpbo[ros]'") from None
-    p = Path(bag)
-    where = f"bag {p}"
-    if not p.exists():
-        raise LogError(f"{where}: no such file or directory")
-    path = p.parent if p.is_file() and p.suffix in (".db3", ".mcap") and (p.parent / "metadata.yaml").exists() else p
+    path, where = bag_path(bag)
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
     rows: list[tuple[float, float, float, float]] = []
     stamps: list[int] = []  # nanoseconds, exact
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
-            odom = sorted({c.topic for c in reader.connections if c.msgtype == ODOMETRY})
-            if topic is not None and topic not in odom:
-                raise LogError(f"{where}: no {ODOMETRY} topic {topic!r} (odometry topics: {', '.join(odom) or 'none'})")
-            if topic is None and len(odom) != 1:
-                raise LogError(f"{where}: {len(odom)} {ODOMETRY} topics ({', '.join(odom) or 'none'}); "
-                               "choose one with --topic")
-            name = topic or odom[0]
+            name = one_topic(reader.connections, ODOMETRY, topic, where, "--topic")
             connections = [c for c in reader.connections if c.topic == name]
             for conn, _, raw in reader.messages(connections=connections):
                 msg: Any = reader.deserialize(raw, conn.msgtype)
                 stamps.append(int(msg.header.stamp.sec) * 10**9 + int(msg.header.stamp.nanosec))
-                pos, q = msg.pose.pose.position, msg.pose.pose.orientation
-                rows.append((pos.x, pos.y, _yaw(q.x, q.y, q.z, q.w), msg.twist.twist.linear.x))
+                rows.append(odometry_sample(msg))
     except LogError:
         raise
     except Exception as exc:  # rosbags raises its own errors for unreadable bags
