@@ -49,8 +49,10 @@ def test_unknown_vehicle_preset_is_one_line(tmp_path) -> None:
 
 def test_race_with_the_gym_car_records_it_and_the_margin(tmp_path) -> None:
     out = tmp_path / "out"
-    r = _invoke(["race", "--planner", "vtapp", "--vehicle", "f1tenth_gym", "--laps", "1", "--margin", "0.2",
-                 "--quiet", "--out", str(out)])
+    # oval: with the gym's body equations (braking without a yaw moment) VTAPP spins this car on
+    # four_corners' hairpins, as the gym's own car hits a wall there (docs/results.md)
+    r = _invoke(["race", "--planner", "vtapp", "--vehicle", "f1tenth_gym", "--track", "oval", "--laps", "1",
+                 "--margin", "0.2", "--quiet", "--out", str(out)])
     assert r.exit_code == 0, r.output
     race = json.loads((out / "summary.json").read_text())["race"]
     assert VehicleParams.from_dict(race["vehicle"]) == VehicleParams.preset("f1tenth_gym")
