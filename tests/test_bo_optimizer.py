@@ -9,19 +9,10 @@ import statistics
 import numpy as np
 import pytest
 
+from helpers_bo import BRANIN_SPACE, UNIT6, run
 from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space
 from vpbo.bo.test_functions import BRANIN_MIN, HARTMANN6_MIN, branin, hartmann6
 from vpbo.errors import ParamsError
-
-BRANIN_SPACE = Space((Dimension("x1", -5.0, 10.0), Dimension("x2", 0.0, 15.0)))
-UNIT6 = Space(tuple(Dimension(f"x{i + 1}", 0.0, 1.0) for i in range(6)))
-
-
-def run(opt: BayesianOptimizer, f, budget: int) -> BayesianOptimizer:
-    for _ in range(budget):
-        (trial,) = opt.ask()
-        opt.tell(trial, f(trial.x))
-    return opt
 
 
 def xs(trials) -> np.ndarray:

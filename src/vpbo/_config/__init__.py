@@ -81,6 +81,7 @@ from vpbo._config.checks import (
     OneOf,
     Range,
     Rule,
+    as_float,
     check_fields,
     check_value,
     checked,
@@ -92,7 +93,8 @@ from vpbo.errors import ConfigError, VpboError, show
 __all__ = [
     "Integer", "MAX_INPUT_BYTES", "MAX_NESTING", "OneOf", "RULE_KEY", "Range", "Rule", "StrictYamlLoader",
     "atomic_write", "atomic_write_files", "atomic_write_text", "check_fields", "check_value", "check_yaml_events",
-    "checked", "from_mapping", "is_integer", "is_real", "parse_json", "parse_yaml", "read_text", "read_yaml",
+    "as_float", "checked", "from_mapping", "is_integer", "is_real", "parse_json", "parse_yaml", "read_text",
+    "read_yaml",
     "to_jsonable",
 ]
 
@@ -272,10 +274,7 @@ def _coerce(value: Any, annotation: Any, where: str, error: type[Exception]) -> 
     if annotation is float:
         if not is_real(value):
             raise error(f"{where}: expected a number, got {show(value)}")
-        try:
-            number = float(value)
-        except OverflowError:
-            number = math.inf
+        number = as_float(value)
         if not math.isfinite(number):
             raise error(f"{where}: must be finite, got {show(value)}")
         return number

@@ -33,6 +33,15 @@ def is_real(value: object) -> typing.TypeGuard[numbers.Real]:
     return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
+def as_float(value: numbers.Real) -> float:
+    """``float(value)``, with an integer too large for a float taken as ``±inf`` (then refused as non-finite)."""
+    try:
+        return float(value)
+    except OverflowError:
+        negative = isinstance(value, numbers.Integral) and int(value) < 0
+        return -math.inf if negative else math.inf
+
+
 def is_integer(value: object) -> typing.TypeGuard[numbers.Integral]:
     """Whether ``value`` is an integer: a Python or numpy integer, not a ``bool``."""
     return isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from vpbo._config import Range, check_value, is_real, parse_yaml, read_text, read_yaml
+from vpbo._config import Range, as_float, check_value, is_real, parse_yaml, read_text, read_yaml
 from vpbo._format import fmt_trimmed
 from vpbo.errors import TrackError, show
 
@@ -83,10 +83,7 @@ class TrackData:
 def _number(value: Any, what: str, source: str) -> float:
     if not is_real(value):
         raise TrackError(f"{source}: {what} must be a number, got {show(value)}")
-    try:
-        v = float(value)
-    except OverflowError:
-        v = math.inf
+    v = as_float(value)
     if not math.isfinite(v):
         raise TrackError(f"{source}: {what} is non-finite ({show(value)})")
     return v
