@@ -57,6 +57,20 @@ best J                 9.5620 (iteration 19)
     assert normalized(block.replace("9.5620", "9.6107")) != normalized(block)
 
 
+def test_a_path_dependent_sample_is_compared_by_its_line_labels() -> None:
+    block = """$ vpbo tune four_corners --iterations 20 --seed 0
+vpmpcc on four_corners, objective ofr: 20 evaluations, 18 successful (failed: spin 2)
+best J                 1.9091 (iteration 20)
+"""
+    other = block.replace("18 successful (failed: spin 2)", "17 successful (failed: spin 2, stall 1)").replace(
+        "1.9091 (iteration 20)", "1.9688 (iteration 16)")
+    assert normalized(block, path_dependent=True) == normalized(other, path_dependent=True) == [
+        "$ vpbo tune four_corners --iterations", "vpmpcc on four_corners, objective ofr:", "best J"]
+    assert normalized(block, path_dependent=True) != normalized(block.replace("best J", "best K"), True)
+    assert normalized(block, path_dependent=True) != normalized(block + "report  x\n", True)
+    assert normalized(block) != normalized(other)
+
+
 def test_replace_blocks_rewrites_only_the_bodies() -> None:
     text = "a\n<!-- sample: x -->\n```text\nold\n```\nb\n"
     assert replace_blocks(text, {"x": "$ vpbo x\nnew 1\nnew 2\n"}) == (
@@ -71,9 +85,10 @@ def test_guide_samples_are_what_the_commands_print(tmp_path: Path) -> None:
     lines = text.splitlines()
     rendered = render(directory=tmp_path)
     assert (tmp_path / "tune-short" / "report.html").is_file() and (tmp_path / "race_out" / "speed.png").is_file()
+    varies = {s.name: s.path_dependent for s in SAMPLES}
     for name, (start, end) in blocks(text).items():
         shown = "\n".join(lines[start:end])
-        assert normalized(shown) == normalized(rendered[name]), (
+        assert normalized(shown, varies[name]) == normalized(rendered[name], varies[name]), (
             f"docs/guide.md: sample {name!r} is stale; regenerate with `{REGENERATE}`")
 
 

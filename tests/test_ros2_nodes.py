@@ -162,7 +162,18 @@ def test_the_sim_node_brakes_when_the_drive_node_is_killed(graph, tmp_path: Path
     v_later = next(m.twist.twist.linear.x for a, m in odom.items if a >= t_trip + 0.5)
     # braking at up to 8 m/s^2 for 0.5 s less the servo lag: well over 1 m/s slower
     assert v_later < v_trip - 1.0, (v_trip, v_later)
+    # commands again: the watchdog releases and the simulation goes on
+    commands = listener.publisher(AckermannDriveStamped, "/drive")
+    for _ in range(10):
+        msg = AckermannDriveStamped()
+        msg.drive.speed = 1.0
+        commands.publish(msg)
+        time.sleep(0.02)
+    wait_until(lambda: any(json.loads(m.data)["kind"] == "watchdog_release" for _, m in events.items), 3,
+               "the watchdog's release")
+    assert sim.popen.poll() is None, sim.text()
     assert sim.stop(signal.SIGTERM) == 0, sim.text()
+    assert "watchdog_release: commands again" in sim.text()
 
 
 @pytest.mark.slow
@@ -184,7 +195,8 @@ def test_three_laps_through_dds_match_vpbo_race_and_the_lap_log_is_told(graph, t
     laps = listener.record(String, "/sim/lap")
     # at half real time on the simulated clock: headroom for a loaded machine (2 cores, shared)
     sim = start(["sim-node", "--laps", "3", "--out", str(tmp_path / "sim.json"), "--ros-args", "-p",
-                 "real_time_factor:=0.5", "-p", "publish_clock:=true"], domain, tmp_path / "sim.log", tmp_path)
+                 "real_time_factor:=0.5", "-p", "publish_clock:=true", "-p", "drive_timeout:=1.0"],
+                domain, tmp_path / "sim.log", tmp_path)
     procs.append(sim)
     drive = start(["drive", "--track", "four_corners", "--params", str(proposal), "--laps", "3", "--out",
                    str(tmp_path / "drive_out"), "--ros-args", "-p", "odom_topic:=/ego_racecar/odom",

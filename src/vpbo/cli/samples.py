@@ -10,7 +10,12 @@ paths they print are relative), in this process. Regenerate the blocks with
 and exits with status 1 when a block is stale. The comparison masks the
 numbers that measure time on this machine (:func:`normalized`): the
 computation-time columns of the race table and the timing lines of the
-tuning summary.
+tuning summary. A sample whose figures follow the path of a search
+(:attr:`Sample.path_dependent`: a tune, and what races its result) is
+compared by its lines' labels only, each line up to its first digit: the
+last bits of the floating-point kernels differ between processors, a
+Bayesian optimization amplifies them, and its figures are those of one
+machine.
 """
 
 from __future__ import annotations
@@ -38,16 +43,21 @@ class Sample:
         The name in ``<!-- sample: NAME -->``.
     command
         The command line, starting with ``vpbo``.
+    path_dependent
+        Whether its figures follow the path of a search, which differs in
+        the last bits between processors: then the comparison keeps each
+        line only up to its first digit (:func:`normalized`).
     """
 
     name: str
     command: str
+    path_dependent: bool = False
 
 
 SAMPLES: tuple[Sample, ...] = (
     Sample("race", "vpbo race --track four_corners --laps 25 --plot"),
-    Sample("tune", "vpbo tune four_corners --iterations 20 --seed 0 --out tune-short"),
-    Sample("race-tuned", "vpbo race --params tune-short/best.json --laps 25"),
+    Sample("tune", "vpbo tune four_corners --iterations 20 --seed 0 --out tune-short", path_dependent=True),
+    Sample("race-tuned", "vpbo race --params tune-short/best.json --laps 25", path_dependent=True),
 )
 """The guide's samples, in the order they run."""
 
@@ -128,13 +138,14 @@ def replace_blocks(text: str, rendered: dict[str, str]) -> str:
     return "\n".join(lines) + ("\n" if text.endswith("\n") else "")
 
 
-def normalized(block: str) -> list[str]:
+def normalized(block: str, path_dependent: bool = False) -> list[str]:
     """A block's lines with the machine-dependent timings masked (``#``), for comparison.
 
     Table rows are split into cells at runs of two or more spaces; the cells
     under the computation-time headings become ``#``. In the tuning summary's
     compile-time, median-evaluation and wall-time lines every number becomes
-    ``#``.
+    ``#``. With ``path_dependent`` each line is kept only up to its first
+    digit (its label).
     """
     out: list[str] = []
     masked: list[int] = []
@@ -149,6 +160,8 @@ def normalized(block: str) -> list[str]:
         text = " | ".join(cells)
         if line.startswith(_TIMING_LINES):
             text = re.sub(r"\d+(\.\d+)?", "#", text)
+        if path_dependent:
+            text = re.split(r"\d", text, maxsplit=1)[0].rstrip(" |")
         out.append(text)
     return out
 
@@ -171,8 +184,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     rendered = render()
     if check:
         lines = text.splitlines()
+        varies = {s.name: s.path_dependent for s in SAMPLES}
         stale = [name for name, (a, b) in known.items()
-                 if name in rendered and normalized("\n".join(lines[a:b])) != normalized(rendered[name])]
+                 if name in rendered and normalized("\n".join(lines[a:b]), varies[name])
+                 != normalized(rendered[name], varies[name])]
         for name in stale:
             print(f"{page}: sample {name!r} is stale; regenerate with `{REGENERATE}`", file=sys.stderr)
         return 1 if stale else 0

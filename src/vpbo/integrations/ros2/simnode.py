@@ -94,7 +94,11 @@ class SimNode:
         record = {"kind": kind, "t": self.sim.state.t, "wall": time.time(), "message": text, **extra}
         self.events.append(record)
         self.event_pub.publish(self.ros.String(data=json.dumps(record)))
-        (self.log.warning if kind != "watchdog_release" else self.log.info)(f"{kind}: {text}")
+        # rclpy binds one severity to each call site: one call per severity
+        if kind == "watchdog_release":
+            self.log.info(f"{kind}: {text}")
+        else:
+            self.log.warning(f"{kind}: {text}")
 
     def _step(self) -> None:
         now = time.monotonic()
