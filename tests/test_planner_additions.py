@@ -72,8 +72,11 @@ def test_no_additions_is_planner_version_0_1() -> None:
 def test_default_additions() -> None:
     """The default (None) is DEFAULT_ADDITIONS: slip, boundary, step regularisation, the plant's delay and
     the dynamic model, which replaces slip and the steering correction by the car's own dynamics."""
-    assert DEFAULT_ADDITIONS == ("slip", "boundary", "step_regularization", "plant_delay", "dynamics")
+    assert DEFAULT_ADDITIONS == ("slip", "boundary", "step_regularization", "plant_delay", "dynamics", "footprint")
+    assert version_additions("0.4") == DEFAULT_ADDITIONS and version_additions("0.3") == DEFAULT_ADDITIONS[:5]
     spec = PlannerSpec.for_vehicle(CAR)
+    assert spec.cost.boundary_footprint is True and spec.car.car_length == CAR.length
+    assert PlannerSpec.for_vehicle(CAR, additions=DEFAULT_ADDITIONS[:5]).cost.boundary_footprint is False
     assert spec == PlannerSpec.for_vehicle(CAR, additions=DEFAULT_ADDITIONS)
     assert spec.model == "dynamic"
     assert spec.slip_gain == 0.0 and spec.understeer_curve == () and spec.understeer_gradient == 0.0
@@ -217,11 +220,12 @@ def test_setup_additions_options() -> None:
     assert setup_additions("0.1", (), ()) == ()
     assert setup_additions("0.1", ("grip",), ()) == ("grip",)
     assert setup_additions("0.2", (), ()) == ("slip", "boundary", "step_regularization", "plant_delay")
-    assert setup_additions("0.3", (), ()) == DEFAULT_ADDITIONS
+    assert setup_additions("0.3", (), ()) == DEFAULT_ADDITIONS[:5]
+    assert setup_additions("0.4", (), ()) == DEFAULT_ADDITIONS
     assert setup_additions(None, (), ()) is None
     expected = tuple(n for n in ADDITIONS if (n in DEFAULT_ADDITIONS or n == "grip") and n != "slip")
     assert setup_additions(None, ("grip",), ("slip",)) == expected
-    assert expected == ("boundary", "step_regularization", "plant_delay", "grip", "dynamics")
+    assert expected == ("boundary", "step_regularization", "plant_delay", "grip", "dynamics", "footprint")
 
 
 def test_cli_unknown_addition(runner: CliRunner, tmp_path: Path) -> None:

@@ -130,3 +130,53 @@ def test_steady_state_steer_offset_is_linear_near_zero_and_inverts_the_tyres() -
     curve = vp.understeer_curve(points=10)
     assert curve[0] == (0.0, 0.0) and len(curve) == 10
     assert all(b[0] > a[0] and b[1] > a[1] for a, b in zip(curve, curve[1:]))
+
+
+def test_stable_braking_limit_by_hand() -> None:
+    """A linear-tyre car with l_f = l_r = 0.16 m, h = 0.074 m, c_sf 4 and c_sr 5 per unit load.
+
+    Braking at b moves load forward: per unit mass times the wheelbase the axles carry
+    A = g l_r + b h and B = g l_f - b h. At high speed the determinant of the lateral dynamics stays
+    positive while k_f l_f A < k_r l_r B, i.e. 4 (1.5696 + 0.074 b) < 5 (1.5696 - 0.074 b), so
+    b < 1.5696 / 0.666 = 2.3568 m/s^2.
+    """
+    car = VehicleParams(l_f=0.16, l_r=0.16, h_cg=0.074, mu=1.0, tyre_model="linear", c_sf=4.0, c_sr=5.0,
+                        brake_max=8.0, stable_braking=True)
+    assert car.brake_limit(1e4) == pytest.approx(G * 0.16 / 0.666, rel=1e-6)
+    assert G * 0.16 / 0.666 == pytest.approx(2.3568, abs=1e-4)
+    l = 0.32
+    for v in (6.0, 8.0, 12.0):
+        b = car.brake_limit(v)
+        a, bb = G * 0.16 + b * 0.074, G * 0.16 - b * 0.074
+        det = 4.0 * 5.0 * l * a * bb / v**2 - 4.0 * 0.16 * a + 5.0 * 0.16 * bb
+        assert 0.0 < b < 8.0 and det == pytest.approx(0.0, abs=1e-9), (v, b, det)
+    limits = [car.brake_limit(v) for v in (2.0, 4.0, 6.0, 8.0, 10.0, 14.0)]
+    assert limits[0] == 8.0 and all(x >= y for x, y in zip(limits, limits[1:], strict=False))
+    # off (the default), or not moving: brake_max
+    assert VehicleParams().brake_limit(14.0) == VehicleParams().brake_max
+    assert car.brake_limit(0.0) == 8.0
+    # the gym's car: 1.6 m/s^2 at most at high speed (its rear stiffness per load is only 16 % above the front's)
+    gym = VehicleParams.preset("f1tenth_gym")
+    assert gym.stable_braking and 1.55 < gym.brake_limit(1e4) < 1.62
+    assert gym.brake_limit(10.0) == pytest.approx(3.39, abs=0.01)
+
+
+def test_the_velocity_profile_brakes_within_the_stable_limit() -> None:
+    """A 60 m straight into a tight bend: braking stays within brake_limit(v) at every node."""
+    from vpbo.raceline.velocity import velocity_profile
+
+    s = np.linspace(0.0, 60.0, 601)
+    kappa = np.where(s > 55.0, 1.0, 0.0)
+    base = VehicleParams.preset("f1tenth_gym")
+    free = base.with_overrides(stable_braking=False)
+    v, ax = velocity_profile(s, kappa, base, closed=False, v_start=12.0)
+    v_free, ax_free = velocity_profile(s, kappa, free, closed=False, v_start=12.0)
+    braking = ax < 0.0
+    assert braking.any()
+    limit = np.array([base.brake_limit(x) for x in v])
+    # the segment's deceleration within the limit at its start (the drag is 0 for this car)
+    assert np.all(-ax[braking] <= limit[braking] * (1.0 + 1e-6) + 1e-9)
+    # without it the same car brakes at up to brake_max from any speed, later and harder; with it at
+    # no more than 4.35 m/s^2 above 8 m/s (brake_max again below about 4.5 m/s)
+    assert (-ax_free[v_free > 8.0]).max() > 9.0 and (-ax[v > 8.0]).max() < 4.36
+    assert np.all(v <= v_free + 1e-9)

@@ -133,6 +133,14 @@ class VehicleParams:
     steer_delay
         Dead time of the steering command alone [s], [0, 5], on top of the plant's
         latency (the gym's two-step steering buffer: 0.02 s).
+    stable_braking
+        Whether the reference velocity profile brakes no harder than keeps the
+        car's linear single-track model stable at its speed
+        (:meth:`brake_limit`): braking moves load from the rear axle to the
+        front, and a car whose rear cornering stiffness then falls below the
+        front's oversteers and spins above a critical speed. On for the gym's
+        car, whose linear tyres barely understeer at rest; off keeps
+        ``brake_max`` at every speed.
     """
 
     mass: float = checked(3.7, Range(0.0, 5000.0, closed="right"))
@@ -167,6 +175,7 @@ class VehicleParams:
     c_sr: float = checked(5.4562, Range(0.0, 100.0, closed="right"))
     steer_servo: SteerServo = "lag"
     steer_delay: float = checked(0.0, Range(0.0, 5.0))
+    stable_braking: bool = False
 
     def __post_init__(self) -> None:
         check_fields(self, what="vehicle parameter")
@@ -233,6 +242,40 @@ class VehicleParams:
             self.b_f * self.c_f * self.mu * self.d_f * fz_f,
             self.b_r * self.c_r * self.mu * self.d_r * fz_r,
         )
+
+    def brake_limit(self, v: float) -> float:
+        """The deceleration the velocity profile may plan at speed ``v`` [m/s], in m/s^2.
+
+        ``brake_max``, and with :attr:`stable_braking` no more than the largest
+        deceleration ``b`` at which the linear single-track model stays
+        stable at ``v``: with the axles' cornering stiffness per unit load
+        ``k_f``, ``k_r`` (:meth:`cornering_stiffness` over the static loads),
+        ``A = g l_r + b h`` and ``B = g l_f - b h`` (the loads per unit mass
+        times the wheelbase ``l``), the determinant of the lateral dynamics is
+        positive while ``k_f k_r l A B / v^2 > k_f l_f A - k_r l_r B``, a
+        concave quadratic in ``b`` whose larger root is the limit. Where the
+        car is unstable even without braking the criterion cannot help and
+        the limit is ``brake_max``.
+        """
+        if not self.stable_braking or v <= 0.0:
+            return self.brake_max
+        c_f, c_r = self.cornering_stiffness()
+        fz_f, fz_r = self.axle_loads()
+        k_f, k_r = c_f / fz_f, c_r / fz_r
+        l, h, v2 = self.wheelbase, self.h_cg, v * v
+        a0, b0 = G * self.l_r, G * self.l_f
+        c2 = -k_f * k_r * l * h * h / v2
+        c1 = k_f * k_r * l * h * (b0 - a0) / v2 - k_f * self.l_f * h - k_r * self.l_r * h
+        c0 = k_f * k_r * l * a0 * b0 / v2 - k_f * self.l_f * a0 + k_r * self.l_r * b0
+        if c0 <= 0.0 or c2 >= 0.0:
+            return self.brake_max
+        root = (-c1 - math.sqrt(c1 * c1 - 4.0 * c2 * c0)) / (2.0 * c2)
+        return min(self.brake_max, max(root, 0.0))
+
+    def braking_destabilizes(self) -> bool:
+        """Whether braking at ``brake_max`` makes the linear single-track model unstable below ``v_max``
+        (:meth:`brake_limit` with :attr:`stable_braking` on falls below ``brake_max`` there)."""
+        return replace(self, stable_braking=True).brake_limit(self.v_max) < self.brake_max
 
     def understeer_gradient(self) -> float:
         """Linear understeer gradient ``K = m / L (l_r / C_f - l_f / C_r)`` [rad s^2/m].
@@ -354,6 +397,8 @@ class VehicleParams:
         brake) above v_switch 7.319 m/s falling as 1/v, v_max 20 m/s, the
         gym's speed controller (gain 10 a_max / v_max accelerating, 10 a_max
         / 5 braking, hence 0.210 s and 0.0526 s), no drag, body 0.58 x 0.31 m.
+        Its braking oversteers above 1.6 m/s^2, so the velocity profile brakes
+        stably (:attr:`stable_braking`).
         """
         return cls(
             mass=3.74, l_f=0.15875, l_r=0.17145, inertia_z=0.04712, h_cg=0.074,
@@ -362,6 +407,7 @@ class VehicleParams:
             brake_max=9.51, drag=0.0, v_max=20.0,
             speed_time_constant=20.0 / (10.0 * 9.51), brake_time_constant=5.0 / (10.0 * 9.51),
             tyre_model="linear", c_sf=4.718, c_sr=5.4562, steer_servo="bang_bang", steer_delay=0.02,
+            stable_braking=True,
         )
 
     @staticmethod

@@ -83,7 +83,8 @@ def planner_variant_options(func: Any) -> Any:
     return click.option(
         "--planner-version", type=click.Choice(list(PLANNER_VERSIONS)), default=None,
         help=f"The planner of a vpbo version: 0.1 the kinematic model without additions, 0.2 the kinematic "
-             f"model with them, 0.3 the dynamic model (default {PLANNER_VERSION}).",
+             f"model with them, 0.3 the dynamic model, 0.4 its boundary rows on the car's footprint "
+             f"(default {PLANNER_VERSION}).",
     )(func)
 
 

@@ -63,8 +63,11 @@ class Identification:
 
     @property
     def vehicle(self) -> VehicleParams:
-        """The identified vehicle, ``mu`` normalised to the larger axle's grip."""
-        return self.car.normalized()
+        """The identified vehicle, ``mu`` normalised to the larger axle's grip, with
+        :attr:`~vpbo.vehicle.VehicleParams.stable_braking` on when its braking would make it unstable
+        (:meth:`~vpbo.vehicle.VehicleParams.braking_destabilizes`)."""
+        v = self.car.normalized()
+        return replace(v, stable_braking=True) if v.braking_destabilizes() else v
 
     def estimate(self, name: str) -> ParamEstimate:
         """The estimate of parameter ``name``."""

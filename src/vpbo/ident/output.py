@@ -45,7 +45,11 @@ def vehicle_yaml(ident: Identification) -> str:
         lines.append("# mu is the larger axle grip mu d; d_f, d_r scale each axle's peak to it.")
     for f in fields(vp):
         value = getattr(vp, f.name)
-        lines.append(f"{f.name}: {value if isinstance(value, str) else repr(float(value))}")
+        if isinstance(value, bool):
+            text = "true" if value else "false"
+        else:
+            text = value if isinstance(value, str) else repr(float(value))
+        lines.append(f"{f.name}: {text}")
     return "\n".join(lines) + "\n"
 
 

@@ -30,6 +30,7 @@ from vpbo.geometry import ClosedCurve
 from vpbo.geometry.angles import wrap_angle
 from vpbo.planner import dynamics, kinematic
 from vpbo.planner.codegen import StageFunctions, load_stage_functions
+from vpbo.planner.footprint import footprint_room
 from vpbo.planner.ocp import GLOBAL, STAGE
 from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
 from vpbo.planner.spec import PlannerSpec
@@ -378,23 +379,18 @@ class MpccPlanner:
             self._p_cache[n] = P
         return P
 
-    def _stage_params(self, s_bar: np.ndarray, U: np.ndarray, v_start: float) -> np.ndarray:
-        """Per-stage parameters (np, N+1) at the arc lengths ``s_bar`` (N+1,) [m] of the guess.
-
-        One batched evaluation of the reference line (position and tangent) and one periodic
-        linear interpolation per node table (RVP speed, corridor widths) for all stages.
-        """
+    def _stage_params(self, s_bar: np.ndarray, U: np.ndarray, v_start: float,
+                      psi: np.ndarray | None = None) -> np.ndarray:
+        """Per-stage parameters (np, N+1) at the arc lengths ``s_bar`` (N+1,) [m] and headings ``psi``
+        (N+1,) [rad] of the guess (``psi`` for :func:`~vpbo.planner.footprint.footprint_room`)."""
         spec, theta = self.spec, self.theta
         P = self._stage_template(s_bar.size).copy()
         pos, tan = self.reference.curve.frame(s_bar)
-        P[_REF] = pos.T
-        P[_TAN] = tan.T
-        P[STAGE.ref_s] = s_bar
+        P[_REF], P[_TAN], P[STAGE.ref_s] = pos.T, tan.T, s_bar
         nodes, v_tab, left_tab, right_tab = self._ref_tables
         w = self.reference.curve.wrap(s_bar)
         P[STAGE.v_rvp] = np.interp(w, nodes, v_tab)
-        d_left = np.interp(w, nodes, left_tab)
-        d_right = np.interp(w, nodes, right_tab)
+        d_left, d_right = np.interp(w, nodes, left_tab), np.interp(w, nodes, right_tab)
         half = 0.5 * spec.car.car_width
         factor = theta.xi if spec.cost.corridor_mode == "scale" else 1.0 - theta.xi
         P[STAGE.corr_lo] = -factor * np.maximum(d_right - half, 0.02)
@@ -403,6 +399,10 @@ class MpccPlanner:
             self._steer_gain_sq(U, P[STAGE.dsteer_scale])
         if spec.cost.boundary_weight > 0.0:
             clear = half + spec.cost.boundary_margin
+            if spec.cost.boundary_footprint and psi is not None:
+                d_left, d_right = footprint_room(spec.car, s_bar, tan, psi, self.reference.curve.wrap,
+                                                 (nodes, left_tab, right_tab))
+                clear = spec.cost.boundary_margin
             P[STAGE.bound_lo] = -np.maximum(d_right - clear, 0.0)
             P[STAGE.bound_hi] = np.maximum(d_left - clear, 0.0)
         if spec.car.grip == "ellipse":
@@ -503,7 +503,7 @@ class MpccPlanner:
         X[:, 0] = x0
         t2 = clock()
         s_ref = _foot_points(self.reference.curve, X[0:2], X[3]) if self.spec.cost.reference_at_position else X[3]
-        P = self._stage_params(s_ref, U, float(x0[4]))
+        P = self._stage_params(s_ref, U, float(x0[4]), X[2])
         assert self._solver is not None
         t3 = clock()
         result = self._solver.solve(x0, X, U, P, self._q)

@@ -37,7 +37,7 @@ _VEHICLE = VehicleParams()  # the default car, whose numbers are PlannerSpec's d
 
 ADDITIONS: tuple[str, ...] = (
     "slip", "boundary", "step_regularization", "plant_delay", "load_steering", "reference_at_position",
-    "grip", "dynamics",
+    "grip", "dynamics", "footprint",
 )
 """The planner's switchable additions to the paper's formulation (:meth:`PlannerSpec.for_vehicle`,
 :attr:`vpbo.race.SetupOptions.additions`, ``vpbo race --with/--without``, the ablations of
@@ -62,19 +62,27 @@ ADDITIONS: tuple[str, ...] = (
     the dynamic single-track prediction model (:mod:`vpbo.planner.dynamics`,
     :attr:`Shape.model`): the car's lateral velocity, yaw rate, steering servo and
     speed servo predicted, the steering commanded as planned (no steady-state correction,
-    no ``slip``), the pose predicted only over the dead time and latency.
+    no ``slip``), the pose predicted only over the dead time and latency;
+``footprint``
+    the boundary rows keep the car's whole footprint on the track, not only its width: the
+    room to each boundary less the lateral reach of the footprint's corners at the previous
+    plan's heading relative to the reference line (:attr:`CostSettings.boundary_footprint`).
 """
 
 KINEMATIC_ADDITIONS: tuple[str, ...] = ADDITIONS[:4]
 """The default additions without ``dynamics``: the kinematic planner of version 0.2
 (``vpbo race --planner-version 0.2``, or ``--without dynamics``)."""
 
-DEFAULT_ADDITIONS: tuple[str, ...] = (*KINEMATIC_ADDITIONS, "dynamics")
+DYNAMIC_ADDITIONS: tuple[str, ...] = (*KINEMATIC_ADDITIONS, "dynamics")
+"""The additions of planner version 0.3: the kinematic planner's and the dynamic model."""
+
+DEFAULT_ADDITIONS: tuple[str, ...] = (*DYNAMIC_ADDITIONS, "footprint")
 """The additions on by default: those that earn their place (docs/results.md, "The planner's
 additions"). ``dynamics`` is what makes the planner hold generated circuits at 10-14 m/s (every
 track of the suite, where the kinematic planner completes 4 of 11); ``boundary``,
 ``step_regularization`` and ``plant_delay`` keep the plan inside the track, its cost flat over a
-race and its pose prediction matched to the car's latency. ``slip`` stays in the set so that
+race and its pose prediction matched to the car's latency; ``footprint`` keeps the corners of
+the car inside the track when it runs at a slip angle along a wall. ``slip`` stays in the set so that
 ``without dynamics`` gives the kinematic planner of version 0.2; the dynamic model has
 its own slip and ignores it. The other three cost lap time or completed laps and are off unless
 asked for."""
@@ -82,7 +90,8 @@ asked for."""
 PLANNER_VERSIONS: Mapping[str, tuple[str, ...]] = MappingProxyType({
     "0.1": (),
     "0.2": KINEMATIC_ADDITIONS,
-    "0.3": DEFAULT_ADDITIONS,
+    "0.3": DYNAMIC_ADDITIONS,
+    "0.4": DEFAULT_ADDITIONS,
 })
 """The planners vpbo has shipped, by version, as the additions each uses
 (``vpbo race --planner-version``, :func:`version_additions`):
@@ -95,11 +104,13 @@ PLANNER_VERSIONS: Mapping[str, tuple[str, ...]] = MappingProxyType({
     the kinematic model with rear-axle slip, the boundary penalty, the step regularisation and
     the plant's latency in the pose prediction (:data:`KINEMATIC_ADDITIONS`);
 ``"0.3"``
-    the dynamic single-track model with the same additions (:data:`DEFAULT_ADDITIONS`), the
+    the dynamic single-track model with the same additions (:data:`DYNAMIC_ADDITIONS`);
+``"0.4"``
+    the same, with the boundary rows on the car's footprint (:data:`DEFAULT_ADDITIONS`), the
     default.
 """
 
-PLANNER_VERSION: str = "0.3"
+PLANNER_VERSION: str = "0.4"
 """The default planner version, a key of :data:`PLANNER_VERSIONS`."""
 
 QpInterface = Literal["direct", "casadi"]
@@ -159,6 +170,9 @@ class CarLimits:
     while observations give the CG."""
     car_width: float = _VEHICLE.width
     """Car width [m]; half of it is taken off the room to each boundary."""
+    car_length: float = _VEHICLE.length
+    """Car length [m] of the footprint, a rectangle centred on the CG
+    (:attr:`CostSettings.boundary_footprint`)."""
     v_max: float = 15.0
     """Upper bound of v and v_p and the normalisation of eq. (3) [m/s]."""
     steer_max: float = min(0.4, _VEHICLE.steer_max)
@@ -182,7 +196,8 @@ class CarLimits:
     unloaded rear axle less lateral grip."""
 
     field_rules: ClassVar[Mapping[str, Rule]] = {
-        **dict.fromkeys(("wheelbase", "car_width", "v_max", "steer_max", "a_y_max", "a_x_max"), _POSITIVE),
+        **dict.fromkeys(("wheelbase", "car_width", "car_length", "v_max", "steer_max", "a_y_max", "a_x_max"),
+                        _POSITIVE),
         **dict.fromkeys(("steer_rate_max", "accel_max", "brake_max"), _POSITIVE_OR_INF),
     }
     """The rules of the fields that need more than a finite number or a choice."""
@@ -296,6 +311,13 @@ class CostSettings:
     removes the boundary rows' effect."""
     boundary_margin: float = 0.05
     """Clearance [m] kept from the track boundary by those rows."""
+    boundary_footprint: bool = False
+    """Take the footprint's reach off the room to each boundary instead of half the car width: at
+    a heading ``φ`` relative to the reference line (the previous plan's, stage by stage) the
+    corner of the rectangle ``car_length`` × ``car_width`` centred on the CG, ``rear_to_cg``
+    ahead of the planned rear axle, reaches ``max(u_front sin φ, u_rear sin φ) + car_width / 2
+    cos φ`` to the left of the planned position and the mirror image to the right, where
+    ``u_front, u_rear = rear_to_cg ± car_length / 2``."""
     reference_at_position: bool = False
     """Take each stage's reference point, RVP speed and corridor at the foot point of the previous
     plan's predicted *position* on the reference line; off: at the plan's progress variable ``s``,
@@ -471,6 +493,7 @@ class PlannerSpec:
             ),
             car=CarLimits(
                 wheelbase=vehicle.wheelbase, rear_to_cg=vehicle.l_r, car_width=vehicle.width,
+                car_length=vehicle.length,
                 steer_max=min(0.4, vehicle.steer_max),
                 steer_rate_max=vehicle.steer_rate_max if bounded else math.inf,
                 accel_max=vehicle.accel_max if bounded else math.inf,
@@ -496,6 +519,7 @@ class PlannerSpec:
             cost=CostSettings(
                 boundary_weight=CostSettings.boundary_weight if "boundary" in keep else 0.0,
                 reference_at_position="reference_at_position" in keep,
+                boundary_footprint="footprint" in keep,
             ),
         )
 

@@ -68,7 +68,7 @@ class SetupOptions:
     additions
         The planner's additions to use, names from
         :data:`vpbo.planner.spec.ADDITIONS`; ``None``: the default ones
-        (:data:`~vpbo.planner.spec.DEFAULT_ADDITIONS`, planner version 0.3);
+        (:data:`~vpbo.planner.spec.DEFAULT_ADDITIONS`, planner version 0.4);
         those of another version are
         :func:`vpbo.planner.spec.version_additions` of it (``()``: version 0.1).
     latency

@@ -9,6 +9,7 @@ limits" row of the paper's Table II.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -23,19 +24,22 @@ _SEAM_LAPS = 30
 """Largest number of laps of each pass of a closed velocity profile."""
 
 
-def _brake_node(w_next: float, u_cap: float, ds: float, b_t: float, k_abs: float, a_lat: float,
-                c_drag: float) -> float:
+def _brake_node(w_next: float, u_cap: float, ds: float, b_t: float | Callable[[float], float], k_abs: float,
+                a_lat: float, c_drag: float) -> float:
     """Largest squared speed ``u <= u_cap`` from which braking reaches ``w_next``.
 
     Solves ``u = w_next + 2 ds B(u)`` with ``B(u) = b_t sqrt(1 - (u k /
     a_lat)^2) + c_drag u``, the deceleration available at squared speed
     ``u`` and curvature ``k``; the residual is concave in ``u``, so the
-    feasible set is an interval starting at ``w_next``.
+    feasible set is an interval starting at ``w_next``. ``b_t`` may be a
+    function of ``u`` that does not grow with it (the residual then still
+    falls with ``u``).
     """
 
     def resid(u: float) -> float:
         r = min(u * k_abs / a_lat, 1.0)
-        return w_next + 2.0 * ds * (b_t * math.sqrt(1.0 - r * r) + c_drag * u) - u
+        b = b_t(u) if callable(b_t) else b_t
+        return w_next + 2.0 * ds * (b * math.sqrt(1.0 - r * r) + c_drag * u) - u
 
     if resid(u_cap) >= 0.0:
         return u_cap
@@ -117,7 +121,9 @@ def velocity_profile(
     ``min(v_max, sqrt(a_lat / |kappa|))``. The longitudinal tyre force per
     unit mass ``a_t = ax + (drag / mass) v^2`` lies on a ggv ellipse whose
     longitudinal semi-axes are ``min(drive_accel_limit(v), a_lat)`` when
-    driving and ``min(brake_max, a_lat)`` when braking, both scaled by
+    driving and ``min(brake_max, a_lat)`` when braking (``brake_max``
+    lowered at speed to :meth:`~vpbo.vehicle.VehicleParams.brake_limit` for
+    a car with ``stable_braking``), both scaled by
     ``sqrt(1 - (v^2 |kappa| / a_lat)^2)``; aerodynamic drag slows the car
     when driving and helps it brake. The tyre therefore never uses more
     than the friction circle of radius ``a_lat``, and the power train and
@@ -163,7 +169,10 @@ def velocity_profile(
 
     a_lat = friction_scale * vehicle.a_lat_max
     c_drag = vehicle.drag / vehicle.mass
-    b_t = min(vehicle.brake_max, a_lat)
+    b_t: float | Callable[[float], float] = min(vehicle.brake_max, a_lat)
+    if vehicle.stable_braking:
+        def b_t(u: float) -> float:
+            return min(vehicle.brake_limit(math.sqrt(max(u, 0.0))), a_lat)
     k_abs = np.abs(k_arr)
     with np.errstate(divide="ignore"):
         v_cap = np.minimum(vehicle.v_max, np.sqrt(a_lat / k_abs))
