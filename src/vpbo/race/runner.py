@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -26,10 +25,11 @@ from typing import IO, TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from vpbo._config import Integer, Range, atomic_write_files, check_fields, checked, to_jsonable
+from vpbo._config import atomic_write_files, to_jsonable
 from vpbo.control import Controller
 from vpbo.errors import LogError
 from vpbo.objective import LapObservation
+from vpbo.race.stepper import LOG_FIELDS, CarStepper, LapResult, RaceConfig
 from vpbo.raceline import Raceline
 from vpbo.sim import Simulator
 from vpbo.track import Track
@@ -37,112 +37,8 @@ from vpbo.track import Track
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-_TRACK_WINDOW = 1.5
-"""Half width [m] of the search for the car's foot point around the last one, per log step."""
-
-
-@dataclass(frozen=True)
-class RaceConfig:
-    """Settings of a closed-loop run.
-
-    A value outside its range raises :class:`~vpbo.errors.ConfigError`.
-
-    Attributes
-    ----------
-    laps
-        Laps to drive [-], an integer >= 1.
-    control_period
-        Time between controller calls [s], > 0.
-    log_substeps
-        Logged samples per control period [-], an integer >= 1 (logging at
-        40 Hz keeps the spacing of trajectory points well under the drift
-        threshold d_ub).
-    start_speed
-        Initial speed [m/s], >= 0; 0 is a standing start.
-    start_s
-        Arc length of the start pose on the reference line [m].
-    lap_timeout
-        Longest allowed lap [s], > 0.
-    stall_speed, stall_time
-        A stall is a speed below ``stall_speed`` [m/s], >= 0, for
-        ``stall_time`` [s], > 0.
-    """
-
-    laps: int = checked(1, Integer(1))
-    control_period: float = checked(0.05, Range(0.0, closed="neither"))
-    log_substeps: int = checked(2, Integer(1))
-    start_speed: float = checked(0.0, Range(0.0))
-    start_s: float = 0.0
-    lap_timeout: float = checked(60.0, Range(0.0, closed="neither"))
-    stall_speed: float = checked(0.3, Range(0.0))
-    stall_time: float = checked(2.0, Range(0.0, closed="neither"))
-
-    def __post_init__(self) -> None:
-        check_fields(self, what="race")
-
-
-@dataclass(frozen=True)
-class LapResult:
-    """Metrics of one lap (the columns of the paper's Table II and more).
-
-    Attributes
-    ----------
-    index
-        Lap number, from 0.
-    completed
-        True when the lap was finished without failure.
-    failure
-        Failure reason (``off_track``, ``spin``, ``non_finite``, ``stall``,
-        ``timeout``) or None.
-    lap_time
-        Lap time [s] (NaN if not completed).
-    mean_vp
-        Mean projected velocity D_ref / lap time [m/s].
-    max_speed
-        Largest speed [m/s].
-    mean_solve_time, std_solve_time, max_solve_time
-        Computation time per control tick [s].
-    std_cost
-        Standard deviation of the plan cost [-].
-    std_ax
-        Standard deviation of the longitudinal acceleration [m/s^2].
-    max_abs_d
-        Largest distance from the reference line [m].
-    max_slip
-        Largest absolute body slip angle [rad].
-    fallbacks
-        Control ticks that used the fallback plan.
-    trajectory_length
-        Length of the driven path [m].
-    """
-
-    index: int
-    completed: bool
-    failure: str | None
-    lap_time: float
-    mean_vp: float
-    max_speed: float
-    mean_solve_time: float
-    std_solve_time: float
-    max_solve_time: float
-    std_cost: float
-    std_ax: float
-    max_abs_d: float
-    max_slip: float
-    fallbacks: int
-    trajectory_length: float
-
-
 _HTML_LAPS = 10
 """Laps listed in the HTML summary of a :class:`RaceLog`."""
-
-LOG_FIELDS: tuple[str, ...] = (
-    "t", "x", "y", "psi", "vx", "vy", "yaw_rate", "delta", "v_cmd", "delta_cmd",
-    "progress", "d", "solve_time", "cost", "fallback", "lap",
-)
-"""Columns of :attr:`RaceLog.samples` (units: s, m, m, rad, m/s, m/s, rad/s,
-rad, m/s, rad, m, m, s, -, 0/1, -)."""
-
 
 @dataclass(frozen=True)
 class RaceLog:
@@ -412,42 +308,6 @@ class RaceLog:
         raise ValueError(f"kind must be 'trajectory', 'speed', 'solve_time' or 'cost', got {kind!r}")
 
 
-def _lap_result(
-    index: int, rows: np.ndarray, lap_time: float, failure: str | None, d_ref: float
-) -> LapResult:
-    col = {name: i for i, name in enumerate(LOG_FIELDS)}
-    completed = failure is None and math.isfinite(lap_time)
-    if rows.shape[0] == 0:
-        nan = float("nan")
-        return LapResult(index, False, failure, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, 0, 0.0)
-    solve = rows[:, col["solve_time"]]
-    solve = solve[np.isfinite(solve)]
-    cost = rows[:, col["cost"]]
-    cost = cost[np.isfinite(cost)]
-    speed = np.hypot(rows[:, col["vx"]], rows[:, col["vy"]])
-    t = rows[:, col["t"]]
-    ax = np.gradient(rows[:, col["vx"]], t) if rows.shape[0] > 2 else np.zeros(1)
-    slip = np.arctan2(rows[:, col["vy"]], np.maximum(np.abs(rows[:, col["vx"]]), 0.5))
-    xy = rows[:, [col["x"], col["y"]]]
-    return LapResult(
-        index=index,
-        completed=completed,
-        failure=failure,
-        lap_time=float(lap_time) if completed else float("nan"),
-        mean_vp=float(d_ref / lap_time) if completed else float("nan"),
-        max_speed=float(speed.max()),
-        mean_solve_time=float(solve.mean()) if solve.size else float("nan"),
-        std_solve_time=float(solve.std()) if solve.size else float("nan"),
-        max_solve_time=float(solve.max()) if solve.size else float("nan"),
-        std_cost=float(cost.std()) if cost.size else float("nan"),
-        std_ax=float(np.std(ax)),
-        max_abs_d=float(np.max(np.abs(rows[:, col["d"]]))),
-        max_slip=float(np.max(np.abs(slip))),
-        fallbacks=int(np.nansum(rows[:, col["fallback"]])),
-        trajectory_length=float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1))),
-    )
-
-
 def run_race(
     controller: Controller,
     simulator: Simulator,
@@ -477,84 +337,24 @@ def run_race(
     -------
     The run's :class:`RaceLog`; it stops at the first failure.
     """
-    curve = reference.curve
-    s0 = float(curve.wrap(config.start_s))
-    p0 = curve.position(s0)
-    simulator.reset(float(p0[0]), float(p0[1]), float(curve.heading(s0)), v=config.start_speed)
-    controller.reset(simulator.observe())
-    L = track.length
-    c_s, _ = track.project(np.asarray(p0, dtype=float))
-    c_prev = float(c_s)
-    progress = 0.0
-    r_s = s0
-    rows: list[list[float]] = []
-    laps: list[LapResult] = []
-    statuses: list[tuple[float, str]] = []
-    lap_index, lap_start_t, lap_start_row = 0, 0.0, 0
-    stall_since: float | None = None
-    event: str | None = None
-    failure: str | None = None
-    dt_log = config.control_period / config.log_substeps
-    while lap_index < config.laps:
-        obs = simulator.observe()
-        out = controller.step(obs)
-        if out.status != "ok":
-            statuses.append((obs.t, out.status))
+    car = CarStepper(controller, simulator, track, reference, config, on_lap=on_lap)
+    while not car.stopped:
+        obs = car.observe()
+        car.command(controller.step(obs), obs.t)
         for sub in range(config.log_substeps):
-            res = simulator.step(out.command, dt_log)
-            st = res.state
-            c_u, _ = track.centerline.locate(st.x, st.y, c_prev, _TRACK_WINDOW)
-            progress += c_u - c_prev
-            c_prev = c_u % L
-            r_u, d = curve.locate(st.x, st.y, r_s, _TRACK_WINDOW)
-            r_s = r_u % curve.length
-            first = sub == 0
-            rows.append([
-                st.t, st.x, st.y, st.psi, st.vx, st.vy, st.r, st.delta,
-                out.command.v, out.command.delta, progress, float(d),
-                out.solve_time if first else np.nan, out.cost if first else np.nan,
-                float(out.fallback) if first else 0.0, lap_index,
-            ])
-            if res.event is not None:
-                event, failure = res.event.message, res.event.kind
+            if car.substep(sub == 0):
                 break
-            if st.vx < config.stall_speed and st.t > 1.0:
-                stall_since = st.t if stall_since is None else stall_since
-                if st.t - stall_since >= config.stall_time:
-                    event = (f"stall: speed below {config.stall_speed} m/s for "
-                             f"{config.stall_time} s at t={st.t:.2f} s")
-                    failure = "stall"
-                    break
-            else:
-                stall_since = None
-            if st.t - lap_start_t > config.lap_timeout:
-                event, failure = f"timeout: lap {lap_index} longer than {config.lap_timeout} s", "timeout"
-                break
-            if progress >= (lap_index + 1) * L:
-                lap_time = st.t - lap_start_t
-                lap = _lap_result(lap_index, np.asarray(rows[lap_start_row:]), lap_time, None,
-                                  reference.length)
-                laps.append(lap)
-                if on_lap is not None:
-                    on_lap(lap)
-                lap_index += 1
-                lap_start_t, lap_start_row = st.t, len(rows)
-                if lap_index >= config.laps:
-                    break
-        if failure is not None:
-            lap = _lap_result(lap_index, np.asarray(rows[lap_start_row:]), float("nan"), failure,
-                              reference.length)
-            laps.append(lap)
-            if on_lap is not None:
-                on_lap(lap)
-            break
-    samples = np.asarray(rows, dtype=float).reshape(-1, len(LOG_FIELDS))
+    return log_of(car)
+
+
+def log_of(car: CarStepper) -> RaceLog:
+    """The :class:`RaceLog` of a car's run so far."""
     return RaceLog(
-        controller=getattr(controller, "name", type(controller).__name__),
-        track=track.name,
-        reference_length=reference.length,
-        samples=samples,
-        laps=tuple(laps),
-        event=event,
-        statuses=tuple(statuses),
+        controller=getattr(car.controller, "name", type(car.controller).__name__),
+        track=car.track.name,
+        reference_length=car.reference.length,
+        samples=car.samples(),
+        laps=tuple(car.laps),
+        event=car.event,
+        statuses=tuple(car.statuses),
     )

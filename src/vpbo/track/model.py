@@ -29,6 +29,7 @@ from vpbo._config import Range, atomic_write_text, check_value
 from vpbo._format import fmt, html_table
 from vpbo.errors import TrackError, TrackWarning, show
 from vpbo.geometry.curve import ClosedCurve
+from vpbo.geometry.footprint import footprint_points
 from vpbo.geometry.polyline import first_self_intersection
 from vpbo.geometry.smoothing import input_arc_lengths, smooth_loop, spline_bowing
 from vpbo.track.io import TrackData, check_track_name, read_track_csv, read_track_yaml, track_yaml_text
@@ -213,23 +214,7 @@ class Track:
             True when the four corners and the four edge midpoints are all
             inside the boundaries.
         """
-        hl, hw = 0.5 * length, 0.5 * width
-        local = np.array(
-            [
-                [hl, hw],
-                [hl, -hw],
-                [-hl, hw],
-                [-hl, -hw],
-                [hl, 0.0],
-                [-hl, 0.0],
-                [0.0, hw],
-                [0.0, -hw],
-            ]
-        )
-        c, sn = math.cos(psi), math.sin(psi)
-        pts = np.column_stack(
-            [x + c * local[:, 0] - sn * local[:, 1], y + sn * local[:, 0] + c * local[:, 1]]
-        )
+        pts = footprint_points(x, y, psi, length, width)
         hint = None if s_hint is None else np.full(len(pts), float(s_hint))
         return bool(np.all(self.is_inside(pts, s_hint=hint)))
 

@@ -41,7 +41,7 @@ from vpbo._config.tables import read_number_table
 from vpbo.errors import LogError
 from vpbo.objective import LapObservation
 from vpbo.race import RaceLog
-from vpbo.race.runner import _TRACK_WINDOW
+from vpbo.race.stepper import TRACK_WINDOW as _TRACK_WINDOW
 from vpbo.tuning.evaluation import EvaluationOutcome, package_versions
 from vpbo.tuning.problem import TuningProblem
 from vpbo.tuning.scoring import score_observations
