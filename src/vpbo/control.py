@@ -94,6 +94,36 @@ class ControlOutput:
     plan_xy: tuple[tuple[float, float], ...] = field(default=(), repr=False)
 
 
+@dataclass(frozen=True)
+class TrackedCar:
+    """Another car as an opponent tracker reports it at one control tick.
+
+    Attributes
+    ----------
+    car
+        Index of the car in the race [-].
+    t
+        Time of the observation [s].
+    x, y
+        Position of its centre of gravity [m], with the tracker's noise.
+    psi
+        Yaw angle [rad], with the tracker's noise.
+    speed
+        Speed over ground [m/s], with the tracker's noise.
+    length, width
+        Size of its footprint [m].
+    """
+
+    car: int
+    t: float
+    x: float
+    y: float
+    psi: float
+    speed: float
+    length: float
+    width: float
+
+
 @runtime_checkable
 class Controller(Protocol):
     """Protocol every vpbo controller implements."""
@@ -105,3 +135,21 @@ class Controller(Protocol):
 
     def step(self, obs: Observation) -> ControlOutput:
         """Return the command for the measured state ``obs``."""
+
+
+@runtime_checkable
+class OpponentAware(Protocol):
+    """A controller that also takes the tracked opponents at every tick.
+
+    A race with several cars calls :meth:`step_with_opponents` on a
+    controller that has it, and :meth:`Controller.step` on one that has not
+    (which then races as if alone).
+    """
+
+    name: str
+
+    def reset(self, obs: Observation) -> None:
+        """Prepare for a run that starts at ``obs`` (clears warm starts)."""
+
+    def step_with_opponents(self, obs: Observation, opponents: tuple[TrackedCar, ...]) -> ControlOutput:
+        """Return the command for the measured state ``obs`` with the others seen as ``opponents``."""

@@ -20,6 +20,7 @@ from vpbo.cli.options import (
 )
 from vpbo.cli.outputs import force_option
 from vpbo.cli.progress import Progress, quiet_option
+from vpbo.cli.race_opponents import opponent_options
 from vpbo.control import PLANNER_NAMES
 
 COMMANDS: list[click.Command] = []
@@ -61,13 +62,15 @@ def _percent(share: float) -> str:
 @click.option("--no-compile", is_flag=True, help="Use the uncompiled CasADi functions.")
 @click.option("--report", "report", is_flag=True,
               help="Also write --out/report.html: the Table II row, the lap table and the figures in one page.")
+@opponent_options
 @force_option
 @quiet_option
 def race(params_path: str | None, track_name: str, planner: str | None, laps: int, out_dir: str,
          plot: bool, no_friction_limit: bool, as_printed: bool, vehicle_spec: str, lap_timeout: float | None,
          margin: float | None, smooth: float | None, planner_version: str | None,
          with_additions: tuple[str, ...], without: tuple[str, ...], latency: float | None, no_compile: bool,
-         report: bool, force: bool, quiet: bool) -> None:
+         report: bool, opponents: tuple[str, ...], opponent_params: str | None, stop_at_contact: bool,
+         tracker_noise: float, tracker_range: float | None, tracker_seed: int, force: bool, quiet: bool) -> None:
     """Race a planner for LAPS laps on the dynamic simulator.
 
     Writes summary.json and log.csv into --out (with --plot the figures, with
@@ -75,7 +78,13 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     when the race stopped early (off track, spin, stall, timeout; the outputs
     are written all the same), 2 on a user error. Files in --out that are
     not the outputs of an earlier `vpbo race` are replaced only with --force.
+
+    With --opponent the planner races against opponents: its own outputs as
+    alone, every opponent's summary.json and log.csv in --out/car<k>/ and the
+    race (lap tables, contacts, overtakes, gaps every 0.5 s) in race.json;
+    exit status 3 also when the planner's race ends at a contact.
     """
+    from vpbo.cli.race_opponents import parse_opponents
     from vpbo.export import check_output_directory
     from vpbo.planner.theta import ParamsFile, default_params
     from vpbo.race import SetupOptions, make_controller, make_setup, run_race
@@ -84,9 +93,13 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     from vpbo.vehicle import VehicleParams
 
     progress = Progress(quiet)
+    specs = parse_opponents(opponents)
     check_output_directory(out_dir)
     out = Path(out_dir)
     outputs = [out / "summary.json", out / "log.csv"]
+    if specs:
+        outputs += [out / "race.json"] + [out / f"car{k}" / n for k in range(1, len(specs) + 1)
+                                          for n in ("summary.json", "log.csv")]
     if plot:
         from vpbo.viz.race import RACE_FIGURES
 
@@ -126,18 +139,41 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
         bar.update(1)
         bar.set_postfix_str(f"last {getattr(lap, 'lap_time', float('nan')):.2f} s")
 
-    log = run_race(controller, setup.make_simulator(SimConfig(latency=options.latency)), track, setup.reference,
-                   race_config, on_lap=on_lap)
-    bar.close()
+    sim = SimConfig(latency=options.latency)
     context = race_context(setup, track_name, source, theta, laps)
-    summary_path, log_path = log.write(out, context)
-    record_outputs([summary_path, log_path])
+    multi = None
+    if specs:
+        from vpbo.cli.race_opponents import race_with_opponents
+
+        multi = race_with_opponents(
+            setup=setup, controller=controller, theta=theta, specs=specs, race_config=race_config, sim=sim,
+            opponent_params=opponent_params, stop_at_contact=stop_at_contact, tracker_noise=tracker_noise,
+            tracker_range=tracker_range, tracker_seed=tracker_seed, compile=not no_compile, progress=progress,
+            on_lap=on_lap)
+        log = multi.logs[0]
+        context["opponents"] = list(opponents)
+    else:
+        log = run_race(controller, setup.make_simulator(sim), track, setup.reference, race_config, on_lap=on_lap)
+    bar.close()
+    if multi is not None:
+        written = multi.write(out, context)
+        summary_path, log_path = written[0], written[1]
+        record_outputs(written)
+    else:
+        summary_path, log_path = log.write(out, context)
+        record_outputs([summary_path, log_path])
     s: dict[str, Any] = log.summary()
     for line in table_lines(s, setup, name, laps):
         click.echo(line)
     if log.event:
         click.echo(f"stopped: {log.event}")
     click.echo(f"fallbacks: {s['fallbacks']}; summary: {summary_path}; log: {log_path}")
+    if multi is not None:
+        from vpbo.cli.race_opponents import race_lines
+
+        for line in race_lines(multi, [None, *[sp.slot for sp in specs]]):
+            click.echo(line)
+        click.echo(f"race: {out / 'race.json'}")
     if plot:
         from vpbo.viz.race import save_race_figures
 
