@@ -228,15 +228,15 @@ def run_multi_race(
             end = "stopped"
             break
         for k in racing:
-            car = steppers[k]
-            obs = car.observe()
-            if isinstance(car.controller, OpponentAware):
+            me = steppers[k]
+            obs = me.observe()
+            if isinstance(me.controller, OpponentAware):
                 others = [SeenCar(j, steppers[j].state, *sizes[j]) for j in racing if j != k]
-                seen = trackers[k].observe(obs.t, car.state, others)
-                out = car.controller.step_with_opponents(obs, seen)
+                seen = trackers[k].observe(obs.t, me.state, others)
+                out = me.controller.step_with_opponents(obs, seen)
             else:
-                out = car.controller.step(obs)
-            car.command(out, obs.t)
+                out = me.controller.step(obs)
+            me.command(out, obs.t)
         for sub in range(rc.log_substeps):
             moving = [k for k in racing if not steppers[k].stopped]
             if not moving:

@@ -18,7 +18,8 @@ from vpbo.control import PLANNER_NAMES, Controller
 from vpbo.errors import ConfigError, ParamsError
 from vpbo.planner import PlannerSpec, StageFunctions, Theta, build_planner
 from vpbo.planner.spec import ADDITIONS, AS_PRINTED_SETUP, DEFAULT_ADDITIONS, LATERAL_LIMIT, PLANNER_VERSIONS
-from vpbo.race.runner import RaceConfig, RaceLog, run_race
+from vpbo.race.runner import RaceLog, run_race
+from vpbo.race.stepper import RaceConfig
 from vpbo.raceline import Raceline, compute_raceline
 from vpbo.sim import SimConfig, Simulator
 from vpbo.track import Track

@@ -85,7 +85,8 @@ class LapResult:
         True when the lap was finished without failure.
     failure
         Failure reason (``off_track``, ``spin``, ``non_finite``, ``stall``,
-        ``timeout``) or None.
+        ``timeout``; ``contact`` in a race of several cars that stops at
+        the first contact) or None.
     lap_time
         Lap time [s] (NaN if not completed).
     mean_vp
@@ -137,6 +138,11 @@ rad, m/s, rad, m, m, s, -, 0/1, -)."""
 def lap_result(
     index: int, rows: np.ndarray, lap_time: float, failure: str | None, d_ref: float
 ) -> LapResult:
+    """The metrics of lap ``index`` from its logged ``rows`` (shape (T, len(LOG_FIELDS))).
+
+    ``lap_time`` [s] is NaN for an unfinished lap, ``failure`` its reason or None,
+    ``d_ref`` [m] the reference line's length (mean v_p = D_ref / lap time).
+    """
     col = {name: i for i, name in enumerate(LOG_FIELDS)}
     completed = failure is None and math.isfinite(lap_time)
     if rows.shape[0] == 0:
