@@ -307,3 +307,17 @@ def test_vpmpcc_ego_runs_into_a_slower_car(oval) -> None:  # noqa: ANN001
     race = run_multi_race(cars, oval.track, MultiRaceConfig(race=RaceConfig(laps=2, lap_timeout=30.0),
                                                             stop_at_contact=True))
     assert race.end == "contact" and race.contacts[0].cars == (0, 1)
+
+
+@pytest.mark.parametrize(("extra", "status", "end"), [
+    (["--opponent", "vtapp:0.6@1.0s", "--stop-at-contact"], 3, "contact"),
+    (["--opponent", "vtapp:1.0@2.0s"], 0, "laps"),
+])
+def test_cli_exit_status_with_opponents(tmp_path: Path, extra: list[str], status: int, end: str) -> None:
+    """Status 3 when the planner's race ends at a contact; 0 when an opponent 2 s ahead at the same pace simply
+    finishes first (the planner has no failed lap)."""
+    cli._register()
+    res = CliRunner().invoke(cli.cli, ["race", "--track", "oval", "--planner", "vtapp", "--laps", "1", "-q",
+                                       "--out", str(tmp_path / "out"), *extra])
+    assert res.exit_code == status, res.output
+    assert f"race ended: {end}" in res.stdout.splitlines()

@@ -82,7 +82,8 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
     With --opponent the planner races against opponents: its own outputs as
     alone, every opponent's summary.json and log.csv in --out/car<k>/ and the
     race (lap tables, contacts, overtakes, gaps every 0.5 s) in race.json;
-    exit status 3 also when the planner's race ends at a contact.
+    the exit status is 3 when the planner's race ended in a failure, a contact
+    included (not when an opponent finished first).
     """
     from vpbo.cli.race_opponents import parse_opponents
     from vpbo.export import check_output_directory
@@ -189,7 +190,8 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
             page = race_report(log, context, track, setup.reference, setup.limits).save(out / "report.html")
         record_outputs([page])
         click.echo(f"report: {page}")
-    if s["laps_completed"] < laps:
+    failed = s["laps_completed"] < laps if multi is None else any(lap.failure for lap in log.laps)
+    if failed:
         sys.exit(RACE_FAILED)
 
 

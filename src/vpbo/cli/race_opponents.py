@@ -149,6 +149,8 @@ def _gap_lines(race: Any) -> list[str]:
         return []
     times = g["t"]
     winner = g["leader"][-1]
+    if winner < 0 or not _lap_ends(race.logs[winner]):
+        return []
     out = [f"gap to the leader [s] (m while not defined) at the lap ends of {race.names[winner]}:"]
     for end in _lap_ends(race.logs[winner]):
         i = min(range(len(times)), key=lambda j: abs(times[j] - end))
