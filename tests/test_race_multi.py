@@ -124,6 +124,8 @@ def test_racing_on_through_a_contact_gives_an_overtake(oval) -> None:  # noqa: A
     (over,) = race.overtakes()
     assert (over.car, over.passed, over.lap) == (0, 1, 0)
     assert over.t > race.contacts[0].t
+    s_over, _ = oval.track.project(np.array([over.x, over.y]))
+    assert over.s == pytest.approx(float(s_over), abs=0.01)  # where it is on the centerline, like a contact's s
     i = int(np.searchsorted(race.logs[0].column("t"), over.t))
     p = [log.column("progress") for log in race.logs]
     assert p[0][i] > p[1][i] and p[0][i - 1] < p[1][i - 1]

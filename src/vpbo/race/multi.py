@@ -260,7 +260,7 @@ def run_multi_race(
                 break
     logs = tuple(log_of(st) for st in steppers)
     return MultiRaceLog(names=tuple(car.name for car in cars), logs=logs, contacts=tuple(contacts),
-                        laps=rc.laps, track_length=L, end=end)
+                        laps=rc.laps, track_length=L, end=end, start_line=float(line))
 
 
 def _contacts(

@@ -9,7 +9,9 @@ and from these columns:
 * the **order** at an instant is the cars sorted by progress, largest first;
 * an **overtake** is a change of order of two cars: car ``a`` passes car
   ``b`` at the first sample where ``a``'s progress exceeds ``b``'s after a
-  sample where it was below it (it is recorded where ``a`` is then);
+  sample where it was below it (it is recorded where ``a`` is then); a car
+  that laps another was ahead by progress already, so lapping is not an
+  overtake;
 * the **gap** of a car at an instant is its distance behind the leader
   (the car with the most progress), in metres of progress, and in seconds:
   the time since the leader was where the car is now (NaN while the car has
@@ -102,6 +104,9 @@ class MultiRaceLog:
         Why the race ended: ``"laps"`` (the leader's last lap),
         ``"contact"`` (the first contact, when the race stops there) or
         ``"stopped"`` (every car stopped by a failure).
+    start_line
+        Arc length of the start line on the track's centerline [m]
+        (progress 0).
     """
 
     names: tuple[str, ...]
@@ -110,6 +115,7 @@ class MultiRaceLog:
     laps: int
     track_length: float
     end: str
+    start_line: float = 0.0
 
     def _aligned(self) -> tuple[np.ndarray, np.ndarray]:
         """Times (T,) and progress (T, cars) of the common samples; NaN after a car stopped."""
@@ -139,7 +145,7 @@ class MultiRaceLog:
                     log = self.logs[a]
                     found.append(Overtake(
                         t=float(log.column("t")[i]), car=a, passed=b,
-                        s=float(log.column("progress")[i] % self.track_length),
+                        s=float((self.start_line + log.column("progress")[i]) % self.track_length),
                         x=float(log.column("x")[i]), y=float(log.column("y")[i]),
                         lap=int(log.column("lap")[i])))
         return tuple(sorted(found, key=lambda o: (o.t, o.car)))
@@ -196,7 +202,7 @@ class MultiRaceLog:
     def summary(self, every: float = 0.5) -> dict[str, Any]:
         """The race as plain types: cars (summary and laps), contacts, overtakes and gaps every ``every`` s."""
         return {
-            "end": self.end, "laps": self.laps, "track_length": self.track_length,
+            "end": self.end, "laps": self.laps, "track_length": self.track_length, "start_line": self.start_line,
             "cars": [{"name": name, "summary": log.summary(), "laps": [asdict(lap) for lap in log.laps]}
                      for name, log in zip(self.names, self.logs, strict=True)],
             "contacts": [asdict(c) for c in self.contacts],
