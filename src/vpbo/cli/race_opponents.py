@@ -31,21 +31,22 @@ OPTIONS_HELP = {
 
 
 def opponent_options(func: Any) -> Any:
-    """The options of a race with opponents (parameters ``opponents``, ``opponent_params``, ...)."""
-    for name, option in reversed([
-        ("opponents", click.option("--opponent", "opponents", multiple=True, metavar="KIND:SCALE[@GAP]",
-                                   help=OPTIONS_HELP["opponent"])),
-        ("opponent_params", click.option("--opponent-params", type=click.Path(dir_okay=False), default=None,
-                                         help=OPTIONS_HELP["opponent_params"])),
-        ("stop_at_contact", click.option("--stop-at-contact", is_flag=True, help=OPTIONS_HELP["stop_at_contact"])),
-        ("tracker_noise", click.option("--tracker-noise", type=click.FloatRange(0.0, 10.0), default=0.0,
-                                       metavar="METRES", show_default=True, help=OPTIONS_HELP["tracker_noise"])),
-        ("tracker_range", click.option("--tracker-range", type=click.FloatRange(0.0, None, min_open=True),
-                                       default=None, metavar="METRES", help=OPTIONS_HELP["tracker_range"])),
-        ("tracker_seed", click.option("--tracker-seed", type=click.IntRange(0), default=0, show_default=True,
-                                      help=OPTIONS_HELP["tracker_seed"])),
-    ]):
-        del name
+    """The options of a race with opponents (parameters ``opponents``, ``opponent_params``, ``stop_at_contact``,
+    ``tracker_noise``, ``tracker_range`` and ``tracker_seed``)."""
+    options = [
+        click.option("--opponent", "opponents", multiple=True, metavar="KIND:SCALE[@GAP]",
+                     help=OPTIONS_HELP["opponent"]),
+        click.option("--opponent-params", type=click.Path(dir_okay=False), default=None,
+                     help=OPTIONS_HELP["opponent_params"]),
+        click.option("--stop-at-contact", is_flag=True, help=OPTIONS_HELP["stop_at_contact"]),
+        click.option("--tracker-noise", type=click.FloatRange(0.0, 10.0), default=0.0, metavar="METRES",
+                     show_default=True, help=OPTIONS_HELP["tracker_noise"]),
+        click.option("--tracker-range", type=click.FloatRange(0.0, None, min_open=True), default=None,
+                     metavar="METRES", help=OPTIONS_HELP["tracker_range"]),
+        click.option("--tracker-seed", type=click.IntRange(0), default=0, show_default=True,
+                     help=OPTIONS_HELP["tracker_seed"]),
+    ]
+    for option in reversed(options):
         func = option(func)
     return func
 
