@@ -29,6 +29,7 @@ from vpbo.control import Command, ControlOutput, Observation
 from vpbo.geometry import ClosedCurve
 from vpbo.geometry.angles import wrap_angle
 from vpbo.planner import dynamics, kinematic
+from vpbo.planner.braking import speed_drops
 from vpbo.planner.codegen import StageFunctions, load_stage_functions
 from vpbo.planner.footprint import footprint_room
 from vpbo.planner.ocp import GLOBAL, STAGE
@@ -407,6 +408,8 @@ class MpccPlanner:
             P[STAGE.bound_hi] = np.maximum(d_left - clear, 0.0)
         if spec.car.grip == "ellipse":
             self._grip_limits(U, v_start, P[STAGE.ay_lim], P[STAGE.dv_lo])
+        if spec.car.brake_curve:
+            np.minimum(P[STAGE.dv_lo], speed_drops(spec.car.brake_curve, U[0], spec.prediction.t_s), P[STAGE.dv_lo])
         return P
 
     def _grip_limits(self, U: np.ndarray, v_start: float, ay_lim: np.ndarray, dv_lo: np.ndarray) -> None:
@@ -420,10 +423,8 @@ class MpccPlanner:
         Only for the ``"ellipse"`` grip model (without it the limits are :data:`_FAR`).
         ``v_start`` is the speed before stage 0 [m/s] (the previous-speed state of x0).
         """
-        spec = self.spec
-        car, pred = spec.car, spec.prediction
-        n = U.shape[1]
-        v = U[0]
+        car, pred = self.spec.car, self.spec.prediction
+        n, v = U.shape[1], U[0]
         a_x = np.empty(n)
         a_x[0] = v[0] - v_start
         np.subtract(v[1:], v[:-1], out=a_x[1:])

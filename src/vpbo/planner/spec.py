@@ -25,6 +25,7 @@ from typing import Any, ClassVar, Literal
 from vpbo._config import Integer, Range, Rule, check_fields, checked
 from vpbo.control import Formulation
 from vpbo.errors import ParamsError
+from vpbo.planner.braking import brake_curve
 from vpbo.planner.dynamics import DYNAMIC_PARAMS, dynamic_params
 from vpbo.planner.ocp import Model, Regularization
 from vpbo.vehicle import G, VehicleParams
@@ -187,6 +188,11 @@ class CarLimits:
     """Lateral-acceleration limit of the friction-aware rows [m/s^2] (``LATERAL_LIMIT`` μ g)."""
     a_x_max: float = LATERAL_LIMIT * _VEHICLE.mu * G
     """Longitudinal semi-axis of the friction ellipse [m/s^2]."""
+    brake_curve: tuple[tuple[float, float], ...] = ()
+    """``(speed [m/s], largest deceleration [m/s^2])`` points, speeds rising: each stage lowers the
+    commanded speed by no more than the deceleration at its planned speed times T_s (a car with
+    :attr:`~vpbo.vehicle.VehicleParams.stable_braking`, :func:`vpbo.planner.braking.brake_curve`);
+    ``()``: ``brake_max`` at every speed."""
     grip: Literal["lateral", "ellipse"] = "lateral"
     """``"lateral"``: only the lateral limit; ``"ellipse"``: when friction aware, the planned
     longitudinal acceleration (the speed change between stages over T_s) and lateral acceleration
@@ -204,6 +210,11 @@ class CarLimits:
 
     def __post_init__(self) -> None:
         check_fields(self, error=ParamsError)
+        curve = tuple((float(v), float(b)) for v, b in self.brake_curve)
+        if curve and (any(b[0] <= a[0] for a, b in zip(curve, curve[1:]))
+                      or not all(math.isfinite(v) and math.isfinite(b) and b > 0.0 for v, b in curve)):
+            raise ParamsError("brake_curve must have rising speeds and finite, positive decelerations")
+        object.__setattr__(self, "brake_curve", curve)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -494,6 +505,7 @@ class PlannerSpec:
             car=CarLimits(
                 wheelbase=vehicle.wheelbase, rear_to_cg=vehicle.l_r, car_width=vehicle.width,
                 car_length=vehicle.length,
+                brake_curve=brake_curve(vehicle, vehicle.v_max) if bounded else (),
                 steer_max=min(0.4, vehicle.steer_max),
                 steer_rate_max=vehicle.steer_rate_max if bounded else math.inf,
                 accel_max=vehicle.accel_max if bounded else math.inf,
