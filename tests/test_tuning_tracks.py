@@ -123,7 +123,8 @@ class _Stub:
         plants = (problem.simulator, *problem.plants)
         monkeypatch.setattr(evaluation, "load_stage_functions",
                             lambda *a, **k: SimpleNamespace(compile_time=0.0))
-        monkeypatch.setattr(evaluation, "make_controller", lambda setup, theta, funcs=None: setup.track.name)
+        monkeypatch.setattr(evaluation, "make_controller",
+                            lambda setup, theta, funcs=None, predictor=None: setup.track.name)
 
         def run_race(planner: str, sim: Any, track: Any, reference: Any, race: Any) -> tuple[str, int]:
             key = (track.name, next(i for i, p in enumerate(plants) if p == sim.config))

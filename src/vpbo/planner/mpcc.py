@@ -23,6 +23,7 @@ import math
 import time
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from vpbo.control import Command, ControlOutput, Observation
@@ -136,11 +137,12 @@ class MpccPlanner:
     funcs
         Stage functions from :func:`~vpbo.planner.codegen.load_stage_functions`
         (see :func:`build_planner`, which loads them).
+    predictor
+        An already built :func:`~vpbo.planner.dynamics.predictor` to reuse; ``None`` builds one.
     """
 
-    def __init__(
-        self, reference: Raceline, theta: Theta, spec: PlannerSpec, funcs: StageFunctions
-    ) -> None:
+    def __init__(self, reference: Raceline, theta: Theta, spec: PlannerSpec, funcs: StageFunctions,
+                 predictor: ca.Function | None = None) -> None:
         if funcs.layout.formulation != spec.shape.formulation or (
             funcs.layout.friction_aware != spec.shape.friction_aware
         ) or funcs.layout.model != spec.shape.model or funcs.layout.regularization != spec.shape.regularization:
@@ -163,7 +165,7 @@ class MpccPlanner:
         self._understeer_table = ([a for a, _ in curve], [o for _, o in curve])
         a_arr, o_arr = (np.array(col, dtype=float) for col in self._understeer_table)
         self._understeer_slopes = (a_arr, np.diff(o_arr) / np.diff(a_arr))
-        self._predict = dynamics.predictor() if lay.dynamic else None
+        self._predict = (predictor if predictor is not None else dynamics.predictor()) if lay.dynamic else None
         self._solver: QpSolver | IpoptSolver | None = None
         self._shift_cache: dict[int, tuple[np.ndarray, ...]] = {}
         self._p_cache: dict[int, np.ndarray] = {}
@@ -572,7 +574,7 @@ def build_planner(
     spec: PlannerSpec | None = None,
     *,
     compile: bool = True,
-    funcs: StageFunctions | None = None,
+    funcs: StageFunctions | None = None, predictor: ca.Function | None = None,
 ) -> MpccPlanner:
     """Load (compiling or fetching from the cache) the stage functions and build a planner.
 
@@ -586,8 +588,8 @@ def build_planner(
         Planner settings; default :meth:`PlannerSpec.for_vehicle` of the default car.
     compile
         Generate and compile C code (cached); False uses the CasADi functions directly.
-    funcs
-        Already loaded stage functions to reuse.
+    funcs, predictor
+        Already loaded stage functions, and an already built pose prediction, to reuse.
     """
     if spec is None:
         spec = PlannerSpec.for_vehicle(VehicleParams())
@@ -595,4 +597,4 @@ def build_planner(
         shape = spec.shape
         funcs = load_stage_functions(shape.formulation, shape.friction_aware, compile=compile, model=shape.model,
                                      regularization=shape.regularization)
-    return MpccPlanner(reference, theta, spec, funcs)
+    return MpccPlanner(reference, theta, spec, funcs, predictor)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import ClassVar, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal
 
 from vpbo._config import Range, Rule, check_fields
 from vpbo.control import PLANNER_NAMES, Controller
@@ -23,6 +23,9 @@ from vpbo.raceline import Raceline, compute_raceline
 from vpbo.sim import SimConfig, Simulator
 from vpbo.track import Track
 from vpbo.vehicle import VehicleParams
+
+if TYPE_CHECKING:
+    import casadi as ca
 
 TIMEOUT_FACTOR: float = 3.0
 """By default a lap times out after this many vehicle-limits lap times [-]."""
@@ -257,13 +260,17 @@ def make_setup(
 
 def make_controller(
     setup: RaceSetup, theta: Theta | None = None, *, compile: bool = True,
-    funcs: StageFunctions | None = None,
+    funcs: StageFunctions | None = None, predictor: ca.Function | None = None,
 ) -> Controller:
-    """The controller of ``setup`` with parameters ``theta`` (planners only)."""
+    """The controller of ``setup`` with parameters ``theta`` (planners only).
+
+    ``funcs`` and ``predictor`` are already loaded stage functions and an already built pose
+    prediction to reuse (see :func:`vpbo.planner.build_planner`); ``None`` loads or builds them.
+    """
     if setup.planner == "vtapp":
         from vpbo.baselines import Vtapp
 
         return Vtapp(setup.reference, setup.vehicle)
     if theta is None:
         raise ParamsError(f"{setup.planner} needs planner parameters θ")
-    return build_planner(setup.reference, theta, setup.spec, compile=compile, funcs=funcs)
+    return build_planner(setup.reference, theta, setup.spec, compile=compile, funcs=funcs, predictor=predictor)

@@ -7,25 +7,60 @@ compiled stage functions come from the on-disk cache, see
 every lap with the objective (:func:`vpbo.tuning.scoring.score_race`). With
 further plants (:attr:`~vpbo.tuning.settings.TuningSettings.plants`) θ races
 each of them too; ``J`` is the worst over all plants.
+
+Set-up kept between evaluations
+-------------------------------
+What an evaluation builds that does not depend on θ (the loaded stage
+functions, the dynamic model's pose prediction, the package versions) is the
+same for every evaluation of a run, and loading it took 12-14 % of a
+``four_corners`` evaluation (75 ms of 0.63 s on a quiet machine,
+``benchmarks/bench_tune.py --setup-ab``). A :class:`SetupCache` handed to the evaluator
+keeps it: the stage functions by the value of everything that selects them
+(formulation, friction limit, model, regularisation, compiling or not, and
+the cache directory), at most :data:`SetupCache.MAX_STAGE_FUNCTIONS` of them.
+The cache travels to a worker process by its token and resolves there to
+that process's own cache of the same token (:func:`worker_cache`, at most
+:data:`MAX_WORKER_CACHES` tokens per process), so each worker loads the set-up
+once per run, whatever the executor. An evaluator without a cache loads
+everything itself, as every evaluation once did; both give the same ``J``
+to the last bit (``tests/test_tuning_fastpath.py``). The first evaluation in
+a worker records the compile and load time; later ones record 0.
+
+An evaluator with a cache also pauses Python's cyclic garbage collector while
+it races (:class:`CollectorPause`): a race allocates its log rows, plans and
+arrays by the thousand and frees them by reference counting, so the
+collector's passes over them found almost nothing to collect (about a
+hundred objects a race) and cost about 8 % of a ``four_corners`` evaluation
+(0.54 s against 0.50 s, measured alternately in one process).
 """
 
 from __future__ import annotations
 
+import gc
 import os
+import secrets
 import socket
 import sys
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from importlib import metadata
-from typing import Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
-from vpbo.planner import load_stage_functions
-from vpbo.race import make_controller, run_race
+from vpbo.planner import StageFunctions, cache_dir, load_stage_functions
+from vpbo.planner import dynamics as _dynamics
+from vpbo.race import RaceSetup, make_controller, run_race
 from vpbo.tuning.problem import TuningProblem
 from vpbo.tuning.scoring import LapScore, score_race
 
-__all__ = ["ClosedLoopEvaluator", "EvaluationOutcome", "Evaluator", "package_versions", "worker_id"]
+if TYPE_CHECKING:
+    import casadi as ca
+
+__all__ = [
+    "ClosedLoopEvaluator", "EvaluationOutcome", "Evaluator", "SetupCache", "package_versions", "worker_cache",
+    "worker_id",
+]
 
 _VERSION_PACKAGES = ("vpbo", "numpy", "scipy", "scikit-learn", "casadi")
 
@@ -103,6 +138,131 @@ def worker_id() -> str:
     return ident
 
 
+MAX_WORKER_CACHES = 4
+"""Set-up caches (runs) a process keeps at once [-]; the oldest is dropped beyond."""
+
+_WORKER_CACHES: OrderedDict[str, SetupCache] = OrderedDict()
+"""This process's set-up caches by token (see :func:`worker_cache`); bounded by :data:`MAX_WORKER_CACHES`."""
+_WORKER_LOCK = threading.Lock()
+
+
+def worker_cache(token: str) -> SetupCache:
+    """This process's :class:`SetupCache` of ``token``, made empty on first use.
+
+    Parameters
+    ----------
+    token
+        The cache's identity, :attr:`SetupCache.token`.
+    """
+    with _WORKER_LOCK:
+        cache = _WORKER_CACHES.get(token)
+        if cache is None:
+            cache = _WORKER_CACHES[token] = SetupCache(token=token)
+            while len(_WORKER_CACHES) > MAX_WORKER_CACHES:
+                _WORKER_CACHES.popitem(last=False)
+        else:
+            _WORKER_CACHES.move_to_end(token)
+        return cache
+
+
+class SetupCache:
+    """The θ-independent set-up of evaluations, loaded once per process and reused.
+
+    Pickled, it is its token alone; unpickled, it is the receiving process's cache of that token
+    (:func:`worker_cache`), so that it lives as long as the worker process, not one task.
+
+    Parameters
+    ----------
+    token
+        Its identity; by default a fresh random one (a new, empty cache). The cache made in this
+        process is registered under it, so that an evaluation run inline shares it.
+    """
+
+    MAX_STAGE_FUNCTIONS = 8
+    """Sets of stage functions kept [-]; the least recently used is dropped beyond."""
+
+    def __init__(self, *, token: str | None = None) -> None:
+        self.token = token if token is not None else secrets.token_hex(8)
+        """The cache's identity across processes."""
+        self._lock = threading.Lock()
+        self._funcs: OrderedDict[tuple[object, ...], StageFunctions] = OrderedDict()
+        self._predictor: ca.Function | None = None
+        self._versions: dict[str, str] | None = None
+        if token is None:
+            with _WORKER_LOCK:
+                _WORKER_CACHES[self.token] = self
+                while len(_WORKER_CACHES) > MAX_WORKER_CACHES:
+                    _WORKER_CACHES.popitem(last=False)
+
+    def __reduce__(self) -> tuple[Any, tuple[str]]:
+        return worker_cache, (self.token,)
+
+    def stage_functions(self, setup: RaceSetup, compile: bool) -> tuple[StageFunctions, bool]:
+        """The stage functions of ``setup``'s spec, and whether they were loaded before (then their
+        compile time was spent by an earlier evaluation)."""
+        spec = setup.spec
+        key = (spec.formulation, spec.friction_aware, spec.model, spec.regularization, bool(compile),
+               str(cache_dir()))
+        with self._lock:
+            funcs = self._funcs.get(key)
+            if funcs is not None:
+                self._funcs.move_to_end(key)
+                return funcs, True
+            funcs = load_stage_functions(spec.formulation, spec.friction_aware, compile=compile,
+                                         model=spec.model, regularization=spec.regularization)
+            self._funcs[key] = funcs
+            while len(self._funcs) > self.MAX_STAGE_FUNCTIONS:
+                self._funcs.popitem(last=False)
+            return funcs, False
+
+    def predictor(self) -> ca.Function:
+        """The dynamic model's pose prediction (:func:`vpbo.planner.dynamics.predictor`)."""
+        with self._lock:
+            if self._predictor is None:
+                self._predictor = _dynamics.predictor()
+            return self._predictor
+
+    def versions(self) -> dict[str, str]:
+        """:func:`package_versions` (a copy)."""
+        with self._lock:
+            if self._versions is None:
+                self._versions = package_versions()
+            return dict(self._versions)
+
+
+class CollectorPause:
+    """A context in which Python's cyclic garbage collector does not run, for evaluations.
+
+    Nested and concurrent uses (evaluations on threads of one process) count in and out: the
+    collector is paused when the first begins and enabled again when the last ends, if it was
+    enabled when the first began. Memory held by reference cycles made meanwhile is freed at
+    the collector's next pass after that.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._depth = 0
+        self._was_enabled = False
+
+    def __enter__(self) -> CollectorPause:
+        with self._lock:
+            if self._depth == 0:
+                self._was_enabled = gc.isenabled()
+                gc.disable()
+            self._depth += 1
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        with self._lock:
+            self._depth -= 1
+            if self._depth == 0 and self._was_enabled:
+                gc.enable()
+
+
+_COLLECTOR_PAUSE = CollectorPause()
+"""The one pause of this process's collector that every evaluator with a cache enters."""
+
+
 class Evaluator(Protocol):
     """Anything that evaluates a point of the space (picklable for process pools)."""
 
@@ -117,21 +277,41 @@ class ClosedLoopEvaluator:
     ----------
     problem
         The resolved problem; pickled to the workers with every task.
+    cache
+        The set-up kept between evaluations (see the module's notes); ``None`` loads everything
+        in every evaluation.
     """
 
     problem: TuningProblem
+    cache: SetupCache | None = None
 
     def __call__(self, x: tuple[float, ...]) -> EvaluationOutcome:
         """Race θ(x) and score it; exceptions of the closed loop become ``status="error"``."""
+        if self.cache is None:
+            return self._evaluate(x)
+        with _COLLECTOR_PAUSE:
+            return self._evaluate(x)
+
+    def _evaluate(self, x: tuple[float, ...]) -> EvaluationOutcome:
         t0 = time.perf_counter()
         prob = self.problem
         setup = prob.setup
         theta = prob.theta(x)
+        cache = self.cache
         t_load = time.perf_counter()
-        funcs = load_stage_functions(setup.spec.formulation, setup.spec.friction_aware, compile=prob.compile,
-                                     model=setup.spec.model, regularization=setup.spec.regularization)
+        predictor = None
+        if cache is None:
+            funcs = load_stage_functions(setup.spec.formulation, setup.spec.friction_aware, compile=prob.compile,
+                                         model=setup.spec.model, regularization=setup.spec.regularization)
+            compile_time = funcs.compile_time
+        else:
+            funcs, reused = cache.stage_functions(setup, prob.compile)
+            compile_time = 0.0 if reused else funcs.compile_time
+            if funcs.layout.dynamic:
+                predictor = cache.predictor()
+        versions = package_versions if cache is None else cache.versions
         t_build = time.perf_counter()
-        planner = make_controller(setup, theta, funcs=funcs)
+        planner = make_controller(setup, theta, funcs=funcs, predictor=predictor)
         t_race = time.perf_counter()
         try:
             log = run_race(planner, setup.make_simulator(prob.simulator), setup.track, setup.reference, prob.race)
@@ -140,9 +320,9 @@ class ClosedLoopEvaluator:
             return EvaluationOutcome(
                 J=float(prob.objective.J_fail), failed=True, status="error",
                 reason=f"error: {type(exc).__name__}: {exc}"[:500],
-                wall_time=t_end - t0, compile_time=funcs.compile_time, load_time=t_build - t_load,
+                wall_time=t_end - t0, compile_time=compile_time, load_time=t_build - t_load,
                 build_time=t_race - t_build, race_time=t_end - t_race, worker=worker_id(),
-                versions=package_versions(),
+                versions=versions(),
             )
         t_score = time.perf_counter()
         main = score_race(log, prob.objective, prob.laps)
@@ -157,7 +337,8 @@ class ClosedLoopEvaluator:
             if failed:
                 break
             try:
-                other = run_race(make_controller(run_setup, theta, funcs=funcs), run_setup.make_simulator(plant),
+                other = run_race(make_controller(run_setup, theta, funcs=funcs, predictor=predictor),
+                                 run_setup.make_simulator(plant),
                                  run_setup.track, run_setup.reference, race)
             except Exception as exc:  # as on the main plant: recorded, never raised
                 J, failed, status = float(prob.objective.J_fail), True, "error"
@@ -173,7 +354,7 @@ class ClosedLoopEvaluator:
         t_end = time.perf_counter()
         return EvaluationOutcome(
             J=J, failed=failed, status=status, reason=reason, failed_lap=failed_lap,
-            terms=terms, laps=main.laps, wall_time=t_end - t0, compile_time=funcs.compile_time,
+            terms=terms, laps=main.laps, wall_time=t_end - t0, compile_time=compile_time,
             load_time=t_build - t_load, build_time=t_race - t_build, race_time=t_score - t_race,
-            worker=worker_id(), versions=package_versions(),
+            worker=worker_id(), versions=versions(),
         )

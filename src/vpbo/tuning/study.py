@@ -51,10 +51,11 @@ Every evaluation records the wall time its process spent compiling the stage
 functions (:attr:`~vpbo.planner.StageFunctions.compile_time`, 0 on a cache
 hit). The compile share is the summed compile time over the summed
 evaluation wall time (both in worker-seconds), i.e. the fraction of the
-workers' busy time spent compiling. Loading the stage functions from the
-disk cache takes about 15 ms, so every evaluation loads them itself: no
-process-wide state, exact accounting, and the same behaviour on every kind
-of executor.
+workers' busy time spent compiling. The study's evaluator keeps the loaded
+stage functions in each worker process between evaluations (a
+:class:`~vpbo.tuning.evaluation.SetupCache`, the same on every kind of
+executor), so a worker's first evaluation records the compile and load time
+and the later ones none.
 """
 
 from __future__ import annotations
@@ -79,7 +80,7 @@ from vpbo.bo import BayesianOptimizer, Trial
 from vpbo.errors import ConfigError, LogError, ParamsError, VpboError
 from vpbo.planner.theta import default_params
 from vpbo.race import RaceSetup
-from vpbo.tuning.evaluation import ClosedLoopEvaluator, EvaluationOutcome, Evaluator
+from vpbo.tuning.evaluation import ClosedLoopEvaluator, EvaluationOutcome, Evaluator, SetupCache
 from vpbo.tuning.executors import InlineExecutor, is_worker_death
 from vpbo.tuning.log import LOG_NAME, EvaluationRecord, LogWriter, TuningLogWarning, read_log, repair_tail
 from vpbo.tuning.problem import TuningProblem
@@ -197,7 +198,8 @@ class TuningStudy:
             x0 = self.problem.point(default_params(setup.planner).theta)
             pts = (tuple(float(v) for v in x0),) + optimizer_config.initial_points
             optimizer_config = replace(optimizer_config, initial_points=pts)
-        self.evaluator: Evaluator = evaluator if evaluator is not None else ClosedLoopEvaluator(self.problem)
+        self.evaluator: Evaluator = (evaluator if evaluator is not None
+                                     else ClosedLoopEvaluator(self.problem, SetupCache()))
         if setup.track.smooth is not None:  # a smoothed track: recorded, so that a resume must smooth it too
             self._settings_map["track_smooth"] = setup.track.smooth
         self.settings_hash = settings_digest(self.track_name, self.planner, self._settings_map["settings"],
