@@ -9,11 +9,20 @@ fresh temporary directory) unless ``--warm-cache`` is given, so the compile
 time of a first run on a new machine is included.
 
 ``--full`` runs the 200-evaluation, 2-worker tuning of ``four_corners`` that
-the README reports (target: under 10 minutes of wall time).
+the README reports (target: under 10 minutes of wall time); ``busy_share`` is
+the workers' busy time over ``workers`` times the wall time.
+
+``--setup-ab N`` measures what the set-up kept between evaluations saves
+(:class:`vpbo.tuning.evaluation.SetupCache`): N points of the Sobol design,
+each evaluated alternately with the cache and without it (everything loaded
+again, as every evaluation once did), in one process, so that both routes
+see the same load of a shared machine; it reports the median wall and CPU
+time of each route and checks that both give the same J.
 
 Usage::
 
     python benchmarks/bench_tune.py [--evaluations N] [--warm-cache] [--full] [--workers 2] [--out DIR]
+    python benchmarks/bench_tune.py --setup-ab 6 [--warm-cache]
 """
 
 from __future__ import annotations
@@ -27,10 +36,14 @@ import tempfile
 import time
 from pathlib import Path
 
+from scipy.stats import qmc
+
 from vpbo.bo import OptimizerConfig
 from vpbo.race import make_setup
 from vpbo.track import load_track
-from vpbo.tuning import RunOptions, TuningSettings, run_tuning
+from vpbo.tuning import ClosedLoopEvaluator, RunOptions, TuningSettings, run_tuning
+from vpbo.tuning.evaluation import SetupCache
+from vpbo.tuning.problem import TuningProblem
 
 
 def _summary(result, wall: float) -> dict[str, object]:
@@ -68,10 +81,48 @@ def run(evaluations: int, workers: int, out: Path, seed: int) -> dict[str, objec
     out_json = _summary(result, wall)
     out_json["setup_s"] = setup_s
     out_json["workers"] = workers
+    out_json["busy_share"] = out_json["evaluation_s"] / (workers * wall) if wall > 0 else None
     if workers == 1 and result.history:
         busy = sum(r.wall_time for r in result.history)
         out_json["loop_overhead_per_evaluation_s"] = (wall - busy) / len(result.history)
     return out_json
+
+
+def setup_ab(points: int, rounds: int = 2) -> dict[str, object]:
+    """``points`` Sobol points of ``four_corners``, each evaluated ``rounds`` times by each route, alternately."""
+    setup = make_setup(load_track("four_corners"), "vpmpcc")
+    problem = TuningProblem.from_settings(setup, TuningSettings())
+    plain, kept = ClosedLoopEvaluator(problem), ClosedLoopEvaluator(problem, SetupCache())
+    unit = qmc.Sobol(d=problem.space.ndim, scramble=True, seed=0).random(points)
+    xs = [tuple(float(v) for v in x) for x in problem.space.from_unit(unit)]
+    kept(xs[0])  # the cache's first load, and the compile on a fresh cache, outside the timing
+    walls: dict[str, list[float]] = {"plain": [], "kept": []}
+    cpus: dict[str, list[float]] = {"plain": [], "kept": []}
+    setup_parts: dict[str, list[float]] = {"plain": [], "kept": []}
+    same = True
+    for k in range(rounds):
+        for x in xs:
+            order = (("plain", plain), ("kept", kept)) if k % 2 == 0 else (("kept", kept), ("plain", plain))
+            js = []
+            for name, evaluator in order:
+                t0, c0 = time.perf_counter(), time.process_time()
+                out = evaluator(x)
+                walls[name].append(time.perf_counter() - t0)
+                cpus[name].append(time.process_time() - c0)
+                setup_parts[name].append(out.load_time + out.build_time)
+                js.append(out.J)
+            same = same and js[0] == js[1]
+    med = {name: statistics.median(v) for name, v in walls.items()}
+    return {
+        "points": points, "rounds": rounds,
+        "median_evaluation_plain_s": med["plain"], "median_evaluation_kept_s": med["kept"],
+        "median_cpu_plain_s": statistics.median(cpus["plain"]), "median_cpu_kept_s": statistics.median(cpus["kept"]),
+        "cpu_saving_share": 1.0 - sum(cpus["kept"]) / sum(cpus["plain"]),
+        "median_setup_plain_s": statistics.median(setup_parts["plain"]),
+        "median_setup_kept_s": statistics.median(setup_parts["kept"]),
+        "saving_share": 1.0 - med["kept"] / med["plain"],
+        "same_J": same,
+    }
 
 
 def main() -> None:
@@ -82,10 +133,16 @@ def main() -> None:
     parser.add_argument("--warm-cache", action="store_true", help="keep the user's solver cache")
     parser.add_argument("--out", type=Path, default=None, help="directory of the run (default: temporary)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--setup-ab", type=int, default=0, metavar="N",
+                        help="compare N points with and without the set-up cache, alternately")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         if not args.warm_cache:
             os.environ["VPBO_CACHE_DIR"] = str(Path(tmp) / "cache")
+        if args.setup_ab:
+            print(json.dumps({"benchmark": "tune_setup_ab", "track": "four_corners", **setup_ab(args.setup_ab)},
+                             indent=2))
+            return
         n = 200 if args.full else args.evaluations
         workers = args.workers if args.full else 1
         out = args.out if args.out is not None else Path(tmp) / "run"
