@@ -136,11 +136,9 @@ class MpccPlanner:
         The nine tunable parameters.
     spec
         Formulation and fixed settings.
-    funcs
-        Stage functions from :func:`~vpbo.planner.codegen.load_stage_functions`
-        (see :func:`build_planner`, which loads them).
-    predictor
-        An already built :func:`~vpbo.planner.dynamics.predictor` to reuse; ``None`` builds one.
+    funcs, predictor
+        Stage functions from :func:`~vpbo.planner.codegen.load_stage_functions` (see :func:`build_planner`,
+        which loads them), and an already built :func:`~vpbo.planner.dynamics.predictor` (``None``: a new one).
     """
 
     def __init__(self, reference: Raceline, theta: Theta, spec: PlannerSpec, funcs: StageFunctions,
