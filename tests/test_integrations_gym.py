@@ -315,3 +315,19 @@ def test_gym_laps_record_of_vtapp_on_the_oval() -> None:
     assert len(record["gym"]["lap_times"]) == 2 and record["gym"]["event"] == "" and record["gym"]["contact"] is None
     assert len(record["vpbo"]["lap_times"]) == 2
     assert abs(record["gym_vs_vpbo"]) < 0.02
+
+
+@pytest.mark.slow
+def test_gym_laps_with_another_car_keeps_the_gym_car_and_its_limits(tmp_path) -> None:
+    """--vehicle changes the car vpbo plans for and simulates, not the gym's own car nor the limits the share
+    is taken of: a car with 20 % less grip in vpbo (a slower velocity profile), VTAPP on the oval, 1 lap."""
+    pytest.importorskip("f1tenth_gym")
+    from vpbo.experiments.gym_laps import race_both
+
+    gym_car = VehicleParams.preset("f1tenth_gym")
+    heavier = gym_car.with_overrides(mu=0.8 * gym_car.mu)
+    same = race_both("oval", "vtapp", 1, 0.3)
+    other = race_both("oval", "vtapp", 1, 0.3, car=heavier)
+    assert other["limits_lap_s"] == pytest.approx(same["limits_lap_s"], rel=1e-12)
+    assert len(other["gym"]["lap_times"]) == 1 and other["gym"]["event"] == ""
+    assert other["vpbo"]["lap_times"][0] > same["vpbo"]["lap_times"][0]

@@ -10,7 +10,7 @@ touch an occupied cell? (The gym's collision is its lidar's time to
 collision.)
 
     python -m vpbo.experiments.gym_laps TRACK... [--planners vpmpcc,vtapp] [--laps 10] [--margin 0.3]
-        [--rvp-friction 0.9]
+        [--rvp-friction 0.9] [--vehicle CAR] [--params FILE]
 
 TRACK is a built-in name or a map folder; prints one JSON record per race.
 """
@@ -31,7 +31,7 @@ import numpy as np
 from vpbo.errors import TrackWarning
 from vpbo.export import export_track
 from vpbo.integrations.f1tenth_gym import load_gym_track, make_env, race_in_gym, track_from_gym_map
-from vpbo.planner.theta import default_params
+from vpbo.planner.theta import ParamsFile, Theta, default_params
 from vpbo.race import SetupOptions, make_controller, make_setup
 from vpbo.raceline import compute_raceline
 from vpbo.track import Track, load_track
@@ -50,23 +50,32 @@ def _gym_env(name: str, car: VehicleParams, folder: Path) -> tuple[Track, Any]:
 
 
 def race_both(name: str, planner: str, laps: int, margin: float, car: VehicleParams | None = None,
-              rvp_friction: float = SetupOptions.rvp_friction) -> dict[str, Any]:
+              rvp_friction: float = SetupOptions.rvp_friction, theta: Theta | None = None) -> dict[str, Any]:
     """``laps`` laps of ``planner`` on ``name`` in the gym and in vpbo's simulator; one JSON-ready record.
 
     ``margin`` is the reference line's clearance [m], ``rvp_friction`` the share of mu g its velocity
-    profile uses [-] (:class:`~vpbo.race.SetupOptions`)."""
+    profile uses [-] (:class:`~vpbo.race.SetupOptions`). ``car`` is the car vpbo plans for and
+    simulates (default the ``f1tenth_gym`` preset; an identified car, for example); the gym always
+    races its own default car. ``theta`` defaults to the shipped θ for ``car``."""
     car = VehicleParams.preset("f1tenth_gym") if car is None else car
     with tempfile.TemporaryDirectory() as tmp:
-        track, env = _gym_env(name, car, Path(tmp))
+        track, env = _gym_env(name, VehicleParams.preset("f1tenth_gym"), Path(tmp))
         setup = make_setup(track, planner, car,
                            options=SetupOptions(raceline_margin=margin, rvp_friction=rvp_friction))
-        theta = None if planner == "vtapp" else default_params(planner, track.name, car).theta
+        if planner != "vtapp" and theta is None:
+            theta = default_params(planner, track.name, car).theta
+        elif planner == "vtapp":
+            theta = None
         timeout = setup.race_config(laps).lap_timeout
         gym = race_in_gym(make_controller(setup, theta), env, track, laps, reference=setup.reference,
                           lap_timeout=timeout)
     own = setup.race(theta, laps)
     own_times = [lap.lap_time for lap in own.laps if lap.completed]
-    limits = setup.limits.lap_time
+    # the limits of the gym's own car (the preset is its numbers), whatever car vpbo planned for
+    gym_car = VehicleParams.preset("f1tenth_gym")
+    limits = setup.limits.lap_time if car == gym_car else make_setup(
+        track, planner, gym_car, options=SetupOptions(raceline_margin=margin, rvp_friction=rvp_friction)
+    ).limits.lap_time
     gym_mean = gym.mean_lap_time
     own_flying = own_times[1:] or own_times
     own_mean = float(np.mean(own_flying)) if own_flying else float("nan")
@@ -91,11 +100,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--margin", type=float, default=0.3, help="the reference line's clearance [m]")
     parser.add_argument("--rvp-friction", type=float, default=SetupOptions.rvp_friction,
                         help="share of mu g the reference velocity profile uses")
+    parser.add_argument("--vehicle", default=None,
+                        help="the car vpbo plans for and simulates (a preset or a vehicle YAML, such as "
+                             "vpbo identify's); the gym races its own car")
+    parser.add_argument("--params", default=None, help="a params file for VPMPCC (default: the shipped θ)")
     args = parser.parse_args(argv)
+    car = None if args.vehicle is None else VehicleParams.load(args.vehicle)
+    theta = None if args.params is None else ParamsFile.load(args.params).theta
     for name in args.tracks:
         for planner in args.planners.split(","):
-            print(json.dumps(race_both(name, planner, args.laps, args.margin, rvp_friction=args.rvp_friction)),
-                  flush=True)
+            record = race_both(name, planner, args.laps, args.margin, car, rvp_friction=args.rvp_friction,
+                               theta=theta)
+            record["vehicle"] = args.vehicle or "f1tenth_gym"
+            print(json.dumps(record), flush=True)
     return 0
 
 
