@@ -3,7 +3,8 @@
 The planner's position is the rear axle; the footprint is a rectangle centred on the CG. At a
 heading relative to the reference line its corners reach further across the line than half the
 car's width, and the front corners sit where the boundary may already be closer
-(:attr:`vpbo.planner.spec.CostSettings.boundary_footprint`).
+(:attr:`vpbo.planner.spec.CostSettings.boundary_footprint`). :func:`foot_points` finds the stages' arc
+lengths on the reference line from their positions (:attr:`~vpbo.planner.spec.CostSettings.reference_at_position`).
 """
 
 from __future__ import annotations
@@ -12,9 +13,10 @@ from collections.abc import Callable
 
 import numpy as np
 
+from vpbo.geometry import ClosedCurve
 from vpbo.planner.spec import CarLimits
 
-__all__ = ["footprint_room"]
+__all__ = ["foot_points", "footprint_room"]
 
 
 def footprint_room(
@@ -66,3 +68,19 @@ def footprint_room(
     left = np.min(np.interp(at, nodes, room_left) - across, axis=0)
     right = np.min(np.interp(at, nodes, room_right) + across, axis=0)
     return left, right
+
+
+def foot_points(curve: ClosedCurve, xy: np.ndarray, s_guess: np.ndarray, iterations: int = 1) -> np.ndarray:
+    """Unwrapped arc lengths (K,) of the foot points of the positions ``xy`` (2, K) near ``s_guess`` (K,) [m].
+
+    Newton steps on the tangential offset, ``s += t·(p − r(s)) / (1 − κ(s) n·(p − r(s)))``.
+    """
+    s = np.asarray(s_guess, dtype=float).copy()
+    for _ in range(iterations):
+        r = curve.position(s).T
+        tan = curve.tangent(s).T
+        dp = xy - r
+        d = tan[0] * dp[1] - tan[1] * dp[0]
+        denom = np.maximum(1.0 - curve.curvature(s) * d, 0.2)
+        s += (tan[0] * dp[0] + tan[1] * dp[1]) / denom
+    return s

@@ -25,13 +25,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vpbo.control import Command, ControlOutput, Observation
+from vpbo.control import Command, ControlOutput, Observation, TrackedCar
 from vpbo.geometry import ClosedCurve
 from vpbo.geometry.angles import wrap_angle
 from vpbo.planner import dynamics, kinematic
 from vpbo.planner.codegen import StageFunctions, load_stage_functions
-from vpbo.planner.footprint import footprint_room
+from vpbo.planner.footprint import foot_points, footprint_room
 from vpbo.planner.ocp import GLOBAL, STAGE
+from vpbo.planner.opponents import OpponentRows
 from vpbo.planner.solver import IpoptSolver, QpSolver, SolveResult
 from vpbo.planner.spec import PlannerSpec
 from vpbo.planner.theta import Theta
@@ -106,22 +107,6 @@ PROFILE_PARTS: tuple[str, ...] = ("projection", "warm_start", "references", "sta
 """The parts of a tick that :attr:`MpccPlanner.profile` times, in their order within the tick."""
 
 
-def _foot_points(curve: ClosedCurve, xy: np.ndarray, s_guess: np.ndarray, iterations: int = 1) -> np.ndarray:
-    """Unwrapped arc lengths (K,) of the foot points of the positions ``xy`` (2, K) near ``s_guess`` (K,) [m].
-
-    Newton steps on the tangential offset, ``s += t·(p − r(s)) / (1 − κ(s) n·(p − r(s)))``.
-    """
-    s = np.asarray(s_guess, dtype=float).copy()
-    for _ in range(iterations):
-        r = curve.position(s).T
-        tan = curve.tangent(s).T
-        dp = xy - r
-        d = tan[0] * dp[1] - tan[1] * dp[0]
-        denom = np.maximum(1.0 - curve.curvature(s) * d, 0.2)
-        s += (tan[0] * dp[0] + tan[1] * dp[1]) / denom
-    return s
-
-
 class MpccPlanner:
     """VPMPCC or MPCC planner on a reference line.
 
@@ -171,6 +156,7 @@ class MpccPlanner:
         tables = (np.asarray(t, dtype=float) for t in (reference.v, reference.d_left, reference.d_right))
         self._ref_tables = (np.append(reference.curve.s, reference.curve.length), *(np.append(a, a[0]) for a in tables))
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
+        self.opponents = OpponentRows(reference, spec.car, spec.prediction.t_s)
         self.theta = theta
         self.set_theta(theta)
         self.reset(None)
@@ -223,6 +209,7 @@ class MpccPlanner:
         self._brakes = 0
         self._prof = np.zeros(len(PROFILE_PARTS))
         self._prof_ticks = 0
+        self.opponents.reset()
         if obs is not None:
             self._locate(obs)
 
@@ -502,8 +489,9 @@ class MpccPlanner:
             X[2] += 2 * np.pi * np.round((x0[2] - X[2, 0]) / (2 * np.pi))
         X[:, 0] = x0
         t2 = clock()
-        s_ref = _foot_points(self.reference.curve, X[0:2], X[3]) if self.spec.cost.reference_at_position else X[3]
+        s_ref = foot_points(self.reference.curve, X[0:2], X[3]) if self.spec.cost.reference_at_position else X[3]
         P = self._stage_params(s_ref, U, float(x0[4]), X[2])
+        P = self.opponents.apply(P, x0)
         assert self._solver is not None
         t3 = clock()
         result = self._solver.solve(x0, X, U, P, self._q)
@@ -564,6 +552,13 @@ class MpccPlanner:
         )
         self._prof[8] += time.perf_counter() - t_solved
         return out
+
+    def step_with_opponents(self, obs: Observation, opponents: tuple[TrackedCar, ...]) -> ControlOutput:
+        """:meth:`step` with the ``opponents`` kept out of the plan (:class:`~vpbo.planner.opponents.OpponentRows`);
+        with none within its range, exactly :meth:`step`."""
+        if not self.opponents.begin(obs, opponents):
+            return self.step(obs)
+        return self.opponents.end(self.step(obs))
 
 
 def build_planner(
