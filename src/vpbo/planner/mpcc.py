@@ -491,7 +491,7 @@ class MpccPlanner:
         t2 = clock()
         s_ref = foot_points(self.reference.curve, X[0:2], X[3]) if self.spec.cost.reference_at_position else X[3]
         P = self._stage_params(s_ref, U, float(x0[4]), X[2])
-        P = self.opponents.apply(P, x0)
+        P = self.opponents.apply(P, x0, X)
         assert self._solver is not None
         t3 = clock()
         result = self._solver.solve(x0, X, U, P, self._q)

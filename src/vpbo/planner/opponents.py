@@ -15,21 +15,37 @@ its offset and its speed along the line: at stage ``k``, ``k T_s`` after
 the observation, it is at ``s_o + v_o k T_s`` (:func:`predict_progress`).
 
 **Overlap.** The ego's CG at stage ``k`` is ``rear_to_cg`` ahead of the
-stage's arc length ``s̄_k`` (the rear axle's). The two cars overlap
-longitudinally at stage ``k`` when ``|s_o,k − s̄_k − rear_to_cg| <
-(l_ego + l_o) / 2 + gap``.
+stage's arc length ``s̄_k`` (the rear axle's, from the warm start). The two
+cars overlap longitudinally at stage ``k`` when ``|s_o,k − s̄_k − rear_to_cg|
+< (l_ego + l_o) / 2 + gap``, or when the same holds for the ego driving its
+RVP speeds from where it is now (``s_cg,0 + T_s Σ_{j<k} v_rvp,j``): the warm
+start of a car that follows never reaches the car ahead, the free run does.
+The decision looks at the free run's overlap alone (it does not depend on
+the last plan, so it does not flip with it); the rows hold at both.
 
 **Rows.** Passing on the left means ``e_con >= d_o + (w_ego + w_o) / 2 +
 clearance`` at the overlapping stages: the lower boundary row
 ``STAGE.bound_lo`` is raised to that; passing on the right lowers
-``STAGE.bound_hi`` to ``d_o − (...)``. Both rows are the planner's exact
+``STAGE.bound_hi`` to ``d_o − (...)``; neither further from the ego's
+offset now ``e_0`` than ``lateral_rate k T_s`` (the row asks for no faster
+lateral move than that), nor further than ``shift`` beyond the warm start's
+contouring error at the stage (the row moves a little per tick, so that the
+one QP of the real-time iteration stays near its linearisation), nor beyond
+the other row (the
+track keeps priority over the opponent), and the corridor rows
+(``STAGE.corr_lo``, ``STAGE.corr_hi``) at those stages are widened to the
+boundary rows so that they do not hold the ego on the line. Both rows are the planner's exact
 penalty on the track boundaries, so an infeasible row costs, it does not
-break the QP. Following changes no row; at the stages where the ego's CG
-would come within ``(l_ego + l_o) / 2 + gap + v_o follow_time`` of the
-opponent's it lowers the RVP speed ``STAGE.v_rvp`` to ``v_o``; and when the
-gap between the bumpers now is below ``min_gap + v_o follow_time`` the
-commanded speed is capped at ``v_o + cap_gain (gap − min_gap)`` (never
-below 0).
+break the QP. Following changes no row: it lowers the RVP speed
+``STAGE.v_rvp`` of each stage to at most :func:`follow_speed` of the
+excess ``g_k − g*`` of the predicted gap between the bumpers at the stage
+over the gap to keep ``g* = min_gap + v_o follow_time``, so the plan closes
+in on a gap larger than ``g*`` no faster than it can brake to ``v_o`` there,
+and drops back from a smaller one. In any mode, when the ego is behind the opponent now
+(their lateral offsets closer than ``(w_ego + w_o) / 2 + clearance / 2``)
+and the gap between the bumpers is below ``min_gap``, the commanded speed
+is capped at ``v_o + cap_gain (gap − min_gap)`` (never below 0), the last
+resort: a blocked pass follows.
 
 **Decision** (:meth:`OpponentRows.decide`), per opponent ahead within
 ``look_ahead`` (nearest first; a car whose CG is behind the ego's by more
@@ -42,8 +58,13 @@ most ``lateral_rate k0 T_s``. A pass starts (from follow) on the open side
 with more room when that room is at least ``min_room + hysteresis`` and the
 ego's RVP speed over the overlap exceeds the opponent's speed by
 ``speed_margin`` (so passes start where the opponent is slower than the
-ego's profile: in its braking zones and out of the corners). A pass goes
-on while its side keeps ``min_room`` (the other side is taken only when
+ego's profile: in its braking zones and out of the corners), and when the
+free run is past the opponent by the end of the horizon (the pass completes
+within it), and when the reference line's curvature over the overlap is
+at most ``max_curvature`` (a pass starts on a straight: one begun into a
+corner leaves the ego on the wrong side of the line at the apex). A pass goes
+on while its side's room stays above ``-abort_room`` or the cars overlap at
+stage 0 (beside each other, where backing off is no way out; the other side is taken only when
 this one closes and the other is open), and ends in follow when neither
 side is open. With no overlapping stage the mode stays as it is.
 
@@ -66,7 +87,8 @@ from vpbo.planner.ocp import STAGE
 from vpbo.planner.spec import CarLimits
 from vpbo.raceline import Raceline
 
-__all__ = ["Mode", "OpponentRows", "OvertakeSettings", "Predicted", "overlap_stages", "predict_progress"]
+__all__ = ["Mode", "OpponentRows", "OvertakeSettings", "Predicted", "follow_speed", "overlap_stages",
+           "predict_progress"]
 
 Mode = Literal["follow", "left", "right"]
 """What the ego does about one opponent."""
@@ -90,16 +112,24 @@ class OvertakeSettings:
         Room a side must leave beyond the passing row to be open [m], >= 0.
     hysteresis
         Extra room needed to start a pass [m], >= 0.
+    abort_room
+        A pass goes on while its side's room is above ``-abort_room`` [m], >= 0.
     speed_margin
         Excess of the ego's RVP speed over the opponent's speed needed to start a pass [m/s], >= 0.
     lateral_rate
         Fastest lateral move a pass may ask for before the overlap [m/s], > 0.
+    shift
+        Largest lateral move of a passing row beyond the warm start's contouring error, per tick [m], > 0.
+    max_curvature
+        Largest curvature of the reference line over the overlap where a pass may start [1/m], > 0.
     follow_time
         Time gap kept behind a followed car [s], >= 0.
     min_gap
-        Gap between the bumpers at which the commanded speed is capped at the opponent's [m], >= 0.
+        Smallest gap between the bumpers; below it the commanded speed is capped [m], >= 0.
     cap_gain
-        Gain of the speed cap on the gap [1/s], > 0.
+        Gain of the followed speed on a gap shorter than the one to keep [1/s], > 0.
+    follow_decel
+        Deceleration at which a following ego closes in on the gap to keep [m/s^2], > 0.
     """
 
     look_ahead: float = checked(15.0, Range(0.0, closed="neither"))
@@ -107,11 +137,15 @@ class OvertakeSettings:
     clearance: float = checked(0.25, Range(0.0))
     min_room: float = checked(0.05, Range(0.0))
     hysteresis: float = checked(0.1, Range(0.0))
+    abort_room: float = checked(0.2, Range(0.0))
     speed_margin: float = checked(0.3, Range(0.0))
     lateral_rate: float = checked(1.5, Range(0.0, closed="neither"))
+    shift: float = checked(0.1, Range(0.0, closed="neither"))
+    max_curvature: float = checked(0.15, Range(0.0, closed="neither"))
     follow_time: float = checked(0.3, Range(0.0))
     min_gap: float = checked(0.3, Range(0.0))
     cap_gain: float = checked(2.0, Range(0.0, closed="neither"))
+    follow_decel: float = checked(4.0, Range(0.0, closed="neither"))
 
     def __post_init__(self) -> None:
         check_fields(self, what="overtake settings")
@@ -152,6 +186,15 @@ def predict_progress(s: float, v: float, t_s: float, n: int) -> np.ndarray:
 def overlap_stages(s_opp: np.ndarray, s_ego_cg: np.ndarray, reach: float) -> np.ndarray:
     """Whether (bool (n,)) the two CGs at arc lengths ``s_opp`` and ``s_ego_cg`` (n,) [m] are within ``reach`` [m]."""
     return np.asarray(np.abs(s_opp - s_ego_cg) < reach, dtype=bool)
+
+
+def follow_speed(v_o: float, excess: np.ndarray, settings: OvertakeSettings) -> np.ndarray:
+    """The RVP speed [m/s] of a stage whose gap exceeds the gap to keep by ``excess`` (n,) [m] behind a car at
+    ``v_o`` [m/s]: ``sqrt(v_o² + 2 b excess)`` (the speed from which braking at ``b = follow_decel`` reaches
+    ``v_o`` at the gap to keep) for ``excess >= 0``, else ``v_o + cap_gain excess``, never below ``v_o / 2``."""
+    closing = np.sqrt(v_o * v_o + 2.0 * settings.follow_decel * np.maximum(excess, 0.0))
+    falling = np.maximum(v_o + settings.cap_gain * np.minimum(excess, 0.0), 0.5 * v_o)
+    return np.where(excess >= 0.0, closing, falling)
 
 
 @dataclass
@@ -229,10 +272,11 @@ class OpponentRows:
                 found.append(Predicted(o.car, s_cg + ds, float(d), max(o.speed, 0.0), o.length, o.width))
         return sorted(found, key=lambda p: p.s)
 
-    def apply(self, P: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    def apply(self, P: np.ndarray, x0: np.ndarray, X: np.ndarray) -> np.ndarray:
         """The stage parameters ``P`` (np, N+1) with every opponent kept out (see the module notes).
 
-        ``x0`` is the initial state (its arc length ``x0[3]`` and position ``x0[0:2]``).
+        ``x0`` is the initial state (its arc length ``x0[3]`` and position ``x0[0:2]``), ``X``
+        (nx, N+1) the warm start (its positions ``X[0:2]``).
         Returns ``P`` itself when no opponent is ahead, else a modified copy.
         """
         tick = self._tick
@@ -249,23 +293,34 @@ class OpponentRows:
         tan = P[STAGE.span("tan_x", "tan_y")]
         ref = P[STAGE.span("ref_x", "ref_y")]
         e_now = float(tan[0, 0] * (x0[1] - ref[1, 0]) - tan[1, 0] * (x0[0] - ref[0, 0]))
+        e_warm = tan[0] * (X[1] - ref[1]) - tan[1] * (X[0] - ref[0])
+        free = s_cg[0] + self.t_s * np.concatenate([[0.0], np.cumsum(P[STAGE.v_rvp, :-1])])
         for opp in ahead:
             s_o = predict_progress(opp.s, opp.v, self.t_s, n)
             reach = 0.5 * (car.car_length + opp.length) + cfg.gap
-            over = overlap_stages(s_o, s_cg, reach)
-            mode = self.decide(opp, P, over, e_now)
+            alongside = overlap_stages(s_o, free, reach)
+            over = overlap_stages(s_o, s_cg, reach) | alongside
+            mode = self.decide(opp, P, alongside, e_now)
             tick.modes[opp.car] = mode
             side = 0.5 * (car.car_width + opp.width) + cfg.clearance
+            lo, hi = P[STAGE.bound_lo, over], P[STAGE.bound_hi, over]
+            ramp = np.minimum(e_now + cfg.lateral_rate * self.t_s * np.arange(n), e_warm + cfg.shift) - e_now
             if mode == "left":
-                P[STAGE.bound_lo, over] = np.maximum(P[STAGE.bound_lo, over], opp.d + side)
+                P[STAGE.bound_lo, over] = np.minimum(np.maximum(lo, np.minimum(opp.d + side, e_now + ramp[over])), hi)
             elif mode == "right":
-                P[STAGE.bound_hi, over] = np.minimum(P[STAGE.bound_hi, over], opp.d - side)
+                ramp = np.maximum(e_now - cfg.lateral_rate * self.t_s * np.arange(n), e_warm - cfg.shift) - e_now
+                P[STAGE.bound_hi, over] = np.maximum(np.minimum(hi, np.maximum(opp.d - side, e_now + ramp[over])), lo)
+            if mode != "follow":
+                P[STAGE.corr_lo, over] = P[STAGE.bound_lo, over]
+                P[STAGE.corr_hi, over] = P[STAGE.bound_hi, over]
             else:
-                close = s_o - s_cg < reach + opp.v * cfg.follow_time
-                P[STAGE.v_rvp, close] = np.minimum(P[STAGE.v_rvp, close], opp.v)
-                bumper = opp.s - (float(x0[3]) + car.rear_to_cg) - 0.5 * (car.car_length + opp.length)
-                if bumper < cfg.min_gap + opp.v * cfg.follow_time:
-                    tick.cap = min(tick.cap, max(opp.v + cfg.cap_gain * (bumper - cfg.min_gap), 0.0))
+                want = cfg.min_gap + opp.v * cfg.follow_time
+                gaps = s_o - s_cg - 0.5 * (car.car_length + opp.length)
+                P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], follow_speed(opp.v, gaps - want, cfg))
+            bumper = opp.s - (float(x0[3]) + car.rear_to_cg) - 0.5 * (car.car_length + opp.length)
+            behind = abs(e_now - opp.d) < side - 0.5 * cfg.clearance
+            if behind and bumper < cfg.min_gap:
+                tick.cap = min(tick.cap, max(opp.v + cfg.cap_gain * (bumper - cfg.min_gap), 0.0))
         return P
 
     def rooms(self, opp: Predicted, P: np.ndarray, over: np.ndarray) -> tuple[float, float]:
@@ -284,15 +339,18 @@ class OpponentRows:
         last = self.modes.get(opp.car, "follow")
         if not over.any():
             return last
+        completes = not over[-1]
         k0 = int(np.argmax(over))
         left, right = self.rooms(opp, P, over)
         side = 0.5 * (self.car.car_width + opp.width) + cfg.clearance
         reach = cfg.lateral_rate * k0 * self.t_s
         open_left = left >= cfg.min_room and (opp.d + side) - e_now <= reach
         open_right = right >= cfg.min_room and e_now - (opp.d - side) <= reach
-        if last == "left" and left >= cfg.min_room:
+        if last != "follow" and over[0]:
+            mode: Mode = last  # alongside now: the pass goes on (backing off beside the car is no way out)
+        elif last == "left" and left >= -cfg.abort_room:
             mode: Mode = "left"
-        elif last == "right" and right >= cfg.min_room:
+        elif last == "right" and right >= -cfg.abort_room:
             mode = "right"
         elif last != "follow" and (open_left or open_right):
             mode = "left" if open_left and (left >= right or not open_right) else "right"
@@ -301,7 +359,8 @@ class OpponentRows:
             pick_left = open_left and (left >= right or not open_right)
             best: Mode = "left" if pick_left else "right"
             room = left if pick_left else right
-            mode = best if (open_left or open_right) and faster and room >= cfg.min_room + cfg.hysteresis \
-                else "follow"
+            straight = float(np.max(np.abs(self.reference.curve.curvature(P[STAGE.ref_s, over])))) <= cfg.max_curvature
+            mode = best if (open_left or open_right) and faster and completes and straight \
+                and room >= cfg.min_room + cfg.hysteresis else "follow"
         self.modes[opp.car] = mode
         return mode
