@@ -15,7 +15,7 @@ is the attacker) and the time lost behind: the ego's time over its completed
 laps less as many laps of its race alone (one solo race per track).
 
     python -m vpbo.experiments.headtohead TRACK... [--opponent vtapp:0.85 ...] [--seeds 20] [--laps 5]
-        [--gap-min 0.5] [--gap-max 1.5] [--noise 0.05]
+        [--gap-min 0.5] [--gap-max 1.5] [--noise 0.05] [--overtake '{"field": value}']
 
 prints one JSON object: the races and the summary per track.
 """
@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from vpbo.planner.mpcc import MpccPlanner
+from vpbo.planner.opponents import OvertakeSettings
 from vpbo.planner.theta import default_params
 from vpbo.race import make_controller, make_setup
 from vpbo.race.multi import MultiRaceConfig, RaceCar, StartSlot, run_multi_race
@@ -58,6 +60,8 @@ class HeadToHead:
         Tracker noise [m], [rad], [m/s].
     pass_laps
         Laps of the ego within which a pass counts [-].
+    overtake
+        The ego's decision settings (default: the planner's).
     """
 
     opponents: tuple[str, ...] = ("vtapp:0.85",)
@@ -69,6 +73,7 @@ class HeadToHead:
     noise_yaw: float = 0.02
     noise_speed: float = 0.1
     pass_laps: int = 2
+    overtake: OvertakeSettings | None = None
 
 
 def attribute(race: MultiRaceLog) -> list[dict[str, Any]]:
@@ -118,6 +123,8 @@ def run_track(track_name: str, seeds: Sequence[int], settings: HeadToHead, compi
     builtin = track.name if track.source == f"builtin:{track.name}" else None
     theta = default_params("vpmpcc", builtin, setup.vehicle).theta
     ego = make_controller(setup, theta, compile=compile)
+    if settings.overtake is not None and isinstance(ego, MpccPlanner):
+        ego.opponents.settings = settings.overtake
     solo = setup.race(theta, settings.laps)
     solo_lap = float(np.mean([lap.lap_time for lap in solo.laps if lap.completed]))
     specs = [OpponentSpec.parse(text) for text in settings.opponents]
@@ -167,11 +174,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--laps", type=int, default=5)
     parser.add_argument("--gap-min", type=float, default=0.5)
     parser.add_argument("--gap-max", type=float, default=1.5)
+
     parser.add_argument("--noise", type=float, default=0.05, help="tracker position noise [m]")
+    parser.add_argument("--overtake", default=None, help="JSON object of OvertakeSettings fields")
     args = parser.parse_args(argv)
+    overtake = None if args.overtake is None else OvertakeSettings(**json.loads(args.overtake))
     settings = HeadToHead(opponents=tuple(args.opponent or ("vtapp:0.85",)), laps=args.laps, gap_min=args.gap_min,
-                          gap_max=args.gap_max, noise_pos=args.noise)
-    out = {"settings": settings.__dict__, "tracks": [run_track(t, range(args.seeds), settings) for t in args.tracks]}
+                          gap_max=args.gap_max, noise_pos=args.noise, overtake=overtake)
+    tracks = [run_track(t, range(args.seeds), settings) for t in args.tracks]
+    out = {"settings": {**settings.__dict__, "overtake": (overtake or OvertakeSettings()).__dict__}, "tracks": tracks}
     json.dump(out, sys.stdout, indent=1, default=float)
     sys.stdout.write("\n")
     return 0

@@ -11,8 +11,11 @@ Notes
 **Prediction.** A tracked car's centre of gravity is projected onto the
 ego's reference line (arc length ``s_o``, unwrapped next to the ego's, and
 lateral offset ``d_o``, positive to the left). Over the horizon it keeps
-its offset and its speed along the line: at stage ``k``, ``k T_s`` after
-the observation, it is at ``s_o + v_o k T_s`` (:func:`predict_progress`).
+its offset, and either its speed along the line: at stage ``k``, ``k T_s``
+after the observation, it is at ``s_o + v_o k T_s`` (:func:`predict_progress`),
+or (``profile_prediction``, the default) the ego's RVP scaled to its speed
+now, so that it is predicted to brake where the profile brakes
+(:func:`predict_on_profile`).
 
 **Overlap.** The ego's CG at stage ``k`` is ``rear_to_cg`` ahead of the
 stage's arc length ``s̄_k`` (the rear axle's, from the warm start). The two
@@ -60,9 +63,11 @@ ego's RVP speed over the overlap exceeds the opponent's speed by
 ``speed_margin`` (so passes start where the opponent is slower than the
 ego's profile: in its braking zones and out of the corners), and when the
 free run is past the opponent by the end of the horizon (the pass completes
-within it), and when the reference line's curvature over the overlap is
-at most ``max_curvature`` (a pass starts on a straight: one begun into a
-corner leaves the ego on the wrong side of the line at the apex). A pass goes
+within it), and when, from now to the end of the overlap, the reference
+line's curvature is at most ``max_curvature`` and the ego's RVP speed drops
+by at most ``brake_margin`` (a pass starts on a straight and ends before the
+braking zone: one still alongside into a corner leaves the ego on the wrong
+side of the line at the apex, too fast). A pass goes
 on while its side's room stays above ``-abort_room`` or the cars overlap at
 stage 0 (beside each other, where backing off is no way out; the other side is taken only when
 this one closes and the other is open), and ends in follow when neither
@@ -88,7 +93,7 @@ from vpbo.planner.spec import CarLimits
 from vpbo.raceline import Raceline
 
 __all__ = ["Mode", "OpponentRows", "OvertakeSettings", "Predicted", "follow_speed", "overlap_stages",
-           "predict_progress"]
+           "predict_on_profile", "predict_progress"]
 
 Mode = Literal["follow", "left", "right"]
 """What the ego does about one opponent."""
@@ -104,6 +109,9 @@ class OvertakeSettings:
     ----------
     look_ahead
         Largest arc length ahead of the ego's CG at which a car is considered [m], > 0.
+    profile_prediction
+        Predict a car on the ego's speed profile scaled to its speed now (:func:`predict_on_profile`)
+        rather than at constant speed (:func:`predict_progress`).
     gap
         Longitudinal gap beyond the two half lengths within which the cars overlap [m], >= 0.
     clearance
@@ -121,7 +129,9 @@ class OvertakeSettings:
     shift
         Largest lateral move of a passing row beyond the warm start's contouring error, per tick [m], > 0.
     max_curvature
-        Largest curvature of the reference line over the overlap where a pass may start [1/m], > 0.
+        Largest curvature of the reference line until the end of the overlap where a pass may start [1/m], > 0.
+    brake_margin
+        Largest drop of the ego's RVP speed until the end of the overlap where a pass may start [m/s], > 0.
     follow_time
         Time gap kept behind a followed car [s], >= 0.
     min_gap
@@ -133,6 +143,7 @@ class OvertakeSettings:
     """
 
     look_ahead: float = checked(15.0, Range(0.0, closed="neither"))
+    profile_prediction: bool = True
     gap: float = checked(0.4, Range(0.0))
     clearance: float = checked(0.25, Range(0.0))
     min_room: float = checked(0.05, Range(0.0))
@@ -141,7 +152,8 @@ class OvertakeSettings:
     speed_margin: float = checked(0.3, Range(0.0))
     lateral_rate: float = checked(1.5, Range(0.0, closed="neither"))
     shift: float = checked(0.1, Range(0.0, closed="neither"))
-    max_curvature: float = checked(0.15, Range(0.0, closed="neither"))
+    max_curvature: float = checked(0.05, Range(0.0, closed="neither"))
+    brake_margin: float = checked(1.0, Range(0.0, closed="neither"))
     follow_time: float = checked(0.3, Range(0.0))
     min_gap: float = checked(0.3, Range(0.0))
     cap_gain: float = checked(2.0, Range(0.0, closed="neither"))
@@ -181,6 +193,17 @@ def predict_progress(s: float, v: float, t_s: float, n: int) -> np.ndarray:
     """Arc lengths (n,) [m] of a car at ``s`` [m] with constant progress speed ``v`` [m/s] at the stages
     ``k = 0 .. n-1``, ``k t_s`` [s] apart: ``s + v k t_s``."""
     return s + v * t_s * np.arange(n)
+
+
+def predict_on_profile(s: float, v: float, t_s: float, n: int, reference: Raceline) -> np.ndarray:
+    """Arc lengths (n,) [m] of a car at ``s`` [m] and speed ``v`` [m/s] that drives ``reference``'s speed
+    profile scaled to its speed now: ``s_{k+1} = s_k + t_s v v_ref(s_k) / v_ref(s)``."""
+    out = np.empty(n)
+    out[0] = s
+    scale = v / max(float(reference.speed(reference.curve.wrap(s))), 1e-3)
+    for k in range(1, n):
+        out[k] = out[k - 1] + t_s * scale * float(reference.speed(reference.curve.wrap(out[k - 1])))
+    return out
 
 
 def overlap_stages(s_opp: np.ndarray, s_ego_cg: np.ndarray, reach: float) -> np.ndarray:
@@ -296,7 +319,8 @@ class OpponentRows:
         e_warm = tan[0] * (X[1] - ref[1]) - tan[1] * (X[0] - ref[0])
         free = s_cg[0] + self.t_s * np.concatenate([[0.0], np.cumsum(P[STAGE.v_rvp, :-1])])
         for opp in ahead:
-            s_o = predict_progress(opp.s, opp.v, self.t_s, n)
+            s_o = predict_on_profile(opp.s, opp.v, self.t_s, n, self.reference) if cfg.profile_prediction \
+                else predict_progress(opp.s, opp.v, self.t_s, n)
             reach = 0.5 * (car.car_length + opp.length) + cfg.gap
             alongside = overlap_stages(s_o, free, reach)
             over = overlap_stages(s_o, s_cg, reach) | alongside
@@ -359,7 +383,10 @@ class OpponentRows:
             pick_left = open_left and (left >= right or not open_right)
             best: Mode = "left" if pick_left else "right"
             room = left if pick_left else right
-            straight = float(np.max(np.abs(self.reference.curve.curvature(P[STAGE.ref_s, over])))) <= cfg.max_curvature
+            window = slice(0, int(np.nonzero(over)[0][-1]) + 1)
+            straight = float(np.max(np.abs(self.reference.curve.curvature(P[STAGE.ref_s, window])))) \
+                <= cfg.max_curvature and float(np.min(P[STAGE.v_rvp, window])) >= float(P[STAGE.v_rvp, 0]) \
+                - cfg.brake_margin
             mode = best if (open_left or open_right) and faster and completes and straight \
                 and room >= cfg.min_room + cfg.hysteresis else "follow"
         self.modes[opp.car] = mode
