@@ -297,8 +297,9 @@ def test_cli_race_against_an_opponent(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.codegen
-def test_vpmpcc_ego_runs_into_a_slower_car(oval) -> None:  # noqa: ANN001
-    """The VPMPCC planner does not avoid other cars yet: behind VTAPP at 0.6 on the oval it makes contact."""
+def test_vpmpcc_ego_passes_a_slower_car(oval) -> None:  # noqa: ANN001
+    """The VPMPCC planner keeps other cars out of its plan: behind VTAPP at 0.6 on the oval it passes it in its
+    first lap without contact."""
     from vpbo.planner.theta import default_params
     from vpbo.race import make_controller
 
@@ -308,7 +309,10 @@ def test_vpmpcc_ego_runs_into_a_slower_car(oval) -> None:  # noqa: ANN001
             _car(setup, "slow", 0.6, StartSlot(1.0, "s"))]
     race = run_multi_race(cars, oval.track, MultiRaceConfig(race=RaceConfig(laps=2, lap_timeout=30.0),
                                                             stop_at_contact=True))
-    assert race.end == "contact" and race.contacts[0].cars == (0, 1)
+    assert race.end == "laps" and not race.contacts
+    passes = [o for o in race.overtakes() if o.car == 0 and o.passed == 1]
+    assert passes and passes[0].lap == 0
+    assert race.logs[0].completed_laps == 2
 
 
 @pytest.mark.parametrize(("extra", "status", "end"), [
