@@ -112,8 +112,15 @@ def race_record(race: MultiRaceLog, solo_lap: float, settings: HeadToHead) -> di
         "passes": {race.names[k]: t for k, t in passes.items()}, "passed_within": within,
         "contacts": contacts, "ego_attacker_contacts": sum(c["attacker"] == 0 for c in contacts),
         "time_lost": float(sum(lap.lap_time for lap in laps) - len(laps) * solo_lap) if laps else None,
-        "end": race.end,
+        "end": race.end, "mean_tick_ms": _mean_tick(race),
     }
+
+
+def _mean_tick(race: MultiRaceLog) -> float:
+    """Mean computation time of the ego's ticks [ms] (the log's rows with a solve)."""
+    ct = race.logs[0].column("solve_time")
+    ct = ct[np.isfinite(ct) & (ct > 0.0)]
+    return float(np.mean(ct) * 1e3) if ct.size else float("nan")
 
 
 def run_track(track_name: str, seeds: Sequence[int], settings: HeadToHead, compile: bool = True) -> dict[str, Any]:
@@ -127,6 +134,8 @@ def run_track(track_name: str, seeds: Sequence[int], settings: HeadToHead, compi
         ego.opponents.settings = settings.overtake
     solo = setup.race(theta, settings.laps)
     solo_lap = float(np.mean([lap.lap_time for lap in solo.laps if lap.completed]))
+    ct = solo.column("solve_time")
+    solo_tick = float(np.mean(ct[np.isfinite(ct) & (ct > 0.0)]) * 1e3)
     specs = [OpponentSpec.parse(text) for text in settings.opponents]
     records = []
     for seed in seeds:
@@ -142,7 +151,8 @@ def run_track(track_name: str, seeds: Sequence[int], settings: HeadToHead, compi
         config = MultiRaceConfig(race=setup.race_config(settings.laps), tracker=tracker)
         race = run_multi_race(cars, setup.track, config)
         records.append({"seed": seed, "gap": gap, **race_record(race, solo_lap, settings)})
-    return {"track": track_name, "solo_lap": solo_lap, "races": records, "summary": summarize(records, settings)}
+    return {"track": track_name, "solo_lap": solo_lap, "solo_tick_ms": solo_tick, "races": records,
+            "summary": summarize(records, settings)}
 
 
 def summarize(records: Sequence[dict[str, Any]], settings: HeadToHead) -> dict[str, Any]:
@@ -162,6 +172,7 @@ def summarize(records: Sequence[dict[str, Any]], settings: HeadToHead) -> dict[s
         "ego_failures": sum(r["failure"] is not None for r in records),
         "clean_pass_and_finish": len(clean),
         "mean_time_lost": float(np.mean(lost)) if lost else None,
+        "mean_tick_ms": float(np.nanmean([r["mean_tick_ms"] for r in records])) if records else None,
     }
 
 

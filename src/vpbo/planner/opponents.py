@@ -217,7 +217,7 @@ def follow_speed(v_o: float, excess: np.ndarray, settings: OvertakeSettings) -> 
     ``v_o`` at the gap to keep) for ``excess >= 0``, else ``v_o + cap_gain excess``, never below ``v_o / 2``."""
     closing = np.sqrt(v_o * v_o + 2.0 * settings.follow_decel * np.maximum(excess, 0.0))
     falling = np.maximum(v_o + settings.cap_gain * np.minimum(excess, 0.0), 0.5 * v_o)
-    return np.where(excess >= 0.0, closing, falling)
+    return np.asarray(np.where(excess >= 0.0, closing, falling), dtype=float)
 
 
 @dataclass
@@ -373,7 +373,7 @@ class OpponentRows:
         if last != "follow" and over[0]:
             mode: Mode = last  # alongside now: the pass goes on (backing off beside the car is no way out)
         elif last == "left" and left >= -cfg.abort_room:
-            mode: Mode = "left"
+            mode = "left"
         elif last == "right" and right >= -cfg.abort_room:
             mode = "right"
         elif last != "follow" and (open_left or open_right):
