@@ -81,7 +81,7 @@ to the last bit.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -226,7 +226,6 @@ class _Tick:
 
     opponents: tuple[TrackedCar, ...]
     cap: float = math.inf
-    modes: dict[int, Mode] = field(default_factory=dict)
 
 
 class OpponentRows:
@@ -325,7 +324,6 @@ class OpponentRows:
             alongside = overlap_stages(s_o, free, reach)
             over = overlap_stages(s_o, s_cg, reach) | alongside
             mode = self.decide(opp, P, alongside, e_now)
-            tick.modes[opp.car] = mode
             side = 0.5 * (car.car_width + opp.width) + cfg.clearance
             lo, hi = P[STAGE.bound_lo, over], P[STAGE.bound_hi, over]
             ramp = np.minimum(e_now + cfg.lateral_rate * self.t_s * np.arange(n), e_warm + cfg.shift) - e_now
@@ -357,7 +355,8 @@ class OpponentRows:
     def decide(self, opp: Predicted, P: np.ndarray, over: np.ndarray, e_now: float) -> Mode:
         """The mode for ``opp`` this tick, from its last one (see the module notes); updates :attr:`modes`.
 
-        ``over`` (bool (n,)) are the overlapping stages of ``P``, ``e_now`` the ego's lateral offset now [m].
+        ``over`` (bool (n,)) are the stages of ``P`` where the ego's free run overlaps ``opp``, ``e_now`` the
+        ego's lateral offset now [m].
         """
         cfg = self.settings
         last = self.modes.get(opp.car, "follow")
