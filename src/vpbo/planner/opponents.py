@@ -198,11 +198,20 @@ def predict_progress(s: float, v: float, t_s: float, n: int) -> np.ndarray:
 def predict_on_profile(s: float, v: float, t_s: float, n: int, reference: Raceline) -> np.ndarray:
     """Arc lengths (n,) [m] of a car at ``s`` [m] and speed ``v`` [m/s] that drives ``reference``'s speed
     profile scaled to its speed now: ``s_{k+1} = s_k + t_s v v_ref(s_k) / v_ref(s)``."""
+    curve = reference.curve
+    length = curve.length
+    nodes = np.append(curve.s, length)
+    speeds = np.append(np.asarray(reference.v, dtype=float), float(reference.v[0]))
+
+    def speed(at: float) -> float:  # Raceline.speed of one arc length, without its per-call tables
+        r = float(np.mod(at, length))
+        return float(np.interp(r - length if r >= length else r, nodes, speeds))
+
     out = np.empty(n)
     out[0] = s
-    scale = v / max(float(reference.speed(reference.curve.wrap(s))), 1e-3)
+    scale = v / max(speed(s), 1e-3)
     for k in range(1, n):
-        out[k] = out[k - 1] + t_s * scale * float(reference.speed(reference.curve.wrap(out[k - 1])))
+        out[k] = out[k - 1] + t_s * scale * speed(float(out[k - 1]))
     return out
 
 
