@@ -22,8 +22,9 @@ def test_the_car_behind_at_the_contact_is_the_attacker() -> None:
     """Car 0 at 9.0 m and car 1 at 9.4 m when they touch at t = 1.0 s: car 0 (behind) is the attacker."""
     t = np.arange(0.0, 2.0, 0.5)
     logs = (_Log(t, np.array([0.0, 4.0, 9.0, 12.0])), _Log(t, np.array([1.0, 5.0, 9.4, 11.0])))
-    race = MultiRaceLog(names=("ego", "opp"), logs=logs, contacts=(Contact(t=1.0, cars=(0, 1), x=0.0, y=0.0, s=9.2),),
-                        laps=1, track_length=50.0, end="laps")  # type: ignore[arg-type]
+    contact = Contact(t=1.0, cars=(0, 1), x=0.0, y=0.0, s=9.2)
+    race = MultiRaceLog(names=("ego", "opp"), logs=logs, contacts=(contact,),  # type: ignore[arg-type]
+                        laps=1, track_length=50.0, end="laps")
     (c,) = attribute(race)
     assert c["attacker"] == 0 and c["attacker_name"] == "ego"
 
