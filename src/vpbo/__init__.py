@@ -96,7 +96,7 @@ if TYPE_CHECKING:
         score_race,
     )
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 
 _LAZY: dict[str, str] = {
     **{name: "vpbo.tuning" for name in (
