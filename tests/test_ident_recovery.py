@@ -93,8 +93,9 @@ def gym_fit():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="vpbo's single-track model parts from the gym's (small-angle slips, drive "
-                   "acceleration along the velocity): the fit absorbs it, stiffness -11 / -7 %, rate -16 %")
+@pytest.mark.xfail(strict=True, reason="vpbo identify fits a first-order servo with a rate limit to the gym's "
+                   "bang-bang one, and the fit absorbs the difference: stiffness per unit mass -11.5 / -2.2 %, "
+                   "steering rate -23 %")
 def test_gym_cornering_stiffness_and_steering_within_10_percent(gym_fit) -> None:
     vp = gym_fit.car.vehicle
     c_f, c_r = vp.cornering_stiffness()
