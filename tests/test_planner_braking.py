@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vpbo.errors import ParamsError
-from vpbo.planner.braking import brake_curve, speed_drops
+from vpbo.planner.braking import brake_curve, brake_table, speed_drops
 from vpbo.planner.spec import CarLimits, PlannerSpec
 from vpbo.vehicle import VehicleParams
 
@@ -23,7 +23,7 @@ def test_the_curve_is_the_cars_brake_limit_every_half_metre_per_second() -> None
 def test_speed_drops_interpolate_and_repeat_the_last_stage() -> None:
     curve = ((0.0, 8.0), (10.0, 4.0), (20.0, 2.0))
     # 5 m/s: 6 m/s^2, 15 m/s: 3 m/s^2, 25 m/s: held at 2 m/s^2; times T_s = 0.1 s
-    np.testing.assert_allclose(speed_drops(curve, np.array([5.0, 15.0, 25.0]), 0.1), [0.6, 0.3, 0.2, 0.2],
+    np.testing.assert_allclose(speed_drops(brake_table(curve), np.array([5.0, 15.0, 25.0]), 0.1), [0.6, 0.3, 0.2, 0.2],
                                rtol=1e-12)
 
 

@@ -15,7 +15,8 @@ import numpy as np
 from vpbo._config import atomic_write_text, to_jsonable
 from vpbo.planner import Theta
 from vpbo.race import RaceLog, RaceSetup, SetupOptions, make_setup
-from vpbo.raceline import Raceline, compute_raceline
+from vpbo.race.setup import vehicle_limits
+from vpbo.raceline import Raceline
 from vpbo.sim import SimConfig
 from vpbo.track import load_track
 from vpbo.tuning import package_versions
@@ -46,7 +47,7 @@ def plant_limits(setup: RaceSetup, sim: SimConfig) -> dict[str, float]:
         return limits_row(setup)
     vehicle = setup.vehicle.with_overrides(mu=setup.vehicle.mu * sim.mu_scale,
                                            mass=setup.vehicle.mass * sim.mass_scale)
-    return _row(compute_raceline(setup.track, vehicle, friction_scale=1.0, margin=setup.options.limits_margin))
+    return _row(vehicle_limits(setup.track, vehicle, setup.options))
 
 
 def table2_row(log: RaceLog, limits: dict[str, float], laps: int) -> dict[str, Any]:

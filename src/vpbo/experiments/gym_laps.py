@@ -33,6 +33,7 @@ from vpbo.export import export_track
 from vpbo.integrations.f1tenth_gym import load_gym_track, make_env, race_in_gym, track_from_gym_map
 from vpbo.planner.theta import ParamsFile, Theta, default_params
 from vpbo.race import SetupOptions, make_controller, make_setup
+from vpbo.race.setup import vehicle_limits
 from vpbo.raceline import compute_raceline
 from vpbo.track import Track, load_track
 from vpbo.vehicle import VehicleParams
@@ -57,25 +58,23 @@ def race_both(name: str, planner: str, laps: int, margin: float, car: VehiclePar
     profile uses [-] (:class:`~vpbo.race.SetupOptions`). ``car`` is the car vpbo plans for and
     simulates (default the ``f1tenth_gym`` preset; an identified car, for example); the gym always
     races its own default car. ``theta`` defaults to the shipped θ for ``car``."""
-    car = VehicleParams.preset("f1tenth_gym") if car is None else car
+    gym_car = VehicleParams.preset("f1tenth_gym")  # the gym's own car: the preset is its numbers
+    car = gym_car if car is None else car
+    options = SetupOptions(raceline_margin=margin, rvp_friction=rvp_friction)
     with tempfile.TemporaryDirectory() as tmp:
-        track, env = _gym_env(name, VehicleParams.preset("f1tenth_gym"), Path(tmp))
-        setup = make_setup(track, planner, car,
-                           options=SetupOptions(raceline_margin=margin, rvp_friction=rvp_friction))
-        if planner != "vtapp" and theta is None:
-            theta = default_params(planner, track.name, car).theta
-        elif planner == "vtapp":
+        track, env = _gym_env(name, gym_car, Path(tmp))
+        setup = make_setup(track, planner, car, options=options)
+        if planner == "vtapp":
             theta = None
+        elif theta is None:
+            theta = default_params(planner, track.name, car).theta
         timeout = setup.race_config(laps).lap_timeout
         gym = race_in_gym(make_controller(setup, theta), env, track, laps, reference=setup.reference,
                           lap_timeout=timeout)
     own = setup.race(theta, laps)
     own_times = [lap.lap_time for lap in own.laps if lap.completed]
-    # the limits of the gym's own car (the preset is its numbers), whatever car vpbo planned for
-    gym_car = VehicleParams.preset("f1tenth_gym")
-    limits = setup.limits.lap_time if car == gym_car else make_setup(
-        track, planner, gym_car, options=SetupOptions(raceline_margin=margin, rvp_friction=rvp_friction)
-    ).limits.lap_time
+    # the limits of the gym's own car, whatever car vpbo planned for
+    limits = (setup.limits if car == gym_car else vehicle_limits(track, gym_car, options)).lap_time
     gym_mean = gym.mean_lap_time
     own_flying = own_times[1:] or own_times
     own_mean = float(np.mean(own_flying)) if own_flying else float("nan")

@@ -12,7 +12,7 @@ import numpy as np
 
 from vpbo.vehicle import VehicleParams
 
-__all__ = ["brake_curve", "speed_drops"]
+__all__ = ["brake_curve", "brake_table", "speed_drops"]
 
 _CURVE_STEP = 0.5
 """Speed step of a braking curve [m/s]."""
@@ -27,12 +27,18 @@ def brake_curve(vehicle: VehicleParams, v_max: float) -> tuple[tuple[float, floa
     return tuple((float(v), float(vehicle.brake_limit(float(v)))) for v in speeds)
 
 
-def speed_drops(curve: tuple[tuple[float, float], ...], v: np.ndarray, t_s: float) -> np.ndarray:
+def brake_table(curve: tuple[tuple[float, float], ...]) -> tuple[np.ndarray, np.ndarray]:
+    """A braking curve as its speeds [m/s] and decelerations [m/s^2], shape (M,) each (``curve`` not empty)."""
+    speeds, limits = (np.array(c, dtype=float) for c in zip(*curve, strict=True))
+    return speeds, limits
+
+
+def speed_drops(table: tuple[np.ndarray, np.ndarray], v: np.ndarray, t_s: float) -> np.ndarray:
     """The largest speed decrease of each stage [m/s], shape (N+1,) for planned speeds ``v`` (N,) [m/s].
 
-    The curve's deceleration at each stage's planned speed (linear interpolation, held beyond its
-    ends) times the step ``t_s`` [s]; the last stage repeats the one before.
+    The deceleration of the :func:`brake_table` ``table`` at each stage's planned speed (linear
+    interpolation, held beyond its ends) times the step ``t_s`` [s]; the last stage repeats the one
+    before.
     """
-    speeds, limits = (np.array(c, dtype=float) for c in zip(*curve, strict=True))
-    drop = np.interp(v, speeds, limits) * t_s
+    drop = np.interp(v, *table) * t_s
     return np.append(drop, drop[-1])

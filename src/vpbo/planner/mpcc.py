@@ -30,7 +30,7 @@ from vpbo.control import Command, ControlOutput, Observation, TrackedCar
 from vpbo.geometry import ClosedCurve
 from vpbo.geometry.angles import wrap_angle
 from vpbo.planner import dynamics, kinematic
-from vpbo.planner.braking import speed_drops
+from vpbo.planner.braking import brake_table, speed_drops
 from vpbo.planner.codegen import StageFunctions, load_stage_functions
 from vpbo.planner.footprint import foot_points, footprint_room
 from vpbo.planner.ocp import GLOBAL, STAGE
@@ -157,6 +157,7 @@ class MpccPlanner:
         tables = (np.asarray(t, dtype=float) for t in (reference.v, reference.d_left, reference.d_right))
         self._ref_tables = (np.append(reference.curve.s, reference.curve.length), *(np.append(a, a[0]) for a in tables))
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
+        self._brake_table = brake_table(spec.car.brake_curve) if spec.car.brake_curve else None
         self.opponents = OpponentRows(reference, spec.car, spec.prediction.t_s)
         self.theta = theta
         self.set_theta(theta)
@@ -395,8 +396,8 @@ class MpccPlanner:
             P[STAGE.bound_hi] = np.maximum(d_left - clear, 0.0)
         if spec.car.grip == "ellipse":
             self._grip_limits(U, v_start, P[STAGE.ay_lim], P[STAGE.dv_lo])
-        if spec.car.brake_curve:
-            np.minimum(P[STAGE.dv_lo], speed_drops(spec.car.brake_curve, U[0], spec.prediction.t_s), P[STAGE.dv_lo])
+        if self._brake_table is not None:
+            np.minimum(P[STAGE.dv_lo], speed_drops(self._brake_table, U[0], spec.prediction.t_s), P[STAGE.dv_lo])
         return P
 
     def _grip_limits(self, U: np.ndarray, v_start: float, ay_lim: np.ndarray, dv_lo: np.ndarray) -> None:

@@ -234,6 +234,12 @@ class RaceSetup:
         return html_table(f"RaceSetup: {self.planner} on {self.track.name}", rows)
 
 
+def vehicle_limits(track: Track, vehicle: VehicleParams, options: SetupOptions = SetupOptions()) -> Raceline:
+    """The "vehicle limits" line of ``vehicle`` on ``track``: the minimum-curvature line at its full grip,
+    ``options.limits_margin`` clear (the limits of :func:`make_setup`)."""
+    return compute_raceline(track, vehicle, friction_scale=1.0, margin=options.limits_margin)
+
+
 def make_setup(
     track: Track,
     planner: str = "vpmpcc",
@@ -245,7 +251,7 @@ def make_setup(
     if planner not in PLANNER_NAMES:
         raise ParamsError(f"unknown planner {planner!r} (choose from {', '.join(PLANNER_NAMES)})")
     vehicle = VehicleParams() if vehicle is None else vehicle
-    limits = compute_raceline(track, vehicle, friction_scale=1.0, margin=options.limits_margin)
+    limits = vehicle_limits(track, vehicle, options)
     kind: Literal["mincurv", "centerline"] = "centerline" if planner == "mpcc" else "mincurv"
     reference = compute_raceline(track, vehicle, kind=kind, friction_scale=options.rvp_friction,
                                  margin=options.raceline_margin)
