@@ -157,12 +157,18 @@ def worker_cache(token: str) -> SetupCache:
     with _WORKER_LOCK:
         cache = _WORKER_CACHES.get(token)
         if cache is None:
-            cache = _WORKER_CACHES[token] = SetupCache(token=token)
-            while len(_WORKER_CACHES) > MAX_WORKER_CACHES:
-                _WORKER_CACHES.popitem(last=False)
+            cache = SetupCache(token=token)
+            _register(cache)
         else:
             _WORKER_CACHES.move_to_end(token)
         return cache
+
+
+def _register(cache: SetupCache) -> None:
+    """Keep ``cache`` under its token, dropping the oldest beyond :data:`MAX_WORKER_CACHES` (hold the lock)."""
+    _WORKER_CACHES[cache.token] = cache
+    while len(_WORKER_CACHES) > MAX_WORKER_CACHES:
+        _WORKER_CACHES.popitem(last=False)
 
 
 class SetupCache:
@@ -190,9 +196,7 @@ class SetupCache:
         self._versions: dict[str, str] | None = None
         if token is None:
             with _WORKER_LOCK:
-                _WORKER_CACHES[self.token] = self
-                while len(_WORKER_CACHES) > MAX_WORKER_CACHES:
-                    _WORKER_CACHES.popitem(last=False)
+                _register(self)
 
     def __reduce__(self) -> tuple[Any, tuple[str]]:
         return worker_cache, (self.token,)
