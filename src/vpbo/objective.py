@@ -27,6 +27,24 @@ by: baseline ``T_lap + alpha * mean(|d|)``, ablation 1 ``L + B``, ablation 2
 The paper's constants (``t_lb`` 17.6 s, ``D_lb`` 60 m, ``J_fail`` 17.6, and
 35 for ablation 1) belong to its 62.8 m track;
 :meth:`ObjectiveConfig.for_track` scales them to another track.
+
+Head to head (a lap raced with opponents on the track) the lap is scored as
+above, a contact being a failed lap (reason ``"contact"``), and the time the
+ego lost behind others is added (:func:`time_lost_behind`,
+:func:`with_time_lost`)::
+
+    held_i  = some other car j ahead with 0 < p_j,i - p_i <= X
+              and speed v_j,i < v_ref,i                  (the ego is held up)
+    T_lost  = sum over held samples i of dt_i * max(1 - v_i / v_ref,i, 0)
+    J_h2h   = J + w_lost * T_lost                        (J_fail if the lap failed)
+
+with ``p`` the progress along the track's centerline [m], ``v_i`` the ego's
+speed, ``v_ref,i`` the speed of its reference profile where it is, ``X`` the
+following distance [m] and ``dt_i`` the sample's duration [s].
+``dt (1 - v / v_ref) = dt - ds / v_ref`` is the time the ego took over the
+sample's distance ``ds = v dt`` less the time its reference profile takes
+for it: the time lost against its own profile while it is held up, the
+quantity a second race alone would measure there, from the one race.
 """
 
 from __future__ import annotations
@@ -52,7 +70,9 @@ __all__ = [
     "ObjectiveResult",
     "evaluate",
     "max_step",
+    "time_lost_behind",
     "trajectory_length",
+    "with_time_lost",
 ]
 
 KINDS: tuple[str, ...] = ("ofr", "ofr_relative", "baseline", "ablation1", "ablation2", "ablation3")
@@ -79,7 +99,7 @@ PAPER_J_FAIL_RATIO: Mapping[str, float] = MappingProxyType({"ablation1": 35.0 / 
 
 _TERM_UNITS: Mapping[str, str] = MappingProxyType({
     "T_lap": "s", "L": "s", "I": "s", "B": "s", "deviation": "s",
-    "trajectory_length": "m", "max_step": "m", "max_abs_d": "m", "mean_abs_d": "m",
+    "trajectory_length": "m", "max_step": "m", "max_abs_d": "m", "mean_abs_d": "m", "time_lost": "s",
 })
 """Units of :attr:`ObjectiveResult.terms`, in display order (read-only)."""
 
@@ -428,3 +448,71 @@ def evaluate(obs: LapObservation, config: ObjectiveConfig) -> ObjectiveResult:
     else:
         J = terms["L"] + terms["I"]
     return ObjectiveResult(float(J), False, None, terms)
+
+
+def time_lost_behind(
+    dt: np.ndarray, speed: np.ndarray, reference_speed: np.ndarray, ahead: np.ndarray, others_speed: np.ndarray,
+    follow_distance: float,
+) -> np.ndarray:
+    """The time the ego loses behind other cars, per sample (see the module notes) [s].
+
+    Parameters
+    ----------
+    dt
+        Duration of each of the ego's samples [s], shape ``(N,)``.
+    speed
+        The ego's speed [m/s], shape ``(N,)``.
+    reference_speed
+        Its reference profile's speed where it is [m/s], shape ``(N,)``, > 0.
+    ahead
+        Progress of every other car less the ego's [m], shape ``(N, M)``; NaN
+        where that car is not racing.
+    others_speed
+        Speed of every other car [m/s], shape ``(N, M)``.
+    follow_distance
+        ``X``: the largest distance ahead at which a car holds the ego up [m], > 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``dt * max(1 - speed / reference_speed, 0)`` where the ego is held
+        up, 0 elsewhere, shape ``(N,)``.
+    """
+    check_value(follow_distance, _POSITIVE, "follow distance [m]")
+    dt = np.asarray(dt, dtype=float).reshape(-1)
+    v = np.asarray(speed, dtype=float).reshape(-1)
+    v_ref = np.asarray(reference_speed, dtype=float).reshape(-1)
+    n = dt.size
+    gap = np.asarray(ahead, dtype=float).reshape(n, -1)
+    v_o = np.asarray(others_speed, dtype=float).reshape(n, -1)
+    with np.errstate(invalid="ignore"):
+        slow = (gap > 0.0) & (gap <= follow_distance) & (v_o < v_ref[:, None])
+    held = slow.any(axis=1) if gap.shape[1] else np.zeros(n, dtype=bool)
+    lost = dt * np.maximum(1.0 - v / v_ref, 0.0)
+    return np.where(held, lost, 0.0)
+
+
+def with_time_lost(result: ObjectiveResult, time_lost: float, weight: float = 1.0) -> ObjectiveResult:
+    """``result`` with ``weight * time_lost`` added to ``J`` (``J_h2h`` of the module notes).
+
+    Parameters
+    ----------
+    result
+        A lap's value (:func:`evaluate`).
+    time_lost
+        ``T_lost`` of the lap [s], >= 0.
+    weight
+        ``w_lost`` [-], >= 0.
+
+    Returns
+    -------
+    ObjectiveResult
+        A failed lap unchanged but for the term ``time_lost``; otherwise ``J``
+        plus ``weight * time_lost``, with the term ``time_lost`` [s].
+    """
+    check_value(time_lost, Range(0.0), "time lost [s]")
+    check_value(weight, Range(0.0), "time-lost weight")
+    terms = {**result.terms, "time_lost": float(time_lost)}
+    if result.failed:
+        return ObjectiveResult(result.J, True, result.reason, terms)
+    return ObjectiveResult(float(result.J + weight * time_lost), False, None, terms)

@@ -26,7 +26,9 @@ which case the two cars' laps end with the failure ``"contact"``.
 
 **End.** The race ends when the first car completes ``config.race.laps``
 laps (the leader), at the first contact when configured, or when every car
-has stopped. A car that fails (off track, spin, stall, timeout) retires: it
+has stopped. With ``config.finisher`` it ends instead when that car
+completes its laps (``"laps"``) or fails (``"stopped"``). A car that fails
+(off track, spin, stall, timeout) retires: it
 is no longer simulated, seen by the others or checked for contact.
 
 **Opponents.** At every control tick each car's
@@ -155,15 +157,23 @@ class MultiRaceConfig:
         End the race at the first contact.
     tracker
         The opponent tracker of every car.
+    finisher
+        Index of the car whose last lap (or failure) ends the race instead
+        of the leader's, or ``None`` for the leader (the other cars retire
+        when they complete their laps first).
     """
 
     race: RaceConfig = field(default_factory=RaceConfig)
     stop_at_contact: bool = False
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    finisher: int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.stop_at_contact, bool):
             raise ConfigError(f"stop_at_contact must be true or false, got {self.stop_at_contact!r}")
+        if self.finisher is not None and (isinstance(self.finisher, bool) or not isinstance(self.finisher, int)
+                                          or self.finisher < 0):
+            raise ConfigError(f"finisher must be a car's index (an integer >= 0) or None, got {self.finisher!r}")
 
 
 def _signed(ds: float, length: float) -> float:
@@ -202,6 +212,8 @@ def run_multi_race(
     """
     if not cars:
         raise ConfigError("a race needs at least one car")
+    if config.finisher is not None and config.finisher >= len(cars):
+        raise ConfigError(f"finisher {config.finisher} is not one of the {len(cars)} cars")
     rc = config.race
     L = track.length
     first = cars[0].reference
@@ -243,8 +255,11 @@ def run_multi_race(
                 break
             for k in moving:
                 steppers[k].substep(sub == 0)
-            if any(steppers[k].failure is None and steppers[k].stopped for k in moving):
-                end = "laps"
+            if config.finisher is None:
+                if any(steppers[k].failure is None and steppers[k].stopped for k in moving):
+                    end = "laps"
+            elif steppers[config.finisher].stopped:
+                end = "laps" if steppers[config.finisher].failure is None else "stopped"
             live = [k for k in moving if steppers[k].failure is None]
             new = _contacts(steppers, sizes, live, touching, track)
             contacts += new

@@ -6,7 +6,10 @@ compiled stage functions come from the on-disk cache, see
 ``laps.warmup`` warm-up laps followed by ``laps.timed`` timed laps, and scores
 every lap with the objective (:func:`vpbo.tuning.scoring.score_race`). With
 further plants (:attr:`~vpbo.tuning.settings.TuningSettings.plants`) θ races
-each of them too; ``J`` is the worst over all plants.
+each of them too; ``J`` is the worst over all plants. With opponent scenarios
+(:attr:`~vpbo.tuning.settings.TuningSettings.opponents`) θ then races each
+(track, plant, scenario) condition head to head
+(:mod:`vpbo.tuning.headtohead`), after every time trial.
 
 Set-up kept between evaluations
 -------------------------------
@@ -48,10 +51,13 @@ from dataclasses import dataclass, field
 from importlib import metadata
 from typing import TYPE_CHECKING, Any, Protocol
 
+from vpbo.objective import ObjectiveConfig
 from vpbo.planner import StageFunctions, cache_dir, load_stage_functions
 from vpbo.planner import dynamics as _dynamics
-from vpbo.race import RaceSetup, make_controller, run_race
-from vpbo.tuning.problem import TuningProblem
+from vpbo.race import RaceConfig, RaceSetup, make_controller, run_race
+from vpbo.sim import SimConfig
+from vpbo.tuning.headtohead import race_scenario, score_head_to_head
+from vpbo.tuning.problem import Rival, TuningProblem
 from vpbo.tuning.scoring import LapScore, score_race
 
 if TYPE_CHECKING:
@@ -332,23 +338,40 @@ class ClosedLoopEvaluator:
         main = score_race(log, prob.objective, prob.laps)
         J, failed, reason, failed_lap, terms = main.J, main.failed, main.reason, main.failed_lap, main.terms
         status = "failed" if failed else "ok"
-        runs = [(setup, prob.objective, prob.race, 1.0, plant, f"plant {k}") for k, plant in enumerate(prob.plants, 1)]
+        runs: list[tuple[RaceSetup, ObjectiveConfig, RaceConfig, float, SimConfig, str, tuple[int, Rival] | None]]
+        runs = [(setup, prob.objective, prob.race, 1.0, plant, f"plant {k}", None)
+                for k, plant in enumerate(prob.plants, 1)]
         for case in prob.tracks:
             name = case.setup.track.name
-            runs += [(case.setup, case.objective, case.race, case.scale, plant, f"{name}, plant {k}" if k else name)
-                     for k, plant in enumerate((prob.simulator, *prob.plants))]
-        for run_setup, objective, race, scale, plant, label in runs:
+            runs += [(case.setup, case.objective, case.race, case.scale, plant, f"{name}, plant {k}" if k else name,
+                      None) for k, plant in enumerate((prob.simulator, *prob.plants))]
+        conditions = [(setup, prob.objective, prob.race, 1.0, ""), *((c.setup, c.objective, c.race, c.scale,
+                                                                     c.setup.track.name) for c in prob.tracks)]
+        for (case_setup, objective, race, scale, name), rival in zip(conditions, prob.rivals, strict=False):
+            for k, plant in enumerate((prob.simulator, *prob.plants)):
+                where = ", ".join(w for w in (name, f"plant {k}" if k else "") if w)
+                runs += [(case_setup, objective, race, scale, plant,
+                          f"{where}, {o.label}" if where else o.label, (i, rival))
+                         for i, o in enumerate(prob.opponents)]
+        for run_setup, objective, race, scale, plant, label, opponent in runs:
             if failed:
                 break
             try:
-                other = run_race(make_controller(run_setup, theta, funcs=funcs, predictor=predictor),
-                                 run_setup.make_simulator(plant),
-                                 run_setup.track, run_setup.reference, race)
+                if opponent is None:
+                    other = run_race(make_controller(run_setup, theta, funcs=funcs, predictor=predictor),
+                                     run_setup.make_simulator(plant),
+                                     run_setup.track, run_setup.reference, race)
+                    score_k = score_race(other, objective, prob.laps)
+                else:
+                    scenario = prob.opponents[opponent[0]]
+                    h2h = race_scenario(scenario, run_setup, theta, race, plant, opponent_setup=opponent[1].setup,
+                                        opponent_theta=opponent[1].theta, funcs=funcs, predictor=predictor,
+                                        compile=prob.compile)
+                    score_k = score_head_to_head(h2h, run_setup.reference, objective, prob.laps, scenario)
             except Exception as exc:  # as on the main plant: recorded, never raised
                 J, failed, status = float(prob.objective.J_fail), True, "error"
                 reason = f"error ({label}): {type(exc).__name__}: {exc}"[:500]
                 break
-            score_k = score_race(other, objective, prob.laps)
             if score_k.failed:
                 J, failed, reason = score_k.J * scale, True, f"{score_k.reason} ({label})"
                 failed_lap, terms = score_k.failed_lap, score_k.terms

@@ -2,8 +2,9 @@
 
 :class:`TuningProblem` resolves :class:`~vpbo.tuning.settings.TuningSettings`
 on a set-up (search space, fixed parameters, objective scaled to the track,
-closed-loop settings, and the further tracks of a multi-track run as
-:class:`TrackCase` objects) and maps a point ``x`` of the space to the
+closed-loop settings, the further tracks of a multi-track run as
+:class:`TrackCase` objects, and the opponents of a head-to-head run with
+their :class:`Rival` set-ups) and maps a point ``x`` of the space to the
 planner's θ and back.
 """
 
@@ -23,10 +24,11 @@ from vpbo.planner.theta import THETA_NAMES, check_theta_range
 from vpbo.race import RaceConfig, RaceSetup, make_setup
 from vpbo.sim import SimConfig
 from vpbo.track import load_track
+from vpbo.tuning.scenario import OpponentScenario
 from vpbo.tuning.settings import LapSettings, TuningSettings
 from vpbo.tuning.space import paper_space
 
-__all__ = ["TrackCase", "TuningProblem", "paper_space"]
+__all__ = ["Rival", "TrackCase", "TuningProblem", "paper_space"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,24 @@ class TrackCase:
     objective: ObjectiveConfig
     race: RaceConfig
     scale: float
+
+
+@dataclass(frozen=True)
+class Rival:
+    """What the opponents of a head-to-head run race with on one track (see :attr:`TuningSettings.opponents`).
+
+    Attributes
+    ----------
+    setup
+        Their set-up: the tuned set-up, or for MPCC (which races the centerline) VPMPCC's on the
+        same track, car and options (the opponents race the minimum-curvature line).
+    theta
+        θ of a ``vpmpcc`` opponent: the shipped θ of the track (of the generic default on a track
+        vpbo ships none for), the same in every evaluation; ``None`` without such an opponent.
+    """
+
+    setup: RaceSetup
+    theta: Theta | None = None
 
 
 @dataclass(frozen=True)
@@ -78,6 +98,12 @@ class TuningProblem:
         Further plants each evaluation races (see :attr:`TuningSettings.plants`).
     tracks
         Further tracks each evaluation races on every plant (see :attr:`TuningSettings.tracks`).
+    opponents
+        Opponent scenarios each evaluation races on every track and plant (see
+        :attr:`TuningSettings.opponents`).
+    rivals
+        The opponents' set-up on each track, the tuned track first then ``tracks`` (empty without
+        opponents).
     """
 
     setup: RaceSetup
@@ -90,6 +116,8 @@ class TuningProblem:
     compile: bool = True
     plants: tuple[SimConfig, ...] = ()
     tracks: tuple[TrackCase, ...] = ()
+    opponents: tuple[OpponentScenario, ...] = ()
+    rivals: tuple[Rival, ...] = ()
 
     @classmethod
     def from_settings(cls, setup: RaceSetup, settings: TuningSettings) -> TuningProblem:
@@ -127,8 +155,9 @@ class TuningProblem:
                 other, settings.objective_config(other_limit, other.reference_length),
                 settings.race.race_config(laps, other.spec.control_period, other_limit), limit / other_limit,
             ))
+        rivals = _rivals(setup, [c.setup for c in cases], settings.opponents, where)
         problem = cls(setup, space, fixed, objective, race, settings.laps, settings.simulator, settings.compile,
-                      settings.plants, tuple(cases))
+                      settings.plants, tuple(cases), settings.opponents, rivals)
         problem._check_corners(where)
         return problem
 
@@ -183,3 +212,33 @@ class TuningProblem:
         for dim, v in zip(self.space.dims, np.asarray(x, dtype=float)):
             out[dim.name] = int(round(v)) if dim.integer else float(v)
         return out
+
+
+def _rivals(setup: RaceSetup, others: Sequence[RaceSetup], opponents: Sequence[OpponentScenario],
+            where: str) -> tuple[Rival, ...]:
+    """The :class:`Rival` of ``setup``'s track and of each of ``others`` (none without ``opponents``).
+
+    Raises
+    ------
+    ConfigError
+        An opponent's start more than half a lap from the line on a track.
+    """
+    if not opponents:
+        return ()
+    from vpbo.planner.theta import default_params
+
+    out = []
+    for own in (setup, *others):
+        track = own.track
+        rival = own if own.planner != "mpcc" else make_setup(track, "vpmpcc", own.vehicle, own.options)
+        theta = None
+        if any(o.kind == "vpmpcc" for o in opponents):
+            builtin = track.name if track.source == f"builtin:{track.name}" else None
+            theta = default_params("vpmpcc", builtin, own.vehicle).theta
+        for i, scenario in enumerate(opponents):
+            try:
+                scenario.slot.arc_length(rival.reference, 0.0)
+            except ConfigError as exc:
+                raise ConfigError(f"{where}opponents[{i}]: on {show(track.name)}: {exc}") from None
+        out.append(Rival(rival, theta))
+    return tuple(out)

@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from vpbo._config import to_jsonable
-from vpbo.objective import LapObservation, ObjectiveConfig, evaluate
+from vpbo.objective import LapObservation, ObjectiveConfig, evaluate, with_time_lost
 from vpbo.race import RaceLog
 from vpbo.tuning.settings import LapSettings
 
@@ -124,7 +124,8 @@ def score_race(log: RaceLog, objective: ObjectiveConfig, laps: LapSettings) -> R
 
 
 def score_observations(
-    observations: Sequence[LapObservation], objective: ObjectiveConfig, laps: LapSettings
+    observations: Sequence[LapObservation], objective: ObjectiveConfig, laps: LapSettings, *,
+    time_lost: Sequence[float] | None = None, lost_weight: float = 1.0,
 ) -> RaceScore:
     """Score the laps of a race given as the objective's observations (:func:`score_race` on a race log).
 
@@ -136,15 +137,25 @@ def score_observations(
         The objective.
     laps
         Lap counts and the combination rule.
+    time_lost
+        Head to head: the time each lap lost behind other cars [s], one per observation; each
+        lap's ``J`` is then :func:`vpbo.objective.with_time_lost` of its value (``None``: the
+        time trial's score, unchanged).
+    lost_weight
+        Weight of ``time_lost`` in ``J`` [-].
 
     Returns
     -------
     RaceScore
         As :func:`score_race`; the lap time of a lap is its observation's (``nan`` unless finished).
     """
+    if time_lost is not None and len(time_lost) != len(observations):
+        raise ValueError(f"time_lost has {len(time_lost)} values for {len(observations)} laps")
     scores: list[LapScore] = []
     for i, obs in enumerate(observations):
         res = evaluate(obs, objective)
+        if time_lost is not None:
+            res = with_time_lost(res, time_lost[i], lost_weight)
         scores.append(LapScore(i, i >= laps.warmup, obs.lap_time, res.J, res.failed, res.reason, dict(res.terms)))
     n_laps = laps.warmup + laps.timed
     first_fail = next((s for s in scores if s.failed), None)

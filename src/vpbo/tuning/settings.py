@@ -2,8 +2,8 @@
 
 :class:`TuningSettings` holds the sections ``objective``, ``optimizer``,
 ``space`` (:class:`SpaceSettings`), ``laps`` (:class:`LapSettings`), ``race``
-(:class:`RaceSettings`), ``simulator``, ``plants``, ``tracks``, ``setup`` and
-``vehicle``. Every
+(:class:`RaceSettings`), ``simulator``, ``plants``, ``tracks``, ``opponents``
+(:class:`~vpbo.tuning.scenario.OpponentScenario`), ``setup`` and ``vehicle``. Every
 ``from_dict`` is strict: an unknown key or an invalid value is a
 :class:`~vpbo.errors.ConfigError` naming the source (file) and the key.
 """
@@ -22,6 +22,7 @@ from vpbo.objective import ObjectiveConfig
 from vpbo.race import RaceConfig, SetupOptions
 from vpbo.race.setup import TIMEOUT_FACTOR
 from vpbo.sim import SimConfig
+from vpbo.tuning.scenario import OpponentScenario
 from vpbo.tuning.space import SpaceSettings
 from vpbo.vehicle import VehicleParams
 
@@ -157,6 +158,13 @@ class TuningSettings:
         expressed on the tuned track's scale (times the ratio of the two
         tracks' limits lap times). Use a horizon grid in stages (the
         default), so that θ means the same on every track.
+    opponents
+        Opponent scenarios (:class:`~vpbo.tuning.scenario.OpponentScenario`):
+        each evaluation also races θ head to head against each on every track
+        and plant (:mod:`vpbo.tuning.headtohead`): the evaluation fails if any
+        of these races fails (a contact included), and ``J`` is the worst over
+        all conditions, a head-to-head lap's ``J`` including the time lost
+        behind the opponent. Empty: time trials only, as before.
     setup
         The standard set-up's choices (reference-line margin, RVP friction,
         the planner's friction-aware limit, ...), see
@@ -186,6 +194,7 @@ class TuningSettings:
     simulator: SimConfig = field(default_factory=SimConfig)
     plants: tuple[SimConfig, ...] = ()
     tracks: tuple[str, ...] = ()
+    opponents: tuple[OpponentScenario, ...] = ()
     setup: SetupOptions = field(default_factory=SetupOptions)
     start_from_default: bool = False
     compile: bool = True
@@ -212,6 +221,10 @@ class TuningSettings:
         if not all(isinstance(name, str) and name for name in tracks):
             raise ConfigError("tracks: expected a list of track names or files")
         object.__setattr__(self, "tracks", tracks)
+        opponents = tuple(self.opponents)
+        if not all(isinstance(o, OpponentScenario) for o in opponents):
+            raise ConfigError("opponents: expected a list of opponent scenarios")
+        object.__setattr__(self, "opponents", opponents)
 
     @property
     def objective_kind(self) -> str:
@@ -291,6 +304,7 @@ class TuningSettings:
             "simulator": asdict(self.simulator),
             "plants": [asdict(p) for p in self.plants],
             **({"tracks": list(self.tracks)} if self.tracks else {}),
+            **({"opponents": [o.to_dict() for o in self.opponents]} if self.opponents else {}),
             "setup": asdict(self.setup),
             "start_from_default": self.start_from_default,
             "compile": self.compile,
@@ -301,7 +315,8 @@ class TuningSettings:
     @classmethod
     def from_dict(cls, data: Any, source: str = "settings") -> TuningSettings:
         """Strictly build settings from a mapping with the sections ``objective``,
-        ``optimizer``, ``space``, ``laps``, ``race``, ``simulator``, ``plants``, ``setup`` and the keys
+        ``optimizer``, ``space``, ``laps``, ``race``, ``simulator``, ``plants``, ``tracks``, ``opponents``,
+        ``setup`` and the keys
         ``start_from_default``, ``compile`` and ``vehicle`` (a preset name or vehicle file, or a mapping
         of overrides on the ``preset`` it names, default ``f1tenth``).
 
@@ -314,8 +329,8 @@ class TuningSettings:
             data = {}
         if not isinstance(data, Mapping):
             raise ConfigError(f"{source}: expected a mapping of settings sections")
-        allowed = ("compile", "laps", "objective", "optimizer", "plants", "race", "setup", "simulator", "space",
-                   "start_from_default", "tracks", "vehicle")
+        allowed = ("compile", "laps", "objective", "opponents", "optimizer", "plants", "race", "setup", "simulator",
+                   "space", "start_from_default", "tracks", "vehicle")
         unknown = sorted(set(map(str, data)) - set(allowed))
         if unknown:
             raise ConfigError(f"{source}: unknown key {show(unknown[0])} (allowed: {', '.join(allowed)})")
@@ -343,6 +358,12 @@ class TuningSettings:
                 raise ConfigError(f"{source}: plants: expected a list of simulator settings")
             kwargs["plants"] = tuple(SimConfig.from_dict(p, f"{source}: plants[{i}]")
                                      for i, p in enumerate(data["plants"]))
+        if data.get("opponents") is not None:
+            if not isinstance(data["opponents"], list):
+                raise ConfigError(f"{source}: opponents: expected a list of opponent scenarios such as "
+                                  "[{kind: vtapp, scale: 0.85, gap: 1.0s}]")
+            kwargs["opponents"] = tuple(OpponentScenario.from_dict(o, f"{source}: opponents[{i}]")
+                                        for i, o in enumerate(data["opponents"]))
         if data.get("vehicle") is not None:
             kwargs["vehicle"] = _vehicle(data["vehicle"], f"{source}: vehicle")
         for key in ("start_from_default", "compile"):
