@@ -268,10 +268,11 @@ def _field_sets() -> list[tuple[str, list[str]]]:
     from vpbo.race import LOG_FIELDS, LapResult, RaceLog
     from vpbo.sim import SimConfig
     from vpbo.tuning import EvaluationRecord, LapScore, LapSettings, RaceSettings, TuningSettings
+    from vpbo.tuning.scenario import OpponentScenario
     from vpbo.vehicle import VehicleParams
 
     dataclasses = (VehicleParams, ObjectiveConfig, OptimizerConfig, Dimension, SimConfig, LapSettings,
-                   RaceSettings, TuningSettings, EvaluationRecord, LapScore, LapResult)
+                   RaceSettings, TuningSettings, EvaluationRecord, LapScore, LapResult, OpponentScenario)
     out = [(cls.__name__, [f.name for f in fields(cls)]) for cls in dataclasses]
     out.append(("LOG_FIELDS", list(LOG_FIELDS)))
     log = RaceLog("c", "t", 1.0, __import__("numpy").zeros((0, len(LOG_FIELDS))), ())

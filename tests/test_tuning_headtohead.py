@@ -165,7 +165,7 @@ def test_an_evaluation_fails_at_a_contact_with_j_fail(oval) -> None:  # noqa: AN
     problem = TuningProblem.from_settings(oval, settings)
     out = ClosedLoopEvaluator(problem, SetupCache())(tuple(problem.point(default_params("vpmpcc", "oval").theta)))
     assert out.failed and out.status == "failed" and out.failed_lap == 0
-    assert out.reason == "contact (vtapp:0.5@1s)"
+    assert out.reason == "contact (against vtapp 0.5, 1 s ahead)"
     assert out.J == problem.objective.J_fail
 
 

@@ -81,9 +81,11 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
 
     With --opponent the planner races against opponents: its own outputs as
     alone, every opponent's summary.json and log.csv in --out/car<k>/ and the
-    race (lap tables, contacts, overtakes, gaps every 0.5 s) in race.json;
-    the exit status is 3 when the planner's race ended in a failure, a contact
-    included (not when an opponent finished first).
+    race (lap tables, contacts, overtakes, gaps every 0.5 s) in race.json,
+    with --plot also overtakes.png (the track, every car's path, the overtakes
+    and contacts marked where and when they happened); the exit status is 3
+    when the planner's race ended in a failure, a contact included (not when
+    an opponent finished first).
     """
     from vpbo.cli.race_opponents import parse_opponents
     from vpbo.export import check_output_directory
@@ -105,6 +107,10 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
         from vpbo.viz.race import RACE_FIGURES
 
         outputs += [out / n for n in RACE_FIGURES]
+        if specs:
+            from vpbo.viz.headtohead import OVERTAKE_FIGURE
+
+            outputs.append(out / OVERTAKE_FIGURE)
     if report:
         outputs.append(out / "report.html")
     check_outputs(outputs, force=force)  # before the race: nothing is lost, no race is wasted
@@ -180,6 +186,10 @@ def race(params_path: str | None, track_name: str, planner: str | None, laps: in
 
         with progress.step("figures"):
             paths = save_race_figures(log, track, setup.reference, out, limits=setup.limits)
+            if multi is not None:
+                from vpbo.viz.headtohead import save_overtake_figure
+
+                paths.append(save_overtake_figure(multi, track, out))
         record_outputs(paths)
         for path in paths:
             click.echo(f"figure: {path}")

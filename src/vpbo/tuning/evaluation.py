@@ -351,7 +351,7 @@ class ClosedLoopEvaluator:
             for k, plant in enumerate((prob.simulator, *prob.plants)):
                 where = ", ".join(w for w in (name, f"plant {k}" if k else "") if w)
                 runs += [(case_setup, objective, race, scale, plant,
-                          f"{where}, {o.label}" if where else o.label, (i, rival))
+                          f"{where}, {o.condition}" if where else o.condition, (i, rival))
                          for i, o in enumerate(prob.opponents)]
         for run_setup, objective, race, scale, plant, label, opponent in runs:
             if failed:

@@ -84,6 +84,13 @@ class OpponentScenario:
         return f"{self.kind}:{self.scale:g}@{self.gap:g}{self.gap_unit}"
 
     @property
+    def condition(self) -> str:
+        """The scenario in a failure's reason, without a colon (reasons are grouped by their text before one):
+        ``"against vtapp 0.85, 1 s ahead"``."""
+        where = "ahead" if self.gap >= 0 else "behind"
+        return f"against {self.kind} {self.scale:g}, {abs(self.gap):g} {self.gap_unit} {where}"
+
+    @property
     def slot(self) -> StartSlot:
         """The opponent's start slot."""
         return StartSlot(self.gap, self.gap_unit)
