@@ -9,7 +9,8 @@ Modules: :mod:`~vpbo.tuning.settings` (the settings schema),
 :mod:`~vpbo.tuning.validation` (the long-race validation),
 :mod:`~vpbo.tuning.run` (:func:`run_tuning`, a whole run), :mod:`~vpbo.tuning.laplog`
 (the lap logs of a real car, scored as a race) and :mod:`~vpbo.tuning.car` (:class:`CarRun`,
-tuning on the car by ask and tell).
+tuning on the car by ask and tell); :mod:`~vpbo.tuning.scenario` (the opponent scenarios of a config)
+and :mod:`~vpbo.tuning.headtohead` (θ raced and scored against one).
 """
 
 from vpbo.tuning.car import CarRun, Proposal
@@ -30,6 +31,7 @@ from vpbo.tuning.result import (
 )
 from vpbo.tuning.resume import StoredRun
 from vpbo.tuning.run import RunOptions, TuningHooks, run_tuning
+from vpbo.tuning.scenario import OpponentScenario
 from vpbo.tuning.scoring import LapScore, RaceScore, score_race
 from vpbo.tuning.settings import FAIL_FACTOR, LapSettings, RaceSettings, SpaceSettings, TuningSettings
 from vpbo.tuning.study import TuningStudy
@@ -46,7 +48,8 @@ from vpbo.tuning.validation import (
 __all__ = [
     'BEST_NAME', 'Candidate', 'CarRun', 'ClosedLoopEvaluator', 'EvaluationOutcome', 'EvaluationRecord', 'Evaluator',
     'FAIL_FACTOR', 'FIGURE_NAME', 'LAP_LOG_COLUMNS', 'LOG_NAME', 'LapLog', 'LapScore', 'LapSettings', 'LogContents',
-    'Proposal', 'REPORT_NAME', 'RaceScore', 'RaceSettings', 'RunOptions', 'SETTINGS_NAME', 'SUMMARY_NAME',
+    'OpponentScenario', 'Proposal', 'REPORT_NAME', 'RaceScore', 'RaceSettings', 'RunOptions', 'SETTINGS_NAME',
+    'SUMMARY_NAME',
     'SpaceSettings', 'StoredRun', 'TuningHooks', 'TuningLogWarning', 'TuningProblem', 'TuningResult', 'TuningSettings',
     'TuningStudy', 'VALIDATION_NAME', 'Validation', 'keep_validated', 'package_versions', 'paper_space', 'params_file',
     'process_pool', 'read_lap_log', 'read_log', 'run_tuning', 'score_lap_log', 'score_race', 'theta_of',
