@@ -183,3 +183,49 @@ def test_an_opponent_adds_the_time_lost_behind(oval) -> None:  # noqa: ANN001
     assert out.terms["time_lost"] > 0.0
     assert out.J == pytest.approx(out.terms["L"] + out.terms["I"] + out.terms["B"] + out.terms["time_lost"],
                                   abs=1e-9)
+
+
+# ------------------------------------------------------------------------------------------- overtake settings searched
+def test_overtake_space_is_checked() -> None:
+    ok = TuningSettings.from_dict({"opponents": [{"kind": "vtapp", "scale": 0.85}],
+                                   "overtake_space": [{"name": "max_curvature", "low": 0.03, "high": 0.2}]})
+    assert TuningSettings.from_dict(ok.to_dict()) == ok
+    assert "overtake_space" not in TuningSettings().to_dict()
+    bad = [
+        ({"overtake_space": [{"name": "max_curvature", "low": 0.03, "high": 0.2}]}, "give opponents too"),
+        ({"opponents": [{"kind": "vtapp", "scale": 0.85}], "overtake_space": [{"name": "q_v", "low": 1, "high": 2}]},
+         "overtake_space[0]: unknown overtake setting 'q_v'"),
+        ({"opponents": [{"kind": "vtapp", "scale": 0.85}],
+          "overtake_space": [{"name": "lateral_rate", "low": 0.0, "high": 2.0}]},
+         "overtake_space[0]: overtake settings lateral_rate: must be a number > 0, got 0.0"),
+        ({"opponents": [{"kind": "vtapp", "scale": 0.85}], "overtake_space": {"name": "gap"}},
+         "overtake_space: expected a list of dimensions"),
+    ]
+    for data, phrase in bad:
+        with pytest.raises(ConfigError, match=None) as info:
+            TuningSettings.from_dict(data, "h2h.yaml")
+        assert str(info.value).startswith("h2h.yaml: ") and phrase in str(info.value), str(info.value)
+
+
+def test_the_searched_overtake_settings_reach_the_race(oval) -> None:  # noqa: ANN001
+    """look_ahead and min_gap searched: θ(x) is the planner's alone, the scenario gets the values at x, the shipped
+    θ's point takes the scenario's own values; at look_ahead 1 mm and min_gap 0 the ego drives into VTAPP at half
+    pace (J = J_fail, "contact"), as with the same values fixed in the scenario."""
+    settings = TuningSettings.from_dict({
+        "laps": {"warmup": 0, "timed": 1},
+        "opponents": [{"kind": "vtapp", "scale": 0.5, "overtake": {"clearance": 0.3}}],
+        "overtake_space": [{"name": "look_ahead", "low": 0.001, "high": 20.0},
+                           {"name": "min_gap", "low": 0.0, "high": 0.5}]})
+    problem = TuningProblem.from_settings(oval, settings)
+    names = [d.name for d in problem.space.dims]
+    assert names[-2:] == ["overtake.look_ahead", "overtake.min_gap"] and len(names) == 11
+    theta = default_params("vpmpcc", "oval").theta
+    x0 = problem.point(theta)
+    assert problem.theta(x0) == theta
+    assert problem.overtake_values(x0) == {"look_ahead": 15.0, "min_gap": 0.3}
+    x = np.array([*x0[:-2], 0.001, 0.0])
+    assert problem.theta(x) == theta
+    scenario = problem.scenario(0, x)
+    assert (scenario.overtake.look_ahead, scenario.overtake.min_gap, scenario.overtake.clearance) == (0.001, 0.0, 0.3)
+    out = ClosedLoopEvaluator(problem, SetupCache())(tuple(x))
+    assert out.failed and out.reason == "contact (against vtapp 0.5, 1 s ahead)" and out.J == problem.objective.J_fail

@@ -1,6 +1,6 @@
-"""Bad opponent scenarios of ``vpbo tune --config``: one line on stderr, exit status 2, nothing written.
+"""Bad opponent scenarios and overtake spaces of ``vpbo tune --config``: one line on stderr, exit 2, nothing written.
 
-Each case writes a tuning config with one bad ``opponents`` entry and runs it through the ``vpbo``
+Each case writes a tuning config with one bad ``opponents`` or ``overtake_space`` entry and runs it through the ``vpbo``
 command line with the corpus harness. ``python tests/faults/report.py`` counts them.
 """
 
@@ -28,6 +28,13 @@ from harness import run_case
     ("opponents: [{kind: vtapp, scale: 0.85, overtake: {clearance: -1}}]", "clearance: must be a number >= 0"),
     ("opponents: [{kind: vtapp, scale: 0.85, overtake: {clearnce: 0.3}}]", "overtake: unknown key 'clearnce'"),
     ("opponents: [{kind: vtapp, scale: 0.85, gap: 60s}]", "opponents[0]: on 'oval': start slot 60 s is more than"),
+    ("overtake_space: [{name: max_curvature, low: 0.03, high: 0.2}]", "overtake_space: searches the overtake settings"),
+    ("opponents: [{kind: vtapp, scale: 0.85}]\novertake_space: [{name: xi, low: 0.1, high: 0.2}]",
+     "overtake_space[0]: unknown overtake setting 'xi'"),
+    ("opponents: [{kind: vtapp, scale: 0.85}]\novertake_space: [{name: clearance, low: -1, high: 0.2}]",
+     "overtake_space[0]: overtake settings clearance: must be a number >= 0"),
+    ("opponents: [{kind: vtapp, scale: 0.85}]\novertake_space: [{name: clearance, low: 0.1}]",
+     "overtake_space: dims[0]: missing key 'high'"),
 ])
 def test_bad_opponent_scenario(block: str, phrase: str, tmp_path: Path) -> None:
     """Refused before anything is raced or written."""

@@ -43,6 +43,7 @@ from vpbo.integrations.f1tenth_gym import (
     CONTROL_PERIOD,
     _require_gym,
     action_from_command,
+    footprint_contact,
     gym_config,
     observation_from_gym,
 )
@@ -174,6 +175,10 @@ class GymHeadToHead:
         ``"timeout ..."``), or ``""``.
     wall_collision
         Index of the agent that hit the map, or ``None``.
+    wall_contact
+        At that collision: whether the agent's footprint touches the map's occupied cells
+        (:func:`~vpbo.integrations.f1tenth_gym.footprint_contact`; the gym's map collision is its
+        lidar's time to collision, which can fire near a wall without contact); ``None`` otherwise.
     """
 
     cars: tuple[GymCarResult, ...]
@@ -182,11 +187,13 @@ class GymHeadToHead:
     passes: tuple[GymPass, ...] = ()
     event: str = ""
     wall_collision: int | None = None
+    wall_contact: bool | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain types: per car its laps and mean tick, the contacts, the passes, the event."""
         return {
             "laps_requested": self.laps_requested, "event": self.event, "wall_collision": self.wall_collision,
+            "wall_contact": self.wall_contact,
             "cars": [{"name": c.name, "laps": len(c.lap_times), "lap_times": list(c.lap_times),
                       "max_speed": c.max_speed,
                       "mean_tick_ms": 1e3 * float(np.mean(c.solve_times)) if c.solve_times else None}
@@ -273,7 +280,7 @@ def race_in_gym_multi(
     passes: list[GymPass] = []
     touching: set[tuple[int, int]] = set()
     order = np.sign(np.subtract.outer(progress, progress))
-    event, wall = "", None
+    event, wall, wall_contact = "", None, None
     while len(lap_times[finisher]) < laps and not event:
         actions = np.zeros((n, 2), dtype=np.float32)
         for k, car in enumerate(cars):
@@ -309,6 +316,12 @@ def race_in_gym_multi(
                                       y=float(ag["pose_y"]), lap=len(lap_times[int(a)])))
             order = np.where(now != 0, now, order)
             event, wall = _collisions(raw, agents, t, contacts, touching, lap_times)
+            if wall is not None:
+                ag = agents[wall]
+                wall_contact, clearance = footprint_contact(raw.track, float(ag["pose_x"]), float(ag["pose_y"]),
+                                                            float(ag["pose_theta"]), *size)
+                event += ("; the footprint touches the map's walls" if wall_contact else
+                          f"; no contact: the footprint is {clearance:.3f} m from the nearest wall")
             if event and not (stop_at_contact or wall is not None):
                 event = ""
             if not event:
@@ -323,7 +336,8 @@ def race_in_gym_multi(
     return GymHeadToHead(
         cars=tuple(GymCarResult(c.name, tuple(lap_times[k]), tuple(solve[k]), max_speed[k])
                    for k, c in enumerate(cars)),
-        laps_requested=laps, contacts=tuple(contacts), passes=tuple(passes), event=event, wall_collision=wall)
+        laps_requested=laps, contacts=tuple(contacts), passes=tuple(passes), event=event, wall_collision=wall,
+        wall_contact=wall_contact)
 
 
 def _collisions(raw: Any, agents: list[Any], t: float, contacts: list[GymContact], touching: set[tuple[int, int]],

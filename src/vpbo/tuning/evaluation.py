@@ -363,7 +363,7 @@ class ClosedLoopEvaluator:
                                      run_setup.track, run_setup.reference, race)
                     score_k = score_race(other, objective, prob.laps)
                 else:
-                    scenario = prob.opponents[opponent[0]]
+                    scenario = prob.scenario(opponent[0], x)
                     h2h = race_scenario(scenario, run_setup, theta, race, plant, opponent_setup=opponent[1].setup,
                                         opponent_theta=opponent[1].theta, funcs=funcs, predictor=predictor,
                                         compile=prob.compile)

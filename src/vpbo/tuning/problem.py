@@ -11,7 +11,8 @@ planner's θ and back.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -27,6 +28,9 @@ from vpbo.track import load_track
 from vpbo.tuning.scenario import OpponentScenario
 from vpbo.tuning.settings import LapSettings, TuningSettings
 from vpbo.tuning.space import paper_space
+
+OVERTAKE_PREFIX = "overtake."
+"""Prefix of the searched overtake settings' names in the search space (``overtake.max_curvature``)."""
 
 __all__ = ["Rival", "TrackCase", "TuningProblem", "paper_space"]
 
@@ -139,6 +143,8 @@ class TuningProblem:
             space = settings.space.space(setup.planner, d_ref)
         except ConfigError as exc:
             raise ConfigError(f"{where}{exc}") from None
+        if settings.overtake_space:
+            space = Space((*space.dims, *(replace(d, name=OVERTAKE_PREFIX + d.name) for d in settings.overtake_space)))
         fixed = tuple(sorted(settings.space.fixed_for(setup.planner).items()))
         limit = setup.limits.lap_time
         objective = settings.objective_config(limit, d_ref)
@@ -177,7 +183,8 @@ class TuningProblem:
         """
         values: dict[str, object] = dict(self.fixed)
         for dim, v in zip(self.space.dims, np.asarray(x, dtype=float)):
-            values[dim.name] = float(v)
+            if not dim.name.startswith(OVERTAKE_PREFIX):
+                values[dim.name] = float(v)
         if "N_p" in values:
             n_p = float(values["N_p"])  # type: ignore[arg-type]
             np_dim = next((d for d in self.space.dims if d.name == "N_p"), None)
@@ -195,7 +202,10 @@ class TuningProblem:
         clipped to the bounds, integer dimensions rounded onto their grid."""
         out = []
         for dim in self.space.dims:
-            v = float(getattr(theta, dim.name))
+            if dim.name.startswith(OVERTAKE_PREFIX):
+                v = float(getattr(self.opponents[0].overtake, dim.name[len(OVERTAKE_PREFIX):]))
+            else:
+                v = float(getattr(theta, dim.name))
             if dim.name == "N_p" and not dim.integer:
                 v = (theta.N_p + 0.5) / self.setup.reference_length
             v = min(max(v, dim.low), dim.high)
@@ -204,6 +214,18 @@ class TuningProblem:
                 v = min(max(v, dim.low), dim.high)
             out.append(v)
         return np.array(out, dtype=float)
+
+    def overtake_values(self, x: np.ndarray | Sequence[float]) -> dict[str, float]:
+        """The searched overtake settings at a point ``x`` of the space, shape ``(d,)``: ``{field: value}``
+        (empty without ``overtake_space``)."""
+        return {dim.name[len(OVERTAKE_PREFIX):]: float(v) for dim, v in zip(self.space.dims, np.asarray(x, dtype=float))
+                if dim.name.startswith(OVERTAKE_PREFIX)}
+
+    def scenario(self, index: int, x: np.ndarray | Sequence[float]) -> OpponentScenario:
+        """Opponent scenario ``index`` with the searched overtake settings at ``x`` in place of its own."""
+        scenario = self.opponents[index]
+        values: dict[str, Any] = dict(self.overtake_values(x))
+        return replace(scenario, overtake=replace(scenario.overtake, **values)) if values else scenario
 
     def x_by_name(self, x: np.ndarray | Sequence[float]) -> dict[str, float]:
         """A point ``x`` of the space, shape ``(d,)``, as ``{dimension name: value}``: the

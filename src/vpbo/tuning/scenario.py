@@ -18,18 +18,23 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
 from vpbo._config import Integer, OneOf, Range, check_fields, checked, from_mapping
+from vpbo.bo import Dimension
 from vpbo.errors import ConfigError, show
 from vpbo.planner.opponents import OvertakeSettings
 from vpbo.race.multi import StartSlot
 from vpbo.race.opponents import OPPONENT_KINDS
 from vpbo.race.tracker import TrackerConfig
 
-__all__ = ["OpponentScenario"]
+__all__ = ["OVERTAKE_SEARCHABLE", "OpponentScenario", "check_overtake_dims"]
+
+OVERTAKE_SEARCHABLE: tuple[str, ...] = tuple(
+    f.name for f in fields(OvertakeSettings) if f.type in (float, "float"))
+"""The :class:`~vpbo.planner.opponents.OvertakeSettings` fields an ``overtake_space`` may search (the numbers)."""
 
 _GAP = re.compile(r"^\s*(?P<value>[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(?P<unit>[sm]?)\s*$")
 
@@ -151,3 +156,31 @@ def _gap(value: Any, where: str) -> tuple[float, str]:
     return number, unit
 
 
+
+
+def check_overtake_dims(dims: Sequence[Dimension], source: str = "overtake_space") -> None:
+    """Refuse an ``overtake_space`` dimension that is no searchable field, a repeated one, or one whose bounds
+    break the field's own rule.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``source``, the dimension and the rule.
+    """
+    seen: set[str] = set()
+    for i, dim in enumerate(dims):
+        where = f"{source}[{i}]"
+        if dim.name not in OVERTAKE_SEARCHABLE:
+            raise ConfigError(f"{where}: unknown overtake setting {show(dim.name)} (searchable: "
+                              f"{', '.join(OVERTAKE_SEARCHABLE)})")
+        if dim.name in seen:
+            raise ConfigError(f"{where}: {show(dim.name)} appears twice")
+        seen.add(dim.name)
+        if dim.integer:
+            raise ConfigError(f"{where}: {dim.name}: an overtake setting is continuous, not integer")
+        for bound in (dim.low, dim.high):
+            try:
+                values: dict[str, Any] = {dim.name: float(bound)}
+                OvertakeSettings(**values)
+            except ConfigError as exc:
+                raise ConfigError(f"{where}: {exc}") from None

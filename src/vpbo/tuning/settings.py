@@ -16,13 +16,13 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, ClassVar, Literal
 
 from vpbo._config import Integer, Range, Rule, check_fields, checked, from_mapping, read_yaml, to_jsonable
-from vpbo.bo import OptimizerConfig
+from vpbo.bo import Dimension, OptimizerConfig, dimensions_from_list
 from vpbo.errors import ConfigError, show
 from vpbo.objective import ObjectiveConfig
 from vpbo.race import RaceConfig, SetupOptions
 from vpbo.race.setup import TIMEOUT_FACTOR
 from vpbo.sim import SimConfig
-from vpbo.tuning.scenario import OpponentScenario
+from vpbo.tuning.scenario import OpponentScenario, check_overtake_dims
 from vpbo.tuning.space import SpaceSettings
 from vpbo.vehicle import VehicleParams
 
@@ -165,6 +165,12 @@ class TuningSettings:
         of these races fails (a contact included), and ``J`` is the worst over
         all conditions, a head-to-head lap's ``J`` including the time lost
         behind the opponent. Empty: time trials only, as before.
+    overtake_space
+        Fields of the ego's :class:`~vpbo.planner.opponents.OvertakeSettings` searched beside θ
+        (dimensions named by the field, for example ``max_curvature`` in [0.03, 0.2]); in the search
+        space as ``overtake.<name>``, their values replace the scenarios' ``overtake`` values in
+        every head-to-head race. They are not part of the planner's θ (``best.json`` holds θ; the
+        evaluation log holds them in ``x``). Needs ``opponents``.
     setup
         The standard set-up's choices (reference-line margin, RVP friction,
         the planner's friction-aware limit, ...), see
@@ -195,6 +201,7 @@ class TuningSettings:
     plants: tuple[SimConfig, ...] = ()
     tracks: tuple[str, ...] = ()
     opponents: tuple[OpponentScenario, ...] = ()
+    overtake_space: tuple[Dimension, ...] = ()
     setup: SetupOptions = field(default_factory=SetupOptions)
     start_from_default: bool = False
     compile: bool = True
@@ -225,6 +232,14 @@ class TuningSettings:
         if not all(isinstance(o, OpponentScenario) for o in opponents):
             raise ConfigError("opponents: expected a list of opponent scenarios")
         object.__setattr__(self, "opponents", opponents)
+        overtake_space = tuple(self.overtake_space)
+        if not all(isinstance(d, Dimension) for d in overtake_space):
+            raise ConfigError("overtake_space: expected a list of dimensions")
+        check_overtake_dims(overtake_space)
+        if overtake_space and not opponents:
+            raise ConfigError("overtake_space: searches the overtake settings of the opponent scenarios; "
+                              "give opponents too")
+        object.__setattr__(self, "overtake_space", overtake_space)
 
     @property
     def objective_kind(self) -> str:
@@ -305,6 +320,7 @@ class TuningSettings:
             "plants": [asdict(p) for p in self.plants],
             **({"tracks": list(self.tracks)} if self.tracks else {}),
             **({"opponents": [o.to_dict() for o in self.opponents]} if self.opponents else {}),
+            **({"overtake_space": [asdict(d) for d in self.overtake_space]} if self.overtake_space else {}),
             "setup": asdict(self.setup),
             "start_from_default": self.start_from_default,
             "compile": self.compile,
@@ -316,7 +332,7 @@ class TuningSettings:
     def from_dict(cls, data: Any, source: str = "settings") -> TuningSettings:
         """Strictly build settings from a mapping with the sections ``objective``,
         ``optimizer``, ``space``, ``laps``, ``race``, ``simulator``, ``plants``, ``tracks``, ``opponents``,
-        ``setup`` and the keys
+        ``overtake_space``, ``setup`` and the keys
         ``start_from_default``, ``compile`` and ``vehicle`` (a preset name or vehicle file, or a mapping
         of overrides on the ``preset`` it names, default ``f1tenth``).
 
@@ -329,8 +345,8 @@ class TuningSettings:
             data = {}
         if not isinstance(data, Mapping):
             raise ConfigError(f"{source}: expected a mapping of settings sections")
-        allowed = ("compile", "laps", "objective", "opponents", "optimizer", "plants", "race", "setup", "simulator",
-                   "space", "start_from_default", "tracks", "vehicle")
+        allowed = ("compile", "laps", "objective", "opponents", "optimizer", "overtake_space", "plants", "race",
+                   "setup", "simulator", "space", "start_from_default", "tracks", "vehicle")
         unknown = sorted(set(map(str, data)) - set(allowed))
         if unknown:
             raise ConfigError(f"{source}: unknown key {show(unknown[0])} (allowed: {', '.join(allowed)})")
@@ -364,6 +380,12 @@ class TuningSettings:
                                   "[{kind: vtapp, scale: 0.85, gap: 1.0s}]")
             kwargs["opponents"] = tuple(OpponentScenario.from_dict(o, f"{source}: opponents[{i}]")
                                         for i, o in enumerate(data["opponents"]))
+        if data.get("overtake_space") is not None:
+            raw = data["overtake_space"]
+            if not isinstance(raw, list):
+                raise ConfigError(f"{source}: overtake_space: expected a list of dimensions such as "
+                                  "[{name: max_curvature, low: 0.03, high: 0.2}]")
+            kwargs["overtake_space"] = dimensions_from_list(raw, f"{source}: overtake_space")
         if data.get("vehicle") is not None:
             kwargs["vehicle"] = _vehicle(data["vehicle"], f"{source}: vehicle")
         for key in ("start_from_default", "compile"):
