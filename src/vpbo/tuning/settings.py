@@ -2,8 +2,8 @@
 
 :class:`TuningSettings` holds the sections ``objective``, ``optimizer``,
 ``space`` (:class:`SpaceSettings`), ``laps`` (:class:`LapSettings`), ``race``
-(:class:`RaceSettings`), ``simulator``, ``plants``, ``tracks``, ``setup`` and
-``vehicle``. Every
+(:class:`RaceSettings`), ``simulator``, ``plants``, ``tracks``, ``opponents``
+(:class:`~vpbo.tuning.scenario.OpponentScenario`), ``setup`` and ``vehicle``. Every
 ``from_dict`` is strict: an unknown key or an invalid value is a
 :class:`~vpbo.errors.ConfigError` naming the source (file) and the key.
 """
@@ -16,12 +16,13 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, ClassVar, Literal
 
 from vpbo._config import Integer, Range, Rule, check_fields, checked, from_mapping, read_yaml, to_jsonable
-from vpbo.bo import OptimizerConfig
+from vpbo.bo import Dimension, OptimizerConfig, dimensions_from_list
 from vpbo.errors import ConfigError, show
 from vpbo.objective import ObjectiveConfig
 from vpbo.race import RaceConfig, SetupOptions
 from vpbo.race.setup import TIMEOUT_FACTOR
 from vpbo.sim import SimConfig
+from vpbo.tuning.scenario import OpponentScenario, check_overtake_dims
 from vpbo.tuning.space import SpaceSettings
 from vpbo.vehicle import VehicleParams
 
@@ -157,6 +158,19 @@ class TuningSettings:
         expressed on the tuned track's scale (times the ratio of the two
         tracks' limits lap times). Use a horizon grid in stages (the
         default), so that θ means the same on every track.
+    opponents
+        Opponent scenarios (:class:`~vpbo.tuning.scenario.OpponentScenario`):
+        each evaluation also races θ head to head against each on every track
+        and plant (:mod:`vpbo.tuning.headtohead`): the evaluation fails if any
+        of these races fails (a contact included), and ``J`` is the worst over
+        all conditions, a head-to-head lap's ``J`` including the time lost
+        behind the opponent. Empty: time trials only, as before.
+    overtake_space
+        Fields of the ego's :class:`~vpbo.planner.opponents.OvertakeSettings` searched beside θ
+        (dimensions named by the field, for example ``max_curvature`` in [0.03, 0.2]); in the search
+        space as ``overtake.<name>``, their values replace the scenarios' ``overtake`` values in
+        every head-to-head race. They are not part of the planner's θ (``best.json`` holds θ; the
+        evaluation log holds them in ``x``). Needs ``opponents``.
     setup
         The standard set-up's choices (reference-line margin, RVP friction,
         the planner's friction-aware limit, ...), see
@@ -186,6 +200,8 @@ class TuningSettings:
     simulator: SimConfig = field(default_factory=SimConfig)
     plants: tuple[SimConfig, ...] = ()
     tracks: tuple[str, ...] = ()
+    opponents: tuple[OpponentScenario, ...] = ()
+    overtake_space: tuple[Dimension, ...] = ()
     setup: SetupOptions = field(default_factory=SetupOptions)
     start_from_default: bool = False
     compile: bool = True
@@ -212,6 +228,18 @@ class TuningSettings:
         if not all(isinstance(name, str) and name for name in tracks):
             raise ConfigError("tracks: expected a list of track names or files")
         object.__setattr__(self, "tracks", tracks)
+        opponents = tuple(self.opponents)
+        if not all(isinstance(o, OpponentScenario) for o in opponents):
+            raise ConfigError("opponents: expected a list of opponent scenarios")
+        object.__setattr__(self, "opponents", opponents)
+        overtake_space = tuple(self.overtake_space)
+        if not all(isinstance(d, Dimension) for d in overtake_space):
+            raise ConfigError("overtake_space: expected a list of dimensions")
+        check_overtake_dims(overtake_space)
+        if overtake_space and not opponents:
+            raise ConfigError("overtake_space: searches the overtake settings of the opponent scenarios; "
+                              "give opponents too")
+        object.__setattr__(self, "overtake_space", overtake_space)
 
     @property
     def objective_kind(self) -> str:
@@ -291,6 +319,8 @@ class TuningSettings:
             "simulator": asdict(self.simulator),
             "plants": [asdict(p) for p in self.plants],
             **({"tracks": list(self.tracks)} if self.tracks else {}),
+            **({"opponents": [o.to_dict() for o in self.opponents]} if self.opponents else {}),
+            **({"overtake_space": [asdict(d) for d in self.overtake_space]} if self.overtake_space else {}),
             "setup": asdict(self.setup),
             "start_from_default": self.start_from_default,
             "compile": self.compile,
@@ -301,7 +331,8 @@ class TuningSettings:
     @classmethod
     def from_dict(cls, data: Any, source: str = "settings") -> TuningSettings:
         """Strictly build settings from a mapping with the sections ``objective``,
-        ``optimizer``, ``space``, ``laps``, ``race``, ``simulator``, ``plants``, ``setup`` and the keys
+        ``optimizer``, ``space``, ``laps``, ``race``, ``simulator``, ``plants``, ``tracks``, ``opponents``,
+        ``overtake_space``, ``setup`` and the keys
         ``start_from_default``, ``compile`` and ``vehicle`` (a preset name or vehicle file, or a mapping
         of overrides on the ``preset`` it names, default ``f1tenth``).
 
@@ -314,8 +345,8 @@ class TuningSettings:
             data = {}
         if not isinstance(data, Mapping):
             raise ConfigError(f"{source}: expected a mapping of settings sections")
-        allowed = ("compile", "laps", "objective", "optimizer", "plants", "race", "setup", "simulator", "space",
-                   "start_from_default", "tracks", "vehicle")
+        allowed = ("compile", "laps", "objective", "opponents", "optimizer", "overtake_space", "plants", "race",
+                   "setup", "simulator", "space", "start_from_default", "tracks", "vehicle")
         unknown = sorted(set(map(str, data)) - set(allowed))
         if unknown:
             raise ConfigError(f"{source}: unknown key {show(unknown[0])} (allowed: {', '.join(allowed)})")
@@ -343,6 +374,18 @@ class TuningSettings:
                 raise ConfigError(f"{source}: plants: expected a list of simulator settings")
             kwargs["plants"] = tuple(SimConfig.from_dict(p, f"{source}: plants[{i}]")
                                      for i, p in enumerate(data["plants"]))
+        if data.get("opponents") is not None:
+            if not isinstance(data["opponents"], list):
+                raise ConfigError(f"{source}: opponents: expected a list of opponent scenarios such as "
+                                  "[{kind: vtapp, scale: 0.85, gap: 1.0s}]")
+            kwargs["opponents"] = tuple(OpponentScenario.from_dict(o, f"{source}: opponents[{i}]")
+                                        for i, o in enumerate(data["opponents"]))
+        if data.get("overtake_space") is not None:
+            raw = data["overtake_space"]
+            if not isinstance(raw, list):
+                raise ConfigError(f"{source}: overtake_space: expected a list of dimensions such as "
+                                  "[{name: max_curvature, low: 0.03, high: 0.2}]")
+            kwargs["overtake_space"] = dimensions_from_list(raw, f"{source}: overtake_space")
         if data.get("vehicle") is not None:
             kwargs["vehicle"] = _vehicle(data["vehicle"], f"{source}: vehicle")
         for key in ("start_from_default", "compile"):
