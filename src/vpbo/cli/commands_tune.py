@@ -89,7 +89,8 @@ def _print_validation(result: Any, path: Path) -> None:
                    "or the directory of a tuning run.")
 @click.option("--resume", is_flag=True, help="Continue the run whose log is in --out.")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
-              help="YAML settings: objective, optimizer, space, laps, race, simulator, setup.")
+              help="YAML settings: objective, optimizer, space, laps, race, simulator, setup, plants, tracks, "
+                   "vehicle, opponents, overtake_space, start_from_default, compile (docs/formats.md).")
 @click.option("--initial", type=click.IntRange(0, None), default=None,
               help="Size of the initial quasi-random design (default: the config's, else 10).")
 @click.option("--no-friction-limit", is_flag=True,
