@@ -13,12 +13,21 @@ mean ms per tick of the projection, the warm start, the references, the stage
 functions with their Jacobians, the QP set-up, HPIPM, the read-out of the
 solution, the rest of the solver call and the logging. Prints one JSON object.
 
+``--tick-only`` races the RTI laps alone (tick times and profile, no other
+solver), and ``--repeat R`` races them R times with a fresh planner and keeps
+every tick; it runs against any vpbo on ``PYTHONPATH`` (a release without the
+profile reports none), so two releases can be timed alternately with the same
+script. ``--cache DIR`` keeps the compiled libraries there instead of in a
+temporary directory.
+
 Usage: python benchmarks/bench_planner.py [--horizons 20 30 45 60] [--ipopt-samples 40]
+       [--tick-only] [--repeat 1] [--cache DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import tempfile
@@ -45,9 +54,16 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--horizons", type=int, nargs="+", default=[20, 30, 45, 60])
     ap.add_argument("--ipopt-samples", type=int, default=40)
+    ap.add_argument("--tick-only", action="store_true", help="race the RTI laps alone")
+    ap.add_argument("--repeat", type=int, default=1, help="RTI races per horizon (--tick-only)")
+    ap.add_argument("--cache", default=None, help="solver cache directory (default: a temporary one)")
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as cache:
+    keep = contextlib.nullcontext(args.cache) if args.cache else tempfile.TemporaryDirectory()
+    with keep as cache:
         os.environ["VPBO_CACHE_DIR"] = cache
+        if args.tick_only:
+            _tick_only(args.horizons, args.repeat)
+            return
         t0 = time.perf_counter()
         track = load_track("four_corners")
         setup = make_setup(track, "vpmpcc")
@@ -120,6 +136,37 @@ def main() -> None:
             })
     print(json.dumps({"benchmark": "planner", "model": model, "compile_s": compile_wall,
                       "results": results}, indent=2))
+
+
+def _tick_only(horizons: list[int], repeat: int) -> None:
+    """Print the RTI tick times and profile of ``repeat`` two-lap races per horizon (JSON)."""
+    track = load_track("four_corners")
+    setup = make_setup(track, "vpmpcc")
+    model = setup.spec.model
+    funcs = codegen.load_stage_functions("vpmpcc", True, model=model)
+    base = default_params("vpmpcc").theta
+    results = []
+    for n in horizons:
+        theta = type(base)(**{**base.to_dict(), "N_p": n})
+        ticks, laps, profiles = [], [], []
+        for _ in range(repeat):
+            planner = make_controller(setup, theta, funcs=funcs)
+            log = run_race(planner, setup.make_simulator(), track, setup.reference, RaceConfig(laps=2, lap_timeout=40))
+            ticks.append(_tick_ms(log))
+            laps.append([lap.lap_time for lap in log.laps])
+            profiles.append(getattr(planner, "profile", None))
+        ct = np.concatenate(ticks)
+        entry: dict[str, object] = {
+            "N": n, "races": repeat, "lap_times": laps,
+            "tick_ms": {"mean": float(ct.mean()), "p50": float(np.median(ct)),
+                        "p99": float(np.percentile(ct, 99)), "max": float(ct.max())},
+            "race_means_ms": [float(t.mean()) for t in ticks],
+        }
+        if profiles[0] is not None:
+            prof = {k: float(np.mean([p[k] for p in profiles])) for k in profiles[0]}
+            entry["profile_ms"] = {**prof, "sum": float(sum(prof.values()))}
+        results.append(entry)
+    print(json.dumps({"benchmark": "planner", "mode": "tick-only", "model": model, "results": results}, indent=2))
 
 
 if __name__ == "__main__":

@@ -16,7 +16,10 @@
  *                                        + (gx - Q xbar - S' ubar)' x
  *   lh - h + C xbar + D ubar <= C x + D u <= uh - h + C xbar + D ubar
  *   lbu <= u_k <= ubu,  x_0 = x0,
- * with infinite bounds replaced by +-VPBO_INF. The guess is HPIPM's primal
+ * with infinite bounds replaced by +-VPBO_INF. x_0 is not a variable of the
+ * QP (HPIPM's stage 0 has no states): its terms move into the first stage's
+ * dynamics offset, input gradient and row bounds, which spares the interior
+ * point the two-sided box x0 <= x_0 <= x0 (and its iterations to close it). The guess is HPIPM's primal
  * warm start. All arrays are column-major: X (nx, N+1), U (nu, N), P (np, N+1).
  */
 
@@ -114,7 +117,7 @@ CASADI_SYMBOL_EXPORT vpbo_qp_mem *vpbo_qp_new(int N, const double *lbu, const do
                                               int iter_max, double tol_stat, double tol_eq,
                                               double tol_ineq, double tol_comp) {
     int nx[N + 1], nu[N + 1], nbx[N + 1], nbu[N + 1], ng[N + 1], ns[N + 1];
-    int idxbx0[VPBO_NX], idxbu[VPBO_NU];
+    int idxbu[VPBO_NU];
     casadi_int sz_arg, sz_res, sz_iw, sz_w, t_iw, t_w;
     vpbo_qp_mem *m;
     /* The structs below are embedded by value with the sizes of the headers compiled against;
@@ -134,9 +137,9 @@ CASADI_SYMBOL_EXPORT vpbo_qp_mem *vpbo_qp_new(int N, const double *lbu, const do
     if (m == NULL) return NULL;
     m->N = N;
     for (int k = 0; k <= N; ++k) {
-        nx[k] = VPBO_NX;
+        nx[k] = k == 0 ? 0 : VPBO_NX; /* x_0 = x0 is eliminated */
         nu[k] = k < N ? VPBO_NU : 0;
-        nbx[k] = k == 0 ? VPBO_NX : 0;
+        nbx[k] = 0;
         nbu[k] = k < N ? VPBO_NU : 0;
         ng[k] = k < N ? VPBO_NG : 0;
         ns[k] = 0;
@@ -167,13 +170,11 @@ CASADI_SYMBOL_EXPORT vpbo_qp_mem *vpbo_qp_new(int N, const double *lbu, const do
     if (m->mem[4] == NULL) goto fail;
     d_ocp_qp_ipm_ws_create(&m->dim, &m->arg, &m->ws, m->mem[4]);
 
-    for (int i = 0; i < VPBO_NX; ++i) idxbx0[i] = i;
     for (int i = 0; i < VPBO_NU; ++i) {
         idxbu[i] = i;
         m->lbu[i] = vpbo_clip(lbu[i]);
         m->ubu[i] = vpbo_clip(ubu[i]);
     }
-    d_ocp_qp_set_idxbx(0, idxbx0, &m->qp);
     for (int k = 0; k < N; ++k) {
         d_ocp_qp_set_idxbu(k, idxbu, &m->qp);
         d_ocp_qp_set_lbu(k, m->lbu, &m->qp);
@@ -255,20 +256,45 @@ static int vpbo_qp_load(vpbo_qp_mem *m, const double *x0, const double *X, const
            infinity in A, B, Q, S, R propagates through the products), and C, D, h enter shift. */
         for (int i = 0; i < VPBO_NX; ++i) finite &= isfinite(b[i]) && isfinite(qv[i]);
         for (int i = 0; i < VPBO_NU; ++i) finite &= isfinite(r[i]) != 0;
-        d_ocp_qp_set_A(k, o + VPBO_OFF_A, &m->qp);
         d_ocp_qp_set_B(k, o + VPBO_OFF_B, &m->qp);
-        d_ocp_qp_set_b(k, b, &m->qp);
-        d_ocp_qp_set_Q(k, o + VPBO_OFF_Q, &m->qp);
-        d_ocp_qp_set_S(k, o + VPBO_OFF_S, &m->qp);
         d_ocp_qp_set_R(k, o + VPBO_OFF_R, &m->qp);
-        d_ocp_qp_set_q(k, qv, &m->qp);
-        d_ocp_qp_set_r(k, r, &m->qp);
-        d_ocp_qp_set_C(k, o + VPBO_OFF_C, &m->qp);
         d_ocp_qp_set_D(k, o + VPBO_OFF_D, &m->qp);
-        d_ocp_qp_set_lg(k, lg, &m->qp);
-        d_ocp_qp_set_ug(k, ug, &m->qp);
         d_ocp_qp_sol_set_u(k, (double *) uk, &m->sol);
-        d_ocp_qp_sol_set_x(k, (double *) xk, &m->sol);
+        if (k == 0) {
+            /* x_0 = x0 = xbar_0 is no variable of the QP: A x0, S x0 and C x0 move into b, r
+               and the bounds of the rows, which cancels their terms in xbar_0 and leaves
+               b = f - B ubar, r = gu - R ubar and the bounds lh - h + D ubar (b, lg and ug
+               keep the full form for vpbo_qp_measure, where x_0 = x0). */
+            double b0[VPBO_NX], r0[VPBO_NU], l0[VPBO_NG], u0[VPBO_NG];
+            for (int i = 0; i < VPBO_NX; ++i) b0[i] = 0.0;
+            for (int i = 0; i < VPBO_NU; ++i) r0[i] = 0.0;
+            for (int i = 0; i < VPBO_NG; ++i) lin[i] = 0.0;
+            vpbo_gemv(VPBO_NX, VPBO_NU, o + VPBO_OFF_B, uk, b0);
+            vpbo_gemv(VPBO_NU, VPBO_NU, o + VPBO_OFF_R, uk, r0);
+            vpbo_gemv(VPBO_NG, VPBO_NU, o + VPBO_OFF_D, uk, lin);
+            for (int i = 0; i < VPBO_NX; ++i) b0[i] = o[VPBO_OFF_F + i] - b0[i];
+            for (int i = 0; i < VPBO_NU; ++i) r0[i] = o[VPBO_OFF_GU + i] - r0[i];
+            for (int i = 0; i < VPBO_NG; ++i) {
+                double shift = lin[i] - o[VPBO_OFF_H + i];
+                l0[i] = vpbo_clip(o[VPBO_OFF_LH + i] + shift);
+                u0[i] = vpbo_clip(o[VPBO_OFF_UH + i] + shift);
+            }
+            d_ocp_qp_set_b(k, b0, &m->qp);
+            d_ocp_qp_set_r(k, r0, &m->qp);
+            d_ocp_qp_set_lg(k, l0, &m->qp);
+            d_ocp_qp_set_ug(k, u0, &m->qp);
+        } else {
+            d_ocp_qp_set_A(k, o + VPBO_OFF_A, &m->qp);
+            d_ocp_qp_set_b(k, b, &m->qp);
+            d_ocp_qp_set_Q(k, o + VPBO_OFF_Q, &m->qp);
+            d_ocp_qp_set_S(k, o + VPBO_OFF_S, &m->qp);
+            d_ocp_qp_set_q(k, qv, &m->qp);
+            d_ocp_qp_set_r(k, r, &m->qp);
+            d_ocp_qp_set_C(k, o + VPBO_OFF_C, &m->qp);
+            d_ocp_qp_set_lg(k, lg, &m->qp);
+            d_ocp_qp_set_ug(k, ug, &m->qp);
+            d_ocp_qp_sol_set_x(k, (double *) xk, &m->sol);
+        }
     }
     {
         const double *xN = X + N * VPBO_NX;
@@ -283,8 +309,6 @@ static int vpbo_qp_load(vpbo_qp_mem *m, const double *x0, const double *X, const
         d_ocp_qp_set_q(N, qv, &m->qp);
         d_ocp_qp_sol_set_x(N, (double *) xN, &m->sol);
     }
-    d_ocp_qp_set_lbx(0, (double *) x0, &m->qp);
-    d_ocp_qp_set_ubx(0, (double *) x0, &m->qp);
     return finite ? 0 : 1;
 }
 
@@ -387,7 +411,8 @@ CASADI_SYMBOL_EXPORT int vpbo_qp_solve(vpbo_qp_mem *m, const double *x0, double 
         d_ocp_qp_ipm_get_iter(&m->ws, &ipm_iter);
         ipm_total += ipm_iter;
         for (int k = 0; k <= N; ++k) {
-            d_ocp_qp_sol_get_x(k, &m->sol, m->Xn + k * VPBO_NX);
+            if (k > 0) d_ocp_qp_sol_get_x(k, &m->sol, m->Xn + k * VPBO_NX);
+            else memcpy(m->Xn, x0, sizeof(double) * VPBO_NX);
             if (k < N) d_ocp_qp_sol_get_u(k, &m->sol, m->Un + k * VPBO_NU);
         }
         vpbo_qp_measure(m, x0, X, U, &cost, &step, &viol);
