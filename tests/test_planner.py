@@ -306,6 +306,40 @@ def test_direct_qp_loop_equals_casadi_interface(formulation: str, max_iter: int)
 
 
 @pytest.mark.codegen
+def test_direct_qp_without_x0_variable_equals_casadi_interface_dynamic() -> None:
+    """The direct loop's QP has no states at stage 0 (x_0 = x0 folded into the first stage), CasADi's
+    interface keeps x_0 as a variable boxed at x0: with the dynamic model (11 states, 6 inputs) and
+    HPIPM's robust mode at 1e-11 both reach the same QP solution, plans within 1e-6 and model costs
+    within 1e-7 (relative), and x_0 of the plan is x0 exactly. With the planner's settings both succeed
+    and their first inputs agree within 1e-3 (the interior point stops at complementarity 1e-5)."""
+    from vpbo.planner import dynamics
+
+    funcs = codegen.load_stage_functions("vpmpcc", True, model="dynamic")
+    assert funcs.direct_qp and funcs.layout.dynamic
+    lay, n = funcs.layout, 20
+    q = np.concatenate([_q(lay), dynamics.dynamic_params(VehicleParams())])
+    base = 4 + lay.n_in
+    direct = QpSolver(funcs, n, _bounds(lay), max_iter=1, hpipm=TIGHT)
+    casadi = QpSolver(funcs, n, _bounds(lay), max_iter=1, interface="casadi", hpipm=TIGHT)
+    default = QpSolver(funcs, n, _bounds(lay))
+    reference = QpSolver(funcs, n, _bounds(lay), interface="casadi")
+    for x0, X, U, P in _perturbed_problems(lay, n, 3):
+        X[base] += U[0, 0]  # v_x, yaw rate and steering of a steady circle
+        X[base + 2] += U[0, 0] / RADIUS
+        X[base + 3] += U[1, 0]
+        x0 = X[:, 0].copy()
+        a, b = direct.solve(x0, X, U, P, q), casadi.solve(x0, X, U, P, q)
+        assert a.success and b.success
+        np.testing.assert_array_equal(a.X[:, 0], x0)
+        np.testing.assert_allclose(a.X, b.X, atol=1e-6)
+        np.testing.assert_allclose(a.U, b.U, atol=1e-6)
+        assert a.cost == pytest.approx(b.cost, rel=1e-7, abs=1e-9)
+        c, d = default.solve(x0, X, U, P, q), reference.solve(x0, X, U, P, q)
+        assert c.success and d.success
+        np.testing.assert_allclose(c.U[:, 0], d.U[:, 0], atol=1e-3)
+
+
+@pytest.mark.codegen
 def test_direct_sqp_equals_ipopt() -> None:
     funcs = codegen.load_stage_functions("vpmpcc", True)
     lay, n = funcs.layout, 15
