@@ -17,8 +17,10 @@ solution, the rest of the solver call and the logging. Prints one JSON object.
 solver), and ``--repeat R`` races them R times with a fresh planner and keeps
 every tick; it runs against any vpbo on ``PYTHONPATH`` (a release without the
 profile reports none), so two releases can be timed alternately with the same
-script. ``--cache DIR`` keeps the compiled libraries there instead of in a
-temporary directory.
+script; ``tick_cpu_ms`` is the CPU time of the planner's thread per tick of the whole race (``time.thread_time``
+around each step: on a loaded machine it counts the tick's own work, not the waits for a
+core, and compares releases more steadily than the wall time). ``--cache DIR`` keeps the
+compiled libraries there instead of in a temporary directory.
 
 Usage: python benchmarks/bench_planner.py [--horizons 20 30 45 60] [--ipopt-samples 40]
        [--tick-only] [--repeat 1] [--cache DIR]
@@ -138,6 +140,18 @@ def main() -> None:
                       "results": results}, indent=2))
 
 
+def _cpu_timed(step, out: list[float]):
+    """``step`` that appends the CPU time of the calling thread per call [s] to ``out``."""
+
+    def timed(obs):
+        t = time.thread_time()
+        result = step(obs)
+        out.append(time.thread_time() - t)
+        return result
+
+    return timed
+
+
 def _tick_only(horizons: list[int], repeat: int) -> None:
     """Print the RTI tick times and profile of ``repeat`` two-lap races per horizon (JSON)."""
     track = load_track("four_corners")
@@ -148,19 +162,23 @@ def _tick_only(horizons: list[int], repeat: int) -> None:
     results = []
     for n in horizons:
         theta = type(base)(**{**base.to_dict(), "N_p": n})
-        ticks, laps, profiles = [], [], []
+        ticks, laps, profiles, cpu = [], [], [], []
         for _ in range(repeat):
             planner = make_controller(setup, theta, funcs=funcs)
+            planner.step = _cpu_timed(planner.step, cpu)  # type: ignore[method-assign]
             log = run_race(planner, setup.make_simulator(), track, setup.reference, RaceConfig(laps=2, lap_timeout=40))
             ticks.append(_tick_ms(log))
             laps.append([lap.lap_time for lap in log.laps])
             profiles.append(getattr(planner, "profile", None))
         ct = np.concatenate(ticks)
+        cpu_ms = np.array(cpu) * 1e3
         entry: dict[str, object] = {
             "N": n, "races": repeat, "lap_times": laps,
             "tick_ms": {"mean": float(ct.mean()), "p50": float(np.median(ct)),
                         "p99": float(np.percentile(ct, 99)), "max": float(ct.max())},
             "race_means_ms": [float(t.mean()) for t in ticks],
+            "tick_cpu_ms": {"mean": float(cpu_ms.mean()), "p50": float(np.median(cpu_ms)),
+                            "p99": float(np.percentile(cpu_ms, 99))},
         }
         if profiles[0] is not None:
             prof = {k: float(np.mean([p[k] for p in profiles])) for k in profiles[0]}
