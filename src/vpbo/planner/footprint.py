@@ -58,9 +58,10 @@ def footprint_room(
     """
     phi = np.asarray(psi, dtype=float) - np.arctan2(tangent[:, 1], tangent[:, 0])
     cos_phi, sin_phi = np.cos(phi), np.sin(phi)
-    u = np.array([car.rear_to_cg + 0.5 * car.car_length, car.rear_to_cg - 0.5 * car.car_length])
-    v = np.array([0.5 * car.car_width, -0.5 * car.car_width])
-    uu, vv = (a.ravel()[:, None] for a in np.meshgrid(u, v))  # (4, 1): the corners
+    front, rear = car.rear_to_cg + 0.5 * car.car_length, car.rear_to_cg - 0.5 * car.car_length
+    half = 0.5 * car.car_width
+    uu = np.array([[front], [rear], [front], [rear]])  # (4, 1): the corners
+    vv = np.array([[half], [half], [-half], [-half]])
     along = s + uu * cos_phi - vv * sin_phi
     across = uu * sin_phi + vv * cos_phi
     nodes, room_left, room_right = tables
