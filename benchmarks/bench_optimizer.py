@@ -14,6 +14,8 @@ Measured:
   0..40 (x1 = N / 40), five continuous coordinates and three that the function ignores;
   regret against the best value on that grid after ``--budget-9d`` evaluations (default
   80), one at a time;
+* ``--variant`` (:mod:`bo_variants`) replaces the optimizer of the Hartmann-6 and 9-D runs
+  by a proposal strategy that was measured and not kept (``default``: the library's);
 * ``--probe-budget``/``--probe-regions`` set the probes of the design's regions (default:
   :class:`OptimizerConfig`'s, off), so that the same code measures them off and on
   (``--probe-budget 15``); ``--modes`` selects the Hartmann-6 modes and ``--seed0`` the
@@ -51,6 +53,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from bo_variants import VARIANTS
 from threadpoolctl import threadpool_limits
 
 from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space
@@ -118,10 +121,12 @@ def fast_path(n_obs: int, repeats: int) -> dict[str, float]:
     }
 
 
-def h6_regret(mode: str, config: OptimizerConfig, budget: int, q: int = 4) -> float:
+def h6_regret(mode: str, config: OptimizerConfig, budget: int, q: int = 4,
+              cls: type[BayesianOptimizer] = BayesianOptimizer) -> float:
     """Hartmann-6 regret after ``budget`` evaluations: ``"seq"`` one at a time, ``"async"``
-    with ``q`` pending at all times (the oldest told first), ``"batch"`` ``q`` at once."""
-    opt = BayesianOptimizer(unit_space(6), config)
+    with ``q`` pending at all times (the oldest told first), ``"batch"`` ``q`` at once;
+    ``cls`` is the optimizer (a strategy of :mod:`bo_variants`)."""
+    opt = cls(unit_space(6), config)
     if mode == "seq":
         for _ in range(budget):
             (t,) = opt.ask()
@@ -171,9 +176,10 @@ def h9_min() -> float:
     return float(res.fun)
 
 
-def h9_regret(config: OptimizerConfig, budget: int, f_min: float) -> float:
+def h9_regret(config: OptimizerConfig, budget: int, f_min: float,
+              cls: type[BayesianOptimizer] = BayesianOptimizer) -> float:
     """Regret of one sequential run on :func:`h9` after ``budget`` evaluations."""
-    opt = BayesianOptimizer(h9_space(), config)
+    opt = cls(h9_space(), config)
     for _ in range(budget):
         (t,) = opt.ask()
         opt.tell(t, h9(t.x))
@@ -275,6 +281,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--with-9d", action="store_true", help="also Hartmann-6 embedded in 9-D")
     parser.add_argument("--budget-9d", type=int, default=80)
     parser.add_argument("--no-ask-times", action="store_true", help="skip the ask-time figures")
+    parser.add_argument("--variant", default="default", choices=sorted(VARIANTS),
+                        help="proposal strategy of the Hartmann-6 and 9-D runs (bo_variants.py)")
     args = parser.parse_args(argv)
     seeds = 2 if args.quick else args.seeds
     repeats = 3 if args.quick else args.repeats
@@ -293,6 +301,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.probe_regions is not None:
         probe["probe_regions"] = args.probe_regions
     out["config"] = OptimizerConfig(**probe).to_dict()
+    out["variant"] = args.variant
+    out["seeds"] = [args.seed0, args.seed0 + seeds - 1]
+    cls = VARIANTS[args.variant]
 
     space6 = unit_space(6)
 
@@ -303,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     modes = {"seq": {}, "async4": {}, "batch4": {}, "async4_constant_liar": {"pending_strategy": "constant_liar"}}
     for mode in filter(None, args.modes.split(",")):
         kw = {**modes[mode], **probe}
-        h6_runs[mode] = [h6_regret(mode.split("4")[0], OptimizerConfig(seed=s, **kw), args.budget)
+        h6_runs[mode] = [h6_regret(mode.split("4")[0], OptimizerConfig(seed=s, **kw), args.budget, cls=cls)
                          for s in range(args.seed0, args.seed0 + seeds)]
     for mode, regrets in h6_runs.items():
         out[f"h6_{mode}_median_regret"] = round(statistics.median(regrets), 7)
@@ -315,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.with_9d:
         f_min = h9_min()
-        regrets9 = [h9_regret(OptimizerConfig(seed=s, **probe), args.budget_9d, f_min)
+        regrets9 = [h9_regret(OptimizerConfig(seed=s, **probe), args.budget_9d, f_min, cls=cls)
                     for s in range(args.seed0, args.seed0 + seeds)]
         out["h9_min_on_grid"] = round(f_min, 6)
         out["h9_budget"] = args.budget_9d
