@@ -16,6 +16,9 @@ Measured:
   80), one at a time;
 * ``--variant`` (:mod:`bo_variants`) replaces the optimizer of the Hartmann-6 and 9-D runs
   by a proposal strategy that was measured and not kept (``default``: the library's);
+* ``--stall-diagnosis 2,5,7,0`` (:func:`stall_diagnosis`): the basins of Hartmann-6 by the
+  share of the cube that local descent carries to each, and per seed where the search stands
+  after 60 and 150 evaluations;
 * ``--probe-budget``/``--probe-regions`` set the probes of the design's regions (default:
   :class:`OptimizerConfig`'s, off), so that the same code measures them off and on
   (``--probe-budget 15``); ``--modes`` selects the Hartmann-6 modes and ``--seed0`` the
@@ -186,6 +189,37 @@ def h9_regret(config: OptimizerConfig, budget: int, f_min: float,
     return opt.best[1] - f_min
 
 
+H6_ARGMIN = np.array([0.20169, 0.150011, 0.476874, 0.275332, 0.311652, 0.6573])
+"""Hartmann-6's global minimiser (Dixon & Szegő)."""
+
+
+def stall_diagnosis(seeds: list[int], budget: int, long_budget: int) -> dict[str, object]:
+    """Why expected improvement stalls on Hartmann-6: the shares of the cube that local descent
+    (L-BFGS-B from 1000 uniform points) carries to each minimum, and per seed the regret after
+    ``budget`` and ``long_budget`` sequential evaluations, the distance of the closest evaluation
+    to the global minimiser and the posterior mean and std there after ``budget``."""
+    from scipy.optimize import minimize
+
+    starts = np.random.default_rng(1).random((1000, 6))
+    ends = [round(float(minimize(hartmann6, u, method="L-BFGS-B", bounds=[(0.0, 1.0)] * 6).fun), 2) for u in starts]
+    shares = {str(v): ends.count(v) / len(ends) for v in sorted(set(ends))}
+    per_seed = {}
+    for s in seeds:
+        opt = BayesianOptimizer(unit_space(6), OptimizerConfig(seed=s))
+        row: dict[str, float] = {}
+        for i in range(long_budget):
+            (t,) = opt.ask()
+            opt.tell(t, hartmann6(t.x))
+            if i + 1 == budget:
+                mu, sd = opt.predict(H6_ARGMIN[None, :])
+                row |= {"regret": opt.best[1] - HARTMANN6_MIN, "closest_to_argmin": float(
+                    np.linalg.norm(opt.X - H6_ARGMIN, axis=1).min()), "mean_at_argmin": float(mu[0]),
+                    "std_at_argmin": float(sd[0]), "best": opt.best[1]}
+        row[f"regret_at_{long_budget}"] = opt.best[1] - HARTMANN6_MIN
+        per_seed[str(s)] = {k: round(v, 5) for k, v in row.items()}
+    return {"descent_end_shares": shares, "seeds": per_seed}
+
+
 def _synthetic(U: np.ndarray) -> np.ndarray:
     return np.sum((U - 0.3) ** 2, axis=1) + 0.3 * np.sin(7.0 * U).sum(axis=1)
 
@@ -281,6 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--with-9d", action="store_true", help="also Hartmann-6 embedded in 9-D")
     parser.add_argument("--budget-9d", type=int, default=80)
     parser.add_argument("--no-ask-times", action="store_true", help="skip the ask-time figures")
+    parser.add_argument("--stall-diagnosis", default="", help="seeds (comma-separated) for stall_diagnosis")
     parser.add_argument("--variant", default="default", choices=sorted(VARIANTS),
                         help="proposal strategy of the Hartmann-6 and 9-D runs (bo_variants.py)")
     args = parser.parse_args(argv)
@@ -333,6 +368,9 @@ def main(argv: list[str] | None = None) -> int:
         out["h9_seq_median_regret"] = round(statistics.median(regrets9), 7)
         out["h9_seq_regrets"] = [round(r, 6) for r in regrets9]
         out["h9_seeds_above_0.1"] = sum(r > 0.1 for r in regrets9)
+
+    if args.stall_diagnosis:
+        out["stall_diagnosis"] = stall_diagnosis([int(v) for v in args.stall_diagnosis.split(",")], args.budget, 150)
 
     for n_obs in () if args.no_ask_times else (100, 200):
         with threadpool_limits(limits=1, user_api="blas"):
