@@ -27,6 +27,7 @@ benchmark runs are uninterrupted, and no variant is offered by the library.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -164,11 +165,12 @@ class RestartOptimizer(BayesianOptimizer):
         return x
 
     def _restart(self, post: Posterior, best: float, inc: np.ndarray, old: np.ndarray | None,
-                 rng: np.random.Generator, far: object) -> _Region:
+                 rng: np.random.Generator,
+                 far: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> _Region:
         C = np.random.default_rng(int(rng.integers(2**31 - 1))).random((self.CENTRES, self.space.ndim))
-        keep = far(C, inc)  # type: ignore[operator]
+        keep = far(C, inc)
         if old is not None:
-            keep &= far(C, old)  # type: ignore[operator]
+            keep &= far(C, old)
         C = C[keep] if keep.any() else C
         mu, var = post.mean_var(C)
         crit = var if self.CENTRE == "variance" else (best - mu) / np.sqrt(var)
