@@ -14,6 +14,11 @@ Measured:
   0..40 (x1 = N / 40), five continuous coordinates and three that the function ignores;
   regret against the best value on that grid after ``--budget-9d`` evaluations (default
   80), one at a time;
+* ``--variant`` (:mod:`bo_variants`) replaces the optimizer of the Hartmann-6 and 9-D runs
+  by a proposal strategy that was measured and not kept (``default``: the library's);
+* ``--stall-diagnosis 2,5,7,0`` (:func:`stall_diagnosis`): the basins of Hartmann-6 by the
+  share of the cube that local descent carries to each, and per seed where the search stands
+  after 60 and 150 evaluations;
 * ``--probe-budget``/``--probe-regions`` set the probes of the design's regions (default:
   :class:`OptimizerConfig`'s, off), so that the same code measures them off and on
   (``--probe-budget 15``); ``--modes`` selects the Hartmann-6 modes and ``--seed0`` the
@@ -51,6 +56,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from bo_variants import VARIANTS
 from threadpoolctl import threadpool_limits
 
 from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space
@@ -118,10 +124,12 @@ def fast_path(n_obs: int, repeats: int) -> dict[str, float]:
     }
 
 
-def h6_regret(mode: str, config: OptimizerConfig, budget: int, q: int = 4) -> float:
+def h6_regret(mode: str, config: OptimizerConfig, budget: int, q: int = 4,
+              cls: type[BayesianOptimizer] = BayesianOptimizer) -> float:
     """Hartmann-6 regret after ``budget`` evaluations: ``"seq"`` one at a time, ``"async"``
-    with ``q`` pending at all times (the oldest told first), ``"batch"`` ``q`` at once."""
-    opt = BayesianOptimizer(unit_space(6), config)
+    with ``q`` pending at all times (the oldest told first), ``"batch"`` ``q`` at once;
+    ``cls`` is the optimizer (a strategy of :mod:`bo_variants`)."""
+    opt = cls(unit_space(6), config)
     if mode == "seq":
         for _ in range(budget):
             (t,) = opt.ask()
@@ -171,13 +179,45 @@ def h9_min() -> float:
     return float(res.fun)
 
 
-def h9_regret(config: OptimizerConfig, budget: int, f_min: float) -> float:
+def h9_regret(config: OptimizerConfig, budget: int, f_min: float,
+              cls: type[BayesianOptimizer] = BayesianOptimizer) -> float:
     """Regret of one sequential run on :func:`h9` after ``budget`` evaluations."""
-    opt = BayesianOptimizer(h9_space(), config)
+    opt = cls(h9_space(), config)
     for _ in range(budget):
         (t,) = opt.ask()
         opt.tell(t, h9(t.x))
     return opt.best[1] - f_min
+
+
+H6_ARGMIN = np.array([0.20169, 0.150011, 0.476874, 0.275332, 0.311652, 0.6573])
+"""Hartmann-6's global minimiser (Dixon & Szegő)."""
+
+
+def stall_diagnosis(seeds: list[int], budget: int, long_budget: int) -> dict[str, object]:
+    """Why expected improvement stalls on Hartmann-6: the shares of the cube that local descent
+    (L-BFGS-B from 1000 uniform points) carries to each minimum, and per seed the regret after
+    ``budget`` and ``long_budget`` sequential evaluations, the distance of the closest evaluation
+    to the global minimiser and the posterior mean and std there after ``budget``."""
+    from scipy.optimize import minimize
+
+    starts = np.random.default_rng(1).random((1000, 6))
+    ends = [round(float(minimize(hartmann6, u, method="L-BFGS-B", bounds=[(0.0, 1.0)] * 6).fun), 2) for u in starts]
+    shares = {str(v): ends.count(v) / len(ends) for v in sorted(set(ends))}
+    per_seed = {}
+    for s in seeds:
+        opt = BayesianOptimizer(unit_space(6), OptimizerConfig(seed=s))
+        row: dict[str, float] = {}
+        for i in range(long_budget):
+            (t,) = opt.ask()
+            opt.tell(t, hartmann6(t.x))
+            if i + 1 == budget:
+                mu, sd = opt.predict(H6_ARGMIN[None, :])
+                row |= {"regret": opt.best[1] - HARTMANN6_MIN, "closest_to_argmin": float(
+                    np.linalg.norm(opt.X - H6_ARGMIN, axis=1).min()), "mean_at_argmin": float(mu[0]),
+                    "std_at_argmin": float(sd[0]), "best": opt.best[1]}
+        row[f"regret_at_{long_budget}"] = opt.best[1] - HARTMANN6_MIN
+        per_seed[str(s)] = {k: round(v, 5) for k, v in row.items()}
+    return {"descent_end_shares": shares, "seeds": per_seed}
 
 
 def _synthetic(U: np.ndarray) -> np.ndarray:
@@ -275,6 +315,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--with-9d", action="store_true", help="also Hartmann-6 embedded in 9-D")
     parser.add_argument("--budget-9d", type=int, default=80)
     parser.add_argument("--no-ask-times", action="store_true", help="skip the ask-time figures")
+    parser.add_argument("--stall-diagnosis", default="", help="seeds (comma-separated) for stall_diagnosis")
+    parser.add_argument("--variant", default="default", choices=sorted(VARIANTS),
+                        help="proposal strategy of the Hartmann-6 and 9-D runs (bo_variants.py)")
     args = parser.parse_args(argv)
     seeds = 2 if args.quick else args.seeds
     repeats = 3 if args.quick else args.repeats
@@ -293,6 +336,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.probe_regions is not None:
         probe["probe_regions"] = args.probe_regions
     out["config"] = OptimizerConfig(**probe).to_dict()
+    out["variant"] = args.variant
+    out["seeds"] = [args.seed0, args.seed0 + seeds - 1]
+    cls = VARIANTS[args.variant]
 
     space6 = unit_space(6)
 
@@ -303,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
     modes = {"seq": {}, "async4": {}, "batch4": {}, "async4_constant_liar": {"pending_strategy": "constant_liar"}}
     for mode in filter(None, args.modes.split(",")):
         kw = {**modes[mode], **probe}
-        h6_runs[mode] = [h6_regret(mode.split("4")[0], OptimizerConfig(seed=s, **kw), args.budget)
+        h6_runs[mode] = [h6_regret(mode.split("4")[0], OptimizerConfig(seed=s, **kw), args.budget, cls=cls)
                          for s in range(args.seed0, args.seed0 + seeds)]
     for mode, regrets in h6_runs.items():
         out[f"h6_{mode}_median_regret"] = round(statistics.median(regrets), 7)
@@ -315,13 +361,16 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.with_9d:
         f_min = h9_min()
-        regrets9 = [h9_regret(OptimizerConfig(seed=s, **probe), args.budget_9d, f_min)
+        regrets9 = [h9_regret(OptimizerConfig(seed=s, **probe), args.budget_9d, f_min, cls=cls)
                     for s in range(args.seed0, args.seed0 + seeds)]
         out["h9_min_on_grid"] = round(f_min, 6)
         out["h9_budget"] = args.budget_9d
         out["h9_seq_median_regret"] = round(statistics.median(regrets9), 7)
         out["h9_seq_regrets"] = [round(r, 6) for r in regrets9]
         out["h9_seeds_above_0.1"] = sum(r > 0.1 for r in regrets9)
+
+    if args.stall_diagnosis:
+        out["stall_diagnosis"] = stall_diagnosis([int(v) for v in args.stall_diagnosis.split(",")], args.budget, 150)
 
     for n_obs in () if args.no_ask_times else (100, 200):
         with threadpool_limits(limits=1, user_api="blas"):
