@@ -11,6 +11,7 @@ from vpbo.planner.opponents import (
     OpponentRows,
     OvertakeSettings,
     Predicted,
+    envelope_speed,
     follow_speed,
     overlap_stages,
     predict_on_profile,
@@ -35,15 +36,24 @@ def test_constant_progress_prediction() -> None:
     np.testing.assert_allclose(predict_progress(10.0, 2.0, 0.1, 4), [10.0, 10.2, 10.4, 10.6], atol=1e-12)
 
 
-def test_profile_prediction_first_step_and_scale(reference) -> None:  # noqa: ANN001
-    """The first step is T_s v; a car at the profile's own speed follows the profile (ratio 1)."""
-    s0 = 5.0
-    v0 = float(reference.speed(s0))
-    s = predict_on_profile(s0, 0.5 * v0, T_S, 5, reference)
-    assert s[1] - s[0] == pytest.approx(T_S * 0.5 * v0, rel=1e-12)
-    full = predict_on_profile(s0, v0, T_S, 5, reference)
-    for k in range(1, 5):
-        assert full[k] - full[k - 1] == pytest.approx(T_S * float(reference.speed(full[k - 1])), rel=1e-9)
+def test_profile_prediction_runs_on_the_profile_clock(reference) -> None:  # noqa: ANN001
+    """A car at the profile's speed reaches, at stage k, the arc length whose profile time is k T_s later; at half
+    that speed, k T_s / 2 later; across the start line the arc length keeps growing (unwrapped)."""
+    curve = reference.curve
+    nodes = np.append(curve.s, curve.length)
+    times = np.append(reference.t, reference.lap_time)
+    for s0, c in ((5.0, 1.0), (5.0, 0.5), (curve.length - 1.0, 1.0)):
+        v0 = float(reference.speed(s0))
+        s = predict_on_profile(s0, c * v0, T_S, 6, reference)
+        t0 = float(np.interp(s0 % curve.length, nodes, times))
+        t_k = np.interp(np.mod(s, curve.length), nodes, times)
+        t_k = np.where(t_k < t0 - 1e-9, t_k + reference.lap_time, t_k)
+        np.testing.assert_allclose(t_k - t0, c * T_S * np.arange(6), atol=1e-9)
+        assert np.all(np.diff(s) > 0.0)
+    # the first step is T_s v to first order: within the speed change over it
+    v0 = float(reference.speed(5.0))
+    step = predict_on_profile(5.0, v0, T_S, 2, reference)[1] - 5.0
+    assert step == pytest.approx(T_S * v0, rel=0.05)
 
 
 def test_overlap_stages() -> None:
@@ -132,32 +142,59 @@ def test_rows_move_a_little_per_tick_from_the_warm_start(reference) -> None:  # 
     np.testing.assert_allclose(Q[STAGE.bound_lo, changed], 0.1, atol=1e-6)
 
 
-def _decide(rows: OpponentRows, room_left: float, speed: float = 3.0) -> str:
-    """The mode for an opponent on the line over stages 5..9 of 25, with ``room_left`` of room on its left."""
+def _straight(reference, length: float = 15.0, kappa: float = 0.1) -> float:  # noqa: ANN001
+    """An arc length [m] of ``reference`` followed by ``length`` [m] of line with |curvature| < ``kappa`` [1/m]."""
+    s = np.arange(0.0, reference.curve.length, 0.25)
+    flat = np.abs(np.interp(s, reference.s, reference.kappa)) < kappa
+    run = int(length / 0.25)
+    for i in range(s.size):
+        if np.take(flat, np.arange(i, i + run), mode="wrap").all():
+            return float(s[i])
+    raise AssertionError("no straight")
+
+
+def _decide(rows: OpponentRows, s0: float, room_left: float, v_free: float, v_opp: float = 3.0,
+            m: int = 31) -> str:
+    """The mode for an opponent on the line 2 m ahead of the ego's CG at ``s0``, the ego's free run at ``v_free``,
+    the opponent at ``v_opp``, with ``room_left`` of room on its left in the stages of ``P`` (the right closed)."""
     cfg, side = rows.settings, CAR.car_width + rows.settings.clearance
     P = np.zeros((len(STAGE), N))
-    P[STAGE.ref_s] = 10.0 + 0.5 * np.arange(N)
-    P[STAGE.v_rvp] = 5.0
+    P[STAGE.ref_s] = s0 - CAR.rear_to_cg + v_free * T_S * np.arange(N)
+    P[STAGE.v_rvp] = v_free
     P[STAGE.bound_hi] = side + room_left
-    P[STAGE.bound_lo] = -side - 0.01 - cfg.min_room  # the right is closed
-    over = np.zeros(N, dtype=bool)
-    over[5:10] = True
-    opp = Predicted(car=1, s=13.0, d=0.0, v=speed, length=CAR.car_length, width=CAR.car_width)
-    return rows.decide(opp, P, over, side)
+    P[STAGE.bound_lo] = -side + 0.01  # the right closed
+    opp = Predicted(car=1, s=s0 + 2.0, d=0.0, v=v_opp, length=CAR.car_length, width=CAR.car_width)
+    s_opp, s_free = predict_progress(opp.s, v_opp, T_S, m), predict_progress(s0, v_free, T_S, m)
+    over = overlap_stages(s_opp[:N], s_free[:N], CAR.car_length + cfg.gap)
+    return rows.decide(opp, P, over, 0.0, s_opp, s_free)
 
 
-def test_decision_with_hysteresis(reference) -> None:  # noqa: ANN001
-    """From follow, a pass starts with room >= min_room + hysteresis; once passing, it goes on down to -abort_room;
-    no pass when the ego is not faster by speed_margin."""
-    cfg = OvertakeSettings(min_room=0.05, hysteresis=0.1, abort_room=0.2, speed_margin=0.3, max_curvature=10.0)
+def test_decision_start_and_abort() -> None:
+    """On a straight of four_corners, a pass starts when the free run gets past within the pass time (2 m and the
+    reach of 0.98 m in 1 s at 6 vs 3 m/s), not when it does not (3.5 vs 3 m/s: 0.75 m in 1.5 s); once started it
+    goes on while the side's room in the stages stays above -abort_room; below it, it ends in follow unless a new
+    pass can start."""
+    cfg = OvertakeSettings(abort_room=0.2, speed_margin=0.3, pass_time=1.5, max_curvature=0.05)
+    reference = make_setup(load_track("four_corners"), "vtapp").reference
     rows = OpponentRows(reference, CAR, T_S, cfg)
-    assert _decide(rows, 0.1) == "follow"  # open, but not by the hysteresis
-    assert _decide(rows, 0.2) == "left"
-    assert _decide(rows, 0.1) == "left"
-    assert _decide(rows, -0.15) == "left"  # within the abort room
-    assert _decide(rows, -0.25) == "follow"
-    assert _decide(rows, 0.5, speed=4.8) == "follow"  # 5.0 is not faster than 4.8 + 0.3
-    assert _decide(rows, 0.5, speed=4.6) == "left"
+    s0 = _straight(reference, length=10.0, kappa=0.05)
+    assert _decide(rows, s0, 0.5, v_free=3.5) == "follow"
+    mode = _decide(rows, s0, 0.5, v_free=6.0)
+    assert mode in ("left", "right")
+    rows.modes = {1: "left"}
+    assert _decide(rows, s0, -0.15, v_free=6.0) == "left"  # within the abort room
+    assert _decide(rows, s0, -0.25, v_free=3.5) == "follow"  # closed, and no new pass to start
+
+
+def test_envelope_speed() -> None:
+    """The speed whose reaction-then-braking run just reaches the gap: at a constant gap g far out, the stopping
+    distance v τ + v² / 2b = g (b = 5 m/s², τ = 0.2 s, g = 10 m: v = -1 + sqrt(1 + 100)); a negative gap gives 0."""
+    gaps = np.full(40, 10.0)
+    assert envelope_speed(gaps, 0.1, 5.0, 0.2) == pytest.approx(-1.0 + np.sqrt(1.0 + 100.0), rel=1e-12)
+    assert envelope_speed(np.array([0.0, -0.1, 5.0]), 0.1, 5.0, 0.2) == 0.0
+    # a gap that grows as fast as the car drives allows any speed that keeps it (here 5 m + 4 m/s · t)
+    growing = 5.0 + 4.0 * 0.1 * np.arange(40)
+    assert envelope_speed(growing, 0.1, 5.0, 0.2) > 4.0
 
 
 def test_alone_nothing_changes(reference) -> None:  # noqa: ANN001

@@ -560,7 +560,11 @@ class MpccPlanner:
         with none within its range, exactly :meth:`step`."""
         if not self.opponents.begin(obs, opponents):
             return self.step(obs)
-        return self.opponents.end(self.step(obs))
+        out, u = self.step(obs), self._u_last
+        out = self.opponents.end(out, None if u is None else (lambda v: self._steer_command(v, float(u[1]))))
+        if u is not None and out.command.v < u[0]:
+            u[0] = out.command.v  # the speed applied is the next plan's previous input
+        return out
 
 
 def build_planner(

@@ -81,6 +81,7 @@ to the last bit.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -92,8 +93,8 @@ from vpbo.planner.ocp import STAGE
 from vpbo.planner.spec import CarLimits
 from vpbo.raceline import Raceline
 
-__all__ = ["Mode", "OpponentRows", "OvertakeSettings", "Predicted", "follow_speed", "overlap_stages",
-           "predict_on_profile", "predict_progress"]
+__all__ = ["Mode", "OpponentRows", "OvertakeSettings", "Predicted", "ProfileClock", "envelope_speed",
+           "follow_speed", "overlap_stages", "predict_on_profile", "predict_progress"]
 
 Mode = Literal["follow", "left", "right"]
 """What the ego does about one opponent."""
@@ -140,6 +141,16 @@ class OvertakeSettings:
         Gain of the followed speed on a gap shorter than the one to keep [1/s], > 0.
     follow_decel
         Deceleration at which a following ego closes in on the gap to keep [m/s^2], > 0.
+    pass_time
+        Time over which the decision predicts both cars to see whether a pass completes [s], > 0.
+    pass_accel
+        Acceleration of the ego's free run from its speed now up to its profile [m/s^2], > 0.
+    pass_after
+        Time after the predicted end of a pass over which its side must still have room to start it [s], >= 0.
+    brake_decel
+        The ego's braking in the speed envelope behind a car [m/s^2], > 0.
+    reaction
+        Time the ego keeps its speed before it brakes, in the speed envelope [s], >= 0.
     """
 
     look_ahead: float = checked(15.0, Range(0.0, closed="neither"))
@@ -158,6 +169,11 @@ class OvertakeSettings:
     min_gap: float = checked(0.3, Range(0.0))
     cap_gain: float = checked(2.0, Range(0.0, closed="neither"))
     follow_decel: float = checked(4.0, Range(0.0, closed="neither"))
+    pass_time: float = checked(3.0, Range(0.0, closed="neither"))
+    pass_accel: float = checked(3.0, Range(0.0, closed="neither"))
+    pass_after: float = checked(0.0, Range(0.0))
+    brake_decel: float = checked(6.5, Range(0.0, closed="neither"))
+    reaction: float = checked(0.15, Range(0.0))
 
     def __post_init__(self) -> None:
         check_fields(self, what="overtake settings")
@@ -195,24 +211,79 @@ def predict_progress(s: float, v: float, t_s: float, n: int) -> np.ndarray:
     return s + v * t_s * np.arange(n)
 
 
-def predict_on_profile(s: float, v: float, t_s: float, n: int, reference: Raceline) -> np.ndarray:
+@dataclass(frozen=True)
+class ProfileClock:
+    """A reference line's speed profile as a clock: its closed node tables.
+
+    Attributes
+    ----------
+    nodes
+        Arc lengths of the nodes, closed by the length (M+1,) [m].
+    times
+        The profile's time at each node (:attr:`~vpbo.raceline.Raceline.t`), closed by its lap time (M+1,) [s].
+    speeds
+        The profile's speed at each node, closed by the first (M+1,) [m/s].
+    length, lap
+        The line's length [m] and the profile's lap time [s].
+    kappa, d_left, d_right
+        The line's signed curvature [1/m] (positive turning left) and its distances to the left and right
+        boundaries [m] at the nodes, closed by the first (M+1,).
+    """
+
+    nodes: np.ndarray
+    times: np.ndarray
+    speeds: np.ndarray
+    length: float
+    lap: float
+    kappa: np.ndarray
+    d_left: np.ndarray
+    d_right: np.ndarray
+
+    @classmethod
+    def of(cls, reference: Raceline) -> ProfileClock:
+        """The clock of ``reference``."""
+        curve = reference.curve
+
+        def closed(a: np.ndarray) -> np.ndarray:
+            a = np.asarray(a, dtype=float)
+            return np.append(a, a[0])
+
+        return cls(np.append(curve.s, curve.length), np.append(np.asarray(reference.t, dtype=float),
+                                                               reference.lap_time),
+                   closed(reference.v), float(curve.length), float(reference.lap_time), closed(reference.kappa),
+                   closed(reference.d_left), closed(reference.d_right))
+
+    def at(self, table: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """``table`` (one of the node tables) interpolated at the arc lengths ``s`` (any lap) [m]."""
+        return np.asarray(np.interp(np.mod(s, self.length), self.nodes, table), dtype=float)
+
+
+def predict_on_profile(s: float, v: float, t_s: float, n: int, reference: Raceline | ProfileClock,
+                       ramp: float = 0.0) -> np.ndarray:
     """Arc lengths (n,) [m] of a car at ``s`` [m] and speed ``v`` [m/s] that drives ``reference``'s speed
-    profile scaled to its speed now: ``s_{k+1} = s_k + t_s v v_ref(s_k) / v_ref(s)``."""
-    curve = reference.curve
-    length = curve.length
-    nodes = np.append(curve.s, length)
-    speeds = np.append(np.asarray(reference.v, dtype=float), float(reference.v[0]))
+    profile scaled to its speed now, ``ds/dt = c v_ref(s)`` with ``c = v / v_ref(s_0)``, at the stages
+    ``k = 0 .. n-1``, ``k t_s`` [s] apart; with ``ramp`` > 0 [1/s] the scale grows by ``ramp`` per second
+    from ``c`` up to 1 (a car below its profile that speeds up towards it; never beyond ``max(c, 1)``).
 
-    def speed(at: float) -> float:  # Raceline.speed of one arc length, without its per-call tables
-        r = float(np.mod(at, length))
-        return float(np.interp(r - length if r >= length else r, nodes, speeds))
-
-    out = np.empty(n)
+    Its time on the profile runs ``c`` times as fast as its own, so at stage ``k`` it is where the profile's
+    node times (:class:`ProfileClock`) reach ``t_ref(s_0) + t_s Σ_{j<k} c_j``: one interpolation each way, no
+    loop over the stages (the profile's speed is taken linear in time between nodes).
+    """
+    clock = reference if isinstance(reference, ProfileClock) else ProfileClock.of(reference)
+    w = float(np.mod(s, clock.length))
+    scale = v / max(float(np.interp(w, clock.nodes, clock.speeds)), 1e-3)
+    k = np.arange(n, dtype=float)
+    if ramp > 0.0 and scale < 1.0:
+        c = np.minimum(scale + ramp * t_s * k, 1.0)
+        run = t_s * np.concatenate([[0.0], np.cumsum(c[:-1])])
+    else:
+        run = scale * t_s * k
+    tau = float(np.interp(w, clock.nodes, clock.times)) + run
+    laps = np.floor(tau / clock.lap)
+    ahead = np.interp(tau - laps * clock.lap, clock.times, clock.nodes) + laps * clock.length - w
+    out = s + np.maximum(ahead, 0.0)
     out[0] = s
-    scale = v / max(speed(s), 1e-3)
-    for k in range(1, n):
-        out[k] = out[k - 1] + t_s * scale * speed(float(out[k - 1]))
-    return out
+    return np.asarray(out, dtype=float)
 
 
 def overlap_stages(s_opp: np.ndarray, s_ego_cg: np.ndarray, reach: float) -> np.ndarray:
@@ -227,6 +298,33 @@ def follow_speed(v_o: float, excess: np.ndarray, settings: OvertakeSettings) -> 
     closing = np.sqrt(v_o * v_o + 2.0 * settings.follow_decel * np.maximum(excess, 0.0))
     falling = np.maximum(v_o + settings.cap_gain * np.minimum(excess, 0.0), 0.5 * v_o)
     return np.asarray(np.where(excess >= 0.0, closing, falling), dtype=float)
+
+
+_TRACK_TIME = 0.5
+"""Longest time [s] since a car's last sighting for which its projection is a local search from there."""
+
+_TRACK_WINDOW = 1.5
+"""Half width [m] of that local search around the predicted arc length."""
+
+
+def envelope_speed(gaps: np.ndarray, t_s: float, decel: float, reaction: float) -> float:
+    """The largest speed [m/s] from which a car that keeps it for ``reaction`` [s] and then brakes at ``decel``
+    [m/s^2] (down to a stop) covers at most ``gaps[k]`` [m] by ``k t_s`` [s], for every ``k >= 1`` of
+    ``gaps`` (m,) (0 where a gap is negative).
+
+    Per stage, with ``t = k t_s`` and ``t' = max(t - reaction, 0)``: a car that has stopped by ``t``
+    (``v <= decel t'``) covers ``v reaction + v² / (2 decel)``, one still braking ``v t - decel t'² / 2``.
+    """
+    k = np.arange(1, gaps.size)
+    if k.size == 0:
+        return math.inf
+    g = gaps[1:]
+    t = t_s * k
+    tp = np.maximum(t - reaction, 0.0)
+    stopped = -decel * reaction + np.sqrt((decel * reaction) ** 2 + 2.0 * decel * np.maximum(g, 0.0))
+    braking = (g + 0.5 * decel * tp * tp) / t
+    v = np.where(stopped <= decel * tp, stopped, braking)
+    return float(max(np.min(v), 0.0))
 
 
 @dataclass
@@ -260,11 +358,17 @@ class OpponentRows:
         self.settings = OvertakeSettings() if settings is None else settings
         self.modes: dict[int, Mode] = {}
         self._tick: _Tick | None = None
+        self._seen: dict[int, tuple[float, float]] = {}
+        self._clock = ProfileClock.of(reference)
+        self.backing: set[int] = set()
+        """The cars beside which a pass is given up: the side's rows stay, the speed follows."""
 
     def reset(self) -> None:
         """Forget the decisions."""
         self.modes = {}
         self._tick = None
+        self._seen = {}
+        self.backing = set()
 
     @property
     def active(self) -> bool:
@@ -280,27 +384,51 @@ class OpponentRows:
             self.modes = {}
         return self._tick is not None
 
-    def end(self, out: ControlOutput) -> ControlOutput:
-        """End the tick: ``out`` with its speed capped when following too close."""
+    def end(self, out: ControlOutput, steer: Callable[[float], float] | None = None) -> ControlOutput:
+        """End the tick: ``out`` with its speed capped behind a car (see the module notes).
+
+        ``steer`` maps a speed [m/s] to the steering command [rad] of the plan's first stage at that speed (the
+        planner's steady-state correction depends on the speed); without it the steering is kept.
+        """
         tick, self._tick = self._tick, None
         if tick is None or not out.command.v > tick.cap:
             return out
-        return replace(out, command=Command(tick.cap, out.command.delta))
+        delta = out.command.delta if steer is None else steer(tick.cap)
+        return replace(out, command=Command(tick.cap, delta))
 
     def locate(self, s_ego: float, opponents: tuple[TrackedCar, ...]) -> list[Predicted]:
         """The opponents on the reference line near the ego's rear axle at ``s_ego`` (unwrapped) [m],
-        those ahead within ``look_ahead`` of its CG (or overlapping it), nearest first."""
+        those ahead within ``look_ahead`` of its CG (or overlapping it), nearest first.
+
+        A car seen at the last tick (at most :data:`_TRACK_TIME` ago) is projected by a local search
+        (:meth:`~vpbo.geometry.ClosedCurve.locate`) within :data:`_TRACK_WINDOW` of where its last arc length
+        and speed put it now; a new car, or one whose foot point falls at the edge of that window, by a search
+        of the line from the ego's CG to ``look_ahead`` and its length beyond.
+        """
         curve, cfg = self.reference.curve, self.settings
         length = curve.length
         s_cg = s_ego + self.car.rear_to_cg
+        s_cg_w = float(curve.wrap(s_cg))
         found: list[Predicted] = []
+        seen: dict[int, tuple[float, float]] = {}
         for o in opponents:
-            s_w, d = curve.project(np.array([o.x, o.y]), s_hint=np.array(curve.wrap(s_cg)),
-                                   window=cfg.look_ahead + o.length)
-            ds = (float(s_w) - float(curve.wrap(s_cg)) + 0.5 * length) % length - 0.5 * length
+            last = self._seen.get(o.car)
+            s_w = math.nan
+            if last is not None and 0.0 <= o.t - last[0] <= _TRACK_TIME:
+                guess = last[1] + max(o.speed, 0.0) * (o.t - last[0])
+                s_l, d_l = curve.locate(o.x, o.y, guess, _TRACK_WINDOW)
+                if abs(s_l - guess) < 0.95 * _TRACK_WINDOW:
+                    s_w, d = s_l % length, d_l
+            if s_w != s_w:
+                s_p, d_p = curve.project(np.array([o.x, o.y]), s_hint=np.array(s_cg_w),
+                                         window=cfg.look_ahead + o.length)
+                s_w, d = float(s_p), float(d_p)
+            seen[o.car] = (o.t, s_w)
+            ds = (s_w - s_cg_w + 0.5 * length) % length - 0.5 * length
             behind = 0.5 * (self.car.car_length + o.length) + cfg.gap
             if -behind < ds <= cfg.look_ahead:
                 found.append(Predicted(o.car, s_cg + ds, float(d), max(o.speed, 0.0), o.length, o.width))
+        self._seen = seen
         return sorted(found, key=lambda p: p.s)
 
     def apply(self, P: np.ndarray, x0: np.ndarray, X: np.ndarray) -> np.ndarray:
@@ -315,24 +443,35 @@ class OpponentRows:
             return P
         ahead = self.locate(float(x0[3]), tick.opponents)
         self.modes = {car: mode for car, mode in self.modes.items() if any(p.car == car for p in ahead)}
+        self.backing &= set(self.modes)
         if not ahead:
             return P
         P = P.copy()
-        cfg, car = self.settings, self.car
+        cfg, car, clock = self.settings, self.car, self._clock
         n = P.shape[1]
+        m = max(n, int(math.ceil(cfg.pass_time / self.t_s)) + 1)
         s_cg = P[STAGE.ref_s] + car.rear_to_cg
+        s_now = float(x0[3]) + car.rear_to_cg
         tan = P[STAGE.span("tan_x", "tan_y")]
         ref = P[STAGE.span("ref_x", "ref_y")]
         e_now = float(tan[0, 0] * (x0[1] - ref[1, 0]) - tan[1, 0] * (x0[0] - ref[0, 0]))
         e_warm = tan[0] * (X[1] - ref[1]) - tan[1] * (X[0] - ref[0])
-        free = s_cg[0] + self.t_s * np.concatenate([[0.0], np.cumsum(P[STAGE.v_rvp, :-1])])
+        if cfg.profile_prediction:
+            v_ref = float(np.interp(np.mod(s_now, clock.length), clock.nodes, clock.speeds))
+            v_now = max(float(x0[4]), 0.0) if x0.size > 4 else v_ref
+            free_m = predict_on_profile(s_now, v_now, self.t_s, m, clock, ramp=cfg.pass_accel / max(v_ref, 1.0))
+        else:  # at the RVP speeds of the stages, the last one beyond them
+            v_run = np.concatenate([P[STAGE.v_rvp, :-1], np.full(m - n + 1, P[STAGE.v_rvp, -1])])
+            free_m = s_cg[0] + self.t_s * np.concatenate([[0.0], np.cumsum(v_run[: m - 1])])
+        free = free_m[:n]
         for opp in ahead:
-            s_o = predict_on_profile(opp.s, opp.v, self.t_s, n, self.reference) if cfg.profile_prediction \
-                else predict_progress(opp.s, opp.v, self.t_s, n)
+            s_m = predict_on_profile(opp.s, opp.v, self.t_s, m, clock) if cfg.profile_prediction \
+                else predict_progress(opp.s, opp.v, self.t_s, m)
+            s_o = s_m[:n]
             reach = 0.5 * (car.car_length + opp.length) + cfg.gap
             alongside = overlap_stages(s_o, free, reach)
             over = overlap_stages(s_o, s_cg, reach) | alongside
-            mode = self.decide(opp, P, alongside, e_now)
+            mode = self.decide(opp, P, alongside, e_now, s_m, free_m)
             side = 0.5 * (car.car_width + opp.width) + cfg.clearance
             lo, hi = P[STAGE.bound_lo, over], P[STAGE.bound_hi, over]
             ramp = np.minimum(e_now + cfg.lateral_rate * self.t_s * np.arange(n), e_warm + cfg.shift) - e_now
@@ -344,14 +483,15 @@ class OpponentRows:
             if mode != "follow":
                 P[STAGE.corr_lo, over] = P[STAGE.bound_lo, over]
                 P[STAGE.corr_hi, over] = P[STAGE.bound_hi, over]
-            else:
+            if mode == "follow" or opp.car in self.backing:
                 want = cfg.min_gap + opp.v * cfg.follow_time
                 gaps = s_o - s_cg - 0.5 * (car.car_length + opp.length)
                 P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], follow_speed(opp.v, gaps - want, cfg))
-            bumper = opp.s - (float(x0[3]) + car.rear_to_cg) - 0.5 * (car.car_length + opp.length)
-            behind = abs(e_now - opp.d) < side - 0.5 * cfg.clearance
-            if behind and bumper < cfg.min_gap:
-                tick.cap = min(tick.cap, max(opp.v + cfg.cap_gain * (bumper - cfg.min_gap), 0.0))
+            if opp.s > s_now and abs(e_now - opp.d) < side - 0.5 * cfg.clearance:
+                gaps_m = s_m - s_now - 0.5 * (car.car_length + opp.length) - cfg.min_gap
+                tick.cap = min(tick.cap, envelope_speed(gaps_m, self.t_s, cfg.brake_decel, cfg.reaction))
+                if gaps_m[0] < 0.0:
+                    tick.cap = min(tick.cap, max(opp.v + cfg.cap_gain * float(gaps_m[0]), 0.0))
         return P
 
     def rooms(self, opp: Predicted, P: np.ndarray, over: np.ndarray) -> tuple[float, float]:
@@ -361,41 +501,95 @@ class OpponentRows:
         right = float(np.min((opp.d - side) - P[STAGE.bound_lo, over]))
         return left, right
 
-    def decide(self, opp: Predicted, P: np.ndarray, over: np.ndarray, e_now: float) -> Mode:
+    def decide(self, opp: Predicted, P: np.ndarray, over: np.ndarray, e_now: float,
+               s_opp: np.ndarray | None = None, s_free: np.ndarray | None = None) -> Mode:
         """The mode for ``opp`` this tick, from its last one (see the module notes); updates :attr:`modes`.
 
         ``over`` (bool (n,)) are the stages of ``P`` where the ego's free run overlaps ``opp``, ``e_now`` the
-        ego's lateral offset now [m].
+        ego's lateral offset now [m]; ``s_opp`` and ``s_free`` (m,), m >= n, the opponent's predicted arc lengths
+        and the ego's free run on its profile over the pass time (default: the constant-speed prediction and
+        the free run at the RVP speeds of ``P``, over its n stages).
         """
-        cfg = self.settings
+        cfg, car = self.settings, self.car
         last = self.modes.get(opp.car, "follow")
-        if not over.any():
-            return last
-        completes = not over[-1]
-        k0 = int(np.argmax(over))
-        left, right = self.rooms(opp, P, over)
-        side = 0.5 * (self.car.car_width + opp.width) + cfg.clearance
-        reach = cfg.lateral_rate * k0 * self.t_s
-        open_left = left >= cfg.min_room and (opp.d + side) - e_now <= reach
-        open_right = right >= cfg.min_room and e_now - (opp.d - side) <= reach
-        if last != "follow" and over[0]:
-            mode: Mode = last  # alongside now: the pass goes on (backing off beside the car is no way out)
-        elif last == "left" and left >= -cfg.abort_room:
-            mode = "left"
-        elif last == "right" and right >= -cfg.abort_room:
-            mode = "right"
-        elif last != "follow" and (open_left or open_right):
-            mode = "left" if open_left and (left >= right or not open_right) else "right"
-        else:
-            faster = float(np.mean(P[STAGE.v_rvp, over])) > opp.v + cfg.speed_margin
-            pick_left = open_left and (left >= right or not open_right)
-            best: Mode = "left" if pick_left else "right"
-            room = left if pick_left else right
-            window = slice(0, int(np.nonzero(over)[0][-1]) + 1)
-            straight = float(np.max(np.abs(self.reference.curve.curvature(P[STAGE.ref_s, window])))) \
-                <= cfg.max_curvature and float(np.min(P[STAGE.v_rvp, window])) >= float(P[STAGE.v_rvp, 0]) \
-                - cfg.brake_margin
-            mode = best if (open_left or open_right) and faster and completes and straight \
-                and room >= cfg.min_room + cfg.hysteresis else "follow"
+        n = P.shape[1]
+        if s_opp is None or s_free is None:
+            s_opp = predict_progress(opp.s, opp.v, self.t_s, n)
+            s_free = P[STAGE.ref_s, 0] + car.rear_to_cg + self.t_s * np.concatenate(
+                [[0.0], np.cumsum(P[STAGE.v_rvp, :-1])])
+        reach = 0.5 * (car.car_length + opp.length) + cfg.gap
+        side = 0.5 * (car.car_width + opp.width) + cfg.clearance
+        if last != "follow" and (opp.car in self.backing or self._outside_bend(last, s_opp[:n], s_free[:n], reach)):
+            if over[0]:
+                self.backing.add(opp.car)  # beside it on the outside of the coming bend: keep the side, drop back
+                return last
+            self.backing.discard(opp.car)
+            self.modes[opp.car] = "follow"
+            return "follow"
+        if over.any():
+            left, right = self.rooms(opp, P, over)
+            k0 = int(np.argmax(over))
+            lateral = cfg.lateral_rate * k0 * self.t_s
+            open_left = left >= cfg.min_room and (opp.d + side) - e_now <= lateral
+            open_right = right >= cfg.min_room and e_now - (opp.d - side) <= lateral
+            if last != "follow" and over[0]:
+                return last  # alongside now: the pass goes on (backing off beside the car is no way out)
+            if last == "left" and left >= -cfg.abort_room:
+                return "left"
+            if last == "right" and right >= -cfg.abort_room:
+                return "right"
+            if last != "follow" and (open_left or open_right):
+                mode: Mode = "left" if open_left and (left >= right or not open_right) else "right"
+                self.modes[opp.car] = mode
+                return mode
+        mode = self._start(opp, e_now, s_opp, s_free, reach, side)
+        if mode == "follow" and last != "follow" and not over.any():
+            mode = last  # no overlap within the horizon: the pass stands as it is
         self.modes[opp.car] = mode
         return mode
+
+    def _outside_bend(self, mode: Mode, s_opp: np.ndarray, s_free: np.ndarray, reach: float) -> bool:
+        """Whether the first bend of the horizon (curvature above ``max_curvature``) turns away from ``mode``'s side
+        and the ego's free run ``s_free`` (n,) is not past ``s_opp`` (n,) by ``reach`` [m] when it gets there."""
+        clock = self._clock
+        kappa = clock.at(clock.kappa, s_free)
+        bends = np.nonzero(np.abs(kappa) > self.settings.max_curvature)[0]
+        if bends.size == 0:
+            return False
+        b = int(bends[0])
+        outside = kappa[b] < 0.0 if mode == "left" else kappa[b] > 0.0
+        return bool(outside and s_free[b] - s_opp[b] < reach)
+
+    def _start(self, opp: Predicted, e_now: float, s_opp: np.ndarray, s_free: np.ndarray, reach: float,
+               side: float) -> Mode:
+        """Whether a pass starts (the side) or the ego follows, from the predictions over the pass time."""
+        cfg, clock = self.settings, self._clock
+        rel = s_free - s_opp
+        clear = np.nonzero(rel >= reach)[0]
+        overlap = np.abs(rel) < reach
+        if clear.size == 0 or not overlap[: clear[0]].any():
+            return "follow"  # the free run does not get past within the pass time (or is past already)
+        k_end = int(clear[0])
+        k0 = int(np.argmax(overlap))
+        stop = min(k_end + int(math.ceil(cfg.pass_after / self.t_s)), s_free.size)
+        keep = overlap[k0:stop] | (np.arange(k0, stop) >= k_end)
+        over_s = s_free[k0:stop][keep]
+        margin = 0.5 * self.car.car_width + cfg.clearance
+        left = float(np.min(clock.at(clock.d_left, over_s) - margin - (opp.d + side)))
+        right = float(np.min((opp.d - side) + clock.at(clock.d_right, over_s) - margin))
+        kappa = clock.at(clock.kappa, s_free)
+        bends = np.nonzero(np.abs(kappa) > cfg.max_curvature)[0]
+        i = int(bends[0]) if bends.size else 0
+        lateral = cfg.lateral_rate * k0 * self.t_s
+        can_left = left >= cfg.min_room + cfg.hysteresis and (opp.d + side) - e_now <= lateral
+        can_right = right >= cfg.min_room + cfg.hysteresis and e_now - (opp.d - side) <= lateral
+        faster = float(np.mean(np.diff(s_free[: k_end + 1]) - np.diff(s_opp[: k_end + 1]))) / self.t_s \
+            >= cfg.speed_margin
+        if not faster:
+            return "follow"
+        if abs(float(kappa[i])) <= cfg.max_curvature:  # a straight: the side with more room
+            if can_left and (left >= right or not can_right):
+                return "left"
+            return "right" if can_right else "follow"
+        inside: Mode = "left" if kappa[i] > 0.0 else "right"  # a corner: its inside only
+        return inside if (can_left if inside == "left" else can_right) else "follow"
