@@ -543,6 +543,9 @@ class OpponentRows:
                 self.modes[opp.car] = mode
                 return mode
         mode = self._start(opp, e_now, s_opp, s_free, reach, side)
+        if mode != "follow" and over.any():  # the stages' own rows (the footprint's room) must leave it open too
+            room = self.rooms(opp, P, over)[0 if mode == "left" else 1]
+            mode = mode if room >= cfg.min_room + cfg.hysteresis else "follow"
         if mode == "follow" and last != "follow" and not over.any():
             mode = last  # no overlap within the horizon: the pass stands as it is
         self.modes[opp.car] = mode
