@@ -8,70 +8,42 @@ parameters the planner already has, and caps the commanded speed.
 
 Notes
 -----
-**Prediction.** A tracked car's centre of gravity is projected onto the
-ego's reference line (arc length ``s_o``, unwrapped next to the ego's, and
-lateral offset ``d_o``, positive to the left). Over the horizon it keeps
-its offset, and either its speed along the line: at stage ``k``, ``k T_s``
-after the observation, it is at ``s_o + v_o k T_s`` (:func:`predict_progress`),
-or (``profile_prediction``, the default) the ego's RVP scaled to its speed
-now, so that it is predicted to brake where the profile brakes
-(:func:`predict_on_profile`).
+The formulation is in ``docs/paper.md`` (Racing opponents); in short:
 
-**Overlap.** The ego's CG at stage ``k`` is ``rear_to_cg`` ahead of the
-stage's arc length ``s̄_k`` (the rear axle's, from the warm start). The two
-cars overlap longitudinally at stage ``k`` when ``|s_o,k − s̄_k − rear_to_cg|
-< (l_ego + l_o) / 2 + gap``, or when the same holds for the ego driving its
-RVP speeds from where it is now (``s_cg,0 + T_s Σ_{j<k} v_rvp,j``): the warm
-start of a car that follows never reaches the car ahead, the free run does.
-The decision looks at the free run's overlap alone (it does not depend on
-the last plan, so it does not flip with it); the rows hold at both.
+**Projection.** A car seen at the last tick is projected onto the ego's reference line by a local
+search (:meth:`~vpbo.geometry.ClosedCurve.locate`) from its last arc length; a new one by a windowed
+:meth:`~vpbo.geometry.ClosedCurve.project`. Arc length ``s_o`` (unwrapped next to the ego's) and
+lateral offset ``d_o`` (positive to the left).
 
-**Rows.** Passing on the left means ``e_con >= d_o + (w_ego + w_o) / 2 +
-clearance`` at the overlapping stages: the lower boundary row
-``STAGE.bound_lo`` is raised to that; passing on the right lowers
-``STAGE.bound_hi`` to ``d_o − (...)``; neither further from the ego's
-offset now ``e_0`` than ``lateral_rate k T_s`` (the row asks for no faster
-lateral move than that), nor further than ``shift`` beyond the warm start's
-contouring error at the stage (the row moves a little per tick, so that the
-one QP of the real-time iteration stays near its linearisation), nor beyond
-the other row (the
-track keeps priority over the opponent), and the corridor rows
-(``STAGE.corr_lo``, ``STAGE.corr_hi``) at those stages are widened to the
-boundary rows so that they do not hold the ego on the line. Both rows are the planner's exact
-penalty on the track boundaries, so an infeasible row costs, it does not
-break the QP. Following changes no row: it lowers the RVP speed
-``STAGE.v_rvp`` of each stage to at most :func:`follow_speed` of the
-excess ``g_k − g*`` of the predicted gap between the bumpers at the stage
-over the gap to keep ``g* = min_gap + v_o follow_time``, so the plan closes
-in on a gap larger than ``g*`` no faster than it can brake to ``v_o`` there,
-and drops back from a smaller one. In any mode, when the ego is behind the opponent now
-(their lateral offsets closer than ``(w_ego + w_o) / 2 + clearance / 2``)
-and the gap between the bumpers is below ``min_gap``, the commanded speed
-is capped at ``v_o + cap_gain (gap − min_gap)`` (never below 0), the last
-resort: a blocked pass follows.
+**Prediction.** Over the horizon a car keeps its offset and either its speed
+(:func:`predict_progress`) or (``profile_prediction``, the default) drives the ego's RVP scaled to
+its speed now (:func:`predict_on_profile`, in closed form on the profile's :class:`ProfileClock`),
+so that it brakes where the profile brakes. The decision predicts both cars over ``pass_time``,
+the ego as a free run on its profile from its speed now, speeding up at ``pass_accel``.
 
-**Decision** (:meth:`OpponentRows.decide`), per opponent ahead within
-``look_ahead`` (nearest first; a car whose CG is behind the ego's by more
-than the half lengths plus ``gap`` is not the ego's to avoid). The room of a
-side is the smallest, over the overlapping stages, of how far the track's
-boundary row leaves the ego beyond the side's row (the left: ``bound_hi −
-(d_o + ...)``). A side is open when its room is at least ``min_room`` and
-the lateral move it asks for by the first overlapping stage ``k0`` is at
-most ``lateral_rate k0 T_s``. A pass starts (from follow) on the open side
-with more room when that room is at least ``min_room + hysteresis`` and the
-ego's RVP speed over the overlap exceeds the opponent's speed by
-``speed_margin`` (so passes start where the opponent is slower than the
-ego's profile: in its braking zones and out of the corners), and when the
-free run is past the opponent by the end of the horizon (the pass completes
-within it), and when, from now to the end of the overlap, the reference
-line's curvature is at most ``max_curvature`` and the ego's RVP speed drops
-by at most ``brake_margin`` (a pass starts on a straight and ends before the
-braking zone: one still alongside into a corner leaves the ego on the wrong
-side of the line at the apex, too fast). A pass goes
-on while its side's room stays above ``-abort_room`` or the cars overlap at
-stage 0 (beside each other, where backing off is no way out; the other side is taken only when
-this one closes and the other is open), and ends in follow when neither
-side is open. With no overlapping stage the mode stays as it is.
+**Overlap.** The ego's CG at stage ``k`` is ``rear_to_cg`` ahead of the stage's arc length; the cars
+overlap when ``|s_o,k − s_cg,k| < (l_ego + l_o) / 2 + gap``, for the warm start and for the free run.
+
+**Rows.** Passing on the left raises the lower boundary row ``STAGE.bound_lo`` at the overlapping
+stages to ``d_o + (w_ego + w_o) / 2 + clearance`` (the right lowers ``STAGE.bound_hi``), no faster
+than ``lateral_rate`` from the ego's offset now, at most ``shift`` beyond the warm start's
+contouring error, never beyond the other row; the corridor rows there are widened to them.
+
+**Follow.** The RVP speed of each stage is lowered to :func:`follow_speed` of the predicted gap's
+excess over ``min_gap + v_o follow_time``; and, in any mode, with a car ahead that overlaps the ego
+laterally now, the commanded speed is capped by :func:`envelope_speed` (the speed from which the ego,
+after ``reaction``, brakes at ``brake_decel`` and stays ``min_gap`` behind the car's predicted
+progress at every stage of the pass time). No row of the OCP bounds the progress from above, so the
+longitudinal bound is this cap on the command, the plan's speeds shaped to match.
+
+**Decision** (:meth:`OpponentRows.decide`). A pass starts when the free run gets past the car within
+``pass_time``, faster on average by ``speed_margin``, on the inside of the first bend of the free
+run (curvature above ``max_curvature``) or, on a straight, on the side with more room, that side
+leaving ``min_room + hysteresis`` along the overlap and in the stages' own rows. It goes on while
+its room in the stages stays above ``-abort_room`` or the cars are side by side now; when the first
+bend of the horizon turns away from its side before the ego is past, it is given up: beside the car
+the ego keeps its side and drops back at the follow speeds (:attr:`OpponentRows.backing`), behind
+it it follows.
 
 Alone (no opponent within ``look_ahead``) nothing is changed, so the plan
 and the command are those of :meth:`~vpbo.planner.mpcc.MpccPlanner.step`
