@@ -9,8 +9,8 @@ each coordinate, ``noise_yaw``, ``noise_speed``) seeded by the race. The race
 ends at ``laps`` laps of the leader.
 
 Per race the record has the ego's completed laps, when it passed each
-opponent (its first overtake of it) and whether within ``pass_laps`` of its
-own laps, the contacts attributed (the car behind at the contact, by progress,
+opponent (its first overtake of it), in which of its laps (0 the first) and
+whether within ``pass_laps`` of its own laps, the contacts attributed (the car behind at the contact, by progress,
 is the attacker) and the time lost behind: the ego's time over its completed
 laps less as many laps of its race alone (one solo race per track).
 
@@ -110,6 +110,7 @@ def race_record(race: MultiRaceLog, solo_lap: float, settings: HeadToHead) -> di
     return {
         "ego_laps": len(laps), "failure": next((lap.failure for lap in ego.laps if lap.failure), None),
         "passes": {race.names[k]: t for k, t in passes.items()}, "passed_within": within,
+        "pass_laps": {race.names[k]: int(np.searchsorted(lap_ends, t, side="right")) for k, t in passes.items()},
         "contacts": contacts, "ego_attacker_contacts": sum(c["attacker"] == 0 for c in contacts),
         "time_lost": float(sum(lap.lap_time for lap in laps) - len(laps) * solo_lap) if laps else None,
         "end": race.end, "mean_tick_ms": _mean_tick(race),
