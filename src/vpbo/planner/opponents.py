@@ -119,6 +119,9 @@ class OvertakeSettings:
         Acceleration of the ego's free run from its speed now up to its profile [m/s^2], > 0.
     pass_after
         Time after the predicted end of a pass over which its side must still have room to start it [s], >= 0.
+    pass_gap
+        Extra lead [m] beyond the half lengths and ``gap`` the ego keeps its side by before it returns to the line
+        in front of the passed car, >= 0.
     brake_decel
         The ego's braking in the speed envelope behind a car [m/s^2], > 0.
     reaction
@@ -144,6 +147,7 @@ class OvertakeSettings:
     pass_time: float = checked(3.0, Range(0.0, closed="neither"))
     pass_accel: float = checked(3.0, Range(0.0, closed="neither"))
     pass_after: float = checked(0.0, Range(0.0))
+    pass_gap: float = checked(0.0, Range(0.0))
     brake_decel: float = checked(6.5, Range(0.0, closed="neither"))
     reaction: float = checked(0.15, Range(0.0))
 
@@ -258,9 +262,11 @@ def predict_on_profile(s: float, v: float, t_s: float, n: int, reference: Raceli
     return np.asarray(out, dtype=float)
 
 
-def overlap_stages(s_opp: np.ndarray, s_ego_cg: np.ndarray, reach: float) -> np.ndarray:
-    """Whether (bool (n,)) the two CGs at arc lengths ``s_opp`` and ``s_ego_cg`` (n,) [m] are within ``reach`` [m]."""
-    return np.asarray(np.abs(s_opp - s_ego_cg) < reach, dtype=bool)
+def overlap_stages(s_opp: np.ndarray, s_ego_cg: np.ndarray, reach: float, ahead: float = 0.0) -> np.ndarray:
+    """Whether (bool (n,)) the two CGs at arc lengths ``s_opp`` and ``s_ego_cg`` (n,) [m] are within ``reach`` [m]
+    (the ego ahead: within ``reach + ahead``)."""
+    rel = s_ego_cg - s_opp
+    return np.asarray((rel > -reach) & (rel < reach + ahead), dtype=bool)
 
 
 def follow_speed(v_o: float, excess: np.ndarray, settings: OvertakeSettings) -> np.ndarray:
@@ -441,8 +447,8 @@ class OpponentRows:
                 else predict_progress(opp.s, opp.v, self.t_s, m)
             s_o = s_m[:n]
             reach = 0.5 * (car.car_length + opp.length) + cfg.gap
-            alongside = overlap_stages(s_o, free, reach)
-            over = overlap_stages(s_o, s_cg, reach) | alongside
+            alongside = overlap_stages(s_o, free, reach, cfg.pass_gap)
+            over = overlap_stages(s_o, s_cg, reach, cfg.pass_gap) | alongside
             mode = self.decide(opp, P, alongside, e_now, s_m, free_m)
             side = 0.5 * (car.car_width + opp.width) + cfg.clearance
             lo, hi = P[STAGE.bound_lo, over], P[STAGE.bound_hi, over]
@@ -533,15 +539,15 @@ class OpponentRows:
             return False
         b = int(bends[0])
         outside = kappa[b] < 0.0 if mode == "left" else kappa[b] > 0.0
-        return bool(outside and s_free[b] - s_opp[b] < reach)
+        return bool(outside and s_free[b] - s_opp[b] < reach + self.settings.pass_gap)
 
     def _start(self, opp: Predicted, e_now: float, s_opp: np.ndarray, s_free: np.ndarray, reach: float,
                side: float) -> Mode:
         """Whether a pass starts (the side) or the ego follows, from the predictions over the pass time."""
         cfg, clock = self.settings, self._clock
         rel = s_free - s_opp
-        clear = np.nonzero(rel >= reach)[0]
-        overlap = np.abs(rel) < reach
+        clear = np.nonzero(rel >= reach + cfg.pass_gap)[0]
+        overlap = (rel > -reach) & (rel < reach + cfg.pass_gap)
         if clear.size == 0 or not overlap[: clear[0]].any():
             return "follow"  # the free run does not get past within the pass time (or is past already)
         k_end = int(clear[0])
