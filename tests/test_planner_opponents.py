@@ -235,9 +235,9 @@ def test_alone_step_with_opponents_is_step(reference) -> None:  # noqa: ANN001
 
 @pytest.mark.slow
 @pytest.mark.codegen
-def test_behind_a_085_vtapp_the_planner_follows_without_contact() -> None:
+def test_behind_a_085_vtapp_the_planner_races_without_contact() -> None:
     """Behind VTAPP at 0.85 pace, 1 s ahead on four_corners, the planner races 3 laps of the leader with no contact
-    and no failure (where it finds no straight to pass on, it follows)."""
+    and no failure (following until it passes)."""
     from vpbo.planner.theta import default_params
     from vpbo.race import make_controller
     from vpbo.race.multi import MultiRaceConfig, RaceCar, StartSlot, run_multi_race
