@@ -9,7 +9,12 @@ tracker noise for as many laps of the leader, timing every call of
 ticks by how many opponents were within the planner's ``look_ahead``
 (``with_0``, ``with_1``, ``with_2``). The first lap's first second is left
 out of both (the cold start). ``ratio_two`` is the mean tick with two
-opponents in range over the mean time-trial tick. Prints one JSON object.
+opponents in range over the mean time-trial tick. ``interleaved`` replays the
+observations of the race alone through two fresh planners, one tick each in
+turn: one alone (``step``) and one with two cars placed on its reference line
+3 m and 6 m ahead of the observed car at 0.85 of the profile speed
+(``step_with_opponents``), so that both see the same machine load; its ratios
+are of the medians and of the means. Prints one JSON object.
 
 Usage: python benchmarks/bench_opponents.py [--track four_corners] [--laps 3] [--scale 0.85]
 """
@@ -64,6 +69,38 @@ class _Timed:
         return out
 
 
+def _interleaved(setup, theta, log) -> dict[str, object]:  # noqa: ANN001
+    """Tick times [ms] of a planner alone and of one with two cars ahead on the observations of ``log``, in turn."""
+    ref = setup.reference
+    curve = ref.curve
+    alone, with_two = make_controller(setup, theta), make_controller(setup, theta)
+    names = ("t", "x", "y", "psi", "vx", "vy", "yaw_rate", "delta")
+    cols = [log.column(n) for n in names]
+    obs0 = Observation(*(float(c[0]) for c in cols))
+    alone.reset(obs0)
+    with_two.reset(obs0)
+    t_alone, t_two = [], []
+    for i in range(len(cols[0])):
+        obs = Observation(*(float(c[i]) for c in cols))
+        s, _ = curve.project(np.array([obs.x, obs.y]))
+        cars = []
+        for j, ahead in enumerate((3.0, 6.0)):
+            sj = float(s) + ahead
+            x, y = (float(v) for v in curve.position(sj))
+            cars.append(TrackedCar(car=j + 1, t=obs.t, x=x, y=y, psi=float(curve.heading(sj)),
+                                   speed=0.85 * float(ref.speed(sj)), length=setup.spec.car.car_length,
+                                   width=setup.spec.car.car_width))
+        pair = ((alone.step, (obs,), t_alone), (with_two.step_with_opponents, (obs, tuple(cars)), t_two))
+        for fn, fargs, store in (pair if i % 2 == 0 else pair[::-1]):
+            t0 = time.perf_counter()
+            fn(*fargs)
+            if obs.t >= _WARM:
+                store.append((time.perf_counter() - t0) * 1e3)
+    a, b = np.array(t_alone), np.array(t_two)
+    return {"alone_ms": _stats(a), "two_ms": _stats(b), "ratio_median": float(np.median(b) / np.median(a)),
+            "ratio_mean": float(b.mean() / a.mean())}
+
+
 def _stats(ms: np.ndarray) -> dict[str, float]:
     if ms.size == 0:
         return {"ticks": 0}
@@ -83,8 +120,9 @@ def main() -> None:
     planner = make_controller(setup, theta)
     assert isinstance(planner, MpccPlanner)
     timed = _Timed(planner)
-    run_race(timed, setup.make_simulator(), track, setup.reference, setup.race_config(args.laps))
+    log = run_race(timed, setup.make_simulator(), track, setup.reference, setup.race_config(args.laps))
     alone = np.array([t for t, _ in timed.ticks]) * 1e3
+    interleaved = _interleaved(setup, theta, log)
     timed.ticks = []
     cars = [RaceCar(name="ego", controller=timed, vehicle=setup.vehicle, reference=setup.reference)]
     for j, gap in enumerate((1.0, 2.5)):
@@ -98,7 +136,8 @@ def main() -> None:
     two = by["with_2"].get("mean")
     print(json.dumps({"benchmark": "opponents", "track": args.track, "N": theta.N_p, "scale": args.scale,
                       "alone_ms": _stats(alone), **by,
-                      "ratio_two": float(two / alone.mean()) if two is not None else None}, indent=2))
+                      "ratio_two": float(two / alone.mean()) if two is not None else None,
+                      "interleaved": interleaved}, indent=2))
 
 
 if __name__ == "__main__":
