@@ -230,7 +230,8 @@ class ProfileClock:
                    closed(reference.d_left), closed(reference.d_right))
 
     def at(self, table: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """``table`` (one of the node tables) interpolated at the arc lengths ``s`` (any lap) [m]."""
+        """``table`` (one of the node tables, shape (M,)) interpolated at the arc lengths ``s`` (any lap,
+        any shape) [m]; the result has the shape of ``s``."""
         return np.asarray(np.interp(np.mod(s, self.length), self.nodes, table), dtype=float)
 
 

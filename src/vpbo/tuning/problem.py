@@ -222,7 +222,8 @@ class TuningProblem:
                 if dim.name.startswith(OVERTAKE_PREFIX)}
 
     def scenario(self, index: int, x: np.ndarray | Sequence[float]) -> OpponentScenario:
-        """Opponent scenario ``index`` with the searched overtake settings at ``x`` in place of its own."""
+        """Opponent scenario ``index`` with the searched overtake settings at the point ``x``, shape ``(d,)``,
+        in place of its own."""
         scenario = self.opponents[index]
         values: dict[str, Any] = dict(self.overtake_values(x))
         return replace(scenario, overtake=replace(scenario.overtake, **values)) if values else scenario
