@@ -397,7 +397,7 @@ class MpccPlanner:
         if spec.car.grip == "ellipse":
             self._grip_limits(U, v_start, P[STAGE.ay_lim], P[STAGE.dv_lo])
         if self._brake_table is not None:
-            np.minimum(P[STAGE.dv_lo], speed_drops(self._brake_table, U[0], spec.prediction.t_s), P[STAGE.dv_lo])
+            np.minimum(P[STAGE.dv_lo], speed_drops(self._brake_table, U[0], spec.prediction.t_s), out=P[STAGE.dv_lo])
         return P
 
     def _grip_limits(self, U: np.ndarray, v_start: float, ay_lim: np.ndarray, dv_lo: np.ndarray) -> None:
