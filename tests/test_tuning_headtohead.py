@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from vpbo.errors import ConfigError
-from vpbo.objective import ObjectiveConfig, ObjectiveResult, evaluate, time_lost_behind, with_time_lost
+from vpbo.objective import LapObservation, ObjectiveConfig, ObjectiveResult, evaluate, time_lost_behind, with_time_lost
 from vpbo.planner.opponents import OvertakeSettings
 from vpbo.planner.theta import default_params
 from vpbo.race import RaceConfig, make_controller, make_setup, run_race
@@ -113,6 +114,25 @@ def test_head_to_head_score_by_hand(oval) -> None:  # noqa: ANN001
     assert evaluate(ego.lap_observation(1), objective).J == alone.laps[1].J
 
 
+def test_head_to_head_laps_are_not_charged_the_barrier_term() -> None:
+    """A straight lap of 40 points 1 m apart, 0.75 m off the line with d_tol 0.5 m: the time trial
+    charges B = -100 log(1 / 1.5) = 40.5465 s; head to head (``barrier=False``) the lap's J is the
+    time trial's less that B, which stays in the terms. A failed lap scores J_fail either way."""
+    points = np.column_stack([np.arange(40.0), np.zeros(40)])
+    lap = LapObservation(lap_time=10.0, d=np.full(40, 0.75), points=points)
+    objective = ObjectiveConfig(D_lb=0.0, D_ref=39.0, t_lb=5.0, d_ub=10.0, d_tol=0.5)
+    laps = LapSettings(warmup=0, timed=1)
+    charged = score_observations([lap], objective, laps)
+    free = score_observations([lap], objective, laps, time_lost=(0.0,), barrier=False)
+    b = -100.0 * math.log(1.0 / 1.5)
+    assert charged.terms["B"] == pytest.approx(b, rel=1e-12)
+    assert free.terms["B"] == charged.terms["B"]
+    assert free.J == pytest.approx(charged.J - b, abs=1e-9)
+    assert free.J == pytest.approx(free.terms["L"] + free.terms["I"], abs=1e-9)
+    crashed = LapObservation(lap_time=float("nan"), d=np.full(40, 0.75), points=points, failure="spin")
+    assert score_observations([crashed], objective, laps, barrier=False).J == objective.J_fail
+
+
 def test_a_contact_is_a_failure_scored_j_fail(oval) -> None:  # noqa: ANN001
     """VTAPP at the full profile, blind to others, drives into VTAPP at 0.5 of it starting 1 s ahead:
     the race stops at the contact and the lap scores J_fail, reason "contact"."""
@@ -181,8 +201,8 @@ def test_an_opponent_adds_the_time_lost_behind(oval) -> None:  # noqa: ANN001
     assert not out.failed, out.reason
     assert out.J >= alone.J
     assert out.terms["time_lost"] > 0.0
-    assert out.J == pytest.approx(out.terms["L"] + out.terms["I"] + out.terms["B"] + out.terms["time_lost"],
-                                  abs=1e-9)
+    # head to head the barrier term is reported but not charged
+    assert out.J == pytest.approx(out.terms["L"] + out.terms["I"] + out.terms["time_lost"], abs=1e-9)
 
 
 # ------------------------------------------------------------------------------------------- overtake settings searched

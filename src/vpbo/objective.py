@@ -36,7 +36,7 @@ ego lost behind others is added (:func:`time_lost_behind`,
     held_i  = some other car j ahead with 0 < p_j,i - p_i <= X
               and speed v_j,i < v_ref,i                  (the ego is held up)
     T_lost  = sum over held samples i of dt_i * max(1 - v_i / v_ref,i, 0)
-    J_h2h   = J + w_lost * T_lost                        (J_fail if the lap failed)
+    J_h2h   = J - B + w_lost * T_lost                    (J_fail if the lap failed)
 
 with ``p`` the progress along the track's centerline [m], ``v_i`` the ego's
 speed, ``v_ref,i`` the speed of its reference profile where it is, ``X`` the
@@ -45,6 +45,9 @@ following distance [m] and ``dt_i`` the sample's duration [s].
 sample's distance ``ds = v dt`` less the time its reference profile takes
 for it: the time lost against its own profile while it is held up, the
 quantity a second race alone would measure there, from the one race.
+The barrier term ``B`` is not charged head to head (it is still reported):
+a pass leaves the reference line, and with ``B`` a lap with a pass scored
+worse than a contact.
 """
 
 from __future__ import annotations

@@ -130,9 +130,11 @@ def score_head_to_head(race: MultiRaceLog, reference: Raceline, objective: Objec
                        scenario: OpponentScenario) -> RaceScore:
     """Score the ego's (car 0's) laps of a head-to-head race: the time trial's scoring
     (:func:`~vpbo.tuning.scoring.score_observations`; a contact is a failed lap, reason ``"contact"``)
-    with ``scenario.lost_weight`` times each lap's :func:`time_lost_per_lap` added to its ``J``."""
+    with ``scenario.lost_weight`` times each lap's :func:`time_lost_per_lap` added to its ``J`` and
+    without the barrier term ``B``: a pass leaves the reference line, and charging it as the time
+    trial charges a lap off the line made a pass score worse than a contact (``J_fail``)."""
     ego = race.logs[0]
     observations = [ego.lap_observation(i) for i in range(len(ego.laps))]
     lost = time_lost_per_lap(race, reference, scenario.follow_distance)
     return score_observations(observations, objective, laps, time_lost=tuple(float(v) for v in lost),
-                              lost_weight=scenario.lost_weight)
+                              lost_weight=scenario.lost_weight, barrier=False)

@@ -62,6 +62,9 @@ class OpponentScenario:
         Seed of that noise [-].
     follow_distance
         ``X`` of the time-lost term: the largest progress ahead at which a car holds the ego up [m], > 0.
+        The default is the distance within which the planner reacts to a car
+        (:attr:`~vpbo.planner.opponents.OvertakeSettings.look_ahead`, 15 m): with a shorter one, an
+        ego that follows further back than ``X`` loses no time by the term while it follows.
     lost_weight
         ``w_lost``: weight of the time lost behind in ``J`` [-], >= 0.
     overtake
@@ -74,7 +77,7 @@ class OpponentScenario:
     gap_unit: Literal["s", "m"] = "s"
     tracker_noise: float = checked(0.0, Range(0.0, 10.0))
     tracker_seed: int = checked(0, Integer(0))
-    follow_distance: float = checked(3.0, Range(0.0, closed="neither"))
+    follow_distance: float = checked(15.0, Range(0.0, closed="neither"))
     lost_weight: float = checked(1.0, Range(0.0))
     overtake: OvertakeSettings = field(default_factory=OvertakeSettings)
 

@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from vpbo._config import to_jsonable
-from vpbo.objective import LapObservation, ObjectiveConfig, evaluate, with_time_lost
+from vpbo.objective import LapObservation, ObjectiveConfig, ObjectiveResult, evaluate, with_time_lost
 from vpbo.race import RaceLog
 from vpbo.tuning.settings import LapSettings
 
@@ -125,7 +125,7 @@ def score_race(log: RaceLog, objective: ObjectiveConfig, laps: LapSettings) -> R
 
 def score_observations(
     observations: Sequence[LapObservation], objective: ObjectiveConfig, laps: LapSettings, *,
-    time_lost: Sequence[float] | None = None, lost_weight: float = 1.0,
+    time_lost: Sequence[float] | None = None, lost_weight: float = 1.0, barrier: bool = True,
 ) -> RaceScore:
     """Score the laps of a race given as the objective's observations (:func:`score_race` on a race log).
 
@@ -143,6 +143,10 @@ def score_observations(
         time trial's score, unchanged).
     lost_weight
         Weight of ``time_lost`` in ``J`` [-].
+    barrier
+        Whether a clean lap's ``J`` includes the barrier term ``B`` (the distance beyond ``d_tol``
+        from the reference line). ``False`` head to head, where leaving the line is how a car
+        passes: ``B`` is still reported in the lap's terms, but not charged.
 
     Returns
     -------
@@ -154,6 +158,8 @@ def score_observations(
     scores: list[LapScore] = []
     for i, obs in enumerate(observations):
         res = evaluate(obs, objective)
+        if not barrier and not res.failed and res.terms.get("B", 0.0) != 0.0:
+            res = ObjectiveResult(float(res.J - res.terms["B"]), False, None, res.terms)
         if time_lost is not None:
             res = with_time_lost(res, time_lost[i], lost_weight)
         scores.append(LapScore(i, i >= laps.warmup, obs.lap_time, res.J, res.failed, res.reason, dict(res.terms)))
