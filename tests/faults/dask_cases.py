@@ -88,11 +88,24 @@ def run_dask_kill(tmp_path: Path, iterations: int = 20) -> DaskRun:
         out = tmp_path / "run"
         killed: list[int] = []
 
+        def both_logged(log: Path) -> bool:
+            """At least 4 evaluations logged, by both workers (on a loaded machine one may start late)."""
+            if not log.exists():
+                return False
+            lines = [ln for ln in log.read_bytes().splitlines() if ln.strip()]
+            seen = set()
+            for ln in lines:
+                try:
+                    seen.add(json.loads(ln).get("worker"))
+                except ValueError:  # a line being written
+                    continue
+            return len(lines) >= 4 and len(seen) >= 2
+
         def kill_when_busy() -> None:
             deadline = time.monotonic() + 300
             while time.monotonic() < deadline:
                 log = out / LOG_NAME
-                if log.exists() and log.read_bytes().count(b"\n") >= 4:
+                if both_logged(log):
                     time.sleep(0.3)  # inside the next evaluation of each worker
                     os.kill(workers[0].pid, signal.SIGKILL)
                     killed.append(workers[0].pid)
