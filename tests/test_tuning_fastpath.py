@@ -6,6 +6,7 @@ import pickle
 
 import pytest
 
+from helpers_tuning import outcome_bits
 from vpbo.bo import OptimizerConfig
 from vpbo.planner.theta import default_params
 from vpbo.race import make_setup
@@ -25,7 +26,6 @@ SPINS = {"N_p": 10, "q_v": 42.83728138295333, "gamma": 5.154794362104849, "q_con
 """A θ that spins in its first lap on ``four_corners`` (a point of a seeded tuning run)."""
 
 
-
 @pytest.fixture(scope="module")
 def setup():
     return make_setup(load_track("four_corners"), "vpmpcc")
@@ -33,17 +33,6 @@ def setup():
 
 def _x(problem: TuningProblem, values: dict[str, float]) -> tuple[float, ...]:
     return tuple(float(values[d.name]) for d in problem.space.dims)
-
-
-def _bits(outcome: evaluation.EvaluationOutcome) -> tuple[object, ...]:
-    """Everything an evaluation reports but its timings, the floats by their exact bits (NaN equal to NaN)."""
-    def exact(value: object) -> object:
-        return value.hex() if isinstance(value, float) else value
-
-    laps = tuple((s.index, exact(s.lap_time), exact(s.J), s.failed, s.reason,
-                  tuple(sorted((k, exact(v)) for k, v in s.terms.items()))) for s in outcome.laps)
-    terms = tuple(sorted((k, exact(v)) for k, v in outcome.terms.items()))
-    return (exact(outcome.J), outcome.failed, outcome.status, outcome.reason, outcome.failed_lap, terms, laps)
 
 
 def test_the_kept_set_up_gives_the_same_outcome_to_the_last_bit(setup):
@@ -57,7 +46,7 @@ def test_the_kept_set_up_gives_the_same_outcome_to_the_last_bit(setup):
     for values in (SPINS, default):
         x = _x(problem, values)
         a, b = plain(x), fast(x)
-        assert _bits(a) == _bits(b)
+        assert outcome_bits(a) == outcome_bits(b)
         outcomes.append(b)
     assert outcomes[0].failed and outcomes[0].reason == "spin" and outcomes[0].failed_lap == 0
     assert not outcomes[1].failed and len(outcomes[1].laps) == 1 and outcomes[1].J < outcomes[0].J

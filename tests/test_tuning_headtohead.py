@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from helpers_tuning import outcome_bits
 from vpbo.errors import ConfigError
 from vpbo.objective import LapObservation, ObjectiveConfig, ObjectiveResult, evaluate, time_lost_behind, with_time_lost
 from vpbo.planner.opponents import OvertakeSettings
@@ -148,14 +149,6 @@ def test_a_contact_is_a_failure_scored_j_fail(oval) -> None:  # noqa: ANN001
 
 
 # ------------------------------------------------------------------------------------------- the evaluation
-def _bits(outcome) -> tuple[object, ...]:  # noqa: ANN001
-    def exact(value: object) -> object:
-        return value.hex() if isinstance(value, float) else value
-
-    laps = tuple((s.index, exact(s.lap_time), exact(s.J), s.failed, s.reason,
-                  tuple(sorted((k, exact(v)) for k, v in s.terms.items()))) for s in outcome.laps)
-    terms = tuple(sorted((k, exact(v)) for k, v in outcome.terms.items()))
-    return (exact(outcome.J), outcome.failed, outcome.status, outcome.reason, outcome.failed_lap, terms, laps)
 
 
 def test_without_opponents_j_is_the_time_trials_to_the_last_bit(oval) -> None:  # noqa: ANN001
@@ -170,7 +163,7 @@ def test_without_opponents_j_is_the_time_trials_to_the_last_bit(oval) -> None:  
     x = tuple(problem.point(theta))
     a = ClosedLoopEvaluator(problem)(x)
     b = ClosedLoopEvaluator(TuningProblem.from_settings(oval, empty), SetupCache())(x)
-    assert _bits(a) == _bits(b)
+    assert outcome_bits(a) == outcome_bits(b)
     log = run_race(make_controller(oval, problem.theta(x)), oval.make_simulator(problem.simulator), oval.track,
                    oval.reference, problem.race)
     direct = score_race(log, problem.objective, ONE_LAP)
