@@ -53,7 +53,9 @@ from vpbo.raceline import Raceline
 from vpbo.vehicle import VehicleParams
 
 if TYPE_CHECKING:
-    from vpbo.planner import Theta
+    import casadi as ca
+
+    from vpbo.planner import StageFunctions, Theta
     from vpbo.race.setup import RaceSetup
 
 OPPONENT_KINDS: tuple[str, ...] = ("vtapp", "vpmpcc", "defender")
@@ -241,6 +243,7 @@ class Defender(Vtapp):
 
 
 def make_opponent(spec: OpponentSpec, setup: RaceSetup, theta: Theta | None = None, *,
+                  funcs: StageFunctions | None = None, predictor: ca.Function | None = None,
                   compile: bool = True) -> tuple[Controller, Raceline]:
     """The controller of an opponent and its reference line (the setup's, at the opponent's pace).
 
@@ -253,6 +256,9 @@ def make_opponent(spec: OpponentSpec, setup: RaceSetup, theta: Theta | None = No
         VTAPP's) and whose spec is VPMPCC's.
     theta
         θ of a ``vpmpcc`` opponent (unused otherwise).
+    funcs, predictor
+        Loaded stage functions and pose prediction of ``setup``'s spec for a ``vpmpcc`` opponent,
+        reused instead of loaded again (``None``: loaded).
     compile
         Compile the planner's functions (``vpmpcc``).
     """
@@ -266,4 +272,4 @@ def make_opponent(spec: OpponentSpec, setup: RaceSetup, theta: Theta | None = No
     if spec.kind == "defender":
         return Defender(reference, setup.vehicle), reference
     own = replace(setup, planner="vpmpcc", reference=reference)
-    return make_controller(own, theta, compile=compile), reference
+    return make_controller(own, theta, funcs=funcs, predictor=predictor, compile=compile), reference

@@ -21,7 +21,6 @@ notes of :mod:`vpbo.objective`) to each lap's ``J``.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -29,7 +28,7 @@ import numpy as np
 from vpbo.objective import ObjectiveConfig, time_lost_behind
 from vpbo.race.multi import MultiRaceConfig, RaceCar, run_multi_race
 from vpbo.race.multilog import MultiRaceLog
-from vpbo.race.opponents import OpponentSpec, make_opponent, scaled_reference
+from vpbo.race.opponents import OpponentSpec, make_opponent
 from vpbo.raceline import Raceline
 from vpbo.tuning.scenario import OpponentScenario
 from vpbo.tuning.scoring import RaceScore, score_observations
@@ -81,12 +80,9 @@ def race_scenario(
     if rows is not None and hasattr(rows, "settings"):
         rows.settings = scenario.overtake
     spec = OpponentSpec(scenario.kind, scenario.scale, scenario.slot)
-    if scenario.kind == "vpmpcc" and opponent_setup.spec == setup.spec:
-        reference = scaled_reference(opponent_setup.reference, scenario.scale)
-        opponent = make_controller(replace(opponent_setup, planner="vpmpcc", reference=reference), opponent_theta,
-                                   funcs=funcs, predictor=predictor, compile=compile)
-    else:
-        opponent, reference = make_opponent(spec, opponent_setup, opponent_theta, compile=compile)
+    shared = opponent_setup.spec == setup.spec  # the ego's stage functions serve a vpmpcc opponent of its spec
+    opponent, reference = make_opponent(spec, opponent_setup, opponent_theta, funcs=funcs if shared else None,
+                                        predictor=predictor if shared else None, compile=compile)
     cars = [RaceCar(name="ego", controller=ego, vehicle=setup.vehicle, reference=setup.reference, sim=plant),
             RaceCar(name=scenario.label, controller=opponent, vehicle=opponent_setup.vehicle, reference=reference,
                     slot=scenario.slot, sim=plant)]
