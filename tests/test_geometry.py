@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vpbo.geometry import ClosedCurve, wrap_angle
+from vpbo.geometry import ClosedCurve, wrap_angle, wrap_offset
 from vpbo.track import load_track
 
 R = 5.0
@@ -240,3 +240,13 @@ def test_wrap_angle_scalars_and_arrays() -> None:
     assert w[2] == math.pi and w[3] == math.pi
     assert isinstance(wrap_angle(7.0), float)
     assert [wrap_angle(float(v)) for v in a] == w.tolist()
+
+
+def test_wrap_offset_takes_the_shorter_way_round() -> None:
+    # On a 10 m loop: 3 m ahead stays 3, 7 m ahead is 3 m behind, a lap and 1 m is 1 m, and half a
+    # lap wraps to the lower end of [-5, 5).
+    assert wrap_offset(3.0, 10.0) == 3.0
+    assert wrap_offset(7.0, 10.0) == -3.0
+    assert wrap_offset(11.0, 10.0) == 1.0
+    assert wrap_offset(-12.5, 10.0) == -2.5
+    assert wrap_offset(5.0, 10.0) == -5.0

@@ -59,7 +59,7 @@ import numpy as np
 
 from vpbo.control import Command, Controller, Observation
 from vpbo.errors import ConfigError, TrackError
-from vpbo.geometry.angles import wrap_angle
+from vpbo.geometry.angles import wrap_angle, wrap_offset
 from vpbo.raceline import Raceline
 from vpbo.track import Track
 from vpbo.vehicle import VehicleParams
@@ -451,9 +451,8 @@ def race_in_gym(
             agent = obs["agent_0"]
             deltas.append(float(agent["delta"]))
             s = float(track.project(np.array([float(agent["pose_x"]), float(agent["pose_y"])]))[0])
-            ds = (s - s_prev + 0.5 * length) % length - 0.5 * length
+            progress += wrap_offset(s - s_prev, length)
             s_prev = s
-            progress += ds
             max_speed = max(max_speed, float(agent["linear_vel_x"]))
             if progress >= (len(lap_times) + 1) * length and len(lap_times) < laps:
                 lap_times.append(t - lap_start)

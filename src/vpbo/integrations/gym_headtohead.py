@@ -39,6 +39,7 @@ import numpy as np
 
 from vpbo.control import Controller, OpponentAware, TrackedCar
 from vpbo.errors import ConfigError
+from vpbo.geometry.angles import wrap_offset
 from vpbo.integrations.f1tenth_gym import (
     CONTROL_PERIOD,
     _require_gym,
@@ -220,10 +221,6 @@ class GymHeadToHead:
         return out
 
 
-def _signed(ds: float, length: float) -> float:
-    return (ds + 0.5 * length) % length - 0.5 * length
-
-
 def race_in_gym_multi(
     cars: Sequence[GymCar], env: Any, track: Track, laps: int, *, lap_timeout: float = 60.0,
     control_period: float = CONTROL_PERIOD, finisher: int = 0, stop_at_contact: bool = True,
@@ -271,7 +268,7 @@ def race_in_gym_multi(
         car.controller.reset(o)
     line = float(track.project(np.array(cars[0].start[:2]))[0])
     s_prev = [float(track.project(np.array([o.x, o.y]))[0]) for o in observations]
-    progress = [_signed(s - line, length) for s in s_prev]
+    progress = [wrap_offset(s - line, length) for s in s_prev]
     lap_times: list[list[float]] = [[] for _ in range(n)]
     lap_start = [0.0] * n
     solve: list[list[float]] = [[] for _ in range(n)]
@@ -303,7 +300,7 @@ def race_in_gym_multi(
                 deltas[k].append(float(agent["delta"]))
                 x, y = float(agent["pose_x"]), float(agent["pose_y"])
                 s = float(track.project(np.array([x, y]))[0])
-                progress[k] += _signed(s - s_prev[k], length)
+                progress[k] += wrap_offset(s - s_prev[k], length)
                 s_prev[k] = s
                 max_speed[k] = max(max_speed[k], float(agent["linear_vel_x"]))
                 if progress[k] >= (len(lap_times[k]) + 1) * length:

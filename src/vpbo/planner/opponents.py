@@ -61,6 +61,7 @@ import numpy as np
 
 from vpbo._config import Range, check_fields, checked
 from vpbo.control import Command, ControlOutput, Observation, TrackedCar
+from vpbo.geometry.angles import wrap_offset
 from vpbo.planner.ocp import STAGE
 from vpbo.planner.spec import CarLimits
 from vpbo.raceline import Raceline
@@ -403,7 +404,7 @@ class OpponentRows:
                                          window=cfg.look_ahead + o.length)
                 s_w, d = float(s_p), float(d_p)
             seen[o.car] = (o.t, s_w)
-            ds = (s_w - s_cg_w + 0.5 * length) % length - 0.5 * length
+            ds = wrap_offset(s_w - s_cg_w, length)
             behind = 0.5 * (self.car.car_length + o.length) + cfg.gap
             if -behind < ds <= cfg.look_ahead:
                 found.append(Predicted(o.car, s_cg + ds, float(d), max(o.speed, 0.0), o.length, o.width))

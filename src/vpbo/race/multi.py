@@ -50,6 +50,7 @@ import numpy as np
 from vpbo._config import Range, check_value
 from vpbo.control import Controller, OpponentAware
 from vpbo.errors import ConfigError
+from vpbo.geometry.angles import wrap_offset
 from vpbo.geometry.footprint import footprint_corners, footprints_touch
 from vpbo.race.multilog import Contact, MultiRaceLog
 from vpbo.race.runner import log_of
@@ -176,11 +177,6 @@ class MultiRaceConfig:
             raise ConfigError(f"finisher must be a car's index (an integer >= 0) or None, got {self.finisher!r}")
 
 
-def _signed(ds: float, length: float) -> float:
-    """``ds`` wrapped into ``[-length / 2, length / 2)``."""
-    return (ds + 0.5 * length) % length - 0.5 * length
-
-
 def run_multi_race(
     cars: Sequence[RaceCar],
     track: Track,
@@ -227,7 +223,7 @@ def run_multi_race(
         sim = Simulator(car.vehicle, track, car.sim)
         lap_cb = None if on_lap is None else (lambda lap, k=k: on_lap(k, lap))
         steppers.append(CarStepper(car.controller, sim, track, car.reference, replace(rc, start_s=s_car),
-                                   progress_offset=_signed(float(c_car) - float(line), L), on_lap=lap_cb))
+                                   progress_offset=wrap_offset(float(c_car) - float(line), L), on_lap=lap_cb))
         eff = sim.effective_vehicle
         sizes.append((eff.length, eff.width))
     trackers = [OpponentTracker(config.tracker, k) for k in range(len(cars))]
