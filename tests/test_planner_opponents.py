@@ -100,7 +100,7 @@ def _opponent(reference, s: float, speed: float) -> TrackedCar:  # noqa: ANN001
 def test_pass_rows_at_the_overlapping_stages(reference, side: str) -> None:  # noqa: ANN001
     """Passing left raises bound_lo to d_o + (w_ego + w_o)/2 + clearance at exactly the stages where the CGs are
     within the half lengths plus the gap (right: lowers bound_hi to d_o − ...); the other stages keep the track's."""
-    cfg = OvertakeSettings(profile_prediction=False, max_curvature=10.0)
+    cfg = OvertakeSettings(profile_prediction=False, max_curvature=10.0, pass_gap=0.0)
     rows = OpponentRows(reference, CAR, T_S, cfg)
     s0, v_ego, s_opp, v_opp = 10.0, 5.0, 13.0, 3.0
     P = _stage_params(reference, s0, v_ego)
@@ -140,6 +140,37 @@ def test_rows_move_a_little_per_tick_from_the_warm_start(reference) -> None:  # 
     changed = Q[STAGE.bound_lo] != -1.0
     assert changed.any()
     np.testing.assert_allclose(Q[STAGE.bound_lo, changed], 0.1, atol=1e-6)
+
+
+def test_following_never_asks_for_more_braking_than_the_envelope(reference) -> None:  # noqa: ANN001
+    """Behind a car too close ahead the follow speed would drop at once (to ``v_o / 2`` here); the RVP speeds of
+    the stages are floored at what braking at ``brake_decel`` from the commanded speed reaches,
+    ``v_cmd − b T_s k`` (5 − 0.65 k m/s), so the plan is not asked for a stop it cannot make."""
+    cfg = OvertakeSettings(profile_prediction=False)
+    rows = OpponentRows(reference, CAR, T_S, cfg)
+    s0, v_cmd, s_opp, v_opp = 10.0, 5.0, 10.9, 1.0
+    P = _stage_params(reference, s0, v_cmd)
+    x0, X = _offset_states(reference, P, 0.0)
+    x0 = np.append(x0, v_cmd)  # the previous speed command
+    assert rows.begin(Observation(t=0.0, x=float(x0[0]), y=float(x0[1]), psi=0.0, vx=v_cmd),
+                      (_opponent(reference, s_opp, v_opp),))
+    Q = rows.apply(P, x0, X)
+    k = np.arange(7)
+    np.testing.assert_allclose(Q[STAGE.v_rvp, :7], v_cmd - cfg.brake_decel * T_S * k, atol=1e-12)
+    assert np.all(Q[STAGE.v_rvp] >= 0.5 * v_opp - 1e-12)
+    assert rows.modes == {1: "follow"}
+
+
+def test_a_plan_that_stops_progressing_is_stalled(reference) -> None:  # noqa: ANN001
+    """A plan progressing at the profile's speed is not stalled; one whose last third gains less than a tenth
+    of what the profile's speed would give (here none) is."""
+    rows = OpponentRows(reference, CAR, T_S)
+    v = float(reference.speed(10.0))
+    X = np.zeros((4, N + 1))
+    X[3] = 10.0 + v * T_S * np.arange(N + 1)
+    assert not rows.stalled(X)
+    X[3, 2 * (N + 1) // 3:] = X[3, 2 * (N + 1) // 3]
+    assert rows.stalled(X)
 
 
 def _straight(reference, length: float = 15.0, kappa: float = 0.1) -> float:  # noqa: ANN001

@@ -76,8 +76,7 @@ def local_projection(curve: ClosedCurve, point: np.ndarray, s_guess: float, wind
     s_guess
         Unwrapped arc length close to the answer [m].
     window
-        Half width of the search around ``s_guess`` [m]
-        (see :meth:`~vpbo.geometry.ClosedCurve.locate`).
+        Half width of the search around ``s_guess`` [m] (see :meth:`~vpbo.geometry.ClosedCurve.locate`).
 
     Returns
     -------
@@ -561,6 +560,8 @@ class MpccPlanner:
         if not self.opponents.begin(obs, opponents):
             return self.step(obs)
         out, u = self.step(obs), self._u_last
+        if self._plan is not None and self.opponents.stalled(self._plan[0]):  # stuck behind a car: start cold
+            self._plan = None
         out = self.opponents.end(out, None if u is None else (lambda v: self._steer_command(v, float(u[1]))))
         if u is not None and out.command.v < u[0]:
             u[0] = out.command.v  # the speed applied is the next plan's previous input

@@ -104,6 +104,9 @@ class OvertakeSettings:
         Largest lateral move of a passing row beyond the warm start's contouring error, per tick [m], > 0.
     max_curvature
         Largest curvature of the reference line until the end of the overlap where a pass may start [1/m], > 0.
+    hairpin_curvature
+        Curvature above which a bend is passed on its inside only [1/m], > 0; before a faster bend, as on a
+        straight, a pass takes the side with more room (the line takes the inside of a fast bend at its apex).
     brake_margin
         Largest drop of the ego's RVP speed until the end of the overlap where a pass may start [m/s], > 0.
     follow_time
@@ -118,6 +121,8 @@ class OvertakeSettings:
         Time over which the decision predicts both cars to see whether a pass completes [s], > 0.
     pass_accel
         Acceleration of the ego's free run from its speed now up to its profile [m/s^2], > 0.
+    pass_pace
+        Share of its profile's speed up to which the ego's free run speeds up [-], in (0, 1].
     pass_after
         Time after the predicted end of a pass over which its side must still have room to start it [s], >= 0.
     pass_gap
@@ -140,6 +145,7 @@ class OvertakeSettings:
     lateral_rate: float = checked(1.5, Range(0.0, closed="neither"))
     shift: float = checked(0.1, Range(0.0, closed="neither"))
     max_curvature: float = checked(0.05, Range(0.0, closed="neither"))
+    hairpin_curvature: float = checked(0.25, Range(0.0, closed="neither"))
     brake_margin: float = checked(1.0, Range(0.0, closed="neither"))
     follow_time: float = checked(0.3, Range(0.0))
     min_gap: float = checked(0.3, Range(0.0))
@@ -147,8 +153,9 @@ class OvertakeSettings:
     follow_decel: float = checked(4.0, Range(0.0, closed="neither"))
     pass_time: float = checked(3.0, Range(0.0, closed="neither"))
     pass_accel: float = checked(3.0, Range(0.0, closed="neither"))
+    pass_pace: float = checked(1.0, Range(0.0, 1.0, closed="right"))
     pass_after: float = checked(0.0, Range(0.0))
-    pass_gap: float = checked(0.0, Range(0.0))
+    pass_gap: float = checked(1.0, Range(0.0))
     brake_decel: float = checked(6.5, Range(0.0, closed="neither"))
     reaction: float = checked(0.15, Range(0.0))
 
@@ -237,11 +244,11 @@ class ProfileClock:
 
 
 def predict_on_profile(s: float, v: float, t_s: float, n: int, reference: Raceline | ProfileClock,
-                       ramp: float = 0.0) -> np.ndarray:
+                       ramp: float = 0.0, top: float = 1.0) -> np.ndarray:
     """Arc lengths (n,) [m] of a car at ``s`` [m] and speed ``v`` [m/s] that drives ``reference``'s speed
     profile scaled to its speed now, ``ds/dt = c v_ref(s)`` with ``c = v / v_ref(s_0)``, at the stages
     ``k = 0 .. n-1``, ``k t_s`` [s] apart; with ``ramp`` > 0 [1/s] the scale grows by ``ramp`` per second
-    from ``c`` up to 1 (a car below its profile that speeds up towards it; never beyond ``max(c, 1)``).
+    from ``c`` up to ``top`` (a car below its profile that speeds up towards it; never beyond ``max(c, top)``).
 
     Its time on the profile runs ``c`` times as fast as its own, so at stage ``k`` it is where the profile's
     node times (:class:`ProfileClock`) reach ``t_ref(s_0) + t_s Σ_{j<k} c_j``: one interpolation each way, no
@@ -251,8 +258,8 @@ def predict_on_profile(s: float, v: float, t_s: float, n: int, reference: Raceli
     w = float(np.mod(s, clock.length))
     scale = v / max(float(np.interp(w, clock.nodes, clock.speeds)), 1e-3)
     k = np.arange(n, dtype=float)
-    if ramp > 0.0 and scale < 1.0:
-        c = np.minimum(scale + ramp * t_s * k, 1.0)
+    if ramp > 0.0 and scale < top:
+        c = np.minimum(scale + ramp * t_s * k, top)
         run = t_s * np.concatenate([[0.0], np.cumsum(c[:-1])])
     else:
         run = scale * t_s * k
@@ -285,6 +292,10 @@ _TRACK_TIME = 0.5
 
 _TRACK_WINDOW = 1.5
 """Half width [m] of that local search around the predicted arc length."""
+
+
+_STALL_SHARE = 0.1
+"""Share of the profile's progress below which a plan's last third counts as stalled (:meth:`OpponentRows.stalled`)."""
 
 
 def envelope_speed(gaps: np.ndarray, t_s: float, decel: float, reaction: float) -> float:
@@ -376,6 +387,15 @@ class OpponentRows:
         delta = out.command.delta if steer is None else steer(tick.cap)
         return replace(out, command=Command(tick.cap, delta))
 
+    def stalled(self, X: np.ndarray) -> bool:
+        """Whether the plan ``X`` (nx, N+1) has given up its progress: over the last third of its stages it
+        progresses by less than :data:`_STALL_SHARE` of what the reference profile's speed there would give (a
+        warm start stuck behind a car, turning in place, which the next tick should replace by a cold guess)."""
+        n = X.shape[1]
+        k = (2 * n) // 3
+        v_ref = float(self._clock.at(self._clock.speeds, np.array(X[3, -1])))
+        return bool(X[3, -1] - X[3, k] < _STALL_SHARE * v_ref * self.t_s * (n - 1 - k))
+
     def locate(self, s_ego: float, opponents: tuple[TrackedCar, ...]) -> list[Predicted]:
         """The opponents on the reference line near the ego's rear axle at ``s_ego`` (unwrapped) [m],
         those ahead within ``look_ahead`` of its CG (or overlapping it), nearest first.
@@ -436,10 +456,12 @@ class OpponentRows:
         ref = P[STAGE.span("ref_x", "ref_y")]
         e_now = float(tan[0, 0] * (x0[1] - ref[1, 0]) - tan[1, 0] * (x0[0] - ref[0, 0]))
         e_warm = tan[0] * (X[1] - ref[1]) - tan[1] * (X[0] - ref[0])
+        v_cmd = max(float(x0[4]), 0.0) if x0.size > 4 else float(P[STAGE.v_rvp, 0])
         if cfg.profile_prediction:
             v_ref = float(np.interp(np.mod(s_now, clock.length), clock.nodes, clock.speeds))
             v_now = max(float(x0[4]), 0.0) if x0.size > 4 else v_ref
-            free_m = predict_on_profile(s_now, v_now, self.t_s, m, clock, ramp=cfg.pass_accel / max(v_ref, 1.0))
+            free_m = predict_on_profile(s_now, v_now, self.t_s, m, clock, ramp=cfg.pass_accel / max(v_ref, 1.0),
+                                        top=cfg.pass_pace)
         else:  # at the RVP speeds of the stages, the last one beyond them
             v_run = np.concatenate([P[STAGE.v_rvp, :-1], np.full(m - n + 1, P[STAGE.v_rvp, -1])])
             free_m = s_cg[0] + self.t_s * np.concatenate([[0.0], np.cumsum(v_run[: m - 1])])
@@ -466,7 +488,8 @@ class OpponentRows:
             if mode == "follow" or opp.car in self.backing:
                 want = cfg.min_gap + opp.v * cfg.follow_time
                 gaps = s_o - s_cg - 0.5 * (car.car_length + opp.length)
-                P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], follow_speed(opp.v, gaps - want, cfg))
+                reachable = np.maximum(v_cmd - cfg.brake_decel * self.t_s * np.arange(n), 0.0)
+                P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], np.maximum(follow_speed(opp.v, gaps - want, cfg), reachable))
             if opp.s > s_now and abs(e_now - opp.d) < side - 0.5 * cfg.clearance:
                 gaps_m = s_m - s_now - 0.5 * (car.car_length + opp.length) - cfg.min_gap
                 tick.cap = min(tick.cap, envelope_speed(gaps_m, self.t_s, cfg.brake_decel, cfg.reaction))
@@ -570,7 +593,7 @@ class OpponentRows:
             >= cfg.speed_margin
         if not faster:
             return "follow"
-        if abs(float(kappa[i])) <= cfg.max_curvature:  # a straight: the side with more room
+        if abs(float(kappa[i])) <= cfg.hairpin_curvature:  # a straight or a fast bend: the side with more room
             if can_left and (left >= right or not can_right):
                 return "left"
             return "right" if can_right else "follow"
