@@ -27,7 +27,8 @@ Measured:
   space, median over ten consecutive asks (each told before the next), for vpbo
   and, when Optuna is installed (a benchmark-only dependency: ``pip install optuna
   torch``), for Optuna's ``GPSampler`` on the same observations, one thread each,
-  in the same run (target: vpbo <= Optuna); ``ask_s_at_100`` likewise;
+  in the same run (target: vpbo <= Optuna); ``ask_s_at_100`` likewise; with ``--variant``,
+  ``vpbo_variant`` is the variant's ask time beside the library's;
 * ``overhead``: wall time of one proposal (GP fit + acquisition) at 50, 100
   and 200 observations in the paper's 9-D space, median over repeats
   (target: <= 0.5 s at 200 on a 2-core machine);
@@ -224,11 +225,12 @@ def _synthetic(U: np.ndarray) -> np.ndarray:
     return np.sum((U - 0.3) ** 2, axis=1) + 0.3 * np.sin(7.0 * U).sum(axis=1)
 
 
-def ask_times_vpbo(n_obs: int, steps: int) -> list[float]:
-    """Wall times [s] of ``steps`` consecutive asks from ``n_obs`` observations (9-D), each told."""
+def ask_times_vpbo(n_obs: int, steps: int, cls: type[BayesianOptimizer] = BayesianOptimizer) -> list[float]:
+    """Wall times [s] of ``steps`` consecutive asks from ``n_obs`` observations (9-D), each told;
+    ``cls`` is the optimizer (a strategy of :mod:`bo_variants`)."""
     space = theta_space()
     U = np.random.default_rng(12345).random((n_obs, space.ndim))
-    opt = BayesianOptimizer.from_observations(space, OptimizerConfig(seed=0), space.from_unit(U), _synthetic(U))
+    opt = cls.from_observations(space, OptimizerConfig(seed=0), space.from_unit(U), _synthetic(U))
     times = []
     for _ in range(steps):
         t0 = time.perf_counter()
@@ -375,9 +377,11 @@ def main(argv: list[str] | None = None) -> int:
     for n_obs in () if args.no_ask_times else (100, 200):
         with threadpool_limits(limits=1, user_api="blas"):
             ours = ask_times_vpbo(n_obs, 10)
+            variant = ask_times_vpbo(n_obs, 10, cls) if cls is not BayesianOptimizer else None
             theirs = ask_times_optuna(n_obs, 10)
         out[f"ask_s_at_{n_obs}"] = {
             "vpbo": round(statistics.median(ours), 4),
+            **({} if variant is None else {"vpbo_variant": round(statistics.median(variant), 4)}),
             "optuna_gp": None if theirs is None else round(statistics.median(theirs), 4),
         }
     if not args.no_ask_times and out["ask_s_at_200"]["optuna_gp"] is not None:

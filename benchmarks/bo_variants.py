@@ -22,6 +22,17 @@ benchmark runs are uninterrupted, and no variant is offered by the library.
   restarts elsewhere; when it holds the incumbent, the global search takes over.
   ``restart_early``: the same region search from the 12th observation on, without waiting for a
   stall, in every third proposal.
+* Output warping: the GP is fitted to a transform of the (failure-handled) values, and expected
+  improvement is computed in the transformed space against the transformed incumbent, so that
+  the best value lies fewer prior standard deviations from the bulk. ``yeo_johnson``: the
+  standardised values through Yeo-Johnson with lambda by maximum likelihood (HEBO's recipe);
+  ``box_cox``: Box-Cox of the standardised values shifted to start at 1; ``copula``: the
+  Gaussian copula ``Phi^-1((rank - 0.5) / n)``; ``copula_every3``: the copula only in the fits
+  with a multiple of three told values, the plain model otherwise; ``copula_until30``: the copula
+  while fewer than 30 values are told, then the plain model (refinement);
+  ``yeo_johnson_input_warp``: ``yeo_johnson`` plus HEBO's input warping, a Kumaraswamy CDF per
+  continuous coordinate fitted by maximum marginal likelihood, the model and the proposal on
+  the warped cube.
 """
 
 from __future__ import annotations
@@ -29,13 +40,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
+from scipy import stats
 from scipy.optimize import minimize
 
-from vpbo.bo import BayesianOptimizer, proposal
-from vpbo.bo.gp import Posterior, Surrogate
-from vpbo.bo.optimizer import _STREAM_ACQ, _rng
+from vpbo.bo import BayesianOptimizer, Space, Trial, proposal
+from vpbo.bo.gp import JITTER, MaternLikelihood, Posterior, Surrogate, fit_surrogate
+from vpbo.bo.optimizer import _STREAM_ACQ, _STREAM_FIT, _rng
 
 __all__ = ["VARIANTS"]
 
@@ -186,11 +199,170 @@ class EarlyRestartOptimizer(RestartOptimizer):
     STALL_TOL, WINDOW, EVERY = math.inf, 0, 3
 
 
+def _standardised(y: np.ndarray) -> np.ndarray:
+    sd = float(y.std())
+    return (y - y.mean()) / (sd if sd > 0.0 else 1.0)
+
+
+def yeo_johnson(y: np.ndarray) -> np.ndarray:
+    """Yeo-Johnson transform of the standardised ``y`` (n,), lambda by maximum likelihood."""
+    z = _standardised(y)
+    if np.ptp(z) == 0.0:
+        return z
+    return np.asarray(stats.yeojohnson(z)[0], dtype=float)
+
+
+def box_cox(y: np.ndarray) -> np.ndarray:
+    """Box-Cox transform of ``y`` (n,) shifted to start at 1 (in standardised units)."""
+    z = _standardised(y)
+    if np.ptp(z) == 0.0:
+        return z
+    return np.asarray(stats.boxcox(z - z.min() + 1.0)[0], dtype=float)
+
+
+def copula(y: np.ndarray) -> np.ndarray:
+    """Gaussian copula: ``Phi^-1((rank - 0.5) / n)``, ties at their average rank."""
+    r = stats.rankdata(y, method="average")
+    return np.asarray(stats.norm.ppf((r - 0.5) / y.size), dtype=float)
+
+
+class WarpedOptimizer(BayesianOptimizer):
+    """The GP fitted to a transform of the values (output warping); EI in the transformed space."""
+
+    WARP: Callable[[np.ndarray], np.ndarray] = staticmethod(yeo_johnson)
+
+    def _warp_now(self, y: np.ndarray) -> bool:
+        return True
+
+    def _fit_values(self) -> np.ndarray | None:
+        y = super()._fit_values()
+        if y is None or y.size < 3 or not self._warp_now(y):
+            return y
+        return type(self).WARP(y)
+
+
+class PartWarpedOptimizer(WarpedOptimizer):
+    """The transform only while fewer than ``UNTIL`` values are told, and then only for every
+    ``EVERY``-th fit (by the number of told values); the plain model otherwise."""
+
+    EVERY, UNTIL = 1, 10**9
+
+    def _warp_now(self, y: np.ndarray) -> bool:
+        return y.size < self.UNTIL and y.size % self.EVERY == 0
+
+
+class CopulaEvery3Optimizer(PartWarpedOptimizer):
+    WARP, EVERY = staticmethod(copula), 3
+
+
+class CopulaUntil30Optimizer(PartWarpedOptimizer):
+    WARP, UNTIL = staticmethod(copula), 30
+
+
+class BoxCoxOptimizer(WarpedOptimizer):
+    WARP = staticmethod(box_cox)
+
+
+class CopulaOptimizer(WarpedOptimizer):
+    WARP = staticmethod(copula)
+
+
+def kumaraswamy(U: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Kumaraswamy CDF per coordinate, ``1 - (1 - u^a)^b``, of ``U`` (n, d); ``a, b`` (d,)."""
+    return np.asarray(1.0 - (1.0 - np.clip(U, 0.0, 1.0) ** a) ** b, dtype=float)
+
+
+def kumaraswamy_inverse(W: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`kumaraswamy`: ``(1 - (1 - w)^(1/b))^(1/a)``."""
+    return np.asarray((1.0 - (1.0 - np.clip(W, 0.0, 1.0)) ** (1.0 / b)) ** (1.0 / a), dtype=float)
+
+
+class _WarpedSpace:
+    """A space whose unit cube is the Kumaraswamy-warped cube of ``base`` (integer dimensions unwarped)."""
+
+    def __init__(self, base: Space, a: np.ndarray, b: np.ndarray) -> None:
+        self.base, self.a, self.b = base, a, b
+        self.dims, self.names, self.ndim = base.dims, base.names, base.ndim
+
+    def to_unit(self, X: np.ndarray) -> np.ndarray:
+        return kumaraswamy(self.base.to_unit(X), self.a, self.b)
+
+    def from_unit(self, W: np.ndarray) -> np.ndarray:
+        return self.base.from_unit(kumaraswamy_inverse(W, self.a, self.b))
+
+    def snap_unit(self, W: np.ndarray) -> np.ndarray:
+        return kumaraswamy(self.base.snap_unit(kumaraswamy_inverse(W, self.a, self.b)), self.a, self.b)
+
+    def params(self, x: np.ndarray) -> dict[str, int | float]:
+        return self.base.params(x)
+
+    def validate(self, x: np.ndarray) -> np.ndarray:
+        return self.base.validate(x)
+
+
+class InputWarpedOptimizer(WarpedOptimizer):
+    """Yeo-Johnson output warping plus HEBO-style input warping: a Kumaraswamy CDF per continuous
+    coordinate, its ``log a, log b`` (bounded to +-1.5, Gaussian prior sd 0.75) maximising the
+    marginal likelihood of the GP fitted to the unwarped inputs; the model and the proposal then
+    live on the warped cube."""
+
+    BOUND, PRIOR_SD = 1.5, 0.75
+
+    def _warp(self) -> tuple[np.ndarray, np.ndarray] | None:
+        y = self._fit_values()
+        if y is None or y.size < 3:
+            return None
+        n, d = y.size, self.space.ndim
+        U = self.space.to_unit(self.X)
+        seed = int(_rng(self.config.seed, _STREAM_FIT, n).integers(2**31 - 1))
+        model = fit_surrogate(U, y, self.config, seed)
+        if model is None:
+            return None
+        post = model.posterior
+        theta = np.log(np.r_[post.amplitude, post.length_scales, max(post.noise, self.config.noise_bounds[0])])
+        ys = (y - y.mean()) / y.std()
+        free = np.array([not dim.integer for dim in self.space.dims])
+        k = int(free.sum())
+
+        def ab(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            a, b = np.ones(d), np.ones(d)
+            a[free], b[free] = np.exp(p[:k]), np.exp(p[k:])
+            return a, b
+
+        def nll(p: np.ndarray) -> float:
+            lik = MaternLikelihood(kumaraswamy(U, *ab(p)), ys, JITTER, self.config.length_scale_prior)
+            return float(lik(theta)[0]) + 0.5 * float(p @ p) / self.PRIOR_SD**2
+
+        res = minimize(nll, np.zeros(2 * k), method="L-BFGS-B", bounds=[(-self.BOUND, self.BOUND)] * (2 * k))
+        return ab(np.asarray(res.x, dtype=float))
+
+    def ask(self, n: int = 1) -> list[Trial]:
+        if len(self._X) + len(self._pending) < len(self._initial) + self.config.n_initial:
+            return super().ask(n)
+        warp = self._warp()
+        if warp is None:
+            return super().ask(n)
+        base = self.space
+        self.space = cast(Space, _WarpedSpace(base, *warp))
+        self._model_cache = None
+        try:
+            return super().ask(n)
+        finally:
+            self.space = base
+            self._model_cache = None
+
+
 VARIANTS: dict[str, type[BayesianOptimizer]] = {
     "default": BayesianOptimizer,
     "lcb": LcbOptimizer,
     "lcb_srinivas": LcbSrinivasOptimizer,
     "restart": RestartOptimizer,
     "restart_early": EarlyRestartOptimizer,
+    "yeo_johnson": WarpedOptimizer,
+    "box_cox": BoxCoxOptimizer,
+    "copula": CopulaOptimizer,
+    "yeo_johnson_input_warp": InputWarpedOptimizer,
+    "copula_every3": CopulaEvery3Optimizer,
+    "copula_until30": CopulaUntil30Optimizer,
 }
 """Strategies by the name ``--variant`` takes."""

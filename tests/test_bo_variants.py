@@ -11,6 +11,7 @@ from types import ModuleType
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from vpbo.bo import Dimension, OptimizerConfig, Space
 from vpbo.bo.test_functions import branin
@@ -62,7 +63,7 @@ def test_stall_test(variants: ModuleType) -> None:
     assert not variants._stalled(y[:16], 5, 1e-2)  # fewer than 12 + 5 values
 
 
-@pytest.mark.parametrize("name", ["lcb", "restart_early"])
+@pytest.mark.parametrize("name", ["lcb", "restart_early", "yeo_johnson", "copula_every3", "yeo_johnson_input_warp"])
 def test_runs_repeat_from_the_seed(variants: ModuleType, name: str) -> None:
     """Every random choice comes from the seed and the proposal's index: two runs agree, and
     the variant's proposals differ from the default optimizer's once it takes a step."""
@@ -87,3 +88,61 @@ def test_region_bookkeeping(variants: ModuleType) -> None:
     assert all(i >= 12 and i % 3 == 0 for i in region.proposals)
     U = opt.space.to_unit(opt.X)
     assert len({tuple(u) for u in U}) == U.shape[0]  # no point proposed twice
+
+
+def test_yeo_johnson_by_hand(variants: ModuleType) -> None:
+    """y = (0, 1, 2, 4) standardised is z = (y - 1.75) / 1.4790; Yeo-Johnson with the
+    maximum-likelihood lambda: ((z + 1)^l - 1) / l for z >= 0, -((1 - z)^(2 - l) - 1) / (2 - l) below."""
+    y = np.array([0.0, 1.0, 2.0, 4.0])
+    z = (y - 1.75) / math.sqrt(2.1875)
+    lam = float(stats.yeojohnson_normmax(z))
+    pos, neg = np.maximum(z, 0.0), np.minimum(z, 0.0)
+    hand = np.where(z >= 0.0, ((pos + 1.0) ** lam - 1.0) / lam, -((1.0 - neg) ** (2.0 - lam) - 1.0) / (2.0 - lam))
+    np.testing.assert_allclose(variants.yeo_johnson(y), hand, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(variants.yeo_johnson(10.0 * y - 3.0), hand, rtol=1e-9, atol=1e-12)  # affine-free
+    np.testing.assert_array_equal(variants.yeo_johnson(np.ones(3)), np.zeros(3))
+
+
+def test_box_cox_and_copula_by_hand(variants: ModuleType) -> None:
+    """Box-Cox of the values shifted to start at 1 maps the best to (1^l - 1) / l = 0 and keeps the
+    order; the copula of (3, 1, 2, 2) (ranks 4, 1, 2.5, 2.5) is Phi^-1(0.875, 0.125, 0.5, 0.5)
+    = (1.15035, -1.15035, 0, 0)."""
+    y = np.array([3.0, -1.0, 0.5, 7.0, 0.0])
+    t = variants.box_cox(y)
+    assert t[1] == 0.0
+    np.testing.assert_array_equal(np.argsort(t), np.argsort(y))
+    np.testing.assert_allclose(variants.copula(np.array([3.0, 1.0, 2.0, 2.0])), [1.150349, -1.150349, 0.0, 0.0],
+                               atol=1e-6)
+
+
+def test_kumaraswamy_by_hand(variants: ModuleType) -> None:
+    """1 - (1 - u^a)^b at u = 0.5, a = 2, b = 3 is 1 - 0.75^3 = 0.578125; the inverse undoes it."""
+    a, b = np.array([2.0, 1.0]), np.array([3.0, 1.0])
+    W = variants.kumaraswamy(np.array([[0.5, 0.3]]), a, b)
+    np.testing.assert_allclose(W, [[0.578125, 0.3]], rtol=1e-12)
+    U = np.random.default_rng(0).random((50, 2))
+    np.testing.assert_allclose(variants.kumaraswamy_inverse(variants.kumaraswamy(U, a, b), a, b), U, atol=1e-12)
+
+
+def test_warped_model_fits_the_transformed_values(variants: ModuleType) -> None:
+    """The warped optimizer's GP is fitted to the standardised transform of the values: its fitted
+    values differ pairwise as T(y) / std(T(y)) does, and EI's target is the transformed incumbent."""
+    for name, warp in (("yeo_johnson", variants.yeo_johnson), ("copula", variants.copula)):
+        opt = variants.VARIANTS[name](_space(), OptimizerConfig(seed=2, n_initial=5, n_candidates=128))
+        for _ in range(8):
+            (t,) = opt.ask()
+            opt.tell(t, branin(t.x))
+        t_y = warp(opt.y)
+        y_fit = opt._model().y_fit
+        np.testing.assert_allclose(y_fit - y_fit[0], (t_y - t_y[0]) / t_y.std(), rtol=1e-9, atol=1e-12)
+        assert int(np.argmin(y_fit)) == int(np.argmin(opt.y))
+
+
+def test_part_warp_schedule(variants: ModuleType) -> None:
+    """``copula_every3`` warps the fits made with a multiple of three told values, ``copula_until30``
+    those with fewer than 30."""
+    space = _space()
+    every = variants.VARIANTS["copula_every3"](space, OptimizerConfig())
+    until = variants.VARIANTS["copula_until30"](space, OptimizerConfig())
+    assert [every._warp_now(np.zeros(n)) for n in (12, 13, 14, 15)] == [True, False, False, True]
+    assert [until._warp_now(np.zeros(n)) for n in (29, 30)] == [True, False]
