@@ -19,6 +19,9 @@ Measured:
 * ``--stall-diagnosis 2,5,7,0`` (:func:`stall_diagnosis`): the basins of Hartmann-6 by the
   share of the cube that local descent carries to each, and per seed where the search stands
   after 60 and 150 evaluations;
+* ``--design-basins``: per seed, where local descent ends from each point of the initial
+  design (:func:`design_basins`), which tells whether the best design point lies in the
+  -3.20 basin;
 * ``--probe-budget``/``--probe-regions`` set the probes of the design's regions (default:
   :class:`OptimizerConfig`'s, off), so that the same code measures them off and on
   (``--probe-budget 15``); ``--modes`` selects the Hartmann-6 modes and ``--seed0`` the
@@ -221,6 +224,22 @@ def stall_diagnosis(seeds: list[int], budget: int, long_budget: int) -> dict[str
     return {"descent_end_shares": shares, "seeds": per_seed}
 
 
+def design_basins(seeds: list[int]) -> dict[str, dict[str, object]]:
+    """Per seed, where L-BFGS-B descent on Hartmann-6 from each point of the optimizer's initial
+    design (10 scrambled Sobol points) ends, the design's points in order of value (best first)."""
+    from scipy.optimize import minimize
+
+    out: dict[str, dict[str, object]] = {}
+    for s in seeds:
+        U = BayesianOptimizer(unit_space(6), OptimizerConfig(seed=s))._sobol_unit(OptimizerConfig().n_initial)
+        y = np.array([hartmann6(u) for u in U])
+        order = np.argsort(y, kind="stable")
+        ends = [round(float(minimize(hartmann6, U[i], method="L-BFGS-B", bounds=[(0.0, 1.0)] * 6).fun), 4)
+                for i in order]
+        out[str(s)] = {"values_best_first": [round(float(y[i]), 4) for i in order], "descent_ends_best_first": ends}
+    return out
+
+
 def _synthetic(U: np.ndarray) -> np.ndarray:
     return np.sum((U - 0.3) ** 2, axis=1) + 0.3 * np.sin(7.0 * U).sum(axis=1)
 
@@ -318,6 +337,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--budget-9d", type=int, default=80)
     parser.add_argument("--no-ask-times", action="store_true", help="skip the ask-time figures")
     parser.add_argument("--stall-diagnosis", default="", help="seeds (comma-separated) for stall_diagnosis")
+    parser.add_argument("--design-basins", action="store_true",
+                        help="where local descent from each design point ends, per seed (design_basins)")
     parser.add_argument("--variant", default="default", choices=sorted(VARIANTS),
                         help="proposal strategy of the Hartmann-6 and 9-D runs (bo_variants.py)")
     args = parser.parse_args(argv)
@@ -370,6 +391,9 @@ def main(argv: list[str] | None = None) -> int:
         out["h9_seq_median_regret"] = round(statistics.median(regrets9), 7)
         out["h9_seq_regrets"] = [round(r, 6) for r in regrets9]
         out["h9_seeds_above_0.1"] = sum(r > 0.1 for r in regrets9)
+
+    if args.design_basins:
+        out["design_basins"] = design_basins(list(range(args.seed0, args.seed0 + seeds)))
 
     if args.stall_diagnosis:
         out["stall_diagnosis"] = stall_diagnosis([int(v) for v in args.stall_diagnosis.split(",")], args.budget, 150)
