@@ -201,7 +201,7 @@ class EarlyRestartOptimizer(RestartOptimizer):
 
 def _standardised(y: np.ndarray) -> np.ndarray:
     sd = float(y.std())
-    return (y - y.mean()) / (sd if sd > 0.0 else 1.0)
+    return np.asarray((y - y.mean()) / (sd if sd > 0.0 else 1.0), dtype=float)
 
 
 def yeo_johnson(y: np.ndarray) -> np.ndarray:
