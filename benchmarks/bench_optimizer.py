@@ -19,6 +19,9 @@ Measured:
 * ``--stall-diagnosis 2,5,7,0`` (:func:`stall_diagnosis`): the basins of Hartmann-6 by the
   share of the cube that local descent carries to each, and per seed where the search stands
   after 60 and 150 evaluations;
+* ``--design-basins``: per seed, where local descent ends from each point of the initial
+  design (:func:`design_basins`), which tells whether the best design point lies in the
+  -3.20 basin;
 * ``--probe-budget``/``--probe-regions`` set the probes of the design's regions (default:
   :class:`OptimizerConfig`'s, off), so that the same code measures them off and on
   (``--probe-budget 15``); ``--modes`` selects the Hartmann-6 modes and ``--seed0`` the
@@ -27,7 +30,8 @@ Measured:
   space, median over ten consecutive asks (each told before the next), for vpbo
   and, when Optuna is installed (a benchmark-only dependency: ``pip install optuna
   torch``), for Optuna's ``GPSampler`` on the same observations, one thread each,
-  in the same run (target: vpbo <= Optuna); ``ask_s_at_100`` likewise;
+  in the same run (target: vpbo <= Optuna); ``ask_s_at_100`` likewise; with ``--variant``,
+  ``vpbo_variant`` is the variant's ask time beside the library's;
 * ``overhead``: wall time of one proposal (GP fit + acquisition) at 50, 100
   and 200 observations in the paper's 9-D space, median over repeats
   (target: <= 0.5 s at 200 on a 2-core machine);
@@ -220,15 +224,32 @@ def stall_diagnosis(seeds: list[int], budget: int, long_budget: int) -> dict[str
     return {"descent_end_shares": shares, "seeds": per_seed}
 
 
+def design_basins(seeds: list[int]) -> dict[str, dict[str, object]]:
+    """Per seed, where L-BFGS-B descent on Hartmann-6 from each point of the optimizer's initial
+    design (10 scrambled Sobol points) ends, the design's points in order of value (best first)."""
+    from scipy.optimize import minimize
+
+    out: dict[str, dict[str, object]] = {}
+    for s in seeds:
+        U = BayesianOptimizer(unit_space(6), OptimizerConfig(seed=s))._sobol_unit(OptimizerConfig().n_initial)
+        y = np.array([hartmann6(u) for u in U])
+        order = np.argsort(y, kind="stable")
+        ends = [round(float(minimize(hartmann6, U[i], method="L-BFGS-B", bounds=[(0.0, 1.0)] * 6).fun), 4)
+                for i in order]
+        out[str(s)] = {"values_best_first": [round(float(y[i]), 4) for i in order], "descent_ends_best_first": ends}
+    return out
+
+
 def _synthetic(U: np.ndarray) -> np.ndarray:
     return np.sum((U - 0.3) ** 2, axis=1) + 0.3 * np.sin(7.0 * U).sum(axis=1)
 
 
-def ask_times_vpbo(n_obs: int, steps: int) -> list[float]:
-    """Wall times [s] of ``steps`` consecutive asks from ``n_obs`` observations (9-D), each told."""
+def ask_times_vpbo(n_obs: int, steps: int, cls: type[BayesianOptimizer] = BayesianOptimizer) -> list[float]:
+    """Wall times [s] of ``steps`` consecutive asks from ``n_obs`` observations (9-D), each told;
+    ``cls`` is the optimizer (a strategy of :mod:`bo_variants`)."""
     space = theta_space()
     U = np.random.default_rng(12345).random((n_obs, space.ndim))
-    opt = BayesianOptimizer.from_observations(space, OptimizerConfig(seed=0), space.from_unit(U), _synthetic(U))
+    opt = cls.from_observations(space, OptimizerConfig(seed=0), space.from_unit(U), _synthetic(U))
     times = []
     for _ in range(steps):
         t0 = time.perf_counter()
@@ -316,6 +337,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--budget-9d", type=int, default=80)
     parser.add_argument("--no-ask-times", action="store_true", help="skip the ask-time figures")
     parser.add_argument("--stall-diagnosis", default="", help="seeds (comma-separated) for stall_diagnosis")
+    parser.add_argument("--design-basins", action="store_true",
+                        help="where local descent from each design point ends, per seed (design_basins)")
     parser.add_argument("--variant", default="default", choices=sorted(VARIANTS),
                         help="proposal strategy of the Hartmann-6 and 9-D runs (bo_variants.py)")
     args = parser.parse_args(argv)
@@ -369,15 +392,20 @@ def main(argv: list[str] | None = None) -> int:
         out["h9_seq_regrets"] = [round(r, 6) for r in regrets9]
         out["h9_seeds_above_0.1"] = sum(r > 0.1 for r in regrets9)
 
+    if args.design_basins:
+        out["design_basins"] = design_basins(list(range(args.seed0, args.seed0 + seeds)))
+
     if args.stall_diagnosis:
         out["stall_diagnosis"] = stall_diagnosis([int(v) for v in args.stall_diagnosis.split(",")], args.budget, 150)
 
     for n_obs in () if args.no_ask_times else (100, 200):
         with threadpool_limits(limits=1, user_api="blas"):
             ours = ask_times_vpbo(n_obs, 10)
+            variant = ask_times_vpbo(n_obs, 10, cls) if cls is not BayesianOptimizer else None
             theirs = ask_times_optuna(n_obs, 10)
         out[f"ask_s_at_{n_obs}"] = {
             "vpbo": round(statistics.median(ours), 4),
+            **({} if variant is None else {"vpbo_variant": round(statistics.median(variant), 4)}),
             "optuna_gp": None if theirs is None else round(statistics.median(theirs), 4),
         }
     if not args.no_ask_times and out["ask_s_at_200"]["optuna_gp"] is not None:
