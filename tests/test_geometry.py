@@ -229,6 +229,24 @@ def test_locate_matches_project_and_stays_on_the_guess_lap() -> None:
         assert d == pytest.approx(d0, abs=1e-9)
 
 
+@pytest.mark.parametrize("name", ["four_corners", "oval", "circuit_3"])
+def test_locate_is_the_plain_search_to_the_last_bit(name: str) -> None:
+    """The inlined samples of ``locate`` give the plain search's answer exactly (points near and
+    off the line, guesses on other laps and across the seam, several windows)."""
+    from helpers_locate import plain_locate
+
+    curve = load_track(name).centerline
+    rng = np.random.default_rng(11)
+    s_true = rng.uniform(0.0, curve.length, 400)
+    pts = curve.to_cartesian(s_true, rng.uniform(-1.0, 1.0, 400))
+    guesses = s_true + rng.uniform(-1.2, 1.2, 400) + curve.length * rng.integers(-1, 3, 400)
+    guesses[:20] = rng.uniform(-0.5, 0.5, 20)  # across the seam
+    for (x, y), guess, window in zip(pts, guesses, rng.choice([0.5, 1.0, 1.5, 3.0], 400)):
+        fast = curve.locate(float(x), float(y), float(guess), float(window))
+        assert [v.hex() for v in fast] == [v.hex() for v in plain_locate(curve, float(x), float(y),
+                                                                         float(guess), float(window))]
+
+
 # ------------------------------------------------------------------ angles
 def test_wrap_angle_scalars_and_arrays() -> None:
     a = np.array([0.0, 0.5, math.pi, -math.pi, 3 * math.pi, -0.5 - 4 * math.pi, 7.0])

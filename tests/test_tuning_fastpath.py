@@ -1,4 +1,5 @@
-"""The set-up kept between evaluations (``SetupCache``) changes no evaluation: the same J to the last bit."""
+"""The set-up kept between evaluations (``SetupCache``) and the faster loop change no evaluation: the same J
+to the last bit."""
 
 from __future__ import annotations
 
@@ -6,8 +7,10 @@ import pickle
 
 import pytest
 
+from helpers_locate import plain_locate
 from helpers_tuning import outcome_bits
 from vpbo.bo import OptimizerConfig
+from vpbo.geometry import ClosedCurve
 from vpbo.planner.theta import default_params
 from vpbo.race import make_setup
 from vpbo.sim import SimConfig
@@ -51,6 +54,39 @@ def test_the_kept_set_up_gives_the_same_outcome_to_the_last_bit(setup):
     assert outcomes[0].failed and outcomes[0].reason == "spin" and outcomes[0].failed_lap == 0
     assert not outcomes[1].failed and len(outcomes[1].laps) == 1 and outcomes[1].J < outcomes[0].J
     assert outcomes[1].compile_time == 0.0  # the second evaluation of the cache reuses the first one's load
+
+
+def test_the_faster_loop_gives_the_loop_of_before_to_the_last_bit(setup, monkeypatch):
+    """θ raced by the loop as it was (no set-up kept, a new simulator for every race, the foot points
+    found by the plain search) and by today's (set-up and idle simulators kept, samples inlined):
+    the same outcome, bits and all, for a θ that spins and, on the simulator the spin left behind,
+    for the shipped θ on two plants."""
+    settings = TuningSettings(laps=ONE_LAP, plants=(SimConfig(mu_scale=0.9),))
+    problem = TuningProblem.from_settings(setup, settings)
+    fast = ClosedLoopEvaluator(problem, SetupCache())
+    default = {n: float(getattr(default_params("vpmpcc").theta, n)) for n in SPINS}
+    xs = [_x(problem, values) for values in (SPINS, default)]
+    now = [outcome_bits(fast(x)) for x in xs]
+    with monkeypatch.context() as m:
+        m.setattr(ClosedCurve, "locate", plain_locate)
+        before = [outcome_bits(ClosedLoopEvaluator(problem)(x)) for x in xs]
+    assert now == before
+    assert now[0][3] == "spin" and now[1][1] is False
+
+
+def test_a_cache_lends_its_idle_simulators(setup):
+    """One simulator per plant goes round the evaluations in turn; two races at once get two; a copy
+    of the set-up (as a worker receives it) finds the same plant; another plant gets its own."""
+    cache = SetupCache()
+    with cache.simulator(setup, SimConfig()) as first:
+        with cache.simulator(setup, SimConfig()) as second:
+            assert second is not first
+    copy = pickle.loads(pickle.dumps(setup))
+    with cache.simulator(copy, SimConfig()) as again:
+        assert again is first or again is second
+    with cache.simulator(setup, SimConfig(mu_scale=0.9)) as other:
+        assert other is not first and other is not second
+        assert other.config.mu_scale == 0.9
 
 
 def test_a_cache_loads_the_stage_functions_once(setup, monkeypatch):

@@ -547,13 +547,21 @@ class ClosedCurve:
         h = w / n
         s0 = float(s_guess)
         best_s, best_f = s0, math.inf
-        ev = self._eval_scalar
+        # The samples: _eval_scalar's position, inlined (the same operations, so the same bits).
+        length, knots, coefs = self.length, self._knots_list, self._coef_list
+        last = len(knots) - 2
+        right = bisect.bisect_right
         for k in range(-n, n + 1):
             sk = s0 + k * h
-            px, py = ev(sk)[:2]
-            f = (px - x) ** 2 + (py - y) ** 2
+            u = sk % length
+            i = right(knots, u) - 1
+            i = 0 if i < 0 else (last if i > last else i)
+            t = u - knots[i]
+            a0, b0, a1, b1, a2, b2, a3, b3 = coefs[i]
+            f = ((((a0 * t + a1) * t + a2) * t + a3) - x) ** 2 + ((((b0 * t + b1) * t + b2) * t + b3) - y) ** 2
             if f < best_f:
                 best_s, best_f = sk, f
+        ev = self._eval_scalar
         lo, hi = max(best_s - h, s0 - w), min(best_s + h, s0 + w)
         s, scale = best_s, 1.0
         px, py, dx, dy, ddx, ddy = ev(s)

@@ -40,6 +40,7 @@ hundred objects a race) and cost about 8 % of a ``four_corners`` evaluation
 from __future__ import annotations
 
 import gc
+import hashlib
 import os
 import secrets
 import socket
@@ -47,15 +48,19 @@ import sys
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib import metadata
 from typing import TYPE_CHECKING, Any, Protocol
 
+from vpbo.control import Controller
 from vpbo.objective import ObjectiveConfig
 from vpbo.planner import StageFunctions, cache_dir, load_stage_functions
 from vpbo.planner import dynamics as _dynamics
-from vpbo.race import RaceConfig, RaceSetup, make_controller, run_race
-from vpbo.sim import SimConfig
+from vpbo.race import RaceConfig, RaceLog, RaceSetup, make_controller, run_race
+from vpbo.sim import SimConfig, Simulator
+from vpbo.track import Track
 from vpbo.tuning.headtohead import race_scenario, score_head_to_head
 from vpbo.tuning.problem import Rival, TuningProblem
 from vpbo.tuning.scoring import LapScore, score_race
@@ -193,6 +198,10 @@ class SetupCache:
     MAX_STAGE_FUNCTIONS = 8
     """Sets of stage functions kept [-]; the least recently used is dropped beyond."""
 
+    MAX_SIMULATORS = 32
+    """Plants (track, vehicle, simulator settings) whose idle simulators are kept [-]; the least
+    recently used is dropped beyond."""
+
     def __init__(self, *, token: str | None = None) -> None:
         self.token = token if token is not None else secrets.token_hex(8)
         """The cache's identity across processes."""
@@ -200,6 +209,7 @@ class SetupCache:
         self._funcs: OrderedDict[tuple[object, ...], StageFunctions] = OrderedDict()
         self._predictor: ca.Function | None = None
         self._versions: dict[str, str] | None = None
+        self._simulators: OrderedDict[tuple[object, ...], list[Simulator]] = OrderedDict()
         if token is None:
             with _WORKER_LOCK:
                 _register(self)
@@ -232,12 +242,49 @@ class SetupCache:
                 self._predictor = _dynamics.predictor()
             return self._predictor
 
+    @contextmanager
+    def simulator(self, setup: RaceSetup, config: SimConfig) -> Iterator[Simulator]:
+        """A simulator of ``setup``'s vehicle on its track with ``config``, lent for one race.
+
+        An idle one of the same plant is reused (a race resets its simulator to the start pose,
+        and :meth:`vpbo.sim.Simulator.reset` clears everything a race leaves behind); otherwise
+        one is made (:meth:`~vpbo.race.setup.RaceSetup.make_simulator`, which builds the track's
+        fast index and the stable sub-step). The plant is known by its value: the track's
+        content, the vehicle and ``config``, so that it is found again in the next evaluation,
+        whose set-up arrives in a worker as a new copy. It is handed back when the block ends,
+        whatever the race did; concurrent races (threads) each get their own.
+        """
+        key = (_track_key(setup.track), setup.vehicle, config)
+        with self._lock:
+            idle = self._simulators.get(key)
+            sim = idle.pop() if idle else None
+        if sim is None:
+            sim = setup.make_simulator(config)
+        try:
+            yield sim
+        finally:
+            with self._lock:
+                self._simulators.setdefault(key, []).append(sim)
+                self._simulators.move_to_end(key)
+                while len(self._simulators) > self.MAX_SIMULATORS:
+                    self._simulators.popitem(last=False)
+
     def versions(self) -> dict[str, str]:
         """:func:`package_versions` (a copy)."""
         with self._lock:
             if self._versions is None:
                 self._versions = package_versions()
             return dict(self._versions)
+
+
+def _track_key(track: Track) -> tuple[str, str]:
+    """A track by its name and content (the centerline's nodes and the widths)."""
+    digest = hashlib.blake2b(digest_size=16)
+    curve = track.centerline
+    for part in (curve.s, curve.xy, track.w_left, track.w_right):
+        digest.update(memoryview(part.astype(float, copy=False).tobytes()))
+    digest.update(repr(curve.length).encode())
+    return track.name, digest.hexdigest()
 
 
 class CollectorPause:
@@ -302,6 +349,13 @@ class ClosedLoopEvaluator:
         with _COLLECTOR_PAUSE:
             return self._evaluate(x)
 
+    def _race(self, planner: Controller, setup: RaceSetup, plant: SimConfig, race: RaceConfig) -> RaceLog:
+        """``planner`` raced on ``setup``'s track with ``plant``: on the cache's simulator, or a new one."""
+        if self.cache is None:
+            return run_race(planner, setup.make_simulator(plant), setup.track, setup.reference, race)
+        with self.cache.simulator(setup, plant) as simulator:
+            return run_race(planner, simulator, setup.track, setup.reference, race)
+
     def _evaluate(self, x: tuple[float, ...]) -> EvaluationOutcome:
         t0 = time.perf_counter()
         prob = self.problem
@@ -324,7 +378,7 @@ class ClosedLoopEvaluator:
         planner = make_controller(setup, theta, funcs=funcs, predictor=predictor)
         t_race = time.perf_counter()
         try:
-            log = run_race(planner, setup.make_simulator(prob.simulator), setup.track, setup.reference, prob.race)
+            log = self._race(planner, setup, prob.simulator, prob.race)
         except Exception as exc:  # a numerical failure of one θ must not end a 200-evaluation run
             t_end = time.perf_counter()
             return EvaluationOutcome(
@@ -358,9 +412,8 @@ class ClosedLoopEvaluator:
                 break
             try:
                 if opponent is None:
-                    other = run_race(make_controller(run_setup, theta, funcs=funcs, predictor=predictor),
-                                     run_setup.make_simulator(plant),
-                                     run_setup.track, run_setup.reference, race)
+                    other = self._race(make_controller(run_setup, theta, funcs=funcs, predictor=predictor),
+                                       run_setup, plant, race)
                     score_k = score_race(other, objective, prob.laps)
                 else:
                     scenario = prob.scenario(opponent[0], x)
