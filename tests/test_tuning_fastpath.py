@@ -14,6 +14,7 @@ from vpbo.geometry import ClosedCurve
 from vpbo.planner.theta import default_params
 from vpbo.race import make_setup
 from vpbo.sim import SimConfig
+from vpbo.sim import simulator as simulator_module
 from vpbo.track import load_track
 from vpbo.tuning import evaluation
 from vpbo.tuning.evaluation import ClosedLoopEvaluator, SetupCache, worker_cache
@@ -57,18 +58,21 @@ def test_the_kept_set_up_gives_the_same_outcome_to_the_last_bit(setup):
 
 
 def test_the_faster_loop_gives_the_loop_of_before_to_the_last_bit(setup, monkeypatch):
-    """θ raced by the loop as it was (no set-up kept, a new simulator for every race, the foot points
-    found by the plain search) and by today's (set-up and idle simulators kept, samples inlined):
-    the same outcome, bits and all, for a θ that spins and, on the simulator the spin left behind,
-    for the shipped θ on two plants."""
+    """θ raced by the loop as it was (no set-up kept, a new simulator for every race stepping in
+    Python, the foot points found by the plain search) and by today's (set-up and idle simulators
+    kept, the compiled sub-step, samples inlined): the same outcome, bits and all, for a θ that
+    spins and, on the simulator the spin left behind, for the shipped θ on two plants."""
     settings = TuningSettings(laps=ONE_LAP, plants=(SimConfig(mu_scale=0.9),))
     problem = TuningProblem.from_settings(setup, settings)
     fast = ClosedLoopEvaluator(problem, SetupCache())
     default = {n: float(getattr(default_params("vpmpcc").theta, n)) for n in SPINS}
     xs = [_x(problem, values) for values in (SPINS, default)]
     now = [outcome_bits(fast(x)) for x in xs]
+    with fast.cache.simulator(setup, problem.simulator) as simulator:  # the one the races used
+        assert simulator.compiled or not simulator_module.load_rk4()
     with monkeypatch.context() as m:
         m.setattr(ClosedCurve, "locate", plain_locate)
+        m.setattr(simulator_module, "load_rk4", lambda: None)
         before = [outcome_bits(ClosedLoopEvaluator(problem)(x)) for x in xs]
     assert now == before
     assert now[0][3] == "spin" and now[1][1] is False

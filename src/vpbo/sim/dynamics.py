@@ -113,6 +113,67 @@ def scaled_vehicle(vehicle: VehicleParams, config: SimConfig) -> VehicleParams:
     )
 
 
+def rhs_constants(
+    vp: VehicleParams,
+    load_transfer: bool,
+    blend_low: float,
+    blend_high: float,
+    steer_lag_floor: float,
+) -> dict[str, float]:
+    """The numbers :func:`build_rhs`'s right-hand side is made of, by name.
+
+    The derived constants (inverse mass, static axle loads, grip shares, servo gains, blend
+    bounds, ...) are computed here once, so that the compiled step
+    (:mod:`vpbo.sim.compiled`) multiplies by the very same floats. ``linear`` is 1.0 for the
+    linear tyres and ``switch`` 1.0 for the gym's drive limit ``a_max v_switch / v``.
+    """
+    m = vp.mass
+    inv_m = 1.0 / m
+    lf, lr = vp.l_f, vp.l_r
+    wb = lf + lr
+    d_f, d_r = vp.grip_factors
+    muf = vp.mu * d_f
+    mur = vp.mu * d_r
+    tau_s = max(vp.steer_time_constant, steer_lag_floor)
+    v_switch = vp.accel_switch_speed
+    return {
+        "inv_m": inv_m,
+        "inv_iz": 1.0 / vp.inertia_z,
+        "lf": lf,
+        "lr": lr,
+        "inv_wb": 1.0 / wb,
+        "lr_wb": lr / wb,
+        "fzf0": m * G * lr / wb,
+        "fzr0": m * G * lf / wb,
+        "lt": m * vp.h_cg / wb if load_transfer else 0.0,
+        "muf": muf,
+        "mur": mur,
+        "linear": 1.0 if vp.linear_tyres else 0.0,
+        "csf": vp.mu * vp.c_sf,
+        "csr": vp.mu * vp.c_sr,
+        "inv_gf": 1.0 / (muf * G),
+        "inv_gr": 1.0 / (mur * G),
+        "bf": vp.b_f, "cf": vp.c_f, "ef": vp.e_f,
+        "br": vp.b_r, "cr": vp.c_r, "er": vp.e_r,
+        "inv_tau_s": 1.0 / tau_s if tau_s > 0.0 else 1e12,
+        "rate": vp.steer_rate_max,
+        "inv_tau_v": 1.0 / vp.speed_time_constant,
+        "inv_tau_b": 1.0 / vp.brake_tau,
+        "a0": vp.accel_max,
+        "a0_v0": vp.accel_max / vp.accel_zero_speed,
+        "switch": 1.0 if v_switch > 0.0 else 0.0,
+        "v_switch": v_switch,
+        "a0_vs": vp.accel_max * v_switch,
+        "brake": vp.brake_max,
+        "kd": vp.drag * inv_m,
+        "blend_low": blend_low,
+        "lo2": blend_low * blend_low,
+        "hi2": blend_high * blend_high,
+        "inv_band": 1.0 / (blend_high - blend_low),
+        "inv_relax": 1.0 / KINEMATIC_RELAX,
+    }
+
+
 def build_rhs(
     vp: VehicleParams,
     load_transfer: bool,
@@ -127,40 +188,15 @@ def build_rhs(
     """
     sin, cos, tan, sqrt = math.sin, math.cos, math.tan, math.sqrt
     atan, atan2 = math.atan, math.atan2
-    m = vp.mass
-    inv_m = 1.0 / m
-    inv_iz = 1.0 / vp.inertia_z
-    lf, lr = vp.l_f, vp.l_r
-    wb = lf + lr
-    inv_wb = 1.0 / wb
-    lr_wb = lr / wb
-    fzf0 = m * G * lr / wb
-    fzr0 = m * G * lf / wb
-    lt = m * vp.h_cg / wb if load_transfer else 0.0
-    d_f, d_r = vp.grip_factors
-    muf = vp.mu * d_f
-    mur = vp.mu * d_r
-    linear = vp.linear_tyres
-    csf = vp.mu * vp.c_sf
-    csr = vp.mu * vp.c_sr
-    inv_gf = 1.0 / (muf * G)
-    inv_gr = 1.0 / (mur * G)
-    bf, cf, ef = vp.b_f, vp.c_f, vp.e_f
-    br, cr, er = vp.b_r, vp.c_r, vp.e_r
-    tau_s = max(vp.steer_time_constant, steer_lag_floor)
-    inv_tau_s = 1.0 / tau_s if tau_s > 0.0 else 1e12
-    rate = vp.steer_rate_max
-    inv_tau_v = 1.0 / vp.speed_time_constant
-    inv_tau_b = 1.0 / vp.brake_tau
-    a0 = vp.accel_max
-    a0_v0 = vp.accel_max / vp.accel_zero_speed
-    v_switch = vp.accel_switch_speed
-    a0_vs = vp.accel_max * v_switch
-    brake = vp.brake_max
-    kd = vp.drag * inv_m
-    lo2, hi2 = blend_low * blend_low, blend_high * blend_high
-    inv_band = 1.0 / (blend_high - blend_low)
-    inv_relax = 1.0 / KINEMATIC_RELAX
+    k = rhs_constants(vp, load_transfer, blend_low, blend_high, steer_lag_floor)
+    inv_m, inv_iz, lf, lr = k["inv_m"], k["inv_iz"], k["lf"], k["lr"]
+    inv_wb, lr_wb, fzf0, fzr0, lt = k["inv_wb"], k["lr_wb"], k["fzf0"], k["fzr0"], k["lt"]
+    muf, mur, linear, csf, csr = k["muf"], k["mur"], vp.linear_tyres, k["csf"], k["csr"]
+    inv_gf, inv_gr = k["inv_gf"], k["inv_gr"]
+    bf, cf, ef, br, cr, er = k["bf"], k["cf"], k["ef"], k["br"], k["cr"], k["er"]
+    inv_tau_s, rate, inv_tau_v, inv_tau_b = k["inv_tau_s"], k["rate"], k["inv_tau_v"], k["inv_tau_b"]
+    a0, a0_v0, v_switch, a0_vs, brake, kd = k["a0"], k["a0_v0"], k["v_switch"], k["a0_vs"], k["brake"], k["kd"]
+    lo2, hi2, inv_band, inv_relax = k["lo2"], k["hi2"], k["inv_band"], k["inv_relax"]
 
     def rhs(
         psi: float, vx: float, vy: float, r: float, delta: float, vc: float, dc: float

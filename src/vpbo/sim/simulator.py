@@ -4,8 +4,9 @@ The car is a rigid single-track ("bicycle") body with Pacejka Magic-Formula
 lateral tyre forces, a speed servo with speed-dependent drive limit, a
 steering servo with lag and rate limit, command latency and measurement
 noise. It is driven by chassis commands (:class:`vpbo.control.Command`)
-and integrated by fixed-step fourth-order Runge-Kutta on plain Python
-floats, fast enough for hundreds of closed-loop laps in a tuning run.
+and integrated by fixed-step fourth-order Runge-Kutta, each sub-step one call
+of the same equations compiled to C (:mod:`vpbo.sim.compiled`) or, without a
+C compiler, on plain Python floats, with the same results to the last bit.
 
 The dynamics are in :mod:`vpbo.sim.dynamics`, the settings in
 :mod:`vpbo.sim.config`.
@@ -27,8 +28,9 @@ import numpy as np
 
 from vpbo.control import Command, Observation
 from vpbo.errors import ConfigError
+from vpbo.sim.compiled import load_rk4
 from vpbo.sim.config import SimConfig
-from vpbo.sim.dynamics import build_rhs, clip_command, scaled_vehicle, stable_substep
+from vpbo.sim.dynamics import build_rhs, clip_command, rhs_constants, scaled_vehicle, stable_substep
 from vpbo.track.index import TrackIndex
 from vpbo.vehicle import VehicleParams
 
@@ -139,6 +141,10 @@ class Simulator:
         simulates an open area.
     config
         Simulator settings, including the model-mismatch factors.
+    compiled
+        Integrate with the compiled RK4 sub-step (:mod:`vpbo.sim.compiled`: the same results to
+        the last bit, several times faster) when a C compiler is available; ``False``, or without
+        a compiler (with a warning), the Python step.
 
     Notes
     -----
@@ -151,6 +157,8 @@ class Simulator:
         vehicle: VehicleParams,
         track: Track | None = None,
         config: SimConfig = SimConfig(),  # noqa: B008
+        *,
+        compiled: bool = True,
     ) -> None:
         if not isinstance(vehicle, VehicleParams):
             raise ConfigError(f"vehicle must be VehicleParams, got {type(vehicle).__name__}")
@@ -166,6 +174,9 @@ class Simulator:
             config.dt,
         )
         self._rhs = rhs
+        rk4 = load_rk4() if compiled else None
+        self._rk4 = None if rk4 is None else rk4.bind(rhs_constants(
+            self._eff, config.load_transfer, config.blend_speed_low, config.blend_speed_high, config.dt))
         self._queue: deque[tuple[float, float, float]] = deque()
         self._active = (0.0, 0.0)
         self._steer_queue: deque[tuple[float, float]] = deque()
@@ -192,6 +203,11 @@ class Simulator:
     def state(self) -> CarState:
         """The current state."""
         return CarState(self._t, *self._x)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the sub-steps run compiled (:mod:`vpbo.sim.compiled`)."""
+        return self._rk4 is not None
 
     @property
     def vehicle(self) -> VehicleParams:
@@ -337,10 +353,12 @@ class Simulator:
         if steer_delay > 0.0:
             steer_queue.append((t0 + cfg.latency + steer_delay, cmd[1]))
         bang_bang = self._eff.steer_servo == "bang_bang"
-        rhs = self._rhs
+        rhs, rk4 = self._rhs, self._rk4
         isfinite = math.isfinite
         steer_max = self._eff.steer_max
         spin_check = cfg.spin_min_speed * cfg.spin_min_speed
+        slip_max, yaw_factor = cfg.spin_slip_angle, cfg.spin_yaw_factor
+        tan_steer_l, a_lat, atan2 = self._tan_steer_l, self._a_lat, math.atan2
         check_track = cfg.check_track and self._track is not None
         check_dist = cfg.track_check_distance
         eps = 1e-3 * h
@@ -359,23 +377,26 @@ class Simulator:
                 # The gym's servo: full rate towards the command for the whole sub-step.
                 gap = ds - d
                 ds = d if abs(gap) <= BANG_BANG_DEADBAND else d + (1e6 if gap > 0.0 else -1e6)
-            a1, b1, c1, d1, e1, f1, g1 = rhs(psi, vx, vy, r, d, vc, ds)
-            a2, b2, c2, d2, e2, f2, g2 = rhs(
-                psi + hh * c1, vx + hh * d1, vy + hh * e1, r + hh * f1, d + hh * g1, vc, ds
-            )
-            a3, b3, c3, d3, e3, f3, g3 = rhs(
-                psi + hh * c2, vx + hh * d2, vy + hh * e2, r + hh * f2, d + hh * g2, vc, ds
-            )
-            a4, b4, c4, d4, e4, f4, g4 = rhs(
-                psi + h * c3, vx + h * d3, vy + h * e3, r + h * f3, d + h * g3, vc, ds
-            )
-            nx = x + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-            ny = y + h6 * (b1 + 2.0 * (b2 + b3) + b4)
-            npsi = psi + h6 * (c1 + 2.0 * (c2 + c3) + c4)
-            nvx = vx + h6 * (d1 + 2.0 * (d2 + d3) + d4)
-            nvy = vy + h6 * (e1 + 2.0 * (e2 + e3) + e4)
-            nr = r + h6 * (f1 + 2.0 * (f2 + f3) + f4)
-            nd = d + h6 * (g1 + 2.0 * (g2 + g3) + g4)
+            if rk4 is not None:
+                nx, ny, npsi, nvx, nvy, nr, nd = rk4((x, y, psi, vx, vy, r, d, vc, ds, h))
+            else:
+                a1, b1, c1, d1, e1, f1, g1 = rhs(psi, vx, vy, r, d, vc, ds)
+                a2, b2, c2, d2, e2, f2, g2 = rhs(
+                    psi + hh * c1, vx + hh * d1, vy + hh * e1, r + hh * f1, d + hh * g1, vc, ds
+                )
+                a3, b3, c3, d3, e3, f3, g3 = rhs(
+                    psi + hh * c2, vx + hh * d2, vy + hh * e2, r + hh * f2, d + hh * g2, vc, ds
+                )
+                a4, b4, c4, d4, e4, f4, g4 = rhs(
+                    psi + h * c3, vx + h * d3, vy + h * e3, r + h * f3, d + h * g3, vc, ds
+                )
+                nx = x + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+                ny = y + h6 * (b1 + 2.0 * (b2 + b3) + b4)
+                npsi = psi + h6 * (c1 + 2.0 * (c2 + c3) + c4)
+                nvx = vx + h6 * (d1 + 2.0 * (d2 + d3) + d4)
+                nvy = vy + h6 * (e1 + 2.0 * (e2 + e3) + e4)
+                nr = r + h6 * (f1 + 2.0 * (f2 + f3) + f4)
+                nd = d + h6 * (g1 + 2.0 * (g2 + g3) + g4)
             t_end = t0 + (i + 1) * h if i < n - 1 else t0 + duration
             if not (
                 isfinite(nx) and isfinite(ny) and isfinite(npsi) and isfinite(nvx)
@@ -394,10 +415,13 @@ class Simulator:
             x, y, psi, vx, vy, r, d = nx, ny, npsi, nvx, nvy, nr, nd
             sp2 = vx * vx + vy * vy
             if sp2 > spin_check:
-                msg = self._spin_reason(vx, vy, r, math.sqrt(sp2))
-                if msg is not None:
+                # _spin_reason's tests inline; it is called for the message once one fails.
+                speed = math.sqrt(sp2)
+                r_path = min(speed * tan_steer_l, a_lat / speed)
+                if abs(atan2(vy, vx)) > slip_max or abs(r) > yaw_factor * r_path:
+                    why = self._spin_reason(vx, vy, r, speed) or "spin"
                     self._store(t_end, (x, y, psi, vx, vy, r, d), vc, dc, 0.0)
-                    return StepResult(self.state, SimEvent(t_end, "spin", msg))
+                    return StepResult(self.state, SimEvent(t_end, "spin", why))
             if check_track:
                 travel += math.sqrt(sp2) * h
                 if travel >= check_dist or i == n - 1:
