@@ -4,7 +4,10 @@ Prints JSON: simulated seconds per wall-clock second for a 20 s drive at the
 default sub-step, (a) in an open area with a fixed speed/steering sequence
 and (b) following the centerline of the built-in ``four_corners`` track
 with track checks on. Only :meth:`Simulator.step` is timed; the best of
-several repeats is reported.
+several repeats is reported, for the compiled RK4 sub-step
+(:mod:`vpbo.sim.compiled`) and for the Python step, the repeats of the two
+alternating, with whether both drove the same states to the last bit
+(``same_states``) and the ratio of their best times.
 
 Usage::
 
@@ -28,9 +31,9 @@ DRIVE_TIME = 20.0
 CONTROL_PERIOD = 0.05
 
 
-def open_area(vehicle: VehicleParams) -> tuple[float, int]:
-    """Wall time [s] of a 20 s open-area drive, and the number of steps."""
-    sim = Simulator(vehicle, None, SimConfig())
+def open_area(vehicle: VehicleParams, compiled: bool) -> tuple[float, int, list[str]]:
+    """Wall time [s] of a 20 s open-area drive, the number of steps and the final state's bits."""
+    sim = Simulator(vehicle, None, SimConfig(), compiled=compiled)
     sim.reset(0.0, 0.0, 0.0, 0.0)
     n = round(DRIVE_TIME / CONTROL_PERIOD)
     wall = 0.0
@@ -42,13 +45,13 @@ def open_area(vehicle: VehicleParams) -> tuple[float, int]:
         wall += time.perf_counter() - start
         if res.event is not None:
             raise RuntimeError(f"unexpected event in the open-area drive: {res.event}")
-    return wall, n
+    return wall, n, [float(v).hex() for v in sim.state.as_array()]
 
 
-def on_track(vehicle: VehicleParams, speed: float) -> tuple[float, int]:
-    """Wall time [s] of a 20 s pure-pursuit drive on four_corners, and steps."""
+def on_track(vehicle: VehicleParams, speed: float, compiled: bool) -> tuple[float, int, list[str]]:
+    """Wall time [s] of a 20 s pure-pursuit drive on four_corners, steps and the final state's bits."""
     track = load_track("four_corners")
-    sim = Simulator(vehicle, track, SimConfig())
+    sim = Simulator(vehicle, track, SimConfig(), compiled=compiled)
     sim.reset_on_track(0.0, 0.0, 0.0)
     line = track.centerline
     n = round(DRIVE_TIME / CONTROL_PERIOD)
@@ -66,7 +69,7 @@ def on_track(vehicle: VehicleParams, speed: float) -> tuple[float, int]:
         wall += time.perf_counter() - start
         if res.event is not None:
             raise RuntimeError(f"unexpected event on four_corners: {res.event}")
-    return wall, n
+    return wall, n, [float(v).hex() for v in sim.state.as_array()]
 
 
 def main() -> None:
@@ -83,21 +86,31 @@ def main() -> None:
         "substep_s": sim.substep,
         "target_realtime_factor": 200.0,
     }
+    results["compiled_available"] = sim.compiled
+    routes = (True, False) if sim.compiled else (False,)
     for name, run in (
-        ("open_area", lambda: open_area(vehicle)),
-        ("four_corners_3mps", lambda: on_track(vehicle, 3.0)),
+        ("open_area", lambda c: open_area(vehicle, c)),
+        ("four_corners_3mps", lambda c: on_track(vehicle, 3.0, c)),
     ):
-        best = math.inf
+        best = {c: math.inf for c in routes}
+        final: dict[bool, list[str]] = {}
         steps = 0
-        for _ in range(args.repeats):
-            wall, steps = run()
-            best = min(best, wall)
-        results[name] = {
-            "wall_s": best,
-            "sim_s_per_wall_s": DRIVE_TIME / best,
-            "us_per_control_step": 1e6 * best / steps,
-            "us_per_substep": 1e6 * best / (steps * math.ceil(CONTROL_PERIOD / sim.substep)),
-        }
+        for k in range(args.repeats):
+            for c in routes if k % 2 == 0 else routes[::-1]:
+                wall, steps, final[c] = run(c)
+                best[c] = min(best[c], wall)
+        entry: dict[str, object] = {}
+        for c in routes:
+            entry["compiled" if c else "python"] = {
+                "wall_s": best[c],
+                "sim_s_per_wall_s": DRIVE_TIME / best[c],
+                "us_per_control_step": 1e6 * best[c] / steps,
+                "us_per_substep": 1e6 * best[c] / (steps * math.ceil(CONTROL_PERIOD / sim.substep)),
+            }
+        if len(routes) == 2:
+            entry["python_over_compiled"] = best[False] / best[True]
+            entry["same_states"] = final[True] == final[False]
+        results[name] = entry
     print(json.dumps(results, indent=2))
 
 
