@@ -37,17 +37,21 @@ progress at every stage of the pass time). No row of the OCP bounds the progress
 longitudinal bound is this cap on the command, the plan's speeds shaped to match.
 
 **Decision** (:meth:`OpponentRows.decide`). A pass starts when the free run gets past the car within
-``pass_time``, faster on average by ``speed_margin``, on the inside of the first bend of the free
-run (curvature above ``max_curvature``) or, on a straight, on the side with more room, that side
-leaving ``min_room + hysteresis`` along the overlap and in the stages' own rows. It goes on while
+``pass_time`` (past: ahead by the reach and ``pass_gap``), faster on average by ``speed_margin``, on the
+inside of the first bend of the free run if it is a hairpin (curvature above ``hairpin_curvature``) or,
+before a faster bend and on a straight, on the side with more room, that side leaving ``min_room + hysteresis``
+along the overlap and in the stages' own rows. It goes on while
 its room in the stages stays above ``-abort_room`` or the cars are side by side now; when the first
 bend of the horizon turns away from its side before the ego is past, it is given up: beside the car
 the ego keeps its side and drops back at the follow speeds (:attr:`OpponentRows.backing`), behind
 it it follows.
 
-Alone (no opponent within ``look_ahead``) nothing is changed, so the plan
-and the command are those of :meth:`~vpbo.planner.mpcc.MpccPlanner.step`
-to the last bit.
+The follow speeds are never below what braking at ``brake_decel`` from the commanded speed reaches by a
+stage; a plan whose last third stops progressing (:meth:`OpponentRows.stalled`) is replaced by a cold guess at
+the next tick.
+
+Alone (no opponent within ``look_ahead``) nothing is changed, so the plan and the command are those of
+:meth:`~vpbo.planner.mpcc.MpccPlanner.step` to the last bit.
 """
 
 from __future__ import annotations
@@ -107,8 +111,6 @@ class OvertakeSettings:
     hairpin_curvature
         Curvature above which a bend is passed on its inside only [1/m], > 0; before a faster bend, as on a
         straight, a pass takes the side with more room (the line takes the inside of a fast bend at its apex).
-    brake_margin
-        Largest drop of the ego's RVP speed until the end of the overlap where a pass may start [m/s], > 0.
     follow_time
         Time gap kept behind a followed car [s], >= 0.
     min_gap
@@ -146,7 +148,6 @@ class OvertakeSettings:
     shift: float = checked(0.1, Range(0.0, closed="neither"))
     max_curvature: float = checked(0.05, Range(0.0, closed="neither"))
     hairpin_curvature: float = checked(0.25, Range(0.0, closed="neither"))
-    brake_margin: float = checked(1.0, Range(0.0, closed="neither"))
     follow_time: float = checked(0.3, Range(0.0))
     min_gap: float = checked(0.3, Range(0.0))
     cap_gain: float = checked(2.0, Range(0.0, closed="neither"))
@@ -293,7 +294,6 @@ _TRACK_TIME = 0.5
 _TRACK_WINDOW = 1.5
 """Half width [m] of that local search around the predicted arc length."""
 
-
 _STALL_SHARE = 0.1
 """Share of the profile's progress below which a plan's last third counts as stalled (:meth:`OpponentRows.stalled`)."""
 
@@ -388,9 +388,8 @@ class OpponentRows:
         return replace(out, command=Command(tick.cap, delta))
 
     def stalled(self, X: np.ndarray) -> bool:
-        """Whether the plan ``X`` (nx, N+1) has given up its progress: over the last third of its stages it
-        progresses by less than :data:`_STALL_SHARE` of what the reference profile's speed there would give (a
-        warm start stuck behind a car, turning in place, which the next tick should replace by a cold guess)."""
+        """Whether the plan ``X`` (nx, N+1) has given up its progress: over the last third of its stages less than
+        :data:`_STALL_SHARE` of what the profile's speed there would give (stuck behind a car, turning in place)."""
         n = X.shape[1]
         k = (2 * n) // 3
         v_ref = float(self._clock.at(self._clock.speeds, np.array(X[3, -1])))
@@ -488,8 +487,8 @@ class OpponentRows:
             if mode == "follow" or opp.car in self.backing:
                 want = cfg.min_gap + opp.v * cfg.follow_time
                 gaps = s_o - s_cg - 0.5 * (car.car_length + opp.length)
-                reachable = np.maximum(v_cmd - cfg.brake_decel * self.t_s * np.arange(n), 0.0)
-                P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], np.maximum(follow_speed(opp.v, gaps - want, cfg), reachable))
+                floor = np.maximum(v_cmd - cfg.brake_decel * self.t_s * np.arange(n), 0.0)  # what braking reaches
+                P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], np.maximum(follow_speed(opp.v, gaps - want, cfg), floor))
             if opp.s > s_now and abs(e_now - opp.d) < side - 0.5 * cfg.clearance:
                 gaps_m = s_m - s_now - 0.5 * (car.car_length + opp.length) - cfg.min_gap
                 tick.cap = min(tick.cap, envelope_speed(gaps_m, self.t_s, cfg.brake_decel, cfg.reaction))
