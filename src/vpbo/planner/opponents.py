@@ -156,7 +156,7 @@ class OvertakeSettings:
     pass_accel: float = checked(3.0, Range(0.0, closed="neither"))
     pass_pace: float = checked(1.0, Range(0.0, 1.0, closed="right"))
     pass_after: float = checked(0.0, Range(0.0))
-    pass_gap: float = checked(1.0, Range(0.0))
+    pass_gap: float = checked(0.0, Range(0.0))
     brake_decel: float = checked(6.5, Range(0.0, closed="neither"))
     reaction: float = checked(0.15, Range(0.0))
 
