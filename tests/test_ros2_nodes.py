@@ -157,7 +157,7 @@ def test_the_sim_node_brakes_when_the_drive_node_is_killed(graph, tmp_path: Path
     # (the simulated car cannot have driven on longer; a starved process slows the simulation down)
     assert trip["wall"] > t_kill_wall and trip["since_command"] >= 0.25, trip
     assert trip["since_command_sim"] <= 0.25 + 0.03, trip
-    time.sleep(0.6)
+    wait_until(lambda: any(a >= t_trip + 0.5 for a, _ in odom.items), 5, "odometry 0.5 s after the trip")
     v_trip = next(m.twist.twist.linear.x for a, m in odom.items if a >= t_trip)
     v_later = next(m.twist.twist.linear.x for a, m in odom.items if a >= t_trip + 0.5)
     # braking at up to 8 m/s^2 for 0.5 s less the servo lag: well over 1 m/s slower
