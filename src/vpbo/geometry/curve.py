@@ -561,6 +561,12 @@ class ClosedCurve:
             f = ((((a0 * t + a1) * t + a2) * t + a3) - x) ** 2 + ((((b0 * t + b1) * t + b2) * t + b3) - y) ** 2
             if f < best_f:
                 best_s, best_f = sk, f
+        return self._refine_foot(x, y, s0, w, h, best_s, best_f)
+
+    def _refine_foot(self, x: float, y: float, s0: float, w: float, h: float, best_s: float,
+                     best_f: float) -> tuple[float, float]:
+        """:meth:`locate`'s safeguarded Newton steps from its nearest sample ``best_s`` [m] (squared distance
+        ``best_f`` [m^2]), within one spacing ``h`` of it and the window ``s0 ± w`` [m]; returns ``(s, d)``."""
         ev = self._eval_scalar
         lo, hi = max(best_s - h, s0 - w), min(best_s + h, s0 + w)
         s, scale = best_s, 1.0

@@ -458,7 +458,7 @@ class OpponentRows:
         v_cmd = max(float(x0[4]), 0.0) if x0.size > 4 else float(P[STAGE.v_rvp, 0])
         if cfg.profile_prediction:
             v_ref = float(np.interp(np.mod(s_now, clock.length), clock.nodes, clock.speeds))
-            v_now = max(float(x0[4]), 0.0) if x0.size > 4 else v_ref
+            v_now = v_cmd if x0.size > 4 else v_ref
             free_m = predict_on_profile(s_now, v_now, self.t_s, m, clock, ramp=cfg.pass_accel / max(v_ref, 1.0),
                                         top=cfg.pass_pace)
         else:  # at the RVP speeds of the stages, the last one beyond them
