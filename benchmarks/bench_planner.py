@@ -20,7 +20,9 @@ profile reports none), so two releases can be timed alternately with the same
 script; ``tick_cpu_ms`` is the CPU time of the planner's thread per tick of the whole race (``time.thread_time``
 around each step: on a loaded machine it counts the tick's own work, not the waits for a
 core, and compares releases more steadily than the wall time). ``--cache DIR`` keeps the
-compiled libraries there instead of in a temporary directory.
+compiled libraries there instead of in a temporary directory. ``hpipm`` names the HPIPM and
+BLASFEO the planner links: CasADi's, or the one ``$VPBO_HPIPM_DIR`` names
+(:mod:`vpbo.planner.hpipm_build`).
 
 Usage: python benchmarks/bench_planner.py [--horizons 20 30 45 60] [--ipopt-samples 40]
        [--tick-only] [--repeat 1] [--cache DIR]
@@ -136,8 +138,18 @@ def main() -> None:
                 "lap_time_converged_sqp": lt_sqp[-1] if lt_sqp else None,
                 "lap_time_rel_diff": (abs(lt[-1] - lt_sqp[-1]) / lt_sqp[-1]) if lt and lt_sqp else None,
             })
-    print(json.dumps({"benchmark": "planner", "model": model, "compile_s": compile_wall,
+    print(json.dumps({"benchmark": "planner", "model": model, "hpipm": _hpipm(), "compile_s": compile_wall,
                       "results": results}, indent=2))
+
+
+def _hpipm() -> dict[str, object] | None:
+    """The HPIPM and BLASFEO the planner links (None for a release without ``hpipm_build``)."""
+    try:
+        from vpbo.planner import hpipm_build
+    except ImportError:
+        return None
+    install = hpipm_build.resolve()
+    return None if install is None else {"origin": install.origin, "blasfeo_target": install.target}
 
 
 def _cpu_timed(step, out: list[float]):
@@ -184,7 +196,8 @@ def _tick_only(horizons: list[int], repeat: int) -> None:
             prof = {k: float(np.mean([p[k] for p in profiles])) for k in profiles[0]}
             entry["profile_ms"] = {**prof, "sum": float(sum(prof.values()))}
         results.append(entry)
-    print(json.dumps({"benchmark": "planner", "mode": "tick-only", "model": model, "results": results}, indent=2))
+    print(json.dumps({"benchmark": "planner", "mode": "tick-only", "model": model, "hpipm": _hpipm(),
+                      "results": results}, indent=2))
 
 
 if __name__ == "__main__":

@@ -5,7 +5,8 @@ into a shared library and loaded with :func:`casadi.external`, as three
 explicit steps. When CasADi ships HPIPM's headers and libraries (its wheels
 do), the library also holds the QP loop of ``ocp_qp.c`` (linearisation,
 QP assembly and HPIPM, see :mod:`vpbo.planner.hpipm`) compiled against
-CasADi's HPIPM, so one tick is one call into C. A compiled library is cached under a hash of everything
+CasADi's HPIPM, or the one ``$VPBO_HPIPM_DIR`` names (:mod:`vpbo.planner.hpipm_build`),
+so one tick is one call into C. A compiled library is cached under a hash of everything
 that shapes it (formulation, friction option, the generated source itself,
 the CasADi version, the compiler and its flags), with a manifest holding
 the library's keyed checksum (HMAC-SHA256 under a secret kept in the
@@ -43,7 +44,9 @@ from pathlib import Path
 import casadi as ca
 
 from vpbo._config import atomic_write_text
-from vpbo.errors import CompileError
+from vpbo.errors import CompileError, ConfigError
+from vpbo.planner import hpipm_build
+from vpbo.planner.hpipm_build import HpipmInstall
 from vpbo.planner.ocp import StageLayout, build_stage_functions
 
 QP_SOURCE = Path(__file__).with_name("ocp_qp.c")
@@ -72,16 +75,13 @@ class DirectQpWarning(UserWarning):
     """The direct HPIPM QP loop could not be built: the planner uses CasADi's HPIPM interface."""
 
 
-def hpipm_paths() -> tuple[Path, Path] | None:
-    """CasADi's HPIPM include and library directories, or None when it ships none."""
-    root = Path(ca.__file__).resolve().parent
-    include = root / "include"
-    headers = ("hpipm_d_ocp_qp_ipm.h", "blasfeo_target.h")
-    if not all((include / h).is_file() for h in headers):
-        return None
-    if not (any(root.glob("libhpipm.*")) and any(root.glob("libblasfeo.*"))):
-        return None
-    return include, root
+def hpipm_paths() -> HpipmInstall | None:
+    """The HPIPM and BLASFEO the direct QP loop is built against (:func:`vpbo.planner.hpipm_build.resolve`).
+
+    ``$VPBO_HPIPM_DIR``'s installation when set (a bad one raises
+    :class:`~vpbo.errors.ConfigError`), else CasADi's, or None when CasADi ships none.
+    """
+    return hpipm_build.resolve()
 
 
 def cache_dir() -> Path:
@@ -210,8 +210,10 @@ class GeneratedCode:
     direct_qp
         True when the source includes the direct HPIPM QP loop.
     link_flags
-        Compiler flags for CasADi's HPIPM headers and libraries that the
+        Compiler flags for the HPIPM headers and libraries that the
         direct loop is compiled against and linked to (empty without it).
+    hpipm
+        That HPIPM installation (None without the direct loop).
     """
 
     source: str
@@ -220,6 +222,7 @@ class GeneratedCode:
     compiler: str
     direct_qp: bool = False
     link_flags: tuple[str, ...] = ()
+    hpipm: HpipmInstall | None = None
 
 
 @dataclass(frozen=True)
@@ -300,13 +303,14 @@ def generate(
         Where the regularisation acts (:data:`~vpbo.planner.ocp.REGULARIZATIONS`).
     """
     stage, terminal, layout = build_stage_functions(formulation, friction_aware, model, regularization)
-    paths = hpipm_paths() if direct_qp is not False else None
+    install = hpipm_paths() if direct_qp is not False else None
     if direct_qp is None:
-        direct_qp = paths is not None
+        direct_qp = install is not None
     link_flags: tuple[str, ...] = ()
-    if direct_qp and paths is not None:
-        include, lib = paths
-        link_flags = (f"-I{include}", f"-L{lib}", f"-Wl,-rpath,{lib}", "-lhpipm", "-lblasfeo")
+    if direct_qp and install is not None:
+        link_flags = install.flags()
+    else:
+        install = None
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("vpbo_stage.c", {"with_header": False, "casadi_real": "double"})
         cg.add(stage)
@@ -317,12 +321,14 @@ def generate(
         source += "\n" + _layout_defines(layout) + QP_SOURCE.read_text()
     digest = hashlib.sha256()
     flags = " ".join([*CFLAGS, *link_flags])
-    for part in (source, _casadi_version(), _compiler_id(compiler), flags, sys.platform):
+    fingerprint = install.fingerprint() if install is not None else ""
+    parts = (source, _casadi_version(), _compiler_id(compiler), flags, sys.platform)
+    for part in (*parts, fingerprint) if fingerprint else parts:
         digest.update(part.encode())
         digest.update(b"\0")
     return GeneratedCode(
         source=source, key=digest.hexdigest()[:24], layout=layout, compiler=compiler,
-        direct_qp=direct_qp, link_flags=link_flags,
+        direct_qp=direct_qp, link_flags=link_flags, hpipm=install,
     )
 
 
@@ -423,6 +429,8 @@ def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
             "casadi": _casadi_version(),
             "compiler": _compiler_id(code.compiler),
             "cflags": list(CFLAGS),
+            "hpipm": None if code.hpipm is None else code.hpipm.origin,
+            "blasfeo_target": None if code.hpipm is None else code.hpipm.target,
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         }
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
@@ -451,6 +459,10 @@ def load(path: Path, code: GeneratedCode) -> StageFunctions:
     problem = entry_problem(entry, code, _checksum_key(_secure_root(entry.parent)))
     if problem is not None:
         raise CompileError(f"{path}: cache entry refused ({problem}); not loaded")
+    if code.hpipm is not None:
+        conflict = hpipm_build.check_loaded(code.hpipm.lib)
+        if conflict is not None:
+            raise ConfigError(conflict)
     stage = ca.external("vpbo_stage", str(path))
     terminal = ca.external("vpbo_terminal", str(path))
     return StageFunctions(stage, terminal, code.layout, compiled=True, path=path, direct_qp=code.direct_qp)

@@ -147,7 +147,11 @@ CASADI_SYMBOL_EXPORT vpbo_qp_mem *vpbo_qp_new(int N, const double *lbu, const do
     m->mem[0] = vpbo_aligned(d_ocp_qp_dim_memsize(N), &m->raw[0]);
     if (m->mem[0] == NULL) goto fail;
     d_ocp_qp_dim_create(N, &m->dim, m->mem[0]);
+#ifdef VPBO_HPIPM_NSBX /* HPIPM from 0.1.3 counts the soft constraints per kind */
+    d_ocp_qp_dim_set_all(nx, nu, nbx, nbu, ng, ns, ns, ns, &m->dim);
+#else
     d_ocp_qp_dim_set_all(nx, nu, nbx, nbu, ng, ns, &m->dim);
+#endif
 
     m->mem[1] = vpbo_aligned(d_ocp_qp_memsize(&m->dim), &m->raw[1]);
     m->mem[2] = vpbo_aligned(d_ocp_qp_sol_memsize(&m->dim), &m->raw[2]);
