@@ -205,8 +205,11 @@ def loaded_hpipm() -> tuple[Path, ...]:
         text = Path("/proc/self/maps").read_text()
     except OSError:
         return ()
-    dirs = {Path(line.split(None, 5)[5]).resolve().parent for line in text.splitlines()
-            if len(line.split(None, 5)) == 6 and Path(line.split(None, 5)[5]).name.startswith("libhpipm.")}
+    dirs: set[Path] = set()
+    for line in text.splitlines():
+        fields = line.split(None, 5)  # address, perms, offset, device, inode, path
+        if len(fields) == 6 and Path(fields[5]).name.startswith("libhpipm."):
+            dirs.add(Path(fields[5]).resolve().parent)
     return tuple(sorted(dirs))
 
 
