@@ -239,3 +239,16 @@ def test_another_hpipm_is_refused_in_a_process_that_maps_casadis(monkeypatch, tm
     monkeypatch.setenv(hpipm_build.ENV, FAST)
     with pytest.raises(ConfigError, match="cannot be loaded twice"):
         codegen.load_stage_functions("mpcc", True, root=tmp_path)
+
+
+def test_the_records_name_the_hpipm(monkeypatch, tmp_path) -> None:
+    """Race and tuning records carry ``versions["hpipm"]``: CasADi's with its target, or the named one."""
+    from vpbo.tuning import package_versions
+
+    monkeypatch.delenv(hpipm_build.ENV, raising=False)
+    if hpipm_build.casadi_install() is not None:
+        assert package_versions()["hpipm"] == f"casadi ({hpipm_build.casadi_install().target})"
+    monkeypatch.setenv(hpipm_build.ENV, str(_generic(tmp_path)))
+    assert package_versions()["hpipm"] == f"{tmp_path} (GENERIC)"
+    monkeypatch.setenv(hpipm_build.ENV, str(tmp_path / "nowhere"))
+    assert package_versions()["hpipm"].startswith("unusable: VPBO_HPIPM_DIR=")

@@ -55,8 +55,9 @@ from importlib import metadata
 from typing import TYPE_CHECKING, Any, Protocol
 
 from vpbo.control import Controller
+from vpbo.errors import ConfigError
 from vpbo.objective import ObjectiveConfig
-from vpbo.planner import StageFunctions, cache_dir, load_stage_functions
+from vpbo.planner import StageFunctions, cache_dir, hpipm_build, load_stage_functions
 from vpbo.planner import dynamics as _dynamics
 from vpbo.race import RaceConfig, RaceLog, RaceSetup, make_controller, run_race
 from vpbo.sim import SimConfig, Simulator
@@ -130,13 +131,22 @@ class EvaluationOutcome:
 
 
 def package_versions() -> dict[str, str]:
-    """Versions of Python and of vpbo's numerical dependencies."""
+    """Versions of Python and of vpbo's numerical dependencies, and the HPIPM the planner links.
+
+    ``hpipm`` is ``"casadi (GENERIC)"`` for CasADi's own, else the directory
+    ``$VPBO_HPIPM_DIR`` names and its BLASFEO target (:mod:`vpbo.planner.hpipm_build`).
+    """
     out = {"python": sys.version.split()[0]}
     for name in _VERSION_PACKAGES:
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             out[name] = "unknown"
+    try:
+        install = hpipm_build.resolve()
+        out["hpipm"] = "none" if install is None else f"{install.origin} ({install.target})"
+    except ConfigError as exc:
+        out["hpipm"] = f"unusable: {exc}"[:200]
     return out
 
 
