@@ -42,6 +42,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import cast
 
+import bo_regions
 import numpy as np
 from scipy import stats
 from scipy.optimize import minimize
@@ -352,6 +353,127 @@ class InputWarpedOptimizer(WarpedOptimizer):
             self._model_cache = None
 
 
+class TrustRegionsOptimizer(BayesianOptimizer):
+    """Several trust regions with their own local GPs from the design on (:mod:`bo_regions`);
+    the global expected-improvement search once fewer than ``MIN_OPEN`` (2) regions are open. With
+    ``MIN_OPEN = 1``, a single open region that holds the incumbent takes every ``FINAL_EVERY``-th
+    proposal (by proposal index) and the global search the others.
+
+    A region closes when its box shrinks below ``side_min``; with ``CLOSE_LCB``, also once it has
+    had ``n_min`` proposals and its local lower confidence bound lies above another region's
+    best; with ``CLOSE_GAP``, once it has had ``n_min`` proposals and trails another region's
+    best by more than it improved in its last ``WINDOW`` told points. The open region with the
+    fewest proposals (told or pending) takes the ask, the region holding the incumbent counting
+    its proposals divided by ``LEADER_SHARE``; with ``LEADER_GLOBAL`` that region's turns go to
+    the global search. Past ``SETTINGS.budget`` model-based proposals every proposal is global.
+    """
+
+    SETTINGS = bo_regions.RegionSettings()
+    CLOSE_LCB, CLOSE_GAP, LEADER_GLOBAL, WINDOW, LEADER_SHARE, MIN_OPEN, FINAL_EVERY = True, False, False, 5, 1.0, 2, 1
+
+    def _propose(self, model: Surrogate, batch: list[np.ndarray], index: int, taken: np.ndarray) -> np.ndarray:
+        x = self._region_proposal(model, batch, index, taken)
+        return x if x is not None else super()._propose(model, batch, index, taken)
+
+    def _region_proposal(self, model: Surrogate, batch: list[np.ndarray], index: int,
+                         taken: np.ndarray) -> np.ndarray | None:
+        S = self.SETTINGS
+        n_told = len(self._y)
+        n_design = len(self._initial) + self.config.n_initial
+        y = self._fit_values()
+        if y is None or n_told < n_design or not 0 <= index - n_design < S.budget:
+            return None
+        ls = np.minimum(model.posterior.length_scales, 1.0)
+        U = model.posterior.X[:n_told]
+        regs = bo_regions.regions(U, y, n_design, ls, S, self.WINDOW)
+        if len(regs) < 2:
+            return None
+        centres = U[[r.centre for r in regs]]
+        pend = list(self._pending.values()) + batch
+        Up = self.space.to_unit(np.array(pend)) if pend else np.empty((0, self.space.ndim))
+        owner = bo_regions.cells(Up, centres, ls)
+        found = []
+        for k, r in enumerate(regs):
+            if r.side < S.side_min:
+                continue
+            others = min(float(y[q.best]) for q in regs if q is not r)
+            if self.CLOSE_GAP and r.n_proposals >= S.n_min and float(y[r.best]) - others > r.gain:
+                continue
+            seed = int(_rng(self.config.seed, _STREAM_FIT, n_told, k + 1).integers(2**31 - 1))
+            local = bo_regions.local_model(U, y, r.members, self.config, seed)
+            if local is None:
+                continue
+
+            def in_cell(P: np.ndarray, k: int = k) -> np.ndarray:
+                return np.asarray(bo_regions.cells(P, centres, ls) == k)
+
+            cand, scores, lcb, _ = bo_regions.local_proposal(
+                self.space, local, Up[owner == k], centre=U[r.best], side=r.side, in_cell=in_cell,
+                config=self.config, rng=_rng(self.config.seed, _STREAM_ACQ, index, k + 1))
+            if self.CLOSE_LCB and r.n_proposals >= S.n_min and lcb > others:
+                continue
+            leads = float(y[r.best]) <= float(y.min())
+            share = self.LEADER_SHARE if leads else 1.0
+            found.append(((r.n_proposals + int(np.sum(owner == k))) / share, float(y[r.best]), k, leads, cand, scores))
+        if len(found) < self.MIN_OPEN:
+            return None
+        if len(found) == 1 and (not found[0][3] or index % self.FINAL_EVERY):
+            return None
+        _, _, k, leads, cand, scores = min(found, key=lambda f: (f[0], f[1], f[2]))
+        if self.LEADER_GLOBAL and leads:
+            return None
+        return _first_free(self, cand, np.argsort(-scores, kind="stable"), taken)
+
+
+class GapTrustRegionsOptimizer(TrustRegionsOptimizer):
+    """Regions closed by their gap to the best region, not by the confidence bound."""
+
+    SETTINGS = bo_regions.RegionSettings(n_min=10)
+    CLOSE_LCB, CLOSE_GAP = False, True
+
+
+class LeadTrustRegionsOptimizer(GapTrustRegionsOptimizer):
+    """:class:`GapTrustRegionsOptimizer` with two proposals in three for the region holding the incumbent."""
+
+    SETTINGS = bo_regions.RegionSettings(n_min=8)
+    LEADER_SHARE = 2.0
+
+
+class LocalEndTrustRegionsOptimizer(GapTrustRegionsOptimizer):
+    """:class:`GapTrustRegionsOptimizer` that, once one region is left open and it holds the
+    incumbent, gives it every second proposal (its local search refines) and the rest to the global
+    search."""
+
+    MIN_OPEN, FINAL_EVERY = 1, 2
+
+
+class PatientTrustRegionsOptimizer(LocalEndTrustRegionsOptimizer):
+    """:class:`LocalEndTrustRegionsOptimizer` whose regions close by their gap only after 20 proposals."""
+
+    SETTINGS = bo_regions.RegionSettings(n_min=20)
+
+
+class ThreeGapTrustRegionsOptimizer(GapTrustRegionsOptimizer):
+    """:class:`GapTrustRegionsOptimizer` with three regions."""
+
+    SETTINGS = bo_regions.RegionSettings(count=3, n_min=10)
+
+
+class Until24TrustRegionsOptimizer(TrustRegionsOptimizer):
+    """Two regions, closed only by their boxes, for the first 24 model-based proposals; then global."""
+
+    SETTINGS = bo_regions.RegionSettings(budget=24)
+    CLOSE_LCB = False
+
+
+class GlobalLeaderTrustRegionsOptimizer(Until24TrustRegionsOptimizer):
+    """:class:`Until24TrustRegionsOptimizer` over 30 proposals, the incumbent's region served by the
+    global search."""
+
+    SETTINGS = bo_regions.RegionSettings(budget=30)
+    LEADER_GLOBAL = True
+
+
 VARIANTS: dict[str, type[BayesianOptimizer]] = {
     "default": BayesianOptimizer,
     "lcb": LcbOptimizer,
@@ -364,5 +486,13 @@ VARIANTS: dict[str, type[BayesianOptimizer]] = {
     "yeo_johnson_input_warp": InputWarpedOptimizer,
     "copula_every3": CopulaEvery3Optimizer,
     "copula_until30": CopulaUntil30Optimizer,
+    "trust_regions": TrustRegionsOptimizer,
+    "trust_regions_gap": GapTrustRegionsOptimizer,
+    "trust_regions_lead2": LeadTrustRegionsOptimizer,
+    "trust_regions3_gap": ThreeGapTrustRegionsOptimizer,
+    "trust_regions_until24": Until24TrustRegionsOptimizer,
+    "trust_regions_global_leader": GlobalLeaderTrustRegionsOptimizer,
+    "trust_regions_local_end": LocalEndTrustRegionsOptimizer,
+    "trust_regions_patient": PatientTrustRegionsOptimizer,
 }
 """Strategies by the name ``--variant`` takes."""

@@ -21,6 +21,8 @@ _PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "bo_variants.py"
 
 @pytest.fixture(scope="module")
 def variants() -> ModuleType:
+    if str(_PATH.parent) not in sys.path:
+        sys.path.insert(0, str(_PATH.parent))  # bo_variants imports bo_regions, as the benchmark does
     spec = importlib.util.spec_from_file_location("bo_variants", _PATH)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
@@ -63,7 +65,8 @@ def test_stall_test(variants: ModuleType) -> None:
     assert not variants._stalled(y[:16], 5, 1e-2)  # fewer than 12 + 5 values
 
 
-@pytest.mark.parametrize("name", ["lcb", "restart_early", "yeo_johnson", "copula_every3", "yeo_johnson_input_warp"])
+@pytest.mark.parametrize("name", ["lcb", "restart_early", "yeo_johnson", "copula_every3", "yeo_johnson_input_warp",
+                                  "trust_regions", "trust_regions_gap", "trust_regions_lead2"])
 def test_runs_repeat_from_the_seed(variants: ModuleType, name: str) -> None:
     """Every random choice comes from the seed and the proposal's index: two runs agree, and
     the variant's proposals differ from the default optimizer's once it takes a step."""
@@ -146,3 +149,65 @@ def test_part_warp_schedule(variants: ModuleType) -> None:
     until = variants.VARIANTS["copula_until30"](space, OptimizerConfig())
     assert [every._warp_now(np.zeros(n)) for n in (12, 13, 14, 15)] == [True, False, False, True]
     assert [until._warp_now(np.zeros(n)) for n in (29, 30)] == [True, False]
+
+
+def test_box_side_by_hand(variants: ModuleType) -> None:
+    """From 0.8: three improvements in a row double the side (to at most 1.6), three proposals in
+    a row without one (within 1e-3 of the best's magnitude) halve it; below the minimum it stops."""
+    side = variants.bo_regions.box_side
+    kw = {"init": 0.8, "side_min": 0.1, "side_max": 1.6, "succ_tol": 3, "fail_tol": 3}
+    assert side(np.array([-1.1, -1.2, -1.3]), -1.0, **kw) == 1.6
+    assert side(np.array([-1.1, -1.2, -1.3, -1.4, -1.5, -1.6]), -1.0, **kw) == 1.6  # capped
+    assert side(np.array([-1.1, -1.2, -1.3, -0.5, -1.3005, 2.0]), -1.0, **kw) == 0.8  # -1.3005: not 1e-3 better
+    assert side(np.array([-1.1, -0.5, -1.2, -1.3]), -1.0, **kw) == 0.8  # the failure broke the run
+    assert side(np.zeros(9), -1.0, **kw) == 0.1
+    assert side(np.zeros(12), -1.0, **kw) == 0.05  # closed: stops shrinking
+    assert side(np.zeros(15), -1.0, **kw) == 0.05
+
+
+def test_box_by_hand(variants: ModuleType) -> None:
+    """Side 0.4 around (0.5, 0.1) with length scales (1, 4) (geometric mean 2, weights 0.5 and 2):
+    half-widths 0.1 and 0.4, clipped to the cube."""
+    lo, hi = variants.bo_regions.box(np.array([0.5, 0.1]), 0.4, np.array([1.0, 4.0]))
+    np.testing.assert_allclose(lo, [0.4, 0.0])
+    np.testing.assert_allclose(hi, [0.6, 0.5])
+
+
+def test_regions_of_a_hand_made_design(variants: ModuleType) -> None:
+    """Design (0.1, 0.1) -> 1, (0.15, 0.1) -> 2, (0.9, 0.9) -> 3, (0.5, 0.9) -> 4, length scales 0.2:
+    the second point lies within one length scale of the first, so the two regions' centres are the
+    first and third points; every point belongs to the nearest centre (the fourth, 0.4 from the
+    third and 0.89 from the first, to the third); the three later points, all in the first cell,
+    improve its best twice and fail once (the side stays 0.8), and its best before the last two
+    told points was 0.5 (gain 0.1)."""
+    regions = variants.bo_regions
+    U = np.array([[0.1, 0.1], [0.15, 0.1], [0.9, 0.9], [0.5, 0.9], [0.12, 0.12], [0.11, 0.1], [0.1, 0.13]])
+    y = np.array([1.0, 2.0, 3.0, 4.0, 0.5, 0.9, 0.4])
+    ls = np.array([0.2, 0.2])
+    regs = regions.regions(U, y, 4, ls, regions.RegionSettings(count=2), window=2)
+    assert [r.centre for r in regs] == [0, 2]
+    np.testing.assert_array_equal(regs[0].members, [0, 1, 4, 5, 6])
+    np.testing.assert_array_equal(regs[1].members, [2, 3])
+    assert (regs[0].best, regs[0].n_proposals, regs[1].best, regs[1].n_proposals) == (6, 3, 2, 0)
+    assert regs[0].gain == pytest.approx(0.1)
+    assert regs[1].gain == math.inf
+    assert regs[0].side == 0.8 and regs[1].side == 0.8  # two improvements, one failure: no change
+    np.testing.assert_array_equal(regions.cells(np.array([[0.3, 0.3], [0.6, 0.6]]), U[[0, 2]], ls), [0, 1])
+    three = regions.regions(U, y, 4, ls, regions.RegionSettings(count=3), window=2)
+    assert [r.centre for r in three] == [0, 2, 3]  # the fourth is 2 length scales from the third
+
+
+def test_trust_regions_are_a_function_of_the_observations(variants: ModuleType) -> None:
+    """No state between asks: an optimizer rebuilt from the observations asks what the uninterrupted
+    one asks, one at a time and with three pending, and its proposals after the design lie in the
+    regions' cells."""
+    cls = variants.VARIANTS["trust_regions_gap"]
+    cfg = OptimizerConfig(seed=4, n_initial=5, n_candidates=128)
+    opt = cls(_space(), cfg)
+    for _ in range(9):
+        (t,) = opt.ask()
+        opt.tell(t, branin(t.x))
+    rebuilt = cls.from_observations(_space(), cfg, opt.X, opt.y)
+    np.testing.assert_array_equal(opt.ask(3)[2].x, rebuilt.ask(3)[2].x)
+    plain = variants.VARIANTS["default"].from_observations(_space(), cfg, opt.X, opt.y)
+    assert not np.array_equal(plain.ask(3)[0].x, rebuilt.pending[0])
