@@ -201,6 +201,7 @@ def local_model(U: np.ndarray, y: np.ndarray, members: np.ndarray, config: Optim
 def local_proposal(
     space: Space, model: Surrogate, pending_unit: np.ndarray, *, centre: np.ndarray, side: float,
     in_cell: Callable[[np.ndarray], np.ndarray], config: OptimizerConfig, rng: np.random.Generator,
+    target: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, float, float]:
     """Candidates of one region's local search, scored by its local GP.
 
@@ -220,6 +221,9 @@ def local_proposal(
         ``n_candidates``, ``n_refine``, ``pending_strategy`` and ``liar``.
     rng
         Random generator.
+    target
+        The expected-improvement target (standardised) instead of the model's best fitted or
+        stand-in value (a model fitted to more than the cell).
 
     Returns
     -------
@@ -228,6 +232,7 @@ def local_proposal(
     ``mean - 2 sd`` among them and that best value, both in the objective's units.
     """
     post, best = pending_posterior(model, pending_unit, config.pending_strategy, config.liar)
+    best = best if target is None else target
     lo, hi = box(centre, side, np.minimum(post.length_scales, 1e2))
     n, d = config.n_candidates, space.ndim
     engine = qmc.Sobol(d, scramble=True, seed=rng)

@@ -33,6 +33,16 @@ benchmark runs are uninterrupted, and no variant is offered by the library.
   ``yeo_johnson_input_warp``: ``yeo_johnson`` plus HEBO's input warping, a Kumaraswamy CDF per
   continuous coordinate fitted by maximum marginal likelihood, the model and the proposal on
   the warped cube.
+* ``trust_regions*``: two (or three) trust regions in the best distinct design regions, each
+  searched with its own local GP (:mod:`bo_regions`, in the manner of TuRBO-m), taking the asks in
+  turn until all but one are closed, then the global search; they differ in the rule that closes a
+  region (:class:`TrustRegionsOptimizer`): ``trust_regions`` by the local lower confidence bound,
+  ``trust_regions_gap`` (after 10 proposals) and ``trust_regions_patient`` (after 20) by the gap to
+  the best region against the region's recent improvement, ``trust_regions_lead2`` with two asks in
+  three for the incumbent's region, ``trust_regions_local_end`` with the last region's local search
+  in every second proposal after the others close, ``trust_regions_until24`` and
+  ``trust_regions_global_leader`` by a budget of proposals, ``trust_regions3_gap`` with three
+  regions, and the ``*_global`` ones searching the regions with the global GP.
 """
 
 from __future__ import annotations
@@ -366,10 +376,12 @@ class TrustRegionsOptimizer(BayesianOptimizer):
     fewest proposals (told or pending) takes the ask, the region holding the incumbent counting
     its proposals divided by ``LEADER_SHARE``; with ``LEADER_GLOBAL`` that region's turns go to
     the global search. Past ``SETTINGS.budget`` model-based proposals every proposal is global.
+    With ``GLOBAL_MODEL`` the regions are searched with the global GP instead of their own.
     """
 
     SETTINGS = bo_regions.RegionSettings()
     CLOSE_LCB, CLOSE_GAP, LEADER_GLOBAL, WINDOW, LEADER_SHARE, MIN_OPEN, FINAL_EVERY = True, False, False, 5, 1.0, 2, 1
+    GLOBAL_MODEL = False
 
     def _propose(self, model: Surrogate, batch: list[np.ndarray], index: int, taken: np.ndarray) -> np.ndarray:
         x = self._region_proposal(model, batch, index, taken)
@@ -399,8 +411,12 @@ class TrustRegionsOptimizer(BayesianOptimizer):
             others = min(float(y[q.best]) for q in regs if q is not r)
             if self.CLOSE_GAP and r.n_proposals >= S.n_min and float(y[r.best]) - others > r.gain:
                 continue
-            seed = int(_rng(self.config.seed, _STREAM_FIT, n_told, k + 1).integers(2**31 - 1))
-            local = bo_regions.local_model(U, y, r.members, self.config, seed)
+            target = None
+            if self.GLOBAL_MODEL:
+                local, target = model, float(model.y_fit[r.best])
+            else:
+                seed = int(_rng(self.config.seed, _STREAM_FIT, n_told, k + 1).integers(2**31 - 1))
+                local = bo_regions.local_model(U, y, r.members, self.config, seed)
             if local is None:
                 continue
 
@@ -408,8 +424,9 @@ class TrustRegionsOptimizer(BayesianOptimizer):
                 return np.asarray(bo_regions.cells(P, centres, ls) == k)
 
             cand, scores, lcb, _ = bo_regions.local_proposal(
-                self.space, local, Up[owner == k], centre=U[r.best], side=r.side, in_cell=in_cell,
-                config=self.config, rng=_rng(self.config.seed, _STREAM_ACQ, index, k + 1))
+                self.space, local, Up if self.GLOBAL_MODEL else Up[owner == k], centre=U[r.best], side=r.side,
+                in_cell=in_cell, config=self.config, rng=_rng(self.config.seed, _STREAM_ACQ, index, k + 1),
+                target=target)
             if self.CLOSE_LCB and r.n_proposals >= S.n_min and lcb > others:
                 continue
             leads = float(y[r.best]) <= float(y.min())
@@ -453,6 +470,19 @@ class PatientTrustRegionsOptimizer(LocalEndTrustRegionsOptimizer):
     SETTINGS = bo_regions.RegionSettings(n_min=20)
 
 
+class GlobalModelPatientTrustRegionsOptimizer(PatientTrustRegionsOptimizer):
+    """:class:`PatientTrustRegionsOptimizer` whose regions are searched with the global GP (all told
+    and pending points), expected improvement over the region's own best."""
+
+    GLOBAL_MODEL = True
+
+
+class GlobalModelLocalEndTrustRegionsOptimizer(LocalEndTrustRegionsOptimizer):
+    """:class:`LocalEndTrustRegionsOptimizer` whose regions are searched with the global GP."""
+
+    GLOBAL_MODEL = True
+
+
 class ThreeGapTrustRegionsOptimizer(GapTrustRegionsOptimizer):
     """:class:`GapTrustRegionsOptimizer` with three regions."""
 
@@ -494,5 +524,7 @@ VARIANTS: dict[str, type[BayesianOptimizer]] = {
     "trust_regions_global_leader": GlobalLeaderTrustRegionsOptimizer,
     "trust_regions_local_end": LocalEndTrustRegionsOptimizer,
     "trust_regions_patient": PatientTrustRegionsOptimizer,
+    "trust_regions_patient_global": GlobalModelPatientTrustRegionsOptimizer,
+    "trust_regions_local_end_global": GlobalModelLocalEndTrustRegionsOptimizer,
 }
 """Strategies by the name ``--variant`` takes."""
