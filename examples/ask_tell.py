@@ -2,8 +2,12 @@
 
 The black box here is the Branin function with an integer dimension and a region where it
 "crashes" (no value at all), evaluated by a pool of four threads; each evaluation takes a
-little while, and they finish in any order. Four points are pending at all times: every
-finished evaluation is told by its trial and one more point is asked. See docs/optimizer.md.
+little while, and they finish in another order than they were asked. Four points are pending at
+all times: every finished evaluation is told by its trial and one more point is asked. The
+durations are drawn from the trial's id and the results are told in the order the evaluations
+finish on their own clock, so a run is the same on a loaded machine as on an idle one (with
+real evaluations, ``concurrent.futures.wait(..., return_when=FIRST_COMPLETED)`` tells them as
+they come). See docs/optimizer.md.
 
 Run::
 
@@ -18,7 +22,7 @@ import random
 import sys
 import time
 
-from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space
+from vpbo.bo import BayesianOptimizer, Dimension, OptimizerConfig, Space, Trial
 
 SPACE = Space((
     Dimension("x1", -5.0, 10.0),
@@ -27,10 +31,10 @@ SPACE = Space((
 """Branin's box, with x2 restricted to whole numbers (minimum 0.43234 at x1 = -3.0792, x2 = 12)."""
 
 
-def black_box(params: dict[str, int | float]) -> float | None:
-    """Branin at the point, or ``None`` (a crash) where ``x1 > 8`` and ``x2 < 4``."""
+def black_box(params: dict[str, int | float], duration: float) -> float | None:
+    """Branin at the point after ``duration`` seconds, or ``None`` (a crash) where ``x1 > 8`` and ``x2 < 4``."""
     x1, x2 = params["x1"], params["x2"]
-    time.sleep(random.uniform(0.0, 0.02))  # evaluations finish out of order
+    time.sleep(duration)
     if x1 > 8.0 and x2 < 4:
         return None
     b, c, t = 5.1 / (4 * math.pi**2), 5 / math.pi, 1 / (8 * math.pi)
@@ -40,21 +44,27 @@ def black_box(params: dict[str, int | float]) -> float | None:
 def main(evaluations: int = 40, workers: int = 4) -> BayesianOptimizer:
     opt = BayesianOptimizer(SPACE, OptimizerConfig(seed=1, n_initial=8))
     with cf.ThreadPoolExecutor(workers) as pool:
-        running = {pool.submit(black_box, dict(t.params)): t for t in opt.ask(workers)}
+        running: dict[cf.Future[float | None], tuple[float, Trial]] = {}  # future: (finish time [s], trial)
+
+        def submit(trial: Trial, now: float) -> None:
+            duration = random.Random(trial.id).uniform(0.0, 0.02)  # evaluations finish out of order
+            running[pool.submit(black_box, dict(trial.params), duration)] = (now + duration, trial)
+
+        for trial in opt.ask(workers):
+            submit(trial, 0.0)
         asked = workers
         while running:
-            done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
-            for future in done:
-                trial = running.pop(future)
-                y = future.result()
-                if y is None:
-                    opt.tell(trial, failed=True)  # a failure needs no made-up value
-                else:
-                    opt.tell(trial, y)
-                if asked < evaluations:
-                    (new,) = opt.ask()
-                    running[pool.submit(black_box, dict(new.params))] = new
-                    asked += 1
+            future = min(running, key=lambda f: running[f][0])  # the next to finish
+            now, trial = running.pop(future)
+            y = future.result()
+            if y is None:
+                opt.tell(trial, failed=True)  # a failure needs no made-up value
+            else:
+                opt.tell(trial, y)
+            if asked < evaluations:
+                (new,) = opt.ask()
+                submit(new, now)
+                asked += 1
     x_best, y_best = opt.best
     print(f"{opt.n_observations} evaluations ({int(opt.failed.sum())} crashed), "
           f"best y {y_best:.4f} at {opt.best_params}")

@@ -47,7 +47,8 @@ def test_simulated_car_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
 
 
 def test_ask_tell_example(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
-    """Four threads, four trials pending at all times, told out of order: 40 evaluations reach
+    """Four threads, four trials pending at all times, told out of order (in the order of their
+    seeded durations, so the run is the same under any load): 40 evaluations reach
     the grid-restricted Branin minimum 0.43234 (x1 = -3.0792, x2 = 12, found by a bounded
     scalar search per grid value) within 0.01, with the crash region's failures told without a
     value and x2 returned as an int."""
