@@ -13,6 +13,7 @@ from vpbo.planner.opponents import (
     Predicted,
     envelope_speed,
     follow_speed,
+    lateral_speed,
     overlap_stages,
     predict_on_profile,
     predict_progress,
@@ -159,6 +160,53 @@ def test_following_never_asks_for_more_braking_than_the_envelope(reference) -> N
     np.testing.assert_allclose(Q[STAGE.v_rvp, :7], v_cmd - cfg.brake_decel * T_S * k, atol=1e-12)
     assert np.all(Q[STAGE.v_rvp] >= 0.5 * v_opp - 1e-12)
     assert rows.modes == {1: "follow"}
+
+
+def test_lateral_speed_is_the_least_squares_slope() -> None:
+    """Offsets 0.10, 0.16, 0.20 m at 0, 0.05, 0.1 s: slope Σ(t - t̄)(d - d̄) / Σ(t - t̄)² = 0.005 / 0.005 = 1.0 m/s;
+    fewer than three sightings give 0."""
+    assert lateral_speed([0.0, 0.05, 0.1], [0.10, 0.16, 0.20]) == pytest.approx(1.0, rel=1e-12)
+    assert lateral_speed([0.0, 0.05], [0.0, 0.05]) == 0.0
+
+
+def _cap_behind_a_car_moving_across(reference, rate: float, ahead: float) -> float:  # noqa: ANN001
+    """The speed command [m/s] out of a tick (5 m/s asked) with the ego 0.5 m left of the line at 5 m/s and a car
+    ``ahead`` [m] ahead (CG to CG, at the last sighting) at 3 m/s, seen at 0, 0.05 and 0.1 s moving left at
+    ``rate`` [m/s] (its offset -0.1 + rate (t - 0.1), 0.1 m right of the line at the last sighting)."""
+    cfg = OvertakeSettings(profile_prediction=False)
+    rows = OpponentRows(reference, CAR, T_S, cfg)
+    rows.modes = {1: "follow"}
+    s0, v_cmd, v_opp = 10.0, 5.0, 3.0
+    P = _stage_params(reference, s0, v_cmd)
+    x0, X = _offset_states(reference, P, 0.5)
+    x0 = np.append(x0, v_cmd)
+    obs = Observation(t=0.0, x=float(x0[0]), y=float(x0[1]), psi=0.0, vx=v_cmd)
+    for t in (0.0, 0.05, 0.1):
+        s_o = s0 + CAR.rear_to_cg + ahead + v_opp * (t - 0.1)
+        (x, y), (tx, ty) = (np.asarray(a, dtype=float) for a in reference.curve.frame(np.array(s_o)))
+        d = -0.1 + rate * (t - 0.1)
+        car = TrackedCar(car=1, t=t, x=float(x - d * ty), y=float(y + d * tx), psi=0.0, speed=v_opp,
+                         length=CAR.car_length, width=CAR.car_width)
+        assert rows.begin(obs, (car,))
+        rows.apply(P, x0, X)
+        out = rows.end(ControlOutput(command=Command(v_cmd, 0.0)))
+    return out.command.v
+
+
+def test_a_car_moving_across_ahead_caps_the_speed_before_it_overlaps(reference) -> None:  # noqa: ANN001
+    """The ego (0.5 m left of the line, 5 m/s) behind a car 1.2 m ahead (CG to CG; its tail 0.62 m ahead of the
+    ego's nose) at 3 m/s, 0.6 m to its right: the lanes overlap below 0.5 (0.31 + 0.31) + 0.25 / 2 = 0.435 m, so
+    not now. Moving left at 1 m/s the car is within it by the ego's braking time 0.15 + (5 - 3) / 6.5 = 0.46 s
+    (stage 5: -0.1 + 0.5 = 0.4 m), so the envelope caps the command: reacting 0.15 s and braking at 6.5 m/s²
+    from v the ego closes (v - 3) 0.15 + (v - 3)² / 13 on the 0.62 - 0.3 = 0.32 m it may, v = 4.29 m/s (the 0.1 s
+    stages sample the closest approach: within 0.05 m/s). Standing, moving away, or moving at 0.1 m/s (0.55 m
+    off at stage 5) it does not; nor beside the ego (CG 0.5 m ahead: the nose past its tail)."""
+    u = -0.15 * 6.5 + np.sqrt((0.15 * 6.5) ** 2 + 2.0 * 6.5 * 0.32)
+    assert 3.0 + u == pytest.approx(4.286, abs=1e-3)
+    assert _cap_behind_a_car_moving_across(reference, 1.0, 1.2) == pytest.approx(3.0 + u, abs=0.05)
+    for rate in (0.0, -1.0, 0.1):
+        assert _cap_behind_a_car_moving_across(reference, rate, 1.2) == 5.0
+    assert _cap_behind_a_car_moving_across(reference, 1.0, 0.5) == 5.0
 
 
 def test_a_plan_that_stops_progressing_is_stalled(reference) -> None:  # noqa: ANN001

@@ -30,8 +30,10 @@ than ``lateral_rate`` from the ego's offset now, at most ``shift`` beyond the wa
 contouring error, never beyond the other row; the corridor rows there are widened to them.
 
 **Follow.** The RVP speed of each stage is lowered to :func:`follow_speed` of the predicted gap's
-excess over ``min_gap + v_o follow_time``; and, in any mode, with a car ahead that overlaps the ego
-laterally now, the commanded speed is capped by :func:`envelope_speed` (the speed from which the ego,
+excess over ``min_gap + v_o follow_time``; and, in any mode, with a car ahead in the ego's lane
+(:meth:`OpponentRows.in_lane`: overlapping it laterally now, or ahead of its nose and moving across into
+it, at its lateral speed from its sightings of the last 0.3 s, within the time the ego takes to react and
+brake to its speed), the commanded speed is capped by :func:`envelope_speed` (the speed from which the ego,
 after ``reaction``, brakes at ``brake_decel`` and stays ``min_gap`` behind the car's predicted
 progress at every stage of the pass time). No row of the OCP bounds the progress from above, so the
 longitudinal bound is this cap on the command, the plan's speeds shaped to match.
@@ -67,11 +69,19 @@ from vpbo._config import Range, check_fields, checked
 from vpbo.control import Command, ControlOutput, Observation, TrackedCar
 from vpbo.geometry.angles import wrap_offset
 from vpbo.planner.ocp import STAGE
+from vpbo.planner.opponents_predict import (
+    ProfileClock,
+    envelope_speed,
+    lateral_speed,
+    overlap_stages,
+    predict_on_profile,
+    predict_progress,
+)
 from vpbo.planner.spec import CarLimits
 from vpbo.raceline import Raceline
 
 __all__ = ["Mode", "OpponentRows", "OvertakeSettings", "Predicted", "ProfileClock", "envelope_speed",
-           "follow_speed", "overlap_stages", "predict_on_profile", "predict_progress"]
+           "follow_speed", "lateral_speed", "overlap_stages", "predict_on_profile", "predict_progress"]
 
 Mode = Literal["follow", "left", "right"]
 """What the ego does about one opponent."""
@@ -180,6 +190,9 @@ class Predicted:
         Its speed [m/s] (>= 0).
     length, width
         Its footprint [m].
+    vd
+        Its lateral speed, positive to the left [m/s] (:func:`lateral_speed` of its sightings over the last
+        :data:`_LATERAL_WINDOW`; 0 for a new car).
     """
 
     car: int
@@ -188,95 +201,7 @@ class Predicted:
     v: float
     length: float
     width: float
-
-
-def predict_progress(s: float, v: float, t_s: float, n: int) -> np.ndarray:
-    """Arc lengths (n,) [m] of a car at ``s`` [m] with constant progress speed ``v`` [m/s] at the stages
-    ``k = 0 .. n-1``, ``k t_s`` [s] apart: ``s + v k t_s``."""
-    return s + v * t_s * np.arange(n)
-
-
-@dataclass(frozen=True)
-class ProfileClock:
-    """A reference line's speed profile as a clock: its closed node tables.
-
-    Attributes
-    ----------
-    nodes
-        Arc lengths of the nodes, closed by the length (M+1,) [m].
-    times
-        The profile's time at each node (:attr:`~vpbo.raceline.Raceline.t`), closed by its lap time (M+1,) [s].
-    speeds
-        The profile's speed at each node, closed by the first (M+1,) [m/s].
-    length, lap
-        The line's length [m] and the profile's lap time [s].
-    kappa, d_left, d_right
-        The line's signed curvature [1/m] (positive turning left) and its distances to the left and right
-        boundaries [m] at the nodes, closed by the first (M+1,).
-    """
-
-    nodes: np.ndarray
-    times: np.ndarray
-    speeds: np.ndarray
-    length: float
-    lap: float
-    kappa: np.ndarray
-    d_left: np.ndarray
-    d_right: np.ndarray
-
-    @classmethod
-    def of(cls, reference: Raceline) -> ProfileClock:
-        """The clock of ``reference``."""
-        curve = reference.curve
-
-        def closed(a: np.ndarray) -> np.ndarray:
-            a = np.asarray(a, dtype=float)
-            return np.append(a, a[0])
-
-        return cls(np.append(curve.s, curve.length), np.append(np.asarray(reference.t, dtype=float),
-                                                               reference.lap_time),
-                   closed(reference.v), float(curve.length), float(reference.lap_time), closed(reference.kappa),
-                   closed(reference.d_left), closed(reference.d_right))
-
-    def at(self, table: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """``table`` (one of the node tables, shape (M,)) interpolated at the arc lengths ``s`` (any lap,
-        any shape) [m]; the result has the shape of ``s``."""
-        return np.asarray(np.interp(np.mod(s, self.length), self.nodes, table), dtype=float)
-
-
-def predict_on_profile(s: float, v: float, t_s: float, n: int, reference: Raceline | ProfileClock,
-                       ramp: float = 0.0, top: float = 1.0) -> np.ndarray:
-    """Arc lengths (n,) [m] of a car at ``s`` [m] and speed ``v`` [m/s] that drives ``reference``'s speed
-    profile scaled to its speed now, ``ds/dt = c v_ref(s)`` with ``c = v / v_ref(s_0)``, at the stages
-    ``k = 0 .. n-1``, ``k t_s`` [s] apart; with ``ramp`` > 0 [1/s] the scale grows by ``ramp`` per second
-    from ``c`` up to ``top`` (a car below its profile that speeds up towards it; never beyond ``max(c, top)``).
-
-    Its time on the profile runs ``c`` times as fast as its own, so at stage ``k`` it is where the profile's
-    node times (:class:`ProfileClock`) reach ``t_ref(s_0) + t_s Σ_{j<k} c_j``: one interpolation each way, no
-    loop over the stages (the profile's speed is taken linear in time between nodes).
-    """
-    clock = reference if isinstance(reference, ProfileClock) else ProfileClock.of(reference)
-    w = float(np.mod(s, clock.length))
-    scale = v / max(float(np.interp(w, clock.nodes, clock.speeds)), 1e-3)
-    k = np.arange(n, dtype=float)
-    if ramp > 0.0 and scale < top:
-        c = np.minimum(scale + ramp * t_s * k, top)
-        run = t_s * np.concatenate([[0.0], np.cumsum(c[:-1])])
-    else:
-        run = scale * t_s * k
-    tau = float(np.interp(w, clock.nodes, clock.times)) + run
-    laps = np.floor(tau / clock.lap)
-    ahead = np.interp(tau - laps * clock.lap, clock.times, clock.nodes) + laps * clock.length - w
-    out = s + np.maximum(ahead, 0.0)
-    out[0] = s
-    return np.asarray(out, dtype=float)
-
-
-def overlap_stages(s_opp: np.ndarray, s_ego_cg: np.ndarray, reach: float, ahead: float = 0.0) -> np.ndarray:
-    """Whether (bool (n,)) the two CGs at arc lengths ``s_opp`` and ``s_ego_cg`` (n,) [m] are within ``reach`` [m]
-    (the ego ahead: within ``reach + ahead``)."""
-    rel = s_ego_cg - s_opp
-    return np.asarray((rel > -reach) & (rel < reach + ahead), dtype=bool)
+    vd: float = 0.0
 
 
 def follow_speed(v_o: float, excess: np.ndarray, settings: OvertakeSettings) -> np.ndarray:
@@ -294,28 +219,11 @@ _TRACK_TIME = 0.5
 _TRACK_WINDOW = 1.5
 """Half width [m] of that local search around the predicted arc length."""
 
+_LATERAL_WINDOW = 0.3
+"""Time [s] over which a car's sightings give its lateral speed (:attr:`Predicted.vd`)."""
+
 _STALL_SHARE = 0.1
 """Share of the profile's progress below which a plan's last third counts as stalled (:meth:`OpponentRows.stalled`)."""
-
-
-def envelope_speed(gaps: np.ndarray, t_s: float, decel: float, reaction: float) -> float:
-    """The largest speed [m/s] from which a car that keeps it for ``reaction`` [s] and then brakes at ``decel``
-    [m/s^2] (down to a stop) covers at most ``gaps[k]`` [m] by ``k t_s`` [s], for every ``k >= 1`` of
-    ``gaps`` (m,) (0 where a gap is negative).
-
-    Per stage, with ``t = k t_s`` and ``t' = max(t - reaction, 0)``: a car that has stopped by ``t``
-    (``v <= decel t'``) covers ``v reaction + v² / (2 decel)``, one still braking ``v t - decel t'² / 2``.
-    """
-    k = np.arange(1, gaps.size)
-    if k.size == 0:
-        return math.inf
-    g = gaps[1:]
-    t = t_s * k
-    tp = np.maximum(t - reaction, 0.0)
-    stopped = -decel * reaction + np.sqrt((decel * reaction) ** 2 + 2.0 * decel * np.maximum(g, 0.0))
-    braking = (g + 0.5 * decel * tp * tp) / t
-    v = np.where(stopped <= decel * tp, stopped, braking)
-    return float(max(np.min(v), 0.0))
 
 
 @dataclass
@@ -350,6 +258,7 @@ class OpponentRows:
         self.modes: dict[int, Mode] = {}
         self._tick: _Tick | None = None
         self._seen: dict[int, tuple[float, float]] = {}
+        self._offsets: dict[int, list[tuple[float, float]]] = {}
         self._clock = ProfileClock.of(reference)
         self.backing: set[int] = set()
         """The cars beside which a pass is given up: the side's rows stay, the speed follows."""
@@ -359,6 +268,7 @@ class OpponentRows:
         self.modes = {}
         self._tick = None
         self._seen = {}
+        self._offsets = {}
         self.backing = set()
 
     @property
@@ -410,6 +320,7 @@ class OpponentRows:
         s_cg_w = float(curve.wrap(s_cg))
         found: list[Predicted] = []
         seen: dict[int, tuple[float, float]] = {}
+        offsets: dict[int, list[tuple[float, float]]] = {}
         for o in opponents:
             last = self._seen.get(o.car)
             s_w = math.nan
@@ -423,11 +334,15 @@ class OpponentRows:
                                          window=cfg.look_ahead + o.length)
                 s_w, d = float(s_p), float(d_p)
             seen[o.car] = (o.t, s_w)
+            history = [(t, d_t) for t, d_t in self._offsets.get(o.car, ()) if 0.0 <= o.t - t < _LATERAL_WINDOW]
+            history.append((o.t, float(d)))
+            offsets[o.car] = history
             ds = wrap_offset(s_w - s_cg_w, length)
             behind = 0.5 * (self.car.car_length + o.length) + cfg.gap
             if -behind < ds <= cfg.look_ahead:
-                found.append(Predicted(o.car, s_cg + ds, float(d), max(o.speed, 0.0), o.length, o.width))
-        self._seen = seen
+                vd = lateral_speed([t for t, _ in history], [d_t for _, d_t in history])
+                found.append(Predicted(o.car, s_cg + ds, float(d), max(o.speed, 0.0), o.length, o.width, vd))
+        self._seen, self._offsets = seen, offsets
         return sorted(found, key=lambda p: p.s)
 
     def apply(self, P: np.ndarray, x0: np.ndarray, X: np.ndarray) -> np.ndarray:
@@ -489,12 +404,32 @@ class OpponentRows:
                 gaps = s_o - s_cg - 0.5 * (car.car_length + opp.length)
                 floor = np.maximum(v_cmd - cfg.brake_decel * self.t_s * np.arange(n), 0.0)  # what braking reaches
                 P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], np.maximum(follow_speed(opp.v, gaps - want, cfg), floor))
-            if opp.s > s_now and abs(e_now - opp.d) < side - 0.5 * cfg.clearance:
-                gaps_m = s_m - s_now - 0.5 * (car.car_length + opp.length) - cfg.min_gap
+            gaps_m = s_m - s_now - 0.5 * (car.car_length + opp.length) - cfg.min_gap
+            if opp.s > s_now and self.in_lane(opp, e_now, v_cmd, gaps_m[0] + cfg.min_gap):
                 tick.cap = min(tick.cap, envelope_speed(gaps_m, self.t_s, cfg.brake_decel, cfg.reaction))
                 if gaps_m[0] < 0.0:
                     tick.cap = min(tick.cap, max(opp.v + cfg.cap_gain * float(gaps_m[0]), 0.0))
         return P
+
+    def in_lane(self, opp: Predicted, e_now: float, v: float, bumper_gap: float) -> bool:
+        """Whether the car ``opp`` ahead is in the ego's lane now or gets into it within the ego's braking time (the
+        speed envelope then caps the command; see the module notes).
+
+        The lanes overlap when the lateral offsets, the ego's ``e_now`` [m] and the car's, are closer than the half
+        widths and half the clearance. Within the braking time: the car is ahead of the ego's nose (``bumper_gap``
+        [m] > 0) and its offset moved on at its lateral speed, ``d_o + vd t``, gets that close to ``e_now`` by a
+        stage ``t = k t_s`` up to ``reaction + max(v - v_o, 0) / brake_decel``, the time the ego at ``v`` [m/s] takes
+        to react and brake to the car's speed.
+        """
+        cfg = self.settings
+        band = 0.5 * (self.car.car_width + opp.width) + 0.5 * cfg.clearance
+        if abs(e_now - opp.d) < band:
+            return True
+        if not bumper_gap > 0.0:
+            return False  # beside it: the passing rows keep the sides
+        t_b = cfg.reaction + max(v - opp.v, 0.0) / cfg.brake_decel
+        t = self.t_s * np.arange(int(math.ceil(t_b / self.t_s - 1e-9)) + 1)
+        return bool(np.any(np.abs(e_now - (opp.d + opp.vd * t)) < band))
 
     def rooms(self, opp: Predicted, P: np.ndarray, over: np.ndarray) -> tuple[float, float]:
         """Room [m] on the left and on the right of ``opp`` over the stages ``over`` (bool (n,)) of ``P``."""
