@@ -31,9 +31,10 @@ contouring error, never beyond the other row; the corridor rows there are widene
 
 **Follow.** The RVP speed of each stage is lowered to :func:`follow_speed` of the predicted gap's
 excess over ``min_gap + v_o follow_time``; and, in any mode, with a car ahead in the ego's lane
-(:meth:`OpponentRows.in_lane`: overlapping it laterally now, or ahead of its nose and moving across into
-it, at its lateral speed from its sightings of the last 0.3 s, within the time the ego takes to react and
-brake to its speed), the commanded speed is capped by :func:`envelope_speed` (the speed from which the ego,
+(:meth:`OpponentRows.in_lane`: overlapping it laterally now, or ahead of its nose and, within the time the
+ego takes to react and brake to its speed, moving across into the ego's plan at its lateral speed from its
+sightings of the last 0.5 s, or the plan turning in behind it), the commanded speed is capped by
+:func:`envelope_speed` (the speed from which the ego,
 after ``reaction``, brakes at ``brake_decel`` and stays ``min_gap`` behind the car's predicted
 progress at every stage of the pass time). No row of the OCP bounds the progress from above, so the
 longitudinal bound is this cap on the command, the plan's speeds shaped to match.
@@ -46,7 +47,8 @@ along the overlap and in the stages' own rows. It goes on while
 its room in the stages stays above ``-abort_room`` or the cars are side by side now; when the first
 bend of the horizon turns away from its side before the ego is past, it is given up: beside the car
 the ego keeps its side and drops back at the follow speeds (:attr:`OpponentRows.backing`), behind
-it it follows.
+it it follows. Beside the lane of a car it would follow, the ego turns in behind it only once it is slower
+than the speed envelope behind the car; until then it keeps its side the same way (its rows, the follow speeds).
 
 The follow speeds are never below what braking at ``brake_decel`` from the commanded speed reaches by a
 stage; a plan whose last third stops progressing (:meth:`OpponentRows.stalled`) is replaced by a cold guess at
@@ -219,7 +221,7 @@ _TRACK_TIME = 0.5
 _TRACK_WINDOW = 1.5
 """Half width [m] of that local search around the predicted arc length."""
 
-_LATERAL_WINDOW = 0.3
+_LATERAL_WINDOW = 0.5
 """Time [s] over which a car's sightings give its lateral speed (:attr:`Predicted.vd`)."""
 
 _STALL_SHARE = 0.1
@@ -389,6 +391,12 @@ class OpponentRows:
             over = overlap_stages(s_o, s_cg, reach, cfg.pass_gap) | alongside
             mode = self.decide(opp, P, alongside, e_now, s_m, free_m)
             side = 0.5 * (car.car_width + opp.width) + cfg.clearance
+            gaps_m = s_m - s_now - 0.5 * (car.car_length + opp.length) - cfg.min_gap
+            if mode == "follow" and opp.s > s_now and abs(e_now - opp.d) >= side - 0.5 * cfg.clearance \
+                    and envelope_speed(gaps_m, self.t_s, cfg.brake_decel, cfg.reaction) < v_cmd:
+                mode = "left" if e_now > opp.d else "right"  # too fast to get in behind it: keep the side, drop back
+                self.modes[opp.car] = mode
+                self.backing.add(opp.car)
             lo, hi = P[STAGE.bound_lo, over], P[STAGE.bound_hi, over]
             ramp = np.minimum(e_now + cfg.lateral_rate * self.t_s * np.arange(n), e_warm + cfg.shift) - e_now
             if mode == "left":
@@ -404,22 +412,22 @@ class OpponentRows:
                 gaps = s_o - s_cg - 0.5 * (car.car_length + opp.length)
                 floor = np.maximum(v_cmd - cfg.brake_decel * self.t_s * np.arange(n), 0.0)  # what braking reaches
                 P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], np.maximum(follow_speed(opp.v, gaps - want, cfg), floor))
-            gaps_m = s_m - s_now - 0.5 * (car.car_length + opp.length) - cfg.min_gap
-            if opp.s > s_now and self.in_lane(opp, e_now, v_cmd, gaps_m[0] + cfg.min_gap):
+            if opp.s > s_now and self.in_lane(opp, e_now, e_warm, v_cmd, gaps_m[0] + cfg.min_gap):
                 tick.cap = min(tick.cap, envelope_speed(gaps_m, self.t_s, cfg.brake_decel, cfg.reaction))
                 if gaps_m[0] < 0.0:
                     tick.cap = min(tick.cap, max(opp.v + cfg.cap_gain * float(gaps_m[0]), 0.0))
         return P
 
-    def in_lane(self, opp: Predicted, e_now: float, v: float, bumper_gap: float) -> bool:
-        """Whether the car ``opp`` ahead is in the ego's lane now or gets into it within the ego's braking time (the
-        speed envelope then caps the command; see the module notes).
+    def in_lane(self, opp: Predicted, e_now: float, e_plan: np.ndarray, v: float, bumper_gap: float) -> bool:
+        """Whether the car ``opp`` ahead is in the ego's lane now or the two get into one lane within the ego's braking
+        time (the speed envelope then caps the command; see the module notes).
 
         The lanes overlap when the lateral offsets, the ego's ``e_now`` [m] and the car's, are closer than the half
         widths and half the clearance. Within the braking time: the car is ahead of the ego's nose (``bumper_gap``
-        [m] > 0) and its offset moved on at its lateral speed, ``d_o + vd t``, gets that close to ``e_now`` by a
-        stage ``t = k t_s`` up to ``reaction + max(v - v_o, 0) / brake_decel``, the time the ego at ``v`` [m/s] takes
-        to react and brake to the car's speed.
+        [m] > 0), and at a stage ``k`` up to ``reaction + max(v - v_o, 0) / brake_decel`` (the time the ego at ``v``
+        [m/s] takes to react and brake to the car's speed) the offset of the ego's warm start ``e_plan[k]``
+        (``e_plan`` (n,) [m]) and the car's moved on at its lateral speed, ``d_o + vd k t_s``, are that close: the
+        car moving across, or the ego's plan turning in behind it.
         """
         cfg = self.settings
         band = 0.5 * (self.car.car_width + opp.width) + 0.5 * cfg.clearance
@@ -428,8 +436,8 @@ class OpponentRows:
         if not bumper_gap > 0.0:
             return False  # beside it: the passing rows keep the sides
         t_b = cfg.reaction + max(v - opp.v, 0.0) / cfg.brake_decel
-        t = self.t_s * np.arange(int(math.ceil(t_b / self.t_s - 1e-9)) + 1)
-        return bool(np.any(np.abs(e_now - (opp.d + opp.vd * t)) < band))
+        k = np.arange(min(int(math.ceil(t_b / self.t_s - 1e-9)), e_plan.size - 1) + 1)
+        return bool(np.any(np.abs(e_plan[k] - (opp.d + opp.vd * self.t_s * k)) < band))
 
     def rooms(self, opp: Predicted, P: np.ndarray, over: np.ndarray) -> tuple[float, float]:
         """Room [m] on the left and on the right of ``opp`` over the stages ``over`` (bool (n,)) of ``P``."""
