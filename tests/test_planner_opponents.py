@@ -169,20 +169,16 @@ def test_lateral_speed_is_the_least_squares_slope() -> None:
     assert lateral_speed([0.0, 0.05], [0.0, 0.05]) == 0.0
 
 
-def _cap_behind_a_car_moving_across(reference, rate: float, ahead: float,  # noqa: ANN001
-                                    turn_in: float = 0.0) -> float:
+def _cap_behind_a_car_moving_across(reference, rate: float, ahead: float) -> float:  # noqa: ANN001
     """The speed command [m/s] out of a tick (5 m/s asked) with the ego 0.5 m left of the line at 5 m/s and a car
     ``ahead`` [m] ahead (CG to CG, at the last sighting) at 3 m/s, seen at 0, 0.05 and 0.1 s moving left at
-    ``rate`` [m/s] (its offset -0.1 + rate (t - 0.1), 0.1 m right of the line at the last sighting); the ego's warm
-    start turns in towards the line at ``turn_in`` [m/s] (its offset 0.5 - turn_in k T_S at stage k)."""
+    ``rate`` [m/s] (its offset -0.1 + rate (t - 0.1), 0.1 m right of the line at the last sighting)."""
     cfg = OvertakeSettings(profile_prediction=False)
     rows = OpponentRows(reference, CAR, T_S, cfg)
     rows.modes = {1: "follow"}
     s0, v_cmd, v_opp = 10.0, 5.0, 3.0
     P = _stage_params(reference, s0, v_cmd)
     x0, X = _offset_states(reference, P, 0.5)
-    tan = P[STAGE.span("tan_x", "tan_y")]
-    X[0:2] -= turn_in * T_S * np.arange(N) * np.array([-tan[1], tan[0]])
     x0 = np.append(x0, v_cmd)
     obs = Observation(t=0.0, x=float(x0[0]), y=float(x0[1]), psi=0.0, vx=v_cmd)
     for t in (0.0, 0.05, 0.1):
@@ -204,16 +200,13 @@ def test_a_car_moving_across_ahead_caps_the_speed_before_it_overlaps(reference) 
     (stage 5: -0.1 + 0.5 = 0.4 m), so the envelope caps the command: reacting 0.15 s and braking at 6.5 m/s²
     from v the ego closes (v - 3) 0.15 + (v - 3)² / 13 on the 0.62 - 0.3 = 0.32 m it may, v = 4.29 m/s (the 0.1 s
     stages sample the closest approach: within 0.05 m/s). Standing, moving away, or moving at 0.1 m/s (0.55 m
-    off at stage 5) it does not; nor beside the ego (CG 0.5 m ahead: the nose past its tail). A car standing, but
-    the ego's plan turning in at 1 m/s (0.6 - 0.1 k m apart at stage k, within the lane from stage 2): capped the
-    same."""
+    off at stage 5) it does not; nor beside the ego (CG 0.5 m ahead: the nose past its tail)."""
     u = -0.15 * 6.5 + np.sqrt((0.15 * 6.5) ** 2 + 2.0 * 6.5 * 0.32)
     assert 3.0 + u == pytest.approx(4.286, abs=1e-3)
     assert _cap_behind_a_car_moving_across(reference, 1.0, 1.2) == pytest.approx(3.0 + u, abs=0.05)
     for rate in (0.0, -1.0, 0.1):
         assert _cap_behind_a_car_moving_across(reference, rate, 1.2) == 5.0
     assert _cap_behind_a_car_moving_across(reference, 1.0, 0.5) == 5.0
-    assert _cap_behind_a_car_moving_across(reference, 0.0, 1.2, turn_in=1.0) == pytest.approx(3.0 + u, abs=0.05)
 
 
 def _beside_the_lane(reference, v_cmd: float) -> tuple[OpponentRows, np.ndarray, np.ndarray]:  # noqa: ANN001

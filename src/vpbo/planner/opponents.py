@@ -31,10 +31,9 @@ contouring error, never beyond the other row; the corridor rows there are widene
 
 **Follow.** The RVP speed of each stage is lowered to :func:`follow_speed` of the predicted gap's
 excess over ``min_gap + v_o follow_time``; and, in any mode, with a car ahead in the ego's lane
-(:meth:`OpponentRows.in_lane`: overlapping it laterally now, or ahead of its nose and, within the time the
-ego takes to react and brake to its speed, moving across into the ego's plan at its lateral speed from its
-sightings of the last 0.5 s, or the plan turning in behind it), the commanded speed is capped by
-:func:`envelope_speed` (the speed from which the ego,
+(:meth:`OpponentRows.in_lane`: overlapping it laterally now, or ahead of its nose and moving across into
+it, at its lateral speed from its sightings of the last 0.5 s, within the time the ego takes to react and
+brake to its speed), the commanded speed is capped by :func:`envelope_speed` (the speed from which the ego,
 after ``reaction``, brakes at ``brake_decel`` and stays ``min_gap`` behind the car's predicted
 progress at every stage of the pass time). No row of the OCP bounds the progress from above, so the
 longitudinal bound is this cap on the command, the plan's speeds shaped to match.
@@ -412,22 +411,21 @@ class OpponentRows:
                 gaps = s_o - s_cg - 0.5 * (car.car_length + opp.length)
                 floor = np.maximum(v_cmd - cfg.brake_decel * self.t_s * np.arange(n), 0.0)  # what braking reaches
                 P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], np.maximum(follow_speed(opp.v, gaps - want, cfg), floor))
-            if opp.s > s_now and self.in_lane(opp, e_now, e_warm, v_cmd, gaps_m[0] + cfg.min_gap):
+            if opp.s > s_now and self.in_lane(opp, e_now, v_cmd, gaps_m[0] + cfg.min_gap):
                 tick.cap = min(tick.cap, envelope_speed(gaps_m, self.t_s, cfg.brake_decel, cfg.reaction))
                 if gaps_m[0] < 0.0:
                     tick.cap = min(tick.cap, max(opp.v + cfg.cap_gain * float(gaps_m[0]), 0.0))
         return P
 
-    def in_lane(self, opp: Predicted, e_now: float, e_plan: np.ndarray, v: float, bumper_gap: float) -> bool:
-        """Whether the car ``opp`` ahead is in the ego's lane now or the two get into one lane within the ego's braking
-        time (the speed envelope then caps the command; see the module notes).
+    def in_lane(self, opp: Predicted, e_now: float, v: float, bumper_gap: float) -> bool:
+        """Whether the car ``opp`` ahead is in the ego's lane now or gets into it within the ego's braking time (the
+        speed envelope then caps the command; see the module notes).
 
         The lanes overlap when the lateral offsets, the ego's ``e_now`` [m] and the car's, are closer than the half
         widths and half the clearance. Within the braking time: the car is ahead of the ego's nose (``bumper_gap``
-        [m] > 0), and at a stage ``k`` up to ``reaction + max(v - v_o, 0) / brake_decel`` (the time the ego at ``v``
-        [m/s] takes to react and brake to the car's speed) the offset of the ego's warm start ``e_plan[k]``
-        (``e_plan`` (n,) [m]) and the car's moved on at its lateral speed, ``d_o + vd k t_s``, are that close: the
-        car moving across, or the ego's plan turning in behind it.
+        [m] > 0) and its offset moved on at its lateral speed, ``d_o + vd t``, gets that close to ``e_now`` by a
+        stage ``t = k t_s`` up to ``reaction + max(v - v_o, 0) / brake_decel``, the time the ego at ``v`` [m/s] takes
+        to react and brake to the car's speed.
         """
         cfg = self.settings
         band = 0.5 * (self.car.car_width + opp.width) + 0.5 * cfg.clearance
@@ -436,8 +434,8 @@ class OpponentRows:
         if not bumper_gap > 0.0:
             return False  # beside it: the passing rows keep the sides
         t_b = cfg.reaction + max(v - opp.v, 0.0) / cfg.brake_decel
-        k = np.arange(min(int(math.ceil(t_b / self.t_s - 1e-9)), e_plan.size - 1) + 1)
-        return bool(np.any(np.abs(e_plan[k] - (opp.d + opp.vd * self.t_s * k)) < band))
+        t = self.t_s * np.arange(int(math.ceil(t_b / self.t_s - 1e-9)) + 1)
+        return bool(np.any(np.abs(e_now - (opp.d + opp.vd * t)) < band))
 
     def rooms(self, opp: Predicted, P: np.ndarray, over: np.ndarray) -> tuple[float, float]:
         """Room [m] on the left and on the right of ``opp`` over the stages ``over`` (bool (n,)) of ``P``."""
