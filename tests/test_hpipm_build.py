@@ -54,12 +54,7 @@ def _fake_install(root: Path, *, target: str = "X64_INTEL_HASWELL", feature: str
 
 
 def _cpu_has(flag: str) -> bool:
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
-    return any(flag in line.split(":", 1)[-1].split() for line in text.splitlines()
-               if line.lower().startswith(("flags", "features")))
+    return flag in (hpipm_build._cpu_flags() or set())
 
 
 @pytest.mark.skipif(not _cpu_has("fma"), reason="needs a CPU with FMA")

@@ -44,7 +44,7 @@ from pathlib import Path
 import casadi as ca
 
 from vpbo._config import atomic_write_text
-from vpbo.errors import CompileError, ConfigError
+from vpbo.errors import CompileError
 from vpbo.planner import hpipm_build
 from vpbo.planner.hpipm_build import HpipmInstall
 from vpbo.planner.ocp import StageLayout, build_stage_functions
@@ -460,9 +460,7 @@ def load(path: Path, code: GeneratedCode) -> StageFunctions:
     if problem is not None:
         raise CompileError(f"{path}: cache entry refused ({problem}); not loaded")
     if code.hpipm is not None:
-        conflict = hpipm_build.check_loaded(code.hpipm.lib)
-        if conflict is not None:
-            raise ConfigError(conflict)
+        hpipm_build.ensure_loadable(code.hpipm.lib)
     stage = ca.external("vpbo_stage", str(path))
     terminal = ca.external("vpbo_terminal", str(path))
     return StageFunctions(stage, terminal, code.layout, compiled=True, path=path, direct_qp=code.direct_qp)

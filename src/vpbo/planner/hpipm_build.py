@@ -13,7 +13,7 @@ the machine, and both libraries' bytes enter the solver cache key, so a
 rebuilt installation is a new cache entry.
 
 HPIPM's libraries share one soname, so a process can hold only one HPIPM:
-:func:`check_loaded` refuses to load a planner library against another
+:func:`ensure_loadable` refuses to load a planner library against another
 installation than the one already mapped into the process.
 """
 
@@ -129,9 +129,14 @@ def _describe(includes: tuple[Path, ...], lib: Path, origin: str) -> HpipmInstal
                         dim_nsbx=dim_nsbx)
 
 
+def casadi_dir() -> Path:
+    """CasADi's package directory, which holds its HPIPM, BLASFEO and ``conic`` plugins."""
+    return Path(ca.__file__).resolve().parent
+
+
 def casadi_install() -> HpipmInstall | None:
     """CasADi's own HPIPM and BLASFEO, or None when its package ships no headers or libraries."""
-    root = Path(ca.__file__).resolve().parent
+    root = casadi_dir()
     include = root / "include"
     if not all((include / h).is_file() for h in ("hpipm_d_ocp_qp_ipm.h", "blasfeo_target.h")):
         return None
@@ -213,15 +218,20 @@ def loaded_hpipm() -> tuple[Path, ...]:
     return tuple(sorted(dirs))
 
 
-def check_loaded(lib: Path) -> str | None:
-    """Why a library linked against the HPIPM in ``lib`` must not be loaded here, or None.
+def ensure_loadable(lib: Path) -> None:
+    """Refuse a library linked against the HPIPM in ``lib`` when this process already maps another ``libhpipm``.
 
-    The process already maps another ``libhpipm``; the new library would bind
-    to it (one soname), with another interface version, and crash.
+    The new library would bind to the one mapped (one soname), with another
+    interface version, and crash.
+
+    Raises
+    ------
+    ConfigError
+        Another HPIPM is mapped.
     """
     other = [d for d in loaded_hpipm() if d != lib.resolve()]
-    if not other:
-        return None
-    return (f"this process already uses the HPIPM in {other[0]}, and HPIPM cannot be loaded twice; "
+    if other:
+        raise ConfigError(
+            f"this process already uses the HPIPM in {other[0]}, and HPIPM cannot be loaded twice; "
             f"a planner linked against {lib} needs a process of its own (set or unset {ENV} "
             "before the first planner is built)")

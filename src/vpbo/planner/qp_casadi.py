@@ -11,13 +11,11 @@ when CasADi ships no HPIPM headers, when that loop does not build, or when
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from vpbo.errors import ConfigError
 from vpbo.planner import hpipm_build
 from vpbo.planner.codegen import StageFunctions
 from vpbo.planner.hpipm import HPIPM_SETTINGS, HpipmSettings, QpLoopResult, stage_order
@@ -124,10 +122,7 @@ class CasadiQp:
                       "res_b_max": hp.tol_eq, "res_d_max": hp.tol_ineq, "res_m_max": hp.tol_comp,
                       "warm_start": 1},
         }
-        casadi_lib = Path(ca.__file__).resolve().parent
-        conflict = hpipm_build.check_loaded(casadi_lib)
-        if conflict is not None:  # CasADi's plugin would bind to the HPIPM already mapped
-            raise ConfigError(conflict)
+        hpipm_build.ensure_loadable(hpipm_build.casadi_dir())  # CasADi's plugin would bind to one already mapped
         self._qp = ca.conic("vpbo_qp", "hpipm", {"h": h_sp, "a": a_sp}, opts)
 
         lbu, ubu = (np.asarray(b, dtype=float) for b in bounds_u)
