@@ -183,7 +183,7 @@ def from_directory(root: Path) -> HpipmInstall:
     lib = next((d for d in (root / "lib", root) if all(_library(d, n) for n in LIBRARIES)), None)
     if lib is None:
         raise ConfigError(f"{where}: no libhpipm and libblasfeo shared libraries in it or in lib/")
-    install = _describe(tuple(includes), lib.resolve(), str(root))
+    install = _describe(tuple(includes), lib.resolve(), str(root.absolute()))  # never "casadi"
     flags = _cpu_flags()
     if flags is not None:
         missing = [f for f in install.features if not flags.intersection(CPU_FLAGS.get(f, (f.lower(),)))]
