@@ -391,7 +391,7 @@ class OpponentRows:
             mode = self.decide(opp, P, alongside, e_now, s_m, free_m)
             side = 0.5 * (car.car_width + opp.width) + cfg.clearance
             gaps_m = s_m - s_now - 0.5 * (car.car_length + opp.length) - cfg.min_gap
-            if mode == "follow" and opp.s > s_now and abs(e_now - opp.d) >= side - 0.5 * cfg.clearance \
+            if mode == "follow" and opp.s > s_now and abs(e_now - opp.d) >= self.lane_band(opp) \
                     and envelope_speed(gaps_m, self.t_s, cfg.brake_decel, cfg.reaction) < v_cmd:
                 mode = "left" if e_now > opp.d else "right"  # too fast to get in behind it: keep the side, drop back
                 self.modes[opp.car] = mode
@@ -428,7 +428,7 @@ class OpponentRows:
         to react and brake to the car's speed.
         """
         cfg = self.settings
-        band = 0.5 * (self.car.car_width + opp.width) + 0.5 * cfg.clearance
+        band = self.lane_band(opp)
         if abs(e_now - opp.d) < band:
             return True
         if not bumper_gap > 0.0:
@@ -436,6 +436,10 @@ class OpponentRows:
         t_b = cfg.reaction + max(v - opp.v, 0.0) / cfg.brake_decel
         t = self.t_s * np.arange(int(math.ceil(t_b / self.t_s - 1e-9)) + 1)
         return bool(np.any(np.abs(e_now - (opp.d + opp.vd * t)) < band))
+
+    def lane_band(self, opp: Predicted) -> float:
+        """Lateral distance [m] below which the ego and ``opp`` share a lane: half widths and half the clearance."""
+        return 0.5 * (self.car.car_width + opp.width) + 0.5 * self.settings.clearance
 
     def rooms(self, opp: Predicted, P: np.ndarray, over: np.ndarray) -> tuple[float, float]:
         """Room [m] on the left and on the right of ``opp`` over the stages ``over`` (bool (n,)) of ``P``."""
