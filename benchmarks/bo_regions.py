@@ -29,13 +29,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
 from scipy.stats import qmc
 
-from vpbo.bo.acquisition import log_expected_improvement, log_expected_improvement_grad
+from vpbo.bo.acquisition import log_expected_improvement
 from vpbo.bo.config import OptimizerConfig
 from vpbo.bo.gp import Posterior, Surrogate, fit_surrogate
-from vpbo.bo.proposal import _scaled_sq_dist, _steps, design_regions, pending_posterior
+from vpbo.bo.proposal import _scaled_sq_dist, _steps, design_regions, lbfgs_from_best, pending_posterior
 from vpbo.bo.space import Space
 
 __all__ = ["Region", "RegionSettings", "box", "box_side", "cells", "local_model", "local_proposal", "regions"]
@@ -257,21 +256,5 @@ def local_proposal(
 def _refine_in_box(space: Space, post: Posterior, cand: np.ndarray, scores: np.ndarray, best: float,
                    lo: np.ndarray, hi: np.ndarray, k: int) -> np.ndarray:
     """L-BFGS-B on log EI inside the box from the ``k`` best distinct candidates, snapped to the grid."""
-    starts: list[np.ndarray] = []
-    for i in np.argsort(-scores, kind="stable"):
-        if len(starts) == k:
-            break
-        if all(np.max(np.abs(cand[i] - s)) > 1e-3 for s in starts):
-            starts.append(cand[i])
-    if not starts:
-        return np.empty((0, space.ndim))
-
-    def negative(u: np.ndarray) -> tuple[float, np.ndarray]:
-        mu, var, dmu, dvar = post.mean_var_grad(u)
-        val, grad = log_expected_improvement_grad(mu, var, dmu, dvar, best, 0.0)
-        return -val, -grad
-
-    bounds = list(zip(lo, hi, strict=True))
-    out = [np.clip(minimize(negative, s, jac=True, method="L-BFGS-B", bounds=bounds,
-                            options={"maxiter": 200}).x, lo, hi) for s in starts]
-    return space.snap_unit(np.array(out))
+    U = lbfgs_from_best(post, cand=cand, scores=scores, best=best, xi=0.0, k=k, lo=lo, hi=hi)
+    return space.snap_unit(U) if len(U) else np.empty((0, space.ndim))

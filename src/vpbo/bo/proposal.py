@@ -283,6 +283,39 @@ def score(post: Posterior, U: np.ndarray, best: float, xi: float) -> np.ndarray:
     return log_expected_improvement(mu, np.sqrt(var), best, xi)
 
 
+def lbfgs_from_best(
+    post: Posterior, *, cand: np.ndarray, scores: np.ndarray, best: float, xi: float, k: int,
+    lo: np.ndarray | None = None, hi: np.ndarray | None = None,
+) -> np.ndarray:
+    """L-BFGS-B on log EI from the ``k`` best distinct candidates, within the box ``[lo, hi]`` (default the unit cube).
+
+    Candidates (m, d) are distinct when they differ by more than 1e-3 in some coordinate; returns the optima,
+    clipped to the box, shape ``(r, d)`` with ``r <= k``, not snapped to any grid.
+    """
+    d = cand.shape[1]
+    low = np.zeros(d) if lo is None else lo
+    high = np.ones(d) if hi is None else hi
+    starts: list[np.ndarray] = []
+    for i in np.argsort(-scores, kind="stable"):
+        if len(starts) == k:
+            break
+        u = cand[i]
+        if all(np.max(np.abs(u - s)) > 1e-3 for s in starts):
+            starts.append(u)
+
+    def negative(u: np.ndarray) -> tuple[float, np.ndarray]:
+        mu, var, dmu, dvar = post.mean_var_grad(u)
+        val, grad = log_expected_improvement_grad(mu, var, dmu, dvar, best, xi)
+        return -val, -grad
+
+    bounds = list(zip(low, high, strict=True))
+    out = []
+    for s in starts:
+        res = minimize(negative, s, jac=True, method="L-BFGS-B", bounds=bounds, options={"maxiter": 200})
+        out.append(np.clip(np.asarray(res.x, dtype=float), low, high))
+    return np.array(out) if out else np.empty((0, d))
+
+
 def refine(
     space: Space, post: Posterior, *, cand: np.ndarray, scores: np.ndarray, best: float, xi: float, k: int
 ) -> np.ndarray:
@@ -308,25 +341,7 @@ def refine(
     """
     if k == 0:
         return np.empty((0, space.ndim))
-    starts: list[np.ndarray] = []
-    for i in np.argsort(-scores, kind="stable"):
-        u = cand[i]
-        if all(np.max(np.abs(u - s)) > 1e-3 for s in starts):
-            starts.append(u)
-        if len(starts) == k:
-            break
-
-    def negative(u: np.ndarray) -> tuple[float, np.ndarray]:
-        mu, var, dmu, dvar = post.mean_var_grad(u)
-        val, grad = log_expected_improvement_grad(mu, var, dmu, dvar, best, xi)
-        return -val, -grad
-
-    bounds = [(0.0, 1.0)] * space.ndim
-    out = []
-    for s in starts:
-        res = minimize(negative, s, jac=True, method="L-BFGS-B", bounds=bounds, options={"maxiter": 200})
-        out.append(np.clip(np.asarray(res.x, dtype=float), 0.0, 1.0))
-    U = np.array(out)
+    U = lbfgs_from_best(post, cand=cand, scores=scores, best=best, xi=xi, k=k)
     int_dims = [j for j, dim in enumerate(space.dims) if dim.integer]
     if not int_dims:
         return U
