@@ -209,6 +209,38 @@ def test_a_car_moving_across_ahead_caps_the_speed_before_it_overlaps(reference) 
     assert _cap_behind_a_car_moving_across(reference, 1.0, 0.5) == 5.0
 
 
+def test_passing_the_cap_brakes_no_harder_than_the_grip_left(reference) -> None:  # noqa: ANN001
+    """The floor of the cap is the speed less what the grip left beside the lateral acceleration brakes over a
+    stage: at 10 m/s on a straight 10 − a_x,max t_s (10 − 0.75 = 9.25 m/s with the preset's 0.85 μ g, μ = 0.9), at
+    0.8 of the lateral limit 10 − 0.6 a_x,max t_s, at the limit and beyond 10 − 0.25 a_x,max t_s. A car on the line
+    1.2 m ahead (CG to CG; its tail 0.62 m ahead of the ego's nose) at 3 m/s caps an ego at 10 m/s behind it below
+    5 m/s: following, the command is that cap; passing it (on the left), the floor. Alongside (0.3 m ahead, CG to CG)
+    the cap is not floored in a pass either."""
+    rows = OpponentRows(reference, CAR, T_S, OvertakeSettings(profile_prediction=False))
+    a_x, a_y = CAR.a_x_max, CAR.a_y_max
+    assert a_x == pytest.approx(0.85 * 0.9 * 9.81, rel=1e-3)
+    for r, share in ((0.0, 1.0), (0.8 * a_y / 10.0, 0.6), (a_y / 10.0, 0.25), (-2.0 * a_y / 10.0, 0.25)):
+        obs = Observation(t=0.0, x=0.0, y=0.0, psi=0.0, vx=10.0, yaw_rate=r)
+        assert rows.brake_floor(obs) == pytest.approx(10.0 - share * a_x * T_S, rel=1e-12)
+    assert rows.brake_floor(Observation(t=0.0, x=0.0, y=0.0, psi=0.0, vx=0.5)) == 0.0
+    s0 = 10.0
+    P = _stage_params(reference, s0, 10.0)
+    x0, X = _offset_states(reference, P, 0.0)
+    x0 = np.append(x0, 10.0)
+    obs = Observation(t=0.0, x=float(x0[0]), y=float(x0[1]), psi=0.0, vx=10.0)
+    commands = {}
+    for mode, ahead in (("follow", 1.2), ("left", 1.2), ("left", 0.3)):
+        rows = OpponentRows(reference, CAR, T_S, OvertakeSettings(profile_prediction=False, speed_margin=100.0))
+        rows.modes = {1: mode}
+        assert rows.begin(obs, (_opponent(reference, s0 + CAR.rear_to_cg + ahead, 3.0),))
+        rows.apply(P, x0, X)
+        assert rows.modes == {1: mode}
+        commands[mode, ahead] = rows.end(ControlOutput(command=Command(10.0, 0.0))).command.v
+    assert commands["follow", 1.2] < 5.0
+    assert commands["left", 1.2] == pytest.approx(10.0 - a_x * T_S, rel=1e-12)
+    assert commands["left", 0.3] < 5.0
+
+
 def _beside_the_lane(reference, v_cmd: float) -> tuple[OpponentRows, np.ndarray, np.ndarray]:  # noqa: ANN001
     """The rows, the stage parameters and their result for an ego 0.6 m left of the line (out of the lane of a car
     on the line: 0.6 > 0.435 m) whose last command is ``v_cmd`` [m/s], its stages at 5 m/s, behind a car 1.2 m ahead
@@ -299,6 +331,37 @@ def test_decision_start_and_abort() -> None:
     rows.modes = {1: "left"}
     assert _decide(rows, s0, -0.15, v_free=6.0) == "left"  # within the abort room
     assert _decide(rows, s0, -0.25, v_free=3.5) == "follow"  # closed, and no new pass to start
+
+
+def test_no_pass_starts_on_the_outside_of_a_bend_it_would_not_be_past_by() -> None:
+    """A pass on the outside of the first bend ahead (every bend counts as a fast one here) starts only when the
+    free run is past the car by the reach before it gets to the bend: with the bend 10 m ahead of the ego's CG, at
+    6 vs 3 m/s the free run is past (2 m and the reach of 0.98 m in 1 s, 6 m) before it; with the bend 3 m ahead it
+    is not, and the ego follows, since the pass would be given up at the bend (the rule of the abort).
+
+    The bend of ``four_corners`` turns left, and the right of its line before it has 0.46 m: a narrow car (0.1 m) at
+    0.1 m left of the line, no clearance, leaves 0.2 m there; the left is out of the lateral reach of the ego, 0.5 m
+    right of the line (0.805 m to move against 1.5 m/s over the 0.4 s to the first overlap)."""
+    cfg = OvertakeSettings(speed_margin=0.3, pass_time=2.0, max_curvature=0.05, hairpin_curvature=100.0,
+                           clearance=0.0)
+    reference = make_setup(load_track("four_corners"), "vtapp").reference
+    rows = OpponentRows(reference, CAR, T_S, cfg)
+    s = _straight(reference, length=10.0, kappa=cfg.max_curvature) + np.arange(0.0, 30.0, 0.05)
+    kappa = np.interp(s, reference.s, reference.kappa)
+    first = int(np.argmax(np.abs(kappa) > cfg.max_curvature))
+    s_bend = float(s[first])
+    assert s_bend - s[0] >= 10.0 and kappa[first] > 0.0
+    for ahead, expected in ((10.0, "right"), (3.0, "follow")):
+        s0 = s_bend - ahead
+        P = np.zeros((len(STAGE), N))
+        P[STAGE.ref_s] = s0 - CAR.rear_to_cg + 6.0 * T_S * np.arange(N)
+        P[STAGE.v_rvp] = 6.0
+        P[STAGE.bound_lo], P[STAGE.bound_hi] = -2.0, 2.0
+        opp = Predicted(car=1, s=s0 + 2.0, d=0.1, v=3.0, length=CAR.car_length, width=0.1)
+        s_opp, s_free = predict_progress(opp.s, 3.0, T_S, 31), predict_progress(s0, 6.0, T_S, 31)
+        over = overlap_stages(s_opp[:N], s_free[:N], 0.5 * (CAR.car_length + opp.length) + cfg.gap)
+        rows.reset()
+        assert rows.decide(opp, P, over, -0.5, s_opp, s_free) == expected, ahead
 
 
 def test_envelope_speed() -> None:

@@ -36,13 +36,16 @@ it, at its lateral speed from its sightings of the last 0.5 s, within the time t
 brake to its speed), the commanded speed is capped by :func:`envelope_speed` (the speed from which the ego,
 after ``reaction``, brakes at ``brake_decel`` and stays ``min_gap`` behind the car's predicted
 progress at every stage of the pass time). No row of the OCP bounds the progress from above, so the
-longitudinal bound is this cap on the command, the plan's speeds shaped to match.
+longitudinal bound is this cap on the command, the plan's speeds shaped to match. On the way out from behind a car
+in a pass, its cap never asks for more braking over a stage than the grip left beside the lateral acceleration
+(:meth:`OpponentRows.brake_floor`).
 
 **Decision** (:meth:`OpponentRows.decide`). A pass starts when the free run gets past the car within
 ``pass_time`` (past: ahead by the reach and ``pass_gap``), faster on average by ``speed_margin``, on the
 inside of the first bend of the free run if it is a hairpin (curvature above ``hairpin_curvature``) or,
 before a faster bend and on a straight, on the side with more room, that side leaving ``min_room + hysteresis``
-along the overlap and in the stages' own rows. It goes on while
+along the overlap and in the stages' own rows and, on the outside of the first bend of the free run, only when the
+free run is past the car before that bend. It goes on while
 its room in the stages stays above ``-abort_room`` or the cars are side by side now; when the first
 bend of the horizon turns away from its side before the ego is past, it is given up: beside the car
 the ego keeps its side and drops back at the follow speeds (:attr:`OpponentRows.backing`), behind
@@ -223,6 +226,9 @@ _TRACK_WINDOW = 1.5
 _LATERAL_WINDOW = 0.5
 """Time [s] over which a car's sightings give its lateral speed (:attr:`Predicted.vd`)."""
 
+_MIN_BRAKE_SHARE = 0.25
+"""Share of the longitudinal grip the speed cap may always brake with, at any lateral acceleration."""
+
 _STALL_SHARE = 0.1
 """Share of the profile's progress below which a plan's last third counts as stalled (:meth:`OpponentRows.stalled`)."""
 
@@ -233,6 +239,8 @@ class _Tick:
 
     opponents: tuple[TrackedCar, ...]
     cap: float = math.inf
+    floor: float = 0.0
+    """The lowest command the cap of a car being passed may ask for [m/s] (:meth:`OpponentRows.brake_floor`)."""
 
 
 class OpponentRows:
@@ -281,7 +289,7 @@ class OpponentRows:
         """Start a tick; returns False (and stays inactive) when no opponent is within ``look_ahead`` of ``obs``."""
         reach = self.settings.look_ahead + self.car.car_length
         near = tuple(o for o in opponents if math.hypot(o.x - obs.x, o.y - obs.y) <= reach)
-        self._tick = _Tick(near) if near else None
+        self._tick = _Tick(near, floor=self.brake_floor(obs)) if near else None
         if not near:
             self.modes = {}
         return self._tick is not None
@@ -297,6 +305,20 @@ class OpponentRows:
             return out
         delta = out.command.delta if steer is None else steer(tick.cap)
         return replace(out, command=Command(tick.cap, delta))
+
+    def brake_floor(self, obs: Observation) -> float:
+        """The lowest speed command [m/s] the cap of a car being passed asks for at ``obs``: its speed less what the
+        grip left beside its lateral acceleration ``|v_x r|`` brakes over one stage,
+        ``v_x − a_x,max sqrt(1 − (a_y / a_y,max)²) t_s``, the share of the grip never below :data:`_MIN_BRAKE_SHARE`.
+
+        On the way out from behind a car (a pass not given up, the car still ahead of the ego's nose), a command
+        dropped below it (the car's speed servo brakes in proportion to the drop) took the grip the car needed to turn,
+        and it spun or left the track beside the car it was to keep clear of. Following, alongside, and dropping back
+        beside a car, the cap brakes as hard as it asks.
+        """
+        a_y = abs(obs.vx * obs.yaw_rate)
+        share = math.sqrt(max(1.0 - (a_y / self.car.a_y_max) ** 2, 0.0))
+        return max(obs.vx - self.car.a_x_max * max(share, _MIN_BRAKE_SHARE) * self.t_s, 0.0)
 
     def stalled(self, X: np.ndarray) -> bool:
         """Whether the plan ``X`` (nx, N+1) has given up its progress: over the last third of its stages less than
@@ -412,9 +434,12 @@ class OpponentRows:
                 floor = np.maximum(v_cmd - cfg.brake_decel * self.t_s * np.arange(n), 0.0)  # what braking reaches
                 P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], np.maximum(follow_speed(opp.v, gaps - want, cfg), floor))
             if opp.s > s_now and self.in_lane(opp, e_now, v_cmd, gaps_m[0] + cfg.min_gap):
-                tick.cap = min(tick.cap, envelope_speed(gaps_m, self.t_s, cfg.brake_decel, cfg.reaction))
+                cap = envelope_speed(gaps_m, self.t_s, cfg.brake_decel, cfg.reaction)
                 if gaps_m[0] < 0.0:
-                    tick.cap = min(tick.cap, max(opp.v + cfg.cap_gain * float(gaps_m[0]), 0.0))
+                    cap = min(cap, max(opp.v + cfg.cap_gain * float(gaps_m[0]), 0.0))
+                if mode != "follow" and opp.car not in self.backing and gaps_m[0] + cfg.min_gap > 0.0:
+                    cap = max(cap, tick.floor)  # on the way out from behind it: no harder than the grip left
+                tick.cap = min(tick.cap, cap)
         return P
 
     def in_lane(self, opp: Predicted, e_now: float, v: float, bumper_gap: float) -> bool:
@@ -531,8 +556,10 @@ class OpponentRows:
         bends = np.nonzero(np.abs(kappa) > cfg.max_curvature)[0]
         i = int(bends[0]) if bends.size else 0
         lateral = cfg.lateral_rate * k0 * self.t_s
-        can_left = left >= cfg.min_room + cfg.hysteresis and (opp.d + side) - e_now <= lateral
-        can_right = right >= cfg.min_room + cfg.hysteresis and e_now - (opp.d - side) <= lateral
+        can_left = left >= cfg.min_room + cfg.hysteresis and (opp.d + side) - e_now <= lateral \
+            and not self._outside_bend("left", s_opp, s_free, reach)
+        can_right = right >= cfg.min_room + cfg.hysteresis and e_now - (opp.d - side) <= lateral \
+            and not self._outside_bend("right", s_opp, s_free, reach)
         faster = float(np.mean(np.diff(s_free[: k_end + 1]) - np.diff(s_opp[: k_end + 1]))) / self.t_s \
             >= cfg.speed_margin
         if not faster:
