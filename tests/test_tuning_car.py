@@ -22,7 +22,7 @@ from vpbo.planner.theta import ParamsFile
 from vpbo.race import make_controller, make_setup, run_race
 from vpbo.track import load_track
 from vpbo.tuning.car import CarRun
-from vpbo.tuning.laplog import read_lap_log, score_lap_log, write_lap_log
+from vpbo.tuning.laplog import LapLog, read_lap_log, score_lap_log, write_lap_log
 from vpbo.tuning.log import LOG_NAME, read_log
 from vpbo.tuning.problem import TuningProblem
 from vpbo.tuning.settings import TuningSettings
@@ -91,6 +91,60 @@ def test_simulated_race_scores_as_the_race(tmp_path: Path) -> None:
     via = score_lap_log(problem, read_lap_log(tmp_path / "sim.csv"))
     assert via.J == direct.J and via.failed == direct.failed
     assert [s.to_dict() for s in via.laps] == [s.to_dict() for s in direct.laps]
+
+
+def test_fill_gaps_by_hand() -> None:
+    # Rows every 0.05 s at 1 m/s along x, the rows at 0.15-0.25 s missing: the gap (0.2 s, four intervals) gets
+    # rows at 0.15, 0.2 and 0.25 s on the straight line (x = t). A step of 2 m over a gap of 0.2 s at 1 m/s is
+    # more than the speed allows (1.5 x 0.2 + 0.05 = 0.35 m) and stays.
+    from vpbo.tuning.laplog import fill_gaps
+
+    t = np.array([0.0, 0.05, 0.1, 0.3, 0.35, 0.4])
+    log = LapLog(t, t.copy(), np.zeros(6), np.zeros(6), np.ones(6))
+    filled = fill_gaps(log)
+    np.testing.assert_allclose(filled.time, np.arange(9) * 0.05, atol=1e-12)
+    np.testing.assert_allclose(filled.x, filled.time, atol=1e-12)
+    np.testing.assert_allclose(filled.speed, 1.0)
+    jumped = LapLog(t, np.where(t > 0.2, t + 2.0, t), np.zeros(6), np.zeros(6), np.ones(6))
+    assert fill_gaps(jumped) is jumped
+
+
+def test_rows_missing_from_a_log_are_no_drift(tmp_path: Path) -> None:
+    # The same race with four rows dropped where the car is fastest (a gap of five intervals, ~2 m driven):
+    # scored as it is, the step fails the lap with "drift" (over d_ub = 0.6 m); filled in at the median interval,
+    # it scores as the whole log, the lap times within one interval, J within 2 % of the whole log's. A jump
+    # of the position by 1 m at one row, in the log's own interval, still fails with "drift".
+    from dataclasses import replace as dc_replace
+
+    from vpbo.objective import max_step
+    from vpbo.tuning.laplog import fill_gaps
+
+    setup = make_setup(load_track("oval"), "vtapp")
+    problem = TuningProblem.from_settings(make_setup(load_track("oval"), "vpmpcc"), TuningSettings())
+    log = run_race(make_controller(setup, None), setup.make_simulator(), setup.track, problem.setup.reference,
+                   problem.race)
+    write_lap_log(log, tmp_path / "sim.csv")
+    whole = read_lap_log(tmp_path / "sim.csv")
+    full = score_lap_log(problem, whole)
+    assert not full.failed
+    i = int(np.argmax(whole.speed[100:-100])) + 100
+    keep = np.ones(whole.time.size, dtype=bool)
+    keep[i: i + 4] = False
+    gap = LapLog(*(col[keep] for col in (whole.time, whole.x, whole.y, whole.yaw, whole.speed)), source="gap")
+    assert max_step(np.column_stack([gap.x, gap.y])) > problem.objective.d_ub
+    dt = float(np.median(np.diff(whole.time)))
+    filled = fill_gaps(gap)
+    assert filled.time.size == whole.time.size
+    np.testing.assert_allclose(filled.time, whole.time, atol=1e-9)
+    via = score_lap_log(problem, gap)
+    assert not via.failed and via.status == "ok"
+    assert [lap.lap_time for lap in via.laps] == pytest.approx([lap.lap_time for lap in full.laps], abs=dt + 1e-9)
+    assert via.J == pytest.approx(full.J, rel=0.02)
+    jump = dc_replace(whole, x=whole.x.copy())
+    jump.x[i] += 1.0
+    assert fill_gaps(jump) is jump
+    out = score_lap_log(problem, jump)
+    assert out.failed and out.reason == "drift"
 
 
 # -------------------------------------------------------------- ask / tell

@@ -15,7 +15,12 @@ A lap log is a CSV file with a header line naming at least the columns
 
 in any order (other columns are ignored), one row per sample, at least :data:`MIN_ROWS` rows,
 every value finite. Log often enough that a fast lap moves less than the objective's drift bound
-``d_ub`` (0.6 m) between rows: at 12 m/s, more than 20 rows per second.
+``d_ub`` (0.6 m) between rows: at 12 m/s, more than 20 rows per second. Rows missing from a log (a
+gap longer than :data:`GAP_FACTOR` times the median interval, over which the car moved no further
+than its speed allows) are filled in by straight lines at the median interval before the log is
+scored (:func:`fill_gaps`): a dropped message is not a jump of the localisation, which the drift
+bound is there to catch; a step longer than the speed allows is kept, and over ``d_ub`` the lap fails
+with ``drift``.
 
 :func:`score_lap_log` scores a log exactly as an evaluation on the simulator is scored
 (:class:`~vpbo.tuning.evaluation.ClosedLoopEvaluator`, :func:`~vpbo.tuning.scoring.score_race`):
@@ -46,13 +51,20 @@ from vpbo.tuning.evaluation import EvaluationOutcome, package_versions
 from vpbo.tuning.problem import TuningProblem
 from vpbo.tuning.scoring import score_observations
 
-__all__ = ["LAP_LOG_COLUMNS", "MIN_ROWS", "LapLog", "read_lap_log", "score_lap_log", "write_lap_log"]
+__all__ = ["GAP_FACTOR", "LAP_LOG_COLUMNS", "MIN_ROWS", "LapLog", "fill_gaps", "read_lap_log", "score_lap_log",
+           "write_lap_log"]
 
 LAP_LOG_COLUMNS = ("time", "x", "y", "yaw", "speed")
 """The columns a lap log must have (units s, m, m, rad, m/s)."""
 
 MIN_ROWS = 10
 """Fewest rows of a lap log [-]."""
+
+GAP_FACTOR = 2.0
+"""An interval between rows longer than this many median intervals is a gap (:func:`fill_gaps`) [-]."""
+
+_GAP_SLACK = 0.05
+"""Distance [m] beyond the speed's reach within which a step over a gap counts as driven (noise)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,6 +151,42 @@ def write_lap_log(log: RaceLog, path: str | os.PathLike[str]) -> None:
     LapLog(t, x, y, psi, vx, source=log.controller).write(path)
 
 
+def fill_gaps(lap_log: LapLog) -> LapLog:
+    """``lap_log`` with its gaps filled: rows at the median interval on the straight line (and the linear speed and
+    heading) between two rows more than :data:`GAP_FACTOR` median intervals apart, where the step between them is
+    at most what the faster of their speeds covers in the interval, 1.5 times over, plus 5 cm.
+
+    Returns
+    -------
+    LapLog
+        ``lap_log`` itself when it has no such gap, else a new log with the rows added (the source kept).
+    """
+    t = lap_log.time
+    if t.size < 3:
+        return lap_log
+    dt = np.diff(t)
+    nominal = float(np.median(dt))
+    step = np.hypot(np.diff(lap_log.x), np.diff(lap_log.y))
+    reach = 1.5 * np.maximum(np.abs(lap_log.speed[:-1]), np.abs(lap_log.speed[1:])) * dt + _GAP_SLACK
+    gaps = np.nonzero((dt > GAP_FACTOR * nominal) & (step <= reach))[0]
+    if not nominal > 0.0 or gaps.size == 0:
+        return lap_log
+    cols = [lap_log.time, lap_log.x, lap_log.y, np.unwrap(lap_log.yaw), lap_log.speed]
+    pieces: list[list[np.ndarray]] = [[] for _ in cols]
+    start = 0
+    for i in (int(g) for g in gaps):
+        k = int(math.ceil(dt[i] / nominal))
+        w = np.arange(1, k) / k
+        for piece, col in zip(pieces, cols):
+            piece.append(col[start: i + 1])
+            piece.append(col[i] + w * (col[i + 1] - col[i]))
+        start = i + 1
+    for piece, col in zip(pieces, cols):
+        piece.append(col[start:])
+    time, x, y, yaw, speed = (np.concatenate(piece) for piece in pieces)
+    return LapLog(time, x, y, yaw, speed, lap_log.source)
+
+
 def _observations(problem: TuningProblem, lap_log: LapLog, n_laps: int) -> tuple[list[LapObservation], int, bool]:
     """The observations of the laps in the log, the number completed, and whether the last one failed."""
     setup, race = problem.setup, problem.race
@@ -223,7 +271,7 @@ def score_lap_log(problem: TuningProblem, lap_log: LapLog | None, failed: str | 
             raise LogError("give a lap log or a failure reason")
         return EvaluationOutcome(J=float(problem.objective.J_fail), failed=True, status="failed", reason=failed,
                                  worker="car", versions=versions)
-    obs, completed, ended_failed = _observations(problem, lap_log, n_laps)
+    obs, completed, ended_failed = _observations(problem, fill_gaps(lap_log), n_laps)
     where = lap_log.source
     if failed:
         if obs and obs[-1].failure is not None:
