@@ -244,8 +244,9 @@ def test_passing_the_cap_brakes_no_harder_than_the_grip_left(reference) -> None:
 def _beside_the_lane(reference, v_cmd: float) -> tuple[OpponentRows, np.ndarray, np.ndarray]:  # noqa: ANN001
     """The rows, the stage parameters and their result for an ego 0.6 m left of the line (out of the lane of a car
     on the line: 0.6 > 0.435 m) whose last command is ``v_cmd`` [m/s], its stages at 5 m/s, behind a car 1.2 m ahead
-    (CG to CG) at 3 m/s that it does not pass (``speed_margin`` out of reach)."""
-    cfg = OvertakeSettings(profile_prediction=False, speed_margin=10.0)
+    (CG to CG) at 3 m/s that it does not pass (``speed_margin`` out of reach); the oval's bend ahead is a hairpin,
+    and ``return_gap`` 0 keeps the rows to the overlapping stages."""
+    cfg = OvertakeSettings(profile_prediction=False, speed_margin=10.0, return_gap=0.0)
     rows = OpponentRows(reference, CAR, T_S, cfg)
     s0 = 10.0
     P = _stage_params(reference, s0, 5.0)
@@ -362,6 +363,39 @@ def test_no_pass_starts_on_the_outside_of_a_bend_it_would_not_be_past_by() -> No
         over = overlap_stages(s_opp[:N], s_free[:N], 0.5 * (CAR.car_length + opp.length) + cfg.gap)
         rows.reset()
         assert rows.decide(opp, P, over, -0.5, s_opp, s_free) == expected, ahead
+
+
+@pytest.mark.parametrize("return_gap", [0.0, 1.0])
+def test_in_a_hairpin_the_rows_stay_until_the_ego_leads_by_the_return_gap(return_gap: float) -> None:
+    """Passing on the left in a hairpin of ``four_corners`` (curvature above 0.25 1/m along the 2.5 m of stages), the
+    ego's CG 0.5 m ahead of the car's and gaining 0.05 m per stage (1 against 0.5 m/s): the cars overlap (CGs within
+    the reach, half lengths and ``gap``, 0.98 m) at stages 0-9, where the row is at d_o + w + clearance; with
+    ``return_gap`` 1.0 m it stays at every stage (within 1.98 m), the pass going on. On a straight of ``oval`` the
+    return gap changes nothing."""
+    reach = CAR.car_length + OvertakeSettings().gap
+    k = np.arange(N)
+    for track in ("four_corners", "oval"):
+        reference = make_setup(load_track(track), "vtapp").reference
+        s = np.arange(0.0, reference.curve.length, 0.05)
+        kappa = np.abs(np.interp(s, reference.s, reference.kappa))
+        bent = kappa > 0.25 if track == "four_corners" else kappa < 0.05
+        run = int(3.0 / 0.05)
+        i = next(j for j in range(s.size - run) if bent[j: j + run].all())
+        cfg = OvertakeSettings(profile_prediction=False, return_gap=return_gap)
+        rows = OpponentRows(reference, CAR, T_S, cfg)
+        s0 = float(s[i])
+        P = _stage_params(reference, s0, 1.0)
+        x0, X = _offset_states(reference, P, 0.6)
+        rows.modes = {1: "left"}
+        obs = Observation(t=0.0, x=float(x0[0]), y=float(x0[1]), psi=0.0, vx=1.0)
+        assert rows.begin(obs, (_opponent(reference, s0 + CAR.rear_to_cg - 0.5, 0.5),))
+        Q = rows.apply(P, x0, X)
+        assert rows.modes == {1: "left"}
+        lead = 0.5 + 0.05 * k
+        rows_at = lead < reach + (return_gap if track == "four_corners" else 0.0)
+        assert (lead < reach)[:10].all() and not (lead < reach)[10:].any()
+        np.testing.assert_allclose(Q[STAGE.bound_lo, rows_at], CAR.car_width + cfg.clearance, atol=1e-6)
+        np.testing.assert_array_equal(Q[STAGE.bound_lo, ~rows_at], P[STAGE.bound_lo, ~rows_at])
 
 
 def test_envelope_speed() -> None:

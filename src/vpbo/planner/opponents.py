@@ -27,7 +27,8 @@ overlap when ``|s_o,k − s_cg,k| < (l_ego + l_o) / 2 + gap``, for the warm star
 **Rows.** Passing on the left raises the lower boundary row ``STAGE.bound_lo`` at the overlapping
 stages to ``d_o + (w_ego + w_o) / 2 + clearance`` (the right lowers ``STAGE.bound_hi``), no faster
 than ``lateral_rate`` from the ego's offset now, at most ``shift`` beyond the warm start's
-contouring error, never beyond the other row; the corridor rows there are widened to them.
+contouring error, never beyond the other row; the corridor rows there are widened to them. At the stages
+in a hairpin the rows stay until the ego leads the car by ``return_gap`` more.
 
 **Follow.** The RVP speed of each stage is lowered to :func:`follow_speed` of the predicted gap's
 excess over ``min_gap + v_o follow_time``; and, in any mode, with a car ahead in the ego's lane
@@ -144,6 +145,10 @@ class OvertakeSettings:
     pass_gap
         Extra lead [m] beyond the half lengths and ``gap`` the ego keeps its side by before it returns to the line
         in front of the passed car, >= 0.
+    return_gap
+        Extra lead [m] beyond the half lengths and ``gap`` by which the ego leads a car it passes before its side's
+        rows end at the stages in a hairpin (curvature above ``hairpin_curvature``), >= 0: out of a hairpin the
+        ego, slow and turned off the line, stays on its side until it is clear of the passed car.
     brake_decel
         The ego's braking in the speed envelope behind a car [m/s^2], > 0.
     reaction
@@ -171,6 +176,7 @@ class OvertakeSettings:
     pass_pace: float = checked(1.0, Range(0.0, 1.0, closed="right"))
     pass_after: float = checked(0.0, Range(0.0))
     pass_gap: float = checked(0.0, Range(0.0))
+    return_gap: float = checked(1.0, Range(0.0))
     brake_decel: float = checked(6.5, Range(0.0, closed="neither"))
     reaction: float = checked(0.15, Range(0.0))
 
@@ -418,6 +424,11 @@ class OpponentRows:
                 mode = "left" if e_now > opp.d else "right"  # too fast to get in behind it: keep the side, drop back
                 self.modes[opp.car] = mode
                 self.backing.add(opp.car)
+            if mode != "follow" and cfg.return_gap > 0.0:  # in a hairpin the rows stay until clear of the car
+                hairpin = np.abs(clock.at(clock.kappa, s_cg)) > cfg.hairpin_curvature
+                lead = cfg.pass_gap + cfg.return_gap
+                leading = overlap_stages(s_o, s_cg, reach, lead) | overlap_stages(s_o, free, reach, lead)
+                over = over | (hairpin & leading)
             lo, hi = P[STAGE.bound_lo, over], P[STAGE.bound_hi, over]
             ramp = np.minimum(e_now + cfg.lateral_rate * self.t_s * np.arange(n), e_warm + cfg.shift) - e_now
             if mode == "left":
