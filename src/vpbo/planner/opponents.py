@@ -534,11 +534,13 @@ class OpponentRows:
         self.modes[opp.car] = mode
         return mode
 
-    def _outside_bend(self, mode: Mode, s_opp: np.ndarray, s_free: np.ndarray, reach: float) -> bool:
+    def _outside_bend(self, mode: Mode, s_opp: np.ndarray, s_free: np.ndarray, reach: float,
+                      kappa: np.ndarray | None = None) -> bool:
         """Whether the first bend of the horizon (curvature above ``max_curvature``) turns away from ``mode``'s side
-        and the ego's free run ``s_free`` (n,) is not past ``s_opp`` (n,) by ``reach`` [m] when it gets there."""
-        clock = self._clock
-        kappa = clock.at(clock.kappa, s_free)
+        and the ego's free run ``s_free`` (n,) is not past ``s_opp`` (n,) by ``reach`` [m] when it gets there;
+        ``kappa`` (n,) is the line's curvature at ``s_free`` when the caller has it."""
+        if kappa is None:
+            kappa = self._clock.at(self._clock.kappa, s_free)
         bends = np.nonzero(np.abs(kappa) > self.settings.max_curvature)[0]
         if bends.size == 0:
             return False
@@ -568,9 +570,9 @@ class OpponentRows:
         i = int(bends[0]) if bends.size else 0
         lateral = cfg.lateral_rate * k0 * self.t_s
         can_left = left >= cfg.min_room + cfg.hysteresis and (opp.d + side) - e_now <= lateral \
-            and not self._outside_bend("left", s_opp, s_free, reach)
+            and not self._outside_bend("left", s_opp, s_free, reach, kappa)
         can_right = right >= cfg.min_room + cfg.hysteresis and e_now - (opp.d - side) <= lateral \
-            and not self._outside_bend("right", s_opp, s_free, reach)
+            and not self._outside_bend("right", s_opp, s_free, reach, kappa)
         faster = float(np.mean(np.diff(s_free[: k_end + 1]) - np.diff(s_opp[: k_end + 1]))) / self.t_s \
             >= cfg.speed_margin
         if not faster:
