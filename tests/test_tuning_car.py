@@ -78,14 +78,21 @@ def test_reference_car_scores_the_reference_lap_time(oval, tmp_path: Path) -> No
     assert out.wall_time == pytest.approx(float(log.time[-1]))
 
 
-def test_simulated_race_scores_as_the_race(tmp_path: Path) -> None:
-    # A race of VTAPP on the simulator, written as a lap log, scores exactly as the race log itself.
-    from vpbo.tuning.scoring import score_race
-
+@pytest.fixture(scope="module")
+def vtapp_race():  # noqa: ANN201
+    """The tuning problem of ``oval`` and a race of VTAPP on it, on the simulator (problem, race log)."""
     setup = make_setup(load_track("oval"), "vtapp")
     problem = TuningProblem.from_settings(make_setup(load_track("oval"), "vpmpcc"), TuningSettings())
     log = run_race(make_controller(setup, None), setup.make_simulator(), setup.track, problem.setup.reference,
                    problem.race)
+    return problem, log
+
+
+def test_simulated_race_scores_as_the_race(vtapp_race, tmp_path: Path) -> None:  # noqa: ANN001
+    # A race of VTAPP on the simulator, written as a lap log, scores exactly as the race log itself.
+    from vpbo.tuning.scoring import score_race
+
+    problem, log = vtapp_race
     write_lap_log(log, tmp_path / "sim.csv")
     direct = score_race(log, problem.objective, problem.laps)
     via = score_lap_log(problem, read_lap_log(tmp_path / "sim.csv"))
@@ -109,7 +116,7 @@ def test_fill_gaps_by_hand() -> None:
     assert fill_gaps(jumped) is jumped
 
 
-def test_rows_missing_from_a_log_are_no_drift(tmp_path: Path) -> None:
+def test_rows_missing_from_a_log_are_no_drift(vtapp_race, tmp_path: Path) -> None:  # noqa: ANN001
     # The same race with four rows dropped where the car is fastest (a gap of five intervals, ~2 m driven):
     # scored as it is, the step fails the lap with "drift" (over d_ub = 0.6 m); filled in at the median interval,
     # it scores as the whole log, the lap times within one interval, J within 2 % of the whole log's. A jump
@@ -119,10 +126,7 @@ def test_rows_missing_from_a_log_are_no_drift(tmp_path: Path) -> None:
     from vpbo.objective import max_step
     from vpbo.tuning.laplog import fill_gaps
 
-    setup = make_setup(load_track("oval"), "vtapp")
-    problem = TuningProblem.from_settings(make_setup(load_track("oval"), "vpmpcc"), TuningSettings())
-    log = run_race(make_controller(setup, None), setup.make_simulator(), setup.track, problem.setup.reference,
-                   problem.race)
+    problem, log = vtapp_race
     write_lap_log(log, tmp_path / "sim.csv")
     whole = read_lap_log(tmp_path / "sim.csv")
     full = score_lap_log(problem, whole)
