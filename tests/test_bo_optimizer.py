@@ -312,3 +312,32 @@ def test_kriging_believer_keeps_refining_with_four_pending() -> None:
     for seed in (0, 1):
         assert async4("kriging_believer", seed) < 2e-3
         assert async4("constant_liar", seed) > 5e-3
+
+
+def test_model_fits_run_with_the_configured_blas_threads(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every GP fit of an ask runs with BLAS limited to ``blas_threads``; the limit is lifted after the ask."""
+    import threadpoolctl
+
+    import vpbo.bo.optimizer as optimizer_module
+
+    def blas_threads() -> set[int]:
+        return {lib["num_threads"] for lib in threadpoolctl.threadpool_info() if lib["user_api"] == "blas"}
+
+    if not blas_threads():
+        pytest.skip("numpy has no BLAS that threadpoolctl can control")
+    seen: list[set[int]] = []
+    fit = optimizer_module.fit_surrogate
+
+    def watched(*args, **kwargs):
+        seen.append(blas_threads())
+        return fit(*args, **kwargs)
+
+    monkeypatch.setattr(optimizer_module, "fit_surrogate", watched)
+    before = blas_threads()
+    opt = BayesianOptimizer(BRANIN_SPACE, OptimizerConfig(n_initial=3, seed=0, blas_threads=1, n_candidates=64))
+    for _ in range(6):
+        (trial,) = opt.ask(1)
+        opt.tell(trial, branin(trial.x))
+    assert len(seen) == 3  # the asks after the three design points
+    assert all(s == {1} for s in seen)
+    assert blas_threads() == before

@@ -78,7 +78,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from scipy.stats import qmc
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from vpbo._config import Integer, Range, check_value
 from vpbo.bo import proposal
@@ -137,6 +137,7 @@ class BayesianOptimizer:
         self._pending: dict[int, np.ndarray] = {}
         self._next_id = 0
         self._model_cache: tuple[int, Surrogate | None] | None = None
+        self._threadpools: ThreadpoolController | None = None
 
     # -- records ----------------------------------------------------------
 
@@ -478,8 +479,12 @@ class BayesianOptimizer:
         return self._trial(tid, x)
 
     def _blas_limit(self) -> contextlib.AbstractContextManager[Any]:
+        """The BLAS thread limit of one ask; the libraries are inspected once per optimizer (about 6 ms in a process
+        that has loaded CasADi and the planner), not at every ask."""
         if self.config.blas_threads > 0:
-            limiter: contextlib.AbstractContextManager[Any] = threadpool_limits(
+            if self._threadpools is None:
+                self._threadpools = ThreadpoolController()
+            limiter: contextlib.AbstractContextManager[Any] = self._threadpools.limit(
                 limits=self.config.blas_threads, user_api="blas")
             return limiter
         return contextlib.nullcontext()
