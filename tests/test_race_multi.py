@@ -223,6 +223,21 @@ def test_bad_opponent_specs(text: str, phrase: str) -> None:
     assert phrase in str(info.value) and repr(text) in str(info.value)
 
 
+@pytest.mark.parametrize(("texts", "slots"), [
+    (("vtapp:0.85", "vtapp:0.8"), [1.0, 2.0]),
+    (("vtapp:0.85", "vpmpcc:0.9@1.0s"), [2.0, 1.0]),  # the default skips the slot given to the other
+    (("vtapp:0.85@1.2s", "vtapp:0.8", "vtapp:0.7"), [1.2, 2.0, 3.0]),
+    (("vtapp:0.85@1.6s", "vtapp:0.8"), [1.6, 1.0]),  # 0.6 s apart: far enough
+    (("vtapp:0.85@1.0m", "vtapp:0.8"), [1.0, 1.0]),  # a gap in metres is not compared with seconds
+])
+def test_default_start_slots_keep_clear_of_given_ones(texts: tuple[str, ...], slots: list[float]) -> None:
+    from vpbo.cli.race_opponents import parse_opponents
+
+    specs = parse_opponents(texts)
+    assert [s.slot.ahead for s in specs] == slots
+    assert [s.slot.unit for s in specs] == [OpponentSpec.parse(t).slot.unit if "@" in t else "s" for t in texts]
+
+
 def test_scaled_profile(oval) -> None:  # noqa: ANN001
     """Speeds times k, accelerations times k², times and the lap time over k."""
     ref = oval.reference

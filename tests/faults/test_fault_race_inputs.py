@@ -37,3 +37,19 @@ def test_opponent_slot_beyond_half_a_lap(tmp_path: Path) -> None:
                                                "--opponent", "vtapp:0.8@60s", "--out", "{tmp}/out"]}, tmp_path)
     assert result.outcome == "error", result
     assert "start slot 60 s is more than half the" in result.message, result.message
+
+
+def test_two_opponents_on_one_start_slot(tmp_path: Path) -> None:
+    """Two opponents given the same gap on the same profile would start inside each other: refused before the
+    race, and what the output directory held is kept."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("kept\n")
+    result = run_case({"name": "same slot", "argv": [
+        "race", "--track", "oval", "--planner", "vtapp", "--laps", "1", "--opponent", "vtapp:0.8@1s",
+        "--opponent", "vtapp:0.8@1.0s", "--out", "{tmp}/out"]}, tmp_path)
+    assert result.outcome == "error", result
+    assert "cars 1 (vtapp:0.8, 1 s ahead) and 2 (vtapp:0.8, 1 s ahead) overlap at the start" in result.message, \
+        result.message
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    assert (out / "notes.txt").read_text() == "kept\n"

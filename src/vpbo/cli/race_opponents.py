@@ -2,10 +2,11 @@
 
 The ego car (the planner of ``vpbo race``) starts at the start line; each
 ``--opponent kind:scale[@gap]`` (:class:`~vpbo.race.opponents.OpponentSpec`)
-starts at its gap, by default opponent ``k`` (from 1) ``k`` seconds of the
-reference profile ahead. The printed output is the ego's Table II row (as
-alone), the lap table of every car, the contacts, the overtakes and the gap
-of every car to the leader at the end of each of the leader's laps.
+starts at its gap; one without a gap at the next whole second of the reference
+profile ahead (1 s, 2 s, ...) that is at least 0.5 s from every gap given in
+seconds. The printed output is the ego's Table II row (as alone), the lap
+table of every car, the contacts, the overtakes and the gap of every car to
+the leader at the end of each of the leader's laps.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from vpbo._format import fmt
 OPTIONS_HELP = {
     "opponent": "An opponent kind:scale[@gap], repeatable: vtapp, vpmpcc or defender at that fraction of the "
                 "reference profile, starting gap seconds (or gap metres with 'm') ahead; e.g. vtapp:0.85 or "
-                "vpmpcc:0.9@1.0s (default gap: k s for the k-th opponent).",
+                "vpmpcc:0.9@1.0s (default gap: the next whole second ahead not within 0.5 s of a given gap).",
     "opponent_params": "Params file of the vpmpcc opponents' θ (default: the shipped parameters).",
     "stop_at_contact": "End the race at the first contact between two cars (default: record it and race on).",
     "tracker_noise": "Standard deviation of the opponent tracker's position noise [m] (yaw 0.05 rad and "
@@ -51,15 +52,30 @@ def opponent_options(func: Any) -> Any:
     return func
 
 
+DEFAULT_SLOT_SPACING = 0.5
+"""Least time [s] between a default start slot and a gap given in seconds."""
+
+
 def parse_opponents(texts: tuple[str, ...]) -> list[Any]:
-    """The :class:`~vpbo.race.opponents.OpponentSpec` s, each with its slot (default ``k`` s ahead)."""
+    """The :class:`~vpbo.race.opponents.OpponentSpec` s, each with its slot.
+
+    An opponent without a gap takes the next of 1 s, 2 s, 3 s, ... ahead that lies at least
+    :data:`DEFAULT_SLOT_SPACING` from every gap given in seconds.
+    """
     from vpbo.race.multi import StartSlot
     from vpbo.race.opponents import OpponentSpec
 
-    specs = []
-    for k, text in enumerate(texts, start=1):
-        spec = OpponentSpec.parse(text)
-        specs.append(spec if spec.slot is not None else OpponentSpec(spec.kind, spec.scale, StartSlot(float(k), "s")))
+    parsed = [OpponentSpec.parse(text) for text in texts]
+    given = [s.slot.ahead for s in parsed if s.slot is not None and s.slot.unit == "s"]
+    specs, k = [], 0
+    for spec in parsed:
+        if spec.slot is not None:
+            specs.append(spec)
+            continue
+        k += 1
+        while any(abs(k - g) < DEFAULT_SLOT_SPACING for g in given):
+            k += 1
+        specs.append(OpponentSpec(spec.kind, spec.scale, StartSlot(float(k), "s")))
     return specs
 
 

@@ -22,7 +22,8 @@ still racing are compared by :func:`vpbo.geometry.footprint.footprints_touch`.
 A :class:`~vpbo.race.multilog.Contact` is recorded when two footprints start
 to touch. Contact is detected, not simulated: the cars drive on through each
 other unless the race stops at the first contact (``stop_at_contact``), in
-which case the two cars' laps end with the failure ``"contact"``.
+which case the two cars' laps end with the failure ``"contact"``. A grid on which two footprints
+overlap is refused before the race starts (:class:`~vpbo.errors.ConfigError`).
 
 **End.** The race ends when the first car completes ``config.race.laps``
 laps (the leader), at the first contact when configured, or when every car
@@ -204,7 +205,7 @@ def run_multi_race(
     Raises
     ------
     ConfigError
-        No cars, or a start slot more than half a lap away.
+        No cars, a start slot more than half a lap away, or two cars whose footprints overlap at the start.
     """
     if not cars:
         raise ConfigError("a race needs at least one car")
@@ -226,6 +227,7 @@ def run_multi_race(
                                    progress_offset=wrap_offset(float(c_car) - float(line), L), on_lap=lap_cb))
         eff = sim.effective_vehicle
         sizes.append((eff.length, eff.width))
+    _check_start(cars, steppers, sizes)
     trackers = [OpponentTracker(config.tracker, k) for k in range(len(cars))]
     contacts: list[Contact] = []
     touching: set[tuple[int, int]] = set()
@@ -272,6 +274,24 @@ def run_multi_race(
     logs = tuple(log_of(st) for st in steppers)
     return MultiRaceLog(names=tuple(car.name for car in cars), logs=logs, contacts=tuple(contacts),
                         laps=rc.laps, track_length=L, end=end, start_line=float(line))
+
+
+def _check_start(cars: Sequence[RaceCar], steppers: Sequence[CarStepper], sizes: Sequence[tuple[float, float]]) -> None:
+    """Refuse a grid on which two cars' footprints overlap: the race would open with a contact."""
+    corners = [footprint_corners(st.state.x, st.state.y, st.state.psi, *size) for st, size in zip(steppers, sizes)]
+    for a in range(len(cars)):
+        for b in range(a + 1, len(cars)):
+            if footprints_touch(corners[a], corners[b]):
+                raise ConfigError(
+                    f"cars {a} ({cars[a].name}, {_slot_words(cars[a].slot)}) and {b} ({cars[b].name}, "
+                    f"{_slot_words(cars[b].slot)}) overlap at the start; give each car its own start slot")
+
+
+def _slot_words(slot: StartSlot) -> str:
+    if slot.ahead == 0.0:
+        return "at the start line"
+    unit = " s" if slot.unit == "s" else " m"
+    return f"{abs(slot.ahead):g}{unit} {'ahead' if slot.ahead > 0 else 'behind'}"
 
 
 def _contacts(
