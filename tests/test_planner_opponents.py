@@ -241,6 +241,46 @@ def test_passing_the_cap_brakes_no_harder_than_the_grip_left(reference) -> None:
     assert commands["left", 0.3] < 5.0
 
 
+def test_the_follow_floor_brakes_within_the_grip_left_in_a_bend(reference) -> None:  # noqa: ANN001
+    """On a straight the lowest follow speeds drop at brake_decel per stage (10 − 0.65 k m/s at 6.5 m/s² and
+    t_s = 0.1 s); in a bend at the lateral limit (10² · 0.1 = 10 m/s² against a_y,max = 0.85 · 0.9 · 9.81 = 7.50)
+    at a quarter of a_x,max (0.188 m/s per stage) while v² κ is at or above a_y,max, then at
+    sqrt(1 − (v² κ / a_y,max)²) a_x,max; out of the bend at brake_decel again. Behind a car 1.2 m ahead the RVP
+    speeds are the floor along the reference line's own curvature."""
+    rows = OpponentRows(reference, CAR, T_S, OvertakeSettings(profile_prediction=False))
+    a_x, a_y = CAR.a_x_max, CAR.a_y_max
+    np.testing.assert_allclose(rows.brake_run(10.0, np.zeros(N)), np.maximum(10.0 - 0.65 * np.arange(N), 0.0),
+                               rtol=0, atol=1e-12)
+    kappa = np.r_[np.full(12, 0.1), np.zeros(N - 12)]
+    run = rows.brake_run(10.0, kappa)
+    v, want = 10.0, []
+    for k in range(N):
+        want.append(v)
+        over = v * v * kappa[k] / a_y
+        share = 0.25 if over >= 1.0 else max(np.sqrt(1.0 - over ** 2), 0.25)
+        v = max(v - min(6.5, share * a_x) * T_S, 0.0)
+    np.testing.assert_allclose(run, want, rtol=0, atol=1e-12)
+    assert run[1] == pytest.approx(10.0 - 0.25 * a_x * T_S, abs=1e-12)  # 10 m/s in the bend: beyond the limit
+    assert run[12] - run[13] == pytest.approx(0.65, abs=1e-12)  # out of the bend
+    # v_k = 10 − 0.188 k is at or above sqrt(a_y,max / κ) = 8.663 m/s through k = 7 (8.687), so the quarter share
+    # brakes the first eight stages; then the share grows, and still the bend sheds less than brake_decel would
+    np.testing.assert_allclose(run[:9], 10.0 - 0.25 * a_x * T_S * np.arange(9), rtol=0, atol=1e-12)
+    assert 0.25 * a_x * T_S * 4 < run[8] - run[12] < 0.65 * 4
+    s0 = 10.0
+    P = _stage_params(reference, s0, 10.0)
+    x0, X = _offset_states(reference, P, 0.0)
+    x0 = np.append(x0, 10.0)
+    obs = Observation(t=0.0, x=float(x0[0]), y=float(x0[1]), psi=0.0, vx=10.0)
+    rows.modes = {1: "follow"}
+    assert rows.begin(obs, (_opponent(reference, s0 + CAR.rear_to_cg + 1.2, 3.0),))
+    Q = rows.apply(P, x0, X)
+    s_cg = P[STAGE.ref_s] + CAR.rear_to_cg
+    floor = rows.brake_run(10.0, rows._clock.at(rows._clock.kappa, s_cg))
+    assert np.all(Q[STAGE.v_rvp] >= floor - 1e-12)
+    np.testing.assert_allclose(Q[STAGE.v_rvp, :-1], floor[:-1], rtol=0, atol=1e-12)  # the car 1.2 m ahead: it binds
+    assert floor[1] == pytest.approx(10.0 - 0.25 * a_x * T_S, abs=1e-12)  # the stages are in a bend at the limit
+
+
 def _beside_the_lane(reference, v_cmd: float) -> tuple[OpponentRows, np.ndarray, np.ndarray]:  # noqa: ANN001
     """The rows, the stage parameters and their result for an ego 0.6 m left of the line (out of the lane of a car
     on the line: 0.6 > 0.435 m) whose last command is ``v_cmd`` [m/s], its stages at 5 m/s, behind a car 1.2 m ahead

@@ -53,9 +53,10 @@ the ego keeps its side and drops back at the follow speeds (:attr:`OpponentRows.
 it it follows. Beside the lane of a car it would follow, the ego turns in behind it only once it is slower
 than the speed envelope behind the car; until then it keeps its side the same way (its rows, the follow speeds).
 
-The follow speeds are never below what braking at ``brake_decel`` from the commanded speed reaches by a
-stage; a plan whose last third stops progressing (:meth:`OpponentRows.stalled`) is replaced by a cold guess at
-the next tick.
+The follow speeds are never below what braking from the commanded speed reaches by a stage
+(:meth:`OpponentRows.brake_run`): at ``brake_decel``, or in a bend at the grip left beside the lateral
+acceleration on the reference line's curvature, whichever is less; a plan whose last third stops
+progressing (:meth:`OpponentRows.stalled`) is replaced by a cold guess at the next tick.
 
 Alone (no opponent within ``look_ahead``) nothing is changed, so the plan and the command are those of
 :meth:`~vpbo.planner.mpcc.MpccPlanner.step` to the last bit.
@@ -326,6 +327,26 @@ class OpponentRows:
         share = math.sqrt(max(1.0 - (a_y / self.car.a_y_max) ** 2, 0.0))
         return max(obs.vx - self.car.a_x_max * max(share, _MIN_BRAKE_SHARE) * self.t_s, 0.0)
 
+    def brake_run(self, v0: float, kappa: np.ndarray) -> np.ndarray:
+        """The lowest follow speeds [m/s], shape ``(n,)``: braking from ``v0`` [m/s] over the stages, at each at
+        ``brake_decel`` or at the grip left beside the lateral acceleration ``v² |κ|`` on the reference line's
+        curvature ``kappa`` [1/m], shape ``(n,)``, whichever is less:
+        ``v_{k+1} = v_k − min(brake_decel, a_x,max sqrt(1 − (v_k² |κ_k| / a_y,max)²)) t_s``, the share of the
+        grip never below :data:`_MIN_BRAKE_SHARE`.
+
+        Following into a bend, speed targets that dropped at ``brake_decel`` asked the plan to brake with the grip
+        the turn needed (traced on ``four_corners`` behind two cars: out of the hairpin past the first, braking for
+        the second in the kink at 10 m/s, the ego slid off). On a straight the run is the one at ``brake_decel``.
+        """
+        a_x, a_y_max, decel, t_s = self.car.a_x_max, self.car.a_y_max, self.settings.brake_decel, self.t_s
+        out = []
+        v = v0
+        for curvature in np.abs(kappa).tolist():
+            out.append(v)
+            share = math.sqrt(max(1.0 - (v * v * curvature / a_y_max) ** 2, 0.0))
+            v = max(v - min(decel, a_x * max(share, _MIN_BRAKE_SHARE)) * t_s, 0.0)
+        return np.array(out)
+
     def stalled(self, X: np.ndarray) -> bool:
         """Whether the plan ``X`` (nx, N+1) has given up its progress: over the last third of its stages less than
         :data:`_STALL_SHARE` of what the profile's speed there would give (stuck behind a car, turning in place)."""
@@ -409,6 +430,7 @@ class OpponentRows:
             v_run = np.concatenate([P[STAGE.v_rvp, :-1], np.full(m - n + 1, P[STAGE.v_rvp, -1])])
             free_m = s_cg[0] + self.t_s * np.concatenate([[0.0], np.cumsum(v_run[: m - 1])])
         free = free_m[:n]
+        brake_run: np.ndarray | None = None
         for opp in ahead:
             s_m = predict_on_profile(opp.s, opp.v, self.t_s, m, clock) if cfg.profile_prediction \
                 else predict_progress(opp.s, opp.v, self.t_s, m)
@@ -442,7 +464,9 @@ class OpponentRows:
             if mode == "follow" or opp.car in self.backing:
                 want = cfg.min_gap + opp.v * cfg.follow_time
                 gaps = s_o - s_cg - 0.5 * (car.car_length + opp.length)
-                floor = np.maximum(v_cmd - cfg.brake_decel * self.t_s * np.arange(n), 0.0)  # what braking reaches
+                if brake_run is None:
+                    brake_run = self.brake_run(v_cmd, clock.at(clock.kappa, s_cg))
+                floor = brake_run  # what braking within the grip reaches
                 P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], np.maximum(follow_speed(opp.v, gaps - want, cfg), floor))
             if opp.s > s_now and self.in_lane(opp, e_now, v_cmd, gaps_m[0] + cfg.min_gap):
                 cap = envelope_speed(gaps_m, self.t_s, cfg.brake_decel, cfg.reaction)
