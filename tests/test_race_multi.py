@@ -223,6 +223,13 @@ def test_bad_opponent_specs(text: str, phrase: str) -> None:
     assert phrase in str(info.value) and repr(text) in str(info.value)
 
 
+@pytest.mark.parametrize(("slot", "words"), [
+    (StartSlot(), "at the start line"), (StartSlot(1.0, "s"), "1 s ahead"), (StartSlot(-2.5, "m"), "2.5 m behind"),
+])
+def test_start_slot_in_words(slot: StartSlot, words: str) -> None:
+    assert slot.describe() == words
+
+
 @pytest.mark.parametrize(("texts", "slots"), [
     (("vtapp:0.85", "vtapp:0.8"), [1.0, 2.0]),
     (("vtapp:0.85", "vpmpcc:0.9@1.0s"), [2.0, 1.0]),  # the default skips the slot given to the other

@@ -124,10 +124,7 @@ def race_with_opponents(*, setup: Any, controller: Any, theta: Any, specs: list[
 
 
 def _slot_text(slot: Any) -> str:
-    if slot is None or slot.ahead == 0.0:
-        return "at the start line"
-    where = "ahead" if slot.ahead > 0 else "behind"
-    return f"{abs(slot.ahead):g} {slot.unit} {where}"
+    return "at the start line" if slot is None else str(slot.describe())
 
 
 def race_lines(race: Any, slots: list[Any]) -> list[str]:

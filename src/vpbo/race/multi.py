@@ -85,6 +85,12 @@ class StartSlot:
         if self.unit not in ("m", "s"):
             raise ConfigError(f"start slot: unit must be 'm' or 's', got {self.unit!r}")
 
+    def describe(self) -> str:
+        """The slot in words: ``"at the start line"``, ``"1 s ahead"``, ``"2.5 m behind"``."""
+        if self.ahead == 0.0:
+            return "at the start line"
+        return f"{abs(self.ahead):g} {self.unit} {'ahead' if self.ahead > 0 else 'behind'}"
+
     def arc_length(self, reference: Raceline, start_s: float) -> float:
         """Arc length of the slot on ``reference`` [m], unwrapped from ``start_s`` [m].
 
@@ -283,15 +289,8 @@ def _check_start(cars: Sequence[RaceCar], steppers: Sequence[CarStepper], sizes:
         for b in range(a + 1, len(cars)):
             if footprints_touch(corners[a], corners[b]):
                 raise ConfigError(
-                    f"cars {a} ({cars[a].name}, {_slot_words(cars[a].slot)}) and {b} ({cars[b].name}, "
-                    f"{_slot_words(cars[b].slot)}) overlap at the start; give each car its own start slot")
-
-
-def _slot_words(slot: StartSlot) -> str:
-    if slot.ahead == 0.0:
-        return "at the start line"
-    unit = " s" if slot.unit == "s" else " m"
-    return f"{abs(slot.ahead):g}{unit} {'ahead' if slot.ahead > 0 else 'behind'}"
+                    f"cars {a} ({cars[a].name}, {cars[a].slot.describe()}) and {b} ({cars[b].name}, "
+                    f"{cars[b].slot.describe()}) overlap at the start; give each car its own start slot")
 
 
 def _contacts(
