@@ -13,6 +13,7 @@ from vpbo.planner.opponents import (
     Predicted,
     envelope_speed,
     follow_speed,
+    grip_brake_run,
     lateral_speed,
     overlap_stages,
     predict_on_profile,
@@ -249,10 +250,14 @@ def test_the_follow_floor_brakes_within_the_grip_left_in_a_bend(reference) -> No
     speeds are the floor along the reference line's own curvature."""
     rows = OpponentRows(reference, CAR, T_S, OvertakeSettings(profile_prediction=False))
     a_x, a_y = CAR.a_x_max, CAR.a_y_max
-    np.testing.assert_allclose(rows.brake_run(10.0, np.zeros(N)), np.maximum(10.0 - 0.65 * np.arange(N), 0.0),
+
+    def brake_run(v0: float, kappa: np.ndarray) -> np.ndarray:
+        return grip_brake_run(v0, kappa, a_x, a_y, 6.5, T_S)
+
+    np.testing.assert_allclose(brake_run(10.0, np.zeros(N)), np.maximum(10.0 - 0.65 * np.arange(N), 0.0),
                                rtol=0, atol=1e-12)
     kappa = np.r_[np.full(12, 0.1), np.zeros(N - 12)]
-    run = rows.brake_run(10.0, kappa)
+    run = brake_run(10.0, kappa)
     v, want = 10.0, []
     for k in range(N):
         want.append(v)
@@ -275,7 +280,7 @@ def test_the_follow_floor_brakes_within_the_grip_left_in_a_bend(reference) -> No
     assert rows.begin(obs, (_opponent(reference, s0 + CAR.rear_to_cg + 1.2, 3.0),))
     Q = rows.apply(P, x0, X)
     s_cg = P[STAGE.ref_s] + CAR.rear_to_cg
-    floor = rows.brake_run(10.0, rows._clock.at(rows._clock.kappa, s_cg))
+    floor = brake_run(10.0, rows._clock.at(rows._clock.kappa, s_cg))
     assert np.all(Q[STAGE.v_rvp] >= floor - 1e-12)
     np.testing.assert_allclose(Q[STAGE.v_rvp, :-1], floor[:-1], rtol=0, atol=1e-12)  # the car 1.2 m ahead: it binds
     assert floor[1] == pytest.approx(10.0 - 0.25 * a_x * T_S, abs=1e-12)  # the stages are in a bend at the limit

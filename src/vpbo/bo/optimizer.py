@@ -137,7 +137,7 @@ class BayesianOptimizer:
         self._pending: dict[int, np.ndarray] = {}
         self._next_id = 0
         self._model_cache: tuple[int, Surrogate | None] | None = None
-        self._threadpools: ThreadpoolController | None = None
+        self._threadpools = ThreadpoolController() if self.config.blas_threads > 0 else None
 
     # -- records ----------------------------------------------------------
 
@@ -393,9 +393,8 @@ class BayesianOptimizer:
     # -- persistence --------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:
-        """JSON-ready record of the space, settings, observations and pending
-        trials; :meth:`from_state_dict` restores it (a failure told without a
-        value has ``y`` ``null``)."""
+        """JSON-ready record of the space, settings, observations and pending trials; :meth:`from_state_dict`
+        restores it (a failure told without a value has ``y`` ``null``)."""
         return {
             "space": self.space.to_dict(),
             "config": self.config.to_dict(),
@@ -479,11 +478,7 @@ class BayesianOptimizer:
         return self._trial(tid, x)
 
     def _blas_limit(self) -> contextlib.AbstractContextManager[Any]:
-        """The BLAS thread limit of one ask; the libraries are inspected once per optimizer (about 6 ms in a process
-        that has loaded CasADi and the planner), not at every ask."""
-        if self.config.blas_threads > 0:
-            if self._threadpools is None:
-                self._threadpools = ThreadpoolController()
+        if self._threadpools is not None:  # the libraries inspected once: ms per ask with CasADi loaded
             limiter: contextlib.AbstractContextManager[Any] = self._threadpools.limit(
                 limits=self.config.blas_threads, user_api="blas")
             return limiter

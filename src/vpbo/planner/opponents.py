@@ -54,7 +54,7 @@ it it follows. Beside the lane of a car it would follow, the ego turns in behind
 than the speed envelope behind the car; until then it keeps its side the same way (its rows, the follow speeds).
 
 The follow speeds are never below what braking from the commanded speed reaches by a stage
-(:meth:`OpponentRows.brake_run`): at ``brake_decel``, or in a bend at the grip left beside the lateral
+(:func:`grip_brake_run`): at ``brake_decel``, or in a bend at the grip left beside the lateral
 acceleration on the reference line's curvature, whichever is less; a plan whose last third stops
 progressing (:meth:`OpponentRows.stalled`) is replaced by a cold guess at the next tick.
 
@@ -78,6 +78,8 @@ from vpbo.planner.ocp import STAGE
 from vpbo.planner.opponents_predict import (
     ProfileClock,
     envelope_speed,
+    grip_brake_run,
+    grip_share,
     lateral_speed,
     overlap_stages,
     predict_on_profile,
@@ -87,7 +89,8 @@ from vpbo.planner.spec import CarLimits
 from vpbo.raceline import Raceline
 
 __all__ = ["Mode", "OpponentRows", "OvertakeSettings", "Predicted", "ProfileClock", "envelope_speed",
-           "follow_speed", "lateral_speed", "overlap_stages", "predict_on_profile", "predict_progress"]
+           "follow_speed", "grip_brake_run", "grip_share", "lateral_speed", "overlap_stages", "predict_on_profile",
+           "predict_progress"]
 
 Mode = Literal["follow", "left", "right"]
 """What the ego does about one opponent."""
@@ -233,9 +236,6 @@ _TRACK_WINDOW = 1.5
 _LATERAL_WINDOW = 0.5
 """Time [s] over which a car's sightings give its lateral speed (:attr:`Predicted.vd`)."""
 
-_MIN_BRAKE_SHARE = 0.25
-"""Share of the longitudinal grip the speed cap may always brake with, at any lateral acceleration."""
-
 _STALL_SHARE = 0.1
 """Share of the profile's progress below which a plan's last third counts as stalled (:meth:`OpponentRows.stalled`)."""
 
@@ -315,37 +315,15 @@ class OpponentRows:
 
     def brake_floor(self, obs: Observation) -> float:
         """The lowest speed command [m/s] the cap of a car being passed asks for at ``obs``: its speed less what the
-        grip left beside its lateral acceleration ``|v_x r|`` brakes over one stage,
-        ``v_x − a_x,max sqrt(1 − (a_y / a_y,max)²) t_s``, the share of the grip never below :data:`_MIN_BRAKE_SHARE`.
+        grip left beside its lateral acceleration ``|v_x r|`` brakes over one stage (:func:`grip_share`).
 
         On the way out from behind a car (a pass not given up, the car still ahead of the ego's nose), a command
         dropped below it (the car's speed servo brakes in proportion to the drop) took the grip the car needed to turn,
         and it spun or left the track beside the car it was to keep clear of. Following, alongside, and dropping back
         beside a car, the cap brakes as hard as it asks.
         """
-        a_y = abs(obs.vx * obs.yaw_rate)
-        share = math.sqrt(max(1.0 - (a_y / self.car.a_y_max) ** 2, 0.0))
-        return max(obs.vx - self.car.a_x_max * max(share, _MIN_BRAKE_SHARE) * self.t_s, 0.0)
-
-    def brake_run(self, v0: float, kappa: np.ndarray) -> np.ndarray:
-        """The lowest follow speeds [m/s], shape ``(n,)``: braking from ``v0`` [m/s] over the stages, at each at
-        ``brake_decel`` or at the grip left beside the lateral acceleration ``v² |κ|`` on the reference line's
-        curvature ``kappa`` [1/m], shape ``(n,)``, whichever is less:
-        ``v_{k+1} = v_k − min(brake_decel, a_x,max sqrt(1 − (v_k² |κ_k| / a_y,max)²)) t_s``, the share of the
-        grip never below :data:`_MIN_BRAKE_SHARE`.
-
-        Following into a bend, speed targets that dropped at ``brake_decel`` asked the plan to brake with the grip
-        the turn needed (traced on ``four_corners`` behind two cars: out of the hairpin past the first, braking for
-        the second in the kink at 10 m/s, the ego slid off). On a straight the run is the one at ``brake_decel``.
-        """
-        a_x, a_y_max, decel, t_s = self.car.a_x_max, self.car.a_y_max, self.settings.brake_decel, self.t_s
-        out = []
-        v = v0
-        for curvature in np.abs(kappa).tolist():
-            out.append(v)
-            share = math.sqrt(max(1.0 - (v * v * curvature / a_y_max) ** 2, 0.0))
-            v = max(v - min(decel, a_x * max(share, _MIN_BRAKE_SHARE)) * t_s, 0.0)
-        return np.array(out)
+        share = grip_share(abs(obs.vx * obs.yaw_rate), self.car.a_y_max)
+        return max(obs.vx - self.car.a_x_max * share * self.t_s, 0.0)
 
     def stalled(self, X: np.ndarray) -> bool:
         """Whether the plan ``X`` (nx, N+1) has given up its progress: over the last third of its stages less than
@@ -464,9 +442,10 @@ class OpponentRows:
             if mode == "follow" or opp.car in self.backing:
                 want = cfg.min_gap + opp.v * cfg.follow_time
                 gaps = s_o - s_cg - 0.5 * (car.car_length + opp.length)
-                if brake_run is None:
-                    brake_run = self.brake_run(v_cmd, clock.at(clock.kappa, s_cg))
-                floor = brake_run  # what braking within the grip reaches
+                if brake_run is None:  # what braking within the grip reaches
+                    brake_run = grip_brake_run(v_cmd, clock.at(clock.kappa, s_cg), car.a_x_max, car.a_y_max,
+                                               cfg.brake_decel, self.t_s)
+                floor = brake_run
                 P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], np.maximum(follow_speed(opp.v, gaps - want, cfg), floor))
             if opp.s > s_now and self.in_lane(opp, e_now, v_cmd, gaps_m[0] + cfg.min_gap):
                 cap = envelope_speed(gaps_m, self.t_s, cfg.brake_decel, cfg.reaction)

@@ -1,8 +1,8 @@
 """Racing opponents predicted along the ego's reference line: progress, the profile clock, lateral speed, envelope.
 
 The pure functions of :mod:`vpbo.planner.opponents` (see its notes): a car's predicted progress at constant
-speed or on the profile, the overlap of two cars' stages, its lateral speed from its recent sightings, and the
-speed envelope behind it.
+speed or on the profile, the overlap of two cars' stages, its lateral speed from its recent sightings, the
+speed envelope behind it, and braking within the grip a bend leaves.
 """
 
 from __future__ import annotations
@@ -15,8 +15,11 @@ import numpy as np
 
 from vpbo.raceline import Raceline
 
-__all__ = ["ProfileClock", "envelope_speed", "lateral_speed", "overlap_stages", "predict_on_profile",
-           "predict_progress"]
+__all__ = ["MIN_BRAKE_SHARE", "ProfileClock", "envelope_speed", "grip_brake_run", "grip_share", "lateral_speed",
+           "overlap_stages", "predict_on_profile", "predict_progress"]
+
+MIN_BRAKE_SHARE = 0.25
+"""Share of the longitudinal grip braking may always use, at any lateral acceleration [-]."""
 
 
 def predict_progress(s: float, v: float, t_s: float, n: int) -> np.ndarray:
@@ -141,3 +144,29 @@ def lateral_speed(times: Sequence[float], offsets: Sequence[float]) -> float:
         return 0.0
     d = np.asarray(offsets, dtype=float)
     return float(dt @ (d - float(np.mean(d)))) / den
+
+
+def grip_share(a_y: float, a_y_max: float) -> float:
+    """Share [-] of the longitudinal grip left beside a lateral acceleration ``a_y`` [m/s²] on the friction ellipse
+    of ``a_y_max`` [m/s²]: ``sqrt(1 − (a_y / a_y,max)²)``, never below :data:`MIN_BRAKE_SHARE`."""
+    return max(math.sqrt(max(1.0 - (a_y / a_y_max) ** 2, 0.0)), MIN_BRAKE_SHARE)
+
+
+def grip_brake_run(v0: float, kappa: np.ndarray, a_x_max: float, a_y_max: float, decel: float,
+                   t_s: float) -> np.ndarray:
+    """Speeds [m/s], shape ``(n,)``, of braking from ``v0`` [m/s] over ``n`` stages of ``t_s`` [s] along a line of
+    curvature ``kappa`` [1/m], shape ``(n,)``: at each stage at ``decel`` [m/s²] or at the grip left beside the
+    lateral acceleration ``v² |κ|``, whichever is less,
+    ``v_{k+1} = max(v_k − min(decel, a_x,max grip_share(v_k² |κ_k|, a_y,max)) t_s, 0)``.
+
+    The floor of the follow speeds (:mod:`vpbo.planner.opponents`): following into a bend, targets that dropped at
+    ``brake_decel`` asked the plan to brake with the grip the turn needed, and it slid off (traced on
+    ``four_corners`` behind two cars, in the kink after the hairpin at 10 m/s). On a straight it is
+    ``max(v0 − decel k t_s, 0)``.
+    """
+    out = []
+    v = v0
+    for curvature in np.abs(kappa).tolist():
+        out.append(v)
+        v = max(v - min(decel, a_x_max * grip_share(v * v * curvature, a_y_max)) * t_s, 0.0)
+    return np.array(out)
