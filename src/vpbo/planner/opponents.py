@@ -408,6 +408,7 @@ class OpponentRows:
             v_run = np.concatenate([P[STAGE.v_rvp, :-1], np.full(m - n + 1, P[STAGE.v_rvp, -1])])
             free_m = s_cg[0] + self.t_s * np.concatenate([[0.0], np.cumsum(v_run[: m - 1])])
         free = free_m[:n]
+        kappa_cg = clock.at(clock.kappa, s_cg)  # the line's curvature at the stages: the hairpin rows, the follow floor
         brake_run: np.ndarray | None = None
         for opp in ahead:
             s_m = predict_on_profile(opp.s, opp.v, self.t_s, m, clock) if cfg.profile_prediction \
@@ -425,7 +426,7 @@ class OpponentRows:
                 self.modes[opp.car] = mode
                 self.backing.add(opp.car)
             if mode != "follow" and cfg.return_gap > 0.0:  # in a hairpin the rows stay until clear of the car
-                hairpin = np.abs(clock.at(clock.kappa, s_cg)) > cfg.hairpin_curvature
+                hairpin = np.abs(kappa_cg) > cfg.hairpin_curvature
                 lead = cfg.pass_gap + cfg.return_gap
                 leading = overlap_stages(s_o, s_cg, reach, lead) | overlap_stages(s_o, free, reach, lead)
                 over = over | (hairpin & leading)
@@ -443,8 +444,7 @@ class OpponentRows:
                 want = cfg.min_gap + opp.v * cfg.follow_time
                 gaps = s_o - s_cg - 0.5 * (car.car_length + opp.length)
                 if brake_run is None:  # what braking within the grip reaches
-                    brake_run = grip_brake_run(v_cmd, clock.at(clock.kappa, s_cg), car.a_x_max, car.a_y_max,
-                                               cfg.brake_decel, self.t_s)
+                    brake_run = grip_brake_run(v_cmd, kappa_cg, car.a_x_max, car.a_y_max, cfg.brake_decel, self.t_s)
                 floor = brake_run
                 P[STAGE.v_rvp] = np.minimum(P[STAGE.v_rvp], np.maximum(follow_speed(opp.v, gaps - want, cfg), floor))
             if opp.s > s_now and self.in_lane(opp, e_now, v_cmd, gaps_m[0] + cfg.min_gap):
