@@ -14,8 +14,15 @@ from vpbo.tuning import EvaluationOutcome
 
 @pytest.fixture(autouse=True)
 def _isolated_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Point the solver cache at a per-session temporary directory."""
-    cache = os.environ.get("VPBO_TEST_CACHE") or str(tmp_path_factory.getbasetemp() / "vpbo-cache")
+    """Point the solver cache at a per-session temporary directory, one for all workers of ``pytest -n``.
+
+    The cache publishes each entry with one rename, so the workers share it safely
+    (tests/faults/test_fault_cache.py) and a library one of them compiled serves the other.
+    """
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent  # pytest-xdist gives each worker its own directory under the run's
+    cache = os.environ.get("VPBO_TEST_CACHE") or str(base / "vpbo-cache")
     monkeypatch.setenv("VPBO_CACHE_DIR", cache)
     monkeypatch.setenv("MPLBACKEND", "Agg")
 

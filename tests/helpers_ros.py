@@ -46,8 +46,15 @@ _COUNTER = itertools.count()
 
 
 def new_domain() -> int:
-    """A ROS domain id for one test, in [1, 100], different for the tests of a run and between runs."""
-    return 1 + (os.getpid() * 7 + next(_COUNTER)) % 100
+    """A ROS domain id for one test, in [1, 100], different for the tests of a run and between runs.
+
+    Under ``pytest -n`` each worker draws from its own residue class modulo the number of workers,
+    so tests running at the same time on two workers never share a domain.
+    """
+    count = max(int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")), 1)
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    index = int(worker[2:]) % count if worker[2:].isdigit() else 0
+    return 1 + index + count * ((os.getpid() * 7 + next(_COUNTER)) % (100 // count))
 
 
 def ros_env(domain: int) -> dict[str, str]:
