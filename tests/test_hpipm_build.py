@@ -1,7 +1,7 @@
 """Which HPIPM the direct QP loop links: CasADi's, or the installation ``$VPBO_HPIPM_DIR`` names.
 
 The tests with a real second installation need one built for this machine:
-``python tools/unpack_hpipm.py DIR`` and ``VPBO_TEST_HPIPM_DIR=DIR`` (``.ci/run``
+``vpbo hpipm install --dir DIR`` and ``VPBO_TEST_HPIPM_DIR=DIR`` (``.ci/run``
 does both); without it they skip.
 """
 
@@ -54,7 +54,7 @@ def _fake_install(root: Path, *, target: str = "X64_INTEL_HASWELL", feature: str
 
 
 def _cpu_has(flag: str) -> bool:
-    return flag in (hpipm_build._cpu_flags() or set())
+    return flag in (hpipm_build.cpu_flags() or set())
 
 
 @pytest.mark.skipif(not _cpu_has("fma"), reason="needs a CPU with FMA")
@@ -143,7 +143,7 @@ FAST = os.environ.get("VPBO_TEST_HPIPM_DIR", "")
 
 def _fast_install() -> hpipm_build.HpipmInstall:
     if not FAST or not Path(FAST).is_dir():
-        pytest.skip("no second HPIPM installation (VPBO_TEST_HPIPM_DIR; python tools/unpack_hpipm.py DIR)")
+        pytest.skip("no second HPIPM installation (VPBO_TEST_HPIPM_DIR; vpbo hpipm install --dir DIR)")
     try:
         return hpipm_build.from_directory(Path(FAST))
     except ConfigError as exc:

@@ -57,6 +57,7 @@ def cli() -> None:
 def _register() -> None:
     from vpbo.cli import (
         commands_car,
+        commands_hpipm,
         commands_identify,
         commands_race,
         commands_raceline,
@@ -67,7 +68,7 @@ def _register() -> None:
     )
 
     for module in (commands_tracks, commands_raceline, commands_race, commands_tune, commands_car, commands_identify,
-                   commands_report, commands_ros):
+                   commands_report, commands_ros, commands_hpipm):
         for command in module.COMMANDS:
             cli.add_command(command)
 

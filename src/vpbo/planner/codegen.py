@@ -44,7 +44,7 @@ from pathlib import Path
 import casadi as ca
 
 from vpbo._config import atomic_write_text
-from vpbo.errors import CompileError
+from vpbo.errors import CompileError, ConfigError
 from vpbo.planner import hpipm_build
 from vpbo.planner.hpipm_build import HpipmInstall
 from vpbo.planner.ocp import StageLayout, build_stage_functions
@@ -75,13 +75,29 @@ class DirectQpWarning(UserWarning):
     """The direct HPIPM QP loop could not be built: the planner uses CasADi's HPIPM interface."""
 
 
+HPIPM_DIR = "hpipm"
+"""The directory of the solver cache that ``vpbo hpipm install`` fills (:mod:`vpbo.planner.hpipm_install`)."""
+
+
 def hpipm_paths() -> HpipmInstall | None:
     """The HPIPM and BLASFEO the direct QP loop is built against (:func:`vpbo.planner.hpipm_build.resolve`).
 
-    ``$VPBO_HPIPM_DIR``'s installation when set (a bad one raises
-    :class:`~vpbo.errors.ConfigError`), else CasADi's, or None when CasADi ships none.
+    ``$VPBO_HPIPM_DIR``'s installation when set, else the one ``vpbo hpipm install`` put in the
+    solver cache's :data:`HPIPM_DIR`, else CasADi's, or None when CasADi ships none.
+
+    Raises
+    ------
+    ConfigError
+        The named or installed installation is unusable, or the installed one is not the user's
+        own or is writable by others (its libraries are loaded into the process).
     """
-    return hpipm_build.resolve()
+    installed = cache_dir() / HPIPM_DIR
+    if not os.environ.get(hpipm_build.ENV, "").strip() and os.path.lexists(installed):
+        why = _untrusted(installed, "dir")
+        if why is not None:
+            raise ConfigError(f"{installed} (vpbo hpipm install): refused: it {why}; "
+                              "remove it with vpbo hpipm remove")
+    return hpipm_build.resolve(installed)
 
 
 def cache_dir() -> Path:

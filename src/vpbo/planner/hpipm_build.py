@@ -145,7 +145,7 @@ def casadi_install() -> HpipmInstall | None:
     return _describe((include,), root, "casadi")
 
 
-def _cpu_flags() -> set[str] | None:
+def cpu_flags() -> set[str] | None:
     """The CPU's feature flags from ``/proc/cpuinfo``, or None where there is none."""
     try:
         text = Path("/proc/cpuinfo").read_text(errors="replace")
@@ -159,15 +159,17 @@ def _cpu_flags() -> set[str] | None:
     return flags or None
 
 
-def from_directory(root: Path) -> HpipmInstall:
+def from_directory(root: Path, where: str | None = None) -> HpipmInstall:
     """The installation in ``root``, checked: headers, libraries and the CPU features its BLASFEO needs.
+
+    ``where`` names the installation in messages (default ``$VPBO_HPIPM_DIR=root``).
 
     Raises
     ------
     ConfigError
         Something is missing, or this CPU cannot run the BLASFEO target.
     """
-    where = f"{ENV}={root}"
+    where = f"{ENV}={root}" if where is None else where
     if not root.is_dir():
         raise ConfigError(f"{where}: not a directory; unset {ENV} to use CasADi's HPIPM")
     candidates = [root / "include", root / "include" / "blasfeo" / "include",
@@ -184,7 +186,7 @@ def from_directory(root: Path) -> HpipmInstall:
     if lib is None:
         raise ConfigError(f"{where}: no libhpipm and libblasfeo shared libraries in it or in lib/")
     install = _describe(tuple(includes), lib.resolve(), str(root.absolute()))  # never "casadi"
-    flags = _cpu_flags()
+    flags = cpu_flags()
     if flags is not None:
         missing = [f for f in install.features if not flags.intersection(CPU_FLAGS.get(f, (f.lower(),)))]
         if missing:
@@ -196,11 +198,22 @@ def from_directory(root: Path) -> HpipmInstall:
     return install
 
 
-def resolve() -> HpipmInstall | None:
-    """The installation to build against: ``$VPBO_HPIPM_DIR``'s when set, else CasADi's (or None)."""
+def resolve(installed: Path | None = None) -> HpipmInstall | None:
+    """The installation to build against.
+
+    ``$VPBO_HPIPM_DIR``'s when set, else the one in ``installed`` when that exists (the directory
+    ``vpbo hpipm install`` fills, :func:`vpbo.planner.codegen.hpipm_paths`), else CasADi's (or None).
+
+    Raises
+    ------
+    ConfigError
+        The named or installed directory is not a usable installation.
+    """
     named = os.environ.get(ENV, "").strip()
     if named:
         return from_directory(Path(named).expanduser())
+    if installed is not None and os.path.lexists(installed):
+        return from_directory(installed, f"{installed} (vpbo hpipm install)")
     return casadi_install()
 
 

@@ -57,8 +57,9 @@ from typing import TYPE_CHECKING, Any, Protocol
 from vpbo.control import Controller
 from vpbo.errors import ConfigError
 from vpbo.objective import ObjectiveConfig
-from vpbo.planner import StageFunctions, cache_dir, hpipm_build, load_stage_functions
+from vpbo.planner import StageFunctions, cache_dir, load_stage_functions
 from vpbo.planner import dynamics as _dynamics
+from vpbo.planner.codegen import hpipm_paths
 from vpbo.race import RaceConfig, RaceLog, RaceSetup, make_controller, run_race
 from vpbo.sim import SimConfig, Simulator
 from vpbo.track import Track
@@ -134,7 +135,8 @@ def package_versions() -> dict[str, str]:
     """Versions of Python and of vpbo's numerical dependencies, and the HPIPM the planner links.
 
     ``hpipm`` is ``"casadi (GENERIC)"`` for CasADi's own, else the directory
-    ``$VPBO_HPIPM_DIR`` names and its BLASFEO target (:mod:`vpbo.planner.hpipm_build`).
+    ``$VPBO_HPIPM_DIR`` names, or the one ``vpbo hpipm install`` filled, and its BLASFEO target
+    (:func:`vpbo.planner.codegen.hpipm_paths`).
     """
     out = {"python": sys.version.split()[0]}
     for name in _VERSION_PACKAGES:
@@ -143,7 +145,7 @@ def package_versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[name] = "unknown"
     try:
-        install = hpipm_build.resolve()
+        install = hpipm_paths()
         out["hpipm"] = "none" if install is None else f"{install.origin} ({install.target})"
     except ConfigError as exc:
         out["hpipm"] = f"unusable: {exc}"[:200]
