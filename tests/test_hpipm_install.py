@@ -74,7 +74,9 @@ def test_an_installed_hpipm_is_the_one_planners_are_built_against(tmp_path, own_
     res = _invoke("hpipm", "install", "--wheel", str(wheel))
     assert res.exit_code == 0, res.output
     installed = own_cache / "hpipm"
-    assert "chosen by: vpbo hpipm install" in res.output and str(installed) in res.output
+    assert f"installed HPIPM and BLASFEO {hpipm_build.casadi_install().target} in {installed}" in res.output
+    assert "planners built from now on use it" in res.output
+    assert "chosen by: vpbo hpipm install" in _invoke("hpipm", "show").output
     files = sorted(str(p.relative_to(installed)) for p in installed.rglob("*") if p.is_file())
     assert [f for f in files if f.startswith("lib/")] == ["lib/libblasfeo.so", "lib/libhpipm.so"]
     assert "include/hpipm/include/hpipm_d_ocp_qp_ipm.h" in files
@@ -84,7 +86,8 @@ def test_an_installed_hpipm_is_the_one_planners_are_built_against(tmp_path, own_
     assert not chosen.default and chosen.origin == str(installed) and chosen.lib == (installed / "lib").resolve()
     assert chosen.target == hpipm_build.casadi_install().target
     other = tmp_path / "other"
-    assert _invoke("hpipm", "install", "--wheel", str(wheel), "--dir", str(other)).exit_code == 0
+    res = _invoke("hpipm", "install", "--wheel", str(wheel), "--dir", str(other))
+    assert res.exit_code == 0 and f"export VPBO_HPIPM_DIR={other}" in res.output
     os.environ[hpipm_build.ENV] = str(other)
     try:
         assert codegen.hpipm_paths().origin == str(other)

@@ -50,10 +50,14 @@ def install(dest: Path | None, wheel: Path | None) -> None:
     unset; `vpbo hpipm remove` goes back to CasADi's.
     """
     done = hpipm_install.install(dest, wheel)
-    for line in _describe(done):
-        click.echo(line)
+    needs = f" (needs {', '.join(done.features)})" if done.features else ""
+    click.echo(f"installed HPIPM and BLASFEO {done.target}{needs} in {done.origin}")
     if dest is not None:
         click.echo(f"export {hpipm_build.ENV}={done.origin}")
+    elif os.environ.get(hpipm_build.ENV, "").strip():
+        click.echo(f"{hpipm_build.ENV} is set and still wins: unset it for planners to use this one")
+    else:
+        click.echo("planners built from now on use it (vpbo hpipm show)")
 
 
 @hpipm.command("remove")
