@@ -18,7 +18,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "vpbo"
 
 FLOORS: dict[str, int] = {
-    "errors": 0, "_config": 0, "_format": 0, "_outputs": 0,
+    "errors": 0, "_config": 0, "_format": 0, "_outputs": 0, "_build_lock": 0,
     "geometry": 1, "track": 1, "vehicle": 1,
     "raceline": 2,
     "sim": 3, "control": 3, "baselines": 3, "planner": 3,

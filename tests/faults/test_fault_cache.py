@@ -73,3 +73,20 @@ def test_concurrent_cold_builds_never_fail(tmp_path: Path) -> None:
     """Three processes released together build one solver into an empty cache, 6 times: all get the direct QP."""
     trials, failures, details = concurrent_cold_builds(tmp_path, trials=6, processes=3)
     assert trials == 6 and failures == 0, details
+
+
+def test_concurrent_cold_builds_compile_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Three processes released together into an empty cache, twice: each time the planner library is
+    compiled once, by one of them; the other two wait for its entry and load it (the compiler is
+    wrapped to count the compiles that write a library)."""
+    real = codegen.find_compiler()
+    if real is None:
+        pytest.skip("no C compiler")
+    log = tmp_path / "compiles.log"
+    wrapper = tmp_path / "counting-cc"
+    wrapper.write_text(f'#!/bin/sh\ncase " $* " in *" -o "*) echo "$$" >> "{log}";; esac\nexec "{real}" "$@"\n')
+    wrapper.chmod(0o755)
+    monkeypatch.setenv("CC", str(wrapper))
+    trials, failures, details = concurrent_cold_builds(tmp_path, trials=2, processes=3)
+    assert trials == 2 and failures == 0, details
+    assert len(log.read_text().splitlines()) == 2, log.read_text()

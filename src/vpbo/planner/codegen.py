@@ -43,6 +43,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from vpbo._build_lock import build_lock
 from vpbo._config import atomic_write_text
 from vpbo.errors import CompileError, ConfigError
 from vpbo.planner import hpipm_build
@@ -409,13 +410,15 @@ def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
     """Compile generated code into the cache, unless a valid entry exists (step 2 of 3).
 
     The library is compiled in a private temporary directory of the cache
-    and published with one ``rename``. When another process published a
-    valid entry meanwhile, that one is used and this build discarded; an
-    entry that fails :func:`entry_problem` is moved aside and replaced.
+    and published with one ``rename``. A process that finds another compiling
+    the same entry waits for it (:func:`vpbo._build_lock.build_lock`) and uses
+    its entry; when another process published a valid entry meanwhile all the
+    same, that one is used and this build discarded; an entry that fails
+    :func:`entry_problem` is moved aside and replaced.
 
     Returns
     -------
-    The library path and the compile wall time [s] (0 on a cache hit).
+    The library path and the compile wall time [s], the wait included (0 on a cache hit).
     """
     root = _secure_root(cache_dir() if root is None else root)
     key = _checksum_key(root)
@@ -423,50 +426,53 @@ def build(code: GeneratedCode, root: Path | None = None) -> tuple[Path, float]:
     if _entry_ok(entry, code, key):
         return entry / LIBRARY, 0.0
     t0 = time.perf_counter()
-    tmp = Path(tempfile.mkdtemp(prefix=f".build-{code.key}-", dir=root))
-    try:
-        (tmp / "vpbo_stage.c").write_text(code.source)
-        cmd = [code.compiler, *CFLAGS, "vpbo_stage.c", "-o", LIBRARY, *code.link_flags, "-lm"]
-        res = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
-        if res.returncode != 0:
-            raise CompileError(
-                f"compiling the planner failed ({' '.join(cmd)}): {res.stderr.strip()[:500]}"
-            )
-        os.chmod(tmp / LIBRARY, 0o700)
-        manifest = {
-            "key": code.key,
-            "hmac": _sha256(tmp / LIBRARY, key),
-            "sha256": _sha256(tmp / LIBRARY),
-            "formulation": code.layout.formulation,
-            "friction_aware": code.layout.friction_aware,
-            "model": code.layout.model,
-            "regularization": code.layout.regularization,
-            "direct_qp": code.direct_qp,
-            "casadi": _casadi_version(),
-            "compiler": _compiler_id(code.compiler),
-            "cflags": list(CFLAGS),
-            "hpipm": None if code.hpipm is None else code.hpipm.origin,
-            "blasfeo_target": None if code.hpipm is None else code.hpipm.target,
-            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        }
-        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
-        os.chmod(tmp / MANIFEST, 0o600)
-        elapsed = time.perf_counter() - t0
-        for _ in range(3):
-            if _entry_ok(entry, code, key):
-                return entry / LIBRARY, elapsed  # another process published first: use its entry
-            if os.path.lexists(entry):
-                _remove_stale(entry, root)
-            try:
-                os.rename(tmp, entry)
-                return entry / LIBRARY, elapsed
-            except OSError as exc:
-                if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY, errno.EISDIR, errno.ENOTDIR):
-                    raise
-        raise CompileError(f"{entry}: could not publish the compiled planner in the cache")
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+    with build_lock(root, code.key):
+        if _entry_ok(entry, code, key):  # compiled by the process this one waited for
+            return entry / LIBRARY, time.perf_counter() - t0
+        tmp = Path(tempfile.mkdtemp(prefix=f".build-{code.key}-", dir=root))
+        try:
+            (tmp / "vpbo_stage.c").write_text(code.source)
+            cmd = [code.compiler, *CFLAGS, "vpbo_stage.c", "-o", LIBRARY, *code.link_flags, "-lm"]
+            res = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+            if res.returncode != 0:
+                raise CompileError(
+                    f"compiling the planner failed ({' '.join(cmd)}): {res.stderr.strip()[:500]}"
+                )
+            os.chmod(tmp / LIBRARY, 0o700)
+            manifest = {
+                "key": code.key,
+                "hmac": _sha256(tmp / LIBRARY, key),
+                "sha256": _sha256(tmp / LIBRARY),
+                "formulation": code.layout.formulation,
+                "friction_aware": code.layout.friction_aware,
+                "model": code.layout.model,
+                "regularization": code.layout.regularization,
+                "direct_qp": code.direct_qp,
+                "casadi": _casadi_version(),
+                "compiler": _compiler_id(code.compiler),
+                "cflags": list(CFLAGS),
+                "hpipm": None if code.hpipm is None else code.hpipm.origin,
+                "blasfeo_target": None if code.hpipm is None else code.hpipm.target,
+                "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            }
+            (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
+            os.chmod(tmp / MANIFEST, 0o600)
+            elapsed = time.perf_counter() - t0
+            for _ in range(3):
+                if _entry_ok(entry, code, key):
+                    return entry / LIBRARY, elapsed  # another process published first: use its entry
+                if os.path.lexists(entry):
+                    _remove_stale(entry, root)
+                try:
+                    os.rename(tmp, entry)
+                    return entry / LIBRARY, elapsed
+                except OSError as exc:
+                    if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY, errno.EISDIR, errno.ENOTDIR):
+                        raise
+            raise CompileError(f"{entry}: could not publish the compiled planner in the cache")
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
 
 
 def load(path: Path, code: GeneratedCode) -> StageFunctions:

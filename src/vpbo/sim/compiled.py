@@ -45,6 +45,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from vpbo._build_lock import build_lock
 from vpbo.errors import CompileError
 from vpbo.planner.codegen import (
     CompilerMissingWarning,
@@ -218,25 +219,29 @@ def _build(source: str, compiler: str, root: Path) -> Path:
     entry = root / f"{_ENTRY_PREFIX}{key}"
     if _entry_ok(entry, key, secret):
         return entry / LIBRARY
-    tmp = Path(tempfile.mkdtemp(prefix=f".build-{_ENTRY_PREFIX}{key}-", dir=root))
-    try:
-        (tmp / _SOURCE).write_text(source)
-        cmd = [compiler, *CFLAGS, _SOURCE, "-o", LIBRARY, "-lm"]
-        res = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
-        if res.returncode != 0:
-            raise CompileError(f"compiling the simulator's step failed ({' '.join(cmd)}): {res.stderr.strip()[:500]}")
-        os.chmod(tmp / LIBRARY, 0o700)
-        (tmp / _MANIFEST).write_text(json.dumps({"key": key, "hmac": _sha256(tmp / LIBRARY, secret),
-                                                 "compiler": _compiler_id(compiler), "flags": list(CFLAGS)}))
-        if os.path.lexists(entry) and not _entry_ok(entry, key, secret):
-            shutil.rmtree(entry, ignore_errors=True)  # a damaged or foreign entry: replaced
+    with build_lock(root, f"{_ENTRY_PREFIX}{key}"):  # one compile; the others wait and use it
+        if _entry_ok(entry, key, secret):
+            return entry / LIBRARY
+        tmp = Path(tempfile.mkdtemp(prefix=f".build-{_ENTRY_PREFIX}{key}-", dir=root))
         try:
-            os.rename(tmp, entry)
-        except OSError:
-            if not _entry_ok(entry, key, secret):  # published by another process meanwhile, or not at all
-                raise
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+            (tmp / _SOURCE).write_text(source)
+            cmd = [compiler, *CFLAGS, _SOURCE, "-o", LIBRARY, "-lm"]
+            res = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+            if res.returncode != 0:
+                raise CompileError(f"compiling the simulator's step failed ({' '.join(cmd)}): "
+                                   f"{res.stderr.strip()[:500]}")
+            os.chmod(tmp / LIBRARY, 0o700)
+            (tmp / _MANIFEST).write_text(json.dumps({"key": key, "hmac": _sha256(tmp / LIBRARY, secret),
+                                                     "compiler": _compiler_id(compiler), "flags": list(CFLAGS)}))
+            if os.path.lexists(entry) and not _entry_ok(entry, key, secret):
+                shutil.rmtree(entry, ignore_errors=True)  # a damaged or foreign entry: replaced
+            try:
+                os.rename(tmp, entry)
+            except OSError:
+                if not _entry_ok(entry, key, secret):  # published by another process meanwhile, or not at all
+                    raise
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
     if not _entry_ok(entry, key, secret):
         raise CompileError(f"{entry}: the simulator's step failed its check after the build; not loaded")
     return entry / LIBRARY
