@@ -176,3 +176,24 @@ def test_a_race_after_the_install_links_the_installed_hpipm(tmp_path, own_cache)
     laps = [[lap["lap_time"] for lap in json.loads((tmp_path / d / "summary.json").read_text())["laps"]]
             for d in ("casadi", "installed")]
     assert laps[0] == laps[1] and len(laps[0]) == 2
+
+
+@needs_avx2
+@pytest.mark.parametrize("damage", ["library deleted", "CPU lacks AVX2"])
+def test_an_install_unusable_here_falls_back_to_casadis_with_a_warning(tmp_path, own_cache, monkeypatch,
+                                                                       damage: str) -> None:
+    """A damaged install, or one whose BLASFEO this CPU cannot run (a cache shared by several
+    machines): one warning naming the remedy, and CasADi's HPIPM, not a planner that cannot be built."""
+    hpipm_install.install(None, _wheel(tmp_path / "w.whl"))
+    target = own_cache / "hpipm" / "include" / "blasfeo" / "include" / "blasfeo_target.h"
+    if damage == "library deleted":
+        (own_cache / "hpipm" / "lib" / "libhpipm.so").unlink()
+        phrase = "no libhpipm and libblasfeo"
+    else:
+        target.write_text("#define TARGET_X64_INTEL_HASWELL\n#define TARGET_NEED_FEATURE_AVX2 1\n")
+        monkeypatch.setattr(hpipm_build, "cpu_flags", lambda: {"sse2", "sse3"})
+        phrase = "this CPU lacks AVX2"
+    with pytest.warns(hpipm_build.InstalledHpipmWarning, match=phrase) as record:
+        chosen = codegen.hpipm_paths()
+    assert chosen.default
+    assert len(record) == 1 and "vpbo hpipm remove" in str(record[0].message)

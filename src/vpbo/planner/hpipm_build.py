@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,6 +44,10 @@ CPU_FLAGS: dict[str, tuple[str, ...]] = {
     "VFPv3": ("vfpv3",), "VFPv4": ("vfpv4",), "NEON": ("neon", "asimd"), "NEONv2": ("asimd",),
 }
 """BLASFEO's ``TARGET_NEED_FEATURE_*`` names and the ``/proc/cpuinfo`` flags that provide them."""
+
+
+class InstalledHpipmWarning(UserWarning):
+    """The installation ``vpbo hpipm install`` made is unusable here: the planner uses CasADi's HPIPM."""
 
 
 @dataclass(frozen=True)
@@ -203,17 +208,24 @@ def resolve(installed: Path | None = None) -> HpipmInstall | None:
 
     ``$VPBO_HPIPM_DIR``'s when set, else the one in ``installed`` when that exists (the directory
     ``vpbo hpipm install`` fills, :func:`vpbo.planner.codegen.hpipm_paths`), else CasADi's (or None).
+    An installed directory that is unusable on this machine (damaged, or its BLASFEO needs CPU
+    features this one lacks, as on a cache shared by several machines) gives an
+    :class:`InstalledHpipmWarning` and CasADi's: it is a speed-up, not a demand like the variable.
 
     Raises
     ------
     ConfigError
-        The named or installed directory is not a usable installation.
+        The directory ``$VPBO_HPIPM_DIR`` names is not a usable installation.
     """
     named = os.environ.get(ENV, "").strip()
     if named:
         return from_directory(Path(named).expanduser())
     if installed is not None and os.path.lexists(installed):
-        return from_directory(installed, f"{installed} (vpbo hpipm install)")
+        try:
+            return from_directory(installed, f"{installed} (vpbo hpipm install)")
+        except ConfigError as exc:
+            warnings.warn(f"{exc}; the planner uses CasADi's HPIPM instead (vpbo hpipm install again, "
+                          "or vpbo hpipm remove)", InstalledHpipmWarning, stacklevel=2)
     return casadi_install()
 
 
