@@ -21,7 +21,7 @@ import pytest
 from click.testing import CliRunner
 
 from vpbo import cli
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, InstalledHpipmWarning
 from vpbo.planner import codegen, hpipm_build, hpipm_install
 
 
@@ -193,7 +193,19 @@ def test_an_install_unusable_here_falls_back_to_casadis_with_a_warning(tmp_path,
         target.write_text("#define TARGET_X64_INTEL_HASWELL\n#define TARGET_NEED_FEATURE_AVX2 1\n")
         monkeypatch.setattr(hpipm_build, "cpu_flags", lambda: {"sse2", "sse3"})
         phrase = "this CPU lacks AVX2"
-    with pytest.warns(hpipm_build.InstalledHpipmWarning, match=phrase) as record:
+    with pytest.warns(InstalledHpipmWarning, match=phrase) as record:
         chosen = codegen.hpipm_paths()
     assert chosen.default
     assert len(record) == 1 and "vpbo hpipm remove" in str(record[0].message)
+
+
+@needs_avx2
+def test_the_cli_shows_the_fallback_as_one_warning_line(tmp_path, own_cache) -> None:
+    env = {**os.environ, "VPBO_CACHE_DIR": str(own_cache.parent)}
+    env.pop(hpipm_build.ENV, None)
+    assert _vpbo("hpipm", "install", "--wheel", str(_wheel(tmp_path / "w.whl")), env=env).returncode == 0
+    (own_cache / "hpipm" / "lib" / "libblasfeo.so").unlink()
+    res = _vpbo("hpipm", "show", env=env)
+    assert res.returncode == 0 and "chosen by: CasADi's wheel" in res.stdout
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("vpbo: warning: ") and "vpbo hpipm remove" in lines[0], res.stderr

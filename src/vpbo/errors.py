@@ -101,5 +101,9 @@ class LogError(VpboError, ValueError):
     """A tuning log is corrupt or inconsistent."""
 
 
+class InstalledHpipmWarning(UserWarning):
+    """The HPIPM ``vpbo hpipm install`` put in the solver cache is unusable here: the planner uses CasADi's."""
+
+
 class TrackWarning(UserWarning):
     """A track loads, but its geometry may not be what the file meant (a spline bowing between sparse points)."""

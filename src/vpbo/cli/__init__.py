@@ -3,7 +3,7 @@
 Every user error (a :class:`~vpbo.errors.VpboError`, or an :class:`OSError`
 of a file the command reads or writes) is printed as one line on stderr,
 ``vpbo: error: ...``, and the process exits with status 2; a
-:class:`~vpbo.errors.TrackWarning` as ``vpbo: warning: ...``.
+:class:`~vpbo.errors.TrackWarning` or :class:`~vpbo.errors.InstalledHpipmWarning` as ``vpbo: warning: ...``.
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ from typing import Any
 
 import click
 
-from vpbo.errors import TrackWarning, VpboError
+from vpbo.errors import InstalledHpipmWarning, TrackWarning, VpboError
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # type: ignore[no-untyped-def]
-    if issubclass(category, TrackWarning):
+    if issubclass(category, (TrackWarning, InstalledHpipmWarning)):
         click.echo(f"vpbo: warning: {message}", err=True)
     else:
         _default_show(message, category, filename, lineno, file, line)

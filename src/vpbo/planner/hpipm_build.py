@@ -28,7 +28,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from vpbo.errors import ConfigError
+from vpbo.errors import ConfigError, InstalledHpipmWarning
 
 ENV = "VPBO_HPIPM_DIR"
 """Environment variable naming an HPIPM and BLASFEO installation other than CasADi's."""
@@ -44,10 +44,6 @@ CPU_FLAGS: dict[str, tuple[str, ...]] = {
     "VFPv3": ("vfpv3",), "VFPv4": ("vfpv4",), "NEON": ("neon", "asimd"), "NEONv2": ("asimd",),
 }
 """BLASFEO's ``TARGET_NEED_FEATURE_*`` names and the ``/proc/cpuinfo`` flags that provide them."""
-
-
-class InstalledHpipmWarning(UserWarning):
-    """The installation ``vpbo hpipm install`` made is unusable here: the planner uses CasADi's HPIPM."""
 
 
 @dataclass(frozen=True)
