@@ -53,7 +53,8 @@ def graph(tmp_path: Path):  # type: ignore[no-untyped-def]
     listener.close()
 
 
-def _stamp(msg: AckermannDriveStamped) -> float:
+def _stamp(msg: AckermannDriveStamped | Odometry) -> float:
+    """A message's header stamp [s] (the sim node stamps its odometry with the simulated clock plus an epoch)."""
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
@@ -157,11 +158,18 @@ def test_the_sim_node_brakes_when_the_drive_node_is_killed(graph, tmp_path: Path
     # (the simulated car cannot have driven on longer; a starved process slows the simulation down)
     assert trip["wall"] > t_kill_wall and trip["since_command"] >= 0.25, trip
     assert trip["since_command_sim"] <= 0.25 + 0.03, trip
-    wait_until(lambda: any(a >= t_trip + 0.5 for a, _ in odom.items), 5, "odometry 0.5 s after the trip")
-    v_trip = next(m.twist.twist.linear.x for a, m in odom.items if a >= t_trip)
-    v_later = next(m.twist.twist.linear.x for a, m in odom.items if a >= t_trip + 0.5)
-    # braking at up to 8 m/s^2 for 0.5 s less the servo lag: well over 1 m/s slower
+    # on the simulated clock of the odometry's stamps: a starved simulation runs slower than the wall
+    wait_until(lambda: any(a >= t_trip for a, _ in odom.items), 5, "odometry after the trip")
+    first = next(m for a, m in odom.items if a >= t_trip)
+    v_trip, s_trip = first.twist.twist.linear.x, _stamp(first)
+    wait_until(lambda: any(_stamp(m) >= s_trip + 0.5 for _, m in odom.items), 30,
+               "odometry 0.5 s of simulated time after the trip")
+    v_later = next(m.twist.twist.linear.x for _, m in odom.items if _stamp(m) >= s_trip + 0.5)
+    # braking at up to 8 m/s^2 for 0.5 s less the servo lag: well over 1 m/s slower (or stopped where an
+    # event froze the car), and the clock never runs back, a freeze included
     assert v_later < v_trip - 1.0, (v_trip, v_later)
+    stamps = [_stamp(m) for _, m in odom.items]
+    assert all(b >= a for a, b in zip(stamps, stamps[1:])), "the odometry's stamps ran back"
     # commands again: the watchdog releases and the simulation goes on
     commands = listener.publisher(AckermannDriveStamped, "/drive")
     for _ in range(10):

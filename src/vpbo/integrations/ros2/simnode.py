@@ -69,6 +69,7 @@ class SimNode:
         self._last_step: float | None = None
         self._epoch = node.get_clock().now().nanoseconds - int(1e9 * simulator.state.t)
         self._frozen: str | None = None
+        self._t0 = 0.0  # simulated time before the simulator's last reset [s]: the node's clock never runs back
         self._queue: deque[tuple[float, Any]] = deque()
         self.laps: list[dict[str, float]] = []
         self.events: list[dict[str, Any]] = []
@@ -88,10 +89,14 @@ class SimNode:
 
     def _on_drive(self, msg: Any) -> None:
         self._command = (time.monotonic(), float(msg.drive.speed), float(msg.drive.steering_angle),
-                         self.sim.state.t)
+                         self._clock())
+
+    def _clock(self) -> float:
+        """The simulated time since the start [s], which a freeze (a reset of the simulator) does not set back."""
+        return self._t0 + float(self.sim.state.t)
 
     def _event(self, kind: str, text: str, **extra: float) -> None:
-        record = {"kind": kind, "t": self.sim.state.t, "wall": time.time(), "message": text, **extra}
+        record = {"kind": kind, "t": self._clock(), "wall": time.time(), "message": text, **extra}
         self.events.append(record)
         self.event_pub.publish(self.ros.String(data=json.dumps(record)))
         # rclpy binds one severity to each call site: one call per severity
@@ -121,7 +126,7 @@ class SimNode:
             assert cmd is not None
             self._event("watchdog", f"no command for {now - cmd[0]:.3f} s (drive_timeout "
                                     f"{self.settings.drive_timeout:g} s): braking",
-                        since_command=now - cmd[0], since_command_sim=self.sim.state.t - cmd[3])
+                        since_command=now - cmd[0], since_command_sim=self._clock() - cmd[3])
         command = Command(cmd[1] if fresh and cmd is not None else 0.0, steer)
         if self._frozen is None:
             res = self.sim.step(command, dt)
@@ -129,7 +134,10 @@ class SimNode:
                 self._frozen = res.event.kind
                 self._event(res.event.kind, res.event.message)
                 st = self.sim.state
+                self._t0 += st.t  # the reset starts the simulator's time at 0; the node's clock goes on
                 self.sim.reset(st.x, st.y, st.psi, v=0.0)
+        else:
+            self._t0 += dt  # frozen: the car stands, and the clock runs on
         st = self.sim.state
         if not self.counter.started and command.v > 0.0:
             self.counter.start(st.t, st.x, st.y)
@@ -145,7 +153,7 @@ class SimNode:
                     self.finished = f"{self.settings.laps} laps done"
         if self.clock_pub is not None:
             clock = self.ros.Clock()
-            clock.clock.sec, clock.clock.nanosec = divmod(self._epoch + int(1e9 * st.t), 1_000_000_000)
+            clock.clock.sec, clock.clock.nanosec = divmod(self._epoch + int(1e9 * self._clock()), 1_000_000_000)
             self.clock_pub.publish(clock)
         self._publish_odometry(now)
 
@@ -161,7 +169,7 @@ class SimNode:
         o.x, o.y, o.z, o.w = qx, qy, qz, qw
         tw = msg.twist.twist
         tw.linear.x, tw.linear.y, tw.angular.z = float(obs.vx), float(vy), float(obs.yaw_rate)
-        msg.header.stamp.sec, ns = divmod(self._epoch + int(1e9 * obs.t), 1_000_000_000)
+        msg.header.stamp.sec, ns = divmod(self._epoch + int(1e9 * (self._t0 + obs.t)), 1_000_000_000)
         msg.header.stamp.nanosec = ns
         if self.settings.odom_latency > 0.0:
             self._queue.append((now + self.settings.odom_latency, msg))
@@ -173,7 +181,7 @@ class SimNode:
     def summary(self, reason: str) -> dict[str, Any]:
         """The run: laps (simulated time [s]), watchdog trips, events, simulated and wall time."""
         return {"stopped": reason, "laps": self.laps, "watchdog_trips": self.watchdog_trips, "events": self.events,
-                "sim_time": self.sim.state.t, "frozen": self._frozen}
+                "sim_time": self._clock(), "frozen": self._frozen}
 
 
 def run_sim_node(args: list[str], given: dict[str, Any] | None = None) -> int:
