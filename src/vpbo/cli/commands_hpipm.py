@@ -10,6 +10,11 @@ import click
 from vpbo.planner import codegen, hpipm_build, hpipm_install
 
 
+def _target(install: hpipm_build.HpipmInstall) -> str:
+    """BLASFEO's target and the CPU features it needs."""
+    return install.target + (f" (needs {', '.join(install.features)})" if install.features else "")
+
+
 def _describe(install: hpipm_build.HpipmInstall | None) -> list[str]:
     if install is None:
         return ["HPIPM: none (CasADi ships no HPIPM headers; the planner solves its QP through CasADi's conic)"]
@@ -19,8 +24,7 @@ def _describe(install: hpipm_build.HpipmInstall | None) -> list[str]:
         chosen = f"${hpipm_build.ENV}"
     else:
         chosen = "vpbo hpipm install"
-    needs = f" (needs {', '.join(install.features)})" if install.features else ""
-    return [f"HPIPM: {install.origin}", f"  chosen by: {chosen}", f"  BLASFEO target: {install.target}{needs}",
+    return [f"HPIPM: {install.origin}", f"  chosen by: {chosen}", f"  BLASFEO target: {_target(install)}",
             f"  libraries: {install.lib}"]
 
 
@@ -50,8 +54,7 @@ def install(dest: Path | None, wheel: Path | None) -> None:
     unset; `vpbo hpipm remove` goes back to CasADi's.
     """
     done = hpipm_install.install(dest, wheel)
-    needs = f" (needs {', '.join(done.features)})" if done.features else ""
-    click.echo(f"installed HPIPM and BLASFEO {done.target}{needs} in {done.origin}")
+    click.echo(f"installed HPIPM and BLASFEO {_target(done)} in {done.origin}")
     if dest is not None:
         click.echo(f"export {hpipm_build.ENV}={done.origin}")
     elif os.environ.get(hpipm_build.ENV, "").strip():

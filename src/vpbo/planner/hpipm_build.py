@@ -160,6 +160,15 @@ def cpu_flags() -> set[str] | None:
     return flags or None
 
 
+def missing_features(features: tuple[str, ...]) -> list[str]:
+    """Those of BLASFEO's CPU ``features`` (its names: ``"AVX2"``, ``"FMA"``, ...) this CPU lacks; none where
+    ``/proc/cpuinfo`` cannot tell."""
+    flags = cpu_flags()
+    if flags is None:
+        return []
+    return [f for f in features if not flags.intersection(CPU_FLAGS.get(f, (f.lower(),)))]
+
+
 def from_directory(root: Path, where: str | None = None) -> HpipmInstall:
     """The installation in ``root``, checked: headers, libraries and the CPU features its BLASFEO needs.
 
@@ -187,15 +196,13 @@ def from_directory(root: Path, where: str | None = None) -> HpipmInstall:
     if lib is None:
         raise ConfigError(f"{where}: no libhpipm and libblasfeo shared libraries in it or in lib/")
     install = _describe(tuple(includes), lib.resolve(), str(root.absolute()))  # never "casadi"
-    flags = cpu_flags()
-    if flags is not None:
-        missing = [f for f in install.features if not flags.intersection(CPU_FLAGS.get(f, (f.lower(),)))]
-        if missing:
-            raise ConfigError(
-                f"{where}: its BLASFEO is built for {install.target}, which needs "
-                f"{', '.join(install.features)}; this CPU lacks {', '.join(missing)}: build BLASFEO for "
-                f"this machine (TARGET=X64_AUTOMATIC) or unset {ENV}"
-            )
+    missing = missing_features(install.features)
+    if missing:
+        raise ConfigError(
+            f"{where}: its BLASFEO is built for {install.target}, which needs "
+            f"{', '.join(install.features)}; this CPU lacks {', '.join(missing)}: build BLASFEO for "
+            f"this machine (TARGET=X64_AUTOMATIC) or unset {ENV}"
+        )
     return install
 
 

@@ -70,11 +70,10 @@ def _download(tmp: Path) -> Path:
     return wheel
 
 
-def _unpack(wheel: Path, out: Path) -> int:
-    """Unpack the kept members of ``wheel`` into ``out``; the number of files written."""
+def _unpack(wheel: Path, out: Path) -> None:
+    """Unpack the kept members of ``wheel`` into ``out``."""
     try:
         with zipfile.ZipFile(wheel) as zf:
-            count = 0
             for name in zf.namelist():
                 rel = _kept(name)
                 if rel is None:
@@ -82,19 +81,14 @@ def _unpack(wheel: Path, out: Path) -> int:
                 dest = out / rel
                 dest.parent.mkdir(parents=True, exist_ok=True)
                 dest.write_bytes(zf.read(name))
-                count += 1
     except (zipfile.BadZipFile, OSError) as exc:
         raise ConfigError(f"{wheel}: not a readable wheel ({exc})") from None
     if not (out / "lib" / "libhpipm.so").is_file() or not (out / "lib" / "libblasfeo.so").is_file():
         raise ConfigError(f"{wheel}: no {PREFIX}lib/libhpipm.so and libblasfeo.so in it (expected {WHEEL})")
-    return count
 
 
 def _check_cpu() -> None:
-    flags = hpipm_build.cpu_flags()
-    if flags is None:
-        return
-    missing = [f for f in NEEDS if not flags.intersection(hpipm_build.CPU_FLAGS[f])]
+    missing = hpipm_build.missing_features(NEEDS)
     if missing:
         raise ConfigError(f"this CPU lacks {', '.join(missing)}, which the BLASFEO of {WHEEL} needs: build "
                           f"BLASFEO and HPIPM on this machine (acados) and set {hpipm_build.ENV} to that install")
