@@ -65,7 +65,7 @@ def _invoke(*args: str):
 
 
 @needs_avx2
-def test_an_installed_hpipm_is_the_one_planners_are_built_against(tmp_path, own_cache) -> None:
+def test_an_installed_hpipm_is_the_one_planners_are_built_against(tmp_path, own_cache, monkeypatch) -> None:
     """Before the install the planner takes CasADi's; after it, the solver cache's ``hpipm``
     directory, holding the two libraries and the headers of the wheel and nothing else of it;
     ``$VPBO_HPIPM_DIR`` still wins; after ``remove``, CasADi's again."""
@@ -88,12 +88,10 @@ def test_an_installed_hpipm_is_the_one_planners_are_built_against(tmp_path, own_
     other = tmp_path / "other"
     res = _invoke("hpipm", "install", "--wheel", str(wheel), "--dir", str(other))
     assert res.exit_code == 0 and f"export VPBO_HPIPM_DIR={other}" in res.output
-    os.environ[hpipm_build.ENV] = str(other)
-    try:
-        assert codegen.hpipm_paths().origin == str(other)
-        assert "chosen by: $VPBO_HPIPM_DIR" in _invoke("hpipm", "show").output
-    finally:
-        del os.environ[hpipm_build.ENV]
+    monkeypatch.setenv(hpipm_build.ENV, str(other))
+    assert codegen.hpipm_paths().origin == str(other)
+    assert "chosen by: $VPBO_HPIPM_DIR" in _invoke("hpipm", "show").output
+    monkeypatch.delenv(hpipm_build.ENV)
     res = _invoke("hpipm", "remove")
     assert res.exit_code == 0 and "removed" in res.output
     assert not installed.exists() and codegen.hpipm_paths().default
